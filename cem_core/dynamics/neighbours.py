@@ -1,0 +1,236 @@
+"""O(N) neighbour search: candidate contact pairs from a cell list, and their bookkeeping.
+
+A pair (i, j), i < j, is a candidate when ``r_i + r_j + gap > 0`` and
+``|x_i - x_j|**2 < (r_i + r_j + gap)**2``, i.e. ``d < r_i + r_j + gap`` (coincident centres,
+d = 0, count). :func:`build_pairs` finds exactly that set with a uniform grid: elements are
+counting-sorted into cells of side ``2*max(r) + gap`` (slightly enlarged against rounding)
+over the bounding box of the positions, and each element scans its own and the 8
+neighbouring cells. The grid never has more than ``4*N + 16`` cells: a very spread-out set
+gets larger cells instead, which stays exact (only slower if the set is also clustered).
+Pairs are counted, then written (two passes), so none is ever dropped.
+
+Inputs are not validated and the kernels never raise. They are total all the same: an
+element with a non-finite position never satisfies the pair test and is not binned; an
+infinite radius or gap falls back to one cell (all-pairs), which again gives the defined set.
+Keys (:func:`pair_keys`) are ``i*n + j`` and need ``n**2 < 2**63``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cem_core.jit import kernel, parallel_kernel, prange
+
+__all__ = ["build_pairs", "map_rows", "max_displacement_sq", "merge_pairs", "pair_keys"]
+
+_GROW = 1.0 + 1e-6  # cell-size margin: covers rounding in the cell index up to ~1e9 cells
+
+
+@kernel
+def _bin(x, r, gap):
+    """Counting sort into the grid. Returns (cx, cy, nx, ny, start, items); cx = -1: unbinned."""
+    n = x.shape[0]
+    cx = np.full(n, -1, np.int64)
+    cy = np.full(n, -1, np.int64)
+    rmax = -np.inf
+    for i in range(n):
+        if r[i] > rmax:
+            rmax = r[i]
+    xmin = np.inf
+    xmax = -np.inf
+    ymin = np.inf
+    ymax = -np.inf
+    nfin = 0
+    for i in range(n):
+        if math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]):
+            nfin += 1
+            xmin = min(xmin, x[i, 0])
+            xmax = max(xmax, x[i, 0])
+            ymin = min(ymin, x[i, 1])
+            ymax = max(ymax, x[i, 1])
+    cut = 2.0 * rmax + gap
+    if nfin < 2 or not cut > 0.0:  # no pair can satisfy d < r_i + r_j + gap <= cut
+        return cx, cy, 0, 0, np.zeros(1, np.int64), np.zeros(0, np.int64)
+    # Half coordinates keep the extent finite even for positions near the float64 limit.
+    ex = 0.5 * xmax - 0.5 * xmin
+    ey = 0.5 * ymax - 0.5 * ymin
+    limit = 4.0 * n + 16.0
+    h = 0.5 * cut * _GROW  # half cell size
+    if not math.isfinite(h):
+        nx, ny = 1, 1
+    else:
+        if (np.floor(ex / h) + 1.0) * (np.floor(ey / h) + 1.0) > limit:
+            h = max(h, math.sqrt(ex) * math.sqrt(ey) / math.sqrt(limit), max(ex, ey) / limit)
+        while (np.floor(ex / h) + 1.0) * (np.floor(ey / h) + 1.0) > limit:
+            h *= 1.5
+        nx = int(np.floor(ex / h)) + 1
+        ny = int(np.floor(ey / h)) + 1
+    start = np.zeros(nx * ny + 1, np.int64)
+    for i in range(n):
+        if math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]):
+            if nx > 1 or ny > 1:
+                cx[i] = min(math.floor((0.5 * x[i, 0] - 0.5 * xmin) / h), nx - 1)
+                cy[i] = min(math.floor((0.5 * x[i, 1] - 0.5 * ymin) / h), ny - 1)
+            else:
+                cx[i] = 0
+                cy[i] = 0
+            start[cy[i] * nx + cx[i] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(nfin, np.int64)
+    for i in range(n):  # ascending i: each cell's list is sorted
+        if cx[i] >= 0:
+            c = cy[i] * nx + cx[i]
+            items[fill[c]] = i
+            fill[c] += 1
+    return cx, cy, nx, ny, start, items
+
+
+@kernel
+def _scan(i, x, r, gap, cx, cy, nx, ny, start, items, out, pos):
+    """Visit the candidates j > i of element i; write them to out[pos:] if out is non-empty.
+
+    Returns the number of pairs found.
+    """
+    k = 0
+    if cx[i] < 0:
+        return 0
+    for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
+        for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
+            c = gy * nx + gx
+            for m in range(start[c], start[c + 1]):
+                j = items[m]
+                if j <= i:
+                    continue
+                dx = x[i, 0] - x[j, 0]
+                dy = x[i, 1] - x[j, 1]
+                cut = r[i] + r[j] + gap
+                if cut > 0.0 and dx * dx + dy * dy < cut * cut:
+                    if out.shape[0] > 0:
+                        out[pos + k] = j
+                    k += 1
+    return k
+
+
+@kernel
+def _sort_slice(a, lo, hi):
+    """Sort a[lo:hi] in place (insertion sort for short rows, numpy sort otherwise)."""
+    if hi - lo > 32:
+        a[lo:hi] = np.sort(a[lo:hi])
+        return
+    for p in range(lo + 1, hi):
+        v = a[p]
+        q = p - 1
+        while q >= lo and a[q] > v:
+            a[q + 1] = a[q]
+            q -= 1
+        a[q + 1] = v
+
+
+@parallel_kernel
+def build_pairs(x, r, gap):
+    """All candidate pairs (i < j) with ``|x_i - x_j| < r_i + r_j + gap``.
+
+    x : (N, 2) float64, centre positions [cm].
+    r : (N,) float64, radii [cm].
+    gap : float, extra search distance (skin) [cm], >= 0.
+    Returns (pi, pj): two (P,) int64 arrays of element indices, pi < pj, sorted
+    lexicographically by (pi, pj). O(N) time and memory for a packing.
+    """
+    n = x.shape[0]
+    cx, cy, nx, ny, start, items = _bin(x, r, gap)
+    none = np.zeros(0, np.int64)
+    cnt = np.zeros(n + 1, np.int64)
+    for i in prange(n):
+        cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, items, none, 0)
+    for i in range(n):
+        cnt[i + 1] += cnt[i]
+    pi = np.empty(cnt[n], np.int64)
+    pj = np.empty(cnt[n], np.int64)
+    for i in prange(n):
+        _scan(i, x, r, gap, cx, cy, nx, ny, start, items, pj, cnt[i])
+        _sort_slice(pj, cnt[i], cnt[i + 1])
+        pi[cnt[i] : cnt[i + 1]] = i
+    return pi, pj
+
+
+@kernel
+def pair_keys(pi, pj, n):
+    """Scalar pair keys ``pi*n + pj`` [int64].
+
+    pi, pj : (P,) int64 element indices; n : int, number of elements (N).
+    Lexicographically sorted (pi, pj) with pj < n give ascending keys.
+    """
+    keys = np.empty(pi.shape[0], np.int64)
+    for k in range(pi.shape[0]):
+        keys[k] = pi[k] * np.int64(n) + pj[k]
+    return keys
+
+
+@kernel
+def merge_pairs(keys_old, active_old, keys_new):
+    """Sorted union of ``keys_new`` and the active old keys ``keys_old[active_old]``.
+
+    keys_old : (P_old,) int64 ascending unique keys of the previous pair list.
+    active_old : (P_old,) bool, True where that contact is active (must be kept even if it
+    left the candidate range). keys_new : (P_new,) int64 ascending unique keys from the
+    rebuild. Returns (P,) int64 ascending unique keys.
+    """
+    na = keys_old.shape[0]
+    nb = keys_new.shape[0]
+    out = np.empty(na + nb, np.int64)
+    a = 0
+    b = 0
+    k = 0
+    while a < na or b < nb:
+        if a < na and not active_old[a]:
+            a += 1
+        elif b >= nb or (a < na and keys_old[a] < keys_new[b]):
+            out[k] = keys_old[a]
+            a += 1
+            k += 1
+        else:
+            if a < na and keys_old[a] == keys_new[b]:
+                a += 1
+            out[k] = keys_new[b]
+            b += 1
+            k += 1
+    return out[:k].copy()
+
+
+@kernel
+def map_rows(keys_from, keys_to):
+    """Row of each ``keys_to`` entry in ``keys_from``, or -1 where it is absent.
+
+    keys_from : (P_from,) int64 ascending unique keys (e.g. the old pair list).
+    keys_to : (P_to,) int64 ascending unique keys (e.g. the new pair list).
+    Returns (P_to,) int64 indices into keys_from. Linear merge, O(P_from + P_to).
+    """
+    idx = np.full(keys_to.shape[0], -1, np.int64)
+    a = 0
+    for b in range(keys_to.shape[0]):
+        while a < keys_from.shape[0] and keys_from[a] < keys_to[b]:
+            a += 1
+        if a < keys_from.shape[0] and keys_from[a] == keys_to[b]:
+            idx[b] = a
+    return idx
+
+
+@kernel
+def max_displacement_sq(x, x_ref):
+    """Largest squared displacement ``max_i |x_i - x_ref_i|**2`` [cm^2] (0.0 for N = 0).
+
+    x, x_ref : (N, 2) float64, current and reference (last rebuild) positions [cm].
+    The host rebuilds the pair list when this exceeds (skin/2)**2. NaN entries propagate.
+    """
+    m = 0.0
+    for i in range(x.shape[0]):
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        d2 = dx * dx + dy * dy
+        if d2 > m or d2 != d2:
+            m = d2
+    return m

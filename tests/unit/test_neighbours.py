@@ -1,0 +1,177 @@
+"""Neighbour search against brute force, and the pair-list bookkeeping kernels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cem_core.dynamics.neighbours import (
+    build_pairs,
+    map_rows,
+    max_displacement_sq,
+    merge_pairs,
+    pair_keys,
+)
+
+
+def brute_pairs(x, r, gap):
+    """All pairs i < j with d < r_i + r_j + gap, same arithmetic as the kernel."""
+    n = len(x)
+    with np.errstate(over="ignore", invalid="ignore"):
+        dx = x[:, None, 0] - x[None, :, 0]
+        dy = x[:, None, 1] - x[None, :, 1]
+        cut = r[:, None] + r[None, :] + gap
+        hit = (cut > 0.0) & (dx * dx + dy * dy < cut * cut)
+    hit &= np.triu(np.ones((n, n), bool), k=1)
+    pi, pj = np.nonzero(hit)  # row-major: lexicographic (i, j)
+    return pi.astype(np.int64), pj.astype(np.int64)
+
+
+def check(x, r, gap):
+    x = np.ascontiguousarray(x, np.float64).reshape(-1, 2)
+    r = np.ascontiguousarray(r, np.float64)
+    pi, pj = build_pairs(x, r, float(gap))
+    bi, bj = brute_pairs(x, r, gap)
+    assert pi.dtype == np.int64
+    assert pj.dtype == np.int64
+    np.testing.assert_array_equal(pi, bi)
+    np.testing.assert_array_equal(pj, bj)
+    return len(pi)
+
+
+def packing(seed, n, rmin=0.08, rmax=0.15, fill=0.8):
+    """Random polydisperse discs in a square of packing fraction ~fill (overlaps allowed)."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(rmin, rmax, n)
+    side = np.sqrt(np.pi * np.sum(r**2) / fill)
+    x = rng.uniform(-0.5 * side, 0.5 * side, (n, 2))
+    return x, r
+
+
+@pytest.mark.parametrize(("seed", "n"), [(0, 10), (1, 300), (2, 1000), (3, 2000)])
+@pytest.mark.parametrize("gap", [0.0, 0.02])
+def test_polydisperse_matches_brute_force(seed, n, gap):
+    x, r = packing(seed, n)
+    assert check(x, r, gap) >= n  # a dense packing: at least as many pairs as discs
+
+
+def test_radius_ratio_20():
+    rng = np.random.default_rng(7)
+    x, r = packing(7, 1500, rmin=0.01, rmax=0.02)
+    big = rng.random(1500) < 0.02
+    r[big] = 0.2  # ratio 20 against the smallest discs; many small discs per cell
+    assert check(x, r, 0.005) > 1500
+
+
+def test_touching_exactly_is_not_a_pair():
+    # d == r_i + r_j + gap is excluded, d just below is included.
+    x = np.array([[0.0, 0.0], [0.25, 0.0], [0.0, 0.25 - 1e-12]])
+    r = np.array([0.125, 0.125, 0.125])
+    pi, pj = build_pairs(x, r, 0.0)
+    assert list(zip(pi, pj, strict=True)) == [(0, 2)]
+
+
+@pytest.mark.parametrize("n", [0, 1, 2])
+def test_tiny_sets(n):
+    x = np.zeros((n, 2))
+    r = np.full(n, 0.1)
+    assert check(x, r, 0.0) == (1 if n == 2 else 0)
+
+
+def test_coincident_centres_all_pair():
+    x = np.tile([[3.0, -4.0]], (40, 1))
+    assert check(x, np.full(40, 0.1), 0.0) == 40 * 39 // 2
+
+
+def test_huge_negative_and_spread_out():
+    x, r = packing(11, 500)
+    check(x + np.array([1e9, -3e9]), r, 0.01)  # offset far from the origin
+    # Two clusters 1e12 apart, plus lone points: the grid cap must bound memory.
+    y = np.concatenate([x, x[:100] + 1e12, [[-1e15, 1e15], [1e300, -1e300]]])
+    s = np.concatenate([r, r[:100], [0.1, 0.1]])
+    check(y, s, 0.01)
+    # Extents near the float64 limit, and zero radii with zero gap (no possible pair).
+    z = np.array([[-1.7e308, 0.0], [1.7e308, 0.0], [0.0, 0.0], [0.05, 0.0]])
+    assert check(z, np.full(4, 0.1), 0.0) == 1
+    assert check(z, np.zeros(4), 0.0) == 0
+
+
+def test_non_finite_positions_are_never_paired():
+    x = np.array([[0.0, 0.0], [np.nan, 0.0], [0.1, 0.0], [np.inf, 0.0], [np.inf, 0.0]])
+    check(x, np.full(5, 0.1), 0.0)
+
+
+coord = st.one_of(
+    st.sampled_from([0.0, 0.1, -0.1, 0.25, 1.0, -3.0]),  # makes duplicates and exact ties
+    st.floats(-5.0, 5.0, allow_nan=False),
+    st.floats(-1e12, 1e12, allow_nan=False),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    pts=st.lists(
+        st.tuples(coord, coord, st.sampled_from([0.0, 0.05, 0.125, 0.3]) | st.floats(0.0, 2.0)),
+        max_size=25,
+    ),
+    gap=st.sampled_from([0.0, 0.1]) | st.floats(0.0, 1.0),
+    dup=st.booleans(),
+)
+def test_property_matches_brute_force(pts, gap, dup):
+    a = np.array(pts, np.float64).reshape(-1, 3)
+    if dup:
+        a = np.concatenate([a, a[: len(a) // 2]])  # exact duplicates of some elements
+    check(a[:, :2], a[:, 2], gap)
+
+
+def test_pair_keys_sorted():
+    x, r = packing(5, 400)
+    pi, pj = build_pairs(x, r, 0.0)
+    keys = pair_keys(pi, pj, 400)
+    np.testing.assert_array_equal(keys, pi * 400 + pj)
+    assert np.all(np.diff(keys) > 0)
+
+
+def test_merge_pairs_keeps_active_old_drops_inactive():
+    old = np.array([1, 4, 6, 9, 12], np.int64)
+    act = np.array([True, False, True, False, True])
+    new = np.array([2, 4, 6, 7, 20], np.int64)
+    np.testing.assert_array_equal(merge_pairs(old, act, new), [1, 2, 4, 6, 7, 12, 20])
+    np.testing.assert_array_equal(merge_pairs(old, ~act, new), [2, 4, 6, 7, 9, 20])
+    empty = np.zeros(0, np.int64)
+    np.testing.assert_array_equal(merge_pairs(empty, np.zeros(0, bool), new), new)
+    np.testing.assert_array_equal(merge_pairs(old, act, empty), [1, 6, 12])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    old=st.sets(st.integers(0, 60)),
+    new=st.sets(st.integers(0, 60)),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_merge_and_map_rows_property(old, new, seed):
+    ko = np.array(sorted(old), np.int64)
+    kn = np.array(sorted(new), np.int64)
+    act = np.random.default_rng(seed).random(len(ko)) < 0.5
+    union = merge_pairs(ko, act, kn)
+    np.testing.assert_array_equal(union, sorted(set(ko[act].tolist()) | new))
+    idx = map_rows(ko, union)
+    want = [ko.tolist().index(k) if k in old else -1 for k in union.tolist()]
+    np.testing.assert_array_equal(idx, want)
+
+
+def test_map_rows_examples():
+    frm = np.array([3, 5, 8, 13], np.int64)
+    to = np.array([1, 5, 8, 9, 13, 40], np.int64)
+    np.testing.assert_array_equal(map_rows(frm, to), [-1, 1, 2, -1, 3, -1])
+    np.testing.assert_array_equal(map_rows(np.zeros(0, np.int64), to), np.full(6, -1))
+    assert map_rows(frm, np.zeros(0, np.int64)).shape == (0,)
+
+
+def test_max_displacement_sq():
+    x0 = np.array([[0.0, 0.0], [1.0, 1.0], [-2.0, 5.0]])
+    x = x0 + np.array([[0.1, 0.0], [0.0, -0.3], [0.2, 0.2]])
+    assert max_displacement_sq(x, x0) == pytest.approx(0.09)
+    assert max_displacement_sq(np.zeros((0, 2)), np.zeros((0, 2))) == 0.0
