@@ -1,0 +1,51 @@
+"""The ``cem`` command line.
+
+Core commands (``run``, ``example``, ``info``, ``check-dt``, ``plot``, ``warmup``) live in
+:mod:`cem_core.commands`. Other parts of the distribution add their commands through the
+``cem.cli`` entry-point group: each entry point is a ``register(app: typer.Typer) -> None``.
+This keeps :mod:`cem_core` free of any import of the service or the client.
+
+Exit codes: 0 ok, 2 invalid input (the message names the field), 3 numerical failure (the
+message names the cause and the remedy), 1 anything else.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib.metadata import entry_points
+
+import typer
+
+EXIT_OK = 0
+EXIT_OTHER = 1
+EXIT_INVALID = 2
+EXIT_NUMERICAL = 3
+
+app = typer.Typer(
+    name="cem",
+    help="Combined Element Method: run cases locally, serve them, or submit them remotely.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _load_plugins() -> None:
+    """Attach the commands of installed parts (service, client) found by entry point."""
+    for ep in entry_points(group="cem.cli"):
+        try:
+            register = ep.load()
+        except ImportError:
+            # The part's optional dependencies are not installed (e.g. no fastapi):
+            # its commands are simply absent.
+            continue
+        register(app)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    from cem_core import commands  # registers the core commands on ``app``
+
+    commands.register(app)
+    _load_plugins()
+    sys.exit(app(standalone_mode=True) or 0)

@@ -1,0 +1,338 @@
+"""The CEM contact law for one contact and one step: eqs. (4)-(10) of the paper.
+
+Input is the displacement field of the contact as polynomials in the contact-plane label x
+[cm] (CEM_MODEL.md §2.2):
+
+    u_n(x) = A0 + A1 x + A2 x^2      u_s(x) = B0 + B1 x          (now, t)
+    u_n_prev, u_s_prev               the same at t - dt, evaluated at the same labels
+
+The fixed composition order is: distributed forces (4) with damping (5) -> regions I, II, III
+classified on f, damping included (A10) -> caps (6), (7) -> contact region (9) ->
+integrals (10). Two integration modes share that order:
+
+* ``n_sample == 0``: exact. The window hull(I ∪ III) is split at the roots of f_n, of
+  f_n^2 + f_s^2 = c^2, of the Mohr-Coulomb lines f_s = ±(c + mu f_n) and at the ends of the
+  III intervals. Region membership is constant on each piece, and 3-point Gauss-Legendre
+  integrates every integrand (degree <= 4) exactly.
+* ``n_sample = N > 0``: N midpoint cells over the window; O(h^2) error where f is
+  continuous and O(h) at the jumps (III edges, the eq. (7) cut-off).
+
+Results go to ``res`` (columns R_* of :mod:`cem_core.contact.layout`), including the new
+contact region, which the caller stores as region III for the next step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cem_core import status
+from cem_core.contact.layout import (
+    MAX_INTERVALS,
+    P_C,
+    P_KN,
+    P_KS,
+    P_MU,
+    P_ZETA_N,
+    P_ZETA_S,
+    R_B,
+    R_DISS,
+    R_FN,
+    R_FS,
+    R_M,
+    R_MS,
+    R_NREG,
+    R_REG,
+    R_STATUS,
+    R_U,
+    R_WBREAK,
+    R_WI,
+    R_WSLIP,
+    R_WT,
+    R_XBREAK,
+)
+from cem_core.contact.roots import quadratic_roots, real_roots
+from cem_core.jit import kernel
+
+_GL_X = math.sqrt(3.0 / 5.0)
+_GL_W0 = 8.0 / 9.0
+_GL_W1 = 5.0 / 9.0
+_MAX_BREAKS = 4 * MAX_INTERVALS + 16
+_MAX_EFF = 2 * MAX_INTERVALS
+
+
+@kernel
+def elastic_width(A0, A1, A2):
+    """|{x : u_n(x) >= 0}| [cm], the width used for b at the first contact step (A8)."""
+    ok, x1, x2 = quadratic_roots(A0, A1, A2)
+    return x2 - x1 if ok else 0.0
+
+
+@kernel
+def damping_coefficients(prm, m, b):
+    """eta_n, eta_s [dyn s/cm^3] of eq. (5) for smaller mass m [g] and width b [cm]."""
+    if b <= 0.0:
+        return 0.0, 0.0
+    eta_n = prm[P_ZETA_N] * 2.0 * math.sqrt(m * prm[P_KN] / b)
+    eta_s = prm[P_ZETA_S] * 2.0 * math.sqrt(m * prm[P_KS] / b)
+    return eta_n, eta_s
+
+
+@kernel
+def _intersect(a, na, b, nb, out):
+    """Intersection of two sorted disjoint interval lists (flat lo, hi pairs)."""
+    n = 0
+    p = 0
+    q = 0
+    while p < na and q < nb:
+        lo = max(a[2 * p], b[2 * q])
+        hi = min(a[2 * p + 1], b[2 * q + 1])
+        if hi > lo and n < _MAX_EFF:
+            out[2 * n] = lo
+            out[2 * n + 1] = hi
+            n += 1
+        if a[2 * p + 1] < b[2 * q + 1]:
+            p += 1
+        else:
+            q += 1
+    return n
+
+
+@kernel
+def _inside(iv, n, x):
+    for k in range(n):
+        if iv[2 * k] <= x <= iv[2 * k + 1]:
+            return True
+    return False
+
+
+@kernel
+def _classify(fn, fs, c, mu, in_iii):
+    """Region code of a point: 1 compressive (I), 2 capped I, 3 bonded II∩III, 4 broken, 0 none."""
+    if fn >= 0.0:
+        if abs(fs) > c + mu * fn:
+            return 2
+        return 1
+    if in_iii:
+        if fn * fn + fs * fs <= c * c:
+            return 3
+        if c > 0.0:
+            return 4
+    return 0
+
+
+@kernel
+def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt_n, eta_dt_s):
+    """Add the integrals over the piece [a, b] (region ``code``) to ``res``."""
+    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    kn, ks, mu, c = prm[P_KN], prm[P_KS], prm[P_MU], prm[P_C]
+    half = 0.5 * (b - a)
+    mid = 0.5 * (a + b)
+    for q in range(3):
+        if q == 0:
+            x, w = mid, _GL_W0 * half
+        elif q == 1:
+            x, w = mid - _GL_X * half, _GL_W1 * half
+        else:
+            x, w = mid + _GL_X * half, _GL_W1 * half
+        un = A0 + x * (A1 + x * A2)
+        us = B0 + x * B1
+        dn = un - (P0 + x * (P1 + x * P2))
+        ds = us - (Q0 + x * Q1)
+        fn = kn * un + eta_dt_n * dn
+        fs = ks * us + eta_dt_s * ds
+        if code == 2:
+            fs = sgn * (c + mu * fn)
+        res[R_FN] += w * fn
+        res[R_M] += w * fn * x
+        res[R_FS] += w * fs
+        res[R_MS] += w * fs * x
+        res[R_U] += w * (0.5 * kn * un * un + 0.5 * ks * us * us)
+        res[R_DISS] += w * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
+
+
+@kernel
+def _record(res, a, b, code):
+    """Widths, break position and the new region for a classified piece [a, b]."""
+    length = b - a
+    if code == 1 or code == 2:
+        res[R_WI] += length
+        if code == 2:
+            res[R_WSLIP] += length
+    elif code == 3:
+        res[R_WT] += length
+    elif code == 4:
+        res[R_WBREAK] += length
+        res[R_XBREAK] += length * 0.5 * (a + b)
+        return
+    if code == 0:
+        return
+    n = int(res[R_NREG])
+    if n > 0 and a <= res[R_REG + 2 * n - 1] + 1e-15 * (abs(a) + length):
+        res[R_REG + 2 * n - 1] = b
+        return
+    if n == MAX_INTERVALS:
+        res[R_STATUS] = float(int(res[R_STATUS]) | status.HISTORY_OVERFLOW)
+        res[R_REG + 2 * n - 1] = b
+        return
+    res[R_REG + 2 * n] = a
+    res[R_REG + 2 * n + 1] = b
+    res[R_NREG] = n + 1
+
+
+@kernel
+def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, res):
+    """Evaluate the contact law; write F_n, F_s, M, M_s, U, widths and the new region to res.
+
+    coef     (A0, A1, A2, B0, B1, A0p, A1p, A2p, B0p, B1p): u now and at t-dt [cm, cm/cm^k]
+    prm      parameter row (P_* columns): kn, ks, zeta_n, zeta_s, mu, cohesion c
+    m        the smaller mass of the pair [g] (eq. 5, A9)
+    dt       time step [s]
+    b_prev   b(t-dt) [cm]; 0 at the first step, then the elastic width is used (A8)
+    iii      region III as flat (lo, hi) pairs [cm]; n_iii how many
+    c0       Type 3 frozen region C0 (same form); n_c0 how many; use_c0 applies III ∩ C0
+    n_sample 0 = exact piecewise integration, N > 0 = N sampled cells
+    res      result row, zeroed here and filled (R_* columns)
+    """
+    for k in range(res.shape[0]):
+        res[k] = 0.0
+    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    c = abs(prm[P_C])
+    mu = prm[P_MU]
+    b_eta = b_prev if b_prev > 0.0 else elastic_width(A0, A1, A2)
+    eta_n, eta_s = damping_coefficients(prm, m, b_eta)
+    eta_dt_n = eta_n / dt
+    eta_dt_s = eta_s / dt
+    kn, ks = prm[P_KN], prm[P_KS]
+    # f_n = a0 + a1 x + a2 x^2,  f_s = s0 + s1 x   (eq. 4)
+    a0 = kn * A0 + eta_dt_n * (A0 - P0)
+    a1 = kn * A1 + eta_dt_n * (A1 - P1)
+    a2 = kn * A2 + eta_dt_n * (A2 - P2)
+    s0 = ks * B0 + eta_dt_s * (B0 - Q0)
+    s1 = ks * B1 + eta_dt_s * (B1 - Q1)
+
+    eff = np.empty(2 * _MAX_EFF)
+    n_eff = 0
+    if c > 0.0:  # with c = 0 region II has measure zero: no tension path at all (§5.5(7))
+        if use_c0:
+            n_eff = _intersect(iii, n_iii, c0, n_c0, eff)
+        else:
+            for k in range(2 * n_iii):
+                eff[k] = iii[k]
+            n_eff = n_iii
+    has_i, x1, x2 = quadratic_roots(a0, a1, a2) if a2 != 0.0 else (False, 0.0, 0.0)
+    if not has_i and n_eff == 0:
+        return
+    lo = x1 if has_i else eff[0]
+    hi = x2 if has_i else eff[2 * n_eff - 1]
+    if n_eff > 0:
+        lo = min(lo, eff[0])
+        hi = max(hi, eff[2 * n_eff - 1])
+    if hi <= lo:
+        return
+    if n_sample > 0:
+        _sampled(res, lo, hi, n_sample, coef, prm, eta_dt_n, eta_dt_s,
+                 a0, a1, a2, s0, s1, eff, n_eff)
+    else:
+        _exact(res, lo, hi, x1, x2, has_i, coef, prm, eta_dt_n, eta_dt_s,
+               a0, a1, a2, s0, s1, eff, n_eff)
+    if res[R_WBREAK] > 0.0:
+        res[R_XBREAK] /= res[R_WBREAK]
+    res[R_B] = res[R_WI] + res[R_WT]
+
+
+@kernel
+def _exact(res, lo, hi, x1, x2, has_i, coef, prm, eta_dt_n, eta_dt_s,
+           a0, a1, a2, s0, s1, eff, n_eff):
+    c = abs(prm[P_C])
+    mu = prm[P_MU]
+    br = np.empty(_MAX_BREAKS)
+    nb = 0
+    br[nb] = lo
+    br[nb + 1] = hi
+    nb += 2
+    if has_i:
+        if lo < x1 < hi:
+            br[nb] = x1
+            nb += 1
+        if lo < x2 < hi:
+            br[nb] = x2
+            nb += 1
+    tmp = np.empty(4)
+    poly = np.empty(5)
+    if n_eff > 0:
+        for k in range(2 * n_eff):
+            if lo < eff[k] < hi:
+                br[nb] = eff[k]
+                nb += 1
+        # f_n^2 + f_s^2 - c^2 (quartic): the tensile limit, eq. (7)
+        poly[0] = a0 * a0 + s0 * s0 - c * c
+        poly[1] = 2.0 * a0 * a1 + 2.0 * s0 * s1
+        poly[2] = a1 * a1 + 2.0 * a0 * a2 + s1 * s1
+        poly[3] = 2.0 * a1 * a2
+        poly[4] = a2 * a2
+        nr = real_roots(poly, 4, max(lo, eff[0]), min(hi, eff[2 * n_eff - 1]), tmp)
+        for k in range(nr):
+            br[nb] = tmp[k]
+            nb += 1
+    if has_i:
+        # Mohr-Coulomb lines f_s = ±(c + mu f_n) inside region I, eq. (6)
+        for sgn in (1.0, -1.0):
+            poly[0] = s0 - sgn * (c + mu * a0)
+            poly[1] = s1 - sgn * mu * a1
+            poly[2] = -sgn * mu * a2
+            nr = real_roots(poly, 2, x1, x2, tmp)
+            for k in range(nr):
+                br[nb] = tmp[k]
+                nb += 1
+    # insertion sort of the break-points
+    for p in range(1, nb):
+        v = br[p]
+        q = p - 1
+        while q >= 0 and br[q] > v:
+            br[q + 1] = br[q]
+            q -= 1
+        br[q + 1] = v
+    tiny = 1e-13 * (hi - lo)
+    for p in range(nb - 1):
+        a = br[p]
+        b = br[p + 1]
+        if b - a <= tiny:
+            continue
+        xm = 0.5 * (a + b)
+        fn = a0 + xm * (a1 + xm * a2)
+        fs = s0 + xm * s1
+        code = _classify(fn, fs, c, mu, _inside(eff, n_eff, xm))
+        if code == 1 or code == 2 or code == 3:
+            _accumulate(res, a, b, code, 1.0 if fs >= 0.0 else -1.0, coef, prm,
+                        eta_dt_n, eta_dt_s)
+        _record(res, a, b, code)
+
+
+@kernel
+def _sampled(res, lo, hi, n, coef, prm, eta_dt_n, eta_dt_s, a0, a1, a2, s0, s1, eff, n_eff):
+    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    c = abs(prm[P_C])
+    mu = prm[P_MU]
+    kn, ks = prm[P_KN], prm[P_KS]
+    h = (hi - lo) / n
+    for k in range(n):
+        x = lo + (k + 0.5) * h
+        fn = a0 + x * (a1 + x * a2)
+        fs = s0 + x * s1
+        code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
+        if code == 1 or code == 2 or code == 3:
+            if code == 2:
+                fs = (c + mu * fn) if fs >= 0.0 else -(c + mu * fn)
+            un = A0 + x * (A1 + x * A2)
+            us = B0 + x * B1
+            dn = un - (P0 + x * (P1 + x * P2))
+            ds = us - (Q0 + x * Q1)
+            res[R_FN] += h * fn
+            res[R_M] += h * fn * x
+            res[R_FS] += h * fs
+            res[R_MS] += h * fs * x
+            res[R_U] += h * (0.5 * kn * un * un + 0.5 * ks * us * us)
+            res[R_DISS] += h * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
+        _record(res, x - 0.5 * h, x + 0.5 * h, code)

@@ -1,0 +1,74 @@
+"""Column layout of the packed arrays that the contact kernels share.
+
+Kernels are stateless: everything a contact remembers between steps lives in one row of a
+``hist`` array, and everything a step produces for it lives in one row of a ``res`` array.
+The columns are named here, once.
+
+Parameter rows (one per pair class; CEM_MODEL.md §1.7)::
+
+    P_KN      kn      [dyn/cm^3]   normal spring constant per unit area
+    P_KS      ks      [dyn/cm^3]   shear spring constant per unit area
+    P_ZETA_N  zeta_n  [-]          normal damping level, eq. (5)
+    P_ZETA_S  zeta_s  [-]          shear damping level, eq. (5)
+    P_MU      mu      [-]          friction coefficient, eq. (6)
+    P_C       cohesion c [dyn/cm^2] tensile limit, eqs. (6), (7)
+
+History row (per contact, survives neighbour rebuilds)::
+
+    H_A0P..H_B1P  coefficients of u_n(t-dt, x) = A0 + A1 x + A2 x^2 and u_s(t-dt, x) = B0 + B1 x
+    H_BPREV       b(t-dt) [cm]: measure of the contact region at the previous step, eq. (5)
+    H_ALPHA_I0    alpha_i at contact start [rad];  H_ALPHA_J0 the same for j
+    H_PHI0        n-axis angle at contact start [rad];  H_PHI the unwrapped n-axis angle now
+    H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3)
+    H_FLAGS       bit field, FLAG_*
+    H_NIII, H_III region III: count and MAX_INTERVALS (lo, hi) label intervals [cm]
+    H_NC0, H_C0   Type 3 frozen region C0 (same form), valid when FLAG_HAS_C0 is set
+
+Result row (per contact, rewritten every step)::
+
+    R_FN, R_FS, R_M   F_n [dyn], F_s [dyn], M = M_theta [dyn cm], eq. (10)
+    R_MS              M_s = int f_s x dx [dyn cm] (energy-consistent variant)
+    R_U               elastic energy int 1/2 kn u_n^2 + 1/2 ks u_s^2 dx [erg]
+    R_DISS            dashpot work over the step [erg]
+    R_WI, R_WT        compressive width |I| and bonded tensile width |II ∩ III| [cm]
+    R_WBREAK          width that failed in tension this step, eq. (7) [cm]
+    R_WSLIP           width capped by Mohr-Coulomb this step, eq. (6) [cm]
+    R_XBREAK          mean label of the points that failed in tension [cm]
+    R_B               b = |contact region| [cm]
+    R_STATUS          status bits (cem_core.status)
+    R_NREG, R_REG     the new region: count and intervals, copied into H_III by the caller
+"""
+
+MAX_INTERVALS = 4
+
+P_KN, P_KS, P_ZETA_N, P_ZETA_S, P_MU, P_C = 0, 1, 2, 3, 4, 5
+N_PARAMS = 6
+
+H_A0P, H_A1P, H_A2P, H_B0P, H_B1P = 0, 1, 2, 3, 4
+H_BPREV = 5
+H_ALPHA_I0, H_ALPHA_J0, H_PHI0, H_PHI = 6, 7, 8, 9
+H_SW = 10
+H_FLAGS = 11
+H_NIII = 12
+H_III = 13
+H_NC0 = H_III + 2 * MAX_INTERVALS
+H_C0 = H_NC0 + 1
+N_HIST = H_C0 + 2 * MAX_INTERVALS
+
+FLAG_ACTIVE = 1
+FLAG_HAS_C0 = 2
+FLAG_SLIPPING = 4
+
+R_FN, R_FS, R_M, R_MS, R_U, R_DISS = 0, 1, 2, 3, 4, 5
+R_WI, R_WT, R_WBREAK, R_WSLIP, R_XBREAK, R_B = 6, 7, 8, 9, 10, 11
+R_STATUS = 12
+R_NREG = 13
+R_REG = 14
+N_RES = R_REG + 2 * MAX_INTERVALS
+
+# Force/torque row of a contact in the global frame, scattered onto elements serially.
+C_FX, C_FY, C_TI, C_TJ = 0, 1, 2, 3
+N_FC = 4
+
+VARIANT_PAPER = 0
+VARIANT_CONSISTENT = 1

@@ -1,0 +1,86 @@
+"""Contact geometry and resultants: from element states to u(x) polynomials and back to forces.
+
+Element-element (CEM_MODEL.md §2): n points from i to j, x runs along e_t = z × e_n.
+    delta   = r_i + r_j - d                              [cm]  geometric overlap (A1)
+    r_i'    = r_i - delta r_j/(r_i + r_j)                [cm]  eq. (1); r_j' likewise
+    theta_i = (alpha_i - alpha_i0) - (phi - phi0)        [rad] relative rotation of i
+Element-wall (CEM_MODEL.md §3): the wall is an element of infinite radius; r_i' = h, and
+the tangential field carries the sliding integral s_w [cm].
+
+1 - cos(theta) is always computed as 2 sin^2(theta/2): the naive form loses every digit of
+u_n when theta ~ 1e-8 (CEM_MODEL.md §5.5(8)).
+"""
+
+from __future__ import annotations
+
+import math
+
+from cem_core.contact.layout import VARIANT_CONSISTENT
+from cem_core.jit import kernel
+
+
+@kernel
+def one_minus_cos(theta):
+    """1 - cos(theta) without cancellation."""
+    s = math.sin(0.5 * theta)
+    return 2.0 * s * s
+
+
+@kernel
+def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
+    """(A0, A1, A2, B0, B1), r_i', r_j' of eqs. (1)-(3) for an element pair."""
+    R = r_i + r_j
+    r_star = r_i * r_j / R
+    ri_p = r_i - delta * r_j / R
+    rj_p = r_j - delta * r_i / R
+    ci = one_minus_cos(theta_i)
+    cj = one_minus_cos(theta_j)
+    si = math.sin(theta_i)
+    sj = math.sin(theta_j)
+    A0 = delta - ri_p * ci - rj_p * cj
+    A1 = sj - si
+    A2 = -0.5 / r_star
+    B0 = -ri_p * si - rj_p * sj
+    B1 = ci - cj
+    return (A0, A1, A2, B0, B1), ri_p, rj_p
+
+
+@kernel
+def wall_coefficients(delta, theta_i, r_i, s_w):
+    """(A0, A1, A2, B0, B1) and r_i' for an element-wall contact (CEM_MODEL.md §3)."""
+    ri_p = r_i - delta
+    ci = one_minus_cos(theta_i)
+    si = math.sin(theta_i)
+    return (delta - ri_p * ci, -si, -0.5 / r_i, -ri_p * si + s_w, ci), ri_p
+
+
+@kernel
+def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, variant):
+    """Normal force, shear force and torques on i and j from the integrals of eq. (10).
+
+    Paper law (default): T_i = M + r_i' F_s, T_j = -M + r_j' F_s (CEM_MODEL.md §2.4, A3).
+    Energy-consistent variant (ours, not the paper's; CEM_MODEL.md §2.5 item 3): the
+    forces are the exact gradients of U, with F_s = (T_i + T_j)/d for a pair.
+    wi = r_j/(r_i + r_j) and wj = r_i/(r_i + r_j) (1 and 0 for a wall, where d is unused
+    and F_s stays the sliding resultant).
+    Returns (F_n, F_s, T_i, T_j): the force on i is -F_n e_n + F_s e_t.
+    """
+    if variant != VARIANT_CONSISTENT:
+        return F_n, F_s, M + ri_p * F_s, -M + rj_p * F_s
+    ci = one_minus_cos(theta_i)
+    cj = one_minus_cos(theta_j)
+    si = math.sin(theta_i)
+    sj = math.sin(theta_j)
+    cos_i = 1.0 - ci
+    cos_j = 1.0 - cj
+    fn_c = F_n * (1.0 + wi * ci + wj * cj) + F_s * (wi * si + wj * sj)
+    ti = cos_i * M + ri_p * si * F_n - si * M_s + ri_p * cos_i * F_s
+    tj = -cos_j * M + rj_p * sj * F_n + sj * M_s + rj_p * cos_j * F_s
+    fs_c = (ti + tj) / d if d > 0.0 else F_s
+    return fn_c, fs_c, ti, tj
+
+
+@kernel
+def wrap_angle(a):
+    """a wrapped into (-pi, pi]."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))

@@ -1,0 +1,86 @@
+"""Typed errors raised by the Python hosts.
+
+Kernels never raise: they return status bits (:mod:`cem_core.status`). Hosts turn those
+bits into the exceptions below, each carrying the cause, the numbers and a remedy.
+
+    CemError
+    ├── CaseError          invalid input; names the field and the limit (CLI exit 2, HTTP 422)
+    └── NumericalError     the run became untrustworthy (CLI exit 3, job status ``failed``)
+        ├── UnstableTimeStep    Δt above the stable limit
+        ├── NonFiniteState      NaN or inf in positions, velocities or forces
+        ├── EnergyBlowUp        kinetic energy grew beyond any physical source
+        ├── HistoryOverflow     region III needed more intervals than stored
+        └── RotationTooLarge    |θ| in a contact approached π/2 (CEM_MODEL.md A28)
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CaseError",
+    "CemError",
+    "EnergyBlowUp",
+    "HistoryOverflow",
+    "NonFiniteState",
+    "NumericalError",
+    "RotationTooLarge",
+    "RunCancelled",
+    "UnstableTimeStep",
+]
+
+
+class CemError(Exception):
+    """Base of every error raised on purpose by cem."""
+
+
+class CaseError(CemError, ValueError):
+    """A case failed validation.
+
+    ``errors`` is a list of ``{"field": dotted.path, "message": text}``; the message of the
+    exception joins them so that a user reading a terminal sees every problem at once.
+    """
+
+    def __init__(self, errors: list[dict[str, str]]) -> None:
+        self.errors = errors
+        super().__init__("; ".join(f"{e['field']}: {e['message']}" for e in errors))
+
+
+class NumericalError(CemError, RuntimeError):
+    """The run stopped because its state could no longer be trusted.
+
+    ``cause`` is a short machine-readable code, ``remedy`` a sentence telling the user what
+    to change, and ``step``/``time`` where it happened.
+    """
+
+    cause = "numerical"
+
+    def __init__(self, detail: str, remedy: str, step: int = -1, time: float = float("nan")):
+        self.detail = detail
+        self.remedy = remedy
+        self.step = step
+        self.time = time
+        where = f" at step {step} (t = {time:.6g} s)" if step >= 0 else ""
+        super().__init__(f"{self.cause}{where}: {detail}. Remedy: {remedy}")
+
+
+class UnstableTimeStep(NumericalError):
+    cause = "unstable_time_step"
+
+
+class NonFiniteState(NumericalError):
+    cause = "non_finite_state"
+
+
+class EnergyBlowUp(NumericalError):
+    cause = "energy_blow_up"
+
+
+class HistoryOverflow(NumericalError):
+    cause = "history_overflow"
+
+
+class RotationTooLarge(NumericalError):
+    cause = "rotation_too_large"
+
+
+class RunCancelled(CemError):
+    """Raised inside the runner when ``should_stop()`` answered True between chunks."""

@@ -1,0 +1,57 @@
+"""The one place where Numba options are set.
+
+Every kernel in :mod:`cem_core` is compiled through :func:`kernel` (serial) or
+:func:`parallel_kernel` (``prange`` loops), with ``cache=True`` so that a warm start loads
+machine code from ``NUMBA_CACHE_DIR`` instead of compiling. ``fastmath`` stays off: the
+contact law is checked against closed forms to 1e-9 and we do not trade that for speed.
+
+The threading layer is pinned to OpenMP (``omp``) unless the user set one: a ``prange``
+launch costs about 2 µs with ``omp`` against 130 µs (``workqueue``) or 510 µs (``tbb``) on
+a 2-core machine, and our step loop enters a parallel region every step.
+"""
+
+from __future__ import annotations
+
+import os
+import types
+from collections.abc import Callable
+from typing import Any
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    os.environ["NUMBA_THREADING_LAYER"] = "omp"
+
+import numba  # noqa: E402
+
+__all__ = ["kernel", "parallel_kernel", "prange", "threading_layer"]
+
+prange = numba.prange
+
+_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
+
+
+def kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Compile ``fn`` as a serial nopython kernel with the project's options."""
+    return numba.njit(**_OPTIONS)(fn)
+
+
+def parallel_kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Compile a copy of ``fn`` with ``parallel=True`` so its ``prange`` loops run on threads.
+
+    The copy gets its own ``__qualname__`` so that its on-disk cache entry never collides
+    with the serial build of the same source (Numba keys cache files on the qualified name).
+    """
+    twin = types.FunctionType(
+        fn.__code__, fn.__globals__, fn.__name__ + "_parallel", fn.__defaults__, fn.__closure__
+    )
+    twin.__qualname__ = fn.__qualname__ + "_parallel"
+    twin.__doc__ = fn.__doc__
+    twin.__module__ = fn.__module__
+    return numba.njit(parallel=True, **_OPTIONS)(twin)
+
+
+def threading_layer() -> str:
+    """The threading layer Numba actually uses (valid after a parallel kernel has run)."""
+    try:
+        return str(numba.threading_layer())
+    except ValueError:
+        return str(numba.config.THREADING_LAYER)
