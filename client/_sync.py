@@ -1,0 +1,310 @@
+"""The synchronous client: :class:`CemClient`, with one resource class per noun
+(:class:`Jobs`, :class:`Results`). Its twin is :mod:`cem_client._async`."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import httpx
+from cem_client import _base, errors
+from cem_client.models import Job, JobList, OutputRef, PHCurve
+
+__all__ = ["CemClient", "Jobs", "Results"]
+
+
+class Jobs:
+    """``/processes/cem-simulation/execution`` and ``/jobs``. Calling it lists jobs."""
+
+    def __init__(self, client: CemClient) -> None:
+        self._c = client
+
+    def submit(self, case: Any, idempotency_key: str | None = None) -> Job:
+        """Submit ``case`` (dict, Case or path). The key is reused across this call's retries."""
+        body = _base.case_payload(case)
+        key = idempotency_key or _base.new_idempotency_key()
+        url = self._c._url(f"processes/{_base.PROCESS_ID}/execution")
+        r = self._c._request("POST", url, json=body, headers={"Idempotency-Key": key})
+        return Job.model_validate(r.json())
+
+    def get(self, job_id: str) -> Job:
+        return Job.model_validate(self._c._request("GET", self._c._job_url(job_id)).json())
+
+    def __call__(
+        self,
+        status: str | Iterable[str] | None = None,
+        limit: int | None = None,
+        process_id: str | None = None,
+    ) -> Iterator[Job]:
+        """Every job (newest first, as the server orders them), page by page along the
+        ``next`` links. ``limit`` is the page size asked of the server."""
+        params: dict[str, Any] = {}
+        if status is not None:
+            params["status"] = [status] if isinstance(status, str) else list(status)
+        if limit is not None:
+            params["limit"] = limit
+        if process_id is not None:
+            params["processID"] = process_id
+        url: str | None = self._c._url("jobs")
+        while url is not None:
+            r = self._c._request("GET", url, params=params)
+            page = JobList.model_validate(r.json())
+            yield from page.jobs
+            url = _base.resolve(r.url, page.next) if page.next and page.jobs else None
+            params = {}  # the next href carries its own query
+
+    def cancel(self, job_id: str) -> Job:
+        """Dismiss the job: cancel it if it runs, remove it if it is finished."""
+        return Job.model_validate(self._c._request("DELETE", self._c._job_url(job_id)).json())
+
+    def wait(self, job_id: str, timeout: float | None = None, progress: bool = True) -> Job:
+        """Block until the job is terminal; return it if successful, else raise
+        :class:`JobFailed` or :class:`JobDismissed` (or :class:`WaitTimeout`)."""
+        st = _base.WaitState(job_id, timeout, progress)
+        try:
+            if self._poll_once(st):
+                return self._outcome(st)
+            if self._follow_events(st):
+                return self._outcome(st)
+            while True:
+                st.check_deadline()
+                if self._poll_once(st):
+                    return self._outcome(st)
+        finally:
+            st.bar.close()
+
+    def _poll_once(self, st: _base.WaitState) -> bool:
+        """One GET with If-None-Match (after the poll delay, unless it is the first)."""
+        headers = {"If-None-Match": st.etag} if st.etag else {}
+        if st.job is not None:
+            self._c._sleep(st.poll_delay(st.last_headers))
+            st.check_deadline()
+        try:
+            r = self._c._request("GET", self._c._job_url(job_id=st.job_id), headers=headers)
+        except errors.RateLimited as exc:
+            st.last_headers = exc.headers
+            return False
+        st.last_headers = r.headers
+        if r.status_code == 304 and st.job is not None:
+            return False
+        return st.update(Job.model_validate(r.json()), r.headers.get("etag"))
+
+    def _follow_events(self, st: _base.WaitState) -> bool:
+        """Follow the SSE stream; False if it is not offered or ends before a terminal state."""
+        url = self._c._job_url(st.job_id, "/events")
+        headers = {"Accept": "text/event-stream", "Cache-Control": "no-cache"}
+        try:
+            with self._c._http.stream(
+                "GET", url, headers=headers, timeout=st.read_timeout(self._c.timeout)
+            ) as r:
+                if r.status_code != 200 or "text/event-stream" not in r.headers.get(
+                    "content-type", ""
+                ):
+                    return False
+                decoder = _base.SSEDecoder()
+                for line in r.iter_lines():
+                    ev = decoder.feed(line)
+                    job = _base.status_from_event(ev) if ev is not None else None
+                    if job is not None and st.update(job):
+                        return True
+                    st.check_deadline()
+        except _base.RETRY_EXCEPTIONS:
+            st.check_deadline()
+        return False
+
+    def _outcome(self, st: _base.WaitState) -> Job:
+        problem = None
+        if st.job is not None and st.job.status == "failed":
+            try:
+                self._c._request("GET", self._c._job_url(st.job_id, "/results"), retry=False)
+            except errors.APIStatusError as exc:
+                problem = exc.problem
+        return st.outcome(problem)
+
+
+class Results:
+    """``/jobs/{id}/results``: the manifest and each output."""
+
+    def __init__(self, client: CemClient) -> None:
+        self._c = client
+
+    def manifest(self, job_id: str) -> dict[str, OutputRef]:
+        r = self._c._request("GET", self._c._job_url(job_id, "/results"))
+        base = r.url
+        return {
+            name: OutputRef.model_validate({**ref, "href": _base.resolve(base, ref["href"])})
+            for name, ref in r.json().items()
+        }
+
+    def _ref(self, job_id: str, output: str) -> OutputRef:
+        manifest = self.manifest(job_id)
+        if output not in manifest:
+            raise KeyError(f"job {job_id} has no output {output!r}; it has {sorted(manifest)}")
+        return manifest[output]
+
+    def json(self, job_id: str, output: str) -> Any:
+        ref = self._ref(job_id, output)
+        return self._c._request("GET", ref.href, headers={"Accept": "application/json"}).json()
+
+    def ph_curve(self, job_id: str) -> PHCurve:
+        return PHCurve.from_json(self.json(job_id, "ph-curve"))
+
+    def events(self, job_id: str) -> Any:
+        return self.json(job_id, "events")
+
+    def summary(self, job_id: str) -> dict[str, Any]:
+        return self.json(job_id, "summary")
+
+    def download(
+        self,
+        job_id: str,
+        output: str = "trajectory",
+        path: str | Path | None = None,
+        resume: bool = True,
+    ) -> Path:
+        """Save one output to ``path`` (a file, a folder, or None for the current folder).
+        A dropped connection, or a ``.part`` file left by an earlier call, resumes with
+        Range + If-Range. The file is checked against the manifest's size and sha256."""
+        ref = self._ref(job_id, output)
+        target = _base.default_output_path(job_id, output, ref, Path(path) if path else None)
+        state = _base.DownloadState(target, ref, resume=resume)
+        attempt, restarted = 0, False
+        while True:
+            try:
+                if not state.complete:
+                    self._fetch(ref.href, state)
+                return state.finish()
+            except errors.DownloadCorrupt:
+                if restarted or not state.resumed_from:
+                    raise
+                restarted = True  # the bytes kept from before were bad: once more from zero
+                state.resumed_from = 0
+            except _base.RETRY_EXCEPTIONS as exc:
+                if not self._c.retry.should_retry(attempt, None):
+                    raise _base.connection_error(exc) from exc
+                self._c._sleep(self._c.retry.delay(attempt))
+                attempt += 1
+
+    def _fetch(self, url: str, state: _base.DownloadState) -> None:
+        headers = {"Accept": "*/*", **state.request_headers()}
+        with self._c._stream("GET", url, headers=headers) as r:
+            state.begin(r)
+            with state.part.open("ab") as f:
+                for chunk in r.iter_bytes(1 << 16):
+                    state.write(chunk, f)
+
+
+class CemClient(_base.BaseClient):
+    """Client of a CEM job service.
+
+    ``base_url`` defaults to ``$CEM_URL`` and ``token`` to ``$CEM_TOKEN``. ``transport`` is
+    passed to ``httpx.Client`` (use ``httpx.MockTransport`` in tests). Use it as a context
+    manager, or call :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        base_url: str | None = None,
+        token: str | None = None,
+        timeout: float | httpx.Timeout | None = None,
+        max_retries: int = 2,
+        *,
+        transport: httpx.BaseTransport | None = None,
+    ) -> None:
+        super().__init__(base_url, token, timeout, max_retries)
+        self._http = httpx.Client(
+            headers=self._headers(), timeout=self.timeout, transport=transport
+        )
+        self.jobs = Jobs(self)
+        self.results = Results(self)
+
+    def __enter__(self) -> CemClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._http.close()
+
+    @staticmethod
+    def _sleep(seconds: float) -> None:
+        time.sleep(seconds)
+
+    def _send(
+        self, method: str, url: str, *, stream: bool, retry: bool = True, **kw: Any
+    ) -> httpx.Response:
+        """One request with the bounded retries (none if not ``retry``); raises the typed
+        error for status ≥ 400."""
+        policy = self.retry if retry else dataclasses.replace(self.retry, max_retries=0)
+        attempt = 0
+        while True:
+            try:
+                request = self._http.build_request(method, url, **kw)
+                r = self._http.send(request, stream=stream)
+            except _base.RETRY_EXCEPTIONS as exc:
+                if not policy.should_retry(attempt, None):
+                    raise _base.connection_error(exc) from exc
+                self._sleep(policy.delay(attempt))
+                attempt += 1
+                continue
+            if r.status_code >= 400 and policy.should_retry(attempt, r.status_code):
+                r.close()
+                self._sleep(policy.delay(attempt, r.headers))
+                attempt += 1
+                continue
+            if r.status_code >= 400:
+                if stream:
+                    r.read()
+                    r.close()
+                _base.raise_for_problem(r)
+            return r
+
+    def _request(self, method: str, url: str, **kw: Any) -> httpx.Response:
+        return self._send(method, url, stream=False, **kw)
+
+    @contextmanager
+    def _stream(self, method: str, url: str, **kw: Any) -> Iterator[httpx.Response]:
+        r = self._send(method, url, stream=True, **kw)
+        try:
+            yield r
+        finally:
+            r.close()
+
+    def health(self) -> dict[str, Any]:
+        return self._request("GET", self._url("health")).json()
+
+    # The issue's flat surface: each method is the resource's.
+    def submit(self, case: Any, idempotency_key: str | None = None) -> Job:
+        return self.jobs.submit(case, idempotency_key)
+
+    def get(self, job_id: str) -> Job:
+        return self.jobs.get(job_id)
+
+    def cancel(self, job_id: str) -> Job:
+        return self.jobs.cancel(job_id)
+
+    def wait(self, job_id: str, timeout: float | None = None, progress: bool = True) -> Job:
+        return self.jobs.wait(job_id, timeout, progress)
+
+    def download(
+        self,
+        job_id: str,
+        output: str = "trajectory",
+        path: str | Path | None = None,
+        resume: bool = True,
+    ) -> Path:
+        return self.results.download(job_id, output, path, resume)
+
+    def ph_curve(self, job_id: str) -> PHCurve:
+        return self.results.ph_curve(job_id)
+
+    def events(self, job_id: str) -> Any:
+        return self.results.events(job_id)
+
+    def summary(self, job_id: str) -> dict[str, Any]:
+        return self.results.summary(job_id)

@@ -1,0 +1,150 @@
+"""Typed answers of the CEM job service (OGC API – Processes – Part 1: Core 1.0).
+
+The field names on the wire are the OGC ones (``jobID``, ``processID``); the Python names are
+snake_case. Unknown members are kept (``extra="allow"``) so that a newer server does not break
+an older client; ``tests/client`` checks :class:`Job` against the server's OpenAPI document.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "FieldError",
+    "Job",
+    "JobList",
+    "JobStatus",
+    "Link",
+    "OutputRef",
+    "PHCurve",
+    "Peak",
+    "Problem",
+    "StatusInfo",
+]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="allow", populate_by_name=True, frozen=True)
+
+
+class JobStatus(StrEnum):
+    """OGC status codes. ``successful``, ``failed`` and ``dismissed`` are terminal."""
+
+    ACCEPTED = "accepted"
+    RUNNING = "running"
+    SUCCESSFUL = "successful"
+    FAILED = "failed"
+    DISMISSED = "dismissed"
+
+    @property
+    def terminal(self) -> bool:
+        return self in (JobStatus.SUCCESSFUL, JobStatus.FAILED, JobStatus.DISMISSED)
+
+
+class Link(_Model):
+    href: str
+    rel: str | None = None
+    type: str | None = None
+    title: str | None = None
+    hreflang: str | None = None
+
+
+class Job(_Model):
+    """A job's statusInfo. ``progress`` is an integer percentage (0–100)."""
+
+    job_id: str = Field(alias="jobID")
+    status: JobStatus
+    type: str = "process"
+    process_id: str | None = Field(default=None, alias="processID")
+    message: str | None = None
+    created: datetime | None = None
+    started: datetime | None = None
+    finished: datetime | None = None
+    updated: datetime | None = None
+    progress: int | None = Field(default=None, ge=0, le=100)
+    links: list[Link] = Field(default_factory=list)
+
+    @property
+    def done(self) -> bool:
+        """True once the job is in a terminal state."""
+        return self.status.terminal
+
+
+StatusInfo = Job  # the OGC schema name
+
+
+class JobList(_Model):
+    """One page of ``GET /jobs``; ``next`` is the href of the following page, if any."""
+
+    jobs: list[Job]
+    links: list[Link] = Field(default_factory=list)
+
+    @property
+    def next(self) -> str | None:
+        return next((link.href for link in self.links if link.rel == "next"), None)
+
+
+class OutputRef(_Model):
+    """One entry of the results manifest: where an output is, its media type, size and hash."""
+
+    href: str
+    type: str | None = None
+    size: int | None = Field(default=None, ge=0)
+    sha256: str | None = None
+
+
+class FieldError(_Model):
+    field: str
+    message: str
+
+
+class Problem(_Model):
+    """An RFC 9457 problem document. ``errors`` lists invalid fields on a 422."""
+
+    type: str = "about:blank"
+    title: str | None = None
+    status: int | None = None
+    detail: str | None = None
+    instance: str | None = None
+    errors: list[FieldError] | None = None
+
+
+@dataclass(frozen=True)
+class Peak:
+    """The peak of the P–H curve: ``load`` [dyn] reached at ``height`` [cm] and ``time`` [s]."""
+
+    load: float
+    height: float
+    time: float | None = None
+
+
+@dataclass(frozen=True)
+class PHCurve:
+    """Load ``load`` [units["load"], dyn] against specimen height ``height`` [units["height"]]."""
+
+    height: np.ndarray
+    load: np.ndarray
+    units: dict[str, str] = field(default_factory=lambda: {"height": "cm", "load": "dyn"})
+    peak: Peak | None = None
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> PHCurve:
+        peak = doc.get("peak")
+        return cls(
+            height=np.asarray(doc["height"], dtype=float),
+            load=np.asarray(doc["load"], dtype=float),
+            units=dict(doc.get("units") or {"height": "cm", "load": "dyn"}),
+            peak=Peak(
+                load=float(peak["load"]),
+                height=float(peak["height"]),
+                time=None if peak.get("time") is None else float(peak["time"]),
+            )
+            if peak
+            else None,
+        )
