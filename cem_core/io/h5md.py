@@ -1,0 +1,433 @@
+"""Results writer following H5MD 1.1 (h5md/h5md ``releases/h5md-1.1.0.mdwn``), CGS units.
+
+Layout (the contract the job service, the client and users' scripts rely on)::
+
+    /                       +status ("running"|"complete"|"failed"|"cancelled"), +message
+    /h5md                   +version=[1,1]; author(+name); creator(+name="cem", +version)
+         /modules/units     +version=[1,0], +system="cgs"
+    /particles/elements     box(+dimension=2, +boundary=["none","none"])
+        position, velocity  time elements, value [T][N][2]  (cm, cm s-1)
+        orientation         time element, value [T][N]      (rad)
+        angular_velocity    time element, value [T][N]      (rad s-1)
+        radius, mass        [N] (cm, g);  id [N] int64;  species [N] int32
+    /observables/<path>     time elements; one append_observables() call shares step/time
+    /events/breaks          step, time, i, j, x, y, mode, width: equal-length 1-D datasets
+    /parameters/case        case JSON (+schema_version); /parameters/provenance (+attrs)
+
+Elements sampled together hard-link one ``step`` (int64) and one ``time`` (float64, s).
+Appended rows are buffered in memory and reach the file in blocks of about one chunk, only
+inside :meth:`H5MDWriter.flush` (which also runs when a buffer fills, when a row is appended
+``flush_interval`` seconds after the last flush, and in ``close``): one resize per block,
+and between flushes the file on disk stays as the last flush left it. Whatever was flushed
+stays readable if the process dies. The file uses the default (earliest) HDF5 format, so
+no superblock flag blocks opening it after a crash.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from pathlib import Path
+from types import TracebackType
+
+import h5py
+import numpy as np
+
+from cem_core.errors import RunCancelled
+from cem_core.io.xdmf import write_xdmf
+
+__all__ = ["FINAL_STATUSES", "STATUSES", "H5MDWriter", "check_h5md", "chunk_shape"]
+
+STATUSES = ("running", "complete", "failed", "cancelled")
+FINAL_STATUSES = STATUSES[1:]
+BREAK_COLUMNS: dict[str, tuple[type, str | None]] = {
+    "step": (np.int64, None), "time": (np.float64, "s"), "i": (np.int64, None),
+    "j": (np.int64, None), "x": (np.float64, "cm"), "y": (np.float64, "cm"),
+    "mode": (np.int8, None), "width": (np.float64, "cm"),
+}
+_CHUNK_TARGET = 128 * 1024  # bytes per chunk aimed at (the contract wants 10 KiB - 1 MiB)
+_UNIT = h5py.string_dtype("ascii")
+
+
+def chunk_shape(row_shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
+    """Chunk for an appendable dataset of rows ``row_shape``: about 128 KiB, at most 1 MiB.
+
+    Small rows are stacked along the time axis; a row larger than the target gets one
+    chunk per sample, split along the element axis.
+    """
+    row = tuple(max(1, d) for d in row_shape)
+    row_bytes = itemsize * math.prod(row)
+    if row_bytes <= _CHUNK_TARGET:
+        return (_CHUNK_TARGET // row_bytes, *row)
+    inner = itemsize * math.prod(row[1:])
+    return (1, max(1, min(row[0], _CHUNK_TARGET // inner)), *row[1:])
+
+
+def _fixed(text: str) -> np.ndarray:
+    """Scalar fixed-length string, as H5MD wants for author/creator attributes."""
+    raw = text.encode("utf-8")
+    return np.array(raw, dtype=f"S{max(1, len(raw))}")
+
+
+def _appendable(group: h5py.Group, name: str, row_shape: tuple[int, ...], dtype: type,
+                unit: str | None) -> h5py.Dataset:
+    dt = np.dtype(dtype)
+    ds = group.create_dataset(
+        name, shape=(0, *row_shape), maxshape=(None, *row_shape), dtype=dt,
+        chunks=chunk_shape(row_shape, dt.itemsize), compression="gzip",
+        compression_opts=4, shuffle=True)
+    if unit:
+        ds.attrs.create("unit", unit, dtype=_UNIT)
+    return ds
+
+
+class _Series:
+    """Datasets growing together along axis 0, buffered and written one block at a time."""
+
+    def __init__(self, datasets: dict[str, h5py.Dataset]) -> None:
+        self.datasets = datasets
+        self.pending: dict[str, list[np.ndarray]] = {k: [] for k in datasets}
+        self.n_pending = 0
+        self.limit = min(d.chunks[0] for d in datasets.values())
+        self.rows = {k: (d.shape[1:], d.dtype) for k, d in datasets.items()}
+        self.last: tuple[int, float] | None = None  # (step, time) of the latest sample
+
+    def add(self, rows: dict[str, np.ndarray]) -> bool:
+        """Queue rows (arrays with a leading sample axis); True when a block is due."""
+        for key, arr in rows.items():
+            self.pending[key].append(arr)
+        self.n_pending += len(rows["step"])
+        return self.n_pending >= self.limit
+
+    def write(self) -> None:
+        if not self.n_pending:
+            return
+        for key, ds in self.datasets.items():
+            block = np.concatenate(self.pending[key])
+            start = ds.shape[0]
+            ds.resize(start + len(block), axis=0)
+            ds[start:] = block
+            self.pending[key].clear()
+        self.n_pending = 0
+
+
+def _time_element_group(parent: h5py.Group, names: list[str], row_shapes: list[tuple[int, ...]],
+                        dtypes: list[type], units: list[str | None]) -> _Series:
+    """Create time elements ``names`` under ``parent`` sharing (hard-linking) step and time."""
+    datasets: dict[str, h5py.Dataset] = {}
+    for k, (name, shape, dtype, unit) in enumerate(zip(names, row_shapes, dtypes, units,
+                                                       strict=True)):
+        grp = parent.create_group(name)
+        if k == 0:
+            datasets["step"] = _appendable(grp, "step", (), np.int64, None)
+            datasets["time"] = _appendable(grp, "time", (), np.float64, "s")
+        else:
+            grp["step"], grp["time"] = datasets["step"], datasets["time"]
+        datasets[name] = _appendable(grp, "value", shape, dtype, unit)
+    return _Series(datasets)
+
+
+class H5MDWriter:
+    """Write one CEM run to an H5MD 1.1 file; see the module docstring for the layout.
+
+    Fixed per-element data: ``radius`` [cm], ``mass`` [g], ``ids`` (int64) and ``species``
+    (int32), each of length N >= 1. ``case_json`` is the case document stored verbatim.
+    ``flush_interval`` [s] bounds how long appended rows may stay only in memory.
+    """
+
+    def __init__(self, path: str | Path, *, radius: np.ndarray, mass: np.ndarray,
+                 ids: np.ndarray, species: np.ndarray, case_json: str, schema_version: str,
+                 creator_version: str, author: str = "cem",
+                 flush_interval: float = 30.0) -> None:
+        fixed = {"radius": (radius, np.float64, "cm"), "mass": (mass, np.float64, "g"),
+                 "id": (ids, np.int64, None), "species": (species, np.int32, None)}
+        arrays = {k: np.asarray(v, dtype=t) for k, (v, t, _) in fixed.items()}
+        self.n = len(arrays["radius"])
+        if self.n < 1 or any(a.shape != (self.n,) for a in arrays.values()):
+            raise ValueError("radius, mass, ids and species must be 1-D of one length N >= 1")
+        self.path = Path(path)
+        self.flush_interval = float(flush_interval)
+        self._closed = False
+        self._f = h5py.File(self.path, "w")
+        f = self._f
+        f.attrs["status"], f.attrs["message"] = "running", ""
+        h5md = f.create_group("h5md")
+        h5md.attrs["version"] = np.array([1, 1], dtype=np.int32)
+        h5md.create_group("author").attrs["name"] = _fixed(author)
+        creator = h5md.create_group("creator")
+        creator.attrs["name"], creator.attrs["version"] = _fixed("cem"), _fixed(creator_version)
+        units = h5md.create_group("modules/units")
+        units.attrs["version"] = np.array([1, 0], dtype=np.int32)
+        units.attrs["system"] = "cgs"
+        elements = f.create_group("particles/elements")
+        box = elements.create_group("box")
+        box.attrs["dimension"] = np.int32(2)
+        box.attrs["boundary"] = np.array([b"none", b"none"], dtype="S4")
+        for name, (_, _, unit) in fixed.items():
+            ds = elements.create_dataset(name, data=arrays[name])
+            if unit:
+                ds.attrs.create("unit", unit, dtype=_UNIT)
+        self._frames = _time_element_group(
+            elements, ["position", "velocity", "orientation", "angular_velocity"],
+            [(self.n, 2), (self.n, 2), (self.n,), (self.n,)], [np.float64] * 4,
+            ["cm", "cm s-1", "rad", "rad s-1"])
+        self._observables: dict[tuple[str, tuple[str, ...]], _Series] = {}
+        self._observable_owner: dict[str, tuple[str, tuple[str, ...]]] = {}
+        breaks = f.create_group("events/breaks")
+        breaks.attrs["mode_names"] = np.array([b"tension", b"slip"], dtype="S7")
+        self._breaks = _Series({k: _appendable(breaks, k, (), t, u)
+                                for k, (t, u) in BREAK_COLUMNS.items()})
+        case = f.create_dataset("parameters/case", data=case_json,
+                                dtype=h5py.string_dtype("utf-8"))
+        case.attrs["schema_version"] = schema_version
+        f.create_group("parameters/provenance")
+        self._last_flush = _time.monotonic()
+        self.flush()
+
+    # -- appends -------------------------------------------------------------------------
+    def append_frame(self, step: int, time: float, position: np.ndarray, velocity: np.ndarray,
+                     orientation: np.ndarray, angular_velocity: np.ndarray) -> None:
+        """Queue one frame: position [cm] and velocity [cm/s] (N, 2), orientation [rad] and
+        angular_velocity [rad/s] (N,), at integer ``step`` and ``time`` [s]."""
+        rows = {"position": position, "velocity": velocity, "orientation": orientation,
+                "angular_velocity": angular_velocity}
+        self._check_open()
+        out = {}
+        for name, arr in rows.items():
+            a = np.array(arr, dtype=np.float64, copy=True)
+            expected = self._frames.rows[name][0]
+            if a.shape != expected:
+                raise ValueError(f"{name} has shape {a.shape}, expected {expected}")
+            out[name] = a[None]
+        self._add(self._frames, step, time, out)
+
+    def append_observables(self, group: str, step: int, time: float,
+                           values: dict[str, float | np.ndarray], units: dict[str, str]) -> None:
+        """Queue one sample of the observables ``values`` under ``/observables/<group>/``.
+
+        Names may be nested (``"top/force"``). All names of one call share step and time;
+        the set of names of a group must stay the same from call to call (a disjoint set
+        becomes a second, independently sampled series). ``units`` maps a name to its unit
+        string (e.g. ``"erg"``); names without a unit get none, extra keys are ignored. The
+        dtype and shape of each value are fixed by the first call: integers are stored as
+        int64, anything else as float64.
+        """
+        self._check_open()
+        if not values:
+            raise ValueError("append_observables needs at least one value")
+        group = group.strip("/")
+        names = tuple(sorted(values))
+        key = (group, names)
+        arrays = {n: np.asarray(values[n]) for n in names}
+        series = self._observables.get(key)
+        if series is None:
+            taken = [n for n in names if f"{group}/{n}" in self._observable_owner]
+            if taken:
+                raise ValueError(f"observables {taken} of group {group!r} are already sampled "
+                                 "together with a different set of names")
+            parent = self._f.require_group(f"observables/{group}" if group else "observables")
+            dtypes = [np.int64 if arrays[n].dtype.kind in "biu" else np.float64 for n in names]
+            series = _time_element_group(parent, list(names), [arrays[n].shape for n in names],
+                                         dtypes, [units.get(n) for n in names])
+            self._observables[key] = series
+            self._observable_owner.update({f"{group}/{n}": key for n in names})
+            self._f.flush()
+        out = {}
+        for n in names:
+            shape, dtype = series.rows[n]
+            if arrays[n].shape != shape:
+                raise ValueError(f"observable {group}/{n} has shape {arrays[n].shape}, "
+                                 f"expected {shape}")
+            if dtype.kind == "i" and arrays[n].dtype.kind not in "biu":
+                raise ValueError(f"observable {group}/{n} was integer, got {arrays[n].dtype}")
+            out[n] = np.array(arrays[n], dtype=dtype, copy=True)[None]
+        self._add(series, step, time, out)
+
+    def append_breaks(self, rows: dict[str, np.ndarray]) -> None:
+        """Queue bond-failure events: equal-length 1-D arrays ``step``, ``time`` [s], ``i``,
+        ``j`` (-1 - wall_index for walls), ``x``, ``y`` [cm], ``mode`` (0 tension, eq. 7;
+        1 slip, eq. 6) and ``width`` [cm]. Zero rows are allowed."""
+        self._check_open()
+        if set(rows) != set(BREAK_COLUMNS):
+            raise ValueError(f"break rows need exactly the keys {sorted(BREAK_COLUMNS)}")
+        out = {k: np.array(rows[k], dtype=t, copy=True).reshape(-1)
+               for k, (t, _) in BREAK_COLUMNS.items()}
+        if len({len(a) for a in out.values()}) != 1:
+            raise ValueError("break columns must have equal lengths")
+        if not np.isin(out["mode"], (0, 1)).all():
+            raise ValueError("break mode must be 0 (tension) or 1 (slip)")
+        if len(out["step"]):
+            self._queue(self._breaks, out)
+
+    def _add(self, series: _Series, step: int, time: float, rows: dict[str, np.ndarray]) -> None:
+        sample = (int(step), float(time))
+        if series.last is not None and (sample[0] < series.last[0] or sample[1] < series.last[1]):
+            raise ValueError(f"step/time {sample} is before the previous sample {series.last}")
+        series.last = sample
+        rows["step"] = np.array([sample[0]], dtype=np.int64)
+        rows["time"] = np.array([sample[1]], dtype=np.float64)
+        self._queue(series, rows)
+
+    def _queue(self, series: _Series, rows: dict[str, np.ndarray]) -> None:
+        due = series.add(rows)
+        if due or _time.monotonic() - self._last_flush >= self.flush_interval:
+            self.flush()
+
+    # -- metadata and lifetime ---------------------------------------------------------
+    def set_provenance(self, **attrs: str | int | float | bool) -> None:
+        """Store scalar provenance (code version, host, seed, ...) as attributes of
+        ``/parameters/provenance``; ``set_provenance(**flat_dict)`` works for any keys."""
+        self._check_open()
+        target = self._f["parameters/provenance"].attrs
+        for key, val in attrs.items():
+            if not isinstance(val, str | int | float | bool | np.number | np.bool_):
+                raise TypeError(f"provenance {key!r} must be a str or a number, got {type(val)}")
+            target[key] = val
+        self._f.flush()
+
+    def flush(self) -> None:
+        """Write all buffered rows and flush HDF5 to disk; the file is then consistent."""
+        self._check_open()
+        for series in (self._frames, self._breaks, *self._observables.values()):
+            series.write()
+        self._f.flush()
+        self._last_flush = _time.monotonic()
+
+    def close(self, status: str, message: str = "") -> None:
+        """Write what is buffered, set the final ``status`` and ``message``, close the file
+        and write the XDMF sidecar ``<stem>.xmf``. A second call does nothing."""
+        if self._closed:
+            return
+        if status not in FINAL_STATUSES:
+            raise ValueError(f"status must be one of {FINAL_STATUSES}, got {status!r}")
+        try:
+            self.flush()
+            self._f.attrs["status"], self._f.attrs["message"] = status, message
+        finally:
+            self._closed = True
+            self._f.close()
+        write_xdmf(self.path)
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return self._closed
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ValueError(f"H5MD file {self.path} is already closed")
+
+    def __enter__(self) -> H5MDWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc is None:
+            self.close("complete")
+            return
+        status = "cancelled" if isinstance(exc, RunCancelled | KeyboardInterrupt) else "failed"
+        try:
+            self.close(status, f"{type(exc).__name__}: {exc}")
+        except Exception as close_exc:  # keep the original error; note why closing failed
+            exc.add_note(f"closing {self.path} also failed: {close_exc!r}")
+
+
+# -- structure checker ---------------------------------------------------------------------
+def _text(value: object) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _check_meta(f: h5py.File) -> list[str]:
+    p: list[str] = []
+    if "h5md" not in f:
+        return ["missing group /h5md"]
+    h5md = f["h5md"]
+    version = h5md.attrs.get("version")
+    if version is None or np.asarray(version).dtype.kind not in "iu" or \
+            not np.array_equal(version, [1, 1]):
+        p.append(f"/h5md version must be integer [1, 1], got {version!r}")
+    for grp, attrs in (("author", ("name",)), ("creator", ("name", "version"))):
+        if grp not in h5md:
+            p.append(f"missing group /h5md/{grp}")
+        p += [f"/h5md/{grp} lacks attribute {a!r}" for a in attrs
+              if grp in h5md and a not in h5md[grp].attrs]
+    if "modules/units" in h5md and "system" not in h5md["modules/units"].attrs:
+        p.append("/h5md/modules/units lacks attribute 'system'")
+    if _text(f.attrs.get("status", "")) not in STATUSES:
+        p.append(f"root attribute status must be one of {STATUSES}")
+    if "message" not in f.attrs:
+        p.append("root attribute 'message' missing")
+    if "parameters/case" not in f or "schema_version" not in f["parameters/case"].attrs:
+        p.append("/parameters/case with attribute schema_version missing")
+    return p
+
+
+def _check_particles(f: h5py.File) -> list[str]:
+    p: list[str] = []
+    for name, grp in f.get("particles", {}).items():
+        if not isinstance(grp, h5py.Group):
+            continue
+        where = f"/particles/{name}"
+        box = grp.get("box")
+        if not isinstance(box, h5py.Group) or not {"dimension", "boundary"} <= set(box.attrs):
+            p.append(f"{where}/box with attributes dimension and boundary missing")
+        else:
+            dim, bnd = int(box.attrs["dimension"]), [_text(b) for b in box.attrs["boundary"]]
+            if len(bnd) != dim or not set(bnd) <= {"none", "periodic"}:
+                p.append(f"{where}/box boundary {bnd} does not fit dimension {dim}")
+        n = None
+        for elem in ("position", "velocity"):
+            ds = grp.get(f"{elem}/value") if isinstance(grp.get(elem), h5py.Group) else None
+            if ds is None:
+                p.append(f"{where}/{elem} is not a time element")
+            elif "unit" not in ds.attrs:
+                p.append(f"{where}/{elem}/value lacks a unit attribute")
+            elif ds.ndim >= 2:
+                n = ds.shape[1]
+        for key, ds in grp.items():
+            if isinstance(ds, h5py.Dataset) and n is not None and ds.shape[:1] != (n,):
+                p.append(f"{where}/{key} has shape {ds.shape}, expected first axis {n}")
+    return p
+
+
+def _check_time_element(where: str, grp: h5py.Group) -> list[str]:
+    value, step, time = grp["value"], grp.get("step"), grp.get("time")
+    if not isinstance(step, h5py.Dataset) or step.dtype.kind not in "iu":
+        return [f"{where}: time element needs an integer step dataset"]
+    if step.ndim == 0:  # fixed step and time storage
+        return []
+    p = []
+    for label, ds in (("step", step), ("time", time)):
+        if ds is None:
+            continue
+        if ds.shape != value.shape[:1]:
+            p.append(f"{where}: {label} length {ds.shape} != value first axis {value.shape[:1]}")
+        elif ds.shape[0] > 1 and np.any(np.diff(ds[()]) < 0):
+            p.append(f"{where}: {label} is not monotonically increasing")
+    return p
+
+
+def check_h5md(path: str | Path) -> list[str]:
+    """Check an H5MD file against H5MD 1.1 and the cem layout; return the problems found
+    (an empty list means valid). Checks /h5md metadata, root status, particle boxes,
+    units on position/velocity, every time element (step/time/value lengths, monotonic
+    step and time) and equal lengths of the columns of each /events group. Opens without
+    HDF5 file locking, so it also reads a file that a running writer holds open (as of
+    that writer's last flush)."""
+    try:
+        f = h5py.File(path, "r", locking=False)
+    except OSError as exc:
+        return [f"cannot open {path}: {exc}"]
+    with f:
+        problems = _check_meta(f) + _check_particles(f)
+        for root in ("particles", "observables"):
+            def visit(name: str, obj: object, root: str = root) -> None:
+                if isinstance(obj, h5py.Group) and isinstance(obj.get("value"), h5py.Dataset):
+                    problems.extend(_check_time_element(f"/{root}/{name}", obj))
+            if isinstance(f.get(root), h5py.Group):
+                f[root].visititems(visit)
+        for name, grp in f.get("events", {}).items():
+            cols = {k: d.shape for k, d in grp.items()} if isinstance(grp, h5py.Group) else {}
+            if any(len(s) != 1 for s in cols.values()) or len(set(cols.values())) > 1:
+                problems.append(f"/events/{name} columns must be 1-D of equal length: {cols}")
+    return problems
