@@ -20,7 +20,7 @@ from typing import Any
 if "NUMBA_THREADING_LAYER" not in os.environ:
     os.environ["NUMBA_THREADING_LAYER"] = "omp"
 
-import numba  # noqa: E402
+import numba
 
 __all__ = ["kernel", "parallel_kernel", "prange", "threading_layer"]
 

@@ -199,7 +199,6 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         res[k] = 0.0
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     c = abs(prm[P_C])
-    mu = prm[P_MU]
     b_eta = b_prev if b_prev > 0.0 else elastic_width(A0, A1, A2)
     eta_n, eta_s = damping_coefficients(prm, m, b_eta)
     eta_dt_n = eta_n / dt
@@ -232,19 +231,38 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     if hi <= lo:
         return
     if n_sample > 0:
-        _sampled(res, lo, hi, n_sample, coef, prm, eta_dt_n, eta_dt_s,
-                 a0, a1, a2, s0, s1, eff, n_eff)
+        _sampled(
+            res, lo, hi, n_sample, coef, prm, eta_dt_n, eta_dt_s, a0, a1, a2, s0, s1, eff, n_eff
+        )
     else:
-        _exact(res, lo, hi, x1, x2, has_i, coef, prm, eta_dt_n, eta_dt_s,
-               a0, a1, a2, s0, s1, eff, n_eff)
+        _exact(
+            res,
+            lo,
+            hi,
+            x1,
+            x2,
+            has_i,
+            coef,
+            prm,
+            eta_dt_n,
+            eta_dt_s,
+            a0,
+            a1,
+            a2,
+            s0,
+            s1,
+            eff,
+            n_eff,
+        )
     if res[R_WBREAK] > 0.0:
         res[R_XBREAK] /= res[R_WBREAK]
     res[R_B] = res[R_WI] + res[R_WT]
 
 
 @kernel
-def _exact(res, lo, hi, x1, x2, has_i, coef, prm, eta_dt_n, eta_dt_s,
-           a0, a1, a2, s0, s1, eff, n_eff):
+def _exact(
+    res, lo, hi, x1, x2, has_i, coef, prm, eta_dt_n, eta_dt_s, a0, a1, a2, s0, s1, eff, n_eff
+):
     c = abs(prm[P_C])
     mu = prm[P_MU]
     br = np.empty(_MAX_BREAKS)
@@ -305,8 +323,7 @@ def _exact(res, lo, hi, x1, x2, has_i, coef, prm, eta_dt_n, eta_dt_s,
         fs = s0 + xm * s1
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, xm))
         if code == 1 or code == 2 or code == 3:
-            _accumulate(res, a, b, code, 1.0 if fs >= 0.0 else -1.0, coef, prm,
-                        eta_dt_n, eta_dt_s)
+            _accumulate(res, a, b, code, 1.0 if fs >= 0.0 else -1.0, coef, prm, eta_dt_n, eta_dt_s)
         _record(res, a, b, code)
 
 

@@ -1,0 +1,266 @@
+"""Per-contact work of one step: geometry -> law -> resultants -> history, for every row.
+
+Each row of a contact table is independent, so the row loops run under ``prange``; they are
+compiled twice from the same source, serial and parallel (:mod:`cem_core.jit`). Forces are
+written per row into ``fc`` and scattered onto elements afterwards, serially and in row
+order (:mod:`cem_core.dynamics.scatter`), so the serial and parallel builds give identical
+results bit for bit.
+
+``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad]).
+"""
+
+from __future__ import annotations
+
+import math
+
+from cem_core import status
+from cem_core.contact.law import evaluate
+from cem_core.contact.layout import (
+    C_FX,
+    C_FY,
+    C_TI,
+    C_TJ,
+    FLAG_ACTIVE,
+    FLAG_HAS_C0,
+    H_A0P,
+    H_ALPHA_I0,
+    H_ALPHA_J0,
+    H_BPREV,
+    H_C0,
+    H_FLAGS,
+    H_III,
+    H_NC0,
+    H_NIII,
+    H_PHI,
+    H_PHI0,
+    H_SW,
+    MAX_INTERVALS,
+    R_B,
+    R_FN,
+    R_FS,
+    R_M,
+    R_MS,
+    R_NREG,
+    R_REG,
+    R_STATUS,
+)
+from cem_core.contact.pair import pair_coefficients, resultants, wall_coefficients, wrap_angle
+from cem_core.jit import kernel, parallel_kernel, prange
+
+_K2 = 2 * MAX_INTERVALS
+
+
+@kernel
+def _idle(res_row, fc_row):
+    for q in range(res_row.shape[0]):
+        res_row[q] = 0.0
+    for q in range(fc_row.shape[0]):
+        fc_row[q] = 0.0
+
+
+@kernel
+def _store_history(h, coef, out):
+    """Current u coefficients, b and region become the history of the next step."""
+    for q in range(5):
+        h[H_A0P + q] = coef[q]
+    h[H_BPREV] = out[R_B]
+    n = int(out[R_NREG])
+    h[H_NIII] = n
+    for q in range(_K2):
+        h[H_III + q] = out[R_REG + q]
+    if n == 0:  # the contact region vanished: completely separated (sec. 2.4)
+        h[H_FLAGS] = 0.0
+
+
+@kernel
+def _law(h, coef, prm, mm, dt, n_sample, use_c0, out):
+    flags = int(h[H_FLAGS])
+    n_c0 = int(h[H_NC0]) if flags & FLAG_HAS_C0 else 0
+    evaluate(
+        coef,
+        prm,
+        mm,
+        dt,
+        h[H_BPREV],
+        h[H_III : H_III + _K2],
+        int(h[H_NIII]),
+        h[H_C0 : H_C0 + _K2],
+        n_c0,
+        use_c0,
+        n_sample,
+        out,
+    )
+
+
+@kernel
+def pair_row(k, pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts):
+    """Process element-element contact row k (i = pi[k] < j = pj[k])."""
+    dt, n_sample, variant, use_c0, theta_max = opts
+    i = pi[k]
+    j = pj[k]
+    h = hist[k]
+    out = res[k]
+    dx = x[j, 0] - x[i, 0]
+    dy = x[j, 1] - x[i, 1]
+    d = math.sqrt(dx * dx + dy * dy)
+    R = r[i] + r[j]
+    delta = R - d
+    if d > 0.0:
+        enx, eny = dx / d, dy / d
+    else:  # coincident centres: any axis is as good; take +X
+        enx, eny = 1.0, 0.0
+    phi_raw = math.atan2(eny, enx)
+    if not int(h[H_FLAGS]) & FLAG_ACTIVE:
+        if not delta > 0.0:
+            _idle(out, fc[k])
+            return
+        # contact starts: reference angles, and u(t - dt) from the previous geometry
+        h[H_FLAGS] = float(FLAG_ACTIVE)
+        h[H_ALPHA_I0] = alpha[i]
+        h[H_ALPHA_J0] = alpha[j]
+        h[H_PHI0] = phi_raw
+        h[H_PHI] = phi_raw
+        h[H_BPREV] = 0.0
+        h[H_NIII] = 0.0
+        dxp = dx - dt * (v[j, 0] - v[i, 0])
+        dyp = dy - dt * (v[j, 1] - v[i, 1])
+        prev, _, _ = pair_coefficients(R - math.sqrt(dxp * dxp + dyp * dyp), 0.0, 0.0, r[i], r[j])
+        for q in range(5):
+            h[H_A0P + q] = prev[q]
+    phi = h[H_PHI] + wrap_angle(phi_raw - h[H_PHI])
+    h[H_PHI] = phi
+    theta_i = (alpha[i] - h[H_ALPHA_I0]) - (phi - h[H_PHI0])
+    theta_j = (alpha[j] - h[H_ALPHA_J0]) - (phi - h[H_PHI0])
+    cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
+    coef = (
+        cur[0],
+        cur[1],
+        cur[2],
+        cur[3],
+        cur[4],
+        h[H_A0P],
+        h[H_A0P + 1],
+        h[H_A0P + 2],
+        h[H_A0P + 3],
+        h[H_A0P + 4],
+    )
+    _law(h, coef, pp[species[i], species[j]], min(m[i], m[j]), dt, n_sample, use_c0, out)
+    f_n, f_s, t_i, t_j = resultants(
+        out[R_FN],
+        out[R_FS],
+        out[R_M],
+        out[R_MS],
+        theta_i,
+        theta_j,
+        ri_p,
+        rj_p,
+        r[j] / R,
+        r[i] / R,
+        d,
+        variant,
+    )
+    _store_history(h, coef, out)
+    fx = -f_n * enx - f_s * eny
+    fy = -f_n * eny + f_s * enx
+    fc[k, C_FX] = fx
+    fc[k, C_FY] = fy
+    fc[k, C_TI] = t_i
+    fc[k, C_TJ] = t_j
+    st = int(out[R_STATUS])
+    if abs(theta_i) > theta_max or abs(theta_j) > theta_max:
+        st |= status.ROTATION_LIMIT
+    if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i + t_j)):
+        st |= status.NON_FINITE
+    out[R_STATUS] = st
+
+
+@kernel
+def wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, opts):
+    """Process element-wall contact row k (element ei[k], wall wi[k]); CEM_MODEL.md §3.
+
+    walls = (a [cm], normal N_w, tangent, length [cm], velocity [cm/s], active): a wall is
+    the segment a + s*tangent, 0 <= s <= length (length = inf for a line), whose unit normal
+    N_w points to the side where elements are.
+    """
+    dt, n_sample, variant, use_c0, theta_max = opts
+    w_a, w_n, w_t, w_len, w_v, w_on = walls
+    i = ei[k]
+    w = wi[k]
+    h = hist[k]
+    out = res[k]
+    rx = x[i, 0] - w_a[w, 0]
+    ry = x[i, 1] - w_a[w, 1]
+    s = rx * w_t[w, 0] + ry * w_t[w, 1]
+    gap = rx * w_n[w, 0] + ry * w_n[w, 1]
+    delta = r[i] - gap
+    inside = w_on[w] != 0 and 0.0 <= s <= w_len[w]
+    enx, eny = -w_n[w, 0], -w_n[w, 1]
+    etx, ety = -eny, enx
+    if not int(h[H_FLAGS]) & FLAG_ACTIVE:
+        if not (delta > 0.0 and inside):
+            _idle(out, fc[k])
+            return
+        h[H_FLAGS] = float(FLAG_ACTIVE)
+        h[H_ALPHA_I0] = alpha[i]
+        h[H_SW] = 0.0
+        h[H_BPREV] = 0.0
+        h[H_NIII] = 0.0
+        gap_prev = gap - dt * (
+            (v[i, 0] - w_v[w, 0]) * w_n[w, 0] + (v[i, 1] - w_v[w, 1]) * w_n[w, 1]
+        )
+        prev, _ = wall_coefficients(r[i] - gap_prev, 0.0, r[i], 0.0)
+        for q in range(5):
+            h[H_A0P + q] = prev[q]
+    elif not inside:  # slid off the end of a segment, or the wall was removed
+        h[H_FLAGS] = 0.0
+        _idle(out, fc[k])
+        return
+    else:
+        h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
+    theta_i = alpha[i] - h[H_ALPHA_I0]
+    cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
+    coef = (
+        cur[0],
+        cur[1],
+        cur[2],
+        cur[3],
+        cur[4],
+        h[H_A0P],
+        h[H_A0P + 1],
+        h[H_A0P + 2],
+        h[H_A0P + 3],
+        h[H_A0P + 4],
+    )
+    _law(h, coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out)
+    f_n, f_s, t_i, _ = resultants(
+        out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
+    )
+    _store_history(h, coef, out)
+    fx = -f_n * enx + f_s * etx
+    fy = -f_n * eny + f_s * ety
+    fc[k, C_FX] = fx
+    fc[k, C_FY] = fy
+    fc[k, C_TI] = t_i
+    fc[k, C_TJ] = 0.0
+    st = int(out[R_STATUS])
+    if abs(theta_i) > theta_max:
+        st |= status.ROTATION_LIMIT
+    if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i)):
+        st |= status.NON_FINITE
+    out[R_STATUS] = st
+
+
+def _pair_rows(pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts):
+    for k in prange(pi.shape[0]):
+        pair_row(k, pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts)
+
+
+def _wall_rows(ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, opts):
+    for k in prange(ei.shape[0]):
+        wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, opts)
+
+
+pair_rows_serial = kernel(_pair_rows)
+pair_rows_parallel = parallel_kernel(_pair_rows)
+wall_rows_serial = kernel(_wall_rows)
+wall_rows_parallel = parallel_kernel(_wall_rows)

@@ -1,0 +1,217 @@
+"""The leapfrog step loop, run in chunks inside nopython code.
+
+One step, in this order (written once, here):
+
+1. zero F, T; contact rows (pairs, then walls) -> law -> per-row forces (``contacts``);
+2. serial scatter onto elements and walls, break/slip events (``scatter``);
+3. external loads F_ext(t) = F0 * ramp(t);
+4. kick: v(n+1/2) = v(n-1/2) + dt a(n) (translation and rotation), then constraints;
+5. energy snapshot at time n (velocities averaged over the two half steps);
+6. drift: x(n+1) = x(n) + dt v(n+1/2), alpha likewise; walls move with their velocity;
+7. guards: non-finite state, a displacement beyond skin/2 since the last neighbour rebuild.
+
+The chunk stops early when the host must act (rebuild, event buffer nearly full, a failure).
+
+Constraint bits per element (``cons_mask``): 1 fix x, 2 fix y, 4 fix rotation,
+8 prescribe the velocity ``cons_vel`` = (vx [cm/s], vy [cm/s], omega [rad/s]) on the fixed
+components instead of zero.
+"""
+
+from __future__ import annotations
+
+import math
+
+from cem_core import status
+from cem_core.dynamics.contacts import (
+    pair_rows_parallel,
+    pair_rows_serial,
+    wall_rows_parallel,
+    wall_rows_serial,
+)
+from cem_core.dynamics.scatter import scatter_pairs, scatter_walls
+from cem_core.jit import kernel
+
+FIX_X, FIX_Y, FIX_ROT, PRESCRIBED = 1, 2, 4, 8
+
+# energy snapshot columns
+E_KIN, E_ROT, E_GRAV, E_ELASTIC, E_DISS, E_WORK, E_TIME = range(7)
+N_ENERGY = 7
+
+
+@kernel
+def _constrain(mask, presc, new, fixbit):
+    if mask & fixbit:
+        return presc if mask & PRESCRIBED else 0.0
+    return new
+
+
+@kernel
+def _loads(loads, F, T, t, v, dt, work_rate_only):
+    """Add ramped external loads; return their power at velocity v [erg/s]."""
+    l_elem, l_force, l_t0, l_ramp = loads
+    p = 0.0
+    for q in range(l_elem.shape[0]):
+        if t < l_t0[q]:
+            continue
+        fac = 1.0 if l_ramp[q] <= 0.0 else min(1.0, (t - l_t0[q]) / l_ramp[q])
+        e = l_elem[q]
+        if not work_rate_only:
+            F[e, 0] += fac * l_force[q, 0]
+            F[e, 1] += fac * l_force[q, 1]
+            T[e] += fac * l_force[q, 2]
+        else:
+            p += fac * (l_force[q, 0] * v[e, 0] + l_force[q, 1] * v[e, 1])
+    return p
+
+
+@kernel
+def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, parallel):
+    """Run up to n_steps leapfrog steps; return (steps done, status bits).
+
+    state  (x [cm] (N,2), v [cm/s] (N,2), alpha [rad] (N,), omega [rad/s] (N,), clock (2,) =
+           (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2))
+    fixed  (r [cm], m [g], inertia [g cm^2], species)
+    walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
+    ee     (pi, pj, hist, res, fc, pp): element-element table and parameters [S,S,6]
+    ew     (ei, wi, hist, res, fc, pw): element-wall table and parameters [S,W,6]
+    consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], skin [cm])
+    loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
+    cons   (mask (N,), velocity (N,3))
+    ev     (events (E,8), count (1,))
+    acc    (F (N,2), T (N,), tally (6,), energy (7,)): scratch and running sums;
+           energy[E_DISS] and energy[E_WORK] accumulate over the whole run.
+    """
+    x, v, alpha, omega, clock, x_ref, wall_ref = state
+    r, m, inertia, species = fixed
+    w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls
+    pi, pj, p_hist, p_res, p_fc, pp = ee
+    ei, wi, w_hist, w_res, w_fc, pw = ew
+    g, dt, n_sample, variant, use_c0, theta_max, skin = consts
+    events, n_events = ev
+    F, T, tally, energy = acc
+    c_mask, c_vel = cons
+    opts = (dt, n_sample, variant, use_c0, theta_max)
+    wall_geo = (w_a, w_n, w_t, w_len, w_v, w_on)
+    n = x.shape[0]
+    half_skin_sq = 0.25 * skin * skin
+    n_rows = pi.shape[0] + ei.shape[0]
+    st = 0
+    done = 0
+    while done < n_steps:
+        if events.shape[0] - n_events[0] < 2 * n_rows:
+            st |= status.EVENTS_FULL
+            break
+        t = clock[0]
+        step = clock[1]
+        F[:, :] = 0.0
+        T[:] = 0.0
+        w_force[:, :] = 0.0
+        w_load[:] = 0.0
+        tally[:] = 0.0
+        if pi.shape[0] > 0:
+            if parallel:
+                pair_rows_parallel(
+                    pi, pj, p_hist, p_res, p_fc, x, v, alpha, r, m, species, pp, opts
+                )
+            else:
+                pair_rows_serial(pi, pj, p_hist, p_res, p_fc, x, v, alpha, r, m, species, pp, opts)
+            st |= scatter_pairs(
+                pi, pj, p_hist, p_res, p_fc, x, r, F, T, tally, events, n_events, step, t
+            )
+        if ei.shape[0] > 0:
+            if parallel:
+                wall_rows_parallel(
+                    ei, wi, w_hist, w_res, w_fc, x, v, alpha, r, m, species, pw, wall_geo, opts
+                )
+            else:
+                wall_rows_serial(
+                    ei, wi, w_hist, w_res, w_fc, x, v, alpha, r, m, species, pw, wall_geo, opts
+                )
+            st |= scatter_walls(
+                ei,
+                wi,
+                w_hist,
+                w_res,
+                w_fc,
+                x,
+                r,
+                w_n,
+                w_v,
+                F,
+                T,
+                w_force,
+                w_load,
+                tally,
+                events,
+                n_events,
+                step,
+                t,
+                dt,
+            )
+        has_loads = loads[0].shape[0] > 0
+        if has_loads:
+            _loads(loads, F, T, t, v, dt, False)
+        ke = 0.0
+        re = 0.0
+        pe = 0.0
+        w_cons = 0.0
+        moved = False
+        for i in range(n):
+            vx0 = v[i, 0]
+            vy0 = v[i, 1]
+            w0 = omega[i]
+            vx = vx0 + dt * (F[i, 0] / m[i] + g[0])
+            vy = vy0 + dt * (F[i, 1] / m[i] + g[1])
+            wz = w0 + dt * T[i] / inertia[i]
+            mask = c_mask[i]
+            if mask:
+                vx_c = _constrain(mask, c_vel[i, 0], vx, FIX_X)
+                vy_c = _constrain(mask, c_vel[i, 1], vy, FIX_Y)
+                wz_c = _constrain(mask, c_vel[i, 2], wz, FIX_ROT)
+                # work of the reaction that enforces the constraint
+                w_cons += m[i] * (
+                    (vx_c - vx) * 0.5 * (vx0 + vx_c) + (vy_c - vy) * 0.5 * (vy0 + vy_c)
+                )
+                w_cons += inertia[i] * (wz_c - wz) * 0.5 * (w0 + wz_c)
+                vx, vy, wz = vx_c, vy_c, wz_c
+            ax = 0.5 * (vx0 + vx)
+            ay = 0.5 * (vy0 + vy)
+            aw = 0.5 * (w0 + wz)
+            ke += 0.5 * m[i] * (ax * ax + ay * ay)
+            re += 0.5 * inertia[i] * aw * aw
+            pe -= m[i] * (g[0] * x[i, 0] + g[1] * x[i, 1])
+            v[i, 0] = vx
+            v[i, 1] = vy
+            omega[i] = wz
+            x[i, 0] += dt * vx
+            x[i, 1] += dt * vy
+            alpha[i] += dt * wz
+            ddx = x[i, 0] - x_ref[i, 0]
+            ddy = x[i, 1] - x_ref[i, 1]
+            if ddx * ddx + ddy * ddy > half_skin_sq:
+                moved = True
+            if not (math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(wz)):
+                st |= status.NON_FINITE
+        w_loads = _loads(loads, F, T, t, v, dt, True) * dt if has_loads else 0.0
+        energy[E_KIN] = ke
+        energy[E_ROT] = re
+        energy[E_GRAV] = pe
+        energy[E_ELASTIC] = tally[0]
+        energy[E_DISS] += tally[1]
+        energy[E_WORK] += tally[5] + w_loads + w_cons
+        energy[E_TIME] = t
+        for w in range(w_a.shape[0]):
+            w_a[w, 0] += dt * w_v[w, 0]
+            w_a[w, 1] += dt * w_v[w, 1]
+            ddx = w_a[w, 0] - wall_ref[w, 0]
+            ddy = w_a[w, 1] - wall_ref[w, 1]
+            if ddx * ddx + ddy * ddy > half_skin_sq:
+                moved = True
+        clock[0] = t + dt
+        clock[1] = step + 1.0
+        done += 1
+        if moved:
+            st |= status.NEEDS_REBUILD
+        if st != 0:
+            break
+    return done, st

@@ -1,0 +1,191 @@
+"""Serial scatter of per-contact forces onto elements and walls, and the break-event log.
+
+Row order is fixed, so the sums are the same whether the rows were computed serially or in
+parallel. Event rows are (step, time, i, j, x, y, mode, width) with j = -1 - wall for an
+element-wall contact and mode 0 = tension failure (eq. 7), 1 = onset of slip (eq. 6).
+"""
+
+from __future__ import annotations
+
+from cem_core.contact.layout import (
+    C_FX,
+    C_FY,
+    C_TI,
+    C_TJ,
+    FLAG_SLIPPING,
+    H_FLAGS,
+    R_B,
+    R_DISS,
+    R_STATUS,
+    R_U,
+    R_WBREAK,
+    R_WSLIP,
+    R_WT,
+    R_XBREAK,
+)
+from cem_core.jit import kernel
+
+EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
+N_EV = 8
+MODE_TENSION = 0
+MODE_SLIP = 1
+
+
+@kernel
+def _log(events, n_events, step, time, i, j, px, py, mode, width):
+    e = n_events[0]
+    if e < events.shape[0]:
+        events[e, EV_STEP] = step
+        events[e, EV_TIME] = time
+        events[e, EV_I] = i
+        events[e, EV_J] = j
+        events[e, EV_X] = px
+        events[e, EV_Y] = py
+        events[e, EV_MODE] = mode
+        events[e, EV_WIDTH] = width
+        n_events[0] = e + 1
+
+
+@kernel
+def _slip_onset(h, out):
+    """True on the step a contact starts to slip; keeps the flag in the history row."""
+    flags = int(h[H_FLAGS])
+    slipping = out[R_WSLIP] > 0.0
+    onset = slipping and not flags & FLAG_SLIPPING
+    if flags:
+        h[H_FLAGS] = float(flags | FLAG_SLIPPING) if slipping else float(flags & ~FLAG_SLIPPING)
+    return onset
+
+
+@kernel
+def scatter_pairs(pi, pj, hist, res, fc, x, r, F, T, tally, events, n_events, step, time):
+    """Add pair forces to F [dyn] and T [dyn cm]; tally = [U, diss, count, bonded, broken].
+
+    Returns the OR of the rows' status bits.
+    """
+    st = 0
+    for k in range(pi.shape[0]):
+        out = res[k]
+        if out[R_B] == 0.0 and out[R_WBREAK] == 0.0:
+            st |= int(out[R_STATUS])
+            continue
+        i = pi[k]
+        j = pj[k]
+        F[i, 0] += fc[k, C_FX]
+        F[i, 1] += fc[k, C_FY]
+        F[j, 0] -= fc[k, C_FX]
+        F[j, 1] -= fc[k, C_FY]
+        T[i] += fc[k, C_TI]
+        T[j] += fc[k, C_TJ]
+        tally[0] += out[R_U]
+        tally[1] += out[R_DISS]
+        if out[R_B] > 0.0:
+            tally[2] += 1.0
+        if out[R_WT] > 0.0:
+            tally[3] += 1.0
+        st |= int(out[R_STATUS])
+        onset = _slip_onset(hist[k], out)
+        if out[R_WBREAK] > 0.0 or onset:
+            ex = x[j, 0] - x[i, 0]
+            ey = x[j, 1] - x[i, 1]
+            d = (ex * ex + ey * ey) ** 0.5
+            if d > 0.0:
+                ex /= d
+                ey /= d
+            R = r[i] + r[j]
+            ri_p = r[i] - (R - d) * r[j] / R  # eq. (1)
+            cx = x[i, 0] + ex * ri_p
+            cy = x[i, 1] + ey * ri_p
+            if out[R_WBREAK] > 0.0:
+                tally[4] += 1.0
+                xb = out[R_XBREAK]
+                _log(
+                    events,
+                    n_events,
+                    step,
+                    time,
+                    i,
+                    j,
+                    cx - ey * xb,
+                    cy + ex * xb,
+                    MODE_TENSION,
+                    out[R_WBREAK],
+                )
+            if onset:
+                _log(events, n_events, step, time, i, j, cx, cy, MODE_SLIP, out[R_WSLIP])
+    return st
+
+
+@kernel
+def scatter_walls(
+    ei,
+    wi,
+    hist,
+    res,
+    fc,
+    x,
+    r,
+    w_n,
+    w_v,
+    F,
+    T,
+    w_force,
+    w_load,
+    tally,
+    events,
+    n_events,
+    step,
+    time,
+    dt,
+):
+    """Add wall forces to elements, their reactions to w_force, the normal load to w_load.
+
+    tally = [U, diss, count, bonded, broken, external work of moving walls [erg]].
+    """
+    st = 0
+    for k in range(ei.shape[0]):
+        out = res[k]
+        if out[R_B] == 0.0 and out[R_WBREAK] == 0.0:
+            st |= int(out[R_STATUS])
+            continue
+        i = ei[k]
+        w = wi[k]
+        fx = fc[k, C_FX]
+        fy = fc[k, C_FY]
+        F[i, 0] += fx
+        F[i, 1] += fy
+        T[i] += fc[k, C_TI]
+        w_force[w, 0] -= fx
+        w_force[w, 1] -= fy
+        w_load[w] += fx * w_n[w, 0] + fy * w_n[w, 1]
+        tally[0] += out[R_U]
+        tally[1] += out[R_DISS]
+        tally[5] += dt * (fx * w_v[w, 0] + fy * w_v[w, 1])
+        if out[R_B] > 0.0:
+            tally[2] += 1.0
+        if out[R_WT] > 0.0:
+            tally[3] += 1.0
+        st |= int(out[R_STATUS])
+        onset = _slip_onset(hist[k], out)
+        if out[R_WBREAK] > 0.0 or onset:
+            nx, ny = w_n[w, 0], w_n[w, 1]
+            cx = x[i, 0] - nx * r[i]
+            cy = x[i, 1] - ny * r[i]
+            if out[R_WBREAK] > 0.0:
+                tally[4] += 1.0
+                xb = out[R_XBREAK]
+                _log(
+                    events,
+                    n_events,
+                    step,
+                    time,
+                    i,
+                    -1 - w,
+                    cx + ny * xb,
+                    cy - nx * xb,
+                    MODE_TENSION,
+                    out[R_WBREAK],
+                )
+            if onset:
+                _log(events, n_events, step, time, i, -1 - w, cx, cy, MODE_SLIP, out[R_WSLIP])
+    return st

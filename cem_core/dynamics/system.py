@@ -1,0 +1,234 @@
+"""The host side of the dynamics: arrays of one scene, rebuilds, and chunked advancing.
+
+:class:`Simulation` owns the state arrays and calls the stateless kernels. Its
+:meth:`Simulation.advance` runs ``n`` steps in nopython chunks, stopping only to rebuild the
+contact tables (a displacement beyond skin/2) or to drain the event buffer, and returns the
+failure bits, if any, for the caller to raise (:func:`cem_core.status.raise_for_status`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cem_core import status
+from cem_core.contact.layout import N_PARAMS
+from cem_core.dynamics.integrate import N_ENERGY, advance
+from cem_core.dynamics.scatter import N_EV
+from cem_core.dynamics.tables import (
+    ContactTable,
+    freeze_regions,
+    pair_candidates,
+    wall_candidates,
+)
+
+
+@dataclass
+class Walls:
+    """Straight walls: segment a + s t, 0 <= s <= length, normal N_w toward the elements."""
+
+    names: list[str]
+    a: np.ndarray  # (W,2) [cm]
+    normal: np.ndarray  # (W,2) unit
+    tangent: np.ndarray  # (W,2) unit
+    length: np.ndarray  # (W,) [cm], inf for an infinite line
+    velocity: np.ndarray  # (W,2) [cm/s]
+    active: np.ndarray  # (W,) int64, 0 = removed
+    force: np.ndarray = field(init=False)  # (W,2) [dyn] resultant of the elements on the wall
+    load: np.ndarray = field(init=False)  # (W,) [dyn] normal resultant P on the wall
+
+    def __post_init__(self) -> None:
+        self.force = np.zeros((len(self.names), 2))
+        self.load = np.zeros(len(self.names))
+
+    @classmethod
+    def none(cls) -> Walls:
+        z2 = np.zeros((0, 2))
+        return cls([], z2, z2.copy(), z2.copy(), np.zeros(0), z2.copy(), np.zeros(0, np.int64))
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@dataclass
+class Loads:
+    """External loads: force (fx, fy [dyn], torque [dyn cm]) on ``element``, from t0 [s],
+    ramped linearly over ``ramp`` [s] (0 = applied suddenly)."""
+
+    element: np.ndarray
+    force: np.ndarray
+    t0: np.ndarray
+    ramp: np.ndarray
+
+    @classmethod
+    def none(cls) -> Loads:
+        return cls(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+
+
+class Simulation:
+    """One scene's state and the loop that advances it.
+
+    Parameters are per pair class: ``pp[s_i, s_j]`` for element-element and ``pw[s_i, w]``
+    for element-wall contacts, each a row of N_PARAMS (kn, ks, zeta_n, zeta_s, mu, c).
+    """
+
+    def __init__(
+        self,
+        *,
+        x: np.ndarray,
+        radius: np.ndarray,
+        density: np.ndarray,
+        species: np.ndarray,
+        pp: np.ndarray,
+        pw: np.ndarray,
+        dt: float,
+        walls: Walls | None = None,
+        v: np.ndarray | None = None,
+        alpha: np.ndarray | None = None,
+        omega: np.ndarray | None = None,
+        gravity: tuple[float, float] = (0.0, 0.0),
+        n_sample: int = 0,
+        variant: int = 0,
+        use_c0: bool = False,
+        theta_max: float = 1.2,
+        skin: float | None = None,
+        loads: Loads | None = None,
+        cons_mask: np.ndarray | None = None,
+        cons_vel: np.ndarray | None = None,
+        parallel: bool = False,
+    ) -> None:
+        n = len(radius)
+        self.x = np.ascontiguousarray(x, dtype=np.float64).reshape(n, 2).copy()
+        self.v = np.zeros((n, 2)) if v is None else np.array(v, dtype=np.float64).reshape(n, 2)
+        self.alpha = np.zeros(n) if alpha is None else np.array(alpha, dtype=np.float64)
+        self.omega = np.zeros(n) if omega is None else np.array(omega, dtype=np.float64)
+        self.radius = np.asarray(radius, dtype=np.float64)
+        self.mass = np.asarray(density, dtype=np.float64) * math.pi * self.radius**2
+        self.inertia = 0.5 * self.mass * self.radius**2
+        self.species = np.asarray(species, dtype=np.int64)
+        self.pp = np.ascontiguousarray(pp, dtype=np.float64)
+        self.pw = np.ascontiguousarray(pw, dtype=np.float64)
+        assert self.pp.shape[-1] == N_PARAMS and self.pw.shape[-1] == N_PARAMS
+        self.walls = Walls.none() if walls is None else walls
+        self.loads = Loads.none() if loads is None else loads
+        self.cons_mask = (
+            np.zeros(n, np.int64) if cons_mask is None else np.asarray(cons_mask, np.int64)
+        )
+        self.cons_vel = np.zeros((n, 3)) if cons_vel is None else np.asarray(cons_vel, np.float64)
+        self.gravity = np.array(gravity, dtype=np.float64)
+        self.dt = float(dt)
+        self.n_sample = int(n_sample)
+        self.variant = int(variant)
+        self.use_c0 = bool(use_c0)
+        self.theta_max = float(theta_max)
+        self.skin = (
+            float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
+        )
+        self.parallel = bool(parallel)
+        self.clock = np.zeros(2)  # (t [s], step)
+        self.F = np.zeros((n, 2))
+        self.T = np.zeros(n)
+        self.tally = np.zeros(6)
+        self.energy = np.zeros(N_ENERGY)
+        self.pairs = ContactTable.empty(n)
+        self.wall_rows = ContactTable.empty(len(self.walls))
+        self._events: list[np.ndarray] = []
+        self._ev = np.zeros((0, N_EV))
+        self._n_ev = np.zeros(1, np.int64)
+        self.rebuilds = 0
+        self.rebuild()
+
+    # -- bookkeeping -------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.clock[0])
+
+    @property
+    def step(self) -> int:
+        return int(self.clock[1])
+
+    def rebuild(self) -> None:
+        """New candidate rows from the current positions; history carried over by key."""
+        self.pairs = self.pairs.rebuilt(pair_candidates(self.x, self.radius, self.skin))
+        w = self.walls
+        if len(w):
+            keys = wall_candidates(
+                self.x, self.radius, w.a, w.normal, w.tangent, w.length, w.active, self.skin
+            )
+            self.wall_rows = self.wall_rows.rebuilt(keys)
+        self.x_ref = self.x.copy()
+        self.wall_ref = self.walls.a.copy()
+        rows = len(self.pairs.a) + len(self.wall_rows.a)
+        self._drain()
+        self._ev = np.zeros((max(4096, 4 * rows), N_EV))
+        self.rebuilds += 1
+
+    def _drain(self) -> None:
+        k = int(self._n_ev[0])
+        if k:
+            self._events.append(self._ev[:k].copy())
+        self._n_ev[0] = 0
+
+    def take_events(self) -> np.ndarray:
+        """Event rows (step, time, i, j, x, y, mode, width) logged since the last call."""
+        self._drain()
+        out = np.concatenate(self._events) if self._events else np.zeros((0, N_EV))
+        self._events = []
+        return out
+
+    def freeze_bonds(self) -> int:
+        """Record C0 (the Type 3 bonding instant) for every active contact."""
+        return freeze_regions(self.pairs) + freeze_regions(self.wall_rows)
+
+    # -- stepping ----------------------------------------------------------------------
+    def advance(self, n_steps: int) -> int:
+        """Run n_steps; return the failure status bits (0 = all steps done and sound)."""
+        left = int(n_steps)
+        w = self.walls
+        while left > 0:
+            done, st = advance(
+                (self.x, self.v, self.alpha, self.omega, self.clock, self.x_ref, self.wall_ref),
+                (self.radius, self.mass, self.inertia, self.species),
+                (w.a, w.normal, w.tangent, w.length, w.velocity, w.active, w.force, w.load),
+                (
+                    self.pairs.a,
+                    self.pairs.b,
+                    self.pairs.hist,
+                    self.pairs.res,
+                    self.pairs.fc,
+                    self.pp,
+                ),
+                (
+                    self.wall_rows.a,
+                    self.wall_rows.b,
+                    self.wall_rows.hist,
+                    self.wall_rows.res,
+                    self.wall_rows.fc,
+                    self.pw,
+                ),
+                (
+                    self.gravity,
+                    self.dt,
+                    self.n_sample,
+                    self.variant,
+                    self.use_c0,
+                    self.theta_max,
+                    self.skin,
+                ),
+                (self.loads.element, self.loads.force, self.loads.t0, self.loads.ramp),
+                (self.cons_mask, self.cons_vel),
+                (self._ev, self._n_ev),
+                (self.F, self.T, self.tally, self.energy),
+                left,
+                self.parallel,
+            )
+            left -= done
+            if st & status.FAILURES:
+                return st & status.FAILURES
+            if st & status.NEEDS_REBUILD:
+                self.rebuild()
+            if st & status.EVENTS_FULL:
+                self._drain()
+        return 0

@@ -1,0 +1,115 @@
+"""Contact tables: candidate rows with their history, rebuilt without losing any contact.
+
+A table is keyed canonically: (i, j) with i < j for pairs, (i, w) for element-wall rows.
+A rebuild takes the new candidates of the neighbour search, adds every row that is still
+active (a bond can stretch beyond the candidate range), and carries each surviving row's
+history over by key (CEM_MODEL.md §5.5(3)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cem_core.contact.layout import (
+    FLAG_ACTIVE,
+    FLAG_HAS_C0,
+    H_C0,
+    H_FLAGS,
+    H_III,
+    H_NC0,
+    H_NIII,
+    MAX_INTERVALS,
+    N_FC,
+    N_HIST,
+    N_RES,
+)
+from cem_core.dynamics.neighbours import build_pairs, map_rows, merge_pairs, pair_keys
+from cem_core.jit import kernel
+
+
+@dataclass
+class ContactTable:
+    """Rows of one kind of contact. ``a``/``b`` are (i, j) or (element, wall) [int64]."""
+
+    a: np.ndarray
+    b: np.ndarray
+    hist: np.ndarray
+    res: np.ndarray
+    fc: np.ndarray
+    n_b: int  # key base: number of elements (pairs) or of walls (wall rows)
+
+    @classmethod
+    def empty(cls, n_b: int) -> ContactTable:
+        return cls.from_keys(np.zeros(0, np.int64), n_b)
+
+    @classmethod
+    def from_keys(cls, keys: np.ndarray, n_b: int) -> ContactTable:
+        k = len(keys)
+        return cls(
+            a=keys // max(n_b, 1),
+            b=keys % max(n_b, 1),
+            hist=np.zeros((k, N_HIST)),
+            res=np.zeros((k, N_RES)),
+            fc=np.zeros((k, N_FC)),
+            n_b=n_b,
+        )
+
+    @property
+    def keys(self) -> np.ndarray:
+        return pair_keys(self.a, self.b, self.n_b)
+
+    @property
+    def active(self) -> np.ndarray:
+        return (self.hist[:, H_FLAGS].astype(np.int64) & FLAG_ACTIVE) != 0
+
+    def rebuilt(self, new_keys: np.ndarray) -> ContactTable:
+        """A table over ``new_keys`` ∪ active rows, with history carried over by key."""
+        old = self.keys
+        keys = merge_pairs(old, self.active, new_keys)
+        table = ContactTable.from_keys(keys, self.n_b)
+        rows = map_rows(old, keys)
+        keep = rows >= 0
+        table.hist[keep] = self.hist[rows[keep]]
+        return table
+
+
+@kernel
+def wall_candidates(x, r, w_a, w_n, w_t, w_len, w_on, gap):
+    """Keys i*W + w of element-wall pairs within reach: -r_i < h < r_i + gap, foot on the wall."""
+    n = x.shape[0]
+    nw = w_a.shape[0]
+    out = np.empty(n * nw, np.int64)
+    k = 0
+    for i in range(n):
+        for w in range(nw):
+            if w_on[w] == 0:
+                continue
+            rx = x[i, 0] - w_a[w, 0]
+            ry = x[i, 1] - w_a[w, 1]
+            h = rx * w_n[w, 0] + ry * w_n[w, 1]
+            s = rx * w_t[w, 0] + ry * w_t[w, 1]
+            if -r[i] < h < r[i] + gap and -gap <= s <= w_len[w] + gap:
+                out[k] = i * nw + w
+                k += 1
+    return out[:k]
+
+
+def pair_candidates(x: np.ndarray, r: np.ndarray, skin: float) -> np.ndarray:
+    """Keys i*N + j of pairs with d < r_i + r_j + skin [cm]."""
+    pi, pj = build_pairs(x, r, skin)
+    return pair_keys(pi, pj, len(r))
+
+
+def freeze_regions(table: ContactTable) -> int:
+    """Type 3 bonding instant: C0 := region III of every active row. Returns rows frozen."""
+    flags = table.hist[:, H_FLAGS].astype(np.int64)
+    active = (flags & FLAG_ACTIVE) != 0
+    k2 = 2 * MAX_INTERVALS
+    table.hist[:, H_NC0] = np.where(active, table.hist[:, H_NIII], 0.0)
+    table.hist[:, H_C0 : H_C0 + k2] = np.where(
+        active[:, None], table.hist[:, H_III : H_III + k2], 0.0
+    )
+    table.hist[:, H_FLAGS] = np.where(active, flags | FLAG_HAS_C0, flags & ~FLAG_HAS_C0)
+    return int(active.sum())
