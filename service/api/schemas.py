@@ -1,0 +1,108 @@
+"""Request and response documents (OGC API – Processes 1.0 shapes), for validation and OpenAPI."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "ConformanceDoc",
+    "ExecuteInputs",
+    "ExecuteRequest",
+    "JobList",
+    "LandingPage",
+    "Link",
+    "ManifestEntry",
+    "ProblemDoc",
+    "ProcessList",
+    "ProcessSummary",
+    "StatusInfo",
+]
+
+Status = Literal["accepted", "running", "successful", "failed", "dismissed"]
+
+
+class Link(BaseModel):
+    href: str
+    rel: str | None = None
+    type: str | None = None
+    title: str | None = None
+
+
+class LandingPage(BaseModel):
+    title: str
+    description: str
+    links: list[Link]
+
+
+class ConformanceDoc(BaseModel):
+    conformsTo: list[str]
+
+
+class ProcessSummary(BaseModel):
+    id: str
+    title: str
+    description: str
+    version: str
+    jobControlOptions: list[str]
+    outputTransmission: list[str]
+    links: list[Link]
+
+
+class ProcessList(BaseModel):
+    processes: list[ProcessSummary]
+    links: list[Link]
+
+
+class ExecuteInputs(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    case: dict[str, Any] = Field(description="A CEM case (schema: the process description)")
+
+
+class ExecuteRequest(BaseModel):
+    """``{"inputs": {"case": {...}}}``; ``outputs``/``response``/``subscriber`` are accepted
+    for OGC compatibility: every output is always produced and transmitted by reference."""
+
+    inputs: ExecuteInputs
+    outputs: dict[str, Any] | None = None
+    response: Literal["document", "raw"] | None = None
+    subscriber: dict[str, Any] | None = None
+
+
+class StatusInfo(BaseModel):
+    jobID: str
+    processID: str
+    type: Literal["process"] = "process"
+    status: Status
+    message: str
+    created: str
+    started: str | None = None
+    finished: str | None = None
+    updated: str
+    progress: int = Field(ge=0, le=100)
+    attempt: int = Field(ge=0, description="Extension: the attempt now (or last) running")
+    failure: str | None = Field(None, description="Extension: machine-readable failure cause")
+    links: list[Link]
+
+
+class JobList(BaseModel):
+    jobs: list[StatusInfo]
+    links: list[Link]
+
+
+class ManifestEntry(BaseModel):
+    href: str
+    type: str
+    size: int
+    sha256: str
+    alternates: list[dict[str, Any]] = []
+
+
+class ProblemDoc(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    type: str
+    title: str
+    status: int
+    detail: str = ""
+    instance: str = ""

@@ -1,0 +1,65 @@
+"""Job records to OGC documents (statusInfo, result manifests) and conditional-request helpers."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+from cem_service.store import JobRecord
+
+__all__ = ["etag_matches", "iso", "public_manifest", "status_etag", "status_info"]
+
+PROCESS_ID = "cem-simulation"
+
+
+def iso(t: float | None) -> str | None:
+    if t is None:
+        return None
+    return datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds").replace(
+        "+00:00", "Z")
+
+
+def status_info(job: JobRecord) -> dict[str, Any]:
+    base = f"/jobs/{job.id}"
+    links = [
+        {"href": base, "rel": "self", "type": "application/json", "title": "Job status"},
+        {"href": f"{base}/events", "rel": "monitor", "type": "text/event-stream",
+         "title": "Status and progress as server-sent events"},
+        {"href": f"/processes/{job.process_id}", "rel": "up", "type": "application/json"},
+    ]
+    if job.status == "successful":
+        links.append({"href": f"{base}/results", "rel": "http://www.opengis.net/def/rel/ogc/1.0/results",
+                      "type": "application/json", "title": "Results"})
+    return {
+        "jobID": job.id, "processID": job.process_id, "type": "process", "status": job.status,
+        "message": job.message, "created": iso(job.created), "started": iso(job.started),
+        "finished": iso(job.finished), "updated": iso(job.updated), "progress": job.progress,
+        "attempt": job.attempt, "failure": job.failure, "links": links,
+    }
+
+
+def status_etag(job: JobRecord) -> str:
+    return f'"{job.id}.{job.version}"'
+
+
+def etag_matches(if_none_match: str | None, etag: str) -> bool:
+    """RFC 9110 §13.1.2 weak comparison of ``If-None-Match`` against ``etag``."""
+    if not if_none_match:
+        return False
+    if if_none_match.strip() == "*":
+        return True
+    bare = etag.removeprefix("W/")
+    return any(tag.strip().removeprefix("W/") == bare for tag in if_none_match.split(","))
+
+
+def public_manifest(job: JobRecord) -> dict[str, Any]:
+    """The results document: ``{output: {href, type, size, sha256, alternates}}``."""
+    out: dict[str, Any] = {}
+    for name, entry in (job.manifest or {}).items():
+        out[name] = {
+            "href": f"/jobs/{job.id}/results/{name}", "type": entry["type"],
+            "size": entry["size"], "sha256": entry["sha256"],
+            "alternates": [{"type": a["type"], "size": a["size"], "sha256": a["sha256"]}
+                           for a in entry.get("alternates", [])],
+        }
+    return out

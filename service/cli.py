@@ -1,0 +1,82 @@
+"""``cem serve`` and ``cem token create|revoke``, registered through the ``cem.cli`` entry point."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["register"]
+
+token_app = typer.Typer(help="Manage the bearer tokens of a data directory.",
+                        no_args_is_help=True)
+DataDir = Annotated[Path, typer.Option("--data-dir", help="Service data directory.")]
+
+
+def serve(
+    host: Annotated[str, typer.Option(help="Address to bind (non-loopback needs a token).")]
+    = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
+    data_dir: DataDir = Path("cem-data"),
+    workers: Annotated[int | None, typer.Option(help="Concurrent jobs (default 1).")] = None,
+    executor: Annotated[str, typer.Option(help="local | dask")] = "local",
+    scheduler: Annotated[str | None, typer.Option(
+        help="Dask scheduler address (default: start a LocalCluster).")] = None,
+    log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
+) -> None:
+    """Start the job service (OGC API - Processes) on a durable SQLite job table."""
+    import uvicorn
+
+    from cem_service.api.app import BindRefused, check_bind, create_app
+    from cem_service.db import Database
+    from cem_service.settings import Settings
+    from cem_service.tokens import TokenStore
+
+    if executor not in ("local", "dask"):
+        raise typer.BadParameter("--executor must be 'local' or 'dask'")
+    settings = Settings.from_env(host=host, port=port, data_dir=data_dir, workers=workers,
+                                 executor=executor, scheduler=scheduler)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        check_bind(settings, TokenStore(Database(settings.db_path)))
+    except BindRefused as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from exc
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
+                log_level=log_level, timeout_graceful_shutdown=10)
+
+
+@token_app.command("create")
+def token_create(
+    owner: Annotated[str, typer.Option(help="Owner name: jobs belong to it.")],
+    data_dir: DataDir = Path("cem-data"),
+    label: Annotated[str, typer.Option(help="A note stored with the token.")] = "",
+) -> None:
+    """Make a bearer token for OWNER and print it (it is stored only as a sha256)."""
+    from cem_service.db import Database
+    from cem_service.tokens import TokenStore
+
+    try:
+        token = TokenStore(Database(data_dir / "jobs.sqlite3")).create(owner=owner, label=label)
+    except ValueError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from exc
+    typer.echo(token)
+
+
+@token_app.command("revoke")
+def token_revoke(owner: Annotated[str, typer.Option(help="Revoke every token of this owner.")],
+                 data_dir: DataDir = Path("cem-data")) -> None:
+    """Revoke all tokens of OWNER."""
+    from cem_service.db import Database
+    from cem_service.tokens import TokenStore
+
+    n = TokenStore(Database(data_dir / "jobs.sqlite3")).revoke_owner(owner)
+    typer.echo(f"revoked {n} token(s) of {owner}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``serve`` and ``token`` to the ``cem`` command line."""
+    app.command("serve")(serve)
+    app.add_typer(token_app, name="token")

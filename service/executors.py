@@ -1,0 +1,196 @@
+"""Where attempts run. The supervisor only ever talks to an :class:`Executor`.
+
+``LocalExecutor`` starts one worker subprocess per attempt (a fresh interpreter, i.e. the
+``spawn`` model: nothing is inherited from the server's threads or Numba state) and keeps
+``workers`` warm spares that have already imported ``cem_core``. The Dask executor
+(:mod:`cem_service.dask_executor`) has the same interface.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from cem_service.settings import Settings
+
+__all__ = ["Executor", "Handle", "LocalExecutor", "read_outcome", "worker_env"]
+
+
+def worker_env(settings: Settings) -> dict[str, str]:
+    """Environment of a worker: per-version Numba cache, thread count, parent pid."""
+    from cem_service import __version__
+
+    env = dict(os.environ)
+    cache = settings.numba_cache_dir(_core_version() + "+" + __version__)
+    cache.mkdir(parents=True, exist_ok=True)
+    threads = str(max(1, settings.numba_threads))
+    env.update({
+        "NUMBA_CACHE_DIR": str(cache.resolve()),
+        "NUMBA_NUM_THREADS": threads,
+        "OMP_NUM_THREADS": threads,
+        "PYTHONUNBUFFERED": "1",
+        "CEM_PARENT_PID": str(os.getpid()),
+    })
+    env.setdefault("NUMBA_THREADING_LAYER", "omp")
+    return env
+
+
+def _core_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("cem")
+    except Exception:
+        return "dev"
+
+
+def read_outcome(work_dir: Path, returncode: int | None) -> dict[str, Any]:
+    """The worker's ``outcome.json``, or a ``crashed`` outcome naming the exit code/signal."""
+    try:
+        return dict(json.loads((work_dir / "outcome.json").read_text()))
+    except (OSError, ValueError):
+        pass
+    if returncode is not None and returncode < 0:
+        import signal
+
+        try:
+            name = signal.Signals(-returncode).name
+        except ValueError:
+            name = f"signal {-returncode}"
+        return {"status": "crashed", "failure": "signal", "signal": name,
+                "message": f"worker killed by {name}"}
+    return {"status": "crashed", "failure": "exit",
+            "message": f"worker exited with code {returncode} and no outcome"}
+
+
+class Handle(Protocol):
+    job_id: str
+    attempt: int
+    work_dir: Path
+    started: float  # time.monotonic()
+
+    def poll(self) -> dict[str, Any] | None:
+        """The outcome once the attempt has ended, else None."""
+
+    def request_stop(self) -> None:
+        """Ask the worker to stop between chunks."""
+
+    def terminate(self) -> None: ...
+
+    def kill(self) -> None: ...
+
+
+class Executor(Protocol):
+    def capacity(self) -> int:
+        """How many more attempts can start right now."""
+
+    def start(self, spec: dict[str, Any]) -> Handle: ...
+
+    def maintain(self) -> None:
+        """Periodic housekeeping (warm spares), called by the supervisor's loop."""
+
+    def shutdown(self) -> None: ...
+
+
+@dataclass
+class LocalHandle:
+    job_id: str
+    attempt: int
+    work_dir: Path
+    proc: subprocess.Popen[bytes]
+    started: float = field(default_factory=time.monotonic)
+
+    def poll(self) -> dict[str, Any] | None:
+        rc = self.proc.poll()
+        if rc is None:
+            return None
+        return read_outcome(self.work_dir, rc)
+
+    def request_stop(self) -> None:
+        (self.work_dir / "cancel").touch()
+
+    def terminate(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+
+
+class LocalExecutor:
+    """``workers`` concurrent subprocesses on this host, each running exactly one attempt."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.env = worker_env(settings)
+        self.log_path = settings.data_dir / "logs" / "workers.log"
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self.active: dict[tuple[str, int], LocalHandle] = {}
+        self.spares: list[subprocess.Popen[bytes]] = []
+        self._spawn_failures = 0
+        self._next_spawn = 0.0
+
+    def _spawn(self, warm: bool) -> subprocess.Popen[bytes]:
+        cmd = [sys.executable, "-m", "cem_service.worker", *(["--warm"] if warm else [])]
+        with open(self.log_path, "ab") as log:
+            return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=log,
+                                    env=self.env, close_fds=True)
+
+    def capacity(self) -> int:
+        self.active = {k: h for k, h in self.active.items() if h.proc.poll() is None}
+        return max(0, self.settings.workers - len(self.active))
+
+    def maintain(self) -> None:
+        alive = []
+        for proc in self.spares:
+            if proc.poll() is None:
+                alive.append(proc)
+            else:  # a spare died before it got a job (import error?): back off
+                self._spawn_failures += 1
+                self._next_spawn = time.monotonic() + min(30.0, 0.5 * 2**self._spawn_failures)
+        self.spares = alive
+        if not self.settings.warm_spares or time.monotonic() < self._next_spawn:
+            return
+        while len(self.spares) < self.capacity():
+            self.spares.append(self._spawn(warm=True))
+
+    def start(self, spec: dict[str, Any]) -> LocalHandle:
+        proc = None
+        while self.spares:
+            candidate = self.spares.pop(0)
+            if candidate.poll() is None:
+                proc = candidate
+                break
+        if proc is None:
+            proc = self._spawn(warm=False)
+        assert proc.stdin is not None
+        try:
+            proc.stdin.write((json.dumps(spec) + "\n").encode())
+            proc.stdin.close()
+        except BrokenPipeError:
+            pass  # it died meanwhile: poll() reports a crash and the attempt is retried
+        self._spawn_failures = 0
+        handle = LocalHandle(spec["job_id"], spec["attempt"], Path(spec["work_dir"]), proc)
+        self.active[(handle.job_id, handle.attempt)] = handle
+        return handle
+
+    def shutdown(self) -> None:
+        for proc in self.spares:
+            if proc.poll() is None and proc.stdin is not None:
+                with contextlib.suppress(OSError):
+                    proc.stdin.close()  # an empty stdin tells a spare to exit
+        deadline = time.monotonic() + 5.0
+        for proc in self.spares:
+            try:
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        self.spares = []

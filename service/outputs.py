@@ -1,0 +1,154 @@
+"""The outputs of a job: derived from the run's HDF5, written once, hashed into a manifest.
+
+A worker calls :func:`derive` after ``cem_core.run`` closed the trajectory, then
+:func:`manifest` hashes every file. The API serves only files listed in the manifest of a
+``successful`` job, so a partial file is never served.
+
+Internal manifest (stored in the job table)::
+
+    {"<output>": {"file": "trajectory.h5", "type": "application/x-hdf5", "size": n,
+                  "sha256": hex, "alternates": [{"file", "type", "size", "sha256"}]}}
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+__all__ = ["OUTPUTS", "derive", "manifest", "ph_curve", "sha256_file"]
+
+# output id -> (title, [(file name, media type), ...]); the first representation is the default
+OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
+    "trajectory": ("H5MD 1.1 trajectory (HDF5)", [("trajectory.h5", "application/x-hdf5")]),
+    "trajectory-xdmf": ("XDMF sidecar for ParaView (refers to the trajectory by relative name)",
+                        [("trajectory.xmf", "application/xml")]),
+    "ph-curve": ("Load-height (P-H) curve, cm and dyn",
+                 [("ph-curve.json", "application/json"), ("ph-curve.csv", "text/csv")]),
+    "events": ("Bond breaks: step, time, i, j, x, y, mode, width",
+               [("events.json", "application/json"), ("events.csv", "text/csv")]),
+    "summary": ("Run summary: provenance, energy balance, time-step margin, wall time",
+                [("summary.json", "application/json")]),
+}
+
+
+def sha256_file(path: Path, block: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(block):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _text(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    if isinstance(value, np.ndarray):
+        return [_text(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def ph_curve(f: h5py.File) -> dict[str, Any]:
+    """The P–H curve of an open trajectory (empty arrays and ``peak: None`` without a probe)."""
+    grp = f.get("observables/ph")
+    height = np.asarray(grp["height/value"][()], dtype=float) if grp is not None else np.empty(0)
+    load = np.asarray(grp["load/value"][()], dtype=float) if grp is not None else np.empty(0)
+    time = np.asarray(grp["load/time"][()], dtype=float) if grp is not None else np.empty(0)
+    peak = None
+    if load.size:
+        k = int(np.nanargmax(np.abs(load)))
+        peak = {"load": _finite(load[k]), "height": _finite(height[k]), "time": _finite(time[k])}
+    return {
+        "height": [_finite(v) for v in height.reshape(-1)],
+        "load": [_finite(v) for v in load.reshape(-1)],
+        "time": [_finite(v) for v in time.reshape(-1)],
+        "units": {"height": "cm", "load": "dyn", "time": "s"},
+        "peak": peak,
+    }
+
+
+def _events(f: h5py.File) -> dict[str, Any]:
+    grp = f.get("events/breaks")
+    names = [_text(n) for n in grp.attrs.get("mode_names", [b"tension", b"slip"])] if grp else []
+    cols = ("step", "time", "i", "j", "x", "y", "mode", "width")
+    data = {c: grp[c][()].tolist() for c in cols} if grp is not None and "step" in grp else {}
+    n = len(data.get("step", []))
+    rows = []
+    for k in range(n):
+        row = {c: _text(data[c][k]) for c in cols}
+        m = int(row["mode"])
+        row["mode"] = names[m] if 0 <= m < len(names) else str(m)
+        rows.append(row)
+    counts = {name: sum(1 for r in rows if r["mode"] == name) for name in names}
+    return {"count": n, "mode_names": names, "counts_by_mode": counts, "breaks": rows,
+            "units": {"time": "s", "x": "cm", "y": "cm", "width": "cm"}}
+
+
+def _csv(header: list[str], rows: list[list[Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -> None:
+    """Write ph-curve, events and summary (JSON and CSV) next to ``trajectory.h5``."""
+    with h5py.File(out_dir / "trajectory.h5", "r") as f:
+        ph = ph_curve(f)
+        ev = _events(f)
+        prov = f.get("parameters/provenance")
+        provenance = {k: _text(v) for k, v in prov.attrs.items()} if prov is not None else {}
+        root = {k: _text(f.attrs[k]) for k in ("status", "message") if k in f.attrs}
+    _write(out_dir / "ph-curve.json", json.dumps(ph))
+    _write(out_dir / "ph-curve.csv", _csv(
+        ["time_s", "height_cm", "load_dyn"], [list(r) for r in zip(ph["time"], ph["height"],
+                                                                   ph["load"], strict=False)]))
+    _write(out_dir / "events.json", json.dumps(ev))
+    cols = ["step", "time", "i", "j", "x", "y", "mode", "width"]
+    _write(out_dir / "events.csv", _csv(cols, [[r[c] for c in cols] for r in ev["breaks"]]))
+    summary = {
+        "job": job,
+        "run": {k: _text(v) for k, v in run_summary.items()},
+        "provenance": provenance,
+        "file_status": root,
+        "energy_balance_error": _text(run_summary.get("energy_balance_error")),
+        "dt_margin": _text(run_summary.get("dt_margin")),
+        "wall_time_s": _text(run_summary.get("wall_time_s")),
+        "breaks": ev["counts_by_mode"],
+        "peak": ph["peak"],
+    }
+    _write(out_dir / "summary.json", json.dumps(summary, indent=1))
+
+
+def _write(path: Path, text: str) -> None:
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+def manifest(out_dir: Path) -> dict[str, Any]:
+    """Hash every output file of ``out_dir`` (all must exist and be closed)."""
+    result: dict[str, Any] = {}
+    for name, (_title, reps) in OUTPUTS.items():
+        entries = []
+        for file, media in reps:
+            p = out_dir / file
+            entries.append({"file": file, "type": media, "size": p.stat().st_size,
+                            "sha256": sha256_file(p)})
+        result[name] = {**entries[0], "alternates": entries[1:]}
+    return result

@@ -1,0 +1,106 @@
+"""Typed settings of the job service.
+
+Every field can be set from the environment as ``CEM_<FIELD>`` (upper case), and the
+``cem serve`` options override the few that users change most. Units are in the names:
+``_s`` seconds, ``_bytes`` bytes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+__all__ = ["Limits", "Settings"]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-job resource limits enforced on the worker subprocess (0 = no limit)."""
+
+    memory_bytes: int = 4 * 1024**3  # RLIMIT_AS; keep >= 512 MiB or llvmlite fails to load
+    cpu_s: int = 6 * 3600  # RLIMIT_CPU, counted from the start of the job
+    output_bytes: int = 8 * 1024**3  # RLIMIT_FSIZE: largest single file a job may write
+    wall_s: float = 12 * 3600.0  # killed by the supervisor after this long
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything the store, the supervisor and the API need to know."""
+
+    data_dir: Path = Path("cem-data")
+    host: str = "127.0.0.1"
+    port: int = 8000
+    workers: int = 1  # concurrent jobs on this server (local executor)
+    executor: Literal["local", "dask"] = "local"
+    scheduler: str | None = None  # Dask scheduler address; None starts a LocalCluster
+    numba_threads: int = 1  # NUMBA_NUM_THREADS of each worker subprocess
+    warm_spares: bool = True  # keep a pre-imported worker ready for the next job
+    # durability
+    lease_s: float = 15.0  # a running job's lease; renewed every lease_s / 3
+    max_attempts: int = 3  # crashed attempts before a job fails with worker_lost
+    poll_s: float = 0.1  # supervisor tick
+    stop_grace_s: float = 3.0  # cancel file -> SIGTERM -> SIGKILL, each after this long
+    # quotas
+    max_body_bytes: int = 2 * 1024**2
+    max_element_steps: int = 5 * 10**9  # elements x steps of one case
+    max_output_bytes: int = 4 * 1024**3  # estimated output size of one case
+    max_active_jobs_per_owner: int = 8  # accepted + running
+    retry_after_s: int = 5
+    limits: Limits = field(default_factory=Limits)
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "jobs.sqlite3"
+
+    @property
+    def work_dir(self) -> Path:
+        return self.data_dir / "work"
+
+    @property
+    def results_dir(self) -> Path:
+        return self.data_dir / "results"
+
+    def numba_cache_dir(self, version: str) -> Path:
+        """One Numba cache per cem version: machine code of another version is never loaded."""
+        return self.data_dir / "numba-cache" / version
+
+    @classmethod
+    def from_env(cls, env: dict[str, str] | None = None, **overrides: Any) -> Settings:
+        """Build settings from ``CEM_*`` variables, then apply non-None ``overrides``."""
+        env = dict(os.environ if env is None else env)
+        values: dict[str, Any] = {}
+        limit_values: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            raw = env.get(f"CEM_{f.name.upper()}")
+            if raw is not None and f.name != "limits":
+                values[f.name] = _convert(cls, f.name, raw)
+        for f in dataclasses.fields(Limits):
+            raw = env.get(f"CEM_LIMIT_{f.name.upper()}")
+            if raw is not None:
+                limit_values[f.name] = float(raw) if f.name == "wall_s" else int(raw)
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        if limit_values:
+            base = values.get("limits", Limits())
+            values["limits"] = dataclasses.replace(base, **limit_values)
+        if "data_dir" in values:
+            values["data_dir"] = Path(values["data_dir"])
+        return cls(**values)
+
+
+def _convert(cls: type, name: str, raw: str) -> Any:
+    default = getattr(cls(), name)
+    if isinstance(default, bool):
+        return raw.lower() in ("1", "true", "yes", "on")
+    if isinstance(default, int):
+        return int(raw)
+    if isinstance(default, float):
+        return float(raw)
+    if isinstance(default, Path):
+        return Path(raw)
+    return raw

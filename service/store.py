@@ -1,0 +1,320 @@
+"""The durable job table: submit, list, dismiss, claim, heartbeat, finish, reap.
+
+It knows nothing of HTTP. Every transition is one ``BEGIN IMMEDIATE`` transaction, and every
+write made on behalf of a worker is *fenced*: it names ``(job_id, attempt, worker)`` and
+changes nothing unless the job is still ``running`` under exactly that attempt and lease.
+A stale writer (a worker whose lease expired and whose job was handed to attempt n+1)
+therefore cannot overwrite anything.
+
+    accepted ──claim──▶ running ──finish_success──▶ successful
+       ▲                  │ ├──finish_failure────▶ failed
+       │ release / lost   │ └──lost (crashes = max_attempts)──▶ failed (worker_lost)
+       └──────────────────┘
+    accepted | running ──dismiss──▶ dismissed          (successful | failed also, on DELETE)
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Any
+
+from cem_service.db import Database
+
+__all__ = [
+    "ACTIVE",
+    "TERMINAL",
+    "Claim",
+    "IdempotencyConflict",
+    "JobRecord",
+    "JobStore",
+    "TooManyActiveJobs",
+]
+
+ACTIVE = ("accepted", "running")
+TERMINAL = ("successful", "failed", "dismissed")
+
+
+class IdempotencyConflict(Exception):
+    """The Idempotency-Key was already used with a different request body."""
+
+
+class TooManyActiveJobs(Exception):
+    """The owner already has ``limit`` accepted or running jobs."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        super().__init__(f"at most {limit} accepted or running jobs per owner")
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    id: str
+    owner: str
+    process_id: str
+    status: str
+    created: float
+    started: float | None
+    finished: float | None
+    updated: float
+    progress: int
+    message: str
+    failure: str | None
+    attempt: int
+    crashes: int
+    version: int
+    manifest: dict[str, Any] | None
+    result_dir: str | None
+    case: dict[str, Any]
+    cost: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Claim:
+    job_id: str
+    attempt: int
+    case: dict[str, Any]
+
+
+def _record(row: Any) -> JobRecord:
+    return JobRecord(
+        id=row["id"], owner=row["owner"], process_id=row["process_id"], status=row["status"],
+        created=row["created"], started=row["started"], finished=row["finished"],
+        updated=row["updated"], progress=row["progress"], message=row["message"],
+        failure=row["failure"], attempt=row["attempt"], crashes=row["crashes"],
+        version=row["version"],
+        manifest=json.loads(row["manifest_json"]) if row["manifest_json"] else None,
+        result_dir=row["result_dir"], case=json.loads(row["case_json"]),
+        cost=json.loads(row["cost_json"]),
+    )
+
+
+class JobStore:
+    """Keyword-only operations on the job table."""
+
+    def __init__(self, db: Database) -> None:
+        self.db = db
+
+    # ---- API side -------------------------------------------------------------------
+    def submit(
+        self, *, owner: str, process_id: str, case: dict[str, Any], request_hash: str,
+        idem_key: str | None, max_active: int, cost: dict[str, Any] | None = None,
+    ) -> tuple[JobRecord, bool]:
+        """Commit a new accepted job; returns ``(job, created)``.
+
+        A replay of ``idem_key`` with the same ``request_hash`` returns the first job and
+        ``created=False``; with another hash it raises :class:`IdempotencyConflict`.
+        """
+        now = time.time()
+        with self.db.write() as conn:
+            if idem_key is not None:
+                row = conn.execute(
+                    "SELECT * FROM jobs WHERE owner = ? AND idem_key = ?", (owner, idem_key)
+                ).fetchone()
+                if row is not None:
+                    if row["request_hash"] != request_hash:
+                        raise IdempotencyConflict(idem_key)
+                    return _record(row), False
+            (active,) = conn.execute(
+                "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
+                (owner,),
+            ).fetchone()
+            if active >= max_active:
+                raise TooManyActiveJobs(max_active)
+            job_id = str(uuid.uuid4())
+            conn.execute(
+                "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
+                " idem_key, cost_json, created, updated)"
+                " VALUES (?, ?, ?, 'accepted', ?, ?, ?, ?, ?, ?)",
+                (job_id, owner, process_id, json.dumps(case), request_hash, idem_key,
+                 json.dumps(cost or {}), now, now),
+            )
+            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return _record(row), True
+
+    def get(self, job_id: str, *, owner: str | None = None) -> JobRecord | None:
+        """The job, or None if it does not exist or belongs to another owner."""
+        row = self.db.read().execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        if row is None or (owner is not None and row["owner"] != owner):
+            return None
+        return _record(row)
+
+    def list_jobs(
+        self, *, owner: str | None, statuses: list[str] | None = None,
+        process_ids: list[str] | None = None, limit: int = 10,
+        after: tuple[float, str] | None = None,
+    ) -> list[JobRecord]:
+        """Jobs newest first; ``after`` is (created, id) of the last job of the previous page."""
+        where, args = [], []  # type: tuple[list[str], list[Any]]
+        if owner is not None:
+            where.append("owner = ?")
+            args.append(owner)
+        if statuses:
+            where.append(f"status IN ({','.join('?' * len(statuses))})")
+            args += statuses
+        if process_ids:
+            where.append(f"process_id IN ({','.join('?' * len(process_ids))})")
+            args += process_ids
+        if after is not None:
+            where.append("(created < ? OR (created = ? AND id < ?))")
+            args += [after[0], after[0], after[1]]
+        sql = "SELECT * FROM jobs"
+        if where:
+            sql += " WHERE " + " AND ".join(where)
+        sql += " ORDER BY created DESC, id DESC LIMIT ?"
+        rows = self.db.read().execute(sql, [*args, limit]).fetchall()
+        return [_record(r) for r in rows]
+
+    def dismiss(self, job_id: str, *, owner: str | None) -> tuple[JobRecord, str] | None:
+        """Mark the job dismissed; returns ``(job, previous_status)``, or None if unknown.
+
+        A running job's supervisor sees its next heartbeat refused and stops the worker.
+        """
+        now = time.time()
+        with self.db.write() as conn:
+            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if row is None or (owner is not None and row["owner"] != owner):
+                return None
+            previous = row["status"]
+            if previous != "dismissed":
+                conn.execute(
+                    "UPDATE jobs SET status = 'dismissed', finished = ?, updated = ?,"
+                    " message = ?, version = version + 1 WHERE id = ?",
+                    (now, now, f"dismissed by request (was {previous})", job_id),
+                )
+            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return _record(row), previous
+
+    def active_count(self, *, owner: str) -> int:
+        (n,) = self.db.read().execute(
+            "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
+            (owner,),
+        ).fetchone()
+        return int(n)
+
+    # ---- supervisor side ----------------------------------------------------------------
+    def claim(self, *, worker: str, lease_s: float) -> Claim | None:
+        """Take the oldest accepted job under a new lease and a new attempt number."""
+        now = time.time()
+        with self.db.write() as conn:
+            row = conn.execute(
+                "SELECT id, attempt, case_json FROM jobs WHERE status = 'accepted'"
+                " ORDER BY created, id LIMIT 1"
+            ).fetchone()
+            if row is None:
+                return None
+            attempt = row["attempt"] + 1
+            conn.execute(
+                "UPDATE jobs SET status = 'running', attempt = ?, lease_owner = ?,"
+                " lease_expires = ?, started = COALESCE(started, ?), updated = ?,"
+                " message = ?, version = version + 1 WHERE id = ?",
+                (attempt, worker, now + lease_s, now, now, f"running (attempt {attempt})",
+                 row["id"]),
+            )
+            conn.execute(
+                "INSERT INTO attempts (job_id, attempt, worker, started) VALUES (?, ?, ?, ?)",
+                (row["id"], attempt, worker, now),
+            )
+        return Claim(job_id=row["id"], attempt=attempt, case=json.loads(row["case_json"]))
+
+    def heartbeat(
+        self, *, job_id: str, attempt: int, worker: str, lease_s: float, progress: int | None,
+    ) -> bool:
+        """Renew the lease (and record progress). False: the lease is lost or the job ended."""
+        now = time.time()
+        with self.db.write() as conn:
+            cur = conn.execute(
+                "UPDATE jobs SET lease_expires = ?,"
+                " version = version + (COALESCE(?, progress) != progress),"
+                " updated = CASE WHEN COALESCE(?, progress) != progress THEN ? ELSE updated END,"
+                " progress = COALESCE(?, progress)"
+                " WHERE id = ? AND attempt = ? AND lease_owner = ? AND status = 'running'",
+                (now + lease_s, progress, progress, now, progress, job_id, attempt, worker),
+            )
+        return cur.rowcount == 1
+
+    def finish(
+        self, *, job_id: str, attempt: int, worker: str, status: str, message: str,
+        failure: str | None = None, manifest: dict[str, Any] | None = None,
+        result_dir: str | None = None,
+    ) -> bool:
+        """Fenced move to ``successful`` or ``failed``. False if this attempt no longer owns it."""
+        assert status in ("successful", "failed")
+        now = time.time()
+        with self.db.write() as conn:
+            cur = conn.execute(
+                "UPDATE jobs SET status = ?, message = ?, failure = ?, manifest_json = ?,"
+                " result_dir = ?, finished = ?, updated = ?, lease_owner = NULL,"
+                " lease_expires = NULL, progress = CASE WHEN ? = 'successful' THEN 100"
+                " ELSE progress END, version = version + 1"
+                " WHERE id = ? AND attempt = ? AND lease_owner = ? AND status = 'running'",
+                (status, message, failure, json.dumps(manifest) if manifest else None,
+                 result_dir, now, now, status, job_id, attempt, worker),
+            )
+            self._end_attempt(conn, job_id, attempt, status, message, now)
+        return cur.rowcount == 1
+
+    def lost(
+        self, *, job_id: str, attempt: int, worker: str | None, detail: str, max_attempts: int,
+        count_crash: bool = True,
+    ) -> str | None:
+        """Give a running job back: requeue it, or fail it with ``worker_lost``.
+
+        ``count_crash=False`` is a graceful release (shutdown) that does not use up an attempt.
+        ``worker=None`` matches any lease owner (the reaper). Returns the new status or None.
+        """
+        now = time.time()
+        with self.db.write() as conn:
+            row = conn.execute(
+                "SELECT crashes, lease_owner FROM jobs WHERE id = ? AND attempt = ?"
+                " AND status = 'running'", (job_id, attempt),
+            ).fetchone()
+            if row is None or (worker is not None and row["lease_owner"] != worker):
+                self._end_attempt(conn, job_id, attempt, "stale", detail, now)
+                return None
+            crashes = row["crashes"] + (1 if count_crash else 0)
+            if crashes >= max_attempts:
+                status, failure = "failed", "worker_lost"
+                message = f"worker_lost: {crashes} attempts crashed; last: {detail}"
+            else:
+                status, failure = "accepted", None
+                message = f"requeued after attempt {attempt}: {detail}"
+            conn.execute(
+                "UPDATE jobs SET status = ?, crashes = ?, failure = ?, message = ?,"
+                " lease_owner = NULL, lease_expires = NULL, updated = ?,"
+                " finished = CASE WHEN ? = 'failed' THEN ? ELSE NULL END,"
+                " version = version + 1 WHERE id = ?",
+                (status, crashes, failure, message, now, status, now, job_id),
+            )
+            self._end_attempt(conn, job_id, attempt, "crashed" if count_crash else "released",
+                              detail, now)
+        return status
+
+    def expired(self, *, now: float | None = None) -> list[tuple[str, int]]:
+        """``(job_id, attempt)`` of running jobs whose lease has run out."""
+        rows = self.db.read().execute(
+            "SELECT id, attempt FROM jobs WHERE status = 'running' AND lease_expires < ?",
+            (time.time() if now is None else now,),
+        ).fetchall()
+        return [(r["id"], r["attempt"]) for r in rows]
+
+    def attempts(self, job_id: str) -> list[dict[str, Any]]:
+        rows = self.db.read().execute(
+            "SELECT * FROM attempts WHERE job_id = ? ORDER BY attempt", (job_id,)
+        ).fetchall()
+        return [dict(r) for r in rows]
+
+    def end_attempt(self, *, job_id: str, attempt: int, outcome: str, detail: str) -> None:
+        with self.db.write() as conn:
+            self._end_attempt(conn, job_id, attempt, outcome, detail, time.time())
+
+    @staticmethod
+    def _end_attempt(conn: Any, job_id: str, attempt: int, outcome: str, detail: str,
+                     now: float) -> None:
+        conn.execute(
+            "UPDATE attempts SET ended = ?, outcome = ?, detail = ? WHERE job_id = ?"
+            " AND attempt = ? AND ended IS NULL",
+            (now, outcome, detail[:2000], job_id, attempt),
+        )

@@ -1,0 +1,287 @@
+"""The supervisor: one thread that moves jobs from the table to an executor and back.
+
+Each tick, in this order:
+
+1. *reap*: running jobs whose lease expired (or whose lease owner on this host is a dead
+   process, e.g. a server that was SIGKILLed) are requeued, or failed with ``worker_lost``
+   after ``max_attempts`` crashed attempts;
+2. *watch*: for every attempt we run, renew its lease with the latest progress; if the table
+   says the job is no longer ours (dismissed, or handed to another attempt) or the wall-clock
+   limit passed, stop the worker: ``cancel`` file, then SIGTERM, then SIGKILL, each after
+   ``stop_grace_s``;
+3. *collect*: an ended attempt's outcome is written with a fenced ``finish`` (or ``lost``);
+   a result that lost the fence is deleted, so only the winning attempt's files stay;
+4. *claim*: while the executor has capacity, claim the oldest accepted job.
+
+It knows nothing of HTTP: the API only calls :meth:`wake` after a submit or a dismiss.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import socket
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from typing import Any
+
+from cem_service.executors import Executor, Handle
+from cem_service.settings import Settings
+from cem_service.store import JobStore
+
+__all__ = ["Supervisor"]
+
+log = logging.getLogger("cem_service.supervisor")
+LIMIT_SIGNALS = {"SIGXCPU": "cpu_time_limit", "SIGXFSZ": "output_size_limit"}
+
+
+@dataclass
+class _Running:
+    handle: Handle
+    last_beat: float = field(default_factory=time.monotonic)
+    progress: int = 0
+    progress_mtime: float = 0.0
+    stop_since: float | None = None  # monotonic time the stop sequence began
+    stop_reason: str | None = None  # "dismissed" | "lost" | "wall_clock_limit" | "shutdown"
+    stage: int = 0  # 0 none, 1 cancel file, 2 SIGTERM, 3 SIGKILL
+
+
+class Supervisor:
+    def __init__(self, settings: Settings, store: JobStore, executor: Executor) -> None:
+        self.settings = settings
+        self.store = store
+        self.executor = executor
+        self.worker_id = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+        self.running: dict[tuple[str, int], _Running] = {}
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.ticks = 0
+        self.last_tick = 0.0
+        self.last_error: str | None = None
+
+    # ---- lifecycle -----------------------------------------------------------------------
+    def start(self) -> None:
+        self.settings.work_dir.mkdir(parents=True, exist_ok=True)
+        self.settings.results_dir.mkdir(parents=True, exist_ok=True)
+        self._thread = threading.Thread(target=self._loop, name="cem-supervisor", daemon=True)
+        self._thread.start()
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    def discard_results(self, job: Any) -> None:
+        """Delete the result files of a dismissed job (open downloads keep their inode)."""
+        if job.status == "dismissed":
+            shutil.rmtree(self.settings.results_dir / job.id, ignore_errors=True)
+
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def stop(self, timeout: float = 30.0) -> None:
+        """Stop the loop; running attempts are stopped and their jobs released (not failed)."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.tick()
+                self.last_error = None
+            except Exception as exc:  # keep supervising; the table is the truth
+                self.last_error = repr(exc)
+                log.exception("supervisor tick failed")
+            self._wake.wait(self.settings.poll_s)
+            self._wake.clear()
+        self._shutdown()
+
+    def tick(self) -> None:
+        self._reap()
+        self._watch()
+        self._collect()
+        self.executor.maintain()
+        self._claim()
+        self.ticks += 1
+        self.last_tick = time.time()
+
+    # ---- steps ---------------------------------------------------------------------------
+    def _reap(self) -> None:
+        mine = set(self.running)
+        for job_id, attempt, owner in self._orphans():
+            if (job_id, attempt) in mine:
+                continue
+            status = self.store.lost(job_id=job_id, attempt=attempt, worker=None,
+                                     detail=f"lease of {owner} lost",
+                                     max_attempts=self.settings.max_attempts)
+            log.warning("job %s attempt %s orphaned (%s): now %s", job_id, attempt, owner, status)
+
+    def _orphans(self) -> list[tuple[str, int, str]]:
+        rows = self.store.db.read().execute(
+            "SELECT id, attempt, lease_owner, lease_expires FROM jobs WHERE status = 'running'"
+        ).fetchall()
+        now, host = time.time(), socket.gethostname()
+        out = []
+        for r in rows:
+            owner = r["lease_owner"] or ""
+            expired = r["lease_expires"] is None or r["lease_expires"] < now
+            h, _, rest = owner.partition(":")
+            pid = rest.partition(":")[0]
+            dead = (h == host and owner != self.worker_id and pid.isdigit()
+                    and not _pid_alive(int(pid)))
+            if expired or dead:
+                out.append((r["id"], r["attempt"], owner))
+        return out
+
+    def _watch(self) -> None:
+        if not self.running:
+            return
+        ids = sorted({job_id for job_id, _ in self.running})
+        rows = self.store.db.read().execute(
+            f"SELECT id, status, attempt, lease_owner FROM jobs WHERE id IN "
+            f"({','.join('?' * len(ids))})", ids).fetchall()
+        table = {r["id"]: r for r in rows}
+        now = time.monotonic()
+        for (job_id, attempt), r in self.running.items():
+            row = table.get(job_id)
+            ours = (row is not None and row["status"] == "running"
+                    and row["attempt"] == attempt and row["lease_owner"] == self.worker_id)
+            if not ours and r.stop_reason is None:
+                dismissed = row is not None and row["status"] == "dismissed"
+                self._begin_stop(r, "dismissed" if dismissed else "lost")
+            elif ours and r.stop_reason is None:
+                if now - r.handle.started > self.settings.limits.wall_s > 0:
+                    self._begin_stop(r, "wall_clock_limit")
+                self._beat(r, now)
+            self._advance_stop(r, now)
+
+    def _beat(self, r: _Running, now: float) -> None:
+        changed = self._read_progress(r)
+        if changed or now - r.last_beat >= self.settings.lease_s / 3:
+            ok = self.store.heartbeat(job_id=r.handle.job_id, attempt=r.handle.attempt,
+                                      worker=self.worker_id, lease_s=self.settings.lease_s,
+                                      progress=r.progress)
+            r.last_beat = now
+            if not ok:
+                self._begin_stop(r, "lost")
+
+    def _read_progress(self, r: _Running) -> bool:
+        path = r.handle.work_dir / "progress"
+        try:
+            mtime = path.stat().st_mtime
+            if mtime == r.progress_mtime:
+                return False
+            step, total = (int(x) for x in path.read_text().split())
+        except (OSError, ValueError):
+            return False
+        r.progress_mtime = mtime
+        pct = min(99, int(100 * step / total)) if total > 0 else 0
+        changed = pct != r.progress
+        r.progress = pct
+        return changed
+
+    def _begin_stop(self, r: _Running, reason: str) -> None:
+        r.stop_reason, r.stop_since = reason, time.monotonic()
+        log.info("stopping job %s attempt %s: %s", r.handle.job_id, r.handle.attempt, reason)
+
+    def _advance_stop(self, r: _Running, now: float) -> None:
+        if r.stop_since is None:
+            return
+        waited, grace = now - r.stop_since, self.settings.stop_grace_s
+        if r.stage < 1:
+            r.handle.request_stop()
+            r.stage = 1
+        if r.stage < 2 and waited >= grace:
+            r.handle.terminate()
+            r.stage = 2
+        if r.stage < 3 and waited >= 2 * grace:
+            r.handle.kill()
+            r.stage = 3
+
+    def _collect(self) -> None:
+        for key, r in list(self.running.items()):
+            outcome = r.handle.poll()
+            if outcome is None:
+                continue
+            del self.running[key]
+            try:
+                self._settle(r, outcome)
+            finally:
+                shutil.rmtree(r.handle.work_dir, ignore_errors=True)
+
+    def _settle(self, r: _Running, outcome: dict[str, Any]) -> None:
+        job_id, attempt = r.handle.job_id, r.handle.attempt
+        status, message = outcome.get("status"), str(outcome.get("message", ""))
+        fence = {"job_id": job_id, "attempt": attempt, "worker": self.worker_id}
+        won = False
+        if r.stop_reason in ("dismissed", "lost"):
+            self.store.end_attempt(job_id=job_id, attempt=attempt,
+                                   outcome="cancelled" if r.stop_reason == "dismissed"
+                                   else "stale", detail=message)
+        elif status == "successful":
+            won = self.store.finish(**fence, status="successful", message=message,
+                                    manifest=outcome["manifest"],
+                                    result_dir=outcome["result_dir"])
+        elif status == "failed":
+            self.store.finish(**fence, status="failed", message=message,
+                              failure=outcome.get("failure"))
+        elif r.stop_reason == "wall_clock_limit":
+            self.store.finish(**fence, status="failed", failure="wall_clock_limit",
+                              message=f"wall_clock_limit: stopped after "
+                              f"{self.settings.limits.wall_s:g} s")
+        elif r.stop_reason == "shutdown" or status == "cancelled":
+            self.store.lost(**fence, detail="server shut down", count_crash=False,
+                            max_attempts=self.settings.max_attempts)
+        elif outcome.get("signal") in LIMIT_SIGNALS:
+            failure = LIMIT_SIGNALS[outcome["signal"]]
+            self.store.finish(**fence, status="failed", failure=failure,
+                              message=f"{failure}: {message}")
+        else:
+            self.store.lost(**fence, detail=message, max_attempts=self.settings.max_attempts)
+        if not won and outcome.get("result_dir"):
+            shutil.rmtree(outcome["result_dir"], ignore_errors=True)
+
+    def _claim(self) -> None:
+        if self._stop.is_set():
+            return
+        while self.executor.capacity() > 0:
+            claim = self.store.claim(worker=self.worker_id, lease_s=self.settings.lease_s)
+            if claim is None:
+                return
+            work_dir = self.settings.work_dir / f"{claim.job_id}.{claim.attempt}"
+            shutil.rmtree(work_dir, ignore_errors=True)
+            work_dir.mkdir(parents=True)
+            spec = {"job_id": claim.job_id, "attempt": claim.attempt, "case": claim.case,
+                    "work_dir": str(work_dir.resolve()),
+                    "result_dir": str((self.settings.results_dir / claim.job_id
+                                       / str(claim.attempt)).resolve()),
+                    "limits": self.settings.limits.to_dict()}
+            handle = self.executor.start(spec)
+            self.running[(claim.job_id, claim.attempt)] = _Running(handle)
+
+    def _shutdown(self) -> None:
+        for r in self.running.values():
+            if r.stop_reason is None:
+                self._begin_stop(r, "shutdown")
+        deadline = time.monotonic() + 3 * self.settings.stop_grace_s + 2
+        while self.running and time.monotonic() < deadline:
+            now = time.monotonic()
+            for r in self.running.values():
+                self._advance_stop(r, now)
+            self._collect()
+            time.sleep(0.05)
+        self.executor.shutdown()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -1,0 +1,173 @@
+"""One job attempt in its own process: ``python -m cem_service.worker [--warm]``.
+
+The process reads one JSON *spec* line from stdin, runs the case and exits; it never runs a
+second job, so a crash, an out-of-memory or a Numba abort touches only its own attempt.
+With ``--warm`` it imports ``cem_core`` (and warms the Numba cache) *before* reading stdin,
+so a supervisor can keep one ready and hand it the next job without start-up delay.
+
+Spec: ``{"job_id", "attempt", "case", "work_dir", "result_dir", "limits": Limits.to_dict()}``.
+
+Protocol with the supervisor, all through files in ``work_dir`` (so it also works for a Dask
+worker on another machine that shares the data directory):
+
+- ``progress``: ``"<step> <total>"``, replaced atomically at most every 0.2 s;
+- ``cancel``: created by the supervisor; ``should_stop`` then answers True between chunks;
+- ``outcome.json``: written last, atomically: ``{"status": "successful" | "failed" |
+  "cancelled" | "crashed", "message", "failure", "manifest", "result_dir"}``.
+
+On success the outputs are closed, hashed, fsync'ed, and their directory is renamed
+(``os.replace``) from ``work_dir/out`` to ``result_dir``: a file is visible there only whole.
+A process without ``outcome.json`` (killed, segfault) is a crash for the supervisor.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import resource
+import shutil
+import signal
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+__all__ = ["apply_limits", "execute", "main", "write_atomic"]
+
+PR_SET_PDEATHSIG = 1
+
+
+def write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL us when the supervisor dies (no orphans after a server crash)."""
+    parent = int(os.environ.get("CEM_PARENT_PID", "0"))
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except OSError:
+        pass
+    if parent and os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(70)
+
+
+def apply_limits(limits: dict[str, Any]) -> None:
+    """Memory (RLIMIT_AS), CPU seconds from now (RLIMIT_CPU) and file size (RLIMIT_FSIZE)."""
+    if limits.get("memory_bytes"):
+        resource.setrlimit(resource.RLIMIT_AS, (limits["memory_bytes"],) * 2)
+    if limits.get("cpu_s"):
+        used = resource.getrusage(resource.RUSAGE_SELF)
+        cpu = int(used.ru_utime + used.ru_stime + limits["cpu_s"]) + 1
+        resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
+    if limits.get("output_bytes"):
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limits["output_bytes"],) * 2)
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class _Reporter:
+    """``progress`` and ``should_stop`` callbacks for ``cem_core.run``."""
+
+    def __init__(self, work_dir: Path) -> None:
+        self.work_dir = work_dir
+        self.cancel = work_dir / "cancel"
+        self.parent = os.getppid()
+        self._last = 0.0
+
+    def progress(self, step: int, total: int) -> None:
+        now = time.monotonic()
+        if now - self._last >= 0.2 or step >= total:
+            self._last = now
+            write_atomic(self.work_dir / "progress", f"{step} {total}")
+
+    def should_stop(self) -> bool:
+        return self.cancel.exists() or os.getppid() != self.parent
+
+
+def execute(spec: dict[str, Any]) -> dict[str, Any]:
+    """Run one attempt (limits already applied); returns the outcome (also written to disk)."""
+    from cem_core import load_case, run
+    from cem_core.errors import CaseError, NumericalError, RunCancelled
+    from cem_service import outputs
+
+    work_dir, result_dir = Path(spec["work_dir"]), Path(spec["result_dir"])
+    out = work_dir / "out"
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    reporter = _Reporter(work_dir)
+    outcome: dict[str, Any]
+    try:
+        case = load_case(spec["case"])
+        summary = run(case, out / "trajectory.h5", progress=reporter.progress,
+                      should_stop=reporter.should_stop)
+        outputs.derive(out, run_summary=summary.to_dict(),
+                       job={"id": spec["job_id"], "attempt": spec["attempt"]})
+        files = outputs.manifest(out)
+        for p in out.iterdir():
+            with open(p, "rb") as f:
+                os.fsync(f.fileno())
+        _fsync_dir(out)
+        result_dir.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(out, result_dir)
+        _fsync_dir(result_dir.parent)
+        outcome = {"status": "successful", "message": summary.message or "complete",
+                   "manifest": files, "result_dir": str(result_dir)}
+    except RunCancelled as exc:
+        outcome = {"status": "cancelled", "message": f"cancelled: {exc}"}
+    except CaseError as exc:
+        outcome = {"status": "failed", "failure": "invalid_case", "message": str(exc)}
+    except NumericalError as exc:
+        outcome = {"status": "failed", "failure": exc.cause, "message": str(exc)}
+    except MemoryError:
+        outcome = {"status": "crashed", "failure": "memory_limit",
+                   "message": f"out of memory (limit {spec['limits'].get('memory_bytes')} bytes)"}
+    except Exception as exc:
+        tail = traceback.format_exception_only(exc)[-1].strip()
+        outcome = {"status": "crashed", "failure": "worker_error", "message": tail[:500]}
+        traceback.print_exc()
+    write_atomic(work_dir / "outcome.json", json.dumps(outcome))
+    return outcome
+
+
+def _warm_up() -> None:
+    import cem_core
+
+    warm = getattr(cem_core, "warmup", None)
+    if callable(warm):
+        warm()
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    _die_with_parent()
+    if "--warm" in argv:
+        _warm_up()
+    line = sys.stdin.readline()
+    if not line.strip():
+        return 0  # the supervisor closed our stdin without a job: a spare retired
+    spec = json.loads(line)
+    work_dir = Path(spec["work_dir"])
+    work_dir.mkdir(parents=True, exist_ok=True)
+    write_atomic(work_dir / "pid", str(os.getpid()))
+    apply_limits(spec.get("limits", {}))
+    outcome = execute(spec)
+    return 0 if outcome["status"] != "crashed" else 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,159 @@
+"""The job table on its own: transitions, fencing, idempotency, quotas, tokens."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from cem_service.db import Database
+from cem_service.store import IdempotencyConflict, JobStore, TooManyActiveJobs
+from cem_service.tokens import TokenStore
+
+CASE = {"schema_version": 1, "dt": 1e-6}
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> JobStore:
+    return JobStore(Database(tmp_path / "jobs.sqlite3"))
+
+
+def submit(store: JobStore, owner: str = "alice", key: str | None = None, h: str = "h1",
+           max_active: int = 100):
+    return store.submit(owner=owner, process_id="cem-simulation", case=CASE, request_hash=h,
+                        idem_key=key, max_active=max_active)
+
+
+def test_pragmas_wal_and_full_sync(store: JobStore) -> None:
+    conn = store.db.read()
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert conn.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
+
+
+def test_submit_claim_finish_is_fenced(store: JobStore) -> None:
+    job, created = submit(store)
+    assert created and job.status == "accepted" and job.attempt == 0
+    claim = store.claim(worker="w1", lease_s=10)
+    assert claim is not None and claim.job_id == job.id and claim.attempt == 1
+    assert store.claim(worker="w2", lease_s=10) is None  # nothing else queued
+    assert store.heartbeat(job_id=job.id, attempt=1, worker="w1", lease_s=10, progress=40)
+    assert not store.heartbeat(job_id=job.id, attempt=1, worker="w2", lease_s=10, progress=50)
+    # lost lease: requeued, next claim is attempt 2; attempt 1 can no longer write
+    assert store.lost(job_id=job.id, attempt=1, worker=None, detail="x", max_attempts=3) == \
+        "accepted"
+    claim2 = store.claim(worker="w2", lease_s=10)
+    assert claim2 is not None and claim2.attempt == 2
+    assert not store.finish(job_id=job.id, attempt=1, worker="w1", status="successful",
+                            message="stale", manifest={"a": 1}, result_dir="/x")
+    assert store.finish(job_id=job.id, attempt=2, worker="w2", status="successful",
+                        message="ok", manifest={"a": 2}, result_dir="/y")
+    final = store.get(job.id)
+    assert final is not None
+    assert (final.status, final.progress, final.manifest, final.crashes) == \
+        ("successful", 100, {"a": 2}, 1)
+    outcomes = [a["outcome"] for a in store.attempts(job.id)]
+    assert outcomes == ["crashed", "successful"]
+
+
+def test_worker_lost_after_max_attempts(store: JobStore) -> None:
+    job, _ = submit(store)
+    for n in range(1, 4):
+        claim = store.claim(worker="w", lease_s=10)
+        assert claim is not None and claim.attempt == n
+        status = store.lost(job_id=job.id, attempt=n, worker="w", detail="boom", max_attempts=3)
+    assert status == "failed"
+    final = store.get(job.id)
+    assert final is not None and final.failure == "worker_lost" and final.crashes == 3
+    assert store.claim(worker="w", lease_s=10) is None
+
+
+def test_graceful_release_does_not_use_an_attempt(store: JobStore) -> None:
+    job, _ = submit(store)
+    for _ in range(5):
+        claim = store.claim(worker="w", lease_s=10)
+        assert claim is not None
+        assert store.lost(job_id=job.id, attempt=claim.attempt, worker="w", detail="shutdown",
+                          max_attempts=3, count_crash=False) == "accepted"
+    final = store.get(job.id)
+    assert final is not None and final.status == "accepted" and final.crashes == 0
+
+
+def test_expired_leases(store: JobStore) -> None:
+    job, _ = submit(store)
+    store.claim(worker="w", lease_s=0.01)
+    time.sleep(0.05)
+    assert store.expired() == [(job.id, 1)]
+
+
+def test_dismiss_queued_and_owner_isolation(store: JobStore) -> None:
+    job, _ = submit(store)
+    assert store.get(job.id, owner="bob") is None
+    assert store.dismiss(job.id, owner="bob") is None
+    found = store.dismiss(job.id, owner="alice")
+    assert found is not None and found[0].status == "dismissed" and found[1] == "accepted"
+    assert store.claim(worker="w", lease_s=10) is None
+
+
+def test_idempotency(store: JobStore) -> None:
+    a, created_a = submit(store, key="k1", h="same")
+    b, created_b = submit(store, key="k1", h="same")
+    assert created_a and not created_b and a.id == b.id
+    with pytest.raises(IdempotencyConflict):
+        submit(store, key="k1", h="other")
+    c, created_c = submit(store, owner="bob", key="k1", h="other")  # keys are per owner
+    assert created_c and c.id != a.id
+
+
+def test_active_job_quota(store: JobStore) -> None:
+    submit(store, max_active=2)
+    submit(store, max_active=2)
+    with pytest.raises(TooManyActiveJobs):
+        submit(store, max_active=2)
+    submit(store, owner="bob", max_active=2)
+
+
+def test_list_pages(store: JobStore) -> None:
+    ids = [submit(store)[0].id for _ in range(5)]
+    page1 = store.list_jobs(owner="alice", limit=3)
+    page2 = store.list_jobs(owner="alice", limit=3, after=(page1[-1].created, page1[-1].id))
+    got = [j.id for j in page1 + page2]
+    assert sorted(got) == sorted(ids) and len(set(got)) == 5
+    assert store.list_jobs(owner="bob") == []
+
+
+def test_concurrent_claims_never_share_a_job(tmp_path: Path) -> None:
+    db_path = tmp_path / "jobs.sqlite3"
+    store = JobStore(Database(db_path))
+    for _ in range(20):
+        submit(store)
+    claimed: list[str] = []
+    lock = threading.Lock()
+
+    def claimer(name: str) -> None:
+        own = JobStore(Database(db_path))
+        while (c := own.claim(worker=name, lease_s=10)) is not None:
+            with lock:
+                claimed.append(c.job_id)
+
+    threads = [threading.Thread(target=claimer, args=(f"w{i}",)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert len(claimed) == 20 and len(set(claimed)) == 20
+
+
+def test_tokens_hashed(tmp_path: Path) -> None:
+    db = Database(tmp_path / "jobs.sqlite3")
+    tokens = TokenStore(db, refresh_s=0)
+    assert not tokens.any()
+    t = tokens.create(owner="alice")
+    assert tokens.any() and tokens.owner_of(t) == "alice"
+    assert tokens.owner_of(t + "x") is None
+    raw = sqlite3.connect(db.path).execute("SELECT hash FROM tokens").fetchall()
+    assert t not in str(raw)
+    with pytest.raises(ValueError):
+        tokens.create(owner="anonymous")
