@@ -38,6 +38,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     crashes INTEGER NOT NULL DEFAULT 0,
     lease_owner TEXT,
     lease_expires REAL,
+    not_before REAL,
     manifest_json TEXT,
     result_dir TEXT,
     version INTEGER NOT NULL DEFAULT 1
@@ -63,6 +64,9 @@ CREATE TABLE IF NOT EXISTS tokens (
 );
 """
 
+# columns added after the first release: (name, declaration)
+MIGRATIONS: list[tuple[str, str]] = [("not_before", "REAL")]
+
 
 class Database:
     """Thread-local connections to one SQLite file."""
@@ -72,7 +76,12 @@ class Database:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.busy_timeout_s = busy_timeout_s
         self._local = threading.local()
-        self.connection().executescript(SCHEMA)
+        conn = self.connection()
+        conn.executescript(SCHEMA)
+        columns = {r[1] for r in conn.execute("PRAGMA table_info(jobs)")}
+        for name, decl in MIGRATIONS:
+            if name not in columns:
+                conn.execute(f"ALTER TABLE jobs ADD COLUMN {name} {decl}")
 
     def connection(self) -> sqlite3.Connection:
         conn: sqlite3.Connection | None = getattr(self._local, "conn", None)

@@ -44,6 +44,7 @@ class Settings:
     # durability
     lease_s: float = 15.0  # a running job's lease; renewed every lease_s / 3
     max_attempts: int = 3  # crashed attempts before a job fails with worker_lost
+    retry_backoff_s: float = 0.5  # a crashed job waits 0.5 s, 1 s, 2 s ... before its retry
     poll_s: float = 0.1  # supervisor tick
     stop_grace_s: float = 3.0  # cancel file -> SIGTERM -> SIGKILL, each after this long
     # quotas

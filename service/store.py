@@ -201,7 +201,8 @@ class JobStore:
         with self.db.write() as conn:
             row = conn.execute(
                 "SELECT id, attempt, case_json FROM jobs WHERE status = 'accepted'"
-                " ORDER BY created, id LIMIT 1"
+                " AND (not_before IS NULL OR not_before <= ?) ORDER BY created, id LIMIT 1",
+                (now,),
             ).fetchone()
             if row is None:
                 return None
@@ -258,12 +259,13 @@ class JobStore:
 
     def lost(
         self, *, job_id: str, attempt: int, worker: str | None, detail: str, max_attempts: int,
-        count_crash: bool = True,
+        count_crash: bool = True, backoff_s: float = 0.0,
     ) -> str | None:
         """Give a running job back: requeue it, or fail it with ``worker_lost``.
 
         ``count_crash=False`` is a graceful release (shutdown) that does not use up an attempt.
-        ``worker=None`` matches any lease owner (the reaper). Returns the new status or None.
+        ``worker=None`` matches any lease owner (the reaper). A requeued job is not claimed
+        again for ``backoff_s * 2**(crashes - 1)`` seconds. Returns the new status or None.
         """
         now = time.time()
         with self.db.write() as conn:
@@ -281,12 +283,14 @@ class JobStore:
             else:
                 status, failure = "accepted", None
                 message = f"requeued after attempt {attempt}: {detail}"
+            delay = backoff_s * 2 ** (crashes - 1) if count_crash and crashes else 0.0
             conn.execute(
                 "UPDATE jobs SET status = ?, crashes = ?, failure = ?, message = ?,"
-                " lease_owner = NULL, lease_expires = NULL, updated = ?,"
+                " lease_owner = NULL, lease_expires = NULL, updated = ?, not_before = ?,"
                 " finished = CASE WHEN ? = 'failed' THEN ? ELSE NULL END,"
                 " version = version + 1 WHERE id = ?",
-                (status, crashes, failure, message, now, status, now, job_id),
+                (status, crashes, failure, message, now, now + min(delay, 60.0), status, now,
+                 job_id),
             )
             self._end_attempt(conn, job_id, attempt, "crashed" if count_crash else "released",
                               detail, now)

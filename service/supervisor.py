@@ -117,7 +117,8 @@ class Supervisor:
                 continue
             status = self.store.lost(job_id=job_id, attempt=attempt, worker=None,
                                      detail=f"lease of {owner} lost",
-                                     max_attempts=self.settings.max_attempts)
+                                     max_attempts=self.settings.max_attempts,
+                                     backoff_s=self.settings.retry_backoff_s)
             log.warning("job %s attempt %s orphaned (%s): now %s", job_id, attempt, owner, status)
 
     def _orphans(self) -> list[tuple[str, int, str]]:
@@ -241,7 +242,8 @@ class Supervisor:
             self.store.finish(**fence, status="failed", failure=failure,
                               message=f"{failure}: {message}")
         else:
-            self.store.lost(**fence, detail=message, max_attempts=self.settings.max_attempts)
+            self.store.lost(**fence, detail=message, max_attempts=self.settings.max_attempts,
+                            backoff_s=self.settings.retry_backoff_s)
         if not won and outcome.get("result_dir"):
             shutil.rmtree(outcome["result_dir"], ignore_errors=True)
 

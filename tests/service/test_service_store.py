@@ -157,3 +157,13 @@ def test_tokens_hashed(tmp_path: Path) -> None:
     assert t not in str(raw)
     with pytest.raises(ValueError):
         tokens.create(owner="anonymous")
+
+
+def test_crashed_job_waits_for_its_backoff(store: JobStore) -> None:
+    job, _ = submit(store)
+    store.claim(worker="w", lease_s=10)
+    store.lost(job_id=job.id, attempt=1, worker="w", detail="x", max_attempts=3, backoff_s=0.3)
+    assert store.claim(worker="w", lease_s=10) is None
+    time.sleep(0.35)
+    claim = store.claim(worker="w", lease_s=10)
+    assert claim is not None and claim.attempt == 2

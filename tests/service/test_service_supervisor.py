@@ -95,6 +95,7 @@ class FakeExecutor:
 def make(tmp_path: Path, script: list[str], **kw: Any) -> tuple[Supervisor, JobStore,
                                                                   FakeExecutor]:
     settings = Settings(data_dir=tmp_path, stop_grace_s=kw.pop("grace", 0.05), lease_s=5,
+                        retry_backoff_s=0.0,
                         max_attempts=3, **kw)
     store = JobStore(Database(settings.db_path))
     ex = FakeExecutor(script)

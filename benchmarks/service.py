@@ -1,0 +1,166 @@
+"""Benchmark of the job service: ``python benchmarks/service.py [--write]``.
+
+Measures, against a real ``cem serve`` subprocess on 127.0.0.1 (local executor, 2 workers):
+
+1. submit-to-running latency with a warm worker: POST, then poll the status every 2 ms until
+   it reads ``running`` (target < 200 ms);
+2. p50/p95 of ``GET /jobs/{id}`` while 2 jobs run (target p95 < 20 ms);
+3. the service's overhead on a job of about 10 s: (submit-to-successful time seen by the
+   client) / (``cem_core.run`` of the same case in a fresh process) - 1 (target < 2 %).
+
+``--write`` replaces the service section of ``benchmarks/RESULTS.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "service"))
+
+from conftest import Server  # noqa: E402
+
+BEGIN, END = "<!-- service:begin -->", "<!-- service:end -->"
+
+
+def case_of_duration(seconds: float) -> dict[str, Any]:
+    """The ``rebound`` example stretched to run about ``seconds`` of wall time."""
+    from cem_core import example_case
+
+    case = example_case("rebound")
+    probe = dict(case)
+    t0 = time.perf_counter()
+    _direct_run(probe)
+    base = time.perf_counter() - t0
+    case["duration"] = float(case["duration"]) * max(1.0, seconds / max(base, 1e-3))
+    return case
+
+
+def _direct_run(case: dict[str, Any]) -> float:
+    """Wall time of ``cem_core.run`` of ``case`` in a fresh interpreter (like a worker)."""
+    code = ("import json,sys,time,tempfile,pathlib;from cem_core import run,load_case;"
+            "c=load_case(json.loads(sys.stdin.read()));d=pathlib.Path(tempfile.mkdtemp());"
+            "t=time.perf_counter();run(c,d/'t.h5');print(time.perf_counter()-t)")
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], input=json.dumps(case).encode(), check=True,
+                   capture_output=True)
+    return time.perf_counter() - t0
+
+
+def submit(c: httpx.Client, case: dict[str, Any]) -> str:
+    r = c.post("/processes/cem-simulation/execution", json={"inputs": {"case": case}})
+    r.raise_for_status()
+    return str(r.json()["jobID"])
+
+
+def wait(c: httpx.Client, job_id: str, statuses: tuple[str, ...], poll: float,
+         timeout: float = 600) -> float:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if c.get(f"/jobs/{job_id}").json()["status"] in statuses:
+            return time.perf_counter()
+        time.sleep(poll)
+    raise TimeoutError(job_id)
+
+
+def bench(short_s: float, long_s: float) -> dict[str, Any]:
+    data = Path(tempfile.mkdtemp(prefix="cem-bench-"))
+    server = Server(data, env={"CEM_WORKERS": "2", "CEM_POLL_S": "0.05"}).start()
+    out: dict[str, Any] = {}
+    try:
+        with server.client() as c:
+            warm = case_of_duration(short_s)
+            wait(c, submit(c, warm), ("successful",), 0.1)  # fills the Numba cache
+            lat = []
+            for _ in range(5):
+                time.sleep(3.0)  # let the warm spares finish importing
+                t0 = time.perf_counter()
+                job = submit(c, warm)
+                lat.append(wait(c, job, ("running", "successful"), 0.002) - t0)
+                wait(c, job, ("successful",), 0.1)
+            out["submit_to_running_ms"] = {"median": 1e3 * statistics.median(lat),
+                                           "max": 1e3 * max(lat), "n": len(lat)}
+            long_case = case_of_duration(long_s)
+            time.sleep(3.0)
+            jobs = [submit(c, long_case), submit(c, long_case)]
+            wait(c, jobs[1], ("running",), 0.01)
+            times = []
+            for k in range(400):
+                t0 = time.perf_counter()
+                c.get(f"/jobs/{jobs[k % 2]}").raise_for_status()
+                times.append(1e3 * (time.perf_counter() - t0))
+            q = statistics.quantiles(times, n=100)
+            out["status_ms"] = {"p50": q[49], "p95": q[94], "n": len(times)}
+            for j in jobs:
+                wait(c, j, ("successful",), 0.1)
+            direct = statistics.median(_direct_run(long_case) for _ in range(2))
+            time.sleep(3.0)
+            served = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                job = submit(c, long_case)
+                served.append(wait(c, job, ("successful",), 0.05) - t0)
+                time.sleep(3.0)
+            svc = statistics.median(served)
+            out["overhead"] = {"direct_s": direct, "service_s": svc,
+                               "fraction": svc / direct - 1}
+    finally:
+        server.stop()
+    out["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    return out
+
+
+def write_results(res: dict[str, Any]) -> None:
+    path = ROOT / "benchmarks" / "RESULTS.md"
+    lat, st, ov = res["submit_to_running_ms"], res["status_ms"], res["overhead"]
+    section = "\n".join([
+        BEGIN,
+        "## Job service (`python benchmarks/service.py --write`)",
+        "",
+        f"Machine: {res['machine']}; local executor, 2 workers with warm spares, real uvicorn.",
+        "",
+        "| measure | value | target |",
+        "| --- | --- | --- |",
+        f"| submit → running, warm worker (median / max of {lat['n']}) | "
+        f"{lat['median']:.0f} / {lat['max']:.0f} ms | < 200 ms |",
+        f"| `GET /jobs/{{id}}` while 2 jobs run, p50 / p95 of {st['n']} | "
+        f"{st['p50']:.1f} / {st['p95']:.1f} ms | p95 < 20 ms |",
+        f"| overhead on a {ov['direct_s']:.1f} s job (service {ov['service_s']:.2f} s vs "
+        f"direct {ov['direct_s']:.2f} s) | {100 * ov['fraction']:.1f} % | < 2 % |",
+        END,
+    ])
+    text = path.read_text() if path.exists() else "# Benchmark results\n"
+    if BEGIN in text and END in text:
+        text = text[:text.index(BEGIN)] + section + text[text.index(END) + len(END):]
+    else:
+        text = text.rstrip() + "\n\n" + section + "\n"
+    path.write_text(text)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--write", action="store_true", help="update benchmarks/RESULTS.md")
+    ap.add_argument("--short", type=float, default=2.0, help="seconds of the latency job")
+    ap.add_argument("--long", type=float, default=10.0, help="seconds of the overhead job")
+    args = ap.parse_args()
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba-cache"))
+    res = bench(args.short, args.long)
+    print(json.dumps(res, indent=1))
+    if args.write:
+        write_results(res)
+
+
+if __name__ == "__main__":
+    main()
