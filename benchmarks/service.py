@@ -30,7 +30,7 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "service"))
 
-from conftest import Server  # noqa: E402
+from svc_harness import Server  # noqa: E402
 
 BEGIN, END = "<!-- service:begin -->", "<!-- service:end -->"
 
@@ -118,7 +118,8 @@ def bench(short_s: float, long_s: float) -> dict[str, Any]:
                                "fraction": svc / direct - 1}
     finally:
         server.stop()
-    out["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    out["machine"] = (f"{platform.machine()}, {os.cpu_count()} cores, "
+                      f"Python {platform.python_version()}")
     return out
 
 

@@ -137,6 +137,17 @@ class LocalExecutor:
         self.spares: list[subprocess.Popen[bytes]] = []
         self._spawn_failures = 0
         self._next_spawn = 0.0
+        self.primer: subprocess.Popen[bytes] | None = None
+        self._prime()
+
+    def _prime(self) -> None:
+        """Fill this version's Numba cache once, in the background (``worker --prime``)."""
+        marker = Path(self.env["NUMBA_CACHE_DIR"]) / ".primed"
+        if not marker.exists():
+            cmd = [sys.executable, "-m", "cem_service.worker", "--prime", str(marker)]
+            with open(self.log_path, "ab") as log:
+                self.primer = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
+                                               stderr=log, env=self.env, close_fds=True)
 
     def _spawn(self, warm: bool) -> subprocess.Popen[bytes]:
         cmd = [sys.executable, "-m", "cem_service.worker", *(["--warm"] if warm else [])]
@@ -183,6 +194,8 @@ class LocalExecutor:
         return handle
 
     def shutdown(self) -> None:
+        if self.primer is not None and self.primer.poll() is None:
+            self.primer.kill()
         for proc in self.spares:
             if proc.poll() is None and proc.stdin is not None:
                 with contextlib.suppress(OSError):

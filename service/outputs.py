@@ -122,9 +122,11 @@ def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -
     _write(out_dir / "events.json", json.dumps(ev))
     cols = ["step", "time", "i", "j", "x", "y", "mode", "width"]
     _write(out_dir / "events.csv", _csv(cols, [[r[c] for c in cols] for r in ev["breaks"]]))
+    run_info = {k: _text(v) for k, v in run_summary.items()}
+    run_info["out_path"] = "trajectory.h5"  # the worker's temporary path means nothing here
     summary = {
         "job": job,
-        "run": {k: _text(v) for k, v in run_summary.items()},
+        "run": run_info,
         "provenance": provenance,
         "file_status": root,
         "energy_balance_error": _text(run_summary.get("energy_balance_error")),

@@ -40,6 +40,7 @@ class Settings:
     executor: Literal["local", "dask"] = "local"
     scheduler: str | None = None  # Dask scheduler address; None starts a LocalCluster
     numba_threads: int = 1  # NUMBA_NUM_THREADS of each worker subprocess
+    numba_cache_root: Path | None = None  # default: <data_dir>/numba-cache
     warm_spares: bool = True  # keep a pre-imported worker ready for the next job
     # durability
     lease_s: float = 15.0  # a running job's lease; renewed every lease_s / 3
@@ -69,7 +70,7 @@ class Settings:
 
     def numba_cache_dir(self, version: str) -> Path:
         """One Numba cache per cem version: machine code of another version is never loaded."""
-        return self.data_dir / "numba-cache" / version
+        return (self.numba_cache_root or self.data_dir / "numba-cache") / version
 
     @classmethod
     def from_env(cls, env: dict[str, str] | None = None, **overrides: Any) -> Settings:
@@ -89,8 +90,9 @@ class Settings:
         if limit_values:
             base = values.get("limits", Limits())
             values["limits"] = dataclasses.replace(base, **limit_values)
-        if "data_dir" in values:
-            values["data_dir"] = Path(values["data_dir"])
+        for name in ("data_dir", "numba_cache_root"):
+            if values.get(name) is not None:
+                values[name] = Path(values[name])
         return cls(**values)
 
 

@@ -125,7 +125,7 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
         result_dir.parent.mkdir(parents=True, exist_ok=True)
         os.replace(out, result_dir)
         _fsync_dir(result_dir.parent)
-        outcome = {"status": "successful", "message": summary.message or "complete",
+        outcome = {"status": "successful", "message": str(summary.message or "complete"),
                    "manifest": files, "result_dir": str(result_dir)}
     except RunCancelled as exc:
         outcome = {"status": "cancelled", "message": f"cancelled: {exc}"}
@@ -145,16 +145,37 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
 
 
 def _warm_up() -> None:
+    """Import everything a run needs, and load the compiled kernels if the core can."""
+    import h5py  # noqa: F401
+
     import cem_core
+    from cem_service import outputs  # noqa: F401
 
     warm = getattr(cem_core, "warmup", None)
     if callable(warm):
         warm()
 
 
+def prime(marker: Path) -> None:
+    """Compile the kernels into ``NUMBA_CACHE_DIR`` by running two tiny examples."""
+    import tempfile
+
+    from cem_core import example_case, load_case, run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("rebound", "uniaxial-type1"):
+            case = example_case(name)
+            case["duration"] = min(float(case["duration"]), 20 * float(case["dt"]))
+            run(load_case(case), Path(tmp) / f"{name}.h5")
+    marker.write_text(time.strftime("%Y-%m-%dT%H:%M:%S"))
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _die_with_parent()
+    if argv[:1] == ["--prime"]:
+        prime(Path(argv[1]))
+        return 0
     if "--warm" in argv:
         _warm_up()
     line = sys.stdin.readline()

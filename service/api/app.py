@@ -13,7 +13,7 @@ from fastapi.openapi.utils import get_openapi
 
 from cem_service.api import routes_core, routes_jobs, routes_results
 from cem_service.api.deps import ServiceState
-from cem_service.api.problems import install
+from cem_service.api.problems import BodyLimit, install
 from cem_service.db import Database
 from cem_service.settings import Settings
 from cem_service.store import JobStore
@@ -84,10 +84,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     from cem_service import __version__
 
     app = FastAPI(title="cem job service", version=__version__, lifespan=lifespan,
-                  max_body_size=settings.max_body_bytes,
                   description="OGC API - Processes - Part 1: Core 1.0 for CEM cases, with "
                               "Idempotency-Key, ETags, server-sent events, /health, /ready.")
     install(app)
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.include_router(routes_core.router)
     app.include_router(routes_jobs.router)
     app.include_router(routes_results.router)

@@ -7,6 +7,7 @@ problem documents. Extra members (``errors``, ``limit`` ...) follow RFC 9457 §3
 
 from __future__ import annotations
 
+import json
 import logging
 from typing import Any
 
@@ -15,7 +16,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-__all__ = ["OGC", "PROBLEM_JSON", "Problem", "install", "problem_responses"]
+__all__ = ["OGC", "PROBLEM_JSON", "BodyLimit", "Problem", "install", "problem_responses"]
 
 log = logging.getLogger("cem_service.api")
 PROBLEM_JSON = "application/problem+json"
@@ -101,6 +102,47 @@ def install(app: FastAPI) -> None:
         log.exception("unhandled error on %s", request.url.path)
         return _respond(request, Problem(500, "internal", "Internal server error",
                                          type(exc).__name__))
+
+
+class BodyLimit:
+    """ASGI middleware: request bodies over ``limit`` bytes get 413 problem+json.
+
+    A declared ``Content-Length`` over the limit is refused before reading; a streamed body
+    is counted and stopped with an HTTP 413 error, which the handlers turn into a problem.
+    (Starlette's own limiter answers in text/plain outside the exception handlers.)
+    """
+
+    def __init__(self, app: Any, limit: int) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope.get("headers") or []).get(b"content-length", b"")
+        if declared.isdigit() and int(declared) > self.limit:
+            body = json.dumps(self._problem().body(scope["path"])).encode()
+            await send({"type": "http.response.start", "status": 413, "headers": [
+                (b"content-type", PROBLEM_JSON.encode()),
+                (b"content-length", str(len(body)).encode()), (b"connection", b"close")]})
+            await send({"type": "http.response.body", "body": body})
+            return
+        seen = 0
+
+        async def counted() -> Any:
+            nonlocal seen
+            message = await receive()
+            seen += len(message.get("body", b""))
+            if seen > self.limit:
+                raise StarletteHTTPException(413, self._problem().detail)
+            return message
+
+        await self.app(scope, counted, send)
+
+    def _problem(self) -> Problem:
+        return Problem(413, "too-large", "Request body too large",
+                       f"the body exceeds the server's max_body_bytes = {self.limit}",
+                       limit="max_body_bytes", allowed=self.limit)
 
 
 def problem_responses(*codes: int) -> dict[int | str, dict[str, Any]]:

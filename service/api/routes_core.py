@@ -64,7 +64,8 @@ def process_description() -> dict[str, Any]:
             "outputs": outputs}
 
 
-@router.get("/", response_model=LandingPage, tags=["core"])
+@router.get("/", response_model=LandingPage, tags=["core"],
+            response_model_exclude_none=True)
 def landing() -> dict[str, Any]:
     """The landing page, with links to the API definition, conformance, processes and jobs."""
     return {
@@ -90,7 +91,8 @@ def conformance() -> dict[str, Any]:
     return {"conformsTo": CONFORMANCE}
 
 
-@router.get("/processes", response_model=ProcessList, tags=["processes"])
+@router.get("/processes", response_model=ProcessList, tags=["processes"],
+            response_model_exclude_none=True)
 def processes() -> dict[str, Any]:
     return {"processes": [_summary()],
             "links": [{"href": "/processes", "rel": "self", "type": "application/json"}]}

@@ -96,7 +96,8 @@ def _parse_cursor(text: str) -> tuple[float, str]:
         raise Problem(400, "invalid-parameter", "Invalid parameter", "bad 'page' cursor") from exc
 
 
-@router.get("/jobs", response_model=JobList, responses=problem_responses(400, 401))
+@router.get("/jobs", response_model=JobList, responses=problem_responses(400, 401),
+            response_model_exclude_none=True)
 def list_jobs(
     request: Request, state: State, owner: Owner,
     status: Annotated[list[str] | None, Query()] = None,

@@ -79,13 +79,20 @@ def _negotiate(entry: dict[str, Any], accept: str | None, f: str | None) -> dict
     return entry
 
 
-@router.api_route("/jobs/{jobID}/results/{outputID}", methods=["GET", "HEAD"],
-                  responses={200: {"description": "The output file", "content": {
-                      "application/x-hdf5": {}, "application/xml": {},
-                      "application/json": {}, "text/csv": {}}},
-                      206: {"description": "Partial content (Range)"},
-                      416: {"description": "Range not satisfiable"},
-                      **problem_responses(304, 400, 401, 404, 410, 422, 500)})
+_OUTPUT_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {"description": "The output file", "content": {
+        "application/x-hdf5": {}, "application/xml": {}, "application/json": {},
+        "text/csv": {}}},
+    206: {"description": "Partial content (Range)"},
+    416: {"description": "Range not satisfiable"},
+    **problem_responses(304, 400, 401, 404, 410, 422, 500),
+}
+
+
+@router.head("/jobs/{jobID}/results/{outputID}", operation_id="head_output",
+             responses=_OUTPUT_RESPONSES)
+@router.get("/jobs/{jobID}/results/{outputID}", operation_id="get_output",
+            responses=_OUTPUT_RESPONSES)
 def output(job: Job, outputID: str,
            accept: Annotated[str | None, Header()] = None,
            if_none_match: Annotated[str | None, Header()] = None,

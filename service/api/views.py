@@ -30,12 +30,13 @@ def status_info(job: JobRecord) -> dict[str, Any]:
     if job.status == "successful":
         links.append({"href": f"{base}/results", "rel": "http://www.opengis.net/def/rel/ogc/1.0/results",
                       "type": "application/json", "title": "Results"})
-    return {
+    info = {
         "jobID": job.id, "processID": job.process_id, "type": "process", "status": job.status,
         "message": job.message, "created": iso(job.created), "started": iso(job.started),
         "finished": iso(job.finished), "updated": iso(job.updated), "progress": job.progress,
         "attempt": job.attempt, "failure": job.failure, "links": links,
     }
+    return {k: v for k, v in info.items() if v is not None}  # OGC dates are never null
 
 
 def status_etag(job: JobRecord) -> str:

@@ -126,7 +126,7 @@ def test_success_commits_manifest(tmp_path: Path) -> None:
 
 
 def test_crash_then_success_on_attempt_2(tmp_path: Path) -> None:
-    sup, store, ex = make(tmp_path, ["crash", "ok"])
+    sup, store, _ = make(tmp_path, ["crash", "ok"])
     job_id = submit(store)
     run_ticks(sup, 8)
     job = store.get(job_id)
@@ -179,7 +179,7 @@ def test_dismiss_running_stops_worker(tmp_path: Path, behaviour: str,
 
 
 def test_wall_clock_limit(tmp_path: Path) -> None:
-    sup, store, ex = make(tmp_path, ["hang"], limits=Limits(wall_s=0.05))
+    sup, store, _ = make(tmp_path, ["hang"], limits=Limits(wall_s=0.05))
     job_id = submit(store)
     run_ticks(sup, 30, sleep=0.01)
     job = store.get(job_id)

@@ -1,0 +1,111 @@
+"""A real ``cem serve`` (uvicorn) in a subprocess on 127.0.0.1, and bounded wait helpers.
+
+A plain module (not ``conftest``) so that tests and ``benchmarks/service.py`` can import it
+by a name no other test directory uses."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[2]
+NUMBA_CACHE = os.environ.get("NUMBA_CACHE_DIR", str(ROOT / ".numba-cache"))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Server:
+    """``python -m cem_service serve`` with ``CEM_*`` settings; restartable on the same data."""
+
+    def __init__(self, data_dir: Path, env: dict[str, str] | None = None,
+                 args: list[str] | None = None) -> None:
+        self.data_dir = data_dir
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.env = {**os.environ, "NUMBA_CACHE_DIR": NUMBA_CACHE, "CEM_POLL_S": "0.05",
+                    "CEM_NUMBA_CACHE_ROOT": NUMBA_CACHE,
+                    "CEM_LEASE_S": "4", "CEM_STOP_GRACE_S": "1", **(env or {})}
+        self.args = args or []
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.log = data_dir / "server.log"
+
+    def start(self, timeout: float = 60.0) -> Server:
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        cmd = [sys.executable, "-m", "cem_service", "serve", "--port", str(self.port),
+               "--data-dir", str(self.data_dir), "--log-level", "warning", *self.args]
+        with open(self.log, "ab") as log:
+            self.proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=log,
+                                         cwd=self.data_dir)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited {self.proc.returncode}:\n{self.tail()}")
+            try:
+                if httpx.get(self.url + "/ready", timeout=1).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        raise TimeoutError(f"server not ready after {timeout} s:\n{self.tail()}")
+
+    def tail(self, n: int = 60) -> str:
+        try:
+            return "\n".join(self.log.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return ""
+
+    def client(self, token: str | None = None) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return httpx.Client(base_url=self.url, headers=headers, timeout=30)
+
+    def kill(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGKILL)
+            self.proc.wait(10)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+def wait_for(fn: Callable[[], Any], timeout: float = 60.0, interval: float = 0.1,
+             what: str = "condition") -> Any:
+    """Call ``fn`` until it returns something truthy; fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = fn()
+        if value:
+            return value
+        time.sleep(interval)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def wait_status(client: httpx.Client, job_id: str, statuses: tuple[str, ...],
+                timeout: float = 90.0) -> dict[str, Any]:
+    def check() -> dict[str, Any] | None:
+        info = client.get(f"/jobs/{job_id}").json()
+        return info if info["status"] in statuses else None
+
+    return wait_for(check, timeout, what=f"job {job_id} in {statuses}")
+
+
+def submit(client: httpx.Client, case: dict[str, Any], **headers: str) -> httpx.Response:
+    return client.post("/processes/cem-simulation/execution", json={"inputs": {"case": case}},
+                       headers=headers)
