@@ -12,17 +12,46 @@ a 2-core machine, and our step loop enters a parallel region every step.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import types
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 if "NUMBA_THREADING_LAYER" not in os.environ:
     os.environ["NUMBA_THREADING_LAYER"] = "omp"
 
-import numba
 
-__all__ = ["kernel", "parallel_kernel", "prange", "threading_layer"]
+def _kernel_cache_dir() -> str:
+    """NUMBA_CACHE_DIR (or ~/.cache/cem/numba) / a digest of the kernel sources.
+
+    Numba checks only the timestamp of a function's own file, so a caller's cached machine
+    code keeps an old copy of an inlined callee after the callee's file changes. Keying the
+    directory on every kernel source makes a changed kernel set start a fresh cache.
+    """
+    root = Path(__file__).parent
+    digest = hashlib.sha256()
+    sources = [
+        root / "jit.py",
+        root / "status.py",
+        *root.glob("contact/*.py"),
+        *root.glob("dynamics/*.py"),
+    ]
+    for path in sorted(sources):
+        digest.update(path.read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or str(Path.home() / ".cache" / "cem" / "numba")
+    return str(Path(base) / f"cem-{digest.hexdigest()[:16]}")
+
+
+CACHE_DIR = _kernel_cache_dir()
+os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
+
+import numba  # noqa: E402
+
+numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this module
+
+__all__ = ["CACHE_DIR", "kernel", "parallel_kernel", "prange", "threading_layer"]
 
 prange = numba.prange
 

@@ -153,8 +153,11 @@ def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt_n, eta_dt_s):
 
 
 @kernel
-def _record(res, a, b, code):
-    """Widths, break position and the new region for a classified piece [a, b]."""
+def _record(res, a, b, code, tol):
+    """Widths, break position and the new region for a classified piece [a, b].
+
+    A piece starting within ``tol`` [cm] of the last interval's end extends that interval.
+    """
     length = b - a
     if code == 1 or code == 2:
         res[R_WI] += length
@@ -169,7 +172,7 @@ def _record(res, a, b, code):
     if code == 0:
         return
     n = int(res[R_NREG])
-    if n > 0 and a <= res[R_REG + 2 * n - 1] + 1e-15 * (abs(a) + length):
+    if n > 0 and a <= res[R_REG + 2 * n - 1] + tol:
         res[R_REG + 2 * n - 1] = b
         return
     if n == MAX_INTERVALS:
@@ -324,7 +327,7 @@ def _exact(
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, xm))
         if code == 1 or code == 2 or code == 3:
             _accumulate(res, a, b, code, 1.0 if fs >= 0.0 else -1.0, coef, prm, eta_dt_n, eta_dt_s)
-        _record(res, a, b, code)
+        _record(res, a, b, code, 2.0 * tiny)
 
 
 @kernel
@@ -352,4 +355,4 @@ def _sampled(res, lo, hi, n, coef, prm, eta_dt_n, eta_dt_s, a0, a1, a2, s0, s1, 
             res[R_MS] += h * fs * x
             res[R_U] += h * (0.5 * kn * un * un + 0.5 * ks * us * us)
             res[R_DISS] += h * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
-        _record(res, x - 0.5 * h, x + 0.5 * h, code)
+        _record(res, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h)

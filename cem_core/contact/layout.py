@@ -39,7 +39,7 @@ Result row (per contact, rewritten every step)::
     R_NREG, R_REG     the new region: count and intervals, copied into H_III by the caller
 """
 
-MAX_INTERVALS = 4
+MAX_INTERVALS = 8
 
 P_KN, P_KS, P_ZETA_N, P_ZETA_S, P_MU, P_C = 0, 1, 2, 3, 4, 5
 N_PARAMS = 6

@@ -179,7 +179,7 @@ def wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, op
     """Process element-wall contact row k (element ei[k], wall wi[k]); CEM_MODEL.md §3.
 
     walls = (a [cm], normal N_w, tangent, length [cm], velocity [cm/s], active): a wall is
-    the segment a + s*tangent, 0 <= s <= length (length = inf for a line), whose unit normal
+    the segment a + s*tangent, 0 <= s <= length (length = inf: a line, any s), whose unit normal
     N_w points to the side where elements are.
     """
     dt, n_sample, variant, use_c0, theta_max = opts
@@ -193,7 +193,7 @@ def wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, op
     s = rx * w_t[w, 0] + ry * w_t[w, 1]
     gap = rx * w_n[w, 0] + ry * w_n[w, 1]
     delta = r[i] - gap
-    inside = w_on[w] != 0 and 0.0 <= s <= w_len[w]
+    inside = w_on[w] != 0 and (0.0 <= s <= w_len[w] or w_len[w] == math.inf)
     enx, eny = -w_n[w, 0], -w_n[w, 1]
     etx, ety = -eny, enx
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:

@@ -92,7 +92,7 @@ class Simulation:
         n_sample: int = 0,
         variant: int = 0,
         use_c0: bool = False,
-        theta_max: float = 1.2,
+        theta_max: float = 1.45,
         skin: float | None = None,
         loads: Loads | None = None,
         cons_mask: np.ndarray | None = None,

@@ -90,7 +90,8 @@ def wall_candidates(x, r, w_a, w_n, w_t, w_len, w_on, gap):
             ry = x[i, 1] - w_a[w, 1]
             h = rx * w_n[w, 0] + ry * w_n[w, 1]
             s = rx * w_t[w, 0] + ry * w_t[w, 1]
-            if -r[i] < h < r[i] + gap and -gap <= s <= w_len[w] + gap:
+            along = w_len[w] == np.inf or -gap <= s <= w_len[w] + gap
+            if -r[i] < h < r[i] + gap and along:
                 out[k] = i * nw + w
                 k += 1
     return out[:k]

@@ -1,0 +1,230 @@
+"""The paper's experiments as cases (Hisatake, Murakami & Mori, sec. 3; CEM_MODEL.md §1.6).
+
+Every example is a plain case dict, printed by ``cem example NAME`` and run by
+``cem run NAME -o OUT.h5``. Where the paper is silent, the choice is written next to it.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from typing import Any
+
+# Table 1 (uniaxial compression), element-element; mu = "u" 0.0 (A17)
+TABLE1 = {"kn": 1.0e7, "ks": 0.25e7, "zeta_n": 1.0, "zeta_s": 1.0, "mu": 0.0, "cohesion": 1.0e5}
+# Table 2 (slope); element-element c = 1e8 as printed (suspicious, A16)
+TABLE2_EE = {"kn": 1.0e7, "ks": 0.25e7, "zeta_n": 1.0, "zeta_s": 1.0, "mu": 0.89, "cohesion": 1.0e8}
+TABLE2_EW = {"kn": 2.0e7, "ks": 0.5e7, "zeta_n": 1.0, "zeta_s": 1.0, "mu": 0.89, "cohesion": 1.0e5}
+GRAVITY = (0.0, -980.0)
+
+
+def rebound() -> dict[str, Any]:
+    """Fig. 6-7: a d = 0.16 cm disc thrown at a wall at 1 cm/s; wall c = mu = g = 0 (A21).
+
+    The disc starts v dt / 2 from the wall, so the first contact step has delta = v dt / 2.
+    """
+    dt = 2.5e-5
+    return {
+        "name": "rebound",
+        "dt": dt,
+        "duration": 0.004,
+        "elements": [{"x": 0.0, "y": 0.08 + 0.5 * dt, "r": 0.08, "vy": -1.0}],
+        "walls": [{"name": "wall", "point": [0.0, 0.0], "normal": [0.0, 1.0]}],
+        "contacts": {
+            "element_element": TABLE1,
+            "element_wall": {
+                "kn": 2.0e7,
+                "ks": 0.5e7,
+                "zeta_n": 1.0,
+                "zeta_s": 1.0,
+                "mu": 0.0,
+                "cohesion": 0.0,
+            },
+        },
+        "output": {"every": 4},
+    }
+
+
+def _bar(ramp: float) -> dict[str, Any]:
+    """Fig. 5: five bonded d = 0.16 cm elements, both ends pinned, a load on the middle one.
+
+    The paper gives no constants or load (A23): Table 1 constants, initial overlap 0.005 cm
+    (bond width 0.04 cm, CEM_MODEL.md §4d), g = 0, P = 6000 dyn downward on element 2.
+    """
+    return {
+        "name": "bar",
+        "dt": 2.5e-5,
+        "duration": 0.06,
+        "elements": {"generator": "chain", "n": 5, "radius": 0.08, "overlap": 0.005},
+        "contacts": {"element_element": TABLE1},
+        "constraints": [{"elements": [0, 4], "fix": ["x", "y"]}],
+        "loads": [{"element": 2, "force": [0.0, -6000.0], "start": 0.01, "ramp": ramp}],
+        "output": {"every": 20},
+    }
+
+
+def bar_slow() -> dict[str, Any]:
+    return {**_bar(0.04), "name": "bar-slow"}
+
+
+def bar_sudden() -> dict[str, Any]:
+    return {**_bar(0.0), "name": "bar-sudden"}
+
+
+def _uniaxial(
+    name: str, cohesion: float, policy: str, width: float = 2.4, count: int = 160
+) -> dict[str, Any]:
+    """Sec. 3.2 / Fig. 8-9: a bonded self-standing specimen compressed at 1 cm/s.
+
+    Preparation is not in the paper (A24). Here: deposit with the Table 1 constants
+    throughout (changing mu or c mid-run releases the slip stored in u_s, A6) between side
+    walls; settle ("bond"); remove the side walls (self-standing); then, at the Type 3
+    bonding instant, place the platen on top and move it down at 1 cm/s until P falls below
+    30% of its peak (after 0.05 cm of travel) or the platen has travelled 0.4 cm. Wall
+    constants: Table 2's wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
+    """
+    height = 1.6 * count * 0.23**2 / width
+    ee = {**TABLE1, "cohesion": cohesion}
+    return {
+        "name": name,
+        "dt": 2.5e-5,
+        "duration": 1.0,
+        "gravity": list(GRAVITY),
+        "region_policy": policy,
+        "elements": {
+            "generator": "deposition",
+            "box": [0.0, 0.0, width, 3.0 * height],
+            "count": count,
+            "seed": 7,
+            "sizes": [{"diameter": 0.30, "fraction": 0.5}, {"diameter": 0.16, "fraction": 0.5}],
+        },
+        "walls": [
+            {"name": "base", "point": [-1.0, 0.0], "normal": [0.0, 1.0]},
+            {"name": "left", "point": [0.0, 0.0], "normal": [1.0, 0.0]},
+            {"name": "right", "point": [width, 0.0], "normal": [-1.0, 0.0]},
+            {"name": "top", "point": [0.0, 3.0 * height + 1.0], "normal": [0.0, -1.0]},
+        ],
+        "contacts": {"element_element": ee, "element_wall": {**TABLE2_EW, "cohesion": 0.0}},
+        "stages": [
+            {"name": "deposit", "duration": 0.12},
+            {"name": "bond", "duration": 0.05},
+            {
+                "name": "self-standing",
+                "duration": 0.04,
+                "walls": {"left": {"active": False}, "right": {"active": False}},
+            },
+            {
+                "name": "compress",
+                "freeze_bonds": True,
+                "walls": {"top": {"touch": True, "velocity": [0.0, -1.0]}},
+                "stop": {"wall_travel": ["top", 0.3]},
+            },
+        ],
+        "ph": {"wall": "top", "base": "base"},
+        "output": {"every": 80},
+    }
+
+
+def uniaxial_type1() -> dict[str, Any]:
+    """Type 1: c = 1.00e5 dyn/cm^2, region history (tension where contact existed)."""
+    return _uniaxial("uniaxial-type1", 1.0e5, "history")
+
+
+def uniaxial_type2() -> dict[str, Any]:
+    """Type 2: c = 0.50e5 dyn/cm^2 (half of Type 1); the paper: P smaller than Type 1."""
+    return _uniaxial("uniaxial-type2", 0.5e5, "history")
+
+
+def uniaxial_type3() -> dict[str, Any]:
+    """Type 3: c = 1.00e5, tension only within the pre-compression region III ∩ C0 (A22)."""
+    return _uniaxial("uniaxial-type3", 1.0e5, "frozen-initial")
+
+
+def slope() -> dict[str, Any]:
+    """Sec. 3.3 / Fig. 10: a ~60 degree slope of four sizes, a plate pushed onto the shoulder.
+
+    The plate speed is not in the paper: 2 cm/s. c (element-element) = 1e8 as printed (A16);
+    try ``--set contacts.element_element.cohesion=1e4`` to see the slip band form.
+    """
+    x1, h = 24.0, 12.0
+    crest = x1 - h / math.tan(math.radians(60.0))
+    return {
+        "name": "slope",
+        "dt": 4.0e-5,
+        "duration": 0.5,
+        "gravity": list(GRAVITY),
+        "elements": {
+            "generator": "slope",
+            "x0": 0.0,
+            "x1": x1,
+            "height": h,
+            "angle_deg": 60.0,
+            "seed": 3,
+            "sizes": [{"diameter": d, "fraction": 0.25} for d in (0.75, 0.96, 1.17, 1.39)],
+        },
+        "walls": [
+            {"name": "base", "point": [-5.0, 0.0], "normal": [0.0, 1.0]},
+            {"name": "left", "point": [0.0, 0.0], "normal": [1.0, 0.0]},
+            {"name": "plate", "point": [crest, h + 2.0], "end": [crest - 6.0, h + 2.0]},
+        ],
+        "contacts": {"element_element": TABLE2_EE, "element_wall": TABLE2_EW},
+        "stages": [
+            {"name": "settle", "duration": 0.2},
+            {"name": "load", "walls": {"plate": {"touch": True, "velocity": [0.0, -2.0]}}},
+        ],
+        "ph": {"wall": "plate", "base": "base"},
+        "output": {"every": 100},
+    }
+
+
+def tape_ball() -> dict[str, Any]:
+    """Sec. 1.1: a ball rolled on adhesive tape slows and stops (CEM_MODEL.md §4e).
+
+    d = 0.16 cm resting at its static overlap, rolling at 1 cm/s; wall c = 1e5 (the tape),
+    zeta = 0; ``--set contacts.element_wall.cohesion=0`` is the control.
+    """
+    r, delta_s = 0.08, 2.7732e-4
+    return {
+        "name": "tape-ball",
+        "dt": 1.0e-6,
+        "duration": 0.02,
+        "gravity": list(GRAVITY),
+        "elements": [{"x": 0.0, "y": r - delta_s, "r": r, "vx": 1.0, "omega": -1.0 / r}],
+        "walls": [{"name": "tape", "point": [-10.0, 0.0], "normal": [0.0, 1.0]}],
+        "contacts": {
+            "element_element": TABLE1,
+            "element_wall": {
+                "kn": 2.0e7,
+                "ks": 0.5e7,
+                "zeta_n": 0.0,
+                "zeta_s": 0.0,
+                "mu": 0.89,
+                "cohesion": 1.0e5,
+            },
+        },
+        "output": {"every": 100},
+    }
+
+
+_EXAMPLES: dict[str, Callable[[], dict[str, Any]]] = {
+    "rebound": rebound,
+    "bar-slow": bar_slow,
+    "bar-sudden": bar_sudden,
+    "uniaxial-type1": uniaxial_type1,
+    "uniaxial-type2": uniaxial_type2,
+    "uniaxial-type3": uniaxial_type3,
+    "slope": slope,
+    "tape-ball": tape_ball,
+}
+
+
+def list_examples() -> list[str]:
+    return sorted(_EXAMPLES)
+
+
+def example_case(name: str) -> dict[str, Any]:
+    """A fresh copy of the example case ``name``."""
+    if name not in _EXAMPLES:
+        raise KeyError(f"unknown example {name!r}; known: {', '.join(list_examples())}")
+    return copy.deepcopy(_EXAMPLES[name]())

@@ -1,0 +1,108 @@
+"""Seeded generators of element sets: deposition boxes, slopes and chains.
+
+A generator lays discs without overlap in rows from the bottom up; a stage of the case then
+settles them under gravity. The same case
+and seed always give the same elements.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from cem_core.case import Chain, Deposition, Element, SizeClass, Slope
+from cem_core.errors import CaseError
+
+
+def _rows(
+    x_left: Callable[[float], float],
+    x_right: Callable[[float], float],
+    y0: float,
+    y_top: float,
+    sizes: list[SizeClass],
+    count: int | None,
+    rng: np.random.Generator,
+) -> list[Element]:
+    """Discs laid in rows from the bottom up, each resting on the floor of its row band.
+
+    A band is as tall as the largest diameter (plus a 1% gap), so the band above rests on the
+    largest discs below: the settling that follows moves discs by at most a few hundredths of
+    a diameter, and nothing falls far enough to spin up (A24: the paper's packing procedure
+    is unknown).
+    """
+    d_max = max(s.diameter for s in sizes)
+    gap = 0.01 * d_max
+    out: list[Element] = []
+    y = y0
+    while y + d_max <= y_top and (count is None or len(out) < count):
+        xl, xr = x_left(y + d_max), x_right(y + d_max)
+        x = xl
+        while count is None or len(out) < count:
+            sc = _sizes(sizes, 1, rng)[0]
+            r = 0.5 * sc.diameter
+            if x + 2.0 * r > xr:
+                break
+            out.append(Element(x=x + r, y=y + r, r=r, material=sc.material))
+            x += 2.0 * r + gap
+        y += d_max + gap
+    return out
+
+
+def _sizes(sizes: list[SizeClass], n: int, rng: np.random.Generator) -> list[SizeClass]:
+    frac = np.array([s.fraction for s in sizes], dtype=float)
+    pick = rng.choice(len(sizes), size=n, p=frac / frac.sum())
+    return [sizes[k] for k in pick]
+
+
+def deposition(g: Deposition) -> list[Element]:
+    """``count`` discs filling the box from the bottom up, in rows."""
+    x0, y0, x1, y1 = g.box
+    out = _rows(
+        lambda _y: x0, lambda _y: x1, y0, y1, g.sizes, g.count, np.random.default_rng(g.seed)
+    )
+    if len(out) < g.count:
+        raise CaseError(
+            [
+                {
+                    "field": "elements.count",
+                    "message": f"the box holds {len(out)} discs in rows; asked for {g.count}: "
+                    "enlarge elements.box",
+                }
+            ]
+        )
+    return out
+
+
+def slope(g: Slope) -> list[Element]:
+    """Discs inside the trapezoid: base [x0, x1] at y0, right face rising at angle_deg."""
+    cot = 1.0 / math.tan(math.radians(g.angle_deg))
+    out = _rows(
+        lambda _y: g.x0,
+        lambda y: g.x1 - (y - g.y0) * cot,
+        g.y0,
+        g.y0 + g.height,
+        g.sizes,
+        None,
+        np.random.default_rng(g.seed),
+    )
+    if not out:
+        raise CaseError([{"field": "elements", "message": "the slope holds no element"}])
+    return out
+
+
+def chain(g: Chain) -> list[Element]:
+    """A straight row of n equal discs along +x."""
+    step = 2.0 * g.radius - g.overlap
+    if step <= 0.0:
+        raise CaseError([{"field": "elements.overlap", "message": "must be below 2 r"}])
+    x0, y0 = g.start
+    return [Element(x=x0 + k * step, y=y0, r=g.radius, material=g.material) for k in range(g.n)]
+
+
+def expand(elements: list[Element] | Deposition | Slope | Chain) -> list[Element]:
+    """The explicit element list of a case."""
+    if isinstance(elements, list):
+        return elements
+    return {"deposition": deposition, "slope": slope, "chain": chain}[elements.generator](elements)

@@ -1,0 +1,478 @@
+"""run(case, out_path): the Python loop that owns a run.
+
+The loop, in order::
+
+    validate the case, build the scene, choose dt (auto = safety x critical_dt) and check it
+    open the HDF5 file (status "running"), write frame 0
+    for each stage:
+        apply its changes (gravity, walls, cohesion, freeze bonds = the Type 3 instant)
+        while the stage has steps left:
+            advance one chunk (output.every steps) in nopython code
+            write samples: frame, walls, P-H, energy, contacts, events
+            every guards.check_every steps: dt against the running limit, energy blow-up
+            stop conditions; progress(step, total); should_stop() -> cancelled
+    close the file with status complete / failed / cancelled (and the message)
+
+A failure raises a NumericalError and a cancellation RunCancelled; either way the file
+keeps everything written so far and says why it ended.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import time as _time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+from cem_core import __version__
+from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
+from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK
+from cem_core.dynamics.system import Simulation
+from cem_core.errors import CaseError, EnergyBlowUp, NumericalError, RunCancelled, UnstableTimeStep
+from cem_core.io.h5md import H5MDWriter
+from cem_core.jit import threading_layer
+from cem_core.loader import load_case
+from cem_core.scene import Scene, build_scene, param_tables
+from cem_core.stability import running_limit, static_limit
+from cem_core.status import raise_for_status
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass
+class RunSummary:
+    status: str
+    message: str
+    steps: int
+    time: float
+    wall_time_s: float
+    dt: float
+    critical_dt: float
+    dt_margin: float
+    energy_balance_error: float
+    energy_balance_relative: float
+    n_elements: int
+    peak_load: float | None
+    peak_height: float | None
+    out_path: str
+    stages: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def impact_speed(case: Case, scene: Scene) -> float:
+    """Approach speed [cm/s] behind critical_dt: the guard's value, else the fastest motion."""
+    if case.guards.impact_speed is not None:
+        return case.guards.impact_speed
+    speeds = [1.0, float(np.hypot(*scene.v.T).max()) if len(scene.v) else 0.0]
+    speeds += [float(np.hypot(*w.velocity)) for w in case.walls]
+    speeds += [
+        float(np.hypot(*w.velocity))
+        for st in case.stages
+        for w in st.walls.values()
+        if w.velocity is not None
+    ]
+    return max(speeds)
+
+
+def critical_dt(case: Case, scene: Scene | None = None) -> float:
+    """The stable-step estimate [s] of a case before it runs (CEM_MODEL.md §4b)."""
+    scene = scene or build_scene(case)
+    return static_limit(
+        scene.radius,
+        scene.mass,
+        scene.species,
+        scene.pp,
+        scene.pw,
+        len(scene.walls),
+        impact_speed(case, scene),
+    )
+
+
+def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
+    """(dt, critical_dt); raises CaseError when a fixed dt is above the limit."""
+    crit = critical_dt(case, scene)
+    if case.dt == "auto":
+        return case.dt_safety * crit, crit
+    if case.dt > crit and not case.allow_unstable:
+        raise CaseError(
+            [
+                {
+                    "field": "dt",
+                    "message": f"{case.dt:.4g} s is above the stable limit "
+                    f"critical_dt = {crit:.4g} s "
+                    f"(margin {crit / case.dt:.3g}); use dt <= {crit:.4g}, dt: 'auto', "
+                    "or allow_unstable: true",
+                }
+            ]
+        )
+    return float(case.dt), crit
+
+
+def estimate_cost(case: Case) -> dict[str, int]:
+    """elements, steps and output bytes of a case, for quotas."""
+    scene = build_scene(case)
+    dt = choose_dt(case, scene)[0] if case.dt == "auto" else float(case.dt)
+    steps = math.ceil(case.duration / dt)
+    n = len(scene.radius)
+    frames = steps // case.output.every + 1 if case.output.frames else 1
+    return {"elements": n, "steps": steps, "output_bytes": int(frames * n * 6 * 8)}
+
+
+class _Recorder:
+    """Writes the samples a case asked for; absent outputs are never computed."""
+
+    def __init__(self, case: Case, sim: Simulation, writer: H5MDWriter) -> None:
+        self.case, self.sim, self.w = case, sim, writer
+        self.e0: float | None = None
+        self.peak = (0.0, math.nan, math.nan)  # (P, H, t)
+        self.ph_idx = None
+        if case.ph is not None:
+            names = sim.walls.names
+            self.ph_idx = (names.index(case.ph.wall), names.index(case.ph.base))
+
+    def ph(self) -> tuple[float, float]:
+        top, base = self.ph_idx  # type: ignore[misc]
+        walls = self.sim.walls
+        height = float((walls.a[top] - walls.a[base]) @ walls.normal[base])
+        return height, float(walls.load[top])
+
+    def balance(self) -> tuple[float, float]:
+        e = self.sim.energy
+        total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
+        if self.e0 is None:
+            self.e0 = float(total + e[E_DISS] - e[E_WORK])
+            self.scale0 = float(e[E_KIN] + e[E_ROT] + e[E_ELASTIC])
+        err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
+        scale = self.scale0 + abs(e[E_WORK]) + e[E_DISS] + abs(e[E_GRAV] - (self.e0 - self.scale0))
+        return err, float(scale)
+
+    def sample(self) -> None:
+        sim, out, w = self.sim, self.case.output, self.w
+        step, t = sim.step, sim.time
+        if out.frames:
+            w.append_frame(step, t, sim.x, sim.v, sim.alpha, sim.omega)
+        for k, name in enumerate(sim.walls.names):
+            w.append_observables(
+                f"walls/{name}",
+                step,
+                t,
+                {"position": sim.walls.a[k].copy(), "force": sim.walls.force[k].copy()},
+                {"position": "cm", "force": "dyn"},
+            )
+        if self.ph_idx is not None:
+            height, load = self.ph()
+            w.append_observables(
+                "ph", step, t, {"height": height, "load": load}, {"height": "cm", "load": "dyn"}
+            )
+            if load > self.peak[0]:
+                self.peak = (load, height, t)
+        if out.energy:
+            e = sim.energy
+            err, _ = self.balance()
+            w.append_observables(
+                "energy",
+                step,
+                t,
+                {
+                    "kinetic": float(e[E_KIN]),
+                    "rotational": float(e[E_ROT]),
+                    "gravitational": float(e[E_GRAV]),
+                    "elastic": float(e[E_ELASTIC]),
+                    "dissipated": float(e[E_DISS]),
+                    "external_work": float(e[E_WORK]),
+                    "balance_error": err,
+                },
+                dict.fromkeys(
+                    (
+                        "kinetic",
+                        "rotational",
+                        "gravitational",
+                        "elastic",
+                        "dissipated",
+                        "external_work",
+                        "balance_error",
+                    ),
+                    "erg",
+                ),
+            )
+        if out.contacts:
+            tl = sim.tally
+            w.append_observables(
+                "contacts",
+                step,
+                t,
+                {"count": int(tl[2]), "bonded": int(tl[3]), "broken_points": int(tl[4])},
+                {},
+            )
+        self.events()
+
+    def events(self) -> None:
+        ev = self.sim.take_events()
+        if self.case.output.events and len(ev):
+            self.w.append_breaks(
+                {
+                    "step": ev[:, 0].astype(np.int64),
+                    "time": ev[:, 1],
+                    "i": ev[:, 2].astype(np.int64),
+                    "j": ev[:, 3].astype(np.int64),
+                    "x": ev[:, 4],
+                    "y": ev[:, 5],
+                    "mode": ev[:, 6].astype(np.int8),
+                    "width": ev[:, 7],
+                }
+            )
+
+
+def _stages(case: Case) -> list[Stage]:
+    return case.stages or [Stage(name="main", duration=None, stop=None)]
+
+
+def _apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation) -> None:
+    if stage.gravity is not None:
+        sim.gravity[:] = stage.gravity
+    for name, change in stage.walls.items():
+        k = sim.walls.names.index(name)
+        if change.velocity is not None:
+            sim.walls.velocity[k] = change.velocity
+        if change.active is not None:
+            sim.walls.active[k] = int(change.active)
+        if change.touch:
+            _touch(sim, k)
+    source = (
+        case if stage.contacts is None else case.model_copy(update={"contacts": stage.contacts})
+    )
+    sim.pp, sim.pw = param_tables(source, scene.materials, cohesion=stage.cohesion)
+    if stage.freeze_bonds:
+        sim.freeze_bonds()
+        sim.use_c0 = case.region_policy == "frozen-initial"
+
+
+def _touch(sim: Simulation, k: int) -> None:
+    """Translate wall k along its normal until it just touches the nearest element."""
+    w = sim.walls
+    rel = sim.x - w.a[k]
+    s = rel @ w.tangent[k]
+    on = np.isinf(w.length[k]) | ((s >= 0.0) & (s <= w.length[k]))
+    if on.any():
+        gap = float(((rel @ w.normal[k]) - sim.radius)[on].min())
+        w.a[k] += gap * w.normal[k]
+        sim.rebuild()
+
+
+def _stopped(
+    stop: Stop | None, sim: Simulation, rec: _Recorder, origin: dict[str, np.ndarray]
+) -> str:
+    if stop is None:
+        return ""
+    if stop.wall_travel is not None:
+        name, dist = stop.wall_travel
+        k = sim.walls.names.index(name)
+        if float(np.hypot(*(sim.walls.a[k] - origin[name]))) >= dist:
+            return f"wall {name} travelled {dist} cm"
+    if stop.load_drop is not None and rec.ph_idx is not None and rec.peak[0] > 0.0:
+        top = sim.walls.names[rec.ph_idx[0]]
+        travel = float(np.hypot(*(sim.walls.a[rec.ph_idx[0]] - origin[top])))
+        if travel >= stop.load_drop_after and rec.ph()[1] < stop.load_drop * rec.peak[0]:
+            return f"load fell below {stop.load_drop} of its peak"
+    if stop.kinetic_below is not None and sim.energy[E_KIN] < stop.kinetic_below:
+        return f"kinetic energy below {stop.kinetic_below} erg"
+    return ""
+
+
+def _provenance(case: Case, sim: Simulation, dt: float, crit: float, wall: float) -> dict[str, Any]:
+    return {
+        "cem_version": __version__,
+        "numba_version": numba.__version__,
+        "numpy_version": np.__version__,
+        "python_version": platform.python_version(),
+        "seed": case.seed,
+        "threads": case.threads,
+        "threading_layer": threading_layer(),
+        "dt": dt,
+        "critical_dt": crit,
+        "dt_margin": crit / dt,
+        "steps": sim.step,
+        "wall_time_s": wall,
+        "allow_unstable": case.allow_unstable,
+        "law": case.law,
+        "integration": case.integration
+        if case.integration == "exact"
+        else f"sampled:{case.integration_points}",
+        "region_policy": case.region_policy,
+        "rebuilds": sim.rebuilds,
+    }
+
+
+def run(
+    case: Any,
+    out_path: str | Path,
+    *,
+    progress: Progress | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> RunSummary:
+    """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc."""
+    case = load_case(case)
+    scene = build_scene(case)
+    dt, crit = choose_dt(case, scene)
+    threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(threads)
+    sim = Simulation(
+        x=scene.x,
+        v=scene.v,
+        alpha=scene.alpha,
+        omega=scene.omega,
+        radius=scene.radius,
+        density=scene.density,
+        species=scene.species,
+        pp=scene.pp,
+        pw=scene.pw,
+        dt=dt,
+        walls=scene.walls,
+        gravity=case.gravity,
+        n_sample=0 if case.integration == "exact" else case.integration_points,
+        variant=scene.variant,
+        theta_max=case.guards.theta_max,
+        loads=scene.loads,
+        cons_mask=scene.cons_mask,
+        cons_vel=scene.cons_vel,
+        parallel=threads > 1,
+    )
+    stages = _stages(case)
+    total = round(case.duration / dt)
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    writer = H5MDWriter(
+        out_path,
+        radius=sim.radius,
+        mass=sim.mass,
+        ids=np.arange(len(sim.radius)),
+        species=sim.species,
+        case_json=json.dumps(case.model_dump(mode="json")),
+        schema_version=SCHEMA_VERSION,
+        creator_version=__version__,
+    )
+    rec = _Recorder(case, sim, writer)
+    started = _time.perf_counter()
+    done_stages: list[str] = []
+    state, message = "complete", "finished"
+    try:
+        writer.append_frame(
+            0, 0.0, sim.x, sim.v, sim.alpha, sim.omega
+        ) if case.output.frames else None
+        message = _loop(case, scene, sim, rec, stages, total, progress, should_stop, done_stages)
+    except NumericalError as exc:
+        state, message = "failed", str(exc)
+        raise
+    except RunCancelled as exc:
+        state, message = "cancelled", str(exc) or "cancelled by request"
+        raise
+    except BaseException as exc:
+        state, message = "failed", f"{type(exc).__name__}: {exc}"
+        raise
+    finally:
+        wall = _time.perf_counter() - started
+        rec.events()
+        writer.set_provenance(**_provenance(case, sim, dt, crit, wall))
+        writer.close(state, message)
+    err, scale = rec.balance() if rec.e0 is not None else (0.0, 1.0)
+    peak = rec.peak if rec.ph_idx is not None and rec.peak[0] > 0 else None
+    return RunSummary(
+        status=state,
+        message=message,
+        steps=sim.step,
+        time=sim.time,
+        wall_time_s=wall,
+        dt=dt,
+        critical_dt=crit,
+        dt_margin=crit / dt,
+        energy_balance_error=err,
+        energy_balance_relative=abs(err) / scale if scale > 0 else 0.0,
+        n_elements=len(sim.radius),
+        peak_load=peak[0] if peak else None,
+        peak_height=peak[1] if peak else None,
+        out_path=str(out_path),
+        stages=done_stages,
+    )
+
+
+def _loop(
+    case: Case,
+    scene: Scene,
+    sim: Simulation,
+    rec: _Recorder,
+    stages: list[Stage],
+    total: int,
+    progress: Progress | None,
+    should_stop: Callable[[], bool] | None,
+    done_stages: list[str],
+) -> str:
+    """The stage and chunk loop of :func:`run`; returns why it ended."""
+    every = case.output.every
+    check_every = case.guards.check_every
+    next_check = 0
+    for stage in stages:
+        _apply_stage(stage, case, scene, sim)
+        done_stages.append(stage.name)
+        origin = {n: sim.walls.a[k].copy() for k, n in enumerate(sim.walls.names)}
+        end = (
+            total
+            if stage.duration is None
+            else min(total, sim.step + round(stage.duration / sim.dt))
+        )
+        while sim.step < end:
+            first = sim.step == 0
+            n = 1 if first else min(every - sim.step % every, end - sim.step)
+            bad = sim.advance(n)
+            if first:
+                rec.balance()
+            if bad:
+                rec.sample()
+                raise_for_status(bad, sim.step, sim.time)
+            if sim.step % every == 0 or sim.step == end:
+                rec.sample()
+            if sim.step >= next_check:
+                next_check = sim.step + check_every
+                _guard(case, sim, rec)
+            if progress is not None:
+                progress(sim.step, total)
+            if should_stop is not None and should_stop():
+                raise RunCancelled(f"cancelled at step {sim.step} (t = {sim.time:.6g} s)")
+            why = _stopped(stage.stop, sim, rec, origin) or _stopped(case.stop, sim, rec, origin)
+            if why:
+                if _stopped(case.stop, sim, rec, origin):
+                    return why
+                break
+        if sim.step >= total:
+            break
+    return "finished"
+
+
+def _guard(case: Case, sim: Simulation, rec: _Recorder) -> None:
+    """Stability checks between chunks: dt as contacts stiffen, and energy blow-up."""
+    limit = running_limit(sim)
+    if sim.dt > limit and not case.allow_unstable:
+        raise UnstableTimeStep(
+            f"dt = {sim.dt:.4g} s is above the limit {limit:.4g} s of the current contact "
+            "stiffness",
+            "reduce dt (or use dt: 'auto' with a smaller dt_safety)",
+            step=sim.step,
+            time=sim.time,
+        )
+    err, scale = rec.balance()
+    if err > case.guards.energy_growth * max(scale, 1e-300) and not case.allow_unstable:
+        raise EnergyBlowUp(
+            f"energy error {err:.4g} erg exceeds {case.guards.energy_growth} x the energy "
+            f"scale {scale:.4g} erg",
+            "reduce dt (try dt: 'auto')",
+            step=sim.step,
+            time=sim.time,
+        )
