@@ -51,7 +51,7 @@ class AsyncJobs:
             params["processID"] = process_id
         url: str | None = self._c._url("jobs")
         while url is not None:
-            r = await self._c._request("GET", url, params=params)
+            r = await self._c._request("GET", url, params=params or None)
             page = JobList.model_validate(r.json())
             for job in page.jobs:
                 yield job
@@ -80,9 +80,10 @@ class AsyncJobs:
 
     async def _poll_once(self, st: _base.WaitState) -> bool:
         headers = {"If-None-Match": st.etag} if st.etag else {}
-        if st.job is not None:
+        if st.polled:
             await self._c._sleep(st.poll_delay(st.last_headers))
             st.check_deadline()
+        st.polled = True
         try:
             r = await self._c._request("GET", self._c._job_url(st.job_id), headers=headers)
         except errors.RateLimited as exc:
@@ -187,11 +188,11 @@ class AsyncResults:
                 attempt += 1
 
     async def _fetch(self, url: str, state: _base.DownloadState) -> None:
-        headers = {"Accept": "*/*", **state.request_headers()}
+        headers = {"Accept": "*/*", "Accept-Encoding": "identity", **state.request_headers()}
         async with self._c._stream("GET", url, headers=headers) as r:
             state.begin(r)
             with state.part.open("ab") as f:
-                async for chunk in r.aiter_bytes(1 << 16):
+                async for chunk in r.aiter_bytes():
                     state.write(chunk, f)
 
 

@@ -254,6 +254,7 @@ class WaitState:
         self.etag: str | None = None
         self.job: Job | None = None
         self.last_headers: Mapping[str, str] | None = None
+        self.polled = False
         self._poll = self.POLL_FIRST
         self.bar: _Bar | _NullBar = _Bar(job_id) if progress else _NullBar()
 
@@ -271,7 +272,12 @@ class WaitState:
         if left is None:
             return default
         read = default.read if default.read is not None else left
-        return httpx.Timeout(default, read=max(0.05, min(read, left)))
+        return httpx.Timeout(
+            connect=default.connect,
+            read=max(0.05, min(read, left)),
+            write=default.write,
+            pool=default.pool,
+        )
 
     def update(self, job: Job, etag: str | None = None) -> bool:
         """Record a new status; True if it is terminal."""

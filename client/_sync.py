@@ -51,11 +51,11 @@ class Jobs:
             params["processID"] = process_id
         url: str | None = self._c._url("jobs")
         while url is not None:
-            r = self._c._request("GET", url, params=params)
+            r = self._c._request("GET", url, params=params or None)
             page = JobList.model_validate(r.json())
             yield from page.jobs
             url = _base.resolve(r.url, page.next) if page.next and page.jobs else None
-            params = {}  # the next href carries its own query
+            params = {}  # the next href carries its own query (httpx: {} would erase it)
 
     def cancel(self, job_id: str) -> Job:
         """Dismiss the job: cancel it if it runs, remove it if it is finished."""
@@ -80,9 +80,10 @@ class Jobs:
     def _poll_once(self, st: _base.WaitState) -> bool:
         """One GET with If-None-Match (after the poll delay, unless it is the first)."""
         headers = {"If-None-Match": st.etag} if st.etag else {}
-        if st.job is not None:
+        if st.polled:
             self._c._sleep(st.poll_delay(st.last_headers))
             st.check_deadline()
+        st.polled = True
         try:
             r = self._c._request("GET", self._c._job_url(job_id=st.job_id), headers=headers)
         except errors.RateLimited as exc:
@@ -190,11 +191,11 @@ class Results:
                 attempt += 1
 
     def _fetch(self, url: str, state: _base.DownloadState) -> None:
-        headers = {"Accept": "*/*", **state.request_headers()}
+        headers = {"Accept": "*/*", "Accept-Encoding": "identity", **state.request_headers()}
         with self._c._stream("GET", url, headers=headers) as r:
             state.begin(r)
             with state.part.open("ab") as f:
-                for chunk in r.iter_bytes(1 << 16):
+                for chunk in r.iter_bytes():
                     state.write(chunk, f)
 
 

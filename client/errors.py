@@ -29,7 +29,6 @@ Retried before anything is raised (``max_retries``, 0.5 s → 8 s backoff with j
 ``Retry-After``): connection errors and 408, 409, 429 and 5xx answers.
 """
 
-# ruff: noqa: N818  (the names are the issue's and HTTP's: JobFailed, NotFound, ...)
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -5,7 +5,7 @@ Each job follows a *script* of ``(status, progress)`` states; every ``GET /jobs/
 advances one state (so ``wait`` sees progress), and identical consecutive states share an
 ETag (so ``If-None-Match`` yields 304). Faults are injected by pushing responses onto
 ``fake.faults``: a queued ``httpx.Response`` or exception is returned/raised by the next
-request whose path matches.
+request whose path starts with the key (or equals it, if the key ends with ``$``).
 """
 
 from __future__ import annotations
@@ -31,9 +31,16 @@ DEFAULT_SCRIPT = [
 ]
 
 
-def problem(status: int, title: str, type_: str = "about:blank", **extra: Any) -> httpx.Response:
+def problem(
+    status: int,
+    title: str,
+    type_: str = "about:blank",
+    headers: dict[str, str] | None = None,
+    **extra: Any,
+) -> httpx.Response:
     doc = {"type": type_, "title": title, "status": status, **extra}
-    return httpx.Response(status, content=json.dumps(doc), headers={"content-type": PROBLEM})
+    headers = {"content-type": PROBLEM, **(headers or {})}
+    return httpx.Response(status, content=json.dumps(doc), headers=headers)
 
 
 class BrokenStream(httpx.SyncByteStream, httpx.AsyncByteStream):
@@ -104,7 +111,7 @@ class FakeOGC:
         self.requests.append(request)
         path = request.url.path
         for i, (prefix, fault) in enumerate(self.faults):
-            if path.startswith(prefix):
+            if path == prefix[:-1] if prefix.endswith("$") else path.startswith(prefix):
                 del self.faults[i]
                 if isinstance(fault, Exception):
                     raise fault
@@ -118,7 +125,7 @@ class FakeOGC:
         return [
             (("POST", lambda p: p == "/processes/cem-simulation/execution"), self._submit),
             (("GET", lambda p: p == "/jobs"), self._list),
-            (("GET", lambda p: p.endswith("/events")), self._events),
+            (("GET", lambda p: p.count("/") == 3 and p.endswith("/events")), self._events),
             (("GET", lambda p: p.count("/") == 4 and "/results/" in p), self._output),
             (("GET", lambda p: p.endswith("/results")), self._manifest),
             (("GET", lambda p: p.count("/") == 2), self._get),

@@ -1,0 +1,222 @@
+"""The remote commands of ``cem``: ``submit``, ``jobs``, ``status``, ``cancel``, ``fetch``.
+
+They are attached to the ``cem`` application through the ``cem.cli`` entry point
+(:func:`register`). ``--url`` and ``--token`` default to ``$CEM_URL`` and ``$CEM_TOKEN``.
+Exit codes are those of ``cem run``: 0 ok, 2 invalid input (a bad case file or ``--set``, or
+the server's 422/413/400), 3 the job failed for a numerical cause, 1 anything else.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from cem_client import _base, errors
+from cem_client._sync import CemClient
+from cem_client.models import Job
+
+__all__ = ["register"]
+
+EXIT_OK, EXIT_OTHER, EXIT_INVALID, EXIT_NUMERICAL = 0, 1, 2, 3
+NUMERICAL_CAUSES = (
+    "numerical",
+    "unstable_time_step",
+    "non_finite_state",
+    "energy_blow_up",
+    "history_overflow",
+    "rotation_too_large",
+)
+
+Url = Annotated[str, typer.Option("--url", envvar="CEM_URL", help="Server URL ($CEM_URL).")]
+Token = Annotated[
+    str | None, typer.Option("--token", envvar="CEM_TOKEN", help="Bearer token ($CEM_TOKEN).")
+]
+AsJson = Annotated[bool, typer.Option("--json", help="Print the statusInfo JSON.")]
+
+# Tests swap this for a factory that injects a transport.
+make_client: Callable[..., CemClient] = CemClient
+
+
+class UsageError(Exception):
+    """Invalid input on the command line (exit 2)."""
+
+
+def _exit_code(exc: BaseException) -> int:
+    if isinstance(exc, UsageError | errors.InvalidCase | errors.BadRequest):
+        return EXIT_INVALID
+    if isinstance(exc, errors.PayloadTooLarge | OSError | ValueError):
+        return EXIT_INVALID
+    if isinstance(exc, errors.JobFailed):
+        where = json.dumps(
+            [exc.problem.model_dump() if exc.problem else None, exc.job.model_dump(mode="json")]
+        )
+        return EXIT_NUMERICAL if any(c in where for c in NUMERICAL_CAUSES) else EXIT_OTHER
+    return EXIT_OTHER
+
+
+def _guarded(fn: Callable[..., None]) -> Callable[..., None]:
+    """Turn the client's errors into one line on stderr and the exit code of ``cem run``."""
+
+    @functools.wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> None:
+        try:
+            fn(*args, **kwargs)
+        except (errors.CemClientError, UsageError, OSError, ValueError, KeyError) as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(_exit_code(exc)) from None
+
+    return run
+
+
+def parse_set(assignments: list[str]) -> list[tuple[list[str], Any]]:
+    """``a.b=v`` pairs; ``v`` is JSON if it parses (numbers, true, lists), else a string."""
+    out = []
+    for item in assignments:
+        key, eq, raw = item.partition("=")
+        if not eq or not key.strip():
+            raise UsageError(f"--set {item!r}: expected KEY=VALUE (e.g. loading.rate=0.5)")
+        try:
+            value = json.loads(raw)
+        except ValueError:
+            value = raw
+        out.append((key.strip().split("."), value))
+    return out
+
+
+def apply_set(case: dict[str, Any], assignments: list[str]) -> dict[str, Any]:
+    """Apply ``--set`` to a copy of ``case``; the parents of a dotted key must exist."""
+    case = json.loads(json.dumps(case))
+    for path, value in parse_set(assignments):
+        node = case
+        for i, part in enumerate(path[:-1]):
+            if not isinstance(node, dict) or part not in node:
+                raise UsageError(f"--set {'.'.join(path)}: no field {'.'.join(path[: i + 1])}")
+            node = node[part]
+        if not isinstance(node, dict):
+            raise UsageError(f"--set {'.'.join(path)}: {'.'.join(path[:-1])} is not a table")
+        node[path[-1]] = value
+    return case
+
+
+def load_case(ref: str) -> dict[str, Any]:
+    """A case from a file path, else from the example of that name."""
+    path = Path(ref)
+    if path.is_file():
+        return _base.load_case_file(path)
+    if path.suffix.lower() in (".json", ".toml"):
+        raise UsageError(f"{ref}: no such case file")
+    return example_case(ref)
+
+
+def example_case(name: str) -> dict[str, Any]:
+    """The named example case: from ``cem_core`` if it is importable, else ``cem example``."""
+    try:
+        from cem_core import example_case as core_example  # type: ignore[attr-defined]
+    except ImportError:
+        core_example = None
+    if core_example is not None:
+        case = core_example(name)
+        return case.model_dump(mode="json") if hasattr(case, "model_dump") else dict(case)
+    cem = Path(sys.executable).with_name("cem")
+    done = subprocess.run(
+        [str(cem) if cem.exists() else "cem", "example", name],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise UsageError(f"{name}: neither a case file nor an example ({done.stderr.strip()})")
+    return json.loads(done.stdout)
+
+
+def _line(job: Job) -> str:
+    created = job.created.isoformat(timespec="seconds") if job.created else "-"
+    progress = f"{job.progress or 0:>3}%"
+    return f"{job.job_id}  {job.status:<10}  {progress}  {created}  {job.message or ''}".rstrip()
+
+
+def submit(
+    case: Annotated[str, typer.Argument(help="A case file (.json/.toml) or an example name.")],
+    url: Url,
+    token: Token = None,
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="Override a field: KEY=VALUE (repeatable).")
+    ] = None,
+    wait: Annotated[bool, typer.Option("--wait", help="Wait for the job, with progress.")] = False,
+    out: Annotated[
+        Path | None, typer.Option("-o", "--out", help="Download the trajectory here (waits).")
+    ] = None,
+    timeout: Annotated[float | None, typer.Option(help="Give up waiting after [s].")] = None,
+) -> None:
+    """Submit a case to a CEM server; print the job id."""
+    body = apply_set(load_case(case), set_ or [])
+    with make_client(url, token=token) as cem:
+        job = cem.submit(body)
+        typer.echo(job.job_id)
+        if wait or out is not None:
+            job = cem.wait(job.job_id, timeout=timeout, progress=True)
+            typer.echo(_line(job), err=True)
+        if out is not None:
+            typer.echo(str(cem.download(job.job_id, "trajectory", out)), err=True)
+
+
+def jobs(
+    url: Url,
+    token: Token = None,
+    status: Annotated[list[str] | None, typer.Option(help="Only jobs in this status.")] = None,
+    limit: Annotated[int, typer.Option(help="Show at most this many.")] = 50,
+    as_json: AsJson = False,
+) -> None:
+    """List jobs, newest first."""
+    with make_client(url, token=token) as cem:
+        for n, job in enumerate(cem.jobs(status=status or None, limit=min(limit, 100))):
+            if n >= limit:
+                break
+            typer.echo(job.model_dump_json(by_alias=True) if as_json else _line(job))
+
+
+def status(
+    job_id: Annotated[str, typer.Argument(help="Job id.")],
+    url: Url,
+    token: Token = None,
+    as_json: AsJson = False,
+) -> None:
+    """Show one job's status."""
+    with make_client(url, token=token) as cem:
+        job = cem.get(job_id)
+    typer.echo(job.model_dump_json(by_alias=True, indent=2) if as_json else _line(job))
+
+
+def cancel(
+    job_id: Annotated[str, typer.Argument(help="Job id.")], url: Url, token: Token = None
+) -> None:
+    """Dismiss a job: cancel it if it runs, delete its results if it is finished."""
+    with make_client(url, token=token) as cem:
+        typer.echo(_line(cem.cancel(job_id)))
+
+
+def fetch(
+    job_id: Annotated[str, typer.Argument(help="Job id.")],
+    url: Url,
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="File or folder.")] = None,
+    token: Token = None,
+    output: Annotated[
+        str, typer.Option(help="trajectory, trajectory-xdmf, ph-curve, events or summary.")
+    ] = "trajectory",
+) -> None:
+    """Download one output of a finished job (resumes, verifies sha256)."""
+    with make_client(url, token=token) as cem:
+        typer.echo(str(cem.download(job_id, output, out)))
+
+
+def register(app: typer.Typer) -> None:
+    """Add the remote commands to ``app`` (the ``cem.cli`` entry point)."""
+    for fn in (submit, jobs, status, cancel, fetch):
+        app.command(fn.__name__)(_guarded(fn))

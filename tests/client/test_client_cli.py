@@ -1,0 +1,117 @@
+"""The remote commands (``submit``, ``jobs``, ``status``, ``cancel``, ``fetch``) against the
+fake server, with the exit codes of ``cem run``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import typer
+from cem_client import CemClient, cli
+from conftest import BASE, problem
+from typer.testing import CliRunner
+
+
+@pytest.fixture
+def run(fake, sleeps, monkeypatch):
+    monkeypatch.setattr(
+        cli,
+        "make_client",
+        lambda url, token=None: CemClient(url, token, transport=fake.transport()),
+    )
+    monkeypatch.setenv("CEM_URL", BASE)
+    app = typer.Typer()
+
+    @app.callback()
+    def root() -> None:
+        """cem"""
+
+    cli.register(app)
+    runner = CliRunner()
+    return lambda *args: runner.invoke(app, list(args))
+
+
+@pytest.fixture
+def case_file(tmp_path):
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps({"loading": {"rate": 1.0}, "name": "c"}))
+    return path
+
+
+def test_submit_prints_the_job_id_and_applies_set(run, fake, case_file):
+    res = run("submit", str(case_file), "--set", "loading.rate=0.5", "--set", "name=x y")
+    assert res.exit_code == 0, res.output
+    assert res.stdout.strip() == "job0000"
+    assert fake.jobs["job0000"].case == {"loading": {"rate": 0.5}, "name": "x y"}
+
+
+def test_submit_wait_and_download(run, fake, case_file, tmp_path):
+    out = tmp_path / "out.h5"
+    res = run("submit", str(case_file), "--token", "tok", "-o", str(out))
+    assert res.exit_code == 0, res.output
+    assert out.read_bytes() == fake.trajectory
+    assert fake.requests[0].headers["authorization"] == "Bearer tok"
+
+
+@pytest.mark.parametrize(
+    ("args", "code"),
+    [
+        (["--set", "nope.x=1"], 2),
+        (["--set", "novalue"], 2),
+    ],
+)
+def test_bad_set_exits_2(run, case_file, args, code):
+    res = run("submit", str(case_file), *args)
+    assert res.exit_code == code
+    assert "error:" in res.output
+
+
+def test_missing_case_file_exits_2(run, tmp_path):
+    assert run("submit", str(tmp_path / "missing.json")).exit_code == 2
+
+
+def test_server_side_invalid_case_exits_2(run, fake, case_file):
+    errors = [{"field": "loading.rate", "message": "must be > 0"}]
+    fake.faults.append(("/processes", problem(422, "invalid case", errors=errors)))
+    res = run("submit", str(case_file))
+    assert res.exit_code == 2 and "loading.rate: must be > 0" in res.output
+
+
+def test_numerical_failure_exits_3_other_failure_exits_1(run, fake, case_file, monkeypatch):
+    fake.script = [("running", 5), ("failed", 5)]
+    fake.faults.append(
+        ("/jobs/job0000/results", problem(500, "job failed", detail="unstable_time_step at 12"))
+    )
+    assert run("submit", str(case_file), "--wait").exit_code == 3
+    fake.faults.append(("/jobs/job0001/results", problem(500, "job failed", detail="worker_lost")))
+    assert run("submit", str(case_file), "--wait").exit_code == 1
+
+
+def test_jobs_status_cancel_fetch(run, fake, tmp_path):
+    for _ in range(3):
+        fake.add_job([("successful", 100)])
+    res = run("jobs", "--limit", "2")
+    assert res.exit_code == 0 and res.stdout.count("job000") == 2
+    res = run("jobs", "--json")
+    assert [json.loads(line)["jobID"] for line in res.stdout.splitlines()] == [
+        "job0000",
+        "job0001",
+        "job0002",
+    ]
+    res = run("status", "job0001", "--json")
+    assert json.loads(res.stdout)["status"] == "successful"
+    assert "successful" in run("status", "job0001").stdout
+    res = run("fetch", "job0001", "--output", "ph-curve", "-o", str(tmp_path))
+    assert res.exit_code == 0
+    assert json.loads((tmp_path / "job0001-ph-curve.json").read_text())["peak"]["load"] == 5e6
+    assert "dismissed" in run("cancel", "job0002").stdout
+
+
+def test_unknown_job_exits_1(run):
+    res = run("status", "nope")
+    assert res.exit_code == 1 and "no such job" in res.output
+
+
+def test_set_values_are_json_when_they_parse():
+    case = cli.apply_set({"a": {"b": 1}}, ["a.b=[1, 2]", "a.c=true", "d=text"])
+    assert case == {"a": {"b": [1, 2], "c": True}, "d": "text"}
