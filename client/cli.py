@@ -24,14 +24,8 @@ from cem_client.models import Job
 __all__ = ["register"]
 
 EXIT_OK, EXIT_OTHER, EXIT_INVALID, EXIT_NUMERICAL = 0, 1, 2, 3
-NUMERICAL_CAUSES = (
-    "numerical",
-    "unstable_time_step",
-    "non_finite_state",
-    "energy_blow_up",
-    "history_overflow",
-    "rotation_too_large",
-)
+# Prefixes of a failed job's ``failure`` cause (cem_core.errors.NumericalError.cause).
+NUMERICAL_CAUSES = ("numerical", "unstable", "non_finite", "energy", "history", "rotation")
 
 Url = Annotated[str, typer.Option("--url", envvar="CEM_URL", help="Server URL ($CEM_URL).")]
 Token = Annotated[
@@ -53,11 +47,21 @@ def _exit_code(exc: BaseException) -> int:
     if isinstance(exc, errors.PayloadTooLarge | OSError | ValueError):
         return EXIT_INVALID
     if isinstance(exc, errors.JobFailed):
-        where = json.dumps(
-            [exc.problem.model_dump() if exc.problem else None, exc.job.model_dump(mode="json")]
-        )
-        return EXIT_NUMERICAL if any(c in where for c in NUMERICAL_CAUSES) else EXIT_OTHER
+        return _failure_exit_code(exc)
     return EXIT_OTHER
+
+
+def _failure_exit_code(exc: errors.JobFailed) -> int:
+    """From the job's ``failure`` cause (or, from another server, the problem's words)."""
+    cause = exc.job.failure
+    if cause is None and exc.problem is not None:
+        cause = (exc.problem.model_extra or {}).get("failure")
+    if cause:
+        if cause.startswith("invalid_case"):
+            return EXIT_INVALID
+        return EXIT_NUMERICAL if cause.startswith(NUMERICAL_CAUSES) else EXIT_OTHER
+    words = json.dumps(exc.problem.model_dump() if exc.problem else None)
+    return EXIT_NUMERICAL if any(c in words for c in NUMERICAL_CAUSES) else EXIT_OTHER
 
 
 def _guarded(fn: Callable[..., None]) -> Callable[..., None]:

@@ -15,8 +15,10 @@ problem is kept whole on ``err.problem``.
     │   │   ├── NoSuchJob           404  type .../no-such-job
     │   │   └── ResultNotReady      404  type .../result-not-ready (job still running)
     │   ├── Conflict                409  same Idempotency-Key still in flight
+    │   ├── Gone                    410  the results were removed (job dismissed)
     │   ├── PayloadTooLarge         413  the case is larger than the server accepts
-    │   ├── InvalidCase             422  ``.errors`` lists ``{"field", "message"}``
+    │   ├── InvalidCase             422  ``.errors`` lists ``{"field", "message"}``; also the
+    │   │                                results of a job that failed on its input
     │   ├── RateLimited             429  ``.retry_after`` in seconds, if the server said
     │   └── ServerError             5xx
     ├── JobError                    the job reached a terminal state other than successful
@@ -45,6 +47,7 @@ __all__ = [
     "Conflict",
     "DownloadCorrupt",
     "Forbidden",
+    "Gone",
     "InvalidCase",
     "JobDismissed",
     "JobError",
@@ -113,6 +116,10 @@ class ResultNotReady(NotFound):
 
 class Conflict(APIStatusError):
     status = 409
+
+
+class Gone(APIStatusError):
+    status = 410
 
 
 class PayloadTooLarge(APIStatusError):
@@ -198,6 +205,7 @@ _BY_STATUS: dict[int, type[APIStatusError]] = {
     403: Forbidden,
     404: NotFound,
     409: Conflict,
+    410: Gone,
     413: PayloadTooLarge,
     422: InvalidCase,
     429: RateLimited,

@@ -69,6 +69,10 @@ class Job(_Model):
     updated: datetime | None = None
     progress: int | None = Field(default=None, ge=0, le=100)
     links: list[Link] = Field(default_factory=list)
+    # extensions of the cem service (not OGC): the attempt running now (or last), and the
+    # machine-readable failure cause of a failed job (``unstable_time_step``, ``worker_lost``)
+    attempt: int | None = Field(default=None, ge=0)
+    failure: str | None = None
 
     @property
     def done(self) -> bool:
@@ -126,12 +130,14 @@ class Peak:
 
 @dataclass(frozen=True)
 class PHCurve:
-    """Load ``load`` [units["load"], dyn] against specimen height ``height`` [units["height"]]."""
+    """Load ``load`` [units["load"], dyn] against specimen height ``height`` [units["height"],
+    cm], sampled at ``time`` [s] when the server sends it."""
 
     height: np.ndarray
     load: np.ndarray
     units: dict[str, str] = field(default_factory=lambda: {"height": "cm", "load": "dyn"})
     peak: Peak | None = None
+    time: np.ndarray | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> PHCurve:
@@ -140,6 +146,7 @@ class PHCurve:
             height=np.asarray(doc["height"], dtype=float),
             load=np.asarray(doc["load"], dtype=float),
             units=dict(doc.get("units") or {"height": "cm", "load": "dyn"}),
+            time=None if doc.get("time") is None else np.asarray(doc["time"], dtype=float),
             peak=Peak(
                 load=float(peak["load"]),
                 height=float(peak["height"]),

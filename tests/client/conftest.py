@@ -69,6 +69,7 @@ class FakeJob:
     case: dict[str, Any]
     script: list[tuple[str, int]]
     step: int = 0
+    failure: str | None = None
     seen: bool = False  # the first GET shows script[0], each later one the next state
 
     def info(self) -> dict[str, Any]:
@@ -83,6 +84,7 @@ class FakeJob:
             "updated": "2026-01-01T00:00:01Z",
             "progress": progress,
             "links": [{"href": f"/jobs/{self.id}", "rel": "self"}],
+            **({"failure": self.failure} if status == "failed" and self.failure else {}),
         }
 
     def etag(self) -> str:
@@ -98,6 +100,7 @@ class FakeOGC:
     trajectory: bytes = bytes(range(256)) * 40  # 10 240 bytes
     cut_first_download: bool = False
     page_size: int = 2
+    failure: str | None = None  # the ``failure`` member of failed jobs
     jobs: dict[str, FakeJob] = field(default_factory=dict)
     keys: dict[str, str] = field(default_factory=dict)
     requests: list[httpx.Request] = field(default_factory=list)
@@ -134,6 +137,7 @@ class FakeOGC:
 
     def add_job(self, script: list[tuple[str, int]] | None = None) -> FakeJob:
         job = FakeJob(f"job{len(self.jobs):04d}", {}, list(script or self.script))
+        job.failure = self.failure
         self.jobs[job.id] = job
         return job
 

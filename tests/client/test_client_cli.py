@@ -77,14 +77,22 @@ def test_server_side_invalid_case_exits_2(run, fake, case_file):
     assert res.exit_code == 2 and "loading.rate: must be > 0" in res.output
 
 
-def test_numerical_failure_exits_3_other_failure_exits_1(run, fake, case_file, monkeypatch):
+@pytest.mark.parametrize(
+    ("failure", "code"),
+    [("unstable_time_step", 3), ("non_finite_state", 3), ("invalid_case", 2), ("worker_lost", 1)],
+)
+def test_failed_job_exit_code_follows_the_failure_cause(run, fake, case_file, failure, code):
     fake.script = [("running", 5), ("failed", 5)]
-    fake.faults.append(
-        ("/jobs/job0000/results", problem(500, "job failed", detail="unstable_time_step at 12"))
-    )
+    doc = problem(422 if code != 1 else 500, "Job failed", detail="x", failure=failure)
+    fake.faults.append(("/jobs/job0000/results", doc))
+    res = run("submit", str(case_file), "--wait")
+    assert res.exit_code == code, res.output
+
+
+def test_failure_cause_from_the_status_wins(run, fake, case_file):
+    fake.script = [("running", 5), ("failed", 5)]
+    fake.failure = "energy_blow_up"  # the statusInfo's own ``failure`` member
     assert run("submit", str(case_file), "--wait").exit_code == 3
-    fake.faults.append(("/jobs/job0001/results", problem(500, "job failed", detail="worker_lost")))
-    assert run("submit", str(case_file), "--wait").exit_code == 1
 
 
 def test_jobs_status_cancel_fetch(run, fake, tmp_path):
