@@ -140,6 +140,7 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
         tail = traceback.format_exception_only(exc)[-1].strip()
         outcome = {"status": "crashed", "failure": "worker_error", "message": tail[:500]}
         traceback.print_exc()
+    outcome["rlimit_as"] = resource.getrlimit(resource.RLIMIT_AS)[0]
     write_atomic(work_dir / "outcome.json", json.dumps(outcome))
     return outcome
 
@@ -179,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     if "--warm" in argv:
         _warm_up()
     line = sys.stdin.readline()
+    _warm_up()  # (again: a no-op when warm) the limits below apply to the job, not to imports
     if not line.strip():
         return 0  # the supervisor closed our stdin without a job: a spare retired
     spec = json.loads(line)

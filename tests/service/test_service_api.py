@@ -13,10 +13,10 @@ from typing import Any
 import httpx
 import pytest
 
+from cem_core import example_case
 from svc_harness import Server, submit
 
 pytest.importorskip("cem_core.examples")
-from cem_core import example_case
 
 PROBLEM = "application/problem+json"
 OGC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"

@@ -1,0 +1,203 @@
+"""End to end on a real server and real worker processes: results equal a direct run, a
+SIGKILLed worker is retried once, cancellation, a poison case under RLIMIT_AS, SSE."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import h5py
+import httpx
+import numpy as np
+import pytest
+
+from cem_core import example_case
+from svc_harness import NUMBA_CACHE, Server, submit, wait_for, wait_status
+
+# Peak address space measured with one thread: ~350 MB for the small examples, ~600 MB for a
+# 100 000-disc chain. Kernels must come from the Numba cache: compiling needs more.
+MEMORY_LIMIT = 480_000_000
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    s = Server(tmp_path_factory.mktemp("e2e"), env={
+        "CEM_WORKERS": "2", "CEM_MAX_ATTEMPTS": "2", "CEM_RETRY_BACKOFF_S": "0.2"}).start()
+    yield s
+    s.stop()
+
+
+@pytest.fixture(scope="module")
+def client(server: Server) -> Iterator[httpx.Client]:
+    with server.client() as c:
+        yield c
+
+
+def ph_case() -> dict[str, Any]:
+    case = example_case("uniaxial-type1")
+    case["duration"] = 0.02  # 800 steps: P-H samples and a few hundred bond breaks
+    return case
+
+
+def long_case(seconds_of_flight: float = 1.0) -> dict[str, Any]:
+    case = example_case("rebound")
+    case["duration"] = seconds_of_flight  # 40 000 steps, about 3 s of wall time
+    return case
+
+
+def direct_run(case: dict[str, Any], out: Path) -> None:
+    """``cem_core.run`` of ``case`` in a fresh process with a worker's environment."""
+    code = ("import json,sys;from cem_core import run,load_case;"
+            "run(load_case(json.load(sys.stdin)),sys.argv[1])")
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "NUMBA_CACHE_DIR": NUMBA_CACHE}
+    subprocess.run([sys.executable, "-c", code, str(out)], input=json.dumps(case).encode(),
+                   env=env, check=True, timeout=120)
+
+
+def download(client: httpx.Client, job_id: str) -> dict[str, bytes]:
+    manifest = client.get(f"/jobs/{job_id}/results").json()
+    files = {}
+    for name, ref in manifest.items():
+        body = client.get(ref["href"]).content
+        assert len(body) == ref["size"] and hashlib.sha256(body).hexdigest() == ref["sha256"]
+        files[name] = body
+    return files
+
+
+def datasets(path: Path) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    with h5py.File(path, "r") as f:
+        def visit(name: str, obj: Any) -> None:
+            if isinstance(obj, h5py.Dataset) and not name.startswith("parameters"):
+                out[name] = obj[()]
+        f.visititems(visit)
+    return out
+
+
+def worker_pid(server: Server, job_id: str, attempt: int) -> int:
+    path = server.data_dir / "work" / f"{job_id}.{attempt}" / "pid"
+    return int(wait_for(lambda: path.exists() and path.read_text(), 60, what="worker pid"))
+
+
+def attempts(server: Server, job_id: str) -> list[dict[str, Any]]:
+    from cem_service.db import Database
+    from cem_service.store import JobStore
+
+    return JobStore(Database(server.data_dir / "jobs.sqlite3")).attempts(job_id)
+
+
+def test_results_equal_a_direct_run(server: Server, client: httpx.Client,
+                                    tmp_path: Path) -> None:
+    case = ph_case()
+    job_id = submit(client, case).json()["jobID"]
+    statuses = []
+    with client.stream("GET", f"/jobs/{job_id}/events", timeout=120) as r:
+        assert r.headers["content-type"].startswith("text/event-stream")
+        event = None
+        for line in r.iter_lines():
+            if line.startswith("event:"):
+                event = line.split(":", 1)[1].strip()
+            elif line.startswith("data:") and event == "status":
+                statuses.append(json.loads(line.split(":", 1)[1])["status"])
+    assert statuses[-1] == "successful" and set(statuses) <= {"accepted", "running",
+                                                              "successful"}
+    files = download(client, job_id)
+    (tmp_path / "svc.h5").write_bytes(files["trajectory"])
+    direct_run(case, tmp_path / "direct.h5")
+    ours, theirs = datasets(tmp_path / "svc.h5"), datasets(tmp_path / "direct.h5")
+    assert ours.keys() == theirs.keys()
+    for name in theirs:
+        np.testing.assert_array_equal(ours[name], theirs[name], err_msg=name)
+    ph = json.loads(files["ph-curve"])
+    with h5py.File(tmp_path / "direct.h5") as f:
+        np.testing.assert_array_equal(ph["load"], f["observables/ph/load/value"][()])
+        np.testing.assert_array_equal(ph["height"], f["observables/ph/height/value"][()])
+        assert f.attrs["status"] == "complete"
+        n_breaks = f["events/breaks/step"].shape[0]
+    assert ph["units"] == {"height": "cm", "load": "dyn", "time": "s"}
+    assert json.loads(files["events"])["count"] == n_breaks
+    assert b"trajectory.h5" in files["trajectory-xdmf"]  # relative reference to the HDF5
+    summary = json.loads(files["summary"])
+    assert summary["provenance"] and "dt_margin" in summary and "wall_time_s" in summary
+    csv = client.get(f"/jobs/{job_id}/results/ph-curve", headers={"Accept": "text/csv"})
+    assert csv.headers["content-type"].startswith("text/csv")
+    assert csv.text.splitlines()[0] == "time_s,height_cm,load_dyn"
+
+
+def test_trajectory_range_and_etag(client: httpx.Client) -> None:
+    job_id = submit(client, example_case("rebound")).json()["jobID"]
+    wait_status(client, job_id, ("successful",))
+    href = f"/jobs/{job_id}/results/trajectory"
+    full = client.get(href)
+    etag = full.headers["etag"]
+    assert client.get(href, headers={"If-None-Match": etag}).status_code == 304
+    part = client.get(href, headers={"Range": "bytes=10-109", "If-Range": etag})
+    assert part.status_code == 206 and part.content == full.content[10:110]
+    assert client.head(href).headers["content-length"] == str(len(full.content))
+
+
+def test_sigkill_worker_mid_job_completes_on_attempt_2(server: Server,
+                                                       client: httpx.Client) -> None:
+    job_id = submit(client, long_case()).json()["jobID"]
+    pid = worker_pid(server, job_id, 1)
+    wait_for(lambda: client.get(f"/jobs/{job_id}").json()["progress"] > 5, 60,
+             what="progress")
+    os.kill(pid, signal.SIGKILL)
+    info = wait_status(client, job_id, ("successful", "failed"), timeout=120)
+    assert info["status"] == "successful" and info["attempt"] == 2, info
+    assert [a["outcome"] for a in attempts(server, job_id)] == ["crashed", "successful"]
+    files = download(client, job_id)  # sha256 checked against the manifest
+    assert files["trajectory"][:8] == b"\x89HDF\r\n\x1a\n"
+    assert not (server.data_dir / "results" / job_id / "1").exists()
+
+
+def test_cancel_running_job(server: Server, client: httpx.Client) -> None:
+    job_id = submit(client, long_case(3.0)).json()["jobID"]
+    pid = worker_pid(server, job_id, 1)
+    wait_status(client, job_id, ("running",))
+    r = client.delete(f"/jobs/{job_id}")
+    assert r.status_code == 200 and r.json()["status"] == "dismissed"
+
+    def gone() -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+    wait_for(gone, 10, what="worker exit")  # cancel file -> RunCancelled between chunks
+    wait_for(lambda: attempts(server, job_id)[0]["outcome"] == "cancelled", 10,
+             what="attempt closed")
+    assert client.get(f"/jobs/{job_id}").json()["status"] == "dismissed"
+    assert client.get(f"/jobs/{job_id}/results").status_code == 410
+
+
+def test_poison_case_fails_after_max_attempts_others_finish(
+        server: Server, server_factory: Callable[..., Server], tmp_path: Path) -> None:
+    from cem_service.executors import worker_env
+    from cem_service.settings import Settings
+
+    cache = Path(worker_env(Settings(numba_cache_root=Path(NUMBA_CACHE)))["NUMBA_CACHE_DIR"])
+    wait_for(lambda: (cache / ".primed").exists(), 180, what="primed Numba cache")
+    limited = server_factory(data_dir=tmp_path / "poison", env={
+        "CEM_WORKERS": "2", "CEM_MAX_ATTEMPTS": "2", "CEM_RETRY_BACKOFF_S": "0.2",
+        "CEM_LIMIT_MEMORY_BYTES": str(MEMORY_LIMIT)})
+    with limited.client() as client:
+        poison = example_case("rebound")
+        poison["elements"] = {"generator": "chain", "n": 100_000, "radius": 0.08}
+        poison["duration"] = 2 * poison["dt"]
+        bad = submit(client, poison).json()["jobID"]
+        good = submit(client, example_case("rebound")).json()["jobID"]
+        info = wait_status(client, bad, ("failed", "successful"), timeout=120)
+        assert info["status"] == "failed" and info["failure"] == "worker_lost", info
+        assert info["attempt"] == 2 and "memory" in info["message"].lower()
+        assert [a["outcome"] for a in attempts(limited, bad)] == ["crashed", "crashed"]
+        assert wait_status(client, good, ("successful", "failed"))["status"] == "successful"
