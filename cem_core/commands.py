@@ -1,0 +1,404 @@
+"""The core ``cem`` commands: ``run``, ``example``, ``info``, ``check-dt``, ``plot``, ``warmup``.
+
+Each command translates its arguments into calls on the public API of :mod:`cem_core` and
+the API's errors into exit codes (:mod:`cem_core.cli`)::
+
+    CaseError       -> 2   every entry printed as "field: message", no traceback
+    NumericalError  -> 3   the cause and the remedy; the file keeps status "failed"
+    Ctrl-C          -> 130 the run stops after its current chunk; status "cancelled"
+
+Tables and summaries go to stdout, progress and errors to stderr, so ``cem example NAME >
+case.json`` and ``cem info OUT.h5 --json | jq`` work. :mod:`cem_core.plot` (matplotlib) is
+imported only by ``cem plot``.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Annotated, Any
+
+import h5py
+import numpy as np
+import typer
+from tqdm import tqdm
+
+from cem_core.case import Case
+from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, EXIT_OTHER
+from cem_core.errors import CaseError, NumericalError, RunCancelled
+from cem_core.examples import example_case, list_examples
+from cem_core.jit import threading_layer
+from cem_core.loader import load_case
+from cem_core.runner import RunSummary, choose_dt, critical_dt, impact_speed, run
+from cem_core.scene import build_scene
+
+__all__ = ["EXIT_INTERRUPTED", "register"]
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell convention
+
+CaseArg = Annotated[str, typer.Argument(
+    metavar="CASE", help="a case JSON file, JSON text, or an example name (cem example --list)")]
+SetOpt = Annotated[list[str] | None, typer.Option(
+    "--set", metavar="KEY=VALUE",
+    help="override a case field by dotted path, e.g. contacts.element_wall.cohesion=0 or "
+         "elements[0].vy=-2; VALUE is JSON (else a string). Repeatable.")]
+H5Arg = Annotated[Path, typer.Argument(exists=True, dir_okay=False, metavar="OUT.h5",
+                                       help="a result file written by cem run")]
+
+
+def _err(text: str) -> None:
+    typer.echo(text, err=True)
+
+
+def _invalid(exc: CaseError, what: str = "invalid case") -> typer.Exit:
+    """Print every entry of a CaseError; return the exit to raise."""
+    _err(f"{what}:")
+    for entry in exc.errors:
+        _err(f"  {entry['field']}: {entry['message']}")
+    return typer.Exit(EXIT_INVALID)
+
+
+def _load(case: str, overrides: list[str] | None) -> Case:
+    try:
+        return load_case(case, overrides=list(overrides or []))
+    except CaseError as exc:
+        raise _invalid(exc) from None
+
+
+# -- cem run ------------------------------------------------------------------------------
+class _Interrupt:
+    """SIGINT sets a flag that the runner polls between chunks (``should_stop``).
+
+    A second Ctrl-C raises KeyboardInterrupt at once. Outside the main thread (where no
+    handler can be installed) the flag simply never rises.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+
+    def __enter__(self) -> _Interrupt:
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:
+            self._previous = None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        _err("\ninterrupt: stopping after the current chunk (Ctrl-C again to abort now)")
+
+    def __call__(self) -> bool:
+        return self.requested
+
+
+class _Progress:
+    """tqdm bar on stderr driven by ``progress(step, total)``; created at the first call.
+
+    Shown only when stderr is a terminal (tqdm's ``disable=None``), so logs stay clean.
+    """
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.bar: tqdm | None = None
+
+    def __call__(self, step: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = tqdm(total=total, unit="step", file=sys.stderr, dynamic_ncols=True,
+                            disable=True if self.quiet else None, mininterval=0.5, leave=False)
+        self.bar.update(step - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def summary_lines(name: str, s: RunSummary) -> list[str]:
+    """The short report ``cem run`` prints after a run."""
+    lines = [
+        f"{name}: {s.status} ({s.message})",
+        f"  steps       {s.steps}  (t = {s.time:.6g} s, {s.n_elements} elements, "
+        f"stages: {', '.join(s.stages) or '-'})",
+        f"  wall time   {s.wall_time_s:.3g} s",
+        f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
+        f"margin {s.dt_margin:.3g}",
+        f"  energy      balance error {s.energy_balance_error:.4g} erg "
+        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale)",
+    ]
+    if s.peak_load is not None:
+        lines.append(f"  peak P      {s.peak_load:.5g} dyn at H = {s.peak_height:.5g} cm")
+    out = Path(s.out_path)
+    lines.append(f"  output      {out} (+ {out.with_suffix('.xmf').name})")
+    return lines
+
+
+def run_command(
+    case: CaseArg,
+    out: Annotated[Path, typer.Option("-o", "--out", dir_okay=False,
+                                      help="the H5MD result file to write (plus OUT.xmf)")],
+    set_: SetOpt = None,
+    threads: Annotated[int | None, typer.Option(min=1, help="numba threads (sets threads)")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+) -> None:
+    """Run a case to an H5MD file with a progress bar; Ctrl-C stops it cleanly."""
+    overrides = list(set_ or []) + ([f"threads={threads}"] if threads is not None else [])
+    parsed = _load(case, overrides)
+    progress = _Progress(quiet)
+    with _Interrupt() as stop:
+        try:
+            summary = run(parsed, out, progress=progress, should_stop=stop)
+        except CaseError as exc:  # e.g. dt above the stable limit
+            progress.close()
+            raise _invalid(exc) from None
+        except NumericalError as exc:
+            progress.close()
+            _err(f"numerical failure: {exc}")
+            _err(f"{out}: status failed; the samples written so far are kept")
+            raise typer.Exit(EXIT_NUMERICAL) from None
+        except (RunCancelled, KeyboardInterrupt) as exc:
+            progress.close()
+            _err(f"{exc or 'interrupted'}; {out} keeps the samples written so far")
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        except OSError as exc:
+            progress.close()
+            _err(f"cannot write {out}: {exc}")
+            raise typer.Exit(EXIT_OTHER) from None
+        progress.close()
+    typer.echo("\n".join(summary_lines(parsed.name, summary)))
+
+
+# -- cem example ------------------------------------------------------------------------
+def example_command(
+    name: Annotated[str | None, typer.Argument(help="the example to print")] = None,
+    list_: Annotated[bool, typer.Option("--list", "-l", help="list the examples")] = False,
+) -> None:
+    """Print an example case (the paper's experiments) as JSON, or list them."""
+    if list_ or name is None:
+        typer.echo("\n".join(list_examples()))
+        return
+    if name not in list_examples():
+        known = ", ".join(list_examples())
+        raise _invalid(CaseError([{"field": "example",
+                                   "message": f"unknown example {name!r}; known: {known}"}]))
+    typer.echo(json.dumps(example_case(name), indent=2))
+
+
+# -- cem info ---------------------------------------------------------------------------
+def _text(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode()
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _peak(f: h5py.File) -> dict[str, float] | None:
+    if "observables/ph/load/value" not in f or "observables/ph/height/value" not in f:
+        return None
+    load = f["observables/ph/load/value"][()]
+    if not len(load):
+        return None
+    k = int(np.argmax(load))
+    return {"load": float(load[k]), "height": float(f["observables/ph/height/value"][k]),
+            "time": float(f["observables/ph/load/time"][k])}
+
+
+def _events(f: h5py.File) -> dict[str, int]:
+    grp = f.get("events/breaks")
+    if grp is None or "mode" not in grp:
+        return {}
+    names = [_text(n) for n in grp.attrs.get("mode_names", [b"tension", b"slip"])]
+    mode = grp["mode"][()]
+    counts = {names[m]: int(np.sum(mode == m)) for m in range(len(names))}
+    pairs = np.stack([grp["i"][()], grp["j"][()]], axis=1) if len(mode) else np.zeros((0, 2))
+    counts["contacts"] = len(np.unique(pairs, axis=0)) if len(pairs) else 0
+    return counts
+
+
+def read_info(path: Path) -> dict[str, Any]:
+    """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
+    with h5py.File(path, "r", locking=False) as f:
+        el = f["particles/elements"]
+        times = el["position/time"][()] if "position/time" in el else np.zeros(0)
+        try:
+            name = json.loads(f["parameters/case"][()]).get("name", "")
+        except (KeyError, ValueError, AttributeError):
+            name = ""
+        return {
+            "file": str(path), "case": name,
+            "status": _text(f.attrs.get("status", "")),
+            "message": _text(f.attrs.get("message", "")),
+            "elements": int(el["radius"].shape[0]), "frames": len(times),
+            "time_span": [float(times[0]), float(times[-1])] if len(times) else None,
+            "provenance": {k: _text(v) for k, v in sorted(f["parameters/provenance"].attrs.items())}
+            if "parameters/provenance" in f else {},
+            "ph_peak": _peak(f), "events": _events(f),
+        }
+
+
+def info_lines(info: dict[str, Any]) -> list[str]:
+    span = info["time_span"]
+    lines = [
+        f"file        {info['file']}",
+        f"case        {info['case']}",
+        f"status      {info['status']}" + (f" ({info['message']})" if info["message"] else ""),
+        f"elements    {info['elements']}",
+        f"frames      {info['frames']}"
+        + (f"  (t = {span[0]:.6g} .. {span[1]:.6g} s)" if span else ""),
+    ]
+    peak = info["ph_peak"]
+    if peak is not None:
+        lines.append(f"P-H peak    P = {peak['load']:.5g} dyn at H = {peak['height']:.5g} cm "
+                     f"(t = {peak['time']:.6g} s)")
+    ev = info["events"]
+    if ev:
+        modes = ", ".join(f"{k} {v}" for k, v in ev.items() if k != "contacts")
+        lines.append(f"breaks      {modes}  ({ev['contacts']} contacts)")
+    if info["provenance"]:
+        lines.append("provenance")
+        lines += [f"  {k:<16} {v}" for k, v in info["provenance"].items()]
+    return lines
+
+
+def info_command(
+    path: H5Arg,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+) -> None:
+    """Summarise a result file: status, size, time span, provenance, P-H peak, breaks."""
+    try:
+        info = read_info(path)
+    except (OSError, KeyError) as exc:
+        _err(f"{path} is not a cem result file: {exc}")
+        raise typer.Exit(EXIT_INVALID) from None
+    typer.echo(json.dumps(info, indent=2) if as_json else "\n".join(info_lines(info)))
+
+
+# -- cem check-dt -----------------------------------------------------------------------
+def check_dt_command(case: CaseArg, set_: SetOpt = None) -> None:
+    """Print the critical time step of a case, its dt and the margin; exit 2 if unstable."""
+    parsed = _load(case, set_)
+    try:
+        scene = build_scene(parsed)
+        crit = critical_dt(parsed, scene)
+    except CaseError as exc:
+        raise _invalid(exc) from None
+    dt = parsed.dt_safety * crit if parsed.dt == "auto" else float(parsed.dt)
+    how = f"auto = {parsed.dt_safety:g} x critical_dt" if parsed.dt == "auto" else "fixed"
+    typer.echo(f"critical_dt  {crit:.6g} s  (impact speed {impact_speed(parsed, scene):.4g} cm/s)")
+    typer.echo(f"dt           {dt:.6g} s  ({how})")
+    typer.echo(f"margin       {crit / dt:.4g}  (critical_dt / dt; stable when >= 1)")
+    try:
+        choose_dt(parsed, scene)
+    except CaseError as exc:
+        raise _invalid(exc, "unstable time step") from None
+    if dt > crit:
+        _err("warning: dt is above the stable limit (allowed by allow_unstable: true)")
+
+
+# -- cem plot ---------------------------------------------------------------------------
+def plot_command(
+    files: Annotated[list[Path], typer.Argument(exists=True, dir_okay=False, metavar="OUT.h5...",
+                                                help="result files (several for --ph)")],
+    out: Annotated[Path, typer.Option("-o", "--out", dir_okay=False, help="image to write")],
+    ph: Annotated[bool, typer.Option("--ph", help="P-H curves, one per file")] = False,
+    snapshot: Annotated[float | None, typer.Option(
+        "--snapshot", metavar="T",
+        help="discs at the frame nearest T [s], coloured by speed")] = None,
+    trajectories: Annotated[bool, typer.Option(
+        "--trajectories", help="element-centre paths coloured by displacement (Fig. 10)")] = False,
+    since: Annotated[float, typer.Option(help="--trajectories: start at this time [s]")] = 0.0,
+) -> None:
+    """Plot result files with matplotlib: P-H curves, a snapshot, or trajectories."""
+    modes = [ph, snapshot is not None, trajectories]
+    if sum(modes) != 1:
+        raise _invalid(CaseError([{"field": "plot", "message":
+                                   "give exactly one of --ph, --snapshot T, --trajectories"}]),
+                       "invalid arguments")
+    if not ph and len(files) != 1:
+        raise _invalid(CaseError([{"field": "files", "message":
+                                   "--snapshot and --trajectories take one file"}]),
+                       "invalid arguments")
+    from cem_core import plot
+
+    try:
+        if ph:
+            plot.ph_curves(files, out)
+        elif snapshot is not None:
+            plot.snapshot(files[0], snapshot, out)
+        else:
+            plot.trajectories(files[0], out, since=since)
+    except plot.PlotInputError as exc:
+        _err(f"cannot plot: {exc}")
+        raise typer.Exit(EXIT_INVALID) from None
+    typer.echo(f"wrote {out}")
+
+
+# -- cem warmup -------------------------------------------------------------------------
+_WARM_CONSTANTS = {"kn": 2.0e7, "ks": 0.5e7, "zeta_n": 1.0, "zeta_s": 1.0, "mu": 0.5,
+                   "cohesion": 1.0e5}
+
+
+def warmup_cases(threads: int) -> list[dict[str, Any]]:
+    """Tiny cases that between them reach every kernel: a disc on a wall and a bonded pair,
+    exact and sampled integration, serial and (``threads`` > 1) parallel."""
+    base = {"dt": 1.0e-5, "duration": 2.0e-4, "gravity": [0.0, -980.0],
+            "contacts": {"element_element": _WARM_CONSTANTS, "element_wall": _WARM_CONSTANTS},
+            "integration_points": 8, "output": {"every": 5}}
+    disc = {"elements": [{"x": 0.0, "y": 0.0795, "r": 0.08, "vx": 1.0, "vy": -1.0}],
+            "walls": [{"name": "wall", "point": [-1.0, 0.0], "normal": [0.0, 1.0]}]}
+    pair = {"elements": {"generator": "chain", "n": 2, "radius": 0.08, "overlap": 0.005},
+            "constraints": [{"elements": [0], "fix": ["x", "y"]}],
+            "loads": [{"element": 1, "force": [0.0, -500.0], "ramp": 1.0e-4}],
+            "stages": [{"name": "bond", "duration": 1.0e-4},
+                       {"name": "frozen", "freeze_bonds": True}],
+            "region_policy": "frozen-initial"}
+    cases = []
+    for n_threads in sorted({1, threads}):
+        for kind, scene in (("disc-on-wall", disc), ("bonded-pair", pair)):
+            for integration in ("exact", "sampled"):
+                cases.append({**base, **scene, "integration": integration, "threads": n_threads,
+                              "name": f"warmup-{kind}-{integration}-{n_threads}t"})
+    return cases
+
+
+def warmup_command(
+    threads: Annotated[int, typer.Option(min=1, help="threads of the parallel runs")] = 2,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+) -> None:
+    """Compile (or load from the cache) every kernel by running tiny cases once."""
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="cem-warmup-") as tmp:
+        for k, doc in enumerate(warmup_cases(threads)):
+            t0 = time.perf_counter()
+            try:
+                run(doc, Path(tmp) / f"{k}.h5")
+            except (CaseError, NumericalError) as exc:  # a bug in the warm-up cases
+                _err(f"warmup case {doc['name']} failed: {exc}")
+                raise typer.Exit(EXIT_OTHER) from None
+            if not quiet:
+                _err(f"  {doc['name']:<34} {time.perf_counter() - t0:7.2f} s")
+    elapsed = time.perf_counter() - started
+    typer.echo(f"warmup: {len(warmup_cases(threads))} runs in {elapsed:.2f} s; "
+               f"numba threading layer {threading_layer()}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the core commands to ``app`` (a second call does nothing)."""
+    if any(c.name == "run" for c in app.registered_commands):
+        return
+    app.command("run")(run_command)
+    app.command("example")(example_command)
+    app.command("info")(info_command)
+    app.command("check-dt")(check_dt_command)
+    app.command("plot")(plot_command)
+    app.command("warmup")(warmup_command)
