@@ -26,6 +26,7 @@ import threading
 import time
 import uuid
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from cem_service.executors import Executor, Handle
@@ -67,6 +68,10 @@ class Supervisor:
     def start(self) -> None:
         self.settings.work_dir.mkdir(parents=True, exist_ok=True)
         self.settings.results_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.sweep()
+        except OSError:
+            log.exception("start-up sweep failed")
         self._thread = threading.Thread(target=self._loop, name="cem-supervisor", daemon=True)
         self._thread.start()
 
@@ -120,6 +125,32 @@ class Supervisor:
                                      max_attempts=self.settings.max_attempts,
                                      backoff_s=self.settings.retry_backoff_s)
             log.warning("job %s attempt %s orphaned (%s): now %s", job_id, attempt, owner, status)
+            self._discard_attempt(job_id, attempt)
+
+    def _discard_attempt(self, job_id: str, attempt: int) -> None:
+        """Delete the files of an attempt that lost its lease (its writes are fenced off)."""
+        shutil.rmtree(self.settings.work_dir / f"{job_id}.{attempt}", ignore_errors=True)
+        shutil.rmtree(self.settings.results_dir / job_id / str(attempt), ignore_errors=True)
+
+    def sweep(self) -> None:
+        """At start-up: remove temporary and result directories no live attempt owns."""
+        rows = self.store.db.read().execute(
+            "SELECT id, status, attempt, result_dir FROM jobs").fetchall()
+        jobs = {r["id"]: r for r in rows}
+        for entry in self.settings.work_dir.glob("*.*"):
+            job_id, _, attempt = entry.name.rpartition(".")
+            r = jobs.get(job_id)
+            if r is None or r["status"] != "running" or str(r["attempt"]) != attempt:
+                shutil.rmtree(entry, ignore_errors=True)
+        for job_dir in self.settings.results_dir.iterdir():
+            r = jobs.get(job_dir.name)
+            for attempt_dir in job_dir.iterdir():
+                keep = r is not None and (
+                    (r["status"] == "successful" and r["result_dir"]
+                     and Path(r["result_dir"]).name == attempt_dir.name)
+                    or (r["status"] == "running" and str(r["attempt"]) == attempt_dir.name))
+                if not keep:
+                    shutil.rmtree(attempt_dir, ignore_errors=True)
 
     def _orphans(self) -> list[tuple[str, int, str]]:
         rows = self.store.db.read().execute(
