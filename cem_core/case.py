@@ -189,6 +189,7 @@ class Stage(Strict):
     cohesion: bool = Field(True, description="false = c is 0 during this stage")
     contacts: Contacts | None = Field(None, description="constants during this stage only")
     freeze_bonds: bool = Field(False, description="record C0 at the start (Type 3)")
+    lock_rotation: bool = Field(False, description="hold every element's rotation fixed")
     stop: Stop | None = None
 
 

@@ -79,7 +79,9 @@ def _uniaxial(
 
     Preparation is not in the paper (A24). Here: deposit with the Table 1 constants
     throughout (changing mu or c mid-run releases the slip stored in u_s, A6) between side
-    walls; settle ("bond"); remove the side walls (self-standing); then, at the Type 3
+    walls with rotations locked (so that falling discs do not roll through contact
+    rotations beyond the formulas' range, A28); settle with rotations free ("bond"); remove
+    the side walls (self-standing); then, at the Type 3
     bonding instant, place the platen on top and move it down at 1 cm/s until P falls below
     30% of its peak (after 0.05 cm of travel) or the platen has travelled 0.4 cm. Wall
     constants: Table 2's wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
@@ -107,7 +109,7 @@ def _uniaxial(
         ],
         "contacts": {"element_element": ee, "element_wall": {**TABLE2_EW, "cohesion": 0.0}},
         "stages": [
-            {"name": "deposit", "duration": 0.12},
+            {"name": "deposit", "duration": 0.12, "lock_rotation": True},
             {"name": "bond", "duration": 0.05},
             {
                 "name": "self-standing",
@@ -118,7 +120,7 @@ def _uniaxial(
                 "name": "compress",
                 "freeze_bonds": True,
                 "walls": {"top": {"touch": True, "velocity": [0.0, -1.0]}},
-                "stop": {"wall_travel": ["top", 0.3]},
+                "stop": {"wall_travel": ["top", 0.6], "load_drop": 0.3, "load_drop_after": 0.05},
             },
         ],
         "ph": {"wall": "top", "base": "base"},

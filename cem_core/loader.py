@@ -54,7 +54,9 @@ def apply_overrides(doc: dict[str, Any], overrides: list[str]) -> dict[str, Any]
             parts.extend(int(i) for i in idx)
         node: Any = doc
         try:
-            for p in parts[:-1]:
+            for depth, p in enumerate(parts[:-1]):
+                if depth == 0 and p not in node and p in Case.model_fields:
+                    node[p] = {}  # an absent optional part of the case: guards, stop, ...
                 node = node[p]
             node[parts[-1]] = _parse_value(raw)
         except (KeyError, IndexError, TypeError):

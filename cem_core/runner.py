@@ -33,7 +33,7 @@ import numpy as np
 
 from cem_core import __version__
 from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
-from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK
+from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK, FIX_ROT
 from cem_core.dynamics.system import Simulation
 from cem_core.errors import CaseError, EnergyBlowUp, NumericalError, RunCancelled, UnstableTimeStep
 from cem_core.io.h5md import H5MDWriter
@@ -165,7 +165,8 @@ class _Recorder:
                 f"walls/{name}",
                 step,
                 t,
-                {"position": sim.walls.a[k].copy(), "force": sim.walls.force[k].copy()},
+                {"position": sim.walls.a[k].copy(), "force": sim.walls.force[k].copy(),
+                 "active": int(sim.walls.active[k])},
                 {"position": "cm", "force": "dyn"},
             )
         if self.ph_idx is not None:
@@ -251,6 +252,9 @@ def _apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation) -> Non
         case if stage.contacts is None else case.model_copy(update={"contacts": stage.contacts})
     )
     sim.pp, sim.pw = param_tables(source, scene.materials, cohesion=stage.cohesion)
+    sim.cons_mask[:] = scene.cons_mask | (FIX_ROT if stage.lock_rotation else 0)
+    if stage.lock_rotation:
+        sim.omega[:] = 0.0
     if stage.freeze_bonds:
         sim.freeze_bonds()
         sim.use_c0 = case.region_policy == "frozen-initial"
@@ -372,7 +376,7 @@ def run(
     except NumericalError as exc:
         state, message = "failed", str(exc)
         raise
-    except RunCancelled as exc:
+    except (RunCancelled, KeyboardInterrupt) as exc:
         state, message = "cancelled", str(exc) or "cancelled by request"
         raise
     except BaseException as exc:
@@ -419,6 +423,7 @@ def _loop(
     every = case.output.every
     check_every = case.guards.check_every
     next_check = 0
+    reasons: list[str] = []
     for stage in stages:
         _apply_stage(stage, case, scene, sim)
         done_stages.append(stage.name)
@@ -450,10 +455,11 @@ def _loop(
             if why:
                 if _stopped(case.stop, sim, rec, origin):
                     return why
+                reasons.append(f"stage {stage.name}: {why}")
                 break
         if sim.step >= total:
             break
-    return "finished"
+    return "; ".join(reasons) if reasons else "finished"
 
 
 def _guard(case: Case, sim: Simulation, rec: _Recorder) -> None:
@@ -468,7 +474,7 @@ def _guard(case: Case, sim: Simulation, rec: _Recorder) -> None:
             time=sim.time,
         )
     err, scale = rec.balance()
-    if err > case.guards.energy_growth * max(scale, 1e-300) and not case.allow_unstable:
+    if err > case.guards.energy_growth * max(scale, 1e-300):
         raise EnergyBlowUp(
             f"energy error {err:.4g} erg exceeds {case.guards.energy_growth} x the energy "
             f"scale {scale:.4g} erg",
