@@ -44,7 +44,7 @@ class UsageError(Exception):
 def _exit_code(exc: BaseException) -> int:
     if isinstance(exc, UsageError | errors.InvalidCase | errors.BadRequest):
         return EXIT_INVALID
-    if isinstance(exc, errors.PayloadTooLarge | OSError | ValueError):
+    if isinstance(exc, errors.PayloadTooLarge | OSError | ValueError | KeyError):
         return EXIT_INVALID
     if isinstance(exc, errors.JobFailed):
         return _failure_exit_code(exc)

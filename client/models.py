@@ -25,6 +25,7 @@ __all__ = [
     "PHCurve",
     "Peak",
     "Problem",
+    "Representation",
     "StatusInfo",
 ]
 
@@ -94,13 +95,23 @@ class JobList(_Model):
         return next((link.href for link in self.links if link.rel == "next"), None)
 
 
+class Representation(_Model):
+    """Another representation of an output (e.g. CSV of the JSON P–H curve)."""
+
+    type: str
+    size: int | None = Field(default=None, ge=0)
+    sha256: str | None = None
+
+
 class OutputRef(_Model):
-    """One entry of the results manifest: where an output is, its media type, size and hash."""
+    """One entry of the results manifest: where an output is, its media type, size and hash
+    (of the default representation), and its ``alternates`` (ask with ``Accept``)."""
 
     href: str
     type: str | None = None
     size: int | None = Field(default=None, ge=0)
     sha256: str | None = None
+    alternates: list[Representation] = Field(default_factory=list)
 
 
 class FieldError(_Model):
