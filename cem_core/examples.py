@@ -50,7 +50,10 @@ def _bar(ramp: float) -> dict[str, Any]:
     """Fig. 5: five bonded d = 0.16 cm elements, both ends pinned, a load on the middle one.
 
     The paper gives no constants or load (A23): Table 1 constants, initial overlap 0.005 cm
-    (bond width 0.04 cm, CEM_MODEL.md §4d), g = 0, P = 6000 dyn downward on element 2.
+    (bond width 0.04 cm, CEM_MODEL.md §4d), g = 0, P = 150 dyn downward on element 2.
+    Bending failure of the mid bonds starts near 110 dyn (K_theta = k_n b^3/12): both loads
+    bend the bar and open its bonds at the tensile edges; the sudden one, which overshoots,
+    breaks about twice as many points.
     """
     return {
         "name": "bar",
@@ -59,7 +62,7 @@ def _bar(ramp: float) -> dict[str, Any]:
         "elements": {"generator": "chain", "n": 5, "radius": 0.08, "overlap": 0.005},
         "contacts": {"element_element": TABLE1},
         "constraints": [{"elements": [0, 4], "fix": ["x", "y"]}],
-        "loads": [{"element": 2, "force": [0.0, -6000.0], "start": 0.01, "ramp": ramp}],
+        "loads": [{"element": 2, "force": [0.0, -150.0], "start": 0.01, "ramp": ramp}],
         "output": {"every": 20},
     }
 
@@ -72,10 +75,9 @@ def bar_sudden() -> dict[str, Any]:
     return {**_bar(0.0), "name": "bar-sudden"}
 
 
-def _uniaxial(
-    name: str, cohesion: float, policy: str, width: float = 2.4, count: int = 160
-) -> dict[str, Any]:
-    """Sec. 3.2 / Fig. 8-9: a bonded self-standing specimen compressed at 1 cm/s.
+def uniaxial(kind: int, width: float = 2.4, count: int = 160) -> dict[str, Any]:
+    """Sec. 3.2 / Fig. 8-9: a bonded self-standing specimen of Type ``kind`` (1, 2 or 3)
+    compressed at 1 cm/s; ``width`` [cm] and ``count`` size the specimen.
 
     Preparation is not in the paper (A24). Here: deposit with the Table 1 constants
     throughout (changing mu or c mid-run releases the slip stored in u_s, A6) between side
@@ -86,8 +88,10 @@ def _uniaxial(
     30% of its peak (after 0.05 cm of travel) or the platen has travelled 0.4 cm. Wall
     constants: Table 2's wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
     """
+    cohesion = 0.5e5 if kind == 2 else 1.0e5
+    policy = "frozen-initial" if kind == 3 else "history"
+    name = f"uniaxial-type{kind}"
     height = 1.6 * count * 0.23**2 / width
-    ee = {**TABLE1, "cohesion": cohesion}
     return {
         "name": name,
         "dt": 2.5e-5,
@@ -107,7 +111,10 @@ def _uniaxial(
             {"name": "right", "point": [width, 0.0], "normal": [-1.0, 0.0]},
             {"name": "top", "point": [0.0, 3.0 * height + 1.0], "normal": [0.0, -1.0]},
         ],
-        "contacts": {"element_element": ee, "element_wall": {**TABLE2_EW, "cohesion": 0.0}},
+        "contacts": {
+            "element_element": {**TABLE1, "cohesion": cohesion},
+            "element_wall": {**TABLE2_EW, "cohesion": 0.0},
+        },
         "stages": [
             {"name": "deposit", "duration": 0.12, "lock_rotation": True},
             {"name": "bond", "duration": 0.05},
@@ -130,17 +137,17 @@ def _uniaxial(
 
 def uniaxial_type1() -> dict[str, Any]:
     """Type 1: c = 1.00e5 dyn/cm^2, region history (tension where contact existed)."""
-    return _uniaxial("uniaxial-type1", 1.0e5, "history")
+    return uniaxial(1)
 
 
 def uniaxial_type2() -> dict[str, Any]:
     """Type 2: c = 0.50e5 dyn/cm^2 (half of Type 1); the paper: P smaller than Type 1."""
-    return _uniaxial("uniaxial-type2", 0.5e5, "history")
+    return uniaxial(2)
 
 
 def uniaxial_type3() -> dict[str, Any]:
     """Type 3: c = 1.00e5, tension only within the pre-compression region III ∩ C0 (A22)."""
-    return _uniaxial("uniaxial-type3", 1.0e5, "frozen-initial")
+    return uniaxial(3)
 
 
 def slope() -> dict[str, Any]:
