@@ -11,6 +11,7 @@ from typing import Any
 
 import anyio
 import httpx
+
 from cem_client import _base, errors
 from cem_client.models import Job, JobList, OutputRef, PHCurve
 

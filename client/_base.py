@@ -22,6 +22,7 @@ from typing import Any
 from urllib.parse import urljoin
 
 import httpx
+
 from cem_client import errors
 from cem_client.models import Job, JobStatus, OutputRef, Problem
 

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import functools
 import json
-import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+
 from cem_client import _base, errors
 from cem_client._sync import CemClient
 from cem_client.models import Job
@@ -78,66 +77,22 @@ def _guarded(fn: Callable[..., None]) -> Callable[..., None]:
     return run
 
 
-def parse_set(assignments: list[str]) -> list[tuple[list[str], Any]]:
-    """``a.b=v`` pairs; ``v`` is JSON if it parses (numbers, true, lists), else a string."""
-    out = []
-    for item in assignments:
-        key, eq, raw = item.partition("=")
-        if not eq or not key.strip():
-            raise UsageError(f"--set {item!r}: expected KEY=VALUE (e.g. loading.rate=0.5)")
-        try:
-            value = json.loads(raw)
-        except ValueError:
-            value = raw
-        out.append((key.strip().split("."), value))
-    return out
+def load_case(ref: str, overrides: list[str]) -> dict[str, Any]:
+    """The case to submit: a case file (.json/.toml) or an example name, with ``--set``
+    applied exactly as ``cem run`` applies it. ``cem_core`` is imported here, not at import
+    time: these commands run inside ``cem``, which is ``cem_core``'s own command line."""
+    from cem_core import example_case, list_examples
+    from cem_core.loader import apply_overrides
 
-
-def apply_set(case: dict[str, Any], assignments: list[str]) -> dict[str, Any]:
-    """Apply ``--set`` to a copy of ``case``; the parents of a dotted key must exist."""
-    case = json.loads(json.dumps(case))
-    for path, value in parse_set(assignments):
-        node = case
-        for i, part in enumerate(path[:-1]):
-            if not isinstance(node, dict) or part not in node:
-                raise UsageError(f"--set {'.'.join(path)}: no field {'.'.join(path[: i + 1])}")
-            node = node[part]
-        if not isinstance(node, dict):
-            raise UsageError(f"--set {'.'.join(path)}: {'.'.join(path[:-1])} is not a table")
-        node[path[-1]] = value
-    return case
-
-
-def load_case(ref: str) -> dict[str, Any]:
-    """A case from a file path, else from the example of that name."""
     path = Path(ref)
     if path.is_file():
-        return _base.load_case_file(path)
-    if path.suffix.lower() in (".json", ".toml"):
-        raise UsageError(f"{ref}: no such case file")
-    return example_case(ref)
-
-
-def example_case(name: str) -> dict[str, Any]:
-    """The named example case: from ``cem_core`` if it is importable, else ``cem example``."""
-    try:
-        from cem_core import example_case as core_example  # type: ignore[attr-defined]
-    except ImportError:
-        core_example = None
-    if core_example is not None:
-        case = core_example(name)
-        return case.model_dump(mode="json") if hasattr(case, "model_dump") else dict(case)
-    cem = Path(sys.executable).with_name("cem")
-    done = subprocess.run(
-        [str(cem) if cem.exists() else "cem", "example", name],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
-    if done.returncode != 0:
-        raise UsageError(f"{name}: neither a case file nor an example ({done.stderr.strip()})")
-    return json.loads(done.stdout)
+        doc = _base.load_case_file(path)
+    elif ref in list_examples():
+        doc = example_case(ref)
+    else:
+        known = ", ".join(list_examples())
+        raise UsageError(f"{ref}: neither a case file nor an example ({known})")
+    return apply_overrides(doc, overrides)
 
 
 def _line(job: Job) -> str:
@@ -160,7 +115,7 @@ def submit(
     timeout: Annotated[float | None, typer.Option(help="Give up waiting after [s].")] = None,
 ) -> None:
     """Submit a case to a CEM server; print the job id."""
-    body = apply_set(load_case(case), set_ or [])
+    body = load_case(case, set_ or [])
     with make_client(url, token=token) as cem:
         job = cem.submit(body)
         typer.echo(job.job_id)

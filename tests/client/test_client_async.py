@@ -5,11 +5,12 @@ from __future__ import annotations
 import hashlib
 import json
 
-import cem_client
 import httpx
 import pytest
+
+import cem_client
 from cem_client import AsyncCemClient
-from conftest import BASE, problem
+from fake_ogc import BASE, problem
 
 pytestmark = pytest.mark.anyio
 

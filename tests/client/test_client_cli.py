@@ -7,9 +7,10 @@ import json
 
 import pytest
 import typer
-from cem_client import CemClient, cli
-from conftest import BASE, problem
 from typer.testing import CliRunner
+
+from cem_client import CemClient, cli
+from fake_ogc import BASE, problem
 
 
 @pytest.fixture
@@ -53,17 +54,11 @@ def test_submit_wait_and_download(run, fake, case_file, tmp_path):
     assert fake.requests[0].headers["authorization"] == "Bearer tok"
 
 
-@pytest.mark.parametrize(
-    ("args", "code"),
-    [
-        (["--set", "nope.x=1"], 2),
-        (["--set", "novalue"], 2),
-    ],
-)
-def test_bad_set_exits_2(run, case_file, args, code):
-    res = run("submit", str(case_file), *args)
-    assert res.exit_code == code
-    assert "error:" in res.output
+@pytest.mark.parametrize("bad", ["nope.x=1", "novalue", "loading.rate.x=1"])
+def test_bad_set_exits_2(run, fake, case_file, bad):
+    res = run("submit", str(case_file), "--set", bad)
+    assert res.exit_code == 2
+    assert "error:" in res.output and fake.jobs == {}
 
 
 def test_missing_case_file_exits_2(run, tmp_path):
@@ -120,6 +115,9 @@ def test_unknown_job_exits_1(run):
     assert res.exit_code == 1 and "no such job" in res.output
 
 
-def test_set_values_are_json_when_they_parse():
-    case = cli.apply_set({"a": {"b": 1}}, ["a.b=[1, 2]", "a.c=true", "d=text"])
-    assert case == {"a": {"b": [1, 2], "c": True}, "d": "text"}
+def test_examples_by_name_with_set(run, fake):
+    pytest.importorskip("cem_core.examples")
+    res = run("submit", "uniaxial-type2", "--set", "duration=0.01")
+    assert res.exit_code == 0, res.output
+    assert fake.jobs["job0000"].case["duration"] == 0.01
+    assert run("submit", "no-such-example").exit_code == 2

@@ -6,10 +6,11 @@ from __future__ import annotations
 import hashlib
 import json
 
-import cem_client
 import pytest
+
+import cem_client
 from cem_client import CemClient
-from conftest import BASE
+from fake_ogc import BASE
 
 
 def finished(fake):

@@ -26,7 +26,6 @@ pytest.importorskip("cem_core.examples")
 
 import cem_client
 from cem_client import AsyncCemClient, CemClient
-
 from cem_core import example_case
 
 HERE = Path(__file__).resolve().parent

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import json
 
-import cem_client
 import pytest
+
+import cem_client
 from cem_client import CemClient, Job
-from conftest import BASE
+from fake_ogc import BASE
 
 CASE = {"name": "t", "loading": {"rate": 0.5}}
 

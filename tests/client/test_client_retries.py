@@ -6,12 +6,13 @@ from __future__ import annotations
 import email.utils
 import time
 
-import cem_client
 import httpx
 import pytest
+
+import cem_client
 from cem_client import CemClient, RetryPolicy
 from cem_client._base import parse_retry_after
-from conftest import BASE, FakeOGC, problem
+from fake_ogc import BASE, FakeOGC, problem
 
 
 def posts(fake: FakeOGC) -> list[httpx.Request]:

@@ -3,12 +3,13 @@ from SSE to polling, JobFailed / JobDismissed, Retry-After and the timeout."""
 
 from __future__ import annotations
 
-import cem_client
 import httpx
 import pytest
+
+import cem_client
 from cem_client import CemClient
 from cem_client._base import SSEDecoder, status_from_event
-from conftest import BASE, problem
+from fake_ogc import BASE, problem
 
 
 def job_gets(fake, job_id="job0000"):
