@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from cem_core import status
 from cem_core.contact.layout import (
     MAX_INTERVALS,
@@ -52,6 +50,7 @@ from cem_core.contact.layout import (
     R_WT,
     R_XBREAK,
 )
+from cem_core.contact.roots import WORK as ROOTS_WORK
 from cem_core.contact.roots import quadratic_roots, real_roots
 from cem_core.jit import kernel
 
@@ -60,6 +59,13 @@ _GL_W0 = 8.0 / 9.0
 _GL_W1 = 5.0 / 9.0
 _MAX_BREAKS = 4 * MAX_INTERVALS + 16
 _MAX_EFF = 2 * MAX_INTERVALS
+# scratch layout of ``work``: effective III, break-points, roots, a polynomial, root work
+_W_EFF = 0
+_W_BR = _W_EFF + 2 * _MAX_EFF
+_W_TMP = _W_BR + _MAX_BREAKS
+_W_POLY = _W_TMP + 4
+_W_ROOTS = _W_POLY + 5
+WORK = _W_ROOTS + ROOTS_WORK
 
 
 @kernel
@@ -123,9 +129,10 @@ def _classify(fn, fs, c, mu, in_iii):
 
 
 @kernel
-def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt_n, eta_dt_s):
+def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt):
     """Add the integrals over the piece [a, b] (region ``code``) to ``res``."""
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    eta_dt_n, eta_dt_s = eta_dt
     kn, ks, mu, c = prm[P_KN], prm[P_KS], prm[P_MU], prm[P_C]
     half = 0.5 * (b - a)
     mid = 0.5 * (a + b)
@@ -185,7 +192,7 @@ def _record(res, a, b, code, tol):
 
 
 @kernel
-def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, res):
+def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, res, work):
     """Evaluate the contact law; write F_n, F_s, M, M_s, U, widths and the new region to res.
 
     coef     (A0, A1, A2, B0, B1, A0p, A1p, A2p, B0p, B1p): u now and at t-dt [cm, cm/cm^k]
@@ -197,6 +204,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     c0       Type 3 frozen region C0 (same form); n_c0 how many; use_c0 applies III ∩ C0
     n_sample 0 = exact piecewise integration, N > 0 = N sampled cells
     res      result row, zeroed here and filled (R_* columns)
+    work     scratch of at least WORK floats (a per-thread row: the law allocates nothing)
     """
     for k in range(res.shape[0]):
         res[k] = 0.0
@@ -214,7 +222,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     s0 = ks * B0 + eta_dt_s * (B0 - Q0)
     s1 = ks * B1 + eta_dt_s * (B1 - Q1)
 
-    eff = np.empty(2 * _MAX_EFF)
+    eff = work[_W_EFF:_W_BR]
     n_eff = 0
     if c > 0.0:  # with c = 0 region II has measure zero: no tension path at all (§5.5(7))
         if use_c0:
@@ -233,42 +241,25 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         hi = max(hi, eff[2 * n_eff - 1])
     if hi <= lo:
         return
+    fp = (a0, a1, a2, s0, s1)
+    eta_dt = (eta_dt_n, eta_dt_s)
     if n_sample > 0:
-        _sampled(
-            res, lo, hi, n_sample, coef, prm, eta_dt_n, eta_dt_s, a0, a1, a2, s0, s1, eff, n_eff
-        )
+        _sampled(res, lo, hi, n_sample, coef, prm, eta_dt, fp, eff, n_eff)
     else:
-        _exact(
-            res,
-            lo,
-            hi,
-            x1,
-            x2,
-            has_i,
-            coef,
-            prm,
-            eta_dt_n,
-            eta_dt_s,
-            a0,
-            a1,
-            a2,
-            s0,
-            s1,
-            eff,
-            n_eff,
-        )
+        _exact(res, lo, hi, (has_i, x1, x2), coef, prm, eta_dt, fp, eff, n_eff, work)
     if res[R_WBREAK] > 0.0:
         res[R_XBREAK] /= res[R_WBREAK]
     res[R_B] = res[R_WI] + res[R_WT]
 
 
 @kernel
-def _exact(
-    res, lo, hi, x1, x2, has_i, coef, prm, eta_dt_n, eta_dt_s, a0, a1, a2, s0, s1, eff, n_eff
-):
+def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
+    """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I."""
+    has_i, x1, x2 = region_i
+    a0, a1, a2, s0, s1 = fp
     c = abs(prm[P_C])
     mu = prm[P_MU]
-    br = np.empty(_MAX_BREAKS)
+    br = work[_W_BR:_W_TMP]
     nb = 0
     br[nb] = lo
     br[nb + 1] = hi
@@ -280,8 +271,9 @@ def _exact(
         if lo < x2 < hi:
             br[nb] = x2
             nb += 1
-    tmp = np.empty(4)
-    poly = np.empty(5)
+    tmp = work[_W_TMP:_W_POLY]
+    poly = work[_W_POLY:_W_ROOTS]
+    rw = work[_W_ROOTS:WORK]
     if n_eff > 0:
         for k in range(2 * n_eff):
             if lo < eff[k] < hi:
@@ -293,7 +285,7 @@ def _exact(
         poly[2] = a1 * a1 + 2.0 * a0 * a2 + s1 * s1
         poly[3] = 2.0 * a1 * a2
         poly[4] = a2 * a2
-        nr = real_roots(poly, 4, max(lo, eff[0]), min(hi, eff[2 * n_eff - 1]), tmp)
+        nr = real_roots(poly, 4, max(lo, eff[0]), min(hi, eff[2 * n_eff - 1]), tmp, rw)
         for k in range(nr):
             br[nb] = tmp[k]
             nb += 1
@@ -303,7 +295,7 @@ def _exact(
             poly[0] = s0 - sgn * (c + mu * a0)
             poly[1] = s1 - sgn * mu * a1
             poly[2] = -sgn * mu * a2
-            nr = real_roots(poly, 2, x1, x2, tmp)
+            nr = real_roots(poly, 2, x1, x2, tmp, rw)
             for k in range(nr):
                 br[nb] = tmp[k]
                 nb += 1
@@ -326,12 +318,15 @@ def _exact(
         fs = s0 + xm * s1
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, xm))
         if code == 1 or code == 2 or code == 3:
-            _accumulate(res, a, b, code, 1.0 if fs >= 0.0 else -1.0, coef, prm, eta_dt_n, eta_dt_s)
+            _accumulate(res, a, b, code, 1.0 if fs >= 0.0 else -1.0, coef, prm, eta_dt)
         _record(res, a, b, code, 2.0 * tiny)
 
 
 @kernel
-def _sampled(res, lo, hi, n, coef, prm, eta_dt_n, eta_dt_s, a0, a1, a2, s0, s1, eff, n_eff):
+def _sampled(res, lo, hi, n, coef, prm, eta_dt, fp, eff, n_eff):
+    """Midpoint rule with n cells over [lo, hi]."""
+    a0, a1, a2, s0, s1 = fp
+    eta_dt_n, eta_dt_s = eta_dt
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     c = abs(prm[P_C])
     mu = prm[P_MU]

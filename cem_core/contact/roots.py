@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from cem_core.jit import kernel
 
 _MAX_ITER = 80
@@ -118,35 +116,40 @@ def _between(c, d, lo, hi, crit, nc, out):
 
 
 @kernel
-def _derivative(c, d):
-    dc = np.empty(d)
+def _derivative(c, d, dc):
+    """Coefficients of p' (degree d - 1) written into dc."""
     for k in range(1, d + 1):
         dc[k - 1] = k * c[k]
     return dc
 
 
 @kernel
-def _roots_le3(c, deg, lo, hi, out):
+def _roots_le3(c, deg, lo, hi, out, work):
     d = _effective_degree(c, deg)
     if d <= 2:
         return _roots_le2(c, d, lo, hi, out)
-    crit = np.empty(2)
-    nc = _roots_le2(_derivative(c, 3), 2, lo, hi, crit)
+    crit = work[0:2]
+    nc = _roots_le2(_derivative(c, 3, work[2:5]), 2, lo, hi, crit)
     return _between(c, 3, lo, hi, crit, nc, out)
 
 
+WORK = 12  # scratch floats real_roots needs
+
+
 @kernel
-def real_roots(c, deg, lo, hi, out):
+def real_roots(c, deg, lo, hi, out, work):
     """Write the sorted real roots of p (degree <= 4) in the open interval (lo, hi) to ``out``.
 
-    Returns how many were written. Double roots that do not change sign are missed; they
-    change the contact integrals only on a set of measure zero (CEM_MODEL.md §5.2).
+    ``work`` is scratch of at least WORK floats (kernels pass a per-thread row, so the hot
+    loop allocates nothing). Returns how many roots were written. Double roots that do not
+    change sign are missed; they change the contact integrals only on a set of measure zero
+    (CEM_MODEL.md §5.2).
     """
     d = _effective_degree(c, deg)
     if d <= 3:
-        return _roots_le3(c, d, lo, hi, out)
-    crit = np.empty(3)
-    nc = _roots_le3(_derivative(c, 4), 3, lo, hi, crit)
+        return _roots_le3(c, d, lo, hi, out, work)
+    crit = work[5:8]
+    nc = _roots_le3(_derivative(c, 4, work[8:12]), 3, lo, hi, crit, work)
     return _between(c, 4, lo, hi, crit, nc, out)
 
 

@@ -73,7 +73,7 @@ def _store_history(h, coef, out):
 
 
 @kernel
-def _law(h, coef, prm, mm, dt, n_sample, use_c0, out):
+def _law(h, coef, prm, mm, dt, n_sample, use_c0, out, work):
     flags = int(h[H_FLAGS])
     n_c0 = int(h[H_NC0]) if flags & FLAG_HAS_C0 else 0
     evaluate(
@@ -89,12 +89,20 @@ def _law(h, coef, prm, mm, dt, n_sample, use_c0, out):
         use_c0,
         n_sample,
         out,
+        work,
     )
 
 
 @kernel
-def pair_row(k, pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts):
-    """Process element-element contact row k (i = pi[k] < j = pj[k])."""
+def pair_row(k, table, kin, body, pp, opts, work):
+    """Process element-element contact row k (i = pi[k] < j = pj[k]).
+
+    table = (pi, pj, hist, res, fc); kin = (x [cm], v [cm/s], alpha [rad]);
+    body = (r [cm], m [g], species); work = this thread's scratch row.
+    """
+    pi, pj, hist, res, fc = table
+    x, v, alpha = kin
+    r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
     i = pi[k]
     j = pj[k]
@@ -144,7 +152,7 @@ def pair_row(k, pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts):
         h[H_A0P + 3],
         h[H_A0P + 4],
     )
-    _law(h, coef, pp[species[i], species[j]], min(m[i], m[j]), dt, n_sample, use_c0, out)
+    _law(h, coef, pp[species[i], species[j]], min(m[i], m[j]), dt, n_sample, use_c0, out, work)
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
         out[R_FS],
@@ -175,13 +183,16 @@ def pair_row(k, pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts):
 
 
 @kernel
-def wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, opts):
+def wall_row(k, table, kin, body, pw, walls, opts, work):
     """Process element-wall contact row k (element ei[k], wall wi[k]); CEM_MODEL.md §3.
 
     walls = (a [cm], normal N_w, tangent, length [cm], velocity [cm/s], active): a wall is
     the segment a + s*tangent, 0 <= s <= length (length = inf: a line, any s), whose unit normal
     N_w points to the side where elements are.
     """
+    ei, wi, hist, res, fc = table
+    x, v, alpha = kin
+    r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
     w_a, w_n, w_t, w_len, w_v, w_on = walls
     i = ei[k]
@@ -231,7 +242,7 @@ def wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, op
         h[H_A0P + 3],
         h[H_A0P + 4],
     )
-    _law(h, coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out)
+    _law(h, coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
     )
@@ -250,14 +261,22 @@ def wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, op
     out[R_STATUS] = st
 
 
-def _pair_rows(pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts):
-    for k in prange(pi.shape[0]):
-        pair_row(k, pi, pj, hist, res, fc, x, v, alpha, r, m, species, pp, opts)
+def _pair_rows(table, kin, body, pp, opts, work):
+    """All pair rows, in one block of consecutive rows per row of ``work`` (its scratch)."""
+    n = table[0].shape[0]
+    size = (n + work.shape[0] - 1) // work.shape[0]
+    for b in prange(work.shape[0]):
+        for k in range(b * size, min(n, (b + 1) * size)):
+            pair_row(k, table, kin, body, pp, opts, work[b])
 
 
-def _wall_rows(ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, opts):
-    for k in prange(ei.shape[0]):
-        wall_row(k, ei, wi, hist, res, fc, x, v, alpha, r, m, species, pw, walls, opts)
+def _wall_rows(table, kin, body, pw, walls, opts, work):
+    """All element-wall rows, blocked like :func:`_pair_rows`."""
+    n = table[0].shape[0]
+    size = (n + work.shape[0] - 1) // work.shape[0]
+    for b in prange(work.shape[0]):
+        for k in range(b * size, min(n, (b + 1) * size)):
+            wall_row(k, table, kin, body, pw, walls, opts, work[b])
 
 
 pair_rows_serial = kernel(_pair_rows)

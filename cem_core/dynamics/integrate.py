@@ -78,8 +78,9 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
     cons   (mask (N,), velocity (N,3))
     ev     (events (E,8), count (1,))
-    acc    (F (N,2), T (N,), tally (6,), energy (7,)): scratch and running sums;
-           energy[E_DISS] and energy[E_WORK] accumulate over the whole run.
+    acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, law.WORK)): scratch and running
+           sums; energy[E_DISS] and energy[E_WORK] accumulate over the whole run; the
+           contact rows run in B blocks, each with its own scratch row of ``work``.
     """
     x, v, alpha, omega, clock, x_ref, wall_ref = state
     r, m, inertia, species = fixed
@@ -88,10 +89,12 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     ei, wi, w_hist, w_res, w_fc, pw = ew
     g, dt, n_sample, variant, use_c0, theta_max, skin = consts
     events, n_events = ev
-    F, T, tally, energy = acc
+    F, T, tally, energy, work = acc
     c_mask, c_vel = cons
     opts = (dt, n_sample, variant, use_c0, theta_max)
     wall_geo = (w_a, w_n, w_t, w_len, w_v, w_on)
+    kin = (x, v, alpha)
+    body = (r, m, species)
     n = x.shape[0]
     half_skin_sq = 0.25 * skin * skin
     n_rows = pi.shape[0] + ei.shape[0]
@@ -109,24 +112,20 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         w_load[:] = 0.0
         tally[:] = 0.0
         if pi.shape[0] > 0:
+            table = (pi, pj, p_hist, p_res, p_fc)
             if parallel:
-                pair_rows_parallel(
-                    pi, pj, p_hist, p_res, p_fc, x, v, alpha, r, m, species, pp, opts
-                )
+                pair_rows_parallel(table, kin, body, pp, opts, work)
             else:
-                pair_rows_serial(pi, pj, p_hist, p_res, p_fc, x, v, alpha, r, m, species, pp, opts)
+                pair_rows_serial(table, kin, body, pp, opts, work[:1])
             st |= scatter_pairs(
                 pi, pj, p_hist, p_res, p_fc, x, r, F, T, tally, events, n_events, step, t
             )
         if ei.shape[0] > 0:
+            table = (ei, wi, w_hist, w_res, w_fc)
             if parallel:
-                wall_rows_parallel(
-                    ei, wi, w_hist, w_res, w_fc, x, v, alpha, r, m, species, pw, wall_geo, opts
-                )
+                wall_rows_parallel(table, kin, body, pw, wall_geo, opts, work)
             else:
-                wall_rows_serial(
-                    ei, wi, w_hist, w_res, w_fc, x, v, alpha, r, m, species, pw, wall_geo, opts
-                )
+                wall_rows_serial(table, kin, body, pw, wall_geo, opts, work[:1])
             st |= scatter_walls(
                 ei,
                 wi,

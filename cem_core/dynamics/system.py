@@ -11,9 +11,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from cem_core import status
+from cem_core.contact.law import WORK
 from cem_core.contact.layout import N_PARAMS
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.scatter import N_EV
@@ -127,6 +129,9 @@ class Simulation:
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
         self.parallel = bool(parallel)
+        # scratch of the contact law: one row per block of rows (4 blocks per thread)
+        blocks = 4 * numba.get_num_threads() if self.parallel else 1
+        self.work = np.empty((blocks, WORK))
         self.clock = np.zeros(2)  # (t [s], step)
         self.F = np.zeros((n, 2))
         self.T = np.zeros(n)
@@ -220,7 +225,7 @@ class Simulation:
                 (self.loads.element, self.loads.force, self.loads.t0, self.loads.ramp),
                 (self.cons_mask, self.cons_vel),
                 (self._ev, self._n_ev),
-                (self.F, self.T, self.tally, self.energy),
+                (self.F, self.T, self.tally, self.energy, self.work),
                 left,
                 self.parallel,
             )
