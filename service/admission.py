@@ -39,6 +39,43 @@ def _non_finite(obj: Any, path: str = "") -> list[dict[str, str]]:
     return []
 
 
+def _num(x: Any) -> float:
+    return float(x) if isinstance(x, int | float) and math.isfinite(x) else 0.0
+
+
+def _generated(gen: dict[str, Any]) -> int:
+    """An upper estimate of the elements a generator makes, without running it."""
+    if gen.get("generator") == "slope":
+        sizes = gen.get("sizes") or []
+        d = min((_num(s.get("diameter")) for s in sizes if isinstance(s, dict)), default=0.0)
+        area = abs(_num(gen.get("x1")) - _num(gen.get("x0"))) * abs(_num(gen.get("height")))
+        if d <= 0:
+            return 0
+        per_d = area / d
+        return int(min(per_d / d if math.isfinite(per_d) else math.inf, 2.0**62))
+    raw = gen.get("count") or gen.get("n") or 0
+    return int(min(_num(raw), 2.0**62))
+
+
+def _precheck(case: dict[str, Any], settings: Settings) -> None:
+    """Cheap bounds before ``estimate_cost`` builds the scene (which is itself O(elements))."""
+    elements = case.get("elements")
+    if isinstance(elements, list):
+        n = len(elements)
+    elif isinstance(elements, dict):
+        n = _generated(elements)
+    else:
+        return
+    if n > settings.max_elements:
+        raise QuotaExceeded("max_elements", settings.max_elements, n)
+    dt, duration = case.get("dt"), case.get("duration")
+    if isinstance(dt, int | float) and isinstance(duration, int | float) and dt > 0:
+        steps = duration / dt
+        if n * steps > settings.max_element_steps:
+            raise QuotaExceeded("max_element_steps", settings.max_element_steps,
+                                int(min(n * steps, 2**62)))
+
+
 def admit(case: dict[str, Any], settings: Settings) -> dict[str, Any]:
     """Validate ``case`` and check its cost; returns the cost estimate."""
     from cem_core import estimate_cost, load_case
@@ -47,8 +84,16 @@ def admit(case: dict[str, Any], settings: Settings) -> dict[str, Any]:
     bad = _non_finite(case)
     if bad:
         raise CaseError(bad)
+    _precheck(case, settings)
     parsed = load_case(case)
-    cost = {k: int(v) for k, v in estimate_cost(parsed).items()}
+    try:
+        cost = {k: int(v) for k, v in estimate_cost(parsed).items()}
+    except CaseError:
+        raise
+    except (ValueError, ArithmeticError, IndexError, KeyError) as exc:
+        # the case passed validation but its scene cannot be built (e.g. an unknown material
+        # in contacts.pairs, or positions that overflow): still the user's input
+        raise CaseError([{"field": "case", "message": f"cannot build the scene: {exc}"}]) from exc
     element_steps = cost.get("elements", 0) * cost.get("steps", 0)
     if element_steps > settings.max_element_steps:
         raise QuotaExceeded("max_element_steps", settings.max_element_steps, element_steps)

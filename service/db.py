@@ -39,6 +39,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     lease_owner TEXT,
     lease_expires REAL,
     not_before REAL,
+    removed REAL,
     manifest_json TEXT,
     result_dir TEXT,
     version INTEGER NOT NULL DEFAULT 1
@@ -65,7 +66,7 @@ CREATE TABLE IF NOT EXISTS tokens (
 """
 
 # columns added after the first release: (name, declaration)
-MIGRATIONS: list[tuple[str, str]] = [("not_before", "REAL")]
+MIGRATIONS: list[tuple[str, str]] = [("not_before", "REAL"), ("removed", "REAL")]
 
 
 class Database:

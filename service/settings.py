@@ -50,6 +50,7 @@ class Settings:
     stop_grace_s: float = 3.0  # cancel file -> SIGTERM -> SIGKILL, each after this long
     # quotas
     max_body_bytes: int = 2 * 1024**2
+    max_elements: int = 200_000  # elements of one case (checked before building the scene)
     max_element_steps: int = 5 * 10**9  # elements x steps of one case
     max_output_bytes: int = 4 * 1024**3  # estimated output size of one case
     max_active_jobs_per_owner: int = 8  # accepted + running

@@ -10,7 +10,8 @@ therefore cannot overwrite anything.
        ▲                  │ ├──finish_failure────▶ failed
        │ release / lost   │ └──lost (crashes = max_attempts)──▶ failed (worker_lost)
        └──────────────────┘
-    accepted | running ──dismiss──▶ dismissed          (successful | failed also, on DELETE)
+    accepted | running ──dismiss──▶ dismissed   (still visible: GET shows it dismissed)
+    successful | failed | dismissed ──dismiss──▶ removed (GET answers 404 from then on)
 """
 
 from __future__ import annotations
@@ -135,8 +136,9 @@ class JobStore:
         return _record(row), True
 
     def get(self, job_id: str, *, owner: str | None = None) -> JobRecord | None:
-        """The job, or None if it does not exist or belongs to another owner."""
-        row = self.db.read().execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        """The job, or None if it does not exist, was removed or belongs to another owner."""
+        row = self.db.read().execute(
+            "SELECT * FROM jobs WHERE id = ? AND removed IS NULL", (job_id,)).fetchone()
         if row is None or (owner is not None and row["owner"] != owner):
             return None
         return _record(row)
@@ -147,7 +149,8 @@ class JobStore:
         after: tuple[float, str] | None = None,
     ) -> list[JobRecord]:
         """Jobs newest first; ``after`` is (created, id) of the last job of the previous page."""
-        where, args = [], []  # type: tuple[list[str], list[Any]]
+        where: list[str] = ["removed IS NULL"]
+        args: list[Any] = []
         if owner is not None:
             where.append("owner = ?")
             args.append(owner)
@@ -160,30 +163,34 @@ class JobStore:
         if after is not None:
             where.append("(created < ? OR (created = ? AND id < ?))")
             args += [after[0], after[0], after[1]]
-        sql = "SELECT * FROM jobs"
-        if where:
-            sql += " WHERE " + " AND ".join(where)
+        sql = "SELECT * FROM jobs WHERE " + " AND ".join(where)
         sql += " ORDER BY created DESC, id DESC LIMIT ?"
         rows = self.db.read().execute(sql, [*args, limit]).fetchall()
         return [_record(r) for r in rows]
 
     def dismiss(self, job_id: str, *, owner: str | None) -> tuple[JobRecord, str] | None:
-        """Mark the job dismissed; returns ``(job, previous_status)``, or None if unknown.
+        """OGC dismiss; returns ``(job, previous_status)``, or None if unknown.
 
-        A running job's supervisor sees its next heartbeat refused and stops the worker.
+        An accepted or running job becomes ``dismissed`` (a running job's supervisor sees its
+        next check refused and stops the worker). A job already in a terminal state is
+        removed: it answers 404 from then on, and its Idempotency-Key may be used again.
         """
         now = time.time()
         with self.db.write() as conn:
-            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            row = conn.execute("SELECT * FROM jobs WHERE id = ? AND removed IS NULL",
+                               (job_id,)).fetchone()
             if row is None or (owner is not None and row["owner"] != owner):
                 return None
             previous = row["status"]
-            if previous != "dismissed":
+            if previous in ACTIVE:
                 conn.execute(
                     "UPDATE jobs SET status = 'dismissed', finished = ?, updated = ?,"
                     " message = ?, version = version + 1 WHERE id = ?",
-                    (now, now, f"dismissed by request (was {previous})", job_id),
-                )
+                    (now, now, f"dismissed by request (was {previous})", job_id))
+            else:
+                conn.execute(
+                    "UPDATE jobs SET status = 'dismissed', removed = ?, idem_key = NULL,"
+                    " updated = ?, version = version + 1 WHERE id = ?", (now, now, job_id))
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), previous
 

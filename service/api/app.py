@@ -13,7 +13,7 @@ from fastapi.openapi.utils import get_openapi
 
 from cem_service.api import routes_core, routes_jobs, routes_results
 from cem_service.api.deps import ServiceState
-from cem_service.api.problems import BodyLimit, install
+from cem_service.api.problems import BodyLimit, document_problems, install
 from cem_service.db import Database
 from cem_service.settings import Settings
 from cem_service.store import JobStore
@@ -115,5 +115,6 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         inputs = schemas.get("ExecuteInputs", {}).get("properties", {})
         if "case" in inputs:
             inputs["case"] = {"$ref": "#/components/schemas/Case"}
+    document_problems(doc)
     app.openapi_schema = doc
     return doc

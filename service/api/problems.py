@@ -15,11 +15,14 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
-__all__ = ["OGC", "PROBLEM_JSON", "BodyLimit", "Problem", "install", "problem_responses"]
+__all__ = ["OGC", "PROBLEM_JSON", "BodyLimit", "Problem", "document_problems", "install",
+           "problem_responses"]
 
 log = logging.getLogger("cem_service.api")
 PROBLEM_JSON = "application/problem+json"
+PROBLEM_REF = "#/components/schemas/ProblemDoc"
 _OGC_BASE = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
 OGC = {
     "no-such-process": _OGC_BASE + "no-such-process",
@@ -72,6 +75,15 @@ def _field(loc: tuple[Any, ...]) -> str:
     return out or "body"
 
 
+def _allowed(request: Request) -> set[str]:
+    methods: set[str] = set()
+    for route in request.app.router.routes:
+        match, _ = route.matches(request.scope)
+        if match != Match.NONE:
+            methods |= set(getattr(route, "methods", None) or ())
+    return methods
+
+
 def install(app: FastAPI) -> None:
     """Install the problem+json exception handlers on ``app``."""
 
@@ -86,8 +98,11 @@ def install(app: FastAPI) -> None:
             kind = "about:blank"  # an unknown path, not an unknown job
         title = {413: "Request body too large", 405: "Method not allowed"}.get(
             exc.status_code, str(exc.detail))
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:  # every method of the path, not only the first route's
+            headers["Allow"] = ", ".join(sorted(_allowed(request)))
         return _respond(request, Problem(exc.status_code, kind, title, str(exc.detail),
-                                         headers=dict(exc.headers or {})))
+                                         headers=headers))
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -147,17 +162,26 @@ class BodyLimit:
 
 def problem_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     """OpenAPI ``responses`` entries documenting problem+json errors for ``codes``."""
-    from cem_service.api.schemas import ProblemDoc
-
     text = {304: "Not modified", 400: "Invalid parameter", 401: "Missing or unknown bearer token",
             404: "Not found", 409: "Conflict", 410: "Gone", 413: "Request body too large",
             422: "Invalid input, quota exceeded or key reused", 429: "Too many active jobs",
             500: "Job failed", 503: "Not ready"}
     out: dict[int | str, dict[str, Any]] = {}
     for c in codes:
-        if c == 304:
-            out[c] = {"description": text[c]}
-        else:
-            out[c] = {"description": text.get(c, "Error"), "model": ProblemDoc,
-                      "content": {PROBLEM_JSON: {}}}
+        out[c] = {"description": text.get(c, "Error")}
+        if c != 304:
+            out[c]["content"] = {PROBLEM_JSON: {"schema": {"$ref": PROBLEM_REF}}}
     return out
+
+
+def document_problems(doc: dict[str, Any]) -> None:
+    """Make every 4xx/5xx of an OpenAPI document a problem+json (FastAPI writes its own 422)."""
+    from cem_service.api.schemas import ProblemDoc
+
+    doc.setdefault("components", {}).setdefault("schemas", {})["ProblemDoc"] = \
+        ProblemDoc.model_json_schema(ref_template="#/components/schemas/{model}")
+    for ops in doc.get("paths", {}).values():
+        for op in ops.values():
+            for code, resp in op.get("responses", {}).items():
+                if code[:1] in "45":
+                    resp["content"] = {PROBLEM_JSON: {"schema": {"$ref": PROBLEM_REF}}}

@@ -6,7 +6,7 @@ import asyncio
 import base64
 import time
 from collections.abc import AsyncIterator
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import anyio
 from fastapi import APIRouter, Depends, Header, Query, Request
@@ -45,7 +45,7 @@ def _status_response(job: JobRecord, status_code: int = 200,
 
 
 @router.post("/processes/{processID}/execution", status_code=201, response_model=StatusInfo,
-             responses=problem_responses(401, 404, 413, 422, 429))
+             responses=problem_responses(400, 401, 404, 413, 422, 429))
 def execute(processID: str, body: ExecuteRequest, state: State, owner: Owner,
             idempotency_key: Annotated[str | None, Header(max_length=255)] = None,
             ) -> JSONResponse:
@@ -101,8 +101,8 @@ def _parse_cursor(text: str) -> tuple[float, str]:
 def list_jobs(
     request: Request, state: State, owner: Owner,
     status: Annotated[list[str] | None, Query()] = None,
-    processID: Annotated[list[str] | None, Query()] = None,
-    type: Annotated[list[str] | None, Query()] = None,
+    processID: Annotated[list[Literal["cem-simulation"]] | None, Query()] = None,
+    type: Annotated[list[Literal["process"]] | None, Query()] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 10,
     page: Annotated[str | None, Query(max_length=200)] = None,
 ) -> dict[str, Any]:
@@ -110,8 +110,6 @@ def list_jobs(
     bad = sorted(set(status or []) - {"accepted", "running", *TERMINAL})
     if bad:
         raise Problem(400, "invalid-parameter", "Invalid parameter", f"unknown status {bad}")
-    if type and "process" not in type:
-        return {"jobs": [], "links": [{"href": str(request.url), "rel": "self"}]}
     jobs = state.store.list_jobs(owner=owner, statuses=status, process_ids=processID,
                                  limit=limit + 1,
                                  after=_parse_cursor(page) if page else None)

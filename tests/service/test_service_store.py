@@ -167,3 +167,17 @@ def test_crashed_job_waits_for_its_backoff(store: JobStore) -> None:
     time.sleep(0.35)
     claim = store.claim(worker="w", lease_s=10)
     assert claim is not None and claim.attempt == 2
+
+
+def test_dismissing_a_finished_job_removes_it(store: JobStore) -> None:
+    job, _ = submit(store, key="k")
+    claim = store.claim(worker="w", lease_s=10)
+    assert claim is not None
+    store.finish(job_id=job.id, attempt=1, worker="w", status="successful", message="ok",
+                 manifest={"a": 1}, result_dir="/r")
+    found = store.dismiss(job.id, owner="alice")
+    assert found is not None and found[1] == "successful" and found[0].status == "dismissed"
+    assert store.get(job.id) is None and store.list_jobs(owner="alice") == []
+    assert store.dismiss(job.id, owner="alice") is None
+    again, created = submit(store, key="k")  # the key is free again
+    assert created and again.id != job.id
