@@ -30,7 +30,7 @@ from cem_core import example_case
 
 HERE = Path(__file__).resolve().parent
 CEM = Path(sys.executable).with_name("cem")
-JOB_TIMEOUT = 120.0  # [s] a short uniaxial case takes about 2 s here
+JOB_TIMEOUT = 300.0  # [s] a short case takes about 2 s warm; a cold Numba cache adds 30-90 s
 
 
 def _harness() -> Any:
@@ -272,3 +272,22 @@ def test_remote_cli_end_to_end(server: Any, tmp_path: Path) -> None:
     assert cli("status", "no-such-job", server=server).returncode == 1
     assert cli("submit", "uniaxial-type1", "--set", "dt=-1", server=server).returncode == 2
     assert cli("submit", "no-such-example", server=server).returncode == 2
+
+
+def test_remote_uniaxial_example(server: Any, tmp_path: Path) -> None:
+    """``examples/remote_uniaxial.py`` as users run it, with shortened runs."""
+    script = HERE.parents[1] / "examples" / "remote_uniaxial.py"
+    png = tmp_path / "uniaxial.png"
+    done = subprocess.run(
+        [sys.executable, str(script), server.url, "-o", str(png), "--duration", "0.02"],
+        capture_output=True,
+        text=True,
+        timeout=3 * JOB_TIMEOUT,
+        env={**server.env, "CEM_TOKEN": server.token},
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for t in (1, 2, 3):
+        height, _ = observables(tmp_path / f"uniaxial-type{t}.h5")
+        assert height.size > 0
