@@ -247,17 +247,16 @@ class AsyncCemClient(_base.BaseClient):
                 await self._sleep(policy.delay(attempt))
                 attempt += 1
                 continue
-            if r.status_code >= 400 and policy.should_retry(attempt, r.status_code):
+            if r.status_code < 400:
+                return r
+            if stream:
+                await r.aread()  # an error body is small: read it to decide and to report
                 await r.aclose()
+            if policy.should_retry(attempt, r.status_code) and _base.transient(r):
                 await self._sleep(policy.delay(attempt, r.headers))
                 attempt += 1
                 continue
-            if r.status_code >= 400:
-                if stream:
-                    await r.aread()
-                    await r.aclose()
-                _base.raise_for_problem(r)
-            return r
+            _base.raise_for_problem(r)
 
     async def _request(self, method: str, url: str, **kw: Any) -> httpx.Response:
         return await self._send(method, url, stream=False, **kw)

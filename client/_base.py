@@ -118,6 +118,14 @@ def problem_of(response: httpx.Response) -> Problem:
     return Problem(status=response.status_code, title=response.reason_phrase, detail=text)
 
 
+def transient(response: httpx.Response) -> bool:
+    """False for an error that a retry cannot change although its status is retryable: the
+    results of a job that failed (problem type ``...job-failed``, 500 or 422)."""
+    if "json" not in response.headers.get("content-type", ""):
+        return True
+    return not problem_of(response).type.endswith("job-failed")
+
+
 def raise_for_problem(response: httpx.Response) -> None:
     """Raise the :mod:`cem_client.errors` class for an error answer (status ≥ 400)."""
     if response.status_code < 400:

@@ -254,17 +254,16 @@ class CemClient(_base.BaseClient):
                 self._sleep(policy.delay(attempt))
                 attempt += 1
                 continue
-            if r.status_code >= 400 and policy.should_retry(attempt, r.status_code):
+            if r.status_code < 400:
+                return r
+            if stream:
+                r.read()  # an error body is small: read it to decide and to report
                 r.close()
+            if policy.should_retry(attempt, r.status_code) and _base.transient(r):
                 self._sleep(policy.delay(attempt, r.headers))
                 attempt += 1
                 continue
-            if r.status_code >= 400:
-                if stream:
-                    r.read()
-                    r.close()
-                _base.raise_for_problem(r)
-            return r
+            _base.raise_for_problem(r)
 
     def _request(self, method: str, url: str, **kw: Any) -> httpx.Response:
         return self._send(method, url, stream=False, **kw)

@@ -150,3 +150,15 @@ def test_bearer_token_and_env_defaults(fake, monkeypatch):
     monkeypatch.delenv("CEM_URL")
     with pytest.raises(ValueError, match="CEM_URL"):
         CemClient()
+
+
+def test_results_of_a_failed_job_are_not_retried(fake, sleeps):
+    """A 500 whose problem says the job failed is final: retrying cannot change it."""
+    job = fake.add_job([("failed", 10)])
+    with (
+        CemClient(BASE, transport=fake.transport()) as cem,
+        pytest.raises(cem_client.ServerError) as info,
+    ):
+        cem.ph_curve(job.id)
+    assert info.value.problem.type.endswith("job-failed")
+    assert len(fake.requests) == 1 and sleeps == []
