@@ -5,6 +5,8 @@ by a name no other test directory uses."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import signal
 import socket
@@ -15,7 +17,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import h5py
 import httpx
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 NUMBA_CACHE = os.environ.get("NUMBA_CACHE_DIR", str(ROOT / ".numba-cache"))
@@ -109,3 +113,40 @@ def wait_status(client: httpx.Client, job_id: str, statuses: tuple[str, ...],
 def submit(client: httpx.Client, case: dict[str, Any], **headers: str) -> httpx.Response:
     return client.post("/processes/cem-simulation/execution", json={"inputs": {"case": case}},
                        headers=headers)
+
+
+def direct_run(case: dict[str, Any], out: Path) -> None:
+    """``cem_core.run`` of ``case`` in a fresh process with a worker's environment."""
+    code = ("import json,sys;from cem_core import run,load_case;"
+            "run(load_case(json.load(sys.stdin)),sys.argv[1])")
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "NUMBA_CACHE_DIR": NUMBA_CACHE}
+    subprocess.run([sys.executable, "-c", code, str(out)], input=json.dumps(case).encode(),
+                   env=env, check=True, timeout=120)
+
+
+def download(client: httpx.Client, job_id: str) -> dict[str, bytes]:
+    manifest = client.get(f"/jobs/{job_id}/results").json()
+    files = {}
+    for name, ref in manifest.items():
+        body = client.get(ref["href"]).content
+        assert len(body) == ref["size"] and hashlib.sha256(body).hexdigest() == ref["sha256"]
+        files[name] = body
+    return files
+
+
+def datasets(path: Path) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    with h5py.File(path, "r") as f:
+        def visit(name: str, obj: Any) -> None:
+            if isinstance(obj, h5py.Dataset) and not name.startswith("parameters"):
+                out[name] = obj[()]
+        f.visititems(visit)
+    return out
+
+
+def attempts(server: Server, job_id: str) -> list[dict[str, Any]]:
+    from cem_service.db import Database
+    from cem_service.store import JobStore
+
+    return JobStore(Database(server.data_dir / "jobs.sqlite3")).attempts(job_id)

@@ -3,12 +3,9 @@ SIGKILLed worker is retried once, cancellation, a poison case under RLIMIT_AS, S
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import signal
-import subprocess
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -19,7 +16,17 @@ import numpy as np
 import pytest
 
 from cem_core import example_case
-from svc_harness import NUMBA_CACHE, Server, submit, wait_for, wait_status
+from svc_harness import (
+    NUMBA_CACHE,
+    Server,
+    attempts,
+    datasets,
+    direct_run,
+    download,
+    submit,
+    wait_for,
+    wait_status,
+)
 
 # Peak address space measured with one thread: ~350 MB for the small examples, ~600 MB for a
 # 100 000-disc chain. Kernels must come from the Numba cache: compiling needs more.
@@ -52,46 +59,9 @@ def long_case(seconds_of_flight: float = 1.0) -> dict[str, Any]:
     return case
 
 
-def direct_run(case: dict[str, Any], out: Path) -> None:
-    """``cem_core.run`` of ``case`` in a fresh process with a worker's environment."""
-    code = ("import json,sys;from cem_core import run,load_case;"
-            "run(load_case(json.load(sys.stdin)),sys.argv[1])")
-    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
-           "NUMBA_CACHE_DIR": NUMBA_CACHE}
-    subprocess.run([sys.executable, "-c", code, str(out)], input=json.dumps(case).encode(),
-                   env=env, check=True, timeout=120)
-
-
-def download(client: httpx.Client, job_id: str) -> dict[str, bytes]:
-    manifest = client.get(f"/jobs/{job_id}/results").json()
-    files = {}
-    for name, ref in manifest.items():
-        body = client.get(ref["href"]).content
-        assert len(body) == ref["size"] and hashlib.sha256(body).hexdigest() == ref["sha256"]
-        files[name] = body
-    return files
-
-
-def datasets(path: Path) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
-    with h5py.File(path, "r") as f:
-        def visit(name: str, obj: Any) -> None:
-            if isinstance(obj, h5py.Dataset) and not name.startswith("parameters"):
-                out[name] = obj[()]
-        f.visititems(visit)
-    return out
-
-
 def worker_pid(server: Server, job_id: str, attempt: int) -> int:
     path = server.data_dir / "work" / f"{job_id}.{attempt}" / "pid"
     return int(wait_for(lambda: path.exists() and path.read_text(), 60, what="worker pid"))
-
-
-def attempts(server: Server, job_id: str) -> list[dict[str, Any]]:
-    from cem_service.db import Database
-    from cem_service.store import JobStore
-
-    return JobStore(Database(server.data_dir / "jobs.sqlite3")).attempts(job_id)
 
 
 def test_results_equal_a_direct_run(server: Server, client: httpx.Client,
