@@ -252,7 +252,7 @@ class AsyncCemClient(_base.BaseClient):
             if stream:
                 await r.aread()  # an error body is small: read it to decide and to report
                 await r.aclose()
-            if policy.should_retry(attempt, r.status_code) and _base.transient(r):
+            if policy.should_retry(attempt, r.status_code, r.headers) and _base.transient(r):
                 await self._sleep(policy.delay(attempt, r.headers))
                 attempt += 1
                 continue

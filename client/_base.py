@@ -68,7 +68,8 @@ def parse_retry_after(headers: Mapping[str, str] | None) -> float | None:
 class RetryPolicy:
     """Bounded retries: ``max_retries`` after the first try, backoff ``initial`` ×2 per retry
     up to ``max_delay`` [s], each delay shortened by up to ``jitter`` (a fraction). A
-    ``Retry-After`` of at most ``max_retry_after`` [s] is honoured as given."""
+    ``Retry-After`` of at most ``max_retry_after`` [s] is honoured as given; a longer one is
+    not waited out inside a call: the error is raised, with ``retry_after`` on it."""
 
     max_retries: int = 2
     initial: float = 0.5
@@ -83,13 +84,16 @@ class RetryPolicy:
 
     def delay(self, attempt: int, headers: Mapping[str, str] | None = None) -> float:
         after = parse_retry_after(headers)
-        if after is not None and after <= self.max_retry_after:
-            return after
-        return self.backoff(attempt)
+        return after if after is not None else self.backoff(attempt)
 
-    def should_retry(self, attempt: int, status: int | None) -> bool:
+    def should_retry(
+        self, attempt: int, status: int | None, headers: Mapping[str, str] | None = None
+    ) -> bool:
         """``status`` None means a connection error."""
         if attempt >= self.max_retries:
+            return False
+        after = parse_retry_after(headers)
+        if after is not None and after > self.max_retry_after:
             return False
         return status is None or status in RETRY_STATUSES or status >= 500
 

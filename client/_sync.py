@@ -259,7 +259,7 @@ class CemClient(_base.BaseClient):
             if stream:
                 r.read()  # an error body is small: read it to decide and to report
                 r.close()
-            if policy.should_retry(attempt, r.status_code) and _base.transient(r):
+            if policy.should_retry(attempt, r.status_code, r.headers) and _base.transient(r):
                 self._sleep(policy.delay(attempt, r.headers))
                 attempt += 1
                 continue

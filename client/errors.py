@@ -28,7 +28,8 @@ problem is kept whole on ``err.problem``.
     └── DownloadCorrupt             the bytes do not match the manifest's size or sha256
 
 Retried before anything is raised (``max_retries``, 0.5 s → 8 s backoff with jitter, honouring
-``Retry-After``): connection errors and 408, 409, 429 and 5xx answers.
+``Retry-After`` up to 60 s; a longer one is raised at once): connection errors and 408, 409,
+429 and 5xx answers, except the results of a failed job (problem type ``...job-failed``).
 """
 
 from __future__ import annotations

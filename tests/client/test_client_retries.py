@@ -82,11 +82,22 @@ def test_retry_after_seconds_and_http_date_are_honoured(fake, sleeps):
     assert 17.0 <= sleeps[1] <= 20.0
 
 
-def test_absurd_retry_after_falls_back_to_backoff():
-    policy = RetryPolicy()
-    assert policy.delay(0, {"Retry-After": "3600"}) <= 0.5
+def test_a_retry_after_beyond_a_minute_is_not_waited_out_in_the_call(fake, sleeps):
+    fake.faults.append(("/jobs", problem(429, "later", headers={"Retry-After": "3600"})))
+    with (
+        CemClient(BASE, transport=fake.transport()) as cem,
+        pytest.raises(cem_client.RateLimited) as info,
+    ):
+        cem.get("job0000")
+    assert info.value.retry_after == 3600.0
+    assert len(fake.requests) == 1 and sleeps == []
+
+
+def test_retry_after_parsing():
     assert parse_retry_after({"retry-after-ms": "250"}) == 0.25
     assert parse_retry_after({"Retry-After": "soon"}) is None
+    assert parse_retry_after({"Retry-After": "-3"}) == 0.0
+    assert RetryPolicy().delay(0, {"Retry-After": "soon"}) <= 0.5
 
 
 def test_gives_up_after_max_retries_with_the_last_error(fake, sleeps):
