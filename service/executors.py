@@ -30,7 +30,7 @@ def worker_env(settings: Settings) -> dict[str, str]:
     env = dict(os.environ)
     cache = settings.numba_cache_dir(_core_version() + "+" + __version__)
     cache.mkdir(parents=True, exist_ok=True)
-    threads = str(max(1, settings.numba_threads))
+    threads = str(settings.threads_per_worker)
     env.update({
         "NUMBA_CACHE_DIR": str(cache.resolve()),
         "NUMBA_NUM_THREADS": threads,
@@ -144,7 +144,8 @@ class LocalExecutor:
         """Fill this version's Numba cache once, in the background (``worker --prime``)."""
         marker = Path(self.env["NUMBA_CACHE_DIR"]) / ".primed"
         if not marker.exists():
-            cmd = [sys.executable, "-m", "cem_service.worker", "--prime", str(marker)]
+            cmd = [sys.executable, "-m", "cem_service.worker", "--prime", str(marker),
+                   self.env["NUMBA_NUM_THREADS"]]
             with open(self.log_path, "ab") as log:
                 self.primer = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
                                                stderr=log, env=self.env, close_fds=True)

@@ -39,7 +39,7 @@ class Settings:
     workers: int = 1  # concurrent jobs on this server (local executor)
     executor: Literal["local", "dask"] = "local"
     scheduler: str | None = None  # Dask scheduler address; None starts a LocalCluster
-    numba_threads: int = 1  # NUMBA_NUM_THREADS of each worker subprocess
+    numba_threads: int = 0  # NUMBA_NUM_THREADS of each worker; 0: cores // workers
     numba_cache_root: Path | None = None  # default: <data_dir>/numba-cache
     warm_spares: bool = True  # keep a pre-imported worker ready for the next job
     # durability
@@ -56,6 +56,12 @@ class Settings:
     max_active_jobs_per_owner: int = 8  # accepted + running
     retry_after_s: int = 5
     limits: Limits = field(default_factory=Limits)
+
+    @property
+    def threads_per_worker(self) -> int:
+        if self.numba_threads > 0:
+            return self.numba_threads
+        return max(1, (os.cpu_count() or 1) // max(1, self.workers))
 
     @property
     def db_path(self) -> Path:

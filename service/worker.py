@@ -157,17 +157,23 @@ def _warm_up() -> None:
         warm()
 
 
-def prime(marker: Path) -> None:
-    """Compile the kernels into ``NUMBA_CACHE_DIR`` by running two tiny examples."""
+def prime(marker: Path, threads: int) -> None:
+    """Compile every kernel into ``NUMBA_CACHE_DIR`` once, with the core's warm-up cases."""
     import tempfile
 
-    from cem_core import example_case, load_case, run
+    from cem_core import example_case, run
 
+    try:
+        from cem_core.commands import warmup_cases
+
+        cases = warmup_cases(threads)
+    except ImportError:  # an older core: two tiny examples reach the common kernels
+        cases = [example_case(n) for n in ("rebound", "uniaxial-type1")]
+        for c in cases:
+            c["duration"] = min(float(c["duration"]), 20 * float(c["dt"]))
     with tempfile.TemporaryDirectory() as tmp:
-        for name in ("rebound", "uniaxial-type1"):
-            case = example_case(name)
-            case["duration"] = min(float(case["duration"]), 20 * float(case["dt"]))
-            run(load_case(case), Path(tmp) / f"{name}.h5")
+        for k, case in enumerate(cases):
+            run(case, Path(tmp) / f"{k}.h5")
     marker.write_text(time.strftime("%Y-%m-%dT%H:%M:%S"))
 
 
@@ -175,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _die_with_parent()
     if argv[:1] == ["--prime"]:
-        prime(Path(argv[1]))
+        prime(Path(argv[1]), int(argv[2]) if len(argv) > 2 else 1)
         return 0
     if "--warm" in argv:
         _warm_up()
