@@ -51,7 +51,7 @@ import numba  # noqa: E402
 
 numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this module
 
-__all__ = ["CACHE_DIR", "kernel", "parallel_kernel", "prange", "threading_layer"]
+__all__ = ["CACHE_DIR", "inline_kernel", "kernel", "parallel_kernel", "prange", "threading_layer"]
 
 prange = numba.prange
 
@@ -61,6 +61,15 @@ _OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "nogil": True, "er
 def kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Compile ``fn`` as a serial nopython kernel with the project's options."""
     return numba.njit(**_OPTIONS)(fn)
+
+
+def inline_kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Compile a small helper that is inlined into its callers at Numba IR level.
+
+    A call between compiled functions passes each array as a reference-counted struct, which
+    costs tens of nanoseconds; the contact law's helpers run millions of times per second.
+    """
+    return numba.njit(inline="always", **_OPTIONS)(fn)
 
 
 def parallel_kernel(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -52,7 +52,7 @@ from cem_core.contact.layout import (
 )
 from cem_core.contact.roots import WORK as ROOTS_WORK
 from cem_core.contact.roots import quadratic_roots, real_roots
-from cem_core.jit import kernel
+from cem_core.jit import inline_kernel, kernel
 
 _GL_X = math.sqrt(3.0 / 5.0)
 _GL_W0 = 8.0 / 9.0
@@ -68,14 +68,14 @@ _W_ROOTS = _W_POLY + 5
 WORK = _W_ROOTS + ROOTS_WORK
 
 
-@kernel
+@inline_kernel
 def elastic_width(A0, A1, A2):
     """|{x : u_n(x) >= 0}| [cm], the width used for b at the first contact step (A8)."""
     ok, x1, x2 = quadratic_roots(A0, A1, A2)
     return x2 - x1 if ok else 0.0
 
 
-@kernel
+@inline_kernel
 def damping_coefficients(prm, m, b):
     """eta_n, eta_s [dyn s/cm^3] of eq. (5) for smaller mass m [g] and width b [cm]."""
     if b <= 0.0:
@@ -85,7 +85,7 @@ def damping_coefficients(prm, m, b):
     return eta_n, eta_s
 
 
-@kernel
+@inline_kernel
 def _intersect(a, na, b, nb, out):
     """Intersection of two sorted disjoint interval lists (flat lo, hi pairs)."""
     n = 0
@@ -105,7 +105,7 @@ def _intersect(a, na, b, nb, out):
     return n
 
 
-@kernel
+@inline_kernel
 def _inside(iv, n, x):
     for k in range(n):
         if iv[2 * k] <= x <= iv[2 * k + 1]:
@@ -113,7 +113,7 @@ def _inside(iv, n, x):
     return False
 
 
-@kernel
+@inline_kernel
 def _classify(fn, fs, c, mu, in_iii):
     """Region code of a point: 1 compressive (I), 2 capped I, 3 bonded II∩III, 4 broken, 0 none."""
     if fn >= 0.0:
@@ -128,7 +128,7 @@ def _classify(fn, fs, c, mu, in_iii):
     return 0
 
 
-@kernel
+@inline_kernel
 def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt):
     """Add the integrals over the piece [a, b] (region ``code``) to ``res``."""
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
@@ -159,7 +159,7 @@ def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt):
         res[R_DISS] += w * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
 
 
-@kernel
+@inline_kernel
 def _record(res, a, b, code, tol):
     """Widths, break position and the new region for a classified piece [a, b].
 
@@ -252,7 +252,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     res[R_B] = res[R_WI] + res[R_WT]
 
 
-@kernel
+@inline_kernel
 def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
     """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I."""
     has_i, x1, x2 = region_i
@@ -322,7 +322,7 @@ def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
         _record(res, a, b, code, 2.0 * tiny)
 
 
-@kernel
+@inline_kernel
 def _sampled(res, lo, hi, n, coef, prm, eta_dt, fp, eff, n_eff):
     """Midpoint rule with n cells over [lo, hi]."""
     a0, a1, a2, s0, s1 = fp

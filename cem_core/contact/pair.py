@@ -16,17 +16,17 @@ from __future__ import annotations
 import math
 
 from cem_core.contact.layout import VARIANT_CONSISTENT
-from cem_core.jit import kernel
+from cem_core.jit import inline_kernel
 
 
-@kernel
+@inline_kernel
 def one_minus_cos(theta):
     """1 - cos(theta) without cancellation."""
     s = math.sin(0.5 * theta)
     return 2.0 * s * s
 
 
-@kernel
+@inline_kernel
 def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
     """(A0, A1, A2, B0, B1), r_i', r_j' of eqs. (1)-(3) for an element pair."""
     R = r_i + r_j
@@ -45,7 +45,7 @@ def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
     return (A0, A1, A2, B0, B1), ri_p, rj_p
 
 
-@kernel
+@inline_kernel
 def wall_coefficients(delta, theta_i, r_i, s_w):
     """(A0, A1, A2, B0, B1) and r_i' for an element-wall contact (CEM_MODEL.md §3)."""
     ri_p = r_i - delta
@@ -54,7 +54,7 @@ def wall_coefficients(delta, theta_i, r_i, s_w):
     return (delta - ri_p * ci, -si, -0.5 / r_i, -ri_p * si + s_w, ci), ri_p
 
 
-@kernel
+@inline_kernel
 def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, variant):
     """Normal force, shear force and torques on i and j from the integrals of eq. (10).
 
@@ -80,7 +80,7 @@ def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, varian
     return fn_c, fs_c, ti, tj
 
 
-@kernel
+@inline_kernel
 def wrap_angle(a):
     """a wrapped into (-pi, pi]."""
     return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import math
 
-from cem_core.jit import kernel
+from cem_core.jit import inline_kernel, kernel
 
 _MAX_ITER = 80
 
 
-@kernel
+@inline_kernel
 def horner(c, deg, x):
     """p(x) for coefficients c[0..deg]."""
     y = c[deg]
@@ -26,7 +26,7 @@ def horner(c, deg, x):
     return y
 
 
-@kernel
+@inline_kernel
 def _horner_d(c, deg, x):
     """(p(x), p'(x))."""
     y = c[deg]
@@ -62,7 +62,7 @@ def _bracketed(c, deg, a, b, fa):
     return x
 
 
-@kernel
+@inline_kernel
 def _effective_degree(c, deg):
     """The degree once exactly-zero leading coefficients are dropped."""
     d = deg
@@ -71,7 +71,7 @@ def _effective_degree(c, deg):
     return d
 
 
-@kernel
+@inline_kernel
 def _roots_le2(c, deg, lo, hi, out):
     """Roots in (lo, hi) of a polynomial of degree <= 2 (closed form, stable quadratic)."""
     d = _effective_degree(c, deg)
@@ -96,7 +96,7 @@ def _roots_le2(c, deg, lo, hi, out):
     return n
 
 
-@kernel
+@inline_kernel
 def _between(c, d, lo, hi, crit, nc, out):
     """Roots of p (degree d) given the sorted roots ``crit[:nc]`` of p' in (lo, hi)."""
     n = 0
@@ -115,7 +115,7 @@ def _between(c, d, lo, hi, crit, nc, out):
     return n
 
 
-@kernel
+@inline_kernel
 def _derivative(c, d, dc):
     """Coefficients of p' (degree d - 1) written into dc."""
     for k in range(1, d + 1):
@@ -123,7 +123,7 @@ def _derivative(c, d, dc):
     return dc
 
 
-@kernel
+@inline_kernel
 def _roots_le3(c, deg, lo, hi, out, work):
     d = _effective_degree(c, deg)
     if d <= 2:
@@ -136,7 +136,7 @@ def _roots_le3(c, deg, lo, hi, out, work):
 WORK = 12  # scratch floats real_roots needs
 
 
-@kernel
+@inline_kernel
 def real_roots(c, deg, lo, hi, out, work):
     """Write the sorted real roots of p (degree <= 4) in the open interval (lo, hi) to ``out``.
 
@@ -153,7 +153,7 @@ def real_roots(c, deg, lo, hi, out, work):
     return _between(c, 4, lo, hi, crit, nc, out)
 
 
-@kernel
+@inline_kernel
 def quadratic_roots(a0, a1, a2):
     """Both real roots (x1 <= x2) of a0 + a1 x + a2 x^2 with a2 != 0, and whether they exist."""
     disc = a1 * a1 - 4.0 * a2 * a0

@@ -45,12 +45,12 @@ from cem_core.contact.layout import (
     R_STATUS,
 )
 from cem_core.contact.pair import pair_coefficients, resultants, wall_coefficients, wrap_angle
-from cem_core.jit import kernel, parallel_kernel, prange
+from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange
 
 _K2 = 2 * MAX_INTERVALS
 
 
-@kernel
+@inline_kernel
 def _idle(res_row, fc_row):
     for q in range(res_row.shape[0]):
         res_row[q] = 0.0
@@ -58,7 +58,7 @@ def _idle(res_row, fc_row):
         fc_row[q] = 0.0
 
 
-@kernel
+@inline_kernel
 def _store_history(h, coef, out):
     """Current u coefficients, b and region become the history of the next step."""
     for q in range(5):
@@ -72,7 +72,7 @@ def _store_history(h, coef, out):
         h[H_FLAGS] = 0.0
 
 
-@kernel
+@inline_kernel
 def _law(h, coef, prm, mm, dt, n_sample, use_c0, out, work):
     flags = int(h[H_FLAGS])
     n_c0 = int(h[H_NC0]) if flags & FLAG_HAS_C0 else 0

@@ -29,7 +29,7 @@ from cem_core.dynamics.contacts import (
     wall_rows_serial,
 )
 from cem_core.dynamics.scatter import scatter_pairs, scatter_walls
-from cem_core.jit import kernel
+from cem_core.jit import inline_kernel, kernel
 
 FIX_X, FIX_Y, FIX_ROT, PRESCRIBED = 1, 2, 4, 8
 
@@ -38,14 +38,14 @@ E_KIN, E_ROT, E_GRAV, E_ELASTIC, E_DISS, E_WORK, E_TIME = range(7)
 N_ENERGY = 7
 
 
-@kernel
+@inline_kernel
 def _constrain(mask, presc, new, fixbit):
     if mask & fixbit:
         return presc if mask & PRESCRIBED else 0.0
     return new
 
 
-@kernel
+@inline_kernel
 def _loads(loads, F, T, t, v, dt, work_rate_only):
     """Add ramped external loads; return their power at velocity v [erg/s]."""
     l_elem, l_force, l_t0, l_ramp = loads

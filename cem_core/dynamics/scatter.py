@@ -23,7 +23,7 @@ from cem_core.contact.layout import (
     R_WT,
     R_XBREAK,
 )
-from cem_core.jit import kernel
+from cem_core.jit import inline_kernel, kernel
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
 N_EV = 8
@@ -31,7 +31,7 @@ MODE_TENSION = 0
 MODE_SLIP = 1
 
 
-@kernel
+@inline_kernel
 def _log(events, n_events, step, time, i, j, px, py, mode, width):
     e = n_events[0]
     if e < events.shape[0]:
@@ -46,7 +46,7 @@ def _log(events, n_events, step, time, i, j, px, py, mode, width):
         n_events[0] = e + 1
 
 
-@kernel
+@inline_kernel
 def _slip_onset(h, out):
     """True on the step a contact starts to slip; keeps the flag in the history row."""
     flags = int(h[H_FLAGS])
