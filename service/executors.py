@@ -28,7 +28,7 @@ def worker_env(settings: Settings) -> dict[str, str]:
     from cem_service import __version__
 
     env = dict(os.environ)
-    cache = settings.numba_cache_dir(_core_version() + "+" + __version__)
+    cache = settings.numba_cache_path(_core_version() + "+" + __version__)
     cache.mkdir(parents=True, exist_ok=True)
     threads = str(settings.threads_per_worker)
     env.update({

@@ -41,6 +41,7 @@ class Settings:
     scheduler: str | None = None  # Dask scheduler address; None starts a LocalCluster
     numba_threads: int = 0  # NUMBA_NUM_THREADS of each worker; 0: cores // workers
     numba_cache_root: Path | None = None  # default: <data_dir>/numba-cache
+    numba_cache_dir: Path | None = None  # one exact cache directory instead of one per version
     warm_spares: bool = True  # keep a pre-imported worker ready for the next job
     # durability
     lease_s: float = 15.0  # a running job's lease; renewed every lease_s / 3
@@ -75,8 +76,10 @@ class Settings:
     def results_dir(self) -> Path:
         return self.data_dir / "results"
 
-    def numba_cache_dir(self, version: str) -> Path:
+    def numba_cache_path(self, version: str) -> Path:
         """One Numba cache per cem version: machine code of another version is never loaded."""
+        if self.numba_cache_dir is not None:
+            return self.numba_cache_dir
         return (self.numba_cache_root or self.data_dir / "numba-cache") / version
 
     @classmethod
@@ -97,7 +100,7 @@ class Settings:
         if limit_values:
             base = values.get("limits", Limits())
             values["limits"] = dataclasses.replace(base, **limit_values)
-        for name in ("data_dir", "numba_cache_root"):
+        for name in ("data_dir", "numba_cache_root", "numba_cache_dir"):
             if values.get(name) is not None:
                 values[name] = Path(values[name])
         return cls(**values)

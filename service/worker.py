@@ -23,6 +23,7 @@ A process without ``outcome.json`` (killed, segfault) is a crash for the supervi
 from __future__ import annotations
 
 import ctypes
+import errno
 import json
 import os
 import resource
@@ -99,6 +100,18 @@ class _Reporter:
         return self.cancel.exists() or os.getppid() != self.parent
 
 
+def _file_too_large(exc: BaseException | None) -> bool:
+    """True if ``exc`` (or its cause/context chain) is an EFBIG from RLIMIT_FSIZE."""
+    seen = 0
+    while exc is not None and seen < 10:
+        if isinstance(exc, OSError) and exc.errno == errno.EFBIG:
+            return True
+        if "File too large" in str(exc):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
+
 def execute(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one attempt (limits already applied); returns the outcome (also written to disk)."""
     from cem_core import load_case, run
@@ -138,6 +151,12 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
                    "message": f"out of memory (limit {spec['limits'].get('memory_bytes')} bytes)"}
     except Exception as exc:
         tail = traceback.format_exception_only(exc)[-1].strip()
+        if _file_too_large(exc):  # Python ignores SIGXFSZ: RLIMIT_FSIZE shows up as EFBIG
+            outcome = {"status": "failed", "failure": "output_size_limit",
+                       "message": f"output_size_limit: a file reached the limit of "
+                       f"{spec['limits'].get('output_bytes')} bytes ({tail[:200]})"}
+            write_atomic(work_dir / "outcome.json", json.dumps(outcome))
+            return outcome
         outcome = {"status": "crashed", "failure": "worker_error", "message": tail[:500]}
         traceback.print_exc()
     outcome["rlimit_as"] = resource.getrlimit(resource.RLIMIT_AS)[0]

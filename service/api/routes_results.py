@@ -116,5 +116,5 @@ def output(job: Job, outputID: str,
     path = Path(job.result_dir or "") / rep["file"]
     if not path.is_file():
         raise Problem(410, "results-removed", "Results removed", f"{rep['file']} is gone")
-    return FileResponse(path, media_type=rep["type"], headers=headers,
-                        filename=f"{job.id}-{rep['file']}")
+    # the file's own name: the XDMF sidecar refers to "trajectory.h5" by that relative name
+    return FileResponse(path, media_type=rep["type"], headers=headers, filename=rep["file"])

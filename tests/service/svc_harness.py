@@ -31,6 +31,24 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+_PRIMED = False
+
+
+def prime_numba_cache() -> None:
+    """Compile (or load) every kernel into the shared cache once per test session, so that
+    no job compiles inside a test's timeouts. Takes seconds when the cache is warm."""
+    global _PRIMED
+    if _PRIMED:
+        return
+    env = {**os.environ, "NUMBA_CACHE_DIR": NUMBA_CACHE, "NUMBA_NUM_THREADS": "1",
+           "OMP_NUM_THREADS": "1"}
+    marker = Path(NUMBA_CACHE) / ".primed-by-tests"
+    Path(NUMBA_CACHE).mkdir(parents=True, exist_ok=True)
+    subprocess.run([sys.executable, "-m", "cem_service.worker", "--prime", str(marker), "1"],
+                   env=env, check=True, timeout=1200, stdin=subprocess.DEVNULL)
+    _PRIMED = True
+
+
 class Server:
     """``python -m cem_service serve`` with ``CEM_*`` settings; restartable on the same data."""
 
@@ -40,13 +58,14 @@ class Server:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {**os.environ, "NUMBA_CACHE_DIR": NUMBA_CACHE, "CEM_POLL_S": "0.05",
-                    "CEM_NUMBA_CACHE_ROOT": NUMBA_CACHE,
+                    "CEM_NUMBA_CACHE_DIR": NUMBA_CACHE,
                     "CEM_LEASE_S": "4", "CEM_STOP_GRACE_S": "1", **(env or {})}
         self.args = args or []
         self.proc: subprocess.Popen[bytes] | None = None
         self.log = data_dir / "server.log"
 
     def start(self, timeout: float = 60.0) -> Server:
+        prime_numba_cache()
         self.data_dir.mkdir(parents=True, exist_ok=True)
         cmd = [sys.executable, "-m", "cem_service", "serve", "--port", str(self.port),
                "--data-dir", str(self.data_dir), "--log-level", "warning", *self.args]

@@ -17,7 +17,6 @@ import pytest
 
 from cem_core import example_case
 from svc_harness import (
-    NUMBA_CACHE,
     Server,
     attempts,
     datasets,
@@ -152,11 +151,6 @@ def test_cancel_running_job(server: Server, client: httpx.Client) -> None:
 
 def test_poison_case_fails_after_max_attempts_others_finish(
         server: Server, server_factory: Callable[..., Server], tmp_path: Path) -> None:
-    from cem_service.executors import worker_env
-    from cem_service.settings import Settings
-
-    cache = Path(worker_env(Settings(numba_cache_root=Path(NUMBA_CACHE)))["NUMBA_CACHE_DIR"])
-    wait_for(lambda: (cache / ".primed").exists(), 180, what="primed Numba cache")
     limited = server_factory(data_dir=tmp_path / "poison", env={
         "CEM_WORKERS": "2", "CEM_MAX_ATTEMPTS": "2", "CEM_RETRY_BACKOFF_S": "0.2",
         "CEM_LIMIT_MEMORY_BYTES": str(MEMORY_LIMIT)})
@@ -171,3 +165,24 @@ def test_poison_case_fails_after_max_attempts_others_finish(
         assert info["attempt"] == 2 and "memory" in info["message"].lower()
         assert [a["outcome"] for a in attempts(limited, bad)] == ["crashed", "crashed"]
         assert wait_status(client, good, ("successful", "failed"))["status"] == "successful"
+
+
+@pytest.mark.parametrize("limit, case, failure", [
+    ("CEM_LIMIT_OUTPUT_BYTES=50000", "ph", "output_size_limit"),  # a 240 kB trajectory
+    ("CEM_LIMIT_CPU_S=2", "chain", "cpu_time_limit"),  # several seconds of CPU
+])
+def test_resource_limits_fail_the_job_naming_the_limit(
+        server_factory: Callable[..., Server], tmp_path: Path, limit: str, case: str,
+        failure: str) -> None:
+    name, value = limit.split("=")
+    limited = server_factory(data_dir=tmp_path / "limits", env={name: value})
+    doc = ph_case()
+    if case == "chain":  # 2000 bonded discs for 2000 steps, a small file
+        doc = example_case("rebound")
+        doc.update(elements={"generator": "chain", "n": 2000, "radius": 0.08},
+                   duration=0.05, output={"every": 100_000})
+    with limited.client() as c:
+        info = wait_status(c, submit(c, doc).json()["jobID"], ("failed", "successful"),
+                           timeout=120)
+    assert (info["status"], info["failure"], info["attempt"]) == ("failed", failure, 1), info
+    assert info["message"].startswith(failure)

@@ -63,3 +63,23 @@ def test_sigkill_server_mid_run_then_restart(server_factory: Callable[..., Serve
             with h5py.File(path) as f:
                 assert f.attrs["status"] == "complete"
     assert not any((server.data_dir / "work").iterdir())  # no stray temporary directory
+
+
+def test_sigterm_releases_running_job_without_using_an_attempt(
+        server_factory: Callable[..., Server]) -> None:
+    server = server_factory(env={"CEM_WORKERS": "1", "CEM_MAX_ATTEMPTS": "1"})
+    case = example_case("rebound")
+    case["duration"] = 0.6
+    with server.client() as c:
+        job_id = submit(c, case).json()["jobID"]
+        wait_for(lambda: c.get(f"/jobs/{job_id}").json()["progress"] > 5, 60, what="progress")
+    server.stop()  # SIGTERM: the worker is stopped between chunks, the job given back
+    store = JobStore(Database(server.data_dir / "jobs.sqlite3"))
+    job = store.get(job_id)
+    assert job is not None and (job.status, job.crashes) == ("accepted", 0)
+    server.start()
+    with server.client() as c:
+        info = wait_status(c, job_id, ("successful", "failed"), timeout=120)
+    # max_attempts = 1, so a release counted as a crash would have failed the job
+    assert (info["status"], info["attempt"]) == ("successful", 2), info
+    assert [a["outcome"] for a in store.attempts(job_id)] == ["released", "successful"]
