@@ -19,10 +19,18 @@ from __future__ import annotations
 import json
 import time
 import uuid
-from dataclasses import dataclass
 from typing import Any
 
 from cem_service.db import Database
+from cem_service.records import (
+    ACTIVE,
+    TERMINAL,
+    Claim,
+    IdempotencyConflict,
+    JobRecord,
+    TooManyActiveJobs,
+)
+from cem_service.records import record as _record
 
 __all__ = [
     "ACTIVE",
@@ -33,64 +41,6 @@ __all__ = [
     "JobStore",
     "TooManyActiveJobs",
 ]
-
-ACTIVE = ("accepted", "running")
-TERMINAL = ("successful", "failed", "dismissed")
-
-
-class IdempotencyConflict(Exception):
-    """The Idempotency-Key was already used with a different request body."""
-
-
-class TooManyActiveJobs(Exception):
-    """The owner already has ``limit`` accepted or running jobs."""
-
-    def __init__(self, limit: int) -> None:
-        self.limit = limit
-        super().__init__(f"at most {limit} accepted or running jobs per owner")
-
-
-@dataclass(frozen=True)
-class JobRecord:
-    id: str
-    owner: str
-    process_id: str
-    status: str
-    created: float
-    started: float | None
-    finished: float | None
-    updated: float
-    progress: int
-    message: str
-    failure: str | None
-    attempt: int
-    crashes: int
-    version: int
-    manifest: dict[str, Any] | None
-    result_dir: str | None
-    case: dict[str, Any]
-    cost: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class Claim:
-    job_id: str
-    attempt: int
-    case: dict[str, Any]
-
-
-def _record(row: Any) -> JobRecord:
-    return JobRecord(
-        id=row["id"], owner=row["owner"], process_id=row["process_id"], status=row["status"],
-        created=row["created"], started=row["started"], finished=row["finished"],
-        updated=row["updated"], progress=row["progress"], message=row["message"],
-        failure=row["failure"], attempt=row["attempt"], crashes=row["crashes"],
-        version=row["version"],
-        manifest=json.loads(row["manifest_json"]) if row["manifest_json"] else None,
-        result_dir=row["result_dir"], case=json.loads(row["case_json"]),
-        cost=json.loads(row["cost_json"]),
-    )
-
 
 class JobStore:
     """Keyword-only operations on the job table."""

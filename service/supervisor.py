@@ -26,10 +26,10 @@ import threading
 import time
 import uuid
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from cem_service.executors import Executor, Handle
+from cem_service.recovery import orphans, sweep
 from cem_service.settings import Settings
 from cem_service.store import JobStore
 
@@ -69,7 +69,7 @@ class Supervisor:
         self.settings.work_dir.mkdir(parents=True, exist_ok=True)
         self.settings.results_dir.mkdir(parents=True, exist_ok=True)
         try:
-            self.sweep()
+            sweep(self.settings, self.store)
         except OSError:
             log.exception("start-up sweep failed")
         self._thread = threading.Thread(target=self._loop, name="cem-supervisor", daemon=True)
@@ -117,7 +117,7 @@ class Supervisor:
     # ---- steps ---------------------------------------------------------------------------
     def _reap(self) -> None:
         mine = set(self.running)
-        for job_id, attempt, owner in self._orphans():
+        for job_id, attempt, owner in orphans(self.store, self.worker_id):
             if (job_id, attempt) in mine:
                 continue
             status = self.store.lost(job_id=job_id, attempt=attempt, worker=None,
@@ -131,43 +131,6 @@ class Supervisor:
         """Delete the files of an attempt that lost its lease (its writes are fenced off)."""
         shutil.rmtree(self.settings.work_dir / f"{job_id}.{attempt}", ignore_errors=True)
         shutil.rmtree(self.settings.results_dir / job_id / str(attempt), ignore_errors=True)
-
-    def sweep(self) -> None:
-        """At start-up: remove temporary and result directories no live attempt owns."""
-        rows = self.store.db.read().execute(
-            "SELECT id, status, attempt, result_dir FROM jobs").fetchall()
-        jobs = {r["id"]: r for r in rows}
-        for entry in self.settings.work_dir.glob("*.*"):
-            job_id, _, attempt = entry.name.rpartition(".")
-            r = jobs.get(job_id)
-            if r is None or r["status"] != "running" or str(r["attempt"]) != attempt:
-                shutil.rmtree(entry, ignore_errors=True)
-        for job_dir in self.settings.results_dir.iterdir():
-            r = jobs.get(job_dir.name)
-            for attempt_dir in job_dir.iterdir():
-                keep = r is not None and (
-                    (r["status"] == "successful" and r["result_dir"]
-                     and Path(r["result_dir"]).name == attempt_dir.name)
-                    or (r["status"] == "running" and str(r["attempt"]) == attempt_dir.name))
-                if not keep:
-                    shutil.rmtree(attempt_dir, ignore_errors=True)
-
-    def _orphans(self) -> list[tuple[str, int, str]]:
-        rows = self.store.db.read().execute(
-            "SELECT id, attempt, lease_owner, lease_expires FROM jobs WHERE status = 'running'"
-        ).fetchall()
-        now, host = time.time(), socket.gethostname()
-        out = []
-        for r in rows:
-            owner = r["lease_owner"] or ""
-            expired = r["lease_expires"] is None or r["lease_expires"] < now
-            h, _, rest = owner.partition(":")
-            pid = rest.partition(":")[0]
-            dead = (h == host and owner != self.worker_id and pid.isdigit()
-                    and not _pid_alive(int(pid)))
-            if expired or dead:
-                out.append((r["id"], r["attempt"], owner))
-        return out
 
     def _watch(self) -> None:
         if not self.running:
@@ -308,13 +271,3 @@ class Supervisor:
             self._collect()
             time.sleep(0.05)
         self.executor.shutdown()
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
