@@ -283,7 +283,9 @@ def reference_contact(
 
     # --- damping, eq. (5) with the first-step rule (A8) ---------------------------------------
     b_el = elastic_width(cur)
-    b_eta = b_prev if b_prev > 0.0 else b_el
+    # A8 with the overlap floored at half this step's approach (docs/AMBIGUITIES.md C1)
+    floored = {**cur, "A0": max(cur["A0"], 0.5 * abs(cur["A0"] - prv["A0"]))}
+    b_eta = b_prev if b_prev > 0.0 else elastic_width(floored)
     if b_eta > 0.0:
         eta_n = zeta_n * 2.0 * math.sqrt(m * kn / b_eta)
         eta_s = zeta_s * 2.0 * math.sqrt(m * ks / b_eta)

@@ -210,7 +210,9 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         res[k] = 0.0
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     c = abs(prm[P_C])
-    b_eta = b_prev if b_prev > 0.0 else elastic_width(A0, A1, A2)
+    # first step (A8): the elastic width, with the overlap floored at half this step's
+    # approach, so that a touch at delta -> 0+ does not give eta -> infinity (C1)
+    b_eta = b_prev if b_prev > 0.0 else elastic_width(max(A0, 0.5 * abs(A0 - P0)), A1, A2)
     eta_n, eta_s = damping_coefficients(prm, m, b_eta)
     eta_dt_n = eta_n / dt
     eta_dt_s = eta_s / dt

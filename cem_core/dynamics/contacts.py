@@ -63,13 +63,27 @@ def _store_history(h, coef, out):
     """Current u coefficients, b and region become the history of the next step."""
     for q in range(5):
         h[H_A0P + q] = coef[q]
-    h[H_BPREV] = out[R_B]
+    if out[R_B] > 0.0:  # a separation keeps the last width: see the restart rule below
+        h[H_BPREV] = out[R_B]
     n = int(out[R_NREG])
     h[H_NIII] = n
     for q in range(_K2):
         h[H_III + q] = out[R_REG + q]
     if n == 0:  # the contact region vanished: completely separated (sec. 2.4)
         h[H_FLAGS] = 0.0
+
+
+@inline_kernel
+def _restart_width(h, delta, delta_prev):
+    """b(t - dt) of a record that starts now (docs/AMBIGUITIES.md C2).
+
+    A first touch or a re-approach (delta growing) starts with b = 0, so eq. (5) takes the
+    elastic width (A8). A pair whose region emptied while it still overlaps and that keeps
+    separating restarts with the width it had when it separated: it does not get the wide
+    elastic width, whose small eta would push it apart again at every step.
+    """
+    if not 0.0 < delta < delta_prev:
+        h[H_BPREV] = 0.0
 
 
 @inline_kernel
@@ -128,11 +142,12 @@ def pair_row(k, table, kin, body, pp, opts, work):
         h[H_ALPHA_J0] = alpha[j]
         h[H_PHI0] = phi_raw
         h[H_PHI] = phi_raw
-        h[H_BPREV] = 0.0
         h[H_NIII] = 0.0
         dxp = dx - dt * (v[j, 0] - v[i, 0])
         dyp = dy - dt * (v[j, 1] - v[i, 1])
-        prev, _, _ = pair_coefficients(R - math.sqrt(dxp * dxp + dyp * dyp), 0.0, 0.0, r[i], r[j])
+        delta_prev = R - math.sqrt(dxp * dxp + dyp * dyp)
+        _restart_width(h, delta, delta_prev)
+        prev, _, _ = pair_coefficients(delta_prev, 0.0, 0.0, r[i], r[j])
         for q in range(5):
             h[H_A0P + q] = prev[q]
     phi = h[H_PHI] + wrap_angle(phi_raw - h[H_PHI])
@@ -214,11 +229,11 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         h[H_FLAGS] = float(FLAG_ACTIVE)
         h[H_ALPHA_I0] = alpha[i]
         h[H_SW] = 0.0
-        h[H_BPREV] = 0.0
         h[H_NIII] = 0.0
         gap_prev = gap - dt * (
             (v[i, 0] - w_v[w, 0]) * w_n[w, 0] + (v[i, 1] - w_v[w, 1]) * w_n[w, 1]
         )
+        _restart_width(h, delta, r[i] - gap_prev)
         prev, _ = wall_coefficients(r[i] - gap_prev, 0.0, r[i], 0.0)
         for q in range(5):
             h[H_A0P + q] = prev[q]

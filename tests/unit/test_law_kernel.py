@@ -587,17 +587,9 @@ def _pair_scene():
                       pw=np.zeros((1, 0, 6)), dt=1e-5)  # fmt: skip
 
 
-_RESTART_BUG = pytest.mark.xfail(
-    strict=True,
-    reason="reported: on a re-contact of a still-overlapping, still-separating pair (A15) "
-    "contacts.py resets b(t-dt) to 0, so eta comes from the elastic width and f_n > 0 pushes "
-    "the disc out again; the doc's 4b plateau needs the last b kept (as the driver here does)",
-)
-
-
 @pytest.mark.parametrize(
     "kind",
-    ["wall-bonding", pytest.param("wall-restarts", marks=_RESTART_BUG), "pair-bonding"],
+    ["wall-bonding", "wall-restarts", "pair-bonding"],
 )
 def test_simulation_rows_match_reference_step_by_step(kind):
     """The reference is driven with the same element states but keeps its own history

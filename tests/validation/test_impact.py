@@ -164,16 +164,6 @@ def test_4b_plateau_at_first_separation(zeta, dt, doc, rel):
     assert out["v_first_sep"] == pytest.approx(doc, rel=rel, abs=0.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="reported: after the damping-induced separation (region I on f empties while "
-    "delta > 0) contacts.py restarts the record every step with b_prev = 0, so eta is taken "
-    "from the elastic width 2 sqrt(2 r delta) (A8), which is wider than the vanished region: "
-    "eta drops, f_n > 0, and each restart pushes the disc out again (210 restarts at dt = 1e-6). "
-    "Final V'/V = 0.1017 (zeta=1, dt=1e-6) and 0.2569 (zeta=0.5, dt=2e-7) instead of the doc's "
-    "0.0903 and 0.247. Proposed fix: keep the last nonzero b(t-dt) when a still-overlapping "
-    "pair re-contacts while still separating (0 < delta < delta_prev)",
-)
 @pytest.mark.parametrize(("zeta", "dt", "doc", "rel"), [(1.0, 1e-6, 0.0903, 2e-3),
                                                         (0.5, 2e-7, 0.247, 1e-2)])  # fmt: skip
 def test_4b_plateau_final_rebound(zeta, dt, doc, rel):
@@ -192,15 +182,6 @@ def test_4a_sampled_integration_impact():
     assert sampled["v_ratio"] == pytest.approx(1.0, abs=1e-6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="reported: A8 takes eta for the first contact step from the elastic width "
-    "2 sqrt(2 r delta_1); as delta_1 -> 0+ (a contact that starts just barely, e.g. a platen "
-    "placed by 'touch' at delta = 1e-16) eta ~ delta_1^(-1/4) and F_1 ~ delta_1^(-3/8) diverge "
-    "(3.8e7 dyn on one element over a 1.5 cm wide region I in the uniaxial example). Proposed "
-    "fix in law.evaluate: floor the overlap for that width at half the step's approach, "
-    "elastic_width(max(A0, 0.5 * abs(A0 - P0)), A1, A2)",
-)
 @pytest.mark.parametrize("phase", [0.25, 1e-2, 1e-8])
 def test_4b_first_step_impulse_is_bounded_for_any_phase(phase):
     """§4b: the first contact step is stable when its impulse F_1 dt < m v. At the paper's
