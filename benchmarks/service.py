@@ -5,8 +5,10 @@ Measures, against a real ``cem serve`` subprocess on 127.0.0.1 (local executor, 
 1. submit-to-running latency with a warm worker: POST, then poll the status every 2 ms until
    it reads ``running`` (target < 200 ms);
 2. p50/p95 of ``GET /jobs/{id}`` while 2 jobs run (target p95 < 20 ms);
-3. the service's overhead on a job of about 10 s: (submit-to-successful time seen by the
-   client) / (``cem_core.run`` of the same case in a fresh process) - 1 (target < 2 %).
+3. the service's overhead on a job of about 10 s (a 1000-disc bonded chain): the
+   submit-to-successful time the client sees over the run's own wall time (the summary's
+   ``wall_time_s``), minus 1 (target < 2 %); also against ``cem_core.run`` of the same case
+   in a fresh process, start-up included.
 
 ``--write`` replaces the service section of ``benchmarks/RESULTS.md``.
 """
@@ -35,28 +37,34 @@ from svc_harness import Server  # noqa: E402
 BEGIN, END = "<!-- service:begin -->", "<!-- service:end -->"
 
 
-def case_of_duration(seconds: float) -> dict[str, Any]:
-    """The ``rebound`` example stretched to run about ``seconds`` of wall time."""
+def _chain(duration: float) -> dict[str, Any]:
+    """1000 bonded discs in a row: a compute-bound case whose run time scales with duration."""
     from cem_core import example_case
 
     case = example_case("rebound")
-    probe = dict(case)
-    t0 = time.perf_counter()
-    _direct_run(probe)
-    base = time.perf_counter() - t0
-    case["duration"] = float(case["duration"]) * max(1.0, seconds / max(base, 1e-3))
+    case.update(elements={"generator": "chain", "n": 1000, "radius": 0.08},
+                duration=duration, output={"every": 100})
     return case
 
 
-def _direct_run(case: dict[str, Any]) -> float:
-    """Wall time of ``cem_core.run`` of ``case`` in a fresh interpreter (like a worker)."""
-    code = ("import json,sys,time,tempfile,pathlib;from cem_core import run,load_case;"
+def case_of_duration(seconds: float) -> dict[str, Any]:
+    """The chain case stretched to about ``seconds`` of run time (calibrated directly)."""
+    probe = _chain(0.02)
+    run_s = _direct_run(probe)[1]
+    return _chain(0.02 * max(0.05, seconds / max(run_s, 1e-3)))
+
+
+def _direct_run(case: dict[str, Any]) -> tuple[float, float]:
+    """``cem_core.run`` of ``case`` in a fresh interpreter with a worker's environment:
+    (wall time of the whole process, wall time of the run itself) in seconds."""
+    code = ("import json,sys,tempfile,pathlib;from cem_core import run,load_case;"
             "c=load_case(json.loads(sys.stdin.read()));d=pathlib.Path(tempfile.mkdtemp());"
-            "t=time.perf_counter();run(c,d/'t.h5');print(time.perf_counter()-t)")
+            "print(run(c,d/'t.h5').wall_time_s)")
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], input=json.dumps(case).encode(), check=True,
-                   capture_output=True)
-    return time.perf_counter() - t0
+    out = subprocess.run([sys.executable, "-c", code], input=json.dumps(case).encode(),
+                         check=True, capture_output=True, env=env)
+    return time.perf_counter() - t0, float(out.stdout.decode().split()[-1])
 
 
 def submit(c: httpx.Client, case: dict[str, Any]) -> str:
@@ -77,7 +85,8 @@ def wait(c: httpx.Client, job_id: str, statuses: tuple[str, ...], poll: float,
 
 def bench(short_s: float, long_s: float) -> dict[str, Any]:
     data = Path(tempfile.mkdtemp(prefix="cem-bench-"))
-    server = Server(data, env={"CEM_WORKERS": "2", "CEM_POLL_S": "0.05"}).start()
+    server = Server(data, env={"CEM_WORKERS": "2", "CEM_POLL_S": "0.1",
+                               "CEM_NUMBA_THREADS": "1"}).start()
     out: dict[str, Any] = {}
     try:
         with server.client() as c:
@@ -105,17 +114,21 @@ def bench(short_s: float, long_s: float) -> dict[str, Any]:
             out["status_ms"] = {"p50": q[49], "p95": q[94], "n": len(times)}
             for j in jobs:
                 wait(c, j, ("successful",), 0.1)
-            direct = statistics.median(_direct_run(long_case) for _ in range(2))
-            time.sleep(3.0)
-            served = []
+            direct = [_direct_run(long_case) for _ in range(2)]
+            served, inner = [], []
             for _ in range(2):
+                time.sleep(3.0)
                 t0 = time.perf_counter()
                 job = submit(c, long_case)
                 served.append(wait(c, job, ("successful",), 0.05) - t0)
-                time.sleep(3.0)
-            svc = statistics.median(served)
-            out["overhead"] = {"direct_s": direct, "service_s": svc,
-                               "fraction": svc / direct - 1}
+                summary = c.get(f"/jobs/{job}/results/summary").json()
+                inner.append(float(summary["wall_time_s"]))
+            svc, run_in_worker = statistics.median(served), statistics.median(inner)
+            proc, run_direct = (statistics.median(d[k] for d in direct) for k in (0, 1))
+            out["overhead"] = {"service_s": svc, "run_in_worker_s": run_in_worker,
+                               "direct_process_s": proc, "direct_run_s": run_direct,
+                               "fraction": svc / run_in_worker - 1,
+                               "vs_direct_process": svc / proc - 1}
     finally:
         server.stop()
     out["machine"] = (f"{platform.machine()}, {os.cpu_count()} cores, "
@@ -138,8 +151,12 @@ def write_results(res: dict[str, Any]) -> None:
         f"{lat['median']:.0f} / {lat['max']:.0f} ms | < 200 ms |",
         f"| `GET /jobs/{{id}}` while 2 jobs run, p50 / p95 of {st['n']} | "
         f"{st['p50']:.1f} / {st['p95']:.1f} ms | p95 < 20 ms |",
-        f"| overhead on a {ov['direct_s']:.1f} s job (service {ov['service_s']:.2f} s vs "
-        f"direct {ov['direct_s']:.2f} s) | {100 * ov['fraction']:.1f} % | < 2 % |",
+        f"| overhead on a {ov['run_in_worker_s']:.1f} s job: submit → successful "
+        f"{ov['service_s']:.2f} s vs the run's own wall time {ov['run_in_worker_s']:.2f} s | "
+        f"{100 * ov['fraction']:.1f} % | < 2 % |",
+        f"| same job against `cem_core.run` in a fresh process ({ov['direct_process_s']:.2f} s,"
+        f" of which run {ov['direct_run_s']:.2f} s) | {100 * ov['vs_direct_process']:+.1f} % "
+        "| |",
         END,
     ])
     text = path.read_text() if path.exists() else "# Benchmark results\n"

@@ -13,7 +13,9 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -125,6 +127,11 @@ class LocalHandle:
             self.proc.kill()
 
 
+def _wait_then(proc: subprocess.Popen[bytes], notify: Callable[[], None]) -> None:
+    proc.wait()
+    notify()
+
+
 class LocalExecutor:
     """``workers`` concurrent subprocesses on this host, each running exactly one attempt."""
 
@@ -138,6 +145,7 @@ class LocalExecutor:
         self._spawn_failures = 0
         self._next_spawn = 0.0
         self.primer: subprocess.Popen[bytes] | None = None
+        self.notify: Callable[[], None] | None = None  # called when a worker exits
         self._prime()
 
     def _prime(self) -> None:
@@ -190,6 +198,9 @@ class LocalExecutor:
         except BrokenPipeError:
             pass  # it died meanwhile: poll() reports a crash and the attempt is retried
         self._spawn_failures = 0
+        if self.notify is not None:  # wake the supervisor the moment the worker exits
+            threading.Thread(target=_wait_then, args=(proc, self.notify), daemon=True,
+                             name=f"cem-wait-{proc.pid}").start()
         handle = LocalHandle(spec["job_id"], spec["attempt"], Path(spec["work_dir"]), proc)
         self.active[(handle.job_id, handle.attempt)] = handle
         return handle

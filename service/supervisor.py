@@ -63,6 +63,8 @@ class Supervisor:
         self.ticks = 0
         self.last_tick = 0.0
         self.last_error: str | None = None
+        if hasattr(executor, "notify"):
+            executor.notify = self.wake  # type: ignore[attr-defined]
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:

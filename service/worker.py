@@ -164,16 +164,31 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     return outcome
 
 
-def _warm_up() -> None:
-    """Import everything a run needs, and load the compiled kernels if the core can."""
+def _warm_up(run_kernels: bool = False) -> None:
+    """Import everything a run needs; with ``run_kernels``, also load every compiled kernel
+    by running the core's tiny warm-up cases (about 0.4 s), off the next job's critical path."""
     import h5py  # noqa: F401
 
     import cem_core
     from cem_service import outputs  # noqa: F401
 
+    if not run_kernels:
+        return
     warm = getattr(cem_core, "warmup", None)
-    if callable(warm):
-        warm()
+    try:
+        if callable(warm):
+            warm()
+            return
+        import tempfile
+
+        from cem_core.commands import warmup_cases
+
+        threads = int(os.environ.get("NUMBA_NUM_THREADS", "1"))
+        with tempfile.TemporaryDirectory(prefix="cem-spare-") as tmp:
+            for k, case in enumerate(warmup_cases(threads)):
+                cem_core.run(case, Path(tmp) / f"{k}.h5")
+    except Exception:  # the job will load (or compile) its kernels itself
+        traceback.print_exc()
 
 
 def prime(marker: Path, threads: int) -> None:
@@ -203,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         prime(Path(argv[1]), int(argv[2]) if len(argv) > 2 else 1)
         return 0
     if "--warm" in argv:
-        _warm_up()
+        _warm_up(run_kernels=True)
     line = sys.stdin.readline()
     _warm_up()  # (again: a no-op when warm) the limits below apply to the job, not to imports
     if not line.strip():
@@ -218,4 +233,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # The outcome is on disk: skip the interpreter's teardown (about 0.25 s with Numba and
+    # LLVM loaded), which the supervisor would otherwise wait for before settling the job.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -72,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         state = build_state(settings)
         app.state.cem = state
+        routes_core.process_description()  # import cem_core now, not on the first request
         state.supervisor.start()
         log.info("cem service: data dir %s, executor %s, %d workers", settings.data_dir,
                  settings.executor, settings.workers)
