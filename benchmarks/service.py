@@ -55,14 +55,15 @@ def case_of_duration(seconds: float) -> dict[str, Any]:
 
 
 def _direct_run(case: dict[str, Any]) -> tuple[float, float]:
-    """``cem_core.run`` of ``case`` in a fresh interpreter with a worker's environment:
-    (wall time of the whole process, wall time of the run itself) in seconds."""
+    """``cem_core.run`` of ``case`` in a fresh interpreter with a worker's environment and
+    priority (nice 10): (wall time of the whole process, of the run itself) in seconds."""
     code = ("import json,sys,tempfile,pathlib;from cem_core import run,load_case;"
             "c=load_case(json.loads(sys.stdin.read()));d=pathlib.Path(tempfile.mkdtemp());"
             "print(run(c,d/'t.h5').wall_time_s)")
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", code], input=json.dumps(case).encode(),
+    out = subprocess.run(["nice", "-n", "10", sys.executable, "-c", code],
+                         input=json.dumps(case).encode(),
                          check=True, capture_output=True, env=env)
     return time.perf_counter() - t0, float(out.stdout.decode().split()[-1])
 
@@ -132,7 +133,8 @@ def bench(short_s: float, long_s: float) -> dict[str, Any]:
     finally:
         server.stop()
     out["machine"] = (f"{platform.machine()}, {os.cpu_count()} cores, "
-                      f"Python {platform.python_version()}")
+                      f"Python {platform.python_version()}, load average "
+                      f"{os.getloadavg()[0]:.1f} at the end (a shared machine)")
     return out
 
 
@@ -157,6 +159,13 @@ def write_results(res: dict[str, Any]) -> None:
         f"| same job against `cem_core.run` in a fresh process ({ov['direct_process_s']:.2f} s,"
         f" of which run {ov['direct_run_s']:.2f} s) | {100 * ov['vs_direct_process']:+.1f} % "
         "| |",
+        "",
+        "The overhead row is the service's own share: queueing, hand-off to the warm worker, "
+        "outputs, hashes, fsync and the client's view of the end (polling every 50 ms). The "
+        "last row compares two moments of a shared machine: the run itself took "
+        f"{ov['run_in_worker_s']:.2f} s in the worker and {ov['direct_run_s']:.2f} s directly, "
+        "so most of that difference is the other load, not the service. Workers run at nice "
+        "10, and so does the direct run here.",
         END,
     ])
     text = path.read_text() if path.exists() else "# Benchmark results\n"

@@ -24,6 +24,7 @@ class Limits:
     cpu_s: int = 6 * 3600  # RLIMIT_CPU, counted from the start of the job
     output_bytes: int = 8 * 1024**3  # RLIMIT_FSIZE: largest single file a job may write
     wall_s: float = 12 * 3600.0  # killed by the supervisor after this long
+    nice: int = 10  # workers yield the CPU to the API and the supervisor (os.nice increment)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -62,7 +62,10 @@ def _die_with_parent() -> None:
 
 
 def apply_limits(limits: dict[str, Any]) -> None:
-    """Memory (RLIMIT_AS), CPU seconds from now (RLIMIT_CPU) and file size (RLIMIT_FSIZE)."""
+    """Memory (RLIMIT_AS), CPU seconds from now (RLIMIT_CPU), file size (RLIMIT_FSIZE) and a
+    lower CPU priority (``nice``), so that the API answers quickly while jobs run."""
+    if limits.get("nice"):
+        os.nice(int(limits["nice"]))
     if limits.get("memory_bytes"):
         resource.setrlimit(resource.RLIMIT_AS, (limits["memory_bytes"],) * 2)
     if limits.get("cpu_s"):
