@@ -92,9 +92,13 @@ def test_submit_status_etag_and_list(api: dict[str, Any], case: dict[str, Any]) 
     page2 = c.get(nxt).json()
     assert {page["jobs"][0]["jobID"], page2["jobs"][0]["jobID"]} == set(ids)
     assert c.get("/jobs", params={"status": "running"}).json()["jobs"] == []
-    for job_id in ids:  # dismiss while queued: at once
+    for job_id in ids:  # dismiss while queued: at once, and the job stays visible
         d = c.delete(f"/jobs/{job_id}")
         assert d.status_code == 200 and d.json()["status"] == "dismissed"
+        assert c.get(f"/jobs/{job_id}").json()["status"] == "dismissed"
+    gone = c.delete(f"/jobs/{ids[0]}")  # a finished (dismissed) job is removed
+    assert gone.status_code == 200 and gone.json()["status"] == "dismissed"
+    problem(c.get(f"/jobs/{ids[0]}"), 404)
     problem(c.get("/jobs", params={"status": "bogus"}), 400)
 
 
