@@ -1,0 +1,175 @@
+#!/usr/bin/env bash
+# The peer: LAMMPS gran/hooke/history in 2-D on our throughput packing, against cem, side by side.
+#
+#   bash benchmarks/peer_lammps.sh [N] [--quick] [--no-write]      (N defaults to 10000)
+#
+# 1. installs Debian's lammps package with apt where it can (root, apt-get present);
+# 2. exports the settled N packing of benchmarks/throughput.py (same N, positions, sizes,
+#    disc masses rho pi r^2) as a LAMMPS data file, with a linear stiffness equal to our secant
+#    stiffness (4/3) kn sqrt(2 r*) delta^(1/2) at the packing's median overlap, damping at
+#    zeta = 1, mu = 0, the same dt, skin, walls (base and two sides) and gravity;
+# 3. runs LAMMPS serial and on 2 MPI ranks (OpenMP threads when the build has the OPENMP
+#    package), parses "Loop time of T on P procs for S steps with N atoms" into
+#    particle-steps/s, and counts contacts per disc at the first and last step;
+# 4. measures ours on the same packing in the same run (throughput.py --peer N) and prints
+#    our particle-steps/s over LAMMPS's: cohesionless and bonded (c = 1e5), exact
+#    integration, serial and 2 threads, and both 2-thread speedups.
+# The table also goes to the peer_lammps section of benchmarks/RESULTS.md (unless --no-write).
+set -euo pipefail
+
+N=10000
+QUICK=""
+WRITE=1
+for arg in "$@"; do
+  case "$arg" in
+    --quick) QUICK="--quick" ;;
+    --no-write) WRITE=0 ;;
+    [0-9]*) N="$arg" ;;
+    *) echo "usage: $0 [N] [--quick] [--no-write]" >&2; exit 2 ;;
+  esac
+done
+
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+PY="${PYTHON:-python}"
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$HERE/../.numba-cache}"
+
+find_lmp() {
+  for b in lmp lmp_serial lmp_stable lmp_mpi; do
+    if command -v "$b" >/dev/null 2>&1; then echo "$b"; return 0; fi
+  done
+  return 1
+}
+
+if ! LMP="$(find_lmp)"; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "# installing Debian's lammps package" >&2
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq lammps >/dev/null
+  fi
+  LMP="$(find_lmp)" || { echo "no LAMMPS binary (lmp, lmp_serial, lmp_stable) found" >&2; exit 1; }
+fi
+LMP_VERSION="$("$LMP" -h | sed -n 's/^Large-scale Atomic\/Molecular Massively Parallel Simulator - \(.*\)$/\1/p' | head -1)"
+HAS_OMP=0
+if "$LMP" -h | sed -n '/^Installed packages/,/^List of individual/p' | grep -qw OPENMP; then HAS_OMP=1; fi
+echo "# LAMMPS: $(command -v "$LMP") (${LMP_VERSION:-version ?}); OPENMP package: $HAS_OMP" >&2
+
+WORK="$(mktemp -d)"
+trap 'rm -rf "$WORK"' EXIT
+
+# -- the packing, exported by throughput.py ---------------------------------------------------
+INFO="$("$PY" "$HERE/throughput.py" $QUICK --export-lammps "$N" "$WORK/packing.data" | tail -1)"
+get() { "$PY" -c "import json,sys; print(json.loads(sys.argv[1])['$1'])" "$INFO"; }
+WIDTH="$(get width)"; KN="$(get kn)"; KT="$(get kt)"; GN="$(get gamma_n)"; SKIN="$(get skin)"
+DT="$(get dt)"
+# steps: about 3e7 particle-steps per run (a few seconds of LAMMPS)
+STEPS="$("$PY" -c "print(max(200, int((1e7 if '$QUICK' else 3e7) / $N) // 100 * 100))")"
+GT="$("$PY" -c "print(0.5 * $GN)")"
+
+cat >"$WORK/in.peer" <<EOF
+# 2-D granular packing of the cem throughput benchmark (cgs units)
+units           cgs
+dimension       2
+atom_style      sphere
+boundary        f f p
+newton          off
+comm_modify     vel yes
+read_data       $WORK/packing.data
+neighbor        $SKIN bin
+neigh_modify    delay 0 every 1 check yes
+pair_style      gran/hooke/history $KN $KT $GN $GT 0.0 1
+pair_coeff      * *
+fix             base all wall/gran hooke/history $KN $KT $GN $GT 0.0 1 yplane 0.0 NULL
+fix             sides all wall/gran hooke/history $KN $KT $GN $GT 0.0 1 xplane 0.0 $WIDTH
+fix             g all gravity 980.0 vector 0 -1 0
+fix             nve all nve/sphere disc
+fix             2d all enforce2d
+compute         cc all contact/atom
+compute         csum all reduce sum c_cc
+timestep        $DT
+thermo_style    custom step atoms c_csum ke
+thermo          $STEPS
+run             $STEPS
+EOF
+
+run_lmp() {  # label, command...
+  local label="$1"; shift
+  local out="$WORK/$label.log"
+  "$@" -in "$WORK/in.peer" -log none >"$out" 2>&1 || { cat "$out" >&2; exit 1; }
+  # Loop time of T on P procs for S steps with N atoms
+  local loop
+  loop="$(grep -m1 '^Loop time of' "$out")"
+  local t steps atoms
+  t="$(echo "$loop" | awk '{print $4}')"
+  steps="$(echo "$loop" | awk '{print $9}')"
+  atoms="$(echo "$loop" | awk '{print $12}')"
+  # contacts per disc (contact/atom counts each pair twice) at the first and last thermo step
+  local c0 c1
+  c0="$(awk '/^ *Step /{getline; print $3; exit}' "$out")"
+  c1="$(awk '/^ *Step /{f=1; next} /^Loop time/{print last; exit} f{last=$3}' "$out")"
+  "$PY" -c "import json; print(json.dumps({'label': '$label', 'loop_s': $t, 'steps': $steps,
+    'atoms': $atoms, 'particle_steps': $atoms * $steps / $t,
+    'contacts_per_disc': [$c0 / 2 / $atoms, $c1 / 2 / $atoms],
+    'cpu': '''$(grep -m1 'CPU use' "$out" || true)'''}))"
+}
+
+echo "# LAMMPS serial, $STEPS steps" >&2
+L1="$(run_lmp serial "$LMP")"
+if [ "$HAS_OMP" = 1 ]; then
+  echo "# LAMMPS 2 OpenMP threads" >&2
+  L2="$(OMP_NUM_THREADS=2 run_lmp omp2 "$LMP" -sf omp -pk omp 2)"
+  L2KIND="2 OpenMP threads"
+else
+  echo "# LAMMPS 2 MPI ranks" >&2
+  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
+  L2="$(run_lmp mpi2 mpirun -np 2 --bind-to none "$LMP")"
+  L2KIND="2 MPI ranks"
+fi
+
+echo "# cem on the same packing" >&2
+OURS="$("$PY" "$HERE/throughput.py" $QUICK --peer "$N" | tail -1)"
+
+BENCH_DIR="$HERE" "$PY" - "$L1" "$L2" "$OURS" "$INFO" "$L2KIND" "$LMP ${LMP_VERSION}" "$WRITE" "$QUICK" "$N" <<'EOF'
+import json, os, sys
+sys.path.insert(0, os.environ["BENCH_DIR"])
+l1, l2, ours, info = (json.loads(a) for a in sys.argv[1:5])
+l2kind, lmp, write, quick, n = sys.argv[5], sys.argv[6], sys.argv[7] == "1", sys.argv[8], sys.argv[9]
+from common import machine, machine_line, table, write_section
+
+def cpd(x):
+    return f"{x[0]:.3f} -> {x[1]:.3f}"
+
+rows = [
+    ["LAMMPS gran/hooke/history", "serial", f"{l1['particle_steps']:.3g}", "1 (reference)",
+     cpd(l1["contacts_per_disc"]), ""],
+    ["LAMMPS gran/hooke/history", l2kind, f"{l2['particle_steps']:.3g}",
+     f"{l2['particle_steps'] / l1['particle_steps']:.2f} x LAMMPS serial",
+     cpd(l2["contacts_per_disc"]), f"{l2['particle_steps'] / l1['particle_steps']:.2f}"],
+]
+for kind, target in (("cohesionless", 1.0), ("bonded", 0.5)):
+    s1, s2 = ours[f"{kind}_1"], ours[f"{kind}_2"]
+    c = ours[f"{kind}_1_contacts_per_disc"]
+    rows.append([f"cem {kind} (exact)", "serial", f"{s1:.3g}",
+                 f"**{s1 / l1['particle_steps']:.3f}** (target >= {target})", f"{c:.3f}", ""])
+    rows.append([f"cem {kind} (exact)", f"2 threads ({ours['layer']})", f"{s2:.3g}",
+                 f"{s2 / l2['particle_steps']:.3f} of LAMMPS {l2kind}", f"{c:.3f}",
+                 f"{s2 / s1:.2f} (target >= 1.7)"])
+text = "\n".join([
+    "## Peer: LAMMPS (`benchmarks/peer_lammps.sh`)",
+    "",
+    f"Command: `bash benchmarks/peer_lammps.sh {n}{' --quick' if quick else ''}`; {lmp}.",
+    machine_line(machine()),
+    "",
+    f"Same packing (N = {int(info['n']):,}, positions after the throughput settle, d = "
+    "0.16-0.30 cm, disc masses 2.5 pi r^2), walls (base, two sides), gravity and dt = "
+    f"{info['dt']:g} s. LAMMPS: linear kn = {info['kn']:.4g} dyn/cm (our secant stiffness at "
+    f"the median overlap), kt = {info['kt']:.4g}, gamma_n = {info['gamma_n']:.4g} 1/s (zeta = 1), "
+    f"gamma_t = gamma_n / 2, xmu = 0, skin {info['skin']:.3g} cm, {l1['steps']} steps; its "
+    "particle-steps/s = N steps / loop time. Ours: `Simulation.advance`, exact integration, "
+    "best of 3 (2 with --quick) short runs from the settled state. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last step).",
+    "",
+    table(["code", "threads", "particle-steps/s", "ours / LAMMPS", "contacts/disc",
+           "2-thread speedup"], rows),
+])
+print(text)
+if write:
+    write_section("peer_lammps", text)
+EOF

@@ -1,0 +1,761 @@
+"""Throughput of the CEM step loop: ``python benchmarks/throughput.py [--quick] [--no-write]``.
+
+Measures, on settled 2-D packings of N = 1e3, 1e4 and 1e5 discs (d uniform in 0.16-0.30 cm,
+rho = 2.5, Table 1 constants kn = 1e7, ks = 0.25e7, zeta = 1, mu = 0; base and side walls;
+gravity; built by :func:`common.packing` and settled for a few hundred steps):
+
+1. particle-steps/s and contact-steps/s (active contacts = rows with b > 0) of
+   ``Simulation.advance(n)``, cohesionless (c = 0) and bonded (c = 1e5), exact and sampled(16)
+   integration, serial (``parallel=False``) and with 2 threads (``parallel=True``,
+   ``numba.set_num_threads(2)``), with the threading layer actually used;
+2. the fitted exponent of cost against N (log-log slope of seconds per step);
+3. "model only what a scene requires": the same packing through ``cem_core.run`` as a full
+   scene, without walls, with c = 0, with outputs off, and with everything absent against
+   the bare ``Simulation.advance`` (the runner's own overhead);
+4. where a step's time goes: the contact-row kernel alone, the scatter alone, the rest;
+5. compile time: a cold start (empty NUMBA_CACHE_DIR) and a warm start, each in a fresh
+   process.
+
+Each table is printed and written to the throughput section of ``benchmarks/RESULTS.md``
+(unless --no-write). Timings are wall-clock; every figure is the best of the repeats, as
+the machine may be shared. No number here is asserted: this is a benchmark, not a test.
+
+``--peer N`` (used by ``benchmarks/peer_lammps.sh``) prints one JSON line with our
+particle-steps/s on the N packing (serial and 2 threads, c = 0 and c = 1e5, exact), and
+``--export-lammps N PATH`` writes that packing as a LAMMPS data file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numba
+import numpy as np
+from common import (
+    COHESION,
+    DENSITY,
+    DT,
+    GRAVITY,
+    KN,
+    KS,
+    MU,
+    ZETA,
+    active_contacts,
+    machine,
+    machine_line,
+    settled_state,
+    sim_from_state,
+    table,
+    write_section,
+)
+
+import cem_core.jit
+
+SIZES = (1_000, 10_000, 100_000)
+MODES = ((0, "exact"), (16, "sampled 16"))
+
+
+def _git_rev() -> str:
+    root = Path(__file__).resolve().parents[1]
+    where = Path(cem_core.jit.__file__).resolve().parents[1]
+    if where != root:
+        label = os.environ.get("CEM_BENCH_SOURCE", "")
+        return f"{where / 'cem_core'}" + (f" ({label})" if label else "") + ", not this work tree"
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "cem_core"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        return rev + (" (cem_core modified)" if dirty else "")
+    except OSError:
+        return "?"
+
+
+def _threads(k: int) -> None:
+    numba.set_num_threads(min(k, numba.config.NUMBA_NUM_THREADS))
+
+
+def _counts(sim: Any) -> tuple[int, int]:
+    """Active (b > 0) pair and wall rows; a rebuild clears the result rows, so step on
+    (at most a few steps) until a step ends without one."""
+    for _ in range(5):
+        r0 = sim.rebuilds
+        if sim.advance(1):
+            break
+        if sim.rebuilds == r0:
+            break
+    return active_contacts(sim)
+
+
+def steps_for(n: int, quick: bool) -> int:
+    """Steps per timed run: short, so that the heap stays at its settled state (a frictionless,
+    cohesionless heap keeps flowing at its rough top surface) and the same for every variant."""
+    if quick:
+        return min(200, max(10, int(4e5 / n)))
+    return min(400, max(40, int(2e6 / n)))
+
+
+def measure(
+    state: dict, *, cohesion: float, n_sample: int, threads: int, steps: int, reps: int = 2
+) -> dict[str, Any]:
+    """Best of ``reps`` timings of Simulation.advance(steps), each from the settled state."""
+    _threads(threads)
+    best = math.inf
+    best_cpu = math.inf
+    contacts = []
+    rebuilds = 0
+    bad = 0
+    for _ in range(reps):
+        sim = sim_from_state(state, cohesion=cohesion, n_sample=n_sample, parallel=threads > 1)
+        n = len(sim.radius)
+        bad |= sim.advance(1)  # compiles when the cache is cold; histories move on one step
+        c0 = sum(_counts(sim))
+        r0 = sim.rebuilds
+        t = time.perf_counter()
+        cpu = time.process_time()
+        bad |= sim.advance(steps)
+        el = time.perf_counter() - t
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+        rebuilds = sim.rebuilds - r0
+        c1 = sum(_counts(sim))
+        contacts.append(0.5 * (c0 + c1))
+        best = min(best, el)
+    if bad:
+        raise RuntimeError(f"run failed with status {bad} (N={n}, c={cohesion}, n={n_sample})")
+    per_step = best / steps
+    ee, ew = _counts(sim)
+    return {
+        "n": n,
+        "cohesion": cohesion,
+        "n_sample": n_sample,
+        "threads": threads,
+        "steps": steps,
+        "s_per_step": per_step,
+        "cpu_per_step": best_cpu / steps,
+        "particle_steps": n / per_step,
+        "contact_steps": float(np.mean(contacts)) / per_step,
+        "contacts_per_disc": ee / n,
+        "wall_contacts": ew,
+        "rebuilds": rebuilds,
+        "bonded": int(sim.tally[3]),
+        "layer": cem_core.jit.threading_layer() if threads > 1 else "-",
+    }
+
+
+# -- 1. throughput ---------------------------------------------------------------------------
+def throughput(sizes: tuple[int, ...], settle: int, quick: bool) -> list[dict[str, Any]]:
+    rows = []
+    for n in sizes:
+        _threads(2)
+        t = time.perf_counter()
+        state = settled_state(n, settle)
+        print(f"# N={n}: packing + {settle}-step settle ready in {time.perf_counter() - t:.1f} s")
+        for cohesion in (0.0, COHESION):
+            for n_sample, _ in MODES:
+                for threads in (1, 2):
+                    r = measure(
+                        state,
+                        cohesion=cohesion,
+                        n_sample=n_sample,
+                        threads=threads,
+                        steps=steps_for(n, quick),
+                        reps=2 if quick else 3,
+                    )
+                    r["settle"] = settle
+                    rows.append(r)
+                    print(
+                        f"  c={cohesion:g} n_sample={n_sample} threads={threads}: "
+                        f"{r['s_per_step'] * 1e3:.3f} ms/step, "
+                        f"{r['particle_steps']:.3g} particle-steps/s, "
+                        f"{r['contacts_per_disc']:.3f} contacts/disc"
+                    )
+    return rows
+
+
+def throughput_table(rows: list[dict[str, Any]]) -> str:
+    out = []
+    for r in rows:
+        mode = "exact" if r["n_sample"] == 0 else f"sampled {r['n_sample']}"
+        two = [
+            q
+            for q in rows
+            if q["n"] == r["n"]
+            and q["cohesion"] == r["cohesion"]
+            and q["n_sample"] == r["n_sample"]
+            and q["threads"] == 2
+        ]
+        speed = ""
+        if r["threads"] == 1 and two:
+            speed = f"{r['s_per_step'] / two[0]['s_per_step']:.2f}"
+        out.append(
+            [
+                f"{r['n']:,}",
+                "bonded (c = 1e5)" if r["cohesion"] > 0 else "cohesionless",
+                mode,
+                r["threads"],
+                r["layer"],
+                f"{r['s_per_step'] * 1e3:.3g}",
+                f"{r['cpu_per_step'] * 1e3:.3g}",
+                f"{r['particle_steps']:.3g}",
+                f"{r['contact_steps']:.3g}",
+                f"{r['contacts_per_disc']:.3f} (+{r['wall_contacts']} wall)",
+                r["steps"],
+                r["rebuilds"],
+                speed,
+            ]
+        )
+    return table(
+        [
+            "N",
+            "contacts",
+            "integration",
+            "threads",
+            "layer",
+            "ms/step",
+            "CPU ms/step",
+            "particle-steps/s",
+            "contact-steps/s",
+            "contacts/disc",
+            "steps timed",
+            "rebuilds",
+            "2-thread speedup",
+        ],
+        out,
+    )
+
+
+# -- 2. scaling ------------------------------------------------------------------------------
+def scaling(rows: list[dict[str, Any]]) -> list[list[Any]]:
+    out = []
+    for cohesion in (0.0, COHESION):
+        for n_sample, mode in MODES:
+            for threads in (1, 2):
+                sel = sorted(
+                    (r["n"], r["s_per_step"], r["contacts_per_disc"])
+                    for r in rows
+                    if r["cohesion"] == cohesion
+                    and r["n_sample"] == n_sample
+                    and r["threads"] == threads
+                )
+                if len(sel) < 2:
+                    continue
+                ln = np.log([s[0] for s in sel])
+                lt = np.log([s[1] for s in sel])
+                slope = float(np.polyfit(ln, lt, 1)[0])
+                cpd = [s[2] for s in sel]
+                out.append(
+                    [
+                        "bonded" if cohesion > 0 else "cohesionless",
+                        mode,
+                        threads,
+                        ", ".join(f"{s[0]:.0e}".replace("e+0", "e") for s in sel),
+                        f"{min(cpd):.3f}-{max(cpd):.3f}",
+                        f"{slope:.3f}",
+                        "yes" if abs(slope - 1.0) <= 0.1 else "no",
+                    ]
+                )
+    return out
+
+
+# -- 3. model only what a scene requires -----------------------------------------------------
+def _constants(cohesion: float) -> dict[str, float]:
+    return {"kn": KN, "ks": KS, "zeta_n": ZETA, "zeta_s": ZETA, "mu": MU, "cohesion": cohesion}
+
+
+def scene_case(
+    state: dict, steps: int, *, walls: bool, gravity: bool, cohesion: float, outputs: bool
+) -> dict[str, Any]:
+    x, r, width = state["x0"], state["r"], float(state["width"])
+    case: dict[str, Any] = {
+        "name": "throughput-scene",
+        "dt": DT,
+        "duration": steps * DT,
+        "gravity": list(GRAVITY) if gravity else [0.0, 0.0],
+        "materials": {"default": {"density": DENSITY}},
+        "elements": [
+            {"x": float(a), "y": float(b), "r": float(c)} for (a, b), c in zip(x, r, strict=True)
+        ],
+        "contacts": {"element_element": _constants(cohesion)},
+        "output": {
+            "every": 50,
+            "frames": outputs,
+            "energy": outputs,
+            "contacts": outputs,
+            "events": outputs,
+        },
+        "threads": 1,
+    }
+    if walls:
+        case["walls"] = [
+            {"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
+            {"name": "left", "point": [0.0, 0.0], "normal": [1.0, 0.0]},
+            {"name": "right", "point": [width, 0.0], "normal": [-1.0, 0.0]},
+        ]
+        case["contacts"]["element_wall"] = _constants(cohesion)
+    return case
+
+
+def _bare_advance(state: dict, steps: int) -> float:
+    """Simulation.advance on the scene with everything absent (no walls, g = 0, c = 0)."""
+    from common import make_sim
+
+    _threads(1)
+    sim = make_sim(
+        state["x0"], state["r"], float(state["width"]), cohesion=0.0, walls=False, gravity=False
+    )
+    sim.advance(1)
+    t = time.perf_counter()
+    sim.advance(steps - 1)
+    return time.perf_counter() - t
+
+
+def model_only(n: int, settle: int, steps: int, reps: int) -> list[list[Any]]:
+    from cem_core import run
+
+    state = settled_state(n, settle)
+    variants = [
+        ("full scene: walls, gravity, c = 1e5, outputs on", True, True, COHESION, True),
+        ("without walls", False, True, COHESION, True),
+        ("with c = 0", True, True, 0.0, True),
+        ("outputs (frames, energy, contacts, events) off", True, True, COHESION, False),
+        ("everything absent: no walls, g = 0, c = 0, outputs off", False, False, 0.0, False),
+    ]
+    times: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, walls, gravity, cohesion, outputs in variants:
+            case = scene_case(
+                state, steps, walls=walls, gravity=gravity, cohesion=cohesion, outputs=outputs
+            )
+            best = math.inf
+            best_cpu = math.inf
+            for k in range(reps):
+                cpu = time.process_time()
+                summary = run(case, Path(tmp) / f"s{k}.h5")
+                best_cpu = min(best_cpu, time.process_time() - cpu)
+                best = min(best, summary.wall_time_s)
+            times[label] = (best, best_cpu)
+            print(f"  {label}: {best:.3f} s ({best_cpu:.3f} s CPU) for {steps} steps")
+    bare = (math.inf, math.inf)
+    for _ in range(reps):
+        cpu = time.process_time()
+        wall = _bare_advance(state, steps)
+        bare = (min(bare[0], wall), min(bare[1], time.process_time() - cpu))
+    full = times[variants[0][0]]
+    rows = []
+    for label, *_ in variants:
+        t = times[label]
+        part = (
+            ""
+            if label == variants[0][0]
+            else f"{(full[0] - t[0]) / full[0] * 100:+.1f}% "
+            f"({(full[1] - t[1]) / full[1] * 100:+.1f}% CPU)"
+        )
+        rows.append([label, f"{t[0]:.3f}", f"{t[1]:.3f}", part])
+    absent = times[variants[-1][0]]
+    rows.append(
+        [
+            "bare Simulation.advance (no walls, g = 0, c = 0; no runner)",
+            f"{bare[0]:.3f}",
+            f"{bare[1]:.3f}",
+            f"runner overhead with all absent: {(absent[0] - bare[0]) / bare[0] * 100:+.1f}% "
+            f"({(absent[1] - bare[1]) / bare[1] * 100:+.1f}% CPU)",
+        ]
+    )
+    return rows
+
+
+# -- 4. where a step's time goes -------------------------------------------------------------
+def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
+    """Whole step against the contact-row kernel and the scatter alone (serial)."""
+    from cem_core.dynamics import contacts, scatter
+
+    state = settled_state(n, settle)
+    out = []
+    for cohesion in (0.0, COHESION):
+        for n_sample, mode in MODES:
+            _threads(1)
+            sim = sim_from_state(state, cohesion=cohesion, n_sample=n_sample)
+            sim.advance(2)
+
+            def best(f: Any, inner: int = 5) -> float:
+                f()
+                ts = []
+                for _ in range(reps):
+                    t = time.process_time()  # serial: CPU time is steadier on a shared machine
+                    for _ in range(inner):
+                        f()
+                    ts.append((time.process_time() - t) / inner)
+                return min(ts)
+
+            step = best(lambda: sim.advance(1))  # noqa: B023
+            p = sim.pairs
+            hist = p.hist.copy()
+            opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
+            try:
+                args = (
+                    (p.a, p.b, hist, p.res.copy(), p.fc.copy()),
+                    (sim.x, sim.v, sim.alpha),
+                    (sim.radius, sim.mass, sim.species),
+                    sim.pp,
+                    opts,
+                    sim.work[:1],
+                )
+                rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
+                ev = np.zeros((4 * len(p.a) + 16, 8))
+                nev = np.zeros(1, np.int64)
+                F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
+                sargs = (
+                    p.a,
+                    p.b,
+                    hist,
+                    args[0][3],
+                    args[0][4],
+                    sim.x,
+                    sim.radius,
+                    F,
+                    T,
+                    tally,
+                    ev,
+                    nev,
+                    0.0,
+                    0.0,
+                )
+
+                def sc() -> None:
+                    nev[0] = 0  # noqa: B023
+                    scatter.scatter_pairs(*sargs)  # noqa: B023
+
+                sc_t = best(sc)
+            except (TypeError, AttributeError, numba.core.errors.TypingError) as exc:
+                print(f"  breakdown skipped: kernel signatures changed ({type(exc).__name__})")
+                return []
+            rows = len(p.a)
+            out.append(
+                [
+                    "bonded" if cohesion > 0 else "cohesionless",
+                    mode,
+                    f"{step * 1e3:.2f}",
+                    f"{rows_t * 1e3:.2f} ({rows_t / step * 100:.0f}%)",
+                    f"{rows_t / rows * 1e9:.0f}",
+                    f"{sc_t * 1e3:.2f} ({sc_t / step * 100:.0f}%)",
+                    f"{(step - rows_t - sc_t) * 1e3:.2f}",
+                    f"{rows:,} / {_counts(sim)[0]:,}",
+                ]
+            )
+            print("  " + " | ".join(str(c) for c in out[-1]))
+    return out
+
+
+# -- 5. compile time -------------------------------------------------------------------------
+_FIRST_STEP = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import numpy as np
+from cem_core.dynamics.system import Simulation, Walls
+t1 = time.perf_counter()
+import numba
+prm = np.array([1e7, 0.25e7, 1.0, 1.0, 0.0, 1e5])
+def sim(parallel):
+    walls = Walls(["base"], np.zeros((1, 2)), np.array([[0.0, 1.0]]), np.array([[1.0, 0.0]]),
+                  np.full(1, np.inf), np.zeros((1, 2)), np.ones(1, np.int64))
+    return Simulation(x=np.array([[0.0, 0.0799], [0.1599, 0.0799]]), radius=np.full(2, 0.08),
+                      density=np.full(2, 2.5), species=np.zeros(2, np.int64),
+                      pp=prm.reshape(1, 1, 6), pw=prm.reshape(1, 1, 6), dt=2.5e-5, walls=walls,
+                      gravity=(0.0, -980.0), parallel=parallel)
+s = sim(False)
+st = s.advance(1)
+t2 = time.perf_counter()
+if "serial-only" not in sys.argv:
+    numba.set_num_threads(2)
+    p = sim(True)
+    st |= p.advance(1)
+t3 = time.perf_counter()
+from cem_core import example_case, run
+import tempfile, pathlib
+case = example_case("rebound")
+case["duration"] = 4 * case["dt"]
+t4 = time.perf_counter()
+run(case, pathlib.Path(tempfile.mkdtemp()) / "r.h5")
+t5 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "serial": t2 - t1,
+                  "parallel": None if "serial-only" in sys.argv else t3 - t2,
+                  "run": t5 - t4, "status": st}))
+"""
+
+
+def compile_times(cold_parallel: bool) -> list[list[Any]]:
+    """Cold: a fresh, empty NUMBA_CACHE_DIR; warm: the cache this benchmark already filled."""
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        for label, base, flags in (
+            ("cold (empty cache)", cache, [] if cold_parallel else ["serial-only"]),
+            ("warm (cached)", _cache_base(), []),
+        ):
+            env = dict(os.environ, NUMBA_CACHE_DIR=base)
+            t = time.perf_counter()
+            proc = subprocess.run(
+                [sys.executable, "-c", _FIRST_STEP, *flags],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            total = time.perf_counter() - t
+            if proc.returncode:
+                raise RuntimeError(proc.stderr[-2000:])
+            d = json.loads(proc.stdout.strip().splitlines()[-1])
+            warn = "cannot cache" in proc.stderr.lower()
+            out.append(
+                [
+                    label,
+                    f"{d['import']:.2f}",
+                    f"{d['serial']:.2f}",
+                    "not run" if d["parallel"] is None else f"{d['parallel']:.2f}",
+                    f"{d['run']:.2f}",
+                    f"{total:.2f}",
+                    "yes: "
+                    + "; ".join(
+                        sorted(
+                            {
+                                ln.split('"')[1]
+                                for ln in proc.stderr.splitlines()
+                                if "Cannot cache" in ln and '"' in ln
+                            }
+                        )
+                    )
+                    if warn
+                    else "no",
+                ]
+            )
+            print("  " + " | ".join(str(c) for c in out[-1]))
+    return out
+
+
+def _cache_base() -> str:
+    """The NUMBA_CACHE_DIR this process was started with (cem_core.jit appends a digest)."""
+    return str(Path(cem_core.jit.CACHE_DIR).parent)
+
+
+# -- peer helpers ----------------------------------------------------------------------------
+def export_lammps(n: int, path: Path, settle: int) -> dict[str, Any]:
+    """The settled N packing as a LAMMPS data file (atom_style sphere, 2-D, cgs)."""
+    state = settled_state(n, settle)
+    x, r, width = state["x"], state["r"], float(state["width"])
+    top = float((x[:, 1] + r).max())
+    # LAMMPS gives a sphere the mass 4/3 pi r^3 rho: pick rho so that it is our disc's pi r^2 rho
+    rho = 3.0 * DENSITY / (4.0 * r)
+    lines = [
+        f"CEM throughput packing N={n} (cgs; disc mass = {DENSITY} pi r^2)",
+        "",
+        f"{n} atoms",
+        "1 atom types",
+        "",
+        f"0.0 {width:.10g} xlo xhi",
+        f"-0.5 {top + 2.0:.10g} ylo yhi",
+        "-0.5 0.5 zlo zhi",
+        "",
+        "Atoms # sphere",
+        "",
+    ]
+    lines += [
+        f"{k + 1} 1 {2.0 * r[k]:.12g} {rho[k]:.12g} {x[k, 0]:.12g} {x[k, 1]:.12g} 0.0"
+        for k in range(n)
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    # linear stiffness equal to our secant stiffness (4/3) kn sqrt(2 r*) delta^(1/2) at the
+    # median overlap of the active contacts
+    from cem_core.dynamics.neighbours import build_pairs
+
+    pi, pj = build_pairs(x, r, 0.0)
+    d = np.hypot(*(x[pj] - x[pi]).T)
+    delta = r[pi] + r[pj] - d
+    rs = r[pi] * r[pj] / (r[pi] + r[pj])
+    k_sec = float(np.median(4.0 / 3.0 * KN * np.sqrt(2.0 * rs) * np.sqrt(delta)))
+    m_eff = float(np.median(DENSITY * math.pi * r**2)) / 2.0
+    return {
+        "n": n,
+        "width": width,
+        "top": top,
+        "contacts_per_disc": len(pi) / n,
+        "kn": k_sec,
+        "kt": k_sec * KS / KN,
+        "gamma_n": 2.0 * ZETA * math.sqrt(k_sec / m_eff),
+        "skin": 0.3 * float(r.min()),
+        "dt": DT,
+    }
+
+
+def peer(n: int, settle: int, quick: bool) -> dict[str, Any]:
+    state = settled_state(n, settle)
+    out: dict[str, Any] = {"n": n}
+    for cohesion in (0.0, COHESION):
+        for threads in (1, 2):
+            r = measure(
+                state,
+                cohesion=cohesion,
+                n_sample=0,
+                threads=threads,
+                steps=steps_for(n, quick),
+                reps=2 if quick else 3,
+            )
+            key = f"{'bonded' if cohesion > 0 else 'cohesionless'}_{threads}"
+            out[key] = r["particle_steps"]
+            out[key + "_contacts_per_disc"] = r["contacts_per_disc"]
+            out["layer"] = r["layer"] if threads > 1 else out.get("layer", "-")
+    return out
+
+
+# -- main ------------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="shorter timings (under 5 minutes)")
+    ap.add_argument("--no-write", action="store_true", help="print only; leave RESULTS.md")
+    ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
+    ap.add_argument(
+        "--cold-parallel",
+        action="store_true",
+        help="also compile the 2-thread kernels cold (minutes on 2 busy cores)",
+    )
+    ap.add_argument("--peer", type=int, metavar="N", help="JSON of our figures for the peer")
+    ap.add_argument("--export-lammps", nargs=2, metavar=("N", "PATH"))
+    a = ap.parse_args(argv)
+    settle = 100 if a.quick else 300
+    if a.export_lammps:
+        info = export_lammps(int(a.export_lammps[0]), Path(a.export_lammps[1]), settle)
+        print(json.dumps(info))
+        return 0
+    if a.peer:
+        print(json.dumps(peer(a.peer, settle, a.quick)))
+        return 0
+    m = machine()
+    started = time.perf_counter()
+    cmd = "python benchmarks/throughput.py" + (" --quick" if a.quick else "")
+    print(machine_line(m))
+    print("# throughput")
+    rows = throughput(tuple(a.sizes), settle, a.quick)
+    layers = sorted({r["layer"] for r in rows if r["threads"] > 1})
+    fit = scaling(rows)
+    print("# where a step's time goes (N = 1e4, serial)")
+    n_mid = 10_000 if 10_000 in a.sizes else a.sizes[0]
+    brk = breakdown(n_mid, settle)
+    print("# model only what a scene requires")
+    steps = 100 if a.quick else 200
+    mod = model_only(n_mid, settle, steps, 1 if a.quick else 3)
+    print("# compile time")
+    comp = compile_times(cold_parallel=a.cold_parallel)
+    elapsed = time.perf_counter() - started
+
+    body = [
+        "## Throughput (`benchmarks/throughput.py`)",
+        "",
+        f"Command: `{cmd}` ({elapsed:.0f} s). cem_core at {_git_rev()}.",
+        machine_line(m),
+        f"Numba threading layer of the 2-thread runs: {', '.join(layers) or '-'}"
+        + ("" if layers == ["omp"] else " (**not omp**)")
+        + ".",
+        "",
+        "Scene: settled drop-and-roll heaps (`benchmarks/common.py`: each disc rests on two "
+        "supports, the floor or a side wall; contact overlaps preloaded to carry the weight; "
+        f"then {settle} steps under gravity), d uniform in 0.16-0.30 cm, rho = 2.5 g/cm^3, "
+        "kn = 1e7, ks = 0.25e7 dyn/cm^3, zeta = 1, mu = 0, dt = 2.5e-5 s, base and two side "
+        "walls, g = 980 cm/s^2. The box is 7.3 cm wide per 1000 discs and about 8.5 cm tall "
+        "at every N, so the contact count per disc is the same at every N. Contacts per disc "
+        "= element-element rows with b > 0 over N (the wall rows are given apart); "
+        "contact-steps/s counts both. Times are the best of "
+        f"{2 if a.quick else 3} runs of `advance(steps)`, each from the settled state, "
+        "neighbour rebuilds included. Load average at the end: "
+        + " ".join(Path("/proc/loadavg").read_text().split()[:3])
+        + ".",
+        "",
+        throughput_table(rows),
+        "",
+        "### Cost against N",
+        "",
+        "Log-log slope of seconds per step against N (target 1.0 +/- 0.1).",
+        "",
+        table(
+            ["contacts", "integration", "threads", "N", "contacts/disc", "slope", "in target"],
+            fit,
+        ),
+        "",
+        "### Where a step's time goes (N = 1e4, serial)",
+        "",
+        "The contact-row kernel (`pair_rows_serial`: geometry, the law, history) and the "
+        "serial scatter timed alone on the same rows, against `advance(1)` (CPU time, best "
+        "of 5 x 5 calls); the rest is the wall rows, the integration and the guards.",
+        "",
+        table(
+            [
+                "contacts",
+                "integration",
+                "step [ms]",
+                "pair rows [ms]",
+                "ns per row",
+                "scatter [ms]",
+                "rest [ms]",
+                "rows / active",
+            ],
+            brk,
+        )
+        if brk
+        else "(skipped: kernel signatures changed)",
+        "",
+        "### Model only what a scene requires",
+        "",
+        f"The N = {n_mid:,} packing (from its preloaded positions, no history) through "
+        f"`cem_core.run` for {steps} steps, serial, output every 50 steps; "
+        "`RunSummary.wall_time_s` and the process CPU time of `run` (scene build and "
+        f"file set-up included), best of {1 if a.quick else 3}. 'Part' is (full - variant) "
+        "/ full: the share of the full run that the part cost. On a shared machine the CPU "
+        "column is the steadier one.",
+        "",
+        table(["variant", "wall [s]", "CPU [s]", "part"], mod),
+        "",
+        "### Compile time",
+        "",
+        "A fresh interpreter: import; build a 2-disc scene with a wall and `advance(1)` "
+        "serially, then with 2 threads; then `cem_core.run` of the rebound example (4 "
+        "steps). Cold: an empty NUMBA_CACHE_DIR"
+        + ("" if a.cold_parallel else " (serial first step only; --cold-parallel for both)")
+        + "; warm: the cache the measurements above filled. Target: warm first step <= 1 s.",
+        "",
+        table(
+            [
+                "start",
+                "import [s]",
+                "first step, serial [s]",
+                "first step, 2 threads [s]",
+                "first cem_core.run [s]",
+                "process [s]",
+                "uncacheable kernels",
+            ],
+            comp,
+        ),
+    ]
+    text = "\n".join(body)
+    print()
+    print(text)
+    if not a.no_write:
+        write_section("throughput", text)
+        print(f"\nwritten to {Path(__file__).resolve().parent / 'RESULTS.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
