@@ -32,19 +32,14 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "service"))
 
-from svc_harness import Server  # noqa: E402
+from svc_harness import Server, chain_case  # noqa: E402
 
 BEGIN, END = "<!-- service:begin -->", "<!-- service:end -->"
 
 
 def _chain(duration: float) -> dict[str, Any]:
     """1000 bonded discs in a row: a compute-bound case whose run time scales with duration."""
-    from cem_core import example_case
-
-    case = example_case("rebound")
-    case.update(elements={"generator": "chain", "n": 1000, "radius": 0.08},
-                duration=duration, output={"every": 100})
-    return case
+    return chain_case(1000, duration)
 
 
 def case_of_duration(seconds: float) -> dict[str, Any]:

@@ -40,12 +40,15 @@ __all__ = ["apply_limits", "execute", "main", "write_atomic"]
 PR_SET_PDEATHSIG = 1
 
 
-def write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str, durable: bool = True) -> None:
+    """Write ``text`` to a temporary name, then rename it over ``path`` (readers never see a
+    partial file); ``durable`` also fsyncs it first."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", encoding="utf-8") as f:
         f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
+        if durable:
+            f.flush()
+            os.fsync(f.fileno())
     os.replace(tmp, path)
 
 
@@ -97,7 +100,7 @@ class _Reporter:
         now = time.monotonic()
         if now - self._last >= 0.2 or step >= total:
             self._last = now
-            write_atomic(self.work_dir / "progress", f"{step} {total}")
+            write_atomic(self.work_dir / "progress", f"{step} {total}", durable=False)
 
     def should_stop(self) -> bool:
         return self.cancel.exists() or os.getppid() != self.parent

@@ -169,3 +169,14 @@ def attempts(server: Server, job_id: str) -> list[dict[str, Any]]:
     from cem_service.store import JobStore
 
     return JobStore(Database(server.data_dir / "jobs.sqlite3")).attempts(job_id)
+
+
+def chain_case(n: int, duration: float, every: int = 100) -> dict[str, Any]:
+    """``n`` bonded discs in a row, free in space: a compute-bound case (no wall)."""
+    from cem_core import example_case
+
+    case = example_case("rebound")
+    case["contacts"].pop("element_wall", None)
+    case.update(elements={"generator": "chain", "n": n, "radius": 0.08}, walls=[],
+                duration=duration, output={"every": every})
+    return case

@@ -19,6 +19,7 @@ from cem_core import example_case
 from svc_harness import (
     Server,
     attempts,
+    chain_case,
     datasets,
     direct_run,
     download,
@@ -27,8 +28,8 @@ from svc_harness import (
     wait_status,
 )
 
-# Peak address space measured with one thread: ~350 MB for the small examples, ~600 MB for a
-# 100 000-disc chain. Kernels must come from the Numba cache: compiling needs more.
+# Peak address space measured with one thread: ~350 MB for the small examples, ~720 MB for
+# 150 000 deposited discs. Kernels must come from the Numba cache: compiling needs more.
 MEMORY_LIMIT = 480_000_000
 
 
@@ -155,9 +156,9 @@ def test_poison_case_fails_after_max_attempts_others_finish(
         "CEM_WORKERS": "2", "CEM_MAX_ATTEMPTS": "2", "CEM_RETRY_BACKOFF_S": "0.2",
         "CEM_LIMIT_MEMORY_BYTES": str(MEMORY_LIMIT)})
     with limited.client() as client:
-        poison = example_case("rebound")
-        poison["elements"] = {"generator": "chain", "n": 100_000, "radius": 0.08}
-        poison["duration"] = 2 * poison["dt"]
+        poison = chain_case(1, 5e-5)  # 150 000 deposited discs: ~720 MB of address space
+        poison["elements"] = {"generator": "deposition", "box": [0, 0, 200, 200], "count": 150_000,
+                              "sizes": [{"diameter": 0.16, "fraction": 1}]}
         bad = submit(client, poison).json()["jobID"]
         good = submit(client, example_case("rebound")).json()["jobID"]
         info = wait_status(client, bad, ("failed", "successful"), timeout=120)
@@ -178,9 +179,7 @@ def test_resource_limits_fail_the_job_naming_the_limit(
     limited = server_factory(data_dir=tmp_path / "limits", env={name: value})
     doc = ph_case()
     if case == "chain":  # 2000 bonded discs for 2000 steps, a small file
-        doc = example_case("rebound")
-        doc.update(elements={"generator": "chain", "n": 2000, "radius": 0.08},
-                   duration=0.05, output={"every": 100_000})
+        doc = chain_case(2000, 0.05, every=100_000)
     with limited.client() as c:
         info = wait_status(c, submit(c, doc).json()["jobID"], ("failed", "successful"),
                            timeout=120)

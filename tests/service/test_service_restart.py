@@ -13,7 +13,7 @@ import h5py
 from cem_core import example_case
 from cem_service.db import Database
 from cem_service.store import JobStore
-from svc_harness import Server, submit, wait_for, wait_status
+from svc_harness import Server, chain_case, submit, wait_for, wait_status
 
 
 def alive(pid: int) -> bool:
@@ -68,8 +68,7 @@ def test_sigkill_server_mid_run_then_restart(server_factory: Callable[..., Serve
 def test_sigterm_releases_running_job_without_using_an_attempt(
         server_factory: Callable[..., Server]) -> None:
     server = server_factory(env={"CEM_WORKERS": "1", "CEM_MAX_ATTEMPTS": "1"})
-    case = example_case("rebound")
-    case["duration"] = 0.6
+    case = chain_case(1000, 0.1)  # several seconds
     with server.client() as c:
         job_id = submit(c, case).json()["jobID"]
         wait_for(lambda: c.get(f"/jobs/{job_id}").json()["progress"] > 5, 60, what="progress")
