@@ -208,7 +208,9 @@ class Output(Strict):
 
 class Guards(Strict):
     theta_max: Annotated[float, Field(gt=0, lt=math.pi / 2)] = 1.45
-    energy_growth: Positive = Field(10.0, description="blow-up if energy error > this x scale")
+    energy_growth: Positive = Field(
+        10.0, description="blow-up when the kinetic energy exceeds this x all energy put in"
+    )
     check_every: int = Field(1000, ge=1, description="steps between stability checks")
     impact_speed: Positive | None = Field(None, description="[cm/s] for critical_dt")
 

@@ -41,14 +41,27 @@ __all__ = ["EXIT_INTERRUPTED", "register"]
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell convention
 
-CaseArg = Annotated[str, typer.Argument(
-    metavar="CASE", help="a case JSON file, JSON text, or an example name (cem example --list)")]
-SetOpt = Annotated[list[str] | None, typer.Option(
-    "--set", metavar="KEY=VALUE",
-    help="override a case field by dotted path, e.g. contacts.element_wall.cohesion=0 or "
-         "elements[0].vy=-2; VALUE is JSON (else a string). Repeatable.")]
-H5Arg = Annotated[Path, typer.Argument(exists=True, dir_okay=False, metavar="OUT.h5",
-                                       help="a result file written by cem run")]
+CaseArg = Annotated[
+    str,
+    typer.Argument(
+        metavar="CASE", help="a case JSON file, JSON text, or an example name (cem example --list)"
+    ),
+]
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="KEY=VALUE",
+        help="override a case field by dotted path, e.g. contacts.element_wall.cohesion=0 or "
+        "elements[0].vy=-2; VALUE is JSON (else a string). Repeatable.",
+    ),
+]
+H5Arg = Annotated[
+    Path,
+    typer.Argument(
+        exists=True, dir_okay=False, metavar="OUT.h5", help="a result file written by cem run"
+    ),
+]
 
 
 def _err(text: str) -> None:
@@ -115,8 +128,15 @@ class _Progress:
 
     def __call__(self, step: int, total: int) -> None:
         if self.bar is None:
-            self.bar = tqdm(total=total, unit="step", file=sys.stderr, dynamic_ncols=True,
-                            disable=True if self.quiet else None, mininterval=0.5, leave=False)
+            self.bar = tqdm(
+                total=total,
+                unit="step",
+                file=sys.stderr,
+                dynamic_ncols=True,
+                disable=True if self.quiet else None,
+                mininterval=0.5,
+                leave=False,
+            )
         self.bar.update(step - self.bar.n)
 
     def close(self) -> None:
@@ -146,8 +166,12 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
 
 def run_command(
     case: CaseArg,
-    out: Annotated[Path, typer.Option("-o", "--out", dir_okay=False,
-                                      help="the H5MD result file to write (plus OUT.xmf)")],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--out", dir_okay=False, help="the H5MD result file to write (plus OUT.xmf)"
+        ),
+    ],
     set_: SetOpt = None,
     threads: Annotated[int | None, typer.Option(min=1, help="numba threads (sets threads)")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
@@ -190,8 +214,11 @@ def example_command(
         return
     if name not in list_examples():
         known = ", ".join(list_examples())
-        raise _invalid(CaseError([{"field": "example",
-                                   "message": f"unknown example {name!r}; known: {known}"}]))
+        raise _invalid(
+            CaseError(
+                [{"field": "example", "message": f"unknown example {name!r}; known: {known}"}]
+            )
+        )
     typer.echo(json.dumps(example_case(name), indent=2))
 
 
@@ -209,8 +236,11 @@ def _peak(f: h5py.File) -> dict[str, float] | None:
     if not len(load):
         return None
     k = int(np.argmax(load))
-    return {"load": float(load[k]), "height": float(f["observables/ph/height/value"][k]),
-            "time": float(f["observables/ph/load/time"][k])}
+    return {
+        "load": float(load[k]),
+        "height": float(f["observables/ph/height/value"][k]),
+        "time": float(f["observables/ph/load/time"][k]),
+    }
 
 
 def _events(f: h5py.File) -> dict[str, int]:
@@ -235,14 +265,18 @@ def read_info(path: Path) -> dict[str, Any]:
         except (KeyError, ValueError, AttributeError):
             name = ""
         return {
-            "file": str(path), "case": name,
+            "file": str(path),
+            "case": name,
             "status": _text(f.attrs.get("status", "")),
             "message": _text(f.attrs.get("message", "")),
-            "elements": int(el["radius"].shape[0]), "frames": len(times),
+            "elements": int(el["radius"].shape[0]),
+            "frames": len(times),
             "time_span": [float(times[0]), float(times[-1])] if len(times) else None,
             "provenance": {k: _text(v) for k, v in sorted(f["parameters/provenance"].attrs.items())}
-            if "parameters/provenance" in f else {},
-            "ph_peak": _peak(f), "events": _events(f),
+            if "parameters/provenance" in f
+            else {},
+            "ph_peak": _peak(f),
+            "events": _events(f),
         }
 
 
@@ -258,8 +292,10 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     ]
     peak = info["ph_peak"]
     if peak is not None:
-        lines.append(f"P-H peak    P = {peak['load']:.5g} dyn at H = {peak['height']:.5g} cm "
-                     f"(t = {peak['time']:.6g} s)")
+        lines.append(
+            f"P-H peak    P = {peak['load']:.5g} dyn at H = {peak['height']:.5g} cm "
+            f"(t = {peak['time']:.6g} s)"
+        )
     ev = info["events"]
     if ev:
         modes = ", ".join(f"{k} {v}" for k, v in ev.items() if k != "contacts")
@@ -307,27 +343,49 @@ def check_dt_command(case: CaseArg, set_: SetOpt = None) -> None:
 
 # -- cem plot ---------------------------------------------------------------------------
 def plot_command(
-    files: Annotated[list[Path], typer.Argument(exists=True, dir_okay=False, metavar="OUT.h5...",
-                                                help="result files (several for --ph)")],
+    files: Annotated[
+        list[Path],
+        typer.Argument(
+            exists=True, dir_okay=False, metavar="OUT.h5...", help="result files (several for --ph)"
+        ),
+    ],
     out: Annotated[Path, typer.Option("-o", "--out", dir_okay=False, help="image to write")],
     ph: Annotated[bool, typer.Option("--ph", help="P-H curves, one per file")] = False,
-    snapshot: Annotated[float | None, typer.Option(
-        "--snapshot", metavar="T",
-        help="discs at the frame nearest T [s], coloured by speed")] = None,
-    trajectories: Annotated[bool, typer.Option(
-        "--trajectories", help="element-centre paths coloured by displacement (Fig. 10)")] = False,
+    snapshot: Annotated[
+        float | None,
+        typer.Option(
+            "--snapshot", metavar="T", help="discs at the frame nearest T [s], coloured by speed"
+        ),
+    ] = None,
+    trajectories: Annotated[
+        bool,
+        typer.Option(
+            "--trajectories", help="element-centre paths coloured by displacement (Fig. 10)"
+        ),
+    ] = False,
     since: Annotated[float, typer.Option(help="--trajectories: start at this time [s]")] = 0.0,
 ) -> None:
     """Plot result files with matplotlib: P-H curves, a snapshot, or trajectories."""
     modes = [ph, snapshot is not None, trajectories]
     if sum(modes) != 1:
-        raise _invalid(CaseError([{"field": "plot", "message":
-                                   "give exactly one of --ph, --snapshot T, --trajectories"}]),
-                       "invalid arguments")
+        raise _invalid(
+            CaseError(
+                [
+                    {
+                        "field": "plot",
+                        "message": "give exactly one of --ph, --snapshot T, --trajectories",
+                    }
+                ]
+            ),
+            "invalid arguments",
+        )
     if not ph and len(files) != 1:
-        raise _invalid(CaseError([{"field": "files", "message":
-                                   "--snapshot and --trajectories take one file"}]),
-                       "invalid arguments")
+        raise _invalid(
+            CaseError(
+                [{"field": "files", "message": "--snapshot and --trajectories take one file"}]
+            ),
+            "invalid arguments",
+        )
     from cem_core import plot
 
     try:
@@ -344,30 +402,51 @@ def plot_command(
 
 
 # -- cem warmup -------------------------------------------------------------------------
-_WARM_CONSTANTS = {"kn": 2.0e7, "ks": 0.5e7, "zeta_n": 1.0, "zeta_s": 1.0, "mu": 0.5,
-                   "cohesion": 1.0e5}
+_WARM_CONSTANTS = {
+    "kn": 2.0e7,
+    "ks": 0.5e7,
+    "zeta_n": 1.0,
+    "zeta_s": 1.0,
+    "mu": 0.5,
+    "cohesion": 1.0e5,
+}
 
 
 def warmup_cases(threads: int) -> list[dict[str, Any]]:
     """Tiny cases that between them reach every kernel: a disc on a wall and a bonded pair,
     exact and sampled integration, serial and (``threads`` > 1) parallel."""
-    base = {"dt": 1.0e-5, "duration": 2.0e-4, "gravity": [0.0, -980.0],
-            "contacts": {"element_element": _WARM_CONSTANTS, "element_wall": _WARM_CONSTANTS},
-            "integration_points": 8, "output": {"every": 5}}
-    disc = {"elements": [{"x": 0.0, "y": 0.0795, "r": 0.08, "vx": 1.0, "vy": -1.0}],
-            "walls": [{"name": "wall", "point": [-1.0, 0.0], "normal": [0.0, 1.0]}]}
-    pair = {"elements": {"generator": "chain", "n": 2, "radius": 0.08, "overlap": 0.005},
-            "constraints": [{"elements": [0], "fix": ["x", "y"]}],
-            "loads": [{"element": 1, "force": [0.0, -500.0], "ramp": 1.0e-4}],
-            "stages": [{"name": "bond", "duration": 1.0e-4},
-                       {"name": "frozen", "freeze_bonds": True}],
-            "region_policy": "frozen-initial"}
+    base = {
+        "dt": 1.0e-5,
+        "duration": 2.0e-4,
+        "gravity": [0.0, -980.0],
+        "contacts": {"element_element": _WARM_CONSTANTS, "element_wall": _WARM_CONSTANTS},
+        "integration_points": 8,
+        "output": {"every": 5},
+    }
+    disc = {
+        "elements": [{"x": 0.0, "y": 0.0795, "r": 0.08, "vx": 1.0, "vy": -1.0}],
+        "walls": [{"name": "wall", "point": [-1.0, 0.0], "normal": [0.0, 1.0]}],
+    }
+    pair = {
+        "elements": {"generator": "chain", "n": 2, "radius": 0.08, "overlap": 0.005},
+        "constraints": [{"elements": [0], "fix": ["x", "y"]}],
+        "loads": [{"element": 1, "force": [0.0, -500.0], "ramp": 1.0e-4}],
+        "stages": [{"name": "bond", "duration": 1.0e-4}, {"name": "frozen", "freeze_bonds": True}],
+        "region_policy": "frozen-initial",
+    }
     cases = []
     for n_threads in sorted({1, threads}):
         for kind, scene in (("disc-on-wall", disc), ("bonded-pair", pair)):
             for integration in ("exact", "sampled"):
-                cases.append({**base, **scene, "integration": integration, "threads": n_threads,
-                              "name": f"warmup-{kind}-{integration}-{n_threads}t"})
+                cases.append(
+                    {
+                        **base,
+                        **scene,
+                        "integration": integration,
+                        "threads": n_threads,
+                        "name": f"warmup-{kind}-{integration}-{n_threads}t",
+                    }
+                )
     return cases
 
 
@@ -388,8 +467,10 @@ def warmup_command(
             if not quiet:
                 _err(f"  {doc['name']:<34} {time.perf_counter() - t0:7.2f} s")
     elapsed = time.perf_counter() - started
-    typer.echo(f"warmup: {len(warmup_cases(threads))} runs in {elapsed:.2f} s; "
-               f"numba threading layer {threading_layer()}")
+    typer.echo(
+        f"warmup: {len(warmup_cases(threads))} runs in {elapsed:.2f} s; "
+        f"numba threading layer {threading_layer()}"
+    )
 
 
 def register(app: typer.Typer) -> None:

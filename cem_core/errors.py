@@ -10,6 +10,7 @@ bits into the exceptions below, each carrying the cause, the numbers and a remed
         ├── NonFiniteState      NaN or inf in positions, velocities or forces
         ├── EnergyBlowUp        kinetic energy grew beyond any physical source
         ├── HistoryOverflow     region III needed more intervals than stored
+        ├── OverlapTooLarge     an overlap beyond half a radius (the law assumes small ones)
         └── RotationTooLarge    |θ| in a contact approached π/2 (CEM_MODEL.md A28)
 """
 
@@ -22,6 +23,7 @@ __all__ = [
     "HistoryOverflow",
     "NonFiniteState",
     "NumericalError",
+    "OverlapTooLarge",
     "RotationTooLarge",
     "RunCancelled",
     "UnstableTimeStep",
@@ -76,6 +78,10 @@ class EnergyBlowUp(NumericalError):
 
 class HistoryOverflow(NumericalError):
     cause = "history_overflow"
+
+
+class OverlapTooLarge(NumericalError):
+    cause = "overlap_too_large"
 
 
 class RotationTooLarge(NumericalError):

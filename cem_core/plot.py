@@ -71,8 +71,10 @@ def _loading_part(height: np.ndarray, load: np.ndarray) -> slice:
 
 def _labels(paths: list[Path], names: list[str]) -> list[str]:
     """Case names, with the file stem added where two files share a name."""
-    return [f"{n or p.stem} ({p.stem})" if names.count(n) > 1 or not n else n
-            for p, n in zip(paths, names, strict=True)]
+    return [
+        f"{n or p.stem} ({p.stem})" if names.count(n) > 1 or not n else n
+        for p, n in zip(paths, names, strict=True)
+    ]
 
 
 def ph_curves(paths: list[Path], out: Path) -> Path:
@@ -139,8 +141,15 @@ def _walls_at(f: h5py.File, case: dict[str, Any], t: float) -> list[dict[str, An
         else:
             n = np.asarray(w["normal"], dtype=float)
             tangent, length = np.array([n[1], -n[0]]) / np.hypot(*n), math.inf
-        walls.append({"name": w["name"], "a": a, "tangent": tangent, "length": length,
-                      "active": active.get(w["name"], True)})
+        walls.append(
+            {
+                "name": w["name"],
+                "a": a,
+                "tangent": tangent,
+                "length": length,
+                "active": active.get(w["name"], True),
+            }
+        )
     return walls
 
 
@@ -166,8 +175,11 @@ def _draw_walls(ax: Any, walls: list[dict[str, Any]], box: np.ndarray) -> None:
         else:
             foot = w["a"] + ((centre - w["a"]) @ w["tangent"]) * w["tangent"]
             p0, p1 = foot - span * w["tangent"], foot + span * w["tangent"]
-        style = {"color": "black", "lw": 2.0} if w["active"] else \
-            {"color": "grey", "lw": 1.0, "ls": "--", "alpha": 0.6}
+        style = (
+            {"color": "black", "lw": 2.0}
+            if w["active"]
+            else {"color": "grey", "lw": 1.0, "ls": "--", "alpha": 0.6}
+        )
         ax.plot([p0[0], p1[0]], [p0[1], p1[1]], **style)
     ax.set_xlim(box[0, 0], box[1, 0])
     ax.set_ylim(box[0, 1], box[1, 1])
@@ -186,8 +198,15 @@ def _scene_figure(box: np.ndarray) -> tuple[Figure, Any]:
 
 
 def _discs(ax: Any, x: np.ndarray, r: np.ndarray, **kw: Any) -> EllipseCollection:
-    coll = EllipseCollection(2.0 * r, 2.0 * r, np.zeros_like(r), units="xy", offsets=x,
-                             offset_transform=ax.transData, **kw)
+    coll = EllipseCollection(
+        2.0 * r,
+        2.0 * r,
+        np.zeros_like(r),
+        units="xy",
+        offsets=x,
+        offset_transform=ax.transData,
+        **kw,
+    )
     ax.add_collection(coll)
     return coll
 
@@ -221,8 +240,9 @@ def snapshot(path: Path, t: float, out: Path) -> Path:
     ax.set_aspect("equal")
     ax.set_xlabel("x [cm]")
     ax.set_ylabel("y [cm]")
-    ax.set_title(f"{case.get('name', path.stem)}: t = {times[k]:.6g} s (frame {k})",
-                 fontsize="medium")
+    ax.set_title(
+        f"{case.get('name', path.stem)}: t = {times[k]:.6g} s (frame {k})", fontsize="medium"
+    )
     fig.savefig(out, dpi=120)
     return out
 
@@ -251,7 +271,9 @@ def trajectories(path: Path, out: Path, since: float = 0.0) -> Path:
     ax.set_aspect("equal")
     ax.set_xlabel("x [cm]")
     ax.set_ylabel("y [cm]")
-    ax.set_title(f"{case.get('name', path.stem)}: trajectories, "
-                 f"t = {times[k0]:.4g} .. {times[-1]:.4g} s", fontsize="medium")
+    ax.set_title(
+        f"{case.get('name', path.stem)}: trajectories, t = {times[k0]:.4g} .. {times[-1]:.4g} s",
+        fontsize="medium",
+    )
     fig.savefig(out, dpi=120)
     return out

@@ -31,7 +31,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from cem_core import __version__
+from cem_core import __version__, status
 from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
 from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK, FIX_ROT
 from cem_core.dynamics.system import Simulation
@@ -40,7 +40,12 @@ from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.scene import Scene, build_scene, param_tables
-from cem_core.stability import running_limit, static_limit
+from cem_core.stability import (
+    impact_overlap_ratio,
+    initial_limit,
+    running_limit,
+    static_limit,
+)
 from cem_core.status import raise_for_status
 
 Progress = Callable[[int, int], None]
@@ -63,6 +68,7 @@ class RunSummary:
     peak_height: float | None
     out_path: str
     stages: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -86,19 +92,40 @@ def impact_speed(case: Case, scene: Scene) -> float:
 def critical_dt(case: Case, scene: Scene | None = None) -> float:
     """The stable-step estimate [s] of a case before it runs (CEM_MODEL.md §4b)."""
     scene = scene or build_scene(case)
-    return static_limit(
-        scene.radius,
-        scene.mass,
-        scene.species,
-        scene.pp,
-        scene.pw,
-        len(scene.walls),
-        impact_speed(case, scene),
+    start = initial_limit(
+        scene.x, scene.radius, scene.mass, scene.species, scene.pp, scene.pw, scene.walls
+    )
+    return min(
+        start,
+        static_limit(
+            scene.radius,
+            scene.mass,
+            scene.species,
+            scene.pp,
+            scene.pw,
+            len(scene.walls),
+            impact_speed(case, scene),
+        ),
     )
 
 
 def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
     """(dt, critical_dt); raises CaseError when a fixed dt is above the limit."""
+    v = impact_speed(case, scene)
+    ratio, where = impact_overlap_ratio(
+        scene.radius, scene.mass, scene.species, scene.pp, scene.pw, len(scene.walls), v
+    )
+    if ratio > 0.5:
+        raise CaseError(
+            [
+                {
+                    "field": "contacts",
+                    "message": f"an impact at {v:.4g} cm/s ({where}) would overlap "
+                    f"{ratio:.3g} radii (CEM_MODEL.md §4a), but the law holds for overlaps "
+                    "below half a radius: raise kn or lower the speeds (guards.impact_speed)",
+                }
+            ]
+        )
     crit = critical_dt(case, scene)
     if case.dt == "auto":
         return case.dt_safety * crit, crit
@@ -146,14 +173,21 @@ class _Recorder:
         return height, float(walls.load[top])
 
     def balance(self) -> tuple[float, float]:
+        """(balance error [erg], energy scale [erg]); the first call fixes E(0)."""
         e = self.sim.energy
         total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
         if self.e0 is None:
             self.e0 = float(total + e[E_DISS] - e[E_WORK])
+            self.pe0 = float(e[E_GRAV])
             self.scale0 = float(e[E_KIN] + e[E_ROT] + e[E_ELASTIC])
         err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
-        scale = self.scale0 + abs(e[E_WORK]) + e[E_DISS] + abs(e[E_GRAV] - (self.e0 - self.scale0))
-        return err, float(scale)
+        return err, self.energy_in() + float(e[E_DISS])
+
+    def energy_in(self) -> float:
+        """Every energy that entered the system [erg]: initial kinetic and elastic energy,
+        gravitational energy released, and the work of walls, loads and constraints."""
+        e = self.sim.energy
+        return self.scale0 + max(0.0, self.pe0 - float(e[E_GRAV])) + max(0.0, float(e[E_WORK]))
 
     def sample(self) -> None:
         sim, out, w = self.sim, self.case.output, self.w
@@ -165,8 +199,11 @@ class _Recorder:
                 f"walls/{name}",
                 step,
                 t,
-                {"position": sim.walls.a[k].copy(), "force": sim.walls.force[k].copy(),
-                 "active": int(sim.walls.active[k])},
+                {
+                    "position": sim.walls.a[k].copy(),
+                    "force": sim.walls.force[k].copy(),
+                    "active": int(sim.walls.active[k]),
+                },
                 {"position": "cm", "force": "dyn"},
             )
         if self.ph_idx is not None:
@@ -365,6 +402,13 @@ def run(
         creator_version=__version__,
     )
     rec = _Recorder(case, sim, writer)
+    warnings = []
+    if dt > crit:
+        warnings.append(
+            f"dt = {dt:.4g} s is above critical_dt = {crit:.4g} s (allow_unstable): "
+            "the results may be inaccurate or unstable"
+        )
+        writer.set_warnings("; ".join(warnings))
     started = _time.perf_counter()
     done_stages: list[str] = []
     state, message = "complete", "finished"
@@ -405,6 +449,7 @@ def run(
         peak_height=peak[1] if peak else None,
         out_path=str(out_path),
         stages=done_stages,
+        warnings=warnings,
     )
 
 
@@ -440,8 +485,14 @@ def _loop(
             if first:
                 rec.balance()
             if bad:
-                rec.sample()
-                raise_for_status(bad, sim.step, sim.time)
+                if not bad & status.NON_FINITE:  # never write a non-finite sample
+                    rec.sample()
+                detail = (
+                    f"guards.theta_max = {case.guards.theta_max} rad"
+                    if bad & status.ROTATION_LIMIT
+                    else ""
+                )
+                raise_for_status(bad, sim.step, sim.time, detail)
             if sim.step % every == 0 or sim.step == end:
                 rec.sample()
             if sim.step >= next_check:
@@ -473,11 +524,13 @@ def _guard(case: Case, sim: Simulation, rec: _Recorder) -> None:
             step=sim.step,
             time=sim.time,
         )
-    err, scale = rec.balance()
-    if err > case.guards.energy_growth * max(scale, 1e-300):
+    rec.balance()
+    kinetic = float(sim.energy[E_KIN] + sim.energy[E_ROT])
+    source = rec.energy_in()
+    if kinetic > case.guards.energy_growth * max(source, 1e-300):
         raise EnergyBlowUp(
-            f"energy error {err:.4g} erg exceeds {case.guards.energy_growth} x the energy "
-            f"scale {scale:.4g} erg",
+            f"kinetic energy {kinetic:.4g} erg exceeds {case.guards.energy_growth} x all the "
+            f"energy that entered the system ({source:.4g} erg)",
             "reduce dt (try dt: 'auto')",
             step=sim.step,
             time=sim.time,

@@ -101,10 +101,16 @@ def _check_overlaps(x: np.ndarray, r: np.ndarray) -> None:
         what = (
             "coincident centres"
             if d[k] == 0.0
-            else (f"overlap {r[i] + r[j] - d[k]:.4g} cm > half the smaller radius")
+            else f"overlap {r[i] + r[j] - d[k]:.4g} cm > half the smaller radius"
         )
         raise CaseError(
-            [{"field": f"elements[{j}]", "message": f"starts deep inside element {i}: {what}"}]
+            [
+                {
+                    "field": f"elements[{j}]",
+                    "message": f"starts deep inside element {i}: {what}; move it apart to an "
+                    f"overlap below {0.5 * min(r[i], r[j]):.4g} cm",
+                }
+            ]
         )
 
 
@@ -116,14 +122,16 @@ def _check_walls(x: np.ndarray, r: np.ndarray, walls: Walls) -> None:
         h = rel @ walls.normal[w]
         s = rel @ walls.tangent[w]
         along = np.isinf(walls.length[w]) | ((s >= 0.0) & (s <= walls.length[w]))
-        on = along & (h < 0.0) & (h > -r)
-        if on.any():
-            i = int(np.argmax(on))
+        deep = along & (h > -r) & (r - h > 0.5 * r)
+        if deep.any():
+            i = int(np.argmax(deep))
             raise CaseError(
                 [
                     {
                         "field": f"elements[{i}]",
-                        "message": f"its centre lies behind wall {walls.names[w]!r}",
+                        "message": f"starts deep inside wall {walls.names[w]!r} (overlap "
+                        f"{r[i] - h[i]:.4g} cm > half its radius); move it to an overlap "
+                        f"below {0.5 * r[i]:.4g} cm",
                     }
                 ]
             )

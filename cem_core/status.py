@@ -7,6 +7,7 @@ first set bit into the matching :mod:`cem_core.errors` exception with a remedy.
 from __future__ import annotations
 
 from cem_core import errors
+from cem_core.contact.layout import MAX_INTERVALS
 
 OK = 0
 NON_FINITE = 1
@@ -16,8 +17,11 @@ ENERGY_BLOWUP = 8
 DT_ABOVE_LIMIT = 16
 NEEDS_REBUILD = 32
 EVENTS_FULL = 64
+OVERLAP_LIMIT = 128
 
-FAILURES = NON_FINITE | HISTORY_OVERFLOW | ROTATION_LIMIT | ENERGY_BLOWUP | DT_ABOVE_LIMIT
+FAILURES = (
+    NON_FINITE | HISTORY_OVERFLOW | ROTATION_LIMIT | ENERGY_BLOWUP | DT_ABOVE_LIMIT | OVERLAP_LIMIT
+)
 
 _MESSAGES: dict[int, tuple[type[errors.NumericalError], str, str]] = {
     NON_FINITE: (
@@ -27,7 +31,7 @@ _MESSAGES: dict[int, tuple[type[errors.NumericalError], str, str]] = {
     ),
     HISTORY_OVERFLOW: (
         errors.HistoryOverflow,
-        "a contact region split into more intervals than the history stores",
+        f"a contact region split into more intervals than the history stores ({MAX_INTERVALS})",
         "use integration 'exact' or a coarser 'sampled' N; a region this ragged means the "
         "state is noisy, so also reduce dt",
     ),
@@ -42,6 +46,12 @@ _MESSAGES: dict[int, tuple[type[errors.NumericalError], str, str]] = {
         errors.EnergyBlowUp,
         "the total energy grew beyond every physical source (energy created by the integrator)",
         "reduce dt (try dt: auto); a blow-up usually means dt is above the stable limit",
+    ),
+    OVERLAP_LIMIT: (
+        errors.OverlapTooLarge,
+        "a contact overlap exceeded half the smaller radius: the parabolic overlap and the "
+        "contact-plane formulas (eqs. 1-2) assume small overlaps",
+        "raise kn or lower the impact speed (or the loads) so that overlaps stay small",
     ),
     DT_ABOVE_LIMIT: (
         errors.UnstableTimeStep,

@@ -354,7 +354,10 @@ def reference_contact(
     F_s = float(h * np.sum(fs_c))
     M = float(h * np.sum(fn_c * xc))
     M_s = float(h * np.sum(fs_c * xc))
-    U = float(h * np.sum(0.5 * kn * u_n[in_C] ** 2 + 0.5 * ks * u_s[in_C] ** 2))
+    # a capped (slipping) shear spring holds only the energy of the force it carries,
+    # f_s^2 / (2 ks) (docs/AMBIGUITIES.md C7)
+    shear = np.where(slip, 0.5 * f_s_app**2 / ks if ks > 0.0 else 0.0, 0.5 * ks * u_s**2)
+    U = float(h * np.sum(0.5 * kn * u_n[in_C] ** 2 + shear[in_C]))
 
     # --- resultants, §2.4, and the consistent variant, §2.5(3) --------------------------------
     T_i = M + rip * F_s

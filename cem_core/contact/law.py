@@ -129,34 +129,41 @@ def _classify(fn, fs, c, mu, in_iii):
 
 
 @inline_kernel
-def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt):
-    """Add the integrals over the piece [a, b] (region ``code``) to ``res``."""
+def _point(res, x, w, code, sgn, coef, prm, eta_dt):
+    """Add the integrands at label x [cm] with weight w [cm] (region ``code``) to ``res``.
+
+    On a capped point (code 2) f_s = sgn (c + mu f_n), and the shear spring holds only the
+    energy of the force it can carry, f_s^2 / (2 ks) (docs/AMBIGUITIES.md C7).
+    """
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     eta_dt_n, eta_dt_s = eta_dt
-    kn, ks, mu, c = prm[P_KN], prm[P_KS], prm[P_MU], prm[P_C]
+    kn, ks, mu, c = prm[P_KN], prm[P_KS], prm[P_MU], abs(prm[P_C])
+    un = A0 + x * (A1 + x * A2)
+    us = B0 + x * B1
+    dn = un - (P0 + x * (P1 + x * P2))
+    ds = us - (Q0 + x * Q1)
+    fn = kn * un + eta_dt_n * dn
+    fs = ks * us + eta_dt_s * ds
+    shear_energy = 0.5 * ks * us * us
+    if code == 2:
+        fs = sgn * (c + mu * fn)
+        shear_energy = 0.5 * fs * fs / ks if ks > 0.0 else 0.0
+    res[R_FN] += w * fn
+    res[R_M] += w * fn * x
+    res[R_FS] += w * fs
+    res[R_MS] += w * fs * x
+    res[R_U] += w * (0.5 * kn * un * un + shear_energy)
+    res[R_DISS] += w * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
+
+
+@inline_kernel
+def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt):
+    """Add the integrals over the piece [a, b] (3-point Gauss-Legendre: exact to degree 5)."""
     half = 0.5 * (b - a)
     mid = 0.5 * (a + b)
-    for q in range(3):
-        if q == 0:
-            x, w = mid, _GL_W0 * half
-        elif q == 1:
-            x, w = mid - _GL_X * half, _GL_W1 * half
-        else:
-            x, w = mid + _GL_X * half, _GL_W1 * half
-        un = A0 + x * (A1 + x * A2)
-        us = B0 + x * B1
-        dn = un - (P0 + x * (P1 + x * P2))
-        ds = us - (Q0 + x * Q1)
-        fn = kn * un + eta_dt_n * dn
-        fs = ks * us + eta_dt_s * ds
-        if code == 2:
-            fs = sgn * (c + mu * fn)
-        res[R_FN] += w * fn
-        res[R_M] += w * fn * x
-        res[R_FS] += w * fs
-        res[R_MS] += w * fs * x
-        res[R_U] += w * (0.5 * kn * un * un + 0.5 * ks * us * us)
-        res[R_DISS] += w * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
+    _point(res, mid, _GL_W0 * half, code, sgn, coef, prm, eta_dt)
+    _point(res, mid - _GL_X * half, _GL_W1 * half, code, sgn, coef, prm, eta_dt)
+    _point(res, mid + _GL_X * half, _GL_W1 * half, code, sgn, coef, prm, eta_dt)
 
 
 @inline_kernel
@@ -328,11 +335,8 @@ def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
 def _sampled(res, lo, hi, n, coef, prm, eta_dt, fp, eff, n_eff):
     """Midpoint rule with n cells over [lo, hi]."""
     a0, a1, a2, s0, s1 = fp
-    eta_dt_n, eta_dt_s = eta_dt
-    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     c = abs(prm[P_C])
     mu = prm[P_MU]
-    kn, ks = prm[P_KN], prm[P_KS]
     h = (hi - lo) / n
     for k in range(n):
         x = lo + (k + 0.5) * h
@@ -340,16 +344,5 @@ def _sampled(res, lo, hi, n, coef, prm, eta_dt, fp, eff, n_eff):
         fs = s0 + x * s1
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
-            if code == 2:
-                fs = (c + mu * fn) if fs >= 0.0 else -(c + mu * fn)
-            un = A0 + x * (A1 + x * A2)
-            us = B0 + x * B1
-            dn = un - (P0 + x * (P1 + x * P2))
-            ds = us - (Q0 + x * Q1)
-            res[R_FN] += h * fn
-            res[R_M] += h * fn * x
-            res[R_FS] += h * fs
-            res[R_MS] += h * fs * x
-            res[R_U] += h * (0.5 * kn * un * un + 0.5 * ks * us * us)
-            res[R_DISS] += h * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
+            _point(res, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, prm, eta_dt)
         _record(res, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h)

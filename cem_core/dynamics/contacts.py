@@ -192,6 +192,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     st = int(out[R_STATUS])
     if abs(theta_i) > theta_max or abs(theta_j) > theta_max:
         st |= status.ROTATION_LIMIT
+    if delta > 0.5 * min(r[i], r[j]):
+        st |= status.OVERLAP_LIMIT
     if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i + t_j)):
         st |= status.NON_FINITE
     out[R_STATUS] = st
@@ -219,7 +221,9 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     s = rx * w_t[w, 0] + ry * w_t[w, 1]
     gap = rx * w_n[w, 0] + ry * w_n[w, 1]
     delta = r[i] - gap
-    inside = w_on[w] != 0 and (0.0 <= s <= w_len[w] or w_len[w] == math.inf)
+    # the foot may sit exactly at an end: round-off must not let the element fall through
+    tol = 1e-9 * r[i]
+    inside = w_on[w] != 0 and (-tol <= s <= w_len[w] + tol or w_len[w] == math.inf)
     enx, eny = -w_n[w, 0], -w_n[w, 1]
     etx, ety = -eny, enx
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
@@ -271,6 +275,8 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     st = int(out[R_STATUS])
     if abs(theta_i) > theta_max:
         st |= status.ROTATION_LIMIT
+    if delta > 0.5 * r[i]:
+        st |= status.OVERLAP_LIMIT
     if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i)):
         st |= status.NON_FINITE
     out[R_STATUS] = st

@@ -189,9 +189,17 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             ddy = x[i, 1] - x_ref[i, 1]
             if ddx * ddx + ddy * ddy > half_skin_sq:
                 moved = True
-            if not (math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(wz)):
+            if not (
+                math.isfinite(x[i, 0])
+                and math.isfinite(x[i, 1])
+                and math.isfinite(wz)
+                and math.isfinite(vx)
+                and math.isfinite(vy)
+            ):
                 st |= status.NON_FINITE
         w_loads = _loads(loads, F, T, t, v, dt, True) * dt if has_loads else 0.0
+        if not (math.isfinite(ke) and math.isfinite(re) and math.isfinite(tally[0])):
+            st |= status.NON_FINITE
         energy[E_KIN] = ke
         energy[E_ROT] = re
         energy[E_GRAV] = pe

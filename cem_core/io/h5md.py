@@ -41,9 +41,14 @@ __all__ = ["FINAL_STATUSES", "STATUSES", "H5MDWriter", "check_h5md", "chunk_shap
 STATUSES = ("running", "complete", "failed", "cancelled")
 FINAL_STATUSES = STATUSES[1:]
 BREAK_COLUMNS: dict[str, tuple[type, str | None]] = {
-    "step": (np.int64, None), "time": (np.float64, "s"), "i": (np.int64, None),
-    "j": (np.int64, None), "x": (np.float64, "cm"), "y": (np.float64, "cm"),
-    "mode": (np.int8, None), "width": (np.float64, "cm"),
+    "step": (np.int64, None),
+    "time": (np.float64, "s"),
+    "i": (np.int64, None),
+    "j": (np.int64, None),
+    "x": (np.float64, "cm"),
+    "y": (np.float64, "cm"),
+    "mode": (np.int8, None),
+    "width": (np.float64, "cm"),
 }
 _CHUNK_TARGET = 128 * 1024  # bytes per chunk aimed at (the contract wants 10 KiB - 1 MiB)
 _UNIT = h5py.string_dtype("ascii")
@@ -69,13 +74,20 @@ def _fixed(text: str) -> np.ndarray:
     return np.array(raw, dtype=f"S{max(1, len(raw))}")
 
 
-def _appendable(group: h5py.Group, name: str, row_shape: tuple[int, ...], dtype: type,
-                unit: str | None) -> h5py.Dataset:
+def _appendable(
+    group: h5py.Group, name: str, row_shape: tuple[int, ...], dtype: type, unit: str | None
+) -> h5py.Dataset:
     dt = np.dtype(dtype)
     ds = group.create_dataset(
-        name, shape=(0, *row_shape), maxshape=(None, *row_shape), dtype=dt,
-        chunks=chunk_shape(row_shape, dt.itemsize), compression="gzip",
-        compression_opts=4, shuffle=True)
+        name,
+        shape=(0, *row_shape),
+        maxshape=(None, *row_shape),
+        dtype=dt,
+        chunks=chunk_shape(row_shape, dt.itemsize),
+        compression="gzip",
+        compression_opts=4,
+        shuffle=True,
+    )
     if unit:
         ds.attrs.create("unit", unit, dtype=_UNIT)
     return ds
@@ -111,12 +123,18 @@ class _Series:
         self.n_pending = 0
 
 
-def _time_element_group(parent: h5py.Group, names: list[str], row_shapes: list[tuple[int, ...]],
-                        dtypes: list[type], units: list[str | None]) -> _Series:
+def _time_element_group(
+    parent: h5py.Group,
+    names: list[str],
+    row_shapes: list[tuple[int, ...]],
+    dtypes: list[type],
+    units: list[str | None],
+) -> _Series:
     """Create time elements ``names`` under ``parent`` sharing (hard-linking) step and time."""
     datasets: dict[str, h5py.Dataset] = {}
-    for k, (name, shape, dtype, unit) in enumerate(zip(names, row_shapes, dtypes, units,
-                                                       strict=True)):
+    for k, (name, shape, dtype, unit) in enumerate(
+        zip(names, row_shapes, dtypes, units, strict=True)
+    ):
         grp = parent.create_group(name)
         if k == 0:
             datasets["step"] = _appendable(grp, "step", (), np.int64, None)
@@ -135,12 +153,26 @@ class H5MDWriter:
     ``flush_interval`` [s] bounds how long appended rows may stay only in memory.
     """
 
-    def __init__(self, path: str | Path, *, radius: np.ndarray, mass: np.ndarray,
-                 ids: np.ndarray, species: np.ndarray, case_json: str, schema_version: str,
-                 creator_version: str, author: str = "cem",
-                 flush_interval: float = 30.0) -> None:
-        fixed = {"radius": (radius, np.float64, "cm"), "mass": (mass, np.float64, "g"),
-                 "id": (ids, np.int64, None), "species": (species, np.int32, None)}
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        radius: np.ndarray,
+        mass: np.ndarray,
+        ids: np.ndarray,
+        species: np.ndarray,
+        case_json: str,
+        schema_version: str,
+        creator_version: str,
+        author: str = "cem",
+        flush_interval: float = 30.0,
+    ) -> None:
+        fixed = {
+            "radius": (radius, np.float64, "cm"),
+            "mass": (mass, np.float64, "g"),
+            "id": (ids, np.int64, None),
+            "species": (species, np.int32, None),
+        }
         arrays = {k: np.asarray(v, dtype=t) for k, (v, t, _) in fixed.items()}
         self.n = len(arrays["radius"])
         if self.n < 1 or any(a.shape != (self.n,) for a in arrays.values()):
@@ -168,29 +200,43 @@ class H5MDWriter:
             if unit:
                 ds.attrs.create("unit", unit, dtype=_UNIT)
         self._frames = _time_element_group(
-            elements, ["position", "velocity", "orientation", "angular_velocity"],
-            [(self.n, 2), (self.n, 2), (self.n,), (self.n,)], [np.float64] * 4,
-            ["cm", "cm s-1", "rad", "rad s-1"])
+            elements,
+            ["position", "velocity", "orientation", "angular_velocity"],
+            [(self.n, 2), (self.n, 2), (self.n,), (self.n,)],
+            [np.float64] * 4,
+            ["cm", "cm s-1", "rad", "rad s-1"],
+        )
         self._observables: dict[tuple[str, tuple[str, ...]], _Series] = {}
         self._observable_owner: dict[str, tuple[str, tuple[str, ...]]] = {}
         breaks = f.create_group("events/breaks")
         breaks.attrs["mode_names"] = np.array([b"tension", b"slip"], dtype="S7")
-        self._breaks = _Series({k: _appendable(breaks, k, (), t, u)
-                                for k, (t, u) in BREAK_COLUMNS.items()})
-        case = f.create_dataset("parameters/case", data=case_json,
-                                dtype=h5py.string_dtype("utf-8"))
+        self._breaks = _Series(
+            {k: _appendable(breaks, k, (), t, u) for k, (t, u) in BREAK_COLUMNS.items()}
+        )
+        case = f.create_dataset("parameters/case", data=case_json, dtype=h5py.string_dtype("utf-8"))
         case.attrs["schema_version"] = schema_version
         f.create_group("parameters/provenance")
         self._last_flush = _time.monotonic()
         self.flush()
 
     # -- appends -------------------------------------------------------------------------
-    def append_frame(self, step: int, time: float, position: np.ndarray, velocity: np.ndarray,
-                     orientation: np.ndarray, angular_velocity: np.ndarray) -> None:
+    def append_frame(
+        self,
+        step: int,
+        time: float,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        orientation: np.ndarray,
+        angular_velocity: np.ndarray,
+    ) -> None:
         """Queue one frame: position [cm] and velocity [cm/s] (N, 2), orientation [rad] and
         angular_velocity [rad/s] (N,), at integer ``step`` and ``time`` [s]."""
-        rows = {"position": position, "velocity": velocity, "orientation": orientation,
-                "angular_velocity": angular_velocity}
+        rows = {
+            "position": position,
+            "velocity": velocity,
+            "orientation": orientation,
+            "angular_velocity": angular_velocity,
+        }
         self._check_open()
         out = {}
         for name, arr in rows.items():
@@ -201,8 +247,14 @@ class H5MDWriter:
             out[name] = a[None]
         self._add(self._frames, step, time, out)
 
-    def append_observables(self, group: str, step: int, time: float,
-                           values: dict[str, float | np.ndarray], units: dict[str, str]) -> None:
+    def append_observables(
+        self,
+        group: str,
+        step: int,
+        time: float,
+        values: dict[str, float | np.ndarray],
+        units: dict[str, str],
+    ) -> None:
         """Queue one sample of the observables ``values`` under ``/observables/<group>/``.
 
         Names may be nested (``"top/force"``). All names of one call share step and time;
@@ -223,12 +275,19 @@ class H5MDWriter:
         if series is None:
             taken = [n for n in names if f"{group}/{n}" in self._observable_owner]
             if taken:
-                raise ValueError(f"observables {taken} of group {group!r} are already sampled "
-                                 "together with a different set of names")
+                raise ValueError(
+                    f"observables {taken} of group {group!r} are already sampled "
+                    "together with a different set of names"
+                )
             parent = self._f.require_group(f"observables/{group}" if group else "observables")
             dtypes = [np.int64 if arrays[n].dtype.kind in "biu" else np.float64 for n in names]
-            series = _time_element_group(parent, list(names), [arrays[n].shape for n in names],
-                                         dtypes, [units.get(n) for n in names])
+            series = _time_element_group(
+                parent,
+                list(names),
+                [arrays[n].shape for n in names],
+                dtypes,
+                [units.get(n) for n in names],
+            )
             self._observables[key] = series
             self._observable_owner.update({f"{group}/{n}": key for n in names})
             self._f.flush()
@@ -236,8 +295,9 @@ class H5MDWriter:
         for n in names:
             shape, dtype = series.rows[n]
             if arrays[n].shape != shape:
-                raise ValueError(f"observable {group}/{n} has shape {arrays[n].shape}, "
-                                 f"expected {shape}")
+                raise ValueError(
+                    f"observable {group}/{n} has shape {arrays[n].shape}, expected {shape}"
+                )
             if dtype.kind == "i" and arrays[n].dtype.kind not in "biu":
                 raise ValueError(f"observable {group}/{n} was integer, got {arrays[n].dtype}")
             out[n] = np.array(arrays[n], dtype=dtype, copy=True)[None]
@@ -250,8 +310,10 @@ class H5MDWriter:
         self._check_open()
         if set(rows) != set(BREAK_COLUMNS):
             raise ValueError(f"break rows need exactly the keys {sorted(BREAK_COLUMNS)}")
-        out = {k: np.array(rows[k], dtype=t, copy=True).reshape(-1)
-               for k, (t, _) in BREAK_COLUMNS.items()}
+        out = {
+            k: np.array(rows[k], dtype=t, copy=True).reshape(-1)
+            for k, (t, _) in BREAK_COLUMNS.items()
+        }
         if len({len(a) for a in out.values()}) != 1:
             raise ValueError("break columns must have equal lengths")
         if not np.isin(out["mode"], (0, 1)).all():
@@ -283,6 +345,12 @@ class H5MDWriter:
             if not isinstance(val, str | int | float | bool | np.number | np.bool_):
                 raise TypeError(f"provenance {key!r} must be a str or a number, got {type(val)}")
             target[key] = val
+        self._f.flush()
+
+    def set_warnings(self, text: str) -> None:
+        """Root attribute ``warnings``: what a reader must know about the results' trust."""
+        self._check_open()
+        self._f.attrs["warnings"] = text
         self._f.flush()
 
     def flush(self) -> None:
@@ -320,8 +388,12 @@ class H5MDWriter:
     def __enter__(self) -> H5MDWriter:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         if exc is None:
             self.close("complete")
             return
@@ -343,14 +415,20 @@ def _check_meta(f: h5py.File) -> list[str]:
         return ["missing group /h5md"]
     h5md = f["h5md"]
     version = h5md.attrs.get("version")
-    if version is None or np.asarray(version).dtype.kind not in "iu" or \
-            not np.array_equal(version, [1, 1]):
+    if (
+        version is None
+        or np.asarray(version).dtype.kind not in "iu"
+        or not np.array_equal(version, [1, 1])
+    ):
         p.append(f"/h5md version must be integer [1, 1], got {version!r}")
     for grp, attrs in (("author", ("name",)), ("creator", ("name", "version"))):
         if grp not in h5md:
             p.append(f"missing group /h5md/{grp}")
-        p += [f"/h5md/{grp} lacks attribute {a!r}" for a in attrs
-              if grp in h5md and a not in h5md[grp].attrs]
+        p += [
+            f"/h5md/{grp} lacks attribute {a!r}"
+            for a in attrs
+            if grp in h5md and a not in h5md[grp].attrs
+        ]
     if "modules/units" in h5md and "system" not in h5md["modules/units"].attrs:
         p.append("/h5md/modules/units lacks attribute 'system'")
     if _text(f.attrs.get("status", "")) not in STATUSES:
@@ -421,9 +499,11 @@ def check_h5md(path: str | Path) -> list[str]:
     with f:
         problems = _check_meta(f) + _check_particles(f)
         for root in ("particles", "observables"):
+
             def visit(name: str, obj: object, root: str = root) -> None:
                 if isinstance(obj, h5py.Group) and isinstance(obj.get("value"), h5py.Dataset):
                     problems.extend(_check_time_element(f"/{root}/{name}", obj))
+
             if isinstance(f.get(root), h5py.Group):
                 f[root].visititems(visit)
         for name, grp in f.get("events", {}).items():

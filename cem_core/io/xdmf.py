@@ -34,22 +34,33 @@ def _number_type(dtype: np.dtype) -> dict[str, str]:
     return {"NumberType": kind, "Precision": str(dtype.itemsize)}
 
 
-def _heavy(parent: ET.Element, h5_name: str, path: str, shape: tuple[int, ...],
-           dtype: np.dtype) -> ET.Element:
-    item = ET.SubElement(parent, "DataItem", Dimensions=" ".join(map(str, shape)),
-                         Format="HDF", **_number_type(dtype))
+def _heavy(
+    parent: ET.Element, h5_name: str, path: str, shape: tuple[int, ...], dtype: np.dtype
+) -> ET.Element:
+    item = ET.SubElement(
+        parent,
+        "DataItem",
+        Dimensions=" ".join(map(str, shape)),
+        Format="HDF",
+        **_number_type(dtype),
+    )
     item.text = f"{h5_name}:{path}"
     return item
 
 
-def _frame_slab(parent: ET.Element, h5_name: str, path: str, shape: tuple[int, ...],
-                dtype: np.dtype, t: int) -> None:
+def _frame_slab(
+    parent: ET.Element, h5_name: str, path: str, shape: tuple[int, ...], dtype: np.dtype, t: int
+) -> None:
     """HyperSlab of frame ``t`` of a [T][N](...) dataset ``path``."""
     rank = len(shape)
-    slab = ET.SubElement(parent, "DataItem", ItemType="HyperSlab", Type="HyperSlab",
-                         Dimensions=" ".join(map(str, shape[1:])))
-    sel = ET.SubElement(slab, "DataItem", Dimensions=f"3 {rank}", Format="XML",
-                        NumberType="Int")
+    slab = ET.SubElement(
+        parent,
+        "DataItem",
+        ItemType="HyperSlab",
+        Type="HyperSlab",
+        Dimensions=" ".join(map(str, shape[1:])),
+    )
+    sel = ET.SubElement(slab, "DataItem", Dimensions=f"3 {rank}", Format="XML", NumberType="Int")
     start, stride, count = [t] + [0] * (rank - 1), [1] * rank, [1, *shape[1:]]
     sel.text = " ".join(map(str, start + stride + count))
     _heavy(slab, h5_name, path, shape, dtype)
@@ -70,26 +81,41 @@ def write_xdmf(h5_path: Path) -> Path:
         T, N = pos.shape[0], pos.shape[1]
         times = elements["position/time"][()]
         fixed = {k: (elements[k].shape, elements[k].dtype) for k in _FIXED if k in elements}
-        frame = {k: (elements[f"{k}/value"].shape, elements[f"{k}/value"].dtype)
-                 for k in _FRAME if f"{k}/value" in elements}
+        frame = {
+            k: (elements[f"{k}/value"].shape, elements[f"{k}/value"].dtype)
+            for k in _FRAME
+            if f"{k}/value" in elements
+        }
         pos_shape, pos_dtype = pos.shape, pos.dtype
     root = ET.Element("Xdmf", Version="3.0")
-    collection = ET.SubElement(ET.SubElement(root, "Domain"), "Grid", Name="elements",
-                               GridType="Collection", CollectionType="Temporal")
+    collection = ET.SubElement(
+        ET.SubElement(root, "Domain"),
+        "Grid",
+        Name="elements",
+        GridType="Collection",
+        CollectionType="Temporal",
+    )
     for t in range(T):
         grid = ET.SubElement(collection, "Grid", Name=f"frame_{t}", GridType="Uniform")
         ET.SubElement(grid, "Time", Value=repr(float(times[t])))
-        ET.SubElement(grid, "Topology", TopologyType="Polyvertex", NumberOfElements=str(N),
-                      NodesPerElement="1")
+        ET.SubElement(
+            grid,
+            "Topology",
+            TopologyType="Polyvertex",
+            NumberOfElements=str(N),
+            NodesPerElement="1",
+        )
         geometry = ET.SubElement(grid, "Geometry", GeometryType="XY")
         _frame_slab(geometry, name, f"{_GROUP}/position/value", pos_shape, pos_dtype, t)
         for key, (shape, dtype) in fixed.items():
-            attr = ET.SubElement(grid, "Attribute", Name=_FIXED[key], AttributeType="Scalar",
-                                 Center="Node")
+            attr = ET.SubElement(
+                grid, "Attribute", Name=_FIXED[key], AttributeType="Scalar", Center="Node"
+            )
             _heavy(attr, name, f"{_GROUP}/{key}", shape, dtype)
         for key, (shape, dtype) in frame.items():
-            attr = ET.SubElement(grid, "Attribute", Name=key, AttributeType=_FRAME[key],
-                                 Center="Node")
+            attr = ET.SubElement(
+                grid, "Attribute", Name=key, AttributeType=_FRAME[key], Center="Node"
+            )
             _frame_slab(attr, name, f"{_GROUP}/{key}/value", shape, dtype, t)
     ET.indent(root)
     tmp = xmf_path.with_suffix(".xmf.tmp")

@@ -8,7 +8,13 @@ import pytest
 
 from cem_core import critical_dt, example_case, load_case, run
 from cem_core.errors import CaseError, EnergyBlowUp, RotationTooLarge
-from cem_core.stability import first_step_limit, impact_overlap, omega_c, pair_class_limit
+from cem_core.stability import (
+    STEPS_PER_CONTACT,
+    first_step_limit,
+    impact_overlap,
+    omega_c,
+    pair_class_limit,
+)
 
 M = 2.5 * math.pi * 0.08**2  # d = 0.16 cm disc [g]
 
@@ -40,7 +46,12 @@ def test_linear_estimate_and_the_smaller_limit_wins() -> None:
     linear = omega_c(0.0) / math.sqrt(2e7 * b_max / M)
     assert linear == pytest.approx(7.5e-4, rel=0.01)
     first = first_step_limit(2e7, 0.0, M, 0.08, 1.0)
-    assert pair_class_limit(2e7, 0.0, 0.0, M, M, 0.08, 1.0) == min(linear, first)
+    t_c = 2.9433 * impact_overlap(2e7, 0.08, M, 1.0)  # contact time at 1 cm/s, §4a
+    assert t_c == pytest.approx(1.5028e-3, rel=1e-4)
+    resolution = t_c / STEPS_PER_CONTACT
+    assert pair_class_limit(2e7, 0.0, 0.0, M, M, 0.08, 1.0) == min(linear, first, resolution)
+    # zeta = 0: the contact-time bound (3.8e-4 s) is what holds, near the simulated ~4e-4 s
+    assert resolution < min(linear, first)
     # with zeta = 1 the first-step mechanism is 3.5x tighter than the linear estimate
     lin1 = omega_c(1.0) / math.sqrt(2e7 * b_max / M)
     assert lin1 == pytest.approx(3.1e-4, rel=0.02)

@@ -10,7 +10,9 @@ outcomes:
   whose message names the cause and a remedy (and, for the runtime guards, the numbers).
 
 ``either`` cells (dt above critical_dt with ``allow_unstable``) accept whichever of the two
-happens, but never a completed run that is inaccurate. Whatever the outcome, the HDF5 file of
+happens; a completed run that is inaccurate passes only if the file says so (root attribute
+``warnings`` naming critical_dt, and ``allow_unstable`` in the provenance): the escape hatch
+may give wrong answers, never silent ones. Whatever the outcome, the HDF5 file of
 every cell is opened with h5py: every float dataset must be finite (a NaN or inf in an output
 file is always a failure), ``status`` must say ``complete`` or ``failed`` accordingly, and
 ``/parameters/provenance`` must record ``allow_unstable``.
@@ -291,7 +293,9 @@ def evaluate(cell: Cell, tmp: Path) -> Result:
             except (KeyError, IndexError, ValueError) as exc:  # missing or short data
                 res.problems.append(f"check failed to read the results: {exc!r}")
             bad = [str(m) for m in res.metrics if not m.ok]
-            if bad:
+            if bad and cell.expect == "either" and _flagged(path):
+                res.outcome = "complete (flagged)"  # allow_unstable: inaccurate, but said so
+            elif bad:
                 res.problems.append("inaccurate: " + "; ".join(bad))
     elif cell.expect == "stable":
         res.problems.append(f"expected a stable run, got {type(err).__name__}: {err}")
@@ -301,6 +305,15 @@ def evaluate(cell: Cell, tmp: Path) -> Result:
     else:
         res.problems += _message_problems(cell, err)
     return res
+
+
+def _flagged(path: Path) -> bool:
+    """The file says the run used dt above critical_dt on purpose (allow_unstable): its root
+    attribute ``warnings`` names critical_dt and the provenance records allow_unstable."""
+    with h5py.File(path, "r") as f:
+        warnings = str(f.attrs.get("warnings", ""))
+        allowed = bool(f["parameters/provenance"].attrs.get("allow_unstable", False))
+    return allowed and "critical_dt" in warnings
 
 
 # --------------------------------------------------------------------------------------------
@@ -1298,7 +1311,8 @@ def _column(dt: float | None, zeta: float) -> dict[str, Any]:
         ],
         "contacts": {"element_element": cons, "element_wall": cons},
         "constraints": [{"elements": [0, 1, 2], "fix": ["x", "rotation"]}],
-        "guards": {"check_every": 10},
+        # the fastest motion is the roof's 0.1 cm/s: no impact at 1 cm/s to resolve
+        "guards": {"check_every": 10, "impact_speed": 0.1},
         "output": {"every": 10},
     }
 
@@ -1391,7 +1405,7 @@ def test_guard_energy_blow_up(tmp_path: Path) -> None:
     with pytest.raises(EnergyBlowUp) as info:
         cem_core.run(doc, tmp_path / "e.h5")
     text = str(info.value)
-    assert "energy error" in text and "energy scale" in text and " erg" in text
+    assert "kinetic energy" in text and "energy that entered" in text and " erg" in text
     _assert_clean_failure(tmp_path / "e.h5", info.value)
 
 
