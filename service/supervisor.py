@@ -258,7 +258,16 @@ class Supervisor:
                     "result_dir": str((self.settings.results_dir / claim.job_id
                                        / str(claim.attempt)).resolve()),
                     "limits": self.settings.limits.to_dict()}
-            handle = self.executor.start(spec)
+            try:
+                handle = self.executor.start(spec)
+            except Exception as exc:  # could not even start a worker: give the job back
+                log.exception("cannot start job %s", claim.job_id)
+                self.store.lost(job_id=claim.job_id, attempt=claim.attempt,
+                                worker=self.worker_id, detail=f"cannot start a worker: {exc}",
+                                max_attempts=self.settings.max_attempts,
+                                backoff_s=self.settings.retry_backoff_s)
+                shutil.rmtree(work_dir, ignore_errors=True)
+                return
             self.running[(claim.job_id, claim.attempt)] = _Running(handle)
 
     def _shutdown(self) -> None:

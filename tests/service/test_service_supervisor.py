@@ -71,8 +71,10 @@ class FakeExecutor:
         return max(0, self.slots - len(live))
 
     def start(self, spec: dict[str, Any]) -> FakeHandle:
-        h = FakeHandle(spec["job_id"], spec["attempt"], Path(spec["work_dir"]),
-                       self.script.pop(0) if self.script else "ok")
+        behaviour = self.script.pop(0) if self.script else "ok"
+        if behaviour == "unstartable":
+            raise OSError("fork failed")
+        h = FakeHandle(spec["job_id"], spec["attempt"], Path(spec["work_dir"]), behaviour)
         original = h.poll
 
         def poll() -> dict[str, Any] | None:
@@ -207,3 +209,11 @@ def test_shutdown_releases_without_using_an_attempt(tmp_path: Path) -> None:
     sup._shutdown()
     job = store.get(job_id)
     assert job is not None and (job.status, job.crashes) == ("accepted", 0)
+
+
+def test_a_worker_that_cannot_start_gives_the_job_back(tmp_path: Path) -> None:
+    sup, store, _ = make(tmp_path, ["unstartable", "ok"])
+    job_id = submit(store)
+    run_ticks(sup, 6)
+    job = store.get(job_id)
+    assert job is not None and (job.status, job.attempt, job.crashes) == ("successful", 2, 1)
