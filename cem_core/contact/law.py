@@ -262,6 +262,21 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
 
 
 @inline_kernel
+def _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
+    """False when max |f_n|^2 + max |f_s|^2 < c^2 on [wl, wr]: f_n^2 + f_s^2 = c^2 has no
+    root there. f_n is a quadratic (extremes at the ends or its vertex), f_s is linear."""
+    fl = a0 + wl * (a1 + wl * a2)
+    fr = a0 + wr * (a1 + wr * a2)
+    fn_max = max(abs(fl), abs(fr))
+    if a2 != 0.0:
+        xv = -0.5 * a1 / a2
+        if wl < xv < wr:
+            fn_max = max(fn_max, abs(a0 + xv * (a1 + xv * a2)))
+    fs_max = max(abs(s0 + s1 * wl), abs(s0 + s1 * wr))
+    return fn_max * fn_max + fs_max * fs_max >= c * c
+
+
+@inline_kernel
 def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
     """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I."""
     has_i, x1, x2 = region_i
@@ -288,16 +303,20 @@ def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
             if lo < eff[k] < hi:
                 br[nb] = eff[k]
                 nb += 1
-        # f_n^2 + f_s^2 - c^2 (quartic): the tensile limit, eq. (7)
-        poly[0] = a0 * a0 + s0 * s0 - c * c
-        poly[1] = 2.0 * a0 * a1 + 2.0 * s0 * s1
-        poly[2] = a1 * a1 + 2.0 * a0 * a2 + s1 * s1
-        poly[3] = 2.0 * a1 * a2
-        poly[4] = a2 * a2
-        nr = real_roots(poly, 4, max(lo, eff[0]), min(hi, eff[2 * n_eff - 1]), tmp, rw)
-        for k in range(nr):
-            br[nb] = tmp[k]
-            nb += 1
+        # f_n^2 + f_s^2 - c^2 (quartic): the tensile limit, eq. (7); skipped when a bound of
+        # |f_n| and |f_s| on the window shows it has no root there
+        wl = max(lo, eff[0])
+        wr = min(hi, eff[2 * n_eff - 1])
+        if _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
+            poly[0] = a0 * a0 + s0 * s0 - c * c
+            poly[1] = 2.0 * a0 * a1 + 2.0 * s0 * s1
+            poly[2] = a1 * a1 + 2.0 * a0 * a2 + s1 * s1
+            poly[3] = 2.0 * a1 * a2
+            poly[4] = a2 * a2
+            nr = real_roots(poly, 4, wl, wr, tmp, rw)
+            for k in range(nr):
+                br[nb] = tmp[k]
+                nb += 1
     if has_i:
         # Mohr-Coulomb lines f_s = ±(c + mu f_n) inside region I, eq. (6)
         for sgn in (1.0, -1.0):
