@@ -251,6 +251,10 @@ class Case(Strict):
 
     @model_validator(mode="after")
     def _references(self) -> Case:
+        for k, mp in enumerate(self.contacts.pairs):
+            for m in mp.materials:
+                if m not in self.materials:
+                    raise ValueError(f"contacts.pairs[{k}] names unknown material {m!r}")
         names = [w.name for w in self.walls]
         if len(set(names)) != len(names):
             raise ValueError("wall names must be unique")

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cem_core.case import Chain, Deposition, Element, SizeClass, Slope
+from cem_core.case import Case, Chain, Deposition, Element, SizeClass, Slope
 from cem_core.errors import CaseError
 
 
@@ -99,6 +99,22 @@ def chain(g: Chain) -> list[Element]:
         raise CaseError([{"field": "elements.overlap", "message": "must be below 2 r"}])
     x0, y0 = g.start
     return [Element(x=x0 + k * step, y=y0, r=g.radius, material=g.material) for k in range(g.n)]
+
+
+def element_count(case: Case) -> int:
+    """How many elements a case has, without generating them (a slope: an upper bound from
+    its area and the smallest diameter)."""
+    g = case.elements
+    if isinstance(g, list):
+        return len(g)
+    if isinstance(g, Deposition):
+        return g.count
+    if isinstance(g, Chain):
+        return g.n
+    d_min = min(s.diameter for s in g.sizes)
+    cot = 1.0 / math.tan(math.radians(g.angle_deg))
+    area = (g.x1 - g.x0) * g.height - 0.5 * g.height**2 * cot
+    return max(1, math.ceil(max(area, 0.0) / d_min**2))
 
 
 def expand(elements: list[Element] | Deposition | Slope | Chain) -> list[Element]:

@@ -36,6 +36,7 @@ from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
 from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK, FIX_ROT
 from cem_core.dynamics.system import Simulation
 from cem_core.errors import CaseError, EnergyBlowUp, NumericalError, RunCancelled, UnstableTimeStep
+from cem_core.generators import element_count
 from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
@@ -145,11 +146,23 @@ def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
 
 
 def estimate_cost(case: Case) -> dict[str, int]:
-    """elements, steps and output bytes of a case, for quotas."""
-    scene = build_scene(case)
-    dt = choose_dt(case, scene)[0] if case.dt == "auto" else float(case.dt)
+    """elements, steps and output bytes of a case, for quotas; raises CaseError.
+
+    A fixed dt needs no scene: the element count comes from the list or the generator's
+    own size, so a huge case is priced without being built.
+    """
+    try:
+        n = element_count(case)
+        if case.dt == "auto":
+            scene = build_scene(case)
+            dt, n = choose_dt(case, scene)[0], len(scene.radius)
+        else:
+            dt = float(case.dt)
+    except (ValueError, ArithmeticError) as exc:
+        if isinstance(exc, CaseError):
+            raise
+        raise CaseError([{"field": "case", "message": f"cannot build the scene: {exc}"}]) from None
     steps = math.ceil(case.duration / dt)
-    n = len(scene.radius)
     frames = steps // case.output.every + 1 if case.output.frames else 1
     return {"elements": n, "steps": steps, "output_bytes": int(frames * n * 6 * 8)}
 

@@ -139,7 +139,12 @@ def _check_walls(x: np.ndarray, r: np.ndarray, walls: Walls) -> None:
 
 def build_scene(case: Case) -> Scene:
     """Arrays of the case's scene, checked."""
-    elems = expand(case.elements)
+    try:
+        elems = expand(case.elements)
+    except CaseError:
+        raise
+    except ValueError as exc:  # e.g. a generator whose positions overflow
+        raise CaseError([{"field": "elements", "message": f"cannot generate: {exc}"}]) from None
     materials = list(case.materials)
     for k, e in enumerate(elems):
         if e.material not in case.materials:
