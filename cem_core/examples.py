@@ -85,7 +85,7 @@ def uniaxial(kind: int, width: float = 2.4, count: int = 160) -> dict[str, Any]:
     rotations beyond the formulas' range, A28); settle with rotations free ("bond"); remove
     the side walls (self-standing); then, at the Type 3
     bonding instant, place the platen on top and move it down at 1 cm/s until P falls below
-    30% of its peak (after 0.05 cm of travel) or the platen has travelled 0.3 cm. Wall
+    30% of its peak (after 0.05 cm of travel) or the platen has travelled 0.2 cm. Wall
     constants: Table 2's wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
     """
     cohesion = 0.5e5 if kind == 2 else 1.0e5
@@ -127,7 +127,7 @@ def uniaxial(kind: int, width: float = 2.4, count: int = 160) -> dict[str, Any]:
                 "name": "compress",
                 "freeze_bonds": True,
                 "walls": {"top": {"touch": True, "velocity": [0.0, -1.0]}},
-                "stop": {"wall_travel": ["top", 0.3], "load_drop": 0.3, "load_drop_after": 0.05},
+                "stop": {"wall_travel": ["top", 0.2], "load_drop": 0.3, "load_drop_after": 0.05},
             },
         ],
         "ph": {"wall": "top", "base": "base"},
