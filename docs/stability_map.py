@@ -40,10 +40,10 @@ def load_matrix() -> ModuleType:
 FORMULAS = r"""
 ## How `critical_dt` is computed
 
-From the docstring of `cem_core/stability.py` and CEM_MODEL.md §4b. Two limits; the smaller
-counts, for every class of contact (element–element per material pair, element–wall per
-wall), at the approach speed `v` = `guards.impact_speed`, else the fastest initial element or
-wall speed, and at least 1 cm/s.
+From the docstring of `cem_core/stability.py` and CEM_MODEL.md §4b. Four limits; the
+smallest counts (docs/AMBIGUITIES.md C12), for every class of contact (element–element per
+material pair, element–wall per wall), at the approach speed `v` = `guards.impact_speed`,
+else the fastest initial element or wall speed, and at least 1 cm/s.
 
 **Linear (Jury) limit.** Leapfrog with the lagged dashpot of eq. (4) gives, for one contact
 of tangent stiffness `K` on a mass `m`, the recursion
@@ -54,30 +54,42 @@ stability iff
 
 with the peak tangent stiffness of a normal impact K = max(k_n, 3 k_s) b_max (§4a:
 dF_n/dδ = k_n b; 3 k_s b/m is the shear–rotation mode of a disc), b_max = 2 √(2 r* δ_max),
-δ_max = (15 m_eff v² / (16 k_n √(2 r*)))^{2/5}, and m the smaller mass of the pair:
-Δt_lin = Ω_c(ζ) / √(K/m).
+δ_max = (15 m_eff v² / (16 k_n √(2 r*)))^{2/5}, on the reduced mass m_eff of the pair (the
+element's mass for a wall): Δt_lin = Ω_c(ζ) / √(K/m_eff).
 
 **First-step limit.** Regions I–III are classified on f, damping included (A10), and b(t − Δt)
 is tiny at the first contact step, so η = 2ζ √(m k_n / b) widens region I to
 δ_eff = δ₁ + η v / k_n. With δ₁ = v Δt / 2, b₁ = 2 √(2 r* δ₁) and K = (4/3) k_n √(2 r*), the
 step is unstable when its impulse exceeds the momentum:
 
-    K δ_eff^{3/2} Δt  >  m v        (solved for Δt by bisection)
+    K δ_eff^{3/2} Δt  >  m_eff v        (η with the smaller mass, eq. 5; solved by bisection)
 
 This is what sets the paper's ≈ 1e−4 s for the rebound case (k_n = 2e7, ζ = 1: 8.8e−5 s;
 CEM_MODEL.md §4b table: 2.2e−4, 8.8e−5, 3.5e−5 s for k_n = 2e6, 2e7, 2e8 at ζ = 1).
 
-**While running** (`running_limit`, every `guards.check_every` steps): the linear limit
-Ω_c(ζ_max) / ω with ω² = max over elements of Σ_contacts max(k_n, 3 k_s) b / m_i, from the
-current contact widths b. `dt: auto` is `dt_safety` (0.25) × critical_dt, fixed for the run.
+**Contact time.** Without damping the linear bound is unstable in practice from about a
+quarter of the contact time (§4b: ≈ 4e−4 s for ζ = 0, against the bound's 7.5e−4 s), so
+Δt ≤ t_c / 4 with t_c = 2.9433 δ_max / v (§4a).
+
+**Overlaps at the start.** The linear limit of the contacts present at t = 0, with
+b0 = 2 √(2 r* δ0) and ω² ≤ max_i Σ_c max(k_n, 3 k_s) b0 (1/m_i + 1/m_j).
+
+**While running** (`running_limit`, every `guards.check_every` steps): the same coupled
+linear limit from the current contact widths b (the larger of b now and b(t − Δt)).
+`dt: auto` is `dt_safety` (0.25) × critical_dt, fixed for the run.
 """
 
 
 FINDINGS = """
-## What the failing cells found (issue 7; the fixes are proposed there)
+## What the failing cells found when this map was first made, and how each was fixed
 
-Recorded when this map was first made; the list of failing cells above is regenerated on
-every run and is the current truth.
+The verdicts above are regenerated on every run and are the current truth. All eight
+findings below were fixed in cem_core (docs/AMBIGUITIES.md C12–C15): the reduced mass and the
+contact time in critical_dt (1, 3), the start overlaps (2), the coupled running limit (4), a
+kinetic-energy blow-up guard and f_s²/2k_s at capped points (5), the overlap guard and the
+start-time impact check (6), the wall checks and remedies (7), and round-off tolerance at
+segment ends (8). `allow_unstable` runs that complete inaccurate are marked in the file
+(`warnings`), never silent (C14).
 
 1. **critical_dt is optimistic for element pairs**: the linear limit uses the smaller mass
    where the relative motion of a pair has the reduced mass (ω is √2 higher for equal discs),
