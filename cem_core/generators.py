@@ -117,6 +117,24 @@ def element_count(case: Case) -> int:
     return max(1, math.ceil(max(area, 0.0) / d_min**2))
 
 
+def size_classes(case: Case) -> tuple[np.ndarray, np.ndarray]:
+    """(radius [cm], species) of every distinct element kind, without generating elements."""
+    materials = list(case.materials)
+    g = case.elements
+    if isinstance(g, list):
+        kinds = sorted({(e.r, e.material) for e in g})
+    elif isinstance(g, Chain):
+        kinds = [(g.radius, g.material)]
+    else:
+        kinds = sorted({(0.5 * s.diameter, s.material) for s in g.sizes})
+    for _, m in kinds:
+        if m not in case.materials:
+            raise CaseError([{"field": "elements", "message": f"unknown material {m!r}"}])
+    radius = np.array([r for r, _ in kinds], dtype=float)
+    species = np.array([materials.index(m) for _, m in kinds], dtype=np.int64)
+    return radius, species
+
+
 def expand(elements: list[Element] | Deposition | Slope | Chain) -> list[Element]:
     """The explicit element list of a case."""
     if isinstance(elements, list):

@@ -148,23 +148,37 @@ def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
 def estimate_cost(case: Case) -> dict[str, int]:
     """elements, steps and output bytes of a case, for quotas; raises CaseError.
 
-    A fixed dt needs no scene: the element count comes from the list or the generator's
-    own size, so a huge case is priced without being built.
+    Nothing is generated or compiled: the element count comes from the list or the
+    generator's own size, and dt: auto is priced with the impact limit of the size classes
+    (the overlaps present at the start, which can only lower dt further, are not built).
     """
     try:
         n = element_count(case)
-        if case.dt == "auto":
-            scene = build_scene(case)
-            dt, n = choose_dt(case, scene)[0], len(scene.radius)
-        else:
-            dt = float(case.dt)
+        dt = case.dt_safety * _class_limit(case) if case.dt == "auto" else float(case.dt)
     except (ValueError, ArithmeticError) as exc:
         if isinstance(exc, CaseError):
             raise
-        raise CaseError([{"field": "case", "message": f"cannot build the scene: {exc}"}]) from None
+        raise CaseError([{"field": "case", "message": f"cannot price the case: {exc}"}]) from None
+    if not dt > 0.0 or not math.isfinite(case.duration / dt):
+        raise CaseError([{"field": "dt", "message": f"the time step would be {dt:.4g} s"}])
     steps = math.ceil(case.duration / dt)
     frames = steps // case.output.every + 1 if case.output.frames else 1
     return {"elements": n, "steps": steps, "output_bytes": int(frames * n * 6 * 8)}
+
+
+def _class_limit(case: Case) -> float:
+    """critical_dt [s] of the case's size classes at its approach speed, without a scene."""
+    from cem_core.generators import size_classes
+
+    radius, species = size_classes(case)
+    materials = list(case.materials)
+    density = np.array([case.materials[m].density for m in materials])[species]
+    pp, pw = param_tables(case, materials)
+    speeds = [1.0] + [float(np.hypot(*w.velocity)) for w in case.walls]
+    if isinstance(case.elements, list):
+        speeds += [float(np.hypot(e.vx, e.vy)) for e in case.elements]
+    v = case.guards.impact_speed or max(speeds)
+    return static_limit(radius, density * math.pi * radius**2, species, pp, pw, len(case.walls), v)
 
 
 class _Recorder:

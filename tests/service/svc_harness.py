@@ -177,6 +177,8 @@ def chain_case(n: int, duration: float, every: int = 100) -> dict[str, Any]:
 
     case = example_case("rebound")
     case["contacts"].pop("element_wall", None)
-    case.update(elements={"generator": "chain", "n": n, "radius": 0.08}, walls=[],
+    # overlapping neighbours: touching discs alone would exert no force and cost nothing
+    case.update(elements={"generator": "chain", "n": n, "radius": 0.08, "overlap": 0.002},
+                walls=[],
                 duration=duration, output={"every": every})
     return case
