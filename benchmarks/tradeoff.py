@@ -924,7 +924,11 @@ def main(argv: list[str] | None = None) -> int:
     ]
     text = "\n".join(body)
     print(text)
+    for f in [*tmp.glob("*.h5"), *tmp.glob("*.xmf")]:  # the rebound runs' files
+        f.unlink()
     if not args.no_write:
+        if not any(tmp.iterdir()):
+            tmp.rmdir()
         write_section(text)
         log(f"wrote {RESULTS} and {FIGURE}")
     else:
