@@ -24,6 +24,13 @@ from pydantic import (
 
 SCHEMA_VERSION = "1"
 
+# The two ends of the measured speed-accuracy trade (benchmarks/tradeoff.py): sampled
+# integration never kept every reference error under 1 %, so both presets integrate exactly.
+PRESETS: dict[str, dict[str, object]] = {
+    "fast": {"dt_safety": 1.0, "integration": "exact"},
+    "accurate": {"dt_safety": 0.05, "integration": "exact"},
+}
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -220,7 +227,17 @@ class Case(Strict):
     name: str = "case"
     units: Literal["cgs", "si"] = "cgs"
     dt: Positive | Literal["auto"] = Field(description="time step [s], or 'auto'")
-    dt_safety: Annotated[float, Field(gt=0, le=1)] = 0.25
+    preset: Literal["fast", "accurate"] | None = Field(
+        None,
+        description="fast: dt_safety 1.0 (every measured reference error under 5 %); "
+        "accurate: dt_safety 0.05 (under 0.1 %); both exact integration. Explicit dt_safety "
+        "or integration fields win over the preset (benchmarks/RESULTS.md, tradeoff)",
+    )
+    dt_safety: Annotated[float, Field(gt=0, le=1)] = Field(
+        0.2,
+        description="dt: auto = dt_safety x critical_dt; 0.2 keeps every measured "
+        "reference error under 1 % (benchmarks/RESULTS.md, tradeoff)",
+    )
     duration: Positive = Field(description="run length [s]")
     allow_unstable: bool = False
     integration: Literal["exact", "sampled"] = "exact"
@@ -241,6 +258,13 @@ class Case(Strict):
     guards: Guards = Field(default_factory=Guards)
     threads: int = Field(1, ge=1, le=256)
     seed: int = 0
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data: Any) -> Any:
+        if isinstance(data, dict) and data.get("preset") in PRESETS:
+            data = {**PRESETS[data["preset"]], **data}
+        return data
 
     @field_validator("elements")
     @classmethod

@@ -76,7 +76,7 @@ b0 = 2 √(2 r* δ0) and ω² ≤ max_i Σ_c max(k_n, 3 k_s) b0 (1/m_i + 1/m_j).
 
 **While running** (`running_limit`, every `guards.check_every` steps): the same coupled
 linear limit from the current contact widths b (the larger of b now and b(t − Δt)).
-`dt: auto` is `dt_safety` (0.25) × critical_dt, fixed for the run.
+`dt: auto` is `dt_safety` (0.2, from the measured trade-off) × critical_dt, fixed for the run.
 """
 
 

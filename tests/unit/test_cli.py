@@ -24,7 +24,7 @@ import typer
 from typer.testing import CliRunner
 
 import cem_core
-from cem_core import commands
+from cem_core import Case, commands
 from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, app
 from cem_core.io.h5md import check_h5md
 
@@ -281,7 +281,8 @@ def test_check_dt_prints_the_limit_and_the_margin() -> None:
     assert lines[1].startswith("dt           2.5e-05 s  (fixed)")
     assert lines[2].startswith(f"margin       {crit / 2.5e-5:.4g}")
     auto = cem("check-dt", "rebound", "--set", "dt=auto")
-    assert auto.exit_code == 0 and "margin       4  " in auto.stdout
+    margin = 1.0 / Case.model_fields["dt_safety"].default  # auto = dt_safety x critical_dt
+    assert auto.exit_code == 0 and f"margin       {margin:.4g}  " in auto.stdout
 
 
 def test_check_dt_above_the_limit_names_dt() -> None:

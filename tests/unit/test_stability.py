@@ -97,3 +97,21 @@ def test_rotation_guard(tmp_path) -> None:
     with pytest.raises(RotationTooLarge) as err:
         run(doc, tmp_path / "c.h5")
     assert "theta" in str(err.value)
+
+
+@pytest.mark.parametrize(("preset", "safety"), [(None, 0.2), ("fast", 1.0), ("accurate", 0.05)])
+def test_presets_set_the_measured_safety_factor(preset: str | None, safety: float) -> None:
+    doc = example_case("rebound")
+    doc["dt"] = "auto"
+    if preset:
+        doc["preset"] = preset
+    case = load_case(doc)
+    assert case.dt_safety == safety
+    assert case.integration == "exact"
+
+
+def test_explicit_fields_win_over_a_preset() -> None:
+    doc = {**example_case("rebound"), "preset": "fast", "dt_safety": 0.3,
+           "integration": "sampled", "integration_points": 8}
+    case = load_case(doc)
+    assert (case.dt_safety, case.integration, case.integration_points) == (0.3, "sampled", 8)

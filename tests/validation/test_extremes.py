@@ -327,7 +327,8 @@ def _dt_for(doc: dict[str, Any], ratio: float | None) -> float:
     """The dt a case runs with: ``ratio`` x critical_dt, or dt_safety x critical_dt (auto)."""
     probe = {**doc, "dt": "auto"}
     crit = cem_core.critical_dt(cem_core.load_case(probe))
-    return (ratio if ratio is not None else probe.get("dt_safety", 0.25)) * crit
+    safety = probe.get("dt_safety", cem_core.Case.model_fields["dt_safety"].default)
+    return (ratio if ratio is not None else safety) * crit
 
 
 def wall_impact(
