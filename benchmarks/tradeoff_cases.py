@@ -44,7 +44,7 @@ from cem_core.dynamics.system import Loads, Simulation
 from cem_core.errors import NumericalError
 from cem_core.examples import uniaxial
 from cem_core.loader import load_case
-from cem_core.runner import _apply_stage, _stages, critical_dt
+from cem_core.runner import _apply_stage, _stages, build_simulation, critical_dt
 from cem_core.scene import build_scene
 from cem_core.stability import running_limit
 from cem_core.status import raise_for_status
@@ -128,28 +128,8 @@ class Balance:
 
 
 def sim_from_scene(case: Any, scene: Any, dt: float) -> Simulation:
-    """The Simulation ``cem_core.runner.run`` builds for a case (copied), serial."""
-    return Simulation(
-        x=scene.x,
-        v=scene.v,
-        alpha=scene.alpha,
-        omega=scene.omega,
-        radius=scene.radius,
-        density=scene.density,
-        species=scene.species,
-        pp=scene.pp,
-        pw=scene.pw,
-        dt=dt,
-        walls=scene.walls,
-        gravity=case.gravity,
-        n_sample=0 if case.integration == "exact" else case.integration_points,
-        variant=scene.variant,
-        theta_max=case.guards.theta_max,
-        loads=scene.loads,
-        cons_mask=scene.cons_mask,
-        cons_vel=scene.cons_vel,
-        parallel=False,
-    )
+    """The Simulation ``cem_core.runner.run`` builds for a case, serial."""
+    return build_simulation(case, scene, dt, parallel=False)
 
 
 def _integration(case: dict[str, Any], n_sample: int) -> None:

@@ -324,6 +324,31 @@ def _apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation) -> Non
         sim.use_c0 = case.region_policy == "frozen-initial"
 
 
+def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False) -> Simulation:
+    """The Simulation of a case's scene at step dt [s] (what :func:`run` advances)."""
+    return Simulation(
+        x=scene.x,
+        v=scene.v,
+        alpha=scene.alpha,
+        omega=scene.omega,
+        radius=scene.radius,
+        density=scene.density,
+        species=scene.species,
+        pp=scene.pp,
+        pw=scene.pw,
+        dt=dt,
+        walls=scene.walls,
+        gravity=case.gravity,
+        n_sample=0 if case.integration == "exact" else case.integration_points,
+        variant=scene.variant,
+        theta_max=case.guards.theta_max,
+        loads=scene.loads,
+        cons_mask=scene.cons_mask,
+        cons_vel=scene.cons_vel,
+        parallel=parallel,
+    )
+
+
 def _touch(sim: Simulation, k: int) -> None:
     """Translate wall k along its normal until it just touches the nearest element."""
     w = sim.walls
@@ -393,27 +418,7 @@ def run(
     dt, crit = choose_dt(case, scene)
     threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
-    sim = Simulation(
-        x=scene.x,
-        v=scene.v,
-        alpha=scene.alpha,
-        omega=scene.omega,
-        radius=scene.radius,
-        density=scene.density,
-        species=scene.species,
-        pp=scene.pp,
-        pw=scene.pw,
-        dt=dt,
-        walls=scene.walls,
-        gravity=case.gravity,
-        n_sample=0 if case.integration == "exact" else case.integration_points,
-        variant=scene.variant,
-        theta_max=case.guards.theta_max,
-        loads=scene.loads,
-        cons_mask=scene.cons_mask,
-        cons_vel=scene.cons_vel,
-        parallel=threads > 1,
-    )
+    sim = build_simulation(case, scene, dt, parallel=threads > 1)
     stages = _stages(case)
     total = round(case.duration / dt)
     out_path = Path(out_path)
