@@ -175,9 +175,18 @@ def run_command(
     set_: SetOpt = None,
     threads: Annotated[int | None, typer.Option(min=1, help="numba threads (sets threads)")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+    allow_unstable: Annotated[
+        bool,
+        typer.Option(
+            "--allow-unstable",
+            help="run even with dt above critical_dt (recorded in the provenance and the "
+            "file's warnings; the other guards stay on)",
+        ),
+    ] = False,
 ) -> None:
     """Run a case to an H5MD file with a progress bar; Ctrl-C stops it cleanly."""
     overrides = list(set_ or []) + ([f"threads={threads}"] if threads is not None else [])
+    overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
     with _Interrupt() as stop:

@@ -346,3 +346,15 @@ def test_register_is_idempotent() -> None:
     commands.register(fresh)
     names = [c.name for c in fresh.registered_commands]
     assert sorted(names) == ["check-dt", "example", "info", "plot", "run", "warmup"]
+
+
+def test_allow_unstable_flag_runs_and_marks_the_file(tmp_path: Path) -> None:
+    out = tmp_path / "u.h5"
+    refused = cem("run", "rebound", "-o", out, "--set", "dt=2e-4", "--set", "duration=0.002")
+    assert refused.exit_code == EXIT_INVALID and "dt" in refused.stderr
+    ran = cem("run", "rebound", "-o", out, "--set", "dt=2e-4", "--set", "duration=0.002",
+              "--allow-unstable", "-q")
+    assert ran.exit_code == 0, ran.output
+    with h5py.File(out, "r") as f:
+        assert f["parameters/provenance"].attrs["allow_unstable"]
+        assert "critical_dt" in f.attrs["warnings"]
