@@ -74,6 +74,23 @@ def _store_history(h, coef, out):
 
 
 @inline_kernel
+def _with_prev(cur, h):
+    """(A0..B1 now, A0..B1 at t - dt): the coefficient tuple the law takes."""
+    return (
+        cur[0],
+        cur[1],
+        cur[2],
+        cur[3],
+        cur[4],
+        h[H_A0P],
+        h[H_A0P + 1],
+        h[H_A0P + 2],
+        h[H_A0P + 3],
+        h[H_A0P + 4],
+    )
+
+
+@inline_kernel
 def _restart_width(h, delta, delta_prev):
     """b(t - dt) of a record that starts now (docs/AMBIGUITIES.md C2).
 
@@ -155,18 +172,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
     theta_i = (alpha[i] - h[H_ALPHA_I0]) - (phi - h[H_PHI0])
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - (phi - h[H_PHI0])
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
-    coef = (
-        cur[0],
-        cur[1],
-        cur[2],
-        cur[3],
-        cur[4],
-        h[H_A0P],
-        h[H_A0P + 1],
-        h[H_A0P + 2],
-        h[H_A0P + 3],
-        h[H_A0P + 4],
-    )
+    coef = _with_prev(cur, h)
     _law(h, coef, pp[species[i], species[j]], min(m[i], m[j]), dt, n_sample, use_c0, out, work)
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
@@ -249,18 +255,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
     theta_i = alpha[i] - h[H_ALPHA_I0]
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
-    coef = (
-        cur[0],
-        cur[1],
-        cur[2],
-        cur[3],
-        cur[4],
-        h[H_A0P],
-        h[H_A0P + 1],
-        h[H_A0P + 2],
-        h[H_A0P + 3],
-        h[H_A0P + 4],
-    )
+    coef = _with_prev(cur, h)
     _law(h, coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
