@@ -48,10 +48,21 @@ CACHE_DIR = _kernel_cache_dir()
 os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
 
 import numba  # noqa: E402
+from numba.core import types as nbtypes  # noqa: E402
+from numba.extending import intrinsic  # noqa: E402
+from numba.np.arrayobj import make_array, populate_array  # noqa: E402
 
 numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this module
 
-__all__ = ["CACHE_DIR", "inline_kernel", "kernel", "parallel_kernel", "prange", "threading_layer"]
+__all__ = [
+    "CACHE_DIR",
+    "borrow",
+    "inline_kernel",
+    "kernel",
+    "parallel_kernel",
+    "prange",
+    "threading_layer",
+]
 
 prange = numba.prange
 
@@ -93,3 +104,44 @@ def threading_layer() -> str:
         return str(numba.threading_layer())
     except ValueError:
         return str(numba.config.THREADING_LAYER)
+
+
+def _unowned(context: Any, builder: Any, ty: nbtypes.Type, value: Any) -> Any:
+    """``value`` with every array in it re-made without its reference-count owner."""
+    if isinstance(ty, nbtypes.Array):
+        src = make_array(ty)(context, builder, value=value)
+        dst = make_array(ty)(context, builder)
+        populate_array(
+            dst,
+            data=src.data,
+            shape=src.shape,
+            strides=src.strides,
+            itemsize=src.itemsize,
+            meminfo=None,
+        )
+        return dst._getvalue()
+    if isinstance(ty, nbtypes.BaseTuple):
+        for k, member in enumerate(ty):
+            part = _unowned(context, builder, member, builder.extract_value(value, k))
+            value = builder.insert_value(value, part, k)
+        return value
+    context.nrt.incref(builder, ty, value)  # the result of an intrinsic is a new reference
+    return value
+
+
+@intrinsic
+def borrow(typingctx: Any, value: nbtypes.Type) -> Any:
+    """The arrays in ``value`` (an array or a nested tuple of them) as borrowed views.
+
+    Numba counts references to every array view it makes or passes, with an atomic
+    increment and decrement each time; in the contact-row loops that was 70 % of the run
+    time (about 50 atomic operations per row, measured with perf). A borrowed view has no
+    owner to count, so those operations vanish. It is valid while the caller's own
+    reference keeps the memory alive, so kernels borrow their arguments on entry and never
+    return or store a borrowed array.
+    """
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        return _unowned(context, builder, sig.args[0], args[0])
+
+    return value(value), codegen

@@ -51,7 +51,7 @@ from cem_core.contact.layout import (
     R_XBREAK,
 )
 from cem_core.contact.roots import WORK as ROOTS_WORK
-from cem_core.contact.roots import quadratic_roots, real_roots
+from cem_core.contact.roots import quadratic_roots, real_roots, roots_le2
 from cem_core.jit import inline_kernel, kernel
 
 _GL_X = math.sqrt(3.0 / 5.0)
@@ -129,15 +129,17 @@ def _classify(fn, fs, c, mu, in_iii):
 
 
 @inline_kernel
-def _point(res, x, w, code, sgn, coef, prm, eta_dt):
-    """Add the integrands at label x [cm] with weight w [cm] (region ``code``) to ``res``.
+def _point(sums, x, w, code, sgn, coef, kmc, eta_dt):
+    """``sums`` plus the integrands at label x [cm] with weight w [cm] (region ``code``).
 
-    On a capped point (code 2) f_s = sgn (c + mu f_n), and the shear spring holds only the
-    energy of the force it can carry, f_s^2 / (2 ks) (docs/AMBIGUITIES.md C7).
+    sums = (int f_n, int f_n x, int f_s, int f_s x, U, dashpot work), as in R_FN, R_M, R_FS,
+    R_MS, R_U, R_DISS; kmc = (kn, ks, mu, c). On a capped point (code 2)
+    f_s = sgn (c + mu f_n), and the shear spring holds only the energy of the force it can
+    carry, f_s^2 / (2 ks) (docs/AMBIGUITIES.md C7).
     """
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     eta_dt_n, eta_dt_s = eta_dt
-    kn, ks, mu, c = prm[P_KN], prm[P_KS], prm[P_MU], abs(prm[P_C])
+    kn, ks, mu, c = kmc
     un = A0 + x * (A1 + x * A2)
     us = B0 + x * B1
     dn = un - (P0 + x * (P1 + x * P2))
@@ -148,22 +150,31 @@ def _point(res, x, w, code, sgn, coef, prm, eta_dt):
     if code == 2:
         fs = sgn * (c + mu * fn)
         shear_energy = 0.5 * fs * fs / ks if ks > 0.0 else 0.0
-    res[R_FN] += w * fn
-    res[R_M] += w * fn * x
-    res[R_FS] += w * fs
-    res[R_MS] += w * fs * x
-    res[R_U] += w * (0.5 * kn * un * un + shear_energy)
-    res[R_DISS] += w * (eta_dt_n * dn * dn + eta_dt_s * ds * ds)
+    s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
+    return (
+        s_fn + w * fn,
+        s_m + w * fn * x,
+        s_fs + w * fs,
+        s_ms + w * fs * x,
+        s_u + w * (0.5 * kn * un * un + shear_energy),
+        s_d + w * (eta_dt_n * dn * dn + eta_dt_s * ds * ds),
+    )
 
 
 @inline_kernel
-def _accumulate(res, a, b, code, sgn, coef, prm, eta_dt):
-    """Add the integrals over the piece [a, b] (3-point Gauss-Legendre: exact to degree 5)."""
+def _accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
+    """``sums`` plus the integrals over the piece [a, b] (3-point Gauss-Legendre: exact to
+    degree 5)."""
     half = 0.5 * (b - a)
     mid = 0.5 * (a + b)
-    _point(res, mid, _GL_W0 * half, code, sgn, coef, prm, eta_dt)
-    _point(res, mid - _GL_X * half, _GL_W1 * half, code, sgn, coef, prm, eta_dt)
-    _point(res, mid + _GL_X * half, _GL_W1 * half, code, sgn, coef, prm, eta_dt)
+    sums = _point(sums, mid, _GL_W0 * half, code, sgn, coef, kmc, eta_dt)
+    sums = _point(sums, mid - _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt)
+    return _point(sums, mid + _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt)
+
+
+@inline_kernel
+def _store_sums(res, sums):
+    res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U], res[R_DISS] = sums
 
 
 @inline_kernel
@@ -210,10 +221,10 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     iii      region III as flat (lo, hi) pairs [cm]; n_iii how many
     c0       Type 3 frozen region C0 (same form); n_c0 how many; use_c0 applies III ∩ C0
     n_sample 0 = exact piecewise integration, N > 0 = N sampled cells
-    res      result row, zeroed here and filled (R_* columns)
+    res      result row, filled here (R_* columns; the intervals past R_NREG are not written)
     work     scratch of at least WORK floats (a per-thread row: the law allocates nothing)
     """
-    for k in range(res.shape[0]):
+    for k in range(R_REG):
         res[k] = 0.0
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     c = abs(prm[P_C])
@@ -252,10 +263,11 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         return
     fp = (a0, a1, a2, s0, s1)
     eta_dt = (eta_dt_n, eta_dt_s)
+    kmc = (kn, ks, prm[P_MU], c)
     if n_sample > 0:
-        _sampled(res, lo, hi, n_sample, coef, prm, eta_dt, fp, eff, n_eff)
+        _sampled(res, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
     else:
-        _exact(res, lo, hi, (has_i, x1, x2), coef, prm, eta_dt, fp, eff, n_eff, work)
+        _exact(res, lo, hi, (has_i, x1, x2), coef, kmc, eta_dt, fp, eff, n_eff, work)
     if res[R_WBREAK] > 0.0:
         res[R_XBREAK] /= res[R_WBREAK]
     res[R_B] = res[R_WI] + res[R_WT]
@@ -277,12 +289,11 @@ def _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
 
 
 @inline_kernel
-def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
+def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I."""
     has_i, x1, x2 = region_i
     a0, a1, a2, s0, s1 = fp
-    c = abs(prm[P_C])
-    mu = prm[P_MU]
+    mu, c = kmc[2], kmc[3]
     br = work[_W_BR:_W_TMP]
     nb = 0
     br[nb] = lo
@@ -317,13 +328,14 @@ def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
             for k in range(nr):
                 br[nb] = tmp[k]
                 nb += 1
-    if has_i:
-        # Mohr-Coulomb lines f_s = ±(c + mu f_n) inside region I, eq. (6)
+    if has_i and (c > 0.0 or mu > 0.0):
+        # Mohr-Coulomb lines f_s = ±(c + mu f_n) inside region I, eq. (6); with c = mu = 0
+        # both are f_s = 0 and the cap is f_s = 0 on either side: no break-point
         for sgn in (1.0, -1.0):
             poly[0] = s0 - sgn * (c + mu * a0)
             poly[1] = s1 - sgn * mu * a1
             poly[2] = -sgn * mu * a2
-            nr = real_roots(poly, 2, x1, x2, tmp, rw)
+            nr = roots_le2(poly, 2, x1, x2, tmp)
             for k in range(nr):
                 br[nb] = tmp[k]
                 nb += 1
@@ -336,6 +348,7 @@ def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
             q -= 1
         br[q + 1] = v
     tiny = 1e-13 * (hi - lo)
+    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for p in range(nb - 1):
         a = br[p]
         b = br[p + 1]
@@ -346,22 +359,25 @@ def _exact(res, lo, hi, region_i, coef, prm, eta_dt, fp, eff, n_eff, work):
         fs = s0 + xm * s1
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, xm))
         if code == 1 or code == 2 or code == 3:
-            _accumulate(res, a, b, code, 1.0 if fs >= 0.0 else -1.0, coef, prm, eta_dt)
+            sgn = 1.0 if fs >= 0.0 else -1.0
+            sums = _accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt)
         _record(res, a, b, code, 2.0 * tiny)
+    _store_sums(res, sums)
 
 
 @inline_kernel
-def _sampled(res, lo, hi, n, coef, prm, eta_dt, fp, eff, n_eff):
+def _sampled(res, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
     """Midpoint rule with n cells over [lo, hi]."""
     a0, a1, a2, s0, s1 = fp
-    c = abs(prm[P_C])
-    mu = prm[P_MU]
+    mu, c = kmc[2], kmc[3]
     h = (hi - lo) / n
+    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for k in range(n):
         x = lo + (k + 0.5) * h
         fn = a0 + x * (a1 + x * a2)
         fs = s0 + x * s1
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
-            _point(res, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, prm, eta_dt)
+            sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
         _record(res, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h)
+    _store_sums(res, sums)

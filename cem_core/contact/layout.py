@@ -18,7 +18,8 @@ History row (per contact, survives neighbour rebuilds)::
     H_A0P..H_B1P  coefficients of u_n(t-dt, x) = A0 + A1 x + A2 x^2 and u_s(t-dt, x) = B0 + B1 x
     H_BPREV       b(t-dt) [cm]: measure of the contact region at the previous step, eq. (5)
     H_ALPHA_I0    alpha_i at contact start [rad];  H_ALPHA_J0 the same for j
-    H_PHI0        n-axis angle at contact start [rad];  H_PHI the unwrapped n-axis angle now
+    H_N0X, H_N0Y  the unit n-axis at contact start [-]
+    H_PHI         phi - phi0 [rad]: the unwrapped rotation of the n-axis since contact start
     H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3)
     H_FLAGS       bit field, FLAG_*
     H_NIII, H_III region III: count and MAX_INTERVALS (lo, hi) label intervals [cm]
@@ -46,11 +47,11 @@ N_PARAMS = 6
 
 H_A0P, H_A1P, H_A2P, H_B0P, H_B1P = 0, 1, 2, 3, 4
 H_BPREV = 5
-H_ALPHA_I0, H_ALPHA_J0, H_PHI0, H_PHI = 6, 7, 8, 9
-H_SW = 10
-H_FLAGS = 11
-H_NIII = 12
-H_III = 13
+H_ALPHA_I0, H_ALPHA_J0, H_N0X, H_N0Y, H_PHI = 6, 7, 8, 9, 10
+H_SW = 11
+H_FLAGS = 12
+H_NIII = 13
+H_III = 14
 H_NC0 = H_III + 2 * MAX_INTERVALS
 H_C0 = H_NC0 + 1
 N_HIST = H_C0 + 2 * MAX_INTERVALS

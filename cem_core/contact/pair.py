@@ -7,8 +7,10 @@ Element-element (CEM_MODEL.md §2): n points from i to j, x runs along e_t = z �
 Element-wall (CEM_MODEL.md §3): the wall is an element of infinite radius; r_i' = h, and
 the tangential field carries the sliding integral s_w [cm].
 
-1 - cos(theta) is always computed as 2 sin^2(theta/2): the naive form loses every digit of
-u_n when theta ~ 1e-8 (CEM_MODEL.md §5.5(8)).
+1 - cos(theta) is never computed as 1 minus cos(theta): that form loses every digit of u_n
+when theta ~ 1e-8 (CEM_MODEL.md §5.5(8)). :func:`sin_one_minus_cos` gives both functions of
+a rotation at once, from their Taylor series for the small angles of a contact (cheaper than
+the libm calls, which took a tenth of a contact row) and from 2 sin^2(theta/2) beyond.
 """
 
 from __future__ import annotations
@@ -18,12 +20,27 @@ import math
 from cem_core.contact.layout import VARIANT_CONSISTENT
 from cem_core.jit import inline_kernel
 
+SERIES_MAX = 0.1
+"""|theta| [rad] up to which :func:`sin_one_minus_cos` sums the series: there the first
+omitted terms, theta^11/11! and theta^12/12!, are below 3e-18 of the sums (under an ulp)."""
+
 
 @inline_kernel
-def one_minus_cos(theta):
-    """1 - cos(theta) without cancellation."""
-    s = math.sin(0.5 * theta)
-    return 2.0 * s * s
+def sin_one_minus_cos(theta):
+    """(sin(theta), 1 - cos(theta)), both without cancellation."""
+    if abs(theta) <= SERIES_MAX:
+        t2 = theta * theta
+        s = theta * (
+            1.0 - t2 * (1.0 / 6.0) * (1.0 - t2 * (1.0 / 20.0) * (1.0 - t2 * (1.0 / 42.0)
+            * (1.0 - t2 * (1.0 / 72.0))))
+        )  # fmt: skip
+        omc = 0.5 * t2 * (
+            1.0 - t2 * (1.0 / 12.0) * (1.0 - t2 * (1.0 / 30.0) * (1.0 - t2 * (1.0 / 56.0)
+            * (1.0 - t2 * (1.0 / 90.0))))
+        )  # fmt: skip
+        return s, omc
+    h = math.sin(0.5 * theta)
+    return math.sin(theta), 2.0 * h * h
 
 
 @inline_kernel
@@ -33,10 +50,8 @@ def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
     r_star = r_i * r_j / R
     ri_p = r_i - delta * r_j / R
     rj_p = r_j - delta * r_i / R
-    ci = one_minus_cos(theta_i)
-    cj = one_minus_cos(theta_j)
-    si = math.sin(theta_i)
-    sj = math.sin(theta_j)
+    si, ci = sin_one_minus_cos(theta_i)
+    sj, cj = sin_one_minus_cos(theta_j)
     A0 = delta - ri_p * ci - rj_p * cj
     A1 = sj - si
     A2 = -0.5 / r_star
@@ -49,8 +64,7 @@ def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
 def wall_coefficients(delta, theta_i, r_i, s_w):
     """(A0, A1, A2, B0, B1) and r_i' for an element-wall contact (CEM_MODEL.md §3)."""
     ri_p = r_i - delta
-    ci = one_minus_cos(theta_i)
-    si = math.sin(theta_i)
+    si, ci = sin_one_minus_cos(theta_i)
     return (delta - ri_p * ci, -si, -0.5 / r_i, -ri_p * si + s_w, ci), ri_p
 
 
@@ -67,10 +81,8 @@ def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, varian
     """
     if variant != VARIANT_CONSISTENT:
         return F_n, F_s, M + ri_p * F_s, -M + rj_p * F_s
-    ci = one_minus_cos(theta_i)
-    cj = one_minus_cos(theta_j)
-    si = math.sin(theta_i)
-    sj = math.sin(theta_j)
+    si, ci = sin_one_minus_cos(theta_i)
+    sj, cj = sin_one_minus_cos(theta_j)
     cos_i = 1.0 - ci
     cos_j = 1.0 - cj
     fn_c = F_n * (1.0 + wi * ci + wj * cj) + F_s * (wi * si + wj * sj)
@@ -84,3 +96,15 @@ def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, varian
 def wrap_angle(a):
     """a wrapped into (-pi, pi]."""
     return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
+@inline_kernel
+def angle_between(y, x):
+    """atan2(y, x) [rad] for y = sin, x = cos of an angle (times a length): the series of
+    atan(y/x) when |y| <= x/100 (the rotation of a contact axis within a few steps; terms
+    to t^9, the next below 1e-20 of the sum), libm's atan2 otherwise."""
+    if x > 0.0 and abs(y) <= 0.01 * x:
+        t = y / x
+        t2 = t * t
+        return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0)))))
+    return math.atan2(y, x)

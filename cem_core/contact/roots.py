@@ -72,7 +72,7 @@ def _effective_degree(c, deg):
 
 
 @inline_kernel
-def _roots_le2(c, deg, lo, hi, out):
+def roots_le2(c, deg, lo, hi, out):
     """Roots in (lo, hi) of a polynomial of degree <= 2 (closed form, stable quadratic)."""
     d = _effective_degree(c, deg)
     if d == 0:
@@ -127,9 +127,9 @@ def _derivative(c, d, dc):
 def _roots_le3(c, deg, lo, hi, out, work):
     d = _effective_degree(c, deg)
     if d <= 2:
-        return _roots_le2(c, d, lo, hi, out)
+        return roots_le2(c, d, lo, hi, out)
     crit = work[0:2]
-    nc = _roots_le2(_derivative(c, 3, work[2:5]), 2, lo, hi, crit)
+    nc = roots_le2(_derivative(c, 3, work[2:5]), 2, lo, hi, crit)
     return _between(c, 3, lo, hi, crit, nc, out)
 
 

@@ -29,10 +29,11 @@ from cem_core.contact.layout import (
     H_C0,
     H_FLAGS,
     H_III,
+    H_N0X,
+    H_N0Y,
     H_NC0,
     H_NIII,
     H_PHI,
-    H_PHI0,
     H_SW,
     MAX_INTERVALS,
     R_B,
@@ -44,15 +45,21 @@ from cem_core.contact.layout import (
     R_REG,
     R_STATUS,
 )
-from cem_core.contact.pair import pair_coefficients, resultants, wall_coefficients, wrap_angle
-from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange
+from cem_core.contact.pair import (
+    angle_between,
+    pair_coefficients,
+    resultants,
+    wall_coefficients,
+    wrap_angle,
+)
+from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
 
 _K2 = 2 * MAX_INTERVALS
 
 
 @inline_kernel
 def _idle(res_row, fc_row):
-    for q in range(res_row.shape[0]):
+    for q in range(R_REG):
         res_row[q] = 0.0
     for q in range(fc_row.shape[0]):
         fc_row[q] = 0.0
@@ -67,7 +74,7 @@ def _store_history(h, coef, out):
         h[H_BPREV] = out[R_B]
     n = int(out[R_NREG])
     h[H_NIII] = n
-    for q in range(_K2):
+    for q in range(2 * n):
         h[H_III + q] = out[R_REG + q]
     if n == 0:  # the contact region vanished: completely separated (sec. 2.4)
         h[H_FLAGS] = 0.0
@@ -124,7 +131,7 @@ def _law(h, coef, prm, mm, dt, n_sample, use_c0, out, work):
     )
 
 
-@kernel
+@inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
 
@@ -148,7 +155,6 @@ def pair_row(k, table, kin, body, pp, opts, work):
         enx, eny = dx / d, dy / d
     else:  # coincident centres: any axis is as good; take +X
         enx, eny = 1.0, 0.0
-    phi_raw = math.atan2(eny, enx)
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         if not delta > 0.0:
             _idle(out, fc[k])
@@ -157,8 +163,9 @@ def pair_row(k, table, kin, body, pp, opts, work):
         h[H_FLAGS] = float(FLAG_ACTIVE)
         h[H_ALPHA_I0] = alpha[i]
         h[H_ALPHA_J0] = alpha[j]
-        h[H_PHI0] = phi_raw
-        h[H_PHI] = phi_raw
+        h[H_N0X] = enx
+        h[H_N0Y] = eny
+        h[H_PHI] = 0.0
         h[H_NIII] = 0.0
         dxp = dx - dt * (v[j, 0] - v[i, 0])
         dyp = dy - dt * (v[j, 1] - v[i, 1])
@@ -167,10 +174,12 @@ def pair_row(k, table, kin, body, pp, opts, work):
         prev, _, _ = pair_coefficients(delta_prev, 0.0, 0.0, r[i], r[j])
         for q in range(5):
             h[H_A0P + q] = prev[q]
-    phi = h[H_PHI] + wrap_angle(phi_raw - h[H_PHI])
+    # phi - phi0: the n-axis turned from its start direction, unwrapped across +-pi
+    turned = angle_between(h[H_N0X] * eny - h[H_N0Y] * enx, h[H_N0X] * enx + h[H_N0Y] * eny)
+    phi = h[H_PHI] + wrap_angle(turned - h[H_PHI])
     h[H_PHI] = phi
-    theta_i = (alpha[i] - h[H_ALPHA_I0]) - (phi - h[H_PHI0])
-    theta_j = (alpha[j] - h[H_ALPHA_J0]) - (phi - h[H_PHI0])
+    theta_i = (alpha[i] - h[H_ALPHA_I0]) - phi
+    theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
     coef = _with_prev(cur, h)
     _law(h, coef, pp[species[i], species[j]], min(m[i], m[j]), dt, n_sample, use_c0, out, work)
@@ -205,7 +214,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
     out[R_STATUS] = st
 
 
-@kernel
+@inline_kernel
 def wall_row(k, table, kin, body, pw, walls, opts, work):
     """Process element-wall contact row k (element ei[k], wall wi[k]); CEM_MODEL.md §3.
 
@@ -277,22 +286,37 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     out[R_STATUS] = st
 
 
+@kernel
+def pair_block(lo, hi, table, kin, body, pp, opts, work):
+    """Pair rows lo <= k < hi with one scratch row ``work`` (the rows are inlined here: a
+    call per row, passing a dozen arrays, cost about a quarter of the row's time)."""
+    for k in range(lo, hi):
+        pair_row(k, table, kin, body, pp, opts, work)
+
+
+@kernel
+def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
+    """Element-wall rows lo <= k < hi, like :func:`pair_block`."""
+    for k in range(lo, hi):
+        wall_row(k, table, kin, body, pw, walls, opts, work)
+
+
 def _pair_rows(table, kin, body, pp, opts, work):
     """All pair rows, in one block of consecutive rows per row of ``work`` (its scratch)."""
+    table, kin, body, pp, work = borrow((table, kin, body, pp, work))
     n = table[0].shape[0]
     size = (n + work.shape[0] - 1) // work.shape[0]
     for b in prange(work.shape[0]):
-        for k in range(b * size, min(n, (b + 1) * size)):
-            pair_row(k, table, kin, body, pp, opts, work[b])
+        pair_block(b * size, min(n, (b + 1) * size), table, kin, body, pp, opts, work[b])
 
 
 def _wall_rows(table, kin, body, pw, walls, opts, work):
     """All element-wall rows, blocked like :func:`_pair_rows`."""
+    table, kin, body, pw, walls, work = borrow((table, kin, body, pw, walls, work))
     n = table[0].shape[0]
     size = (n + work.shape[0] - 1) // work.shape[0]
     for b in prange(work.shape[0]):
-        for k in range(b * size, min(n, (b + 1) * size)):
-            wall_row(k, table, kin, body, pw, walls, opts, work[b])
+        wall_block(b * size, min(n, (b + 1) * size), table, kin, body, pw, walls, opts, work[b])
 
 
 pair_rows_serial = kernel(_pair_rows)

@@ -29,7 +29,7 @@ from cem_core.dynamics.contacts import (
     wall_rows_serial,
 )
 from cem_core.dynamics.scatter import scatter_pairs, scatter_walls
-from cem_core.jit import inline_kernel, kernel
+from cem_core.jit import borrow, inline_kernel, kernel
 
 FIX_X, FIX_Y, FIX_ROT, PRESCRIBED = 1, 2, 4, 8
 
@@ -82,6 +82,9 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
            sums; energy[E_DISS] and energy[E_WORK] accumulate over the whole run; the
            contact rows run in B blocks, each with its own scratch row of ``work``.
     """
+    state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
+        (state, fixed, walls, ee, ew, loads, cons, ev, acc)
+    )
     x, v, alpha, omega, clock, x_ref, wall_ref = state
     r, m, inertia, species = fixed
     w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls

@@ -23,7 +23,7 @@ from cem_core.contact.layout import (
     R_WT,
     R_XBREAK,
 )
-from cem_core.jit import inline_kernel, kernel
+from cem_core.jit import borrow, inline_kernel, kernel
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
 N_EV = 8
@@ -63,6 +63,7 @@ def scatter_pairs(pi, pj, hist, res, fc, x, r, F, T, tally, events, n_events, st
 
     Returns the OR of the rows' status bits.
     """
+    hist, res, fc = borrow((hist, res, fc))
     st = 0
     for k in range(pi.shape[0]):
         out = res[k]
@@ -142,6 +143,7 @@ def scatter_walls(
 
     tally = [U, diss, count, bonded, broken, external work of moving walls [erg]].
     """
+    hist, res, fc = borrow((hist, res, fc))
     st = 0
     for k in range(ei.shape[0]):
         out = res[k]

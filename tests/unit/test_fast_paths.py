@@ -1,0 +1,143 @@
+"""The speed paths of the contact rows, each against the slow form it replaces.
+
+* ``sin_one_minus_cos``: the Taylor series for |theta| <= SERIES_MAX against 60-digit
+  decimal values, and continuous across the switch to libm;
+* ``angle_between``: the atan series for |y| <= x/100 against 60-digit decimal atan, and
+  libm's atan2 beyond;
+* ``borrow``: views that share memory, leave non-array members alone and leak nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from decimal import Decimal, getcontext
+
+import numpy as np
+import pytest
+from numba.core.runtime import _nrt_python as _nrt
+from numba.core.runtime import rtsys
+
+from cem_core.contact.pair import SERIES_MAX, angle_between, sin_one_minus_cos
+from cem_core.jit import borrow, kernel
+
+getcontext().prec = 60
+ULP = 2.0**-52
+
+
+def _series(t: Decimal, first: Decimal, ratio) -> Decimal:
+    total, term, k = Decimal(0), first, 1
+    while abs(term) > Decimal(10) ** -70 * (abs(total) + Decimal(10) ** -300):
+        total += term
+        term = ratio(term, k)
+        k += 1
+    return total
+
+
+def dec_sin(theta: float) -> Decimal:
+    t = Decimal(theta)
+    return _series(t, t, lambda term, k: -term * t * t / ((2 * k) * (2 * k + 1)))
+
+
+def dec_omc(theta: float) -> Decimal:
+    t = Decimal(theta)
+    return _series(t, t * t / 2, lambda term, k: -term * t * t / ((2 * k + 1) * (2 * k + 2)))
+
+
+def dec_atan(t: Decimal) -> Decimal:
+    """atan(t) for |t| <= 1/100 (alternating series)."""
+    return _series(t, t, lambda term, k: -term * t * t * (2 * k - 1) / (2 * k + 1))
+
+
+@kernel
+def _sin_omc(theta):
+    return sin_one_minus_cos(theta)
+
+
+@kernel
+def _angle(y, x):
+    return angle_between(y, x)
+
+
+def _rel(a: float, exact: Decimal) -> float:
+    return float(abs((Decimal(a) - exact) / exact))
+
+
+THETAS = [1e-12, 3e-9, 1e-6, 2.5e-4, 0.01, 0.05, 0.0999, SERIES_MAX]
+
+
+@pytest.mark.parametrize("theta", THETAS + [-t for t in THETAS])
+def test_series_matches_the_decimal_values_to_round_off(theta: float) -> None:
+    s, omc = _sin_omc(theta)
+    assert _rel(s, dec_sin(theta)) <= 2 * ULP
+    assert _rel(omc, dec_omc(theta)) <= 2 * ULP
+
+
+@pytest.mark.parametrize("theta", [0.1000001, 0.3, 1.0, 3.0, -0.5, 10.0])
+def test_beyond_the_series_it_is_two_sin_squared_of_the_half_angle(theta: float) -> None:
+    s, omc = _sin_omc(theta)
+    assert s == math.sin(theta)
+    assert omc == 2.0 * math.sin(0.5 * theta) ** 2
+
+
+def test_no_step_at_the_switch() -> None:
+    below = _sin_omc(SERIES_MAX)
+    above = _sin_omc(math.nextafter(SERIES_MAX, 1.0))
+    assert below[0] == pytest.approx(above[0], rel=4 * ULP, abs=0.0)
+    assert below[1] == pytest.approx(above[1], rel=4 * ULP, abs=0.0)
+
+
+def test_zero_angle_is_exact() -> None:
+    assert _sin_omc(0.0) == (0.0, 0.0)
+    assert _angle(0.0, 1.0) == 0.0
+
+
+@pytest.mark.parametrize("t", [1e-15, -3e-9, 1e-5, 0.004, -0.0099, 0.01])
+@pytest.mark.parametrize("x", [1.0, 0.7, 1e-3])
+def test_atan_series_matches_the_decimal_value(t: float, x: float) -> None:
+    y = t * x
+    got = _angle(y, x)
+    exact = dec_atan(Decimal(y) / Decimal(x))
+    assert _rel(got, exact) <= 3 * ULP
+
+
+@pytest.mark.parametrize(
+    ("y", "x"), [(0.0101, 1.0), (0.5, 0.5), (1.0, 0.0), (0.3, -0.9), (-0.001, -1.0), (-1, 1e-9)]
+)
+def test_outside_the_series_it_is_atan2(y: float, x: float) -> None:
+    assert _angle(y, x) == math.atan2(y, x)
+
+
+@kernel
+def _borrowed_fill(pack, value):
+    (a, (b, scale, n)) = borrow(pack)
+    for k in range(a.shape[0]):
+        a[k] = value
+    for k in range(b.shape[0]):
+        b[k, 0] = scale * n
+    return a.sum() + b[:, 0].sum()
+
+
+def test_borrowed_views_share_memory_and_pass_scalars_through() -> None:
+    a = np.zeros(5)
+    b = np.zeros((3, 2))
+    total = _borrowed_fill((a, (b, 2.5, 4)), 1.5)
+    assert np.all(a == 1.5) and np.all(b[:, 0] == 10.0) and np.all(b[:, 1] == 0.0)
+    assert total == 5 * 1.5 + 3 * 10.0
+
+
+def test_borrow_leaks_nothing() -> None:
+    a = np.zeros(1000)
+    b = np.zeros((10, 2))
+    _borrowed_fill((a, (b, 1.0, 1)), 0.0)
+    _nrt.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats()
+        for _ in range(200):
+            _borrowed_fill((a, (b, 1.0, 1)), 0.0)
+        after = rtsys.get_allocation_stats()
+    finally:
+        _nrt.memsys_disable_stats()
+    assert after.alloc - before.alloc == after.free - before.free
+    assert after.mi_alloc - before.mi_alloc == after.mi_free - before.mi_free
+    assert sys.getrefcount(a) == 2  # our name and getrefcount's argument: nothing kept
