@@ -52,14 +52,20 @@ def case_of_duration(seconds: float) -> dict[str, Any]:
 def _direct_run(case: dict[str, Any]) -> tuple[float, float]:
     """``cem_core.run`` of ``case`` in a fresh interpreter with a worker's environment and
     priority (nice 10): (wall time of the whole process, of the run itself) in seconds."""
-    code = ("import json,sys,tempfile,pathlib;from cem_core import run,load_case;"
-            "c=load_case(json.loads(sys.stdin.read()));d=pathlib.Path(tempfile.mkdtemp());"
-            "print(run(c,d/'t.h5').wall_time_s)")
+    code = (
+        "import json,sys,tempfile,pathlib;from cem_core import run,load_case;"
+        "c=load_case(json.loads(sys.stdin.read()));d=pathlib.Path(tempfile.mkdtemp());"
+        "print(run(c,d/'t.h5').wall_time_s)"
+    )
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     t0 = time.perf_counter()
-    out = subprocess.run(["nice", "-n", "10", sys.executable, "-c", code],
-                         input=json.dumps(case).encode(),
-                         check=True, capture_output=True, env=env)
+    out = subprocess.run(
+        ["nice", "-n", "10", sys.executable, "-c", code],
+        input=json.dumps(case).encode(),
+        check=True,
+        capture_output=True,
+        env=env,
+    )
     return time.perf_counter() - t0, float(out.stdout.decode().split()[-1])
 
 
@@ -69,8 +75,9 @@ def submit(c: httpx.Client, case: dict[str, Any]) -> str:
     return str(r.json()["jobID"])
 
 
-def wait(c: httpx.Client, job_id: str, statuses: tuple[str, ...], poll: float,
-         timeout: float = 600) -> float:
+def wait(
+    c: httpx.Client, job_id: str, statuses: tuple[str, ...], poll: float, timeout: float = 600
+) -> float:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if c.get(f"/jobs/{job_id}").json()["status"] in statuses:
@@ -81,8 +88,9 @@ def wait(c: httpx.Client, job_id: str, statuses: tuple[str, ...], poll: float,
 
 def bench(short_s: float, long_s: float) -> dict[str, Any]:
     data = Path(tempfile.mkdtemp(prefix="cem-bench-"))
-    server = Server(data, env={"CEM_WORKERS": "2", "CEM_POLL_S": "0.1",
-                               "CEM_NUMBA_THREADS": "1"}).start()
+    server = Server(
+        data, env={"CEM_WORKERS": "2", "CEM_POLL_S": "0.1", "CEM_NUMBA_THREADS": "1"}
+    ).start()
     out: dict[str, Any] = {}
     try:
         with server.client() as c:
@@ -95,8 +103,11 @@ def bench(short_s: float, long_s: float) -> dict[str, Any]:
                 job = submit(c, warm)
                 lat.append(wait(c, job, ("running", "successful"), 0.002) - t0)
                 wait(c, job, ("successful",), 0.1)
-            out["submit_to_running_ms"] = {"median": 1e3 * statistics.median(lat),
-                                           "max": 1e3 * max(lat), "n": len(lat)}
+            out["submit_to_running_ms"] = {
+                "median": 1e3 * statistics.median(lat),
+                "max": 1e3 * max(lat),
+                "n": len(lat),
+            }
             long_case = case_of_duration(long_s)
             time.sleep(3.0)
             jobs = [submit(c, long_case), submit(c, long_case)]
@@ -121,51 +132,59 @@ def bench(short_s: float, long_s: float) -> dict[str, Any]:
                 inner.append(float(summary["wall_time_s"]))
             svc, run_in_worker = statistics.median(served), statistics.median(inner)
             proc, run_direct = (statistics.median(d[k] for d in direct) for k in (0, 1))
-            out["overhead"] = {"service_s": svc, "run_in_worker_s": run_in_worker,
-                               "direct_process_s": proc, "direct_run_s": run_direct,
-                               "fraction": svc / run_in_worker - 1,
-                               "vs_direct_process": svc / proc - 1}
+            out["overhead"] = {
+                "service_s": svc,
+                "run_in_worker_s": run_in_worker,
+                "direct_process_s": proc,
+                "direct_run_s": run_direct,
+                "fraction": svc / run_in_worker - 1,
+                "vs_direct_process": svc / proc - 1,
+            }
     finally:
         server.stop()
-    out["machine"] = (f"{platform.machine()}, {os.cpu_count()} cores, "
-                      f"Python {platform.python_version()}, load average "
-                      f"{os.getloadavg()[0]:.1f} at the end (a shared machine)")
+    out["machine"] = (
+        f"{platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, load average "
+        f"{os.getloadavg()[0]:.1f} at the end (a shared machine)"
+    )
     return out
 
 
 def write_results(res: dict[str, Any]) -> None:
     path = ROOT / "benchmarks" / "RESULTS.md"
     lat, st, ov = res["submit_to_running_ms"], res["status_ms"], res["overhead"]
-    section = "\n".join([
-        BEGIN,
-        "## Job service (`python benchmarks/service.py --write`)",
-        "",
-        f"Machine: {res['machine']}; local executor, 2 workers with warm spares, real uvicorn.",
-        "",
-        "| measure | value | target |",
-        "| --- | --- | --- |",
-        f"| submit → running, warm worker (median / max of {lat['n']}) | "
-        f"{lat['median']:.0f} / {lat['max']:.0f} ms | < 200 ms |",
-        f"| `GET /jobs/{{id}}` while 2 jobs run, p50 / p95 of {st['n']} | "
-        f"{st['p50']:.1f} / {st['p95']:.1f} ms | p95 < 20 ms |",
-        f"| overhead on a {ov['run_in_worker_s']:.1f} s job: submit → successful "
-        f"{ov['service_s']:.2f} s vs the run's own wall time {ov['run_in_worker_s']:.2f} s | "
-        f"{100 * ov['fraction']:.1f} % | < 2 % |",
-        f"| same job against `cem_core.run` in a fresh process ({ov['direct_process_s']:.2f} s,"
-        f" of which run {ov['direct_run_s']:.2f} s) | {100 * ov['vs_direct_process']:+.1f} % "
-        "| |",
-        "",
-        "The overhead row is the service's own share: queueing, hand-off to the warm worker, "
-        "outputs, hashes, fsync and the client's view of the end (polling every 50 ms). The "
-        "last row compares two moments of a shared machine: the run itself took "
-        f"{ov['run_in_worker_s']:.2f} s in the worker and {ov['direct_run_s']:.2f} s directly, "
-        "so most of that difference is the other load, not the service. Workers run at nice "
-        "10, and so does the direct run here.",
-        END,
-    ])
+    section = "\n".join(
+        [
+            BEGIN,
+            "## Job service (`python benchmarks/service.py --write`)",
+            "",
+            f"Machine: {res['machine']}; local executor, 2 workers with warm spares, real uvicorn.",
+            "",
+            "| measure | value | target |",
+            "| --- | --- | --- |",
+            f"| submit → running, warm worker (median / max of {lat['n']}) | "
+            f"{lat['median']:.0f} / {lat['max']:.0f} ms | < 200 ms |",
+            f"| `GET /jobs/{{id}}` while 2 jobs run, p50 / p95 of {st['n']} | "
+            f"{st['p50']:.1f} / {st['p95']:.1f} ms | p95 < 20 ms |",
+            f"| overhead on a {ov['run_in_worker_s']:.1f} s job: submit → successful "
+            f"{ov['service_s']:.2f} s vs the run's own wall time {ov['run_in_worker_s']:.2f} s | "
+            f"{100 * ov['fraction']:.1f} % | < 2 % |",
+            f"| same job against `cem_core.run` in a fresh process ({ov['direct_process_s']:.2f} s,"
+            f" of which run {ov['direct_run_s']:.2f} s) | {100 * ov['vs_direct_process']:+.1f} % "
+            "| |",
+            "",
+            "The overhead row is the service's own share: queueing, hand-off to the warm worker, "
+            "outputs, hashes, fsync and the client's view of the end (polling every 50 ms). The "
+            "last row compares two moments of a shared machine: the run itself took "
+            f"{ov['run_in_worker_s']:.2f} s in the worker and {ov['direct_run_s']:.2f} s directly, "
+            "so most of that difference is the other load, not the service. Workers run at nice "
+            "10, and so does the direct run here.",
+            END,
+        ]
+    )
     text = path.read_text() if path.exists() else "# Benchmark results\n"
     if BEGIN in text and END in text:
-        text = text[:text.index(BEGIN)] + section + text[text.index(END) + len(END):]
+        text = text[: text.index(BEGIN)] + section + text[text.index(END) + len(END) :]
     else:
         text = text.rstrip() + "\n\n" + section + "\n"
     path.write_text(text)

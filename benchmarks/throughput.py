@@ -281,7 +281,7 @@ def _constants(cohesion: float) -> dict[str, float]:
 def scene_case(
     state: dict, steps: int, *, walls: bool, gravity: bool, cohesion: float, outputs: bool
 ) -> dict[str, Any]:
-    x, r, width = state["x0"], state["r"], float(state["width"])
+    x, r, width = state["x"], state["r"], float(state["width"])
     case: dict[str, Any] = {
         "name": "throughput-scene",
         "dt": DT,
@@ -311,73 +311,81 @@ def scene_case(
     return case
 
 
-def _bare_advance(state: dict, steps: int) -> float:
-    """Simulation.advance on the scene with everything absent (no walls, g = 0, c = 0)."""
-    from common import make_sim
+MODEL_VARIANTS = [
+    ("full scene: walls, gravity, c = 1e5, outputs on", True, True, COHESION, True),
+    ("without walls", False, True, COHESION, True),
+    ("with c = 0", True, True, 0.0, True),
+    ("outputs (frames, energy, contacts, events) off", True, True, COHESION, False),
+    ("everything absent: no walls, g = 0, c = 0, outputs off", False, False, 0.0, False),
+]
 
-    _threads(1)
-    sim = make_sim(
-        state["x0"], state["r"], float(state["width"]), cohesion=0.0, walls=False, gravity=False
-    )
-    sim.advance(1)
-    t = time.perf_counter()
-    sim.advance(steps - 1)
-    return time.perf_counter() - t
+
+class _AdvanceClock:
+    """Times every ``Simulation.advance`` call while installed (the stepping kernels)."""
+
+    def __init__(self) -> None:
+        from cem_core.dynamics.system import Simulation
+
+        self.cls = Simulation
+        self.inner = Simulation.advance
+        self.seconds = 0.0
+
+    def __enter__(self) -> _AdvanceClock:
+        inner = self.inner
+
+        def timed(sim: Any, n_steps: int) -> int:
+            t = time.perf_counter()
+            try:
+                return inner(sim, n_steps)
+            finally:
+                self.seconds += time.perf_counter() - t
+
+        self.cls.advance = timed  # type: ignore[method-assign]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.cls.advance = self.inner  # type: ignore[method-assign]
 
 
 def model_only(n: int, settle: int, steps: int, reps: int) -> list[list[Any]]:
+    """Each variant through ``cem_core.run``: its stepping loop, the time inside the
+    stepping kernels (``Simulation.advance``) in the same run, and the start-up."""
     from cem_core import run
 
     state = settled_state(n, settle)
-    variants = [
-        ("full scene: walls, gravity, c = 1e5, outputs on", True, True, COHESION, True),
-        ("without walls", False, True, COHESION, True),
-        ("with c = 0", True, True, 0.0, True),
-        ("outputs (frames, energy, contacts, events) off", True, True, COHESION, False),
-        ("everything absent: no walls, g = 0, c = 0, outputs off", False, False, 0.0, False),
-    ]
-    times: dict[str, float] = {}
+    out = []
+    loops: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for label, walls, gravity, cohesion, outputs in variants:
+        for label, walls, gravity, cohesion, outputs in MODEL_VARIANTS:
             case = scene_case(
                 state, steps, walls=walls, gravity=gravity, cohesion=cohesion, outputs=outputs
             )
-            best = math.inf
-            best_cpu = math.inf
+            best = None
             for k in range(reps):
-                cpu = time.process_time()
-                summary = run(case, Path(tmp) / f"s{k}.h5")
-                best_cpu = min(best_cpu, time.process_time() - cpu)
-                best = min(best, summary.wall_time_s)
-            times[label] = (best, best_cpu)
-            print(f"  {label}: {best:.3f} s ({best_cpu:.3f} s CPU) for {steps} steps")
-    bare = (math.inf, math.inf)
-    for _ in range(reps):
-        cpu = time.process_time()
-        wall = _bare_advance(state, steps)
-        bare = (min(bare[0], wall), min(bare[1], time.process_time() - cpu))
-    full = times[variants[0][0]]
-    rows = []
-    for label, *_ in variants:
-        t = times[label]
-        part = (
-            ""
-            if label == variants[0][0]
-            else f"{(full[0] - t[0]) / full[0] * 100:+.1f}% "
-            f"({(full[1] - t[1]) / full[1] * 100:+.1f}% CPU)"
-        )
-        rows.append([label, f"{t[0]:.3f}", f"{t[1]:.3f}", part])
-    absent = times[variants[-1][0]]
-    rows.append(
-        [
-            "bare Simulation.advance (no walls, g = 0, c = 0; no runner)",
-            f"{bare[0]:.3f}",
-            f"{bare[1]:.3f}",
-            f"runner overhead with all absent: {(absent[0] - bare[0]) / bare[0] * 100:+.1f}% "
-            f"({(absent[1] - bare[1]) / bare[1] * 100:+.1f}% CPU)",
-        ]
-    )
-    return rows
+                with _AdvanceClock() as clock:
+                    t = time.perf_counter()
+                    summary = run(case, Path(tmp) / f"s{k}.h5")
+                    total = time.perf_counter() - t
+                if best is None or summary.wall_time_s < best[0]:
+                    best = (summary.wall_time_s, clock.seconds, total)
+            loop, stepping, total = best  # type: ignore[misc]
+            loops[label] = loop
+            share = (loop - stepping) / loop * 100
+            verdict = "" if outputs else (" (<= 2%)" if share <= 2.0 else " (**> 2%**)")
+            out.append(
+                [
+                    label,
+                    f"{loop / steps * 1e3:.3f}",
+                    f"{stepping / steps * 1e3:.3f}",
+                    f"{share:.2f}%{verdict}",
+                    f"{total - loop:.3f}",
+                ]
+            )
+            print("  " + " | ".join(out[-1]))
+    full = loops[MODEL_VARIANTS[0][0]]
+    for row, (label, *_) in zip(out, MODEL_VARIANTS, strict=True):
+        row.append("" if row is out[0] else f"{(full - loops[label]) / full * 100:+.1f}%")
+    return out
 
 
 # -- 4. where a step's time goes -------------------------------------------------------------
@@ -718,14 +726,32 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "### Model only what a scene requires",
         "",
-        f"The N = {n_mid:,} packing (from its preloaded positions, no history) through "
-        f"`cem_core.run` for {steps} steps, serial, output every 50 steps; "
-        "`RunSummary.wall_time_s` and the process CPU time of `run` (scene build and "
-        f"file set-up included), best of {1 if a.quick else 3}. 'Part' is (full - variant) "
-        "/ full: the share of the full run that the part cost. On a shared machine the CPU "
-        "column is the steadier one.",
+        f"The N = {n_mid:,} packing at its settled positions (at rest, no history), serial, "
+        f"{steps} steps through `cem_core.run`, output every 50 steps, best of "
+        f"{1 if a.quick else 3} (by loop time). 'Loop' is the run's stepping loop "
+        "(`RunSummary.wall_time_s`: steps, samples, guards); 'in the kernels' is the time "
+        "spent inside `Simulation.advance` during that same loop, so the difference is the "
+        "runner's own work, measured in one run and free of the machine's noise (single "
+        "timings of the same work spread by up to 40% here). With outputs on that share is "
+        "mostly writing them; with outputs off it is all that the absent parts and the runner "
+        "cost (target <= 2%). Absent parts cost nothing inside the kernels: no walls is a "
+        "zero-row wall table that is never entered, c = 0 skips the tension path of the law, "
+        "g = 0 adds a zero. Start-up is the rest of the `run` call (validation, scene build, "
+        "HDF5 set-up, final write). 'Part' is (full - variant) / full of the loop: what a part "
+        "costs when present, on a scene whose motion changes with it (without side walls the "
+        "heap spreads).",
         "",
-        table(["variant", "wall [s]", "CPU [s]", "part"], mod),
+        table(
+            [
+                "variant",
+                "loop [ms/step]",
+                "in the kernels [ms/step]",
+                "runner's share of the loop",
+                "start-up [s]",
+                "part",
+            ],
+            mod,
+        ),
         "",
         "### Compile time",
         "",

@@ -167,7 +167,8 @@ class Simulation:
         self.wall_ref = self.walls.a.copy()
         rows = len(self.pairs.a) + len(self.wall_rows.a)
         self._drain()
-        self._ev = np.zeros((max(4096, 4 * rows), N_EV))
+        if self._ev.shape[0] < 4 * rows:  # the step loop writes a row before it is read
+            self._ev = np.empty((2 * max(4096, 4 * rows), N_EV))
         self.rebuilds += 1
 
     def _drain(self) -> None:

@@ -65,14 +65,36 @@ class ContactTable:
         return (self.hist[:, H_FLAGS].astype(np.int64) & FLAG_ACTIVE) != 0
 
     def rebuilt(self, new_keys: np.ndarray) -> ContactTable:
-        """A table over ``new_keys`` ∪ active rows, with history carried over by key."""
+        """A table over ``new_keys`` ∪ active rows; history and last results carried over
+        by key, new rows zero."""
         old = self.keys
         keys = merge_pairs(old, self.active, new_keys)
-        table = ContactTable.from_keys(keys, self.n_b)
         rows = map_rows(old, keys)
-        keep = rows >= 0
-        table.hist[keep] = self.hist[rows[keep]]
+        k = len(keys)
+        table = ContactTable(
+            a=keys // max(self.n_b, 1),
+            b=keys % max(self.n_b, 1),
+            hist=np.empty((k, N_HIST)),
+            res=np.empty((k, N_RES)),
+            fc=np.zeros((k, N_FC)),
+            n_b=self.n_b,
+        )
+        carry_rows(rows, self.hist, table.hist)
+        carry_rows(rows, self.res, table.res)
         return table
+
+
+@kernel
+def carry_rows(rows, src, dst):
+    """dst[k] = src[rows[k]] where rows[k] >= 0, else zeros (one pass, no temporaries)."""
+    for k in range(rows.shape[0]):
+        q = rows[k]
+        if q >= 0:
+            for c in range(dst.shape[1]):
+                dst[k, c] = src[q, c]
+        else:
+            for c in range(dst.shape[1]):
+                dst[k, c] = 0.0
 
 
 @kernel
