@@ -428,26 +428,14 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                 ev = np.zeros((4 * len(p.a) + 16, 8))
                 nev = np.zeros(1, np.int64)
                 F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
-                sargs = (
-                    p.a,
-                    p.b,
-                    hist,
-                    args[0][3],
-                    args[0][4],
-                    sim.x,
-                    sim.radius,
-                    F,
-                    T,
-                    tally,
-                    ev,
-                    nev,
-                    0.0,
-                    0.0,
-                )
+                res, fc = args[0][3], args[0][4]
+                start, entries = p.by_element
+                targs = (p.a, p.b, hist, res, sim.x, sim.radius, tally, ev, nev, 0.0, 0.0)
 
                 def sc() -> None:
                     nev[0] = 0  # noqa: B023
-                    scatter.scatter_pairs(*sargs)  # noqa: B023
+                    scatter.gather_pairs_serial(start, entries, res, fc, F, T)  # noqa: B023
+                    scatter.tally_pairs(*targs)  # noqa: B023
 
                 sc_t = best(sc)
             except (TypeError, AttributeError, numba.core.errors.TypingError) as exc:
@@ -705,7 +693,8 @@ def main(argv: list[str] | None = None) -> int:
         "### Where a step's time goes (N = 1e4, serial)",
         "",
         "The contact-row kernel (`pair_rows_serial`: geometry, the law, history) and the "
-        "serial scatter timed alone on the same rows, against `advance(1)` (CPU time, best "
+        "force gather and tally (`gather_pairs_serial`, `tally_pairs`) timed alone on "
+        "the same rows, against `advance(1)` (CPU time, best "
         "of 5 x 5 calls); the rest is the wall rows, the integration and the guards.",
         "",
         table(
@@ -715,7 +704,7 @@ def main(argv: list[str] | None = None) -> int:
                 "step [ms]",
                 "pair rows [ms]",
                 "ns per row",
-                "scatter [ms]",
+                "gather + tally [ms]",
                 "rest [ms]",
                 "rows / active",
             ],

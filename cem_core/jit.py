@@ -138,7 +138,9 @@ def borrow(typingctx: Any, value: nbtypes.Type) -> Any:
     time (about 50 atomic operations per row, measured with perf). A borrowed view has no
     owner to count, so those operations vanish. It is valid while the caller's own
     reference keeps the memory alive, so kernels borrow their arguments on entry and never
-    return or store a borrowed array.
+    return or store a borrowed array. Serial kernels only: inside a ``parallel=True``
+    kernel, Numba 0.68's parallel lowering sends a prange loop's stores to an array borrowed
+    there into a copy, so parallel kernels take arrays that their serial caller borrowed.
     """
 
     def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:

@@ -290,6 +290,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
 def pair_block(lo, hi, table, kin, body, pp, opts, work):
     """Pair rows lo <= k < hi with one scratch row ``work`` (the rows are inlined here: a
     call per row, passing a dozen arrays, cost about a quarter of the row's time)."""
+    table, kin, body, pp, work = borrow((table, kin, body, pp, work))
     for k in range(lo, hi):
         pair_row(k, table, kin, body, pp, opts, work)
 
@@ -297,13 +298,17 @@ def pair_block(lo, hi, table, kin, body, pp, opts, work):
 @kernel
 def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
     """Element-wall rows lo <= k < hi, like :func:`pair_block`."""
+    table, kin, body, pw, walls, work = borrow((table, kin, body, pw, walls, work))
     for k in range(lo, hi):
         wall_row(k, table, kin, body, pw, walls, opts, work)
 
 
 def _pair_rows(table, kin, body, pp, opts, work):
-    """All pair rows, in one block of consecutive rows per row of ``work`` (its scratch)."""
-    table, kin, body, pp, work = borrow((table, kin, body, pp, work))
+    """All pair rows, in one block of consecutive rows per row of ``work`` (its scratch).
+
+    The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
+    Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
+    """
     n = table[0].shape[0]
     size = (n + work.shape[0] - 1) // work.shape[0]
     for b in prange(work.shape[0]):
@@ -312,7 +317,6 @@ def _pair_rows(table, kin, body, pp, opts, work):
 
 def _wall_rows(table, kin, body, pw, walls, opts, work):
     """All element-wall rows, blocked like :func:`_pair_rows`."""
-    table, kin, body, pw, walls, work = borrow((table, kin, body, pw, walls, work))
     n = table[0].shape[0]
     size = (n + work.shape[0] - 1) // work.shape[0]
     for b in prange(work.shape[0]):

@@ -2,8 +2,9 @@
 
 One step, in this order (written once, here):
 
-1. zero F, T; contact rows (pairs, then walls) -> law -> per-row forces (``contacts``);
-2. serial scatter onto elements and walls, break/slip events (``scatter``);
+1. contact rows (pairs, then walls) -> law -> per-row forces (``contacts``);
+2. pair forces gathered per element, then the wall rows, tallies, break/slip events
+   (``scatter``);
 3. external loads F_ext(t) = F0 * ramp(t);
 4. kick: v(n+1/2) = v(n-1/2) + dt a(n) (translation and rotation), then constraints;
 5. energy snapshot at time n (velocities averaged over the two half steps);
@@ -28,8 +29,13 @@ from cem_core.dynamics.contacts import (
     wall_rows_parallel,
     wall_rows_serial,
 )
-from cem_core.dynamics.scatter import scatter_pairs, scatter_walls
-from cem_core.jit import borrow, inline_kernel, kernel
+from cem_core.dynamics.scatter import (
+    gather_pairs_parallel,
+    gather_pairs_serial,
+    scatter_walls,
+    tally_pairs,
+)
+from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
 
 FIX_X, FIX_Y, FIX_ROT, PRESCRIBED = 1, 2, 4, 8
 
@@ -64,6 +70,65 @@ def _loads(loads, F, T, t, v, dt, work_rate_only):
     return p
 
 
+def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
+    """Steps 4-6 for every element; e_el[i] = (kinetic, rotational, -gravitational energy
+    at time n, constraint work of the step) [erg], summed by the caller in element order.
+    Returns (elements moved beyond skin/2 since the rebuild, elements not finite)."""
+    x, v, alpha, omega, x_ref = state
+    m, inertia = fixed
+    c_mask, c_vel = cons
+    moved = 0
+    bad = 0
+    for i in prange(x.shape[0]):
+        vx0 = v[i, 0]
+        vy0 = v[i, 1]
+        w0 = omega[i]
+        vx = vx0 + dt * (F[i, 0] / m[i] + g[0])
+        vy = vy0 + dt * (F[i, 1] / m[i] + g[1])
+        wz = w0 + dt * T[i] / inertia[i]
+        mask = c_mask[i]
+        w_cons = 0.0
+        if mask:
+            vx_c = _constrain(mask, c_vel[i, 0], vx, FIX_X)
+            vy_c = _constrain(mask, c_vel[i, 1], vy, FIX_Y)
+            wz_c = _constrain(mask, c_vel[i, 2], wz, FIX_ROT)
+            # work of the reaction that enforces the constraint
+            w_cons = m[i] * (
+                (vx_c - vx) * 0.5 * (vx0 + vx_c) + (vy_c - vy) * 0.5 * (vy0 + vy_c)
+            ) + inertia[i] * (wz_c - wz) * 0.5 * (w0 + wz_c)
+            vx, vy, wz = vx_c, vy_c, wz_c
+        ax = 0.5 * (vx0 + vx)
+        ay = 0.5 * (vy0 + vy)
+        aw = 0.5 * (w0 + wz)
+        e_el[i, 0] = 0.5 * m[i] * (ax * ax + ay * ay)
+        e_el[i, 1] = 0.5 * inertia[i] * aw * aw
+        e_el[i, 2] = m[i] * (g[0] * x[i, 0] + g[1] * x[i, 1])
+        e_el[i, 3] = w_cons
+        v[i, 0] = vx
+        v[i, 1] = vy
+        omega[i] = wz
+        x[i, 0] += dt * vx
+        x[i, 1] += dt * vy
+        alpha[i] += dt * wz
+        ddx = x[i, 0] - x_ref[i, 0]
+        ddy = x[i, 1] - x_ref[i, 1]
+        if ddx * ddx + ddy * ddy > half_skin_sq:
+            moved += 1
+        if not (
+            math.isfinite(x[i, 0])
+            and math.isfinite(x[i, 1])
+            and math.isfinite(wz)
+            and math.isfinite(vx)
+            and math.isfinite(vy)
+        ):
+            bad += 1
+    return moved, bad
+
+
+kick_drift_serial = kernel(_kick_drift)
+kick_drift_parallel = parallel_kernel(_kick_drift)
+
+
 @kernel
 def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, parallel):
     """Run up to n_steps leapfrog steps; return (steps done, status bits).
@@ -72,15 +137,17 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
            (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2))
     fixed  (r [cm], m [g], inertia [g cm^2], species)
     walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
-    ee     (pi, pj, hist, res, fc, pp): element-element table and parameters [S,S,6]
+    ee     (pi, pj, hist, res, fc, pp, start, entries): element-element table, parameters
+           [S,S,6] and the table's rows per element (``ContactTable.by_element``)
     ew     (ei, wi, hist, res, fc, pw): element-wall table and parameters [S,W,6]
     consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], skin [cm])
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
     cons   (mask (N,), velocity (N,3))
     ev     (events (E,8), count (1,))
-    acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, law.WORK)): scratch and running
-           sums; energy[E_DISS] and energy[E_WORK] accumulate over the whole run; the
-           contact rows run in B blocks, each with its own scratch row of ``work``.
+    acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, law.WORK), e_el (N,4)):
+           scratch and running sums; energy[E_DISS] and energy[E_WORK] accumulate over the
+           whole run; the contact rows run in B blocks, each with its own scratch row of
+           ``work``; e_el holds each element's energies of the step (``_kick_drift``).
     """
     state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
         (state, fixed, walls, ee, ew, loads, cons, ev, acc)
@@ -88,12 +155,11 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     x, v, alpha, omega, clock, x_ref, wall_ref = state
     r, m, inertia, species = fixed
     w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls
-    pi, pj, p_hist, p_res, p_fc, pp = ee
+    pi, pj, p_hist, p_res, p_fc, pp, p_start, p_entries = ee
     ei, wi, w_hist, w_res, w_fc, pw = ew
     g, dt, n_sample, variant, use_c0, theta_max, skin = consts
     events, n_events = ev
-    F, T, tally, energy, work = acc
-    c_mask, c_vel = cons
+    F, T, tally, energy, work, e_el = acc
     opts = (dt, n_sample, variant, use_c0, theta_max)
     wall_geo = (w_a, w_n, w_t, w_len, w_v, w_on)
     kin = (x, v, alpha)
@@ -109,8 +175,6 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             break
         t = clock[0]
         step = clock[1]
-        F[:, :] = 0.0
-        T[:] = 0.0
         w_force[:, :] = 0.0
         w_load[:] = 0.0
         tally[:] = 0.0
@@ -118,11 +182,14 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             table = (pi, pj, p_hist, p_res, p_fc)
             if parallel:
                 pair_rows_parallel(table, kin, body, pp, opts, work)
+                gather_pairs_parallel(p_start, p_entries, p_res, p_fc, F, T)
             else:
                 pair_rows_serial(table, kin, body, pp, opts, work[:1])
-            st |= scatter_pairs(
-                pi, pj, p_hist, p_res, p_fc, x, r, F, T, tally, events, n_events, step, t
-            )
+                gather_pairs_serial(p_start, p_entries, p_res, p_fc, F, T)
+            st |= tally_pairs(pi, pj, p_hist, p_res, x, r, tally, events, n_events, step, t)
+        else:
+            F[:, :] = 0.0
+            T[:] = 0.0
         if ei.shape[0] > 0:
             table = (ei, wi, w_hist, w_res, w_fc)
             if parallel:
@@ -153,53 +220,27 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         has_loads = loads[0].shape[0] > 0
         if has_loads:
             _loads(loads, F, T, t, v, dt, False)
+        kd_state = (x, v, alpha, omega, x_ref)
+        if parallel:
+            n_moved, n_bad = kick_drift_parallel(
+                kd_state, (m, inertia), g, dt, cons, F, T, e_el, half_skin_sq
+            )
+        else:
+            n_moved, n_bad = kick_drift_serial(
+                kd_state, (m, inertia), g, dt, cons, F, T, e_el, half_skin_sq
+            )
+        moved = n_moved > 0
+        if n_bad > 0:
+            st |= status.NON_FINITE
         ke = 0.0
         re = 0.0
         pe = 0.0
         w_cons = 0.0
-        moved = False
         for i in range(n):
-            vx0 = v[i, 0]
-            vy0 = v[i, 1]
-            w0 = omega[i]
-            vx = vx0 + dt * (F[i, 0] / m[i] + g[0])
-            vy = vy0 + dt * (F[i, 1] / m[i] + g[1])
-            wz = w0 + dt * T[i] / inertia[i]
-            mask = c_mask[i]
-            if mask:
-                vx_c = _constrain(mask, c_vel[i, 0], vx, FIX_X)
-                vy_c = _constrain(mask, c_vel[i, 1], vy, FIX_Y)
-                wz_c = _constrain(mask, c_vel[i, 2], wz, FIX_ROT)
-                # work of the reaction that enforces the constraint
-                w_cons += m[i] * (
-                    (vx_c - vx) * 0.5 * (vx0 + vx_c) + (vy_c - vy) * 0.5 * (vy0 + vy_c)
-                )
-                w_cons += inertia[i] * (wz_c - wz) * 0.5 * (w0 + wz_c)
-                vx, vy, wz = vx_c, vy_c, wz_c
-            ax = 0.5 * (vx0 + vx)
-            ay = 0.5 * (vy0 + vy)
-            aw = 0.5 * (w0 + wz)
-            ke += 0.5 * m[i] * (ax * ax + ay * ay)
-            re += 0.5 * inertia[i] * aw * aw
-            pe -= m[i] * (g[0] * x[i, 0] + g[1] * x[i, 1])
-            v[i, 0] = vx
-            v[i, 1] = vy
-            omega[i] = wz
-            x[i, 0] += dt * vx
-            x[i, 1] += dt * vy
-            alpha[i] += dt * wz
-            ddx = x[i, 0] - x_ref[i, 0]
-            ddy = x[i, 1] - x_ref[i, 1]
-            if ddx * ddx + ddy * ddy > half_skin_sq:
-                moved = True
-            if not (
-                math.isfinite(x[i, 0])
-                and math.isfinite(x[i, 1])
-                and math.isfinite(wz)
-                and math.isfinite(vx)
-                and math.isfinite(vy)
-            ):
-                st |= status.NON_FINITE
+            ke += e_el[i, 0]
+            re += e_el[i, 1]
+            pe -= e_el[i, 2]
+            w_cons += e_el[i, 3]
         w_loads = _loads(loads, F, T, t, v, dt, True) * dt if has_loads else 0.0
         if not (math.isfinite(ke) and math.isfinite(re) and math.isfinite(tally[0])):
             st |= status.NON_FINITE

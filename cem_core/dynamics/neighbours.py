@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
+from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange
 
 __all__ = ["build_pairs", "map_rows", "max_displacement_sq", "merge_pairs", "pair_keys"]
 
@@ -140,7 +140,6 @@ def build_pairs(x, r, gap):
     Returns (pi, pj): two (P,) int64 arrays of element indices, pi < pj, sorted
     lexicographically by (pi, pj). O(N) time and memory for a packing.
     """
-    x, r = borrow((x, r))
     n = x.shape[0]
     cx, cy, nx, ny, start, items = _bin(x, r, gap)
     none = np.zeros(0, np.int64)

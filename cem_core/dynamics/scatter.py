@@ -1,8 +1,12 @@
-"""Serial scatter of per-contact forces onto elements and walls, and the break-event log.
+"""Per-contact forces onto elements and walls, the tallies, and the break-event log.
 
-Row order is fixed, so the sums are the same whether the rows were computed serially or in
-parallel. Event rows are (step, time, i, j, x, y, mode, width) with j = -1 - wall for an
-element-wall contact and mode 0 = tension failure (eq. 7), 1 = onset of slip (eq. 6).
+Pair forces are gathered per element (:func:`gather_pairs_serial` / ``_parallel``, one
+source): each element adds its rows in row order, exactly the sums a serial scatter in row
+order makes, so the result does not depend on the threads. The tallies, the slip flags and
+the event log (:func:`tally_pairs`) and the few wall rows (:func:`scatter_walls`) stay
+serial, in row order. Event rows are (step, time, i, j, x, y, mode, width) with
+j = -1 - wall for an element-wall contact and mode 0 = tension failure (eq. 7), 1 = onset
+of slip (eq. 6).
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from cem_core.contact.layout import (
     R_WT,
     R_XBREAK,
 )
-from cem_core.jit import borrow, inline_kernel, kernel
+from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
 N_EV = 8
@@ -57,27 +61,46 @@ def _slip_onset(h, out):
     return onset
 
 
+def _gather_pairs(start, entries, res, fc, F, T):
+    """F [dyn] and T [dyn cm] of every element from its pair rows (F, T start at zero)."""
+    for e in prange(F.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        tz = 0.0
+        for q in range(start[e], start[e + 1]):
+            k = entries[q] >> 1
+            if res[k, R_B] == 0.0 and res[k, R_WBREAK] == 0.0:
+                continue
+            if entries[q] & 1:
+                fx -= fc[k, C_FX]
+                fy -= fc[k, C_FY]
+                tz += fc[k, C_TJ]
+            else:
+                fx += fc[k, C_FX]
+                fy += fc[k, C_FY]
+                tz += fc[k, C_TI]
+        F[e, 0] = fx
+        F[e, 1] = fy
+        T[e] = tz
+
+
+gather_pairs_serial = kernel(_gather_pairs)
+gather_pairs_parallel = parallel_kernel(_gather_pairs)
+
+
 @kernel
-def scatter_pairs(pi, pj, hist, res, fc, x, r, F, T, tally, events, n_events, step, time):
-    """Add pair forces to F [dyn] and T [dyn cm]; tally = [U, diss, count, bonded, broken].
+def tally_pairs(pi, pj, hist, res, x, r, tally, events, n_events, step, time):
+    """tally = [U, diss, count, bonded, broken] of the pair rows; slip flags; events.
 
     Returns the OR of the rows' status bits.
     """
-    hist, res, fc = borrow((hist, res, fc))
+    hist, res = borrow((hist, res))
     st = 0
     for k in range(pi.shape[0]):
         out = res[k]
         if out[R_B] == 0.0 and out[R_WBREAK] == 0.0:
             st |= int(out[R_STATUS])
             continue
-        i = pi[k]
-        j = pj[k]
-        F[i, 0] += fc[k, C_FX]
-        F[i, 1] += fc[k, C_FY]
-        F[j, 0] -= fc[k, C_FX]
-        F[j, 1] -= fc[k, C_FY]
-        T[i] += fc[k, C_TI]
-        T[j] += fc[k, C_TJ]
         tally[0] += out[R_U]
         tally[1] += out[R_DISS]
         if out[R_B] > 0.0:
@@ -87,6 +110,8 @@ def scatter_pairs(pi, pj, hist, res, fc, x, r, F, T, tally, events, n_events, st
         st |= int(out[R_STATUS])
         onset = _slip_onset(hist[k], out)
         if out[R_WBREAK] > 0.0 or onset:
+            i = pi[k]
+            j = pj[k]
             ex = x[j, 0] - x[i, 0]
             ey = x[j, 1] - x[i, 1]
             d = (ex * ex + ey * ey) ** 0.5

@@ -137,6 +137,7 @@ class Simulation:
         self.T = np.zeros(n)
         self.tally = np.zeros(6)
         self.energy = np.zeros(N_ENERGY)
+        self.e_el = np.zeros((n, 4))  # per-element energies of a step, summed in order
         self.pairs = ContactTable.empty(n)
         self.wall_rows = ContactTable.empty(len(self.walls))
         self._events: list[np.ndarray] = []
@@ -205,6 +206,7 @@ class Simulation:
                     self.pairs.res,
                     self.pairs.fc,
                     self.pp,
+                    *self.pairs.by_element,
                 ),
                 (
                     self.wall_rows.a,
@@ -226,7 +228,7 @@ class Simulation:
                 (self.loads.element, self.loads.force, self.loads.t0, self.loads.ramp),
                 (self.cons_mask, self.cons_vel),
                 (self._ev, self._n_ev),
-                (self.F, self.T, self.tally, self.energy, self.work),
+                (self.F, self.T, self.tally, self.energy, self.work, self.e_el),
                 left,
                 self.parallel,
             )

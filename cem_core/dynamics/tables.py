@@ -9,6 +9,7 @@ history over by key (CEM_MODEL.md §5.5(3)).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -60,6 +61,12 @@ class ContactTable:
     def keys(self) -> np.ndarray:
         return pair_keys(self.a, self.b, self.n_b)
 
+    @cached_property
+    def by_element(self) -> tuple[np.ndarray, np.ndarray]:
+        """(start, entries) of a pair table: element e's rows, in row order, are the entries
+        ``entries[start[e]:start[e + 1]]``, each 2k (e is the row's i) or 2k + 1 (its j)."""
+        return element_rows(self.a, self.b, self.n_b)
+
     @property
     def active(self) -> np.ndarray:
         return (self.hist[:, H_FLAGS].astype(np.int64) & FLAG_ACTIVE) != 0
@@ -82,6 +89,25 @@ class ContactTable:
         carry_rows(rows, self.hist, table.hist)
         carry_rows(rows, self.res, table.res)
         return table
+
+
+@kernel
+def element_rows(pi, pj, n):
+    """The per-element row lists of :attr:`ContactTable.by_element` (a counting sort)."""
+    start = np.zeros(n + 1, np.int64)
+    for k in range(pi.shape[0]):
+        start[pi[k] + 1] += 1
+        start[pj[k] + 1] += 1
+    for e in range(n):
+        start[e + 1] += start[e]
+    fill = start[:-1].copy()
+    entries = np.empty(2 * pi.shape[0], np.int64)
+    for k in range(pi.shape[0]):
+        entries[fill[pi[k]]] = 2 * k
+        fill[pi[k]] += 1
+        entries[fill[pj[k]]] = 2 * k + 1
+        fill[pj[k]] += 1
+    return start, entries
 
 
 @kernel

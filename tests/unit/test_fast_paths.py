@@ -13,6 +13,7 @@ import math
 import sys
 from decimal import Decimal, getcontext
 
+import numba
 import numpy as np
 import pytest
 from numba.core.runtime import _nrt_python as _nrt
@@ -141,3 +142,74 @@ def test_borrow_leaks_nothing() -> None:
     assert after.alloc - before.alloc == after.free - before.free
     assert after.mi_alloc - before.mi_alloc == after.mi_free - before.mi_free
     assert sys.getrefcount(a) == 2  # our name and getrefcount's argument: nothing kept
+
+
+def _pairs(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    pi = rng.integers(0, n - 1, 4 * n)
+    pj = np.minimum(pi + rng.integers(1, 30, 4 * n), n - 1)
+    keys = np.unique(pi * n + pj)
+    return keys // n, keys % n
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_force_gather_equals_the_row_order_scatter_serial_and_parallel(seed: int) -> None:
+    """The per-element gather adds each element's rows in row order: bit for bit the sums of
+    a serial scatter in row order, with one thread or two; idle rows (b = 0, nothing broken)
+    add nothing."""
+    from cem_core.contact import layout as lay
+    from cem_core.dynamics.scatter import gather_pairs_parallel, gather_pairs_serial
+    from cem_core.dynamics.tables import element_rows
+
+    n = 400
+    pi, pj = _pairs(n, seed)
+    rng = np.random.default_rng(seed + 10)
+    res = np.zeros((len(pi), lay.N_RES))
+    res[:, lay.R_B] = rng.random(len(pi)) > 0.2
+    fc = rng.normal(size=(len(pi), lay.N_FC))
+    F_ref, T_ref = np.zeros((n, 2)), np.zeros(n)
+    for k in range(len(pi)):
+        if res[k, lay.R_B] == 0.0:
+            continue
+        F_ref[pi[k]] += fc[k, :2]
+        F_ref[pj[k]] -= fc[k, :2]
+        T_ref[pi[k]] += fc[k, lay.C_TI]
+        T_ref[pj[k]] += fc[k, lay.C_TJ]
+    start, entries = element_rows(pi, pj, n)
+    before = numba.get_num_threads()
+    try:
+        for threads, gather in ((1, gather_pairs_serial), (min(2, numba.config.NUMBA_NUM_THREADS),
+                                                          gather_pairs_parallel)):  # fmt: skip
+            numba.set_num_threads(threads)
+            F, T = np.full((n, 2), np.nan), np.full(n, np.nan)
+            gather(start, entries, res, fc, F, T)
+            assert np.array_equal(F, F_ref) and np.array_equal(T, T_ref)
+    finally:
+        numba.set_num_threads(before)
+
+
+def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
+    from cem_core.dynamics.integrate import kick_drift_parallel, kick_drift_serial
+
+    def step(kernel_fn):
+        rng = np.random.default_rng(3)
+        n = 600
+        x, v = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+        alpha, omega = rng.normal(size=n), rng.normal(size=n)
+        mass, inertia = rng.random(n) + 0.5, rng.random(n) + 0.5
+        F, T = rng.normal(size=(n, 2)), rng.normal(size=n)
+        mask = np.where(rng.random(n) < 0.1, 1 | 4 | 8, 0).astype(np.int64)
+        vel = rng.normal(size=(n, 3))
+        e_el = np.zeros((n, 4))
+        x_ref = x.copy()
+        counts = kernel_fn(
+            (x, v, alpha, omega, x_ref), (mass, inertia), np.array([0.0, -980.0]), 1e-3,
+            (mask, vel), F, T, e_el, 1e-6,
+        )  # fmt: skip
+        return (x, v, alpha, omega, e_el), counts
+
+    a, ca = step(kick_drift_serial)
+    b, cb = step(kick_drift_parallel)
+    assert ca == cb and ca[0] > 0
+    for p, q in zip(a, b, strict=True):
+        assert np.array_equal(p, q)
