@@ -14,8 +14,12 @@ from svc_harness import Server
 def server_factory(tmp_path: Path) -> Iterator[Callable[..., Server]]:
     servers: list[Server] = []
 
-    def make(env: dict[str, str] | None = None, args: list[str] | None = None,
-             data_dir: Path | None = None, start: bool = True) -> Server:
+    def make(
+        env: dict[str, str] | None = None,
+        args: list[str] | None = None,
+        data_dir: Path | None = None,
+        start: bool = True,
+    ) -> Server:
         s = Server(data_dir or tmp_path / "data", env, args)
         servers.append(s)
         return s.start() if start else s

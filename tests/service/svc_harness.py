@@ -40,26 +40,42 @@ def prime_numba_cache() -> None:
     global _PRIMED
     if _PRIMED:
         return
-    env = {**os.environ, "NUMBA_CACHE_DIR": NUMBA_CACHE, "NUMBA_NUM_THREADS": "1",
-           "OMP_NUM_THREADS": "1"}
+    env = {
+        **os.environ,
+        "NUMBA_CACHE_DIR": NUMBA_CACHE,
+        "NUMBA_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+    }
     marker = Path(NUMBA_CACHE) / ".primed-by-tests"
     Path(NUMBA_CACHE).mkdir(parents=True, exist_ok=True)
-    subprocess.run([sys.executable, "-m", "cem_service.worker", "--prime", str(marker), "1"],
-                   env=env, check=True, timeout=1200, stdin=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-m", "cem_service.worker", "--prime", str(marker), "1"],
+        env=env,
+        check=True,
+        timeout=1200,
+        stdin=subprocess.DEVNULL,
+    )
     _PRIMED = True
 
 
 class Server:
     """``python -m cem_service serve`` with ``CEM_*`` settings; restartable on the same data."""
 
-    def __init__(self, data_dir: Path, env: dict[str, str] | None = None,
-                 args: list[str] | None = None) -> None:
+    def __init__(
+        self, data_dir: Path, env: dict[str, str] | None = None, args: list[str] | None = None
+    ) -> None:
         self.data_dir = data_dir
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        self.env = {**os.environ, "NUMBA_CACHE_DIR": NUMBA_CACHE, "CEM_POLL_S": "0.05",
-                    "CEM_NUMBA_CACHE_DIR": NUMBA_CACHE,
-                    "CEM_LEASE_S": "4", "CEM_STOP_GRACE_S": "1", **(env or {})}
+        self.env = {
+            **os.environ,
+            "NUMBA_CACHE_DIR": NUMBA_CACHE,
+            "CEM_POLL_S": "0.05",
+            "CEM_NUMBA_CACHE_DIR": NUMBA_CACHE,
+            "CEM_LEASE_S": "4",
+            "CEM_STOP_GRACE_S": "1",
+            **(env or {}),
+        }
         self.args = args or []
         self.proc: subprocess.Popen[bytes] | None = None
         self.log = data_dir / "server.log"
@@ -67,11 +83,23 @@ class Server:
     def start(self, timeout: float = 60.0) -> Server:
         prime_numba_cache()
         self.data_dir.mkdir(parents=True, exist_ok=True)
-        cmd = [sys.executable, "-m", "cem_service", "serve", "--port", str(self.port),
-               "--data-dir", str(self.data_dir), "--log-level", "warning", *self.args]
+        cmd = [
+            sys.executable,
+            "-m",
+            "cem_service",
+            "serve",
+            "--port",
+            str(self.port),
+            "--data-dir",
+            str(self.data_dir),
+            "--log-level",
+            "warning",
+            *self.args,
+        ]
         with open(self.log, "ab") as log:
-            self.proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=log,
-                                         cwd=self.data_dir)
+            self.proc = subprocess.Popen(
+                cmd, env=self.env, stdout=log, stderr=log, cwd=self.data_dir
+            )
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -108,8 +136,9 @@ class Server:
                 self.kill()
 
 
-def wait_for(fn: Callable[[], Any], timeout: float = 60.0, interval: float = 0.1,
-             what: str = "condition") -> Any:
+def wait_for(
+    fn: Callable[[], Any], timeout: float = 60.0, interval: float = 0.1, what: str = "condition"
+) -> Any:
     """Call ``fn`` until it returns something truthy; fail after ``timeout`` seconds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -120,8 +149,9 @@ def wait_for(fn: Callable[[], Any], timeout: float = 60.0, interval: float = 0.1
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-def wait_status(client: httpx.Client, job_id: str, statuses: tuple[str, ...],
-                timeout: float = 90.0) -> dict[str, Any]:
+def wait_status(
+    client: httpx.Client, job_id: str, statuses: tuple[str, ...], timeout: float = 90.0
+) -> dict[str, Any]:
     def check() -> dict[str, Any] | None:
         info = client.get(f"/jobs/{job_id}").json()
         return info if info["status"] in statuses else None
@@ -130,18 +160,30 @@ def wait_status(client: httpx.Client, job_id: str, statuses: tuple[str, ...],
 
 
 def submit(client: httpx.Client, case: dict[str, Any], **headers: str) -> httpx.Response:
-    return client.post("/processes/cem-simulation/execution", json={"inputs": {"case": case}},
-                       headers=headers)
+    return client.post(
+        "/processes/cem-simulation/execution", json={"inputs": {"case": case}}, headers=headers
+    )
 
 
 def direct_run(case: dict[str, Any], out: Path) -> None:
     """``cem_core.run`` of ``case`` in a fresh process with a worker's environment."""
-    code = ("import json,sys;from cem_core import run,load_case;"
-            "run(load_case(json.load(sys.stdin)),sys.argv[1])")
-    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
-           "NUMBA_CACHE_DIR": NUMBA_CACHE}
-    subprocess.run([sys.executable, "-c", code, str(out)], input=json.dumps(case).encode(),
-                   env=env, check=True, timeout=120)
+    code = (
+        "import json,sys;from cem_core import run,load_case;"
+        "run(load_case(json.load(sys.stdin)),sys.argv[1])"
+    )
+    env = {
+        **os.environ,
+        "NUMBA_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "NUMBA_CACHE_DIR": NUMBA_CACHE,
+    }
+    subprocess.run(
+        [sys.executable, "-c", code, str(out)],
+        input=json.dumps(case).encode(),
+        env=env,
+        check=True,
+        timeout=120,
+    )
 
 
 def download(client: httpx.Client, job_id: str) -> dict[str, bytes]:
@@ -157,9 +199,11 @@ def download(client: httpx.Client, job_id: str) -> dict[str, bytes]:
 def datasets(path: Path) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     with h5py.File(path, "r") as f:
+
         def visit(name: str, obj: Any) -> None:
             if isinstance(obj, h5py.Dataset) and not name.startswith("parameters"):
                 out[name] = obj[()]
+
         f.visititems(visit)
     return out
 
@@ -178,7 +222,10 @@ def chain_case(n: int, duration: float, every: int = 100) -> dict[str, Any]:
     case = example_case("rebound")
     case["contacts"].pop("element_wall", None)
     # overlapping neighbours: touching discs alone would exert no force and cost nothing
-    case.update(elements={"generator": "chain", "n": n, "radius": 0.08, "overlap": 0.002},
-                walls=[],
-                duration=duration, output={"every": every})
+    case.update(
+        elements={"generator": "chain", "n": n, "radius": 0.08, "overlap": 0.002},
+        walls=[],
+        duration=duration,
+        output={"every": every},
+    )
     return case

@@ -23,9 +23,23 @@ OGC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
 
 
 def make_token(data_dir: Path, owner: str) -> str:
-    out = subprocess.run([sys.executable, "-m", "cem_service", "token", "create", "--owner",
-                          owner, "--data-dir", str(data_dir)], check=True, capture_output=True,
-                         text=True, timeout=60)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cem_service",
+            "token",
+            "create",
+            "--owner",
+            owner,
+            "--data-dir",
+            str(data_dir),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     return out.stdout.strip()
 
 
@@ -33,9 +47,15 @@ def make_token(data_dir: Path, owner: str) -> str:
 def api(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     data = tmp_path_factory.mktemp("api")
     tokens = {who: make_token(data, who) for who in ("alice", "bob", "carol")}
-    server = Server(data, env={"CEM_WORKERS": "0", "CEM_MAX_BODY_BYTES": "200000",
-                               "CEM_MAX_ACTIVE_JOBS_PER_OWNER": "3",
-                               "CEM_MAX_ELEMENT_STEPS": "50000000"}).start()
+    server = Server(
+        data,
+        env={
+            "CEM_WORKERS": "0",
+            "CEM_MAX_BODY_BYTES": "200000",
+            "CEM_MAX_ACTIVE_JOBS_PER_OWNER": "3",
+            "CEM_MAX_ELEMENT_STEPS": "50000000",
+        },
+    ).start()
     clients = {who: server.client(t) for who, t in tokens.items()}
     yield {"server": server, "tokens": tokens, **clients}
     for c in clients.values():
@@ -65,8 +85,13 @@ def test_landing_conformance_and_process_description(api: dict[str, Any]) -> Non
     schema = desc["inputs"]["case"]["schema"]
     assert "dt" in schema["properties"] and "duration" in schema["properties"]
     assert desc["jobControlOptions"] == ["async-execute", "dismiss"]
-    assert set(desc["outputs"]) == {"trajectory", "trajectory-xdmf", "ph-curve", "events",
-                                    "summary"}
+    assert set(desc["outputs"]) == {
+        "trajectory",
+        "trajectory-xdmf",
+        "ph-curve",
+        "events",
+        "summary",
+    }
     problem(c.get("/processes/nope"), 404)
     assert c.get("/health").json() == {"status": "ok"}
     assert c.get("/ready").status_code == 200
@@ -81,10 +106,11 @@ def test_submit_status_etag_and_list(api: dict[str, Any], case: dict[str, Any]) 
     assert info["status"] == "accepted" and info["type"] == "process"
     g = c.get(r.headers["location"])
     assert g.status_code == 200 and g.headers["etag"]
-    assert c.get(r.headers["location"],
-                 headers={"If-None-Match": g.headers["etag"]}).status_code == 304
-    assert problem(c.get(f"/jobs/{info['jobID']}/results"), 404)["type"] == \
-        OGC + "result-not-ready"
+    assert (
+        c.get(r.headers["location"], headers={"If-None-Match": g.headers["etag"]}).status_code
+        == 304
+    )
+    assert problem(c.get(f"/jobs/{info['jobID']}/results"), 404)["type"] == OGC + "result-not-ready"
     ids = [info["jobID"], submit(c, case).json()["jobID"]]
     page = c.get("/jobs", params={"limit": 1, "status": "accepted"}).json()
     assert len(page["jobs"]) == 1
@@ -117,17 +143,24 @@ def test_auth_owner_isolation(api: dict[str, Any], case: dict[str, Any]) -> None
     api["alice"].delete(f"/jobs/{job_id}")
 
 
-@pytest.mark.parametrize("mutate, field", [
-    (lambda c: c.update(dt=float("nan")), "dt"),
-    (lambda c: c.update(bogus_field=1), "bogus_field"),
-    (lambda c: c.update(dt=-1.0), "dt"),
-])
-def test_invalid_case_names_the_field(api: dict[str, Any], case: dict[str, Any], mutate: Any,
-                                      field: str) -> None:
+@pytest.mark.parametrize(
+    "mutate, field",
+    [
+        (lambda c: c.update(dt=float("nan")), "dt"),
+        (lambda c: c.update(bogus_field=1), "bogus_field"),
+        (lambda c: c.update(dt=-1.0), "dt"),
+    ],
+)
+def test_invalid_case_names_the_field(
+    api: dict[str, Any], case: dict[str, Any], mutate: Any, field: str
+) -> None:
     mutate(case)
     body = json.dumps({"inputs": {"case": case}})  # json.dumps writes NaN as a bare NaN
-    r = api["alice"].post("/processes/cem-simulation/execution", content=body,
-                          headers={"content-type": "application/json"})
+    r = api["alice"].post(
+        "/processes/cem-simulation/execution",
+        content=body,
+        headers={"content-type": "application/json"},
+    )
     doc = problem(r, 422)
     assert any(field in e["field"] for e in doc["errors"]), doc
 
@@ -148,9 +181,11 @@ def test_oversized_case_names_the_limit(api: dict[str, Any], case: dict[str, Any
 
 
 def test_body_too_large(api: dict[str, Any]) -> None:
-    r = api["alice"].post("/processes/cem-simulation/execution",
-                          content=b'{"inputs": {"case": {"x": "' + b"a" * 300_000 + b'"}}}',
-                          headers={"content-type": "application/json"})
+    r = api["alice"].post(
+        "/processes/cem-simulation/execution",
+        content=b'{"inputs": {"case": {"x": "' + b"a" * 300_000 + b'"}}}',
+        headers={"content-type": "application/json"},
+    )
     problem(r, 413)
 
 
@@ -184,13 +219,30 @@ def test_streamed_body_too_large(api: dict[str, Any]) -> None:
             yield b"a" * 10_000
         yield b'"}}}'
 
-    r = api["alice"].post("/processes/cem-simulation/execution", content=chunks(),
-                          headers={"content-type": "application/json"})
+    r = api["alice"].post(
+        "/processes/cem-simulation/execution",
+        content=chunks(),
+        headers={"content-type": "application/json"},
+    )
     problem(r, 413)
 
 
 def test_refuses_non_loopback_bind_without_tokens(tmp_path: Path) -> None:
-    out = subprocess.run([sys.executable, "-m", "cem_service", "serve", "--host", "0.0.0.0",
-                          "--port", "1", "--data-dir", str(tmp_path)], capture_output=True,
-                         text=True, timeout=60)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cem_service",
+            "serve",
+            "--host",
+            "0.0.0.0",
+            "--port",
+            "1",
+            "--data-dir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 2 and "no bearer token" in out.stderr

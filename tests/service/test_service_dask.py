@@ -52,12 +52,12 @@ def test_killed_dask_worker_job_retried_on_attempt_2(dask_server: Server) -> Non
     with dask_server.client() as c:
         job_id = submit(c, case).json()["jobID"]
         pid_file = dask_server.data_dir / "work" / f"{job_id}.1" / "dask_worker_pid"
-        pid = int(wait_for(lambda: pid_file.exists() and pid_file.read_text(), 60,
-                           what="Dask worker pid"))
+        pid = int(
+            wait_for(lambda: pid_file.exists() and pid_file.read_text(), 60, what="Dask worker pid")
+        )
         wait_for(lambda: c.get(f"/jobs/{job_id}").json()["progress"] > 5, 60, what="progress")
         os.kill(pid, signal.SIGKILL)  # the nanny restarts the worker; the task is lost
         info = wait_status(c, job_id, ("successful", "failed"), timeout=120)
         assert info["status"] == "successful" and info["attempt"] == 2, info
-        assert [a["outcome"] for a in attempts(dask_server, job_id)] == ["crashed",
-                                                                         "successful"]
+        assert [a["outcome"] for a in attempts(dask_server, job_id)] == ["crashed", "successful"]
         download(c, job_id)

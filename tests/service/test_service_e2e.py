@@ -35,8 +35,10 @@ MEMORY_LIMIT = 480_000_000
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    s = Server(tmp_path_factory.mktemp("e2e"), env={
-        "CEM_WORKERS": "2", "CEM_MAX_ATTEMPTS": "2", "CEM_RETRY_BACKOFF_S": "0.2"}).start()
+    s = Server(
+        tmp_path_factory.mktemp("e2e"),
+        env={"CEM_WORKERS": "2", "CEM_MAX_ATTEMPTS": "2", "CEM_RETRY_BACKOFF_S": "0.2"},
+    ).start()
     yield s
     s.stop()
 
@@ -64,8 +66,7 @@ def worker_pid(server: Server, job_id: str, attempt: int) -> int:
     return int(wait_for(lambda: path.exists() and path.read_text(), 60, what="worker pid"))
 
 
-def test_results_equal_a_direct_run(server: Server, client: httpx.Client,
-                                    tmp_path: Path) -> None:
+def test_results_equal_a_direct_run(server: Server, client: httpx.Client, tmp_path: Path) -> None:
     case = ph_case()
     job_id = submit(client, case).json()["jobID"]
     statuses = []
@@ -77,8 +78,7 @@ def test_results_equal_a_direct_run(server: Server, client: httpx.Client,
                 event = line.split(":", 1)[1].strip()
             elif line.startswith("data:") and event == "status":
                 statuses.append(json.loads(line.split(":", 1)[1])["status"])
-    assert statuses[-1] == "successful" and set(statuses) <= {"accepted", "running",
-                                                              "successful"}
+    assert statuses[-1] == "successful" and set(statuses) <= {"accepted", "running", "successful"}
     files = download(client, job_id)
     (tmp_path / "svc.h5").write_bytes(files["trajectory"])
     direct_run(case, tmp_path / "direct.h5")
@@ -114,12 +114,12 @@ def test_trajectory_range_and_etag(client: httpx.Client) -> None:
     assert client.head(href).headers["content-length"] == str(len(full.content))
 
 
-def test_sigkill_worker_mid_job_completes_on_attempt_2(server: Server,
-                                                       client: httpx.Client) -> None:
+def test_sigkill_worker_mid_job_completes_on_attempt_2(
+    server: Server, client: httpx.Client
+) -> None:
     job_id = submit(client, long_case()).json()["jobID"]
     pid = worker_pid(server, job_id, 1)
-    wait_for(lambda: client.get(f"/jobs/{job_id}").json()["progress"] > 5, 60,
-             what="progress")
+    wait_for(lambda: client.get(f"/jobs/{job_id}").json()["progress"] > 5, 60, what="progress")
     os.kill(pid, signal.SIGKILL)
     info = wait_status(client, job_id, ("successful", "failed"), timeout=120)
     assert info["status"] == "successful" and info["attempt"] == 2, info
@@ -144,21 +144,33 @@ def test_cancel_running_job(server: Server, client: httpx.Client) -> None:
         return False
 
     wait_for(gone, 10, what="worker exit")  # cancel file -> RunCancelled between chunks
-    wait_for(lambda: attempts(server, job_id)[0]["outcome"] == "cancelled", 10,
-             what="attempt closed")
+    wait_for(
+        lambda: attempts(server, job_id)[0]["outcome"] == "cancelled", 10, what="attempt closed"
+    )
     assert client.get(f"/jobs/{job_id}").json()["status"] == "dismissed"
     assert client.get(f"/jobs/{job_id}/results").status_code == 410
 
 
 def test_poison_case_fails_after_max_attempts_others_finish(
-        server: Server, server_factory: Callable[..., Server], tmp_path: Path) -> None:
-    limited = server_factory(data_dir=tmp_path / "poison", env={
-        "CEM_WORKERS": "2", "CEM_MAX_ATTEMPTS": "2", "CEM_RETRY_BACKOFF_S": "0.2",
-        "CEM_LIMIT_MEMORY_BYTES": str(MEMORY_LIMIT)})
+    server: Server, server_factory: Callable[..., Server], tmp_path: Path
+) -> None:
+    limited = server_factory(
+        data_dir=tmp_path / "poison",
+        env={
+            "CEM_WORKERS": "2",
+            "CEM_MAX_ATTEMPTS": "2",
+            "CEM_RETRY_BACKOFF_S": "0.2",
+            "CEM_LIMIT_MEMORY_BYTES": str(MEMORY_LIMIT),
+        },
+    )
     with limited.client() as client:
         poison = chain_case(1, 5e-5)  # 150 000 deposited discs: ~720 MB of address space
-        poison["elements"] = {"generator": "deposition", "box": [0, 0, 200, 200], "count": 150_000,
-                              "sizes": [{"diameter": 0.16, "fraction": 1}]}
+        poison["elements"] = {
+            "generator": "deposition",
+            "box": [0, 0, 200, 200],
+            "count": 150_000,
+            "sizes": [{"diameter": 0.16, "fraction": 1}],
+        }
         bad = submit(client, poison).json()["jobID"]
         good = submit(client, example_case("rebound")).json()["jobID"]
         info = wait_status(client, bad, ("failed", "successful"), timeout=120)
@@ -168,20 +180,22 @@ def test_poison_case_fails_after_max_attempts_others_finish(
         assert wait_status(client, good, ("successful", "failed"))["status"] == "successful"
 
 
-@pytest.mark.parametrize("limit, case, failure", [
-    ("CEM_LIMIT_OUTPUT_BYTES=50000", "ph", "output_size_limit"),  # a 240 kB trajectory
-    ("CEM_LIMIT_CPU_S=2", "chain", "cpu_time_limit"),  # several seconds of CPU
-])
+@pytest.mark.parametrize(
+    "limit, case, failure",
+    [
+        ("CEM_LIMIT_OUTPUT_BYTES=50000", "ph", "output_size_limit"),  # a 240 kB trajectory
+        ("CEM_LIMIT_CPU_S=2", "chain", "cpu_time_limit"),  # several seconds of CPU
+    ],
+)
 def test_resource_limits_fail_the_job_naming_the_limit(
-        server_factory: Callable[..., Server], tmp_path: Path, limit: str, case: str,
-        failure: str) -> None:
+    server_factory: Callable[..., Server], tmp_path: Path, limit: str, case: str, failure: str
+) -> None:
     name, value = limit.split("=")
     limited = server_factory(data_dir=tmp_path / "limits", env={name: value})
     doc = ph_case()
     if case == "chain":  # 2000 bonded discs for 10,000 steps (several s of CPU), a small file
         doc = chain_case(2000, 0.25, every=100_000)
     with limited.client() as c:
-        info = wait_status(c, submit(c, doc).json()["jobID"], ("failed", "successful"),
-                           timeout=120)
+        info = wait_status(c, submit(c, doc).json()["jobID"], ("failed", "successful"), timeout=120)
     assert (info["status"], info["failure"], info["attempt"]) == ("failed", failure, 1), info
     assert info["message"].startswith(failure)

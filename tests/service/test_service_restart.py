@@ -24,8 +24,9 @@ def alive(pid: int) -> bool:
     return True
 
 
-def test_sigkill_server_mid_run_then_restart(server_factory: Callable[..., Server],
-                                             tmp_path: Path) -> None:
+def test_sigkill_server_mid_run_then_restart(
+    server_factory: Callable[..., Server], tmp_path: Path
+) -> None:
     server = server_factory(env={"CEM_WORKERS": "1"})
     case = example_case("rebound")
     case["duration"] = 0.6  # about 2 s each
@@ -40,8 +41,10 @@ def test_sigkill_server_mid_run_then_restart(server_factory: Callable[..., Serve
 
     server.start()  # same data directory, new process
     with server.client() as c:
-        infos = [wait_status(c, job_id, ("successful", "failed", "dismissed"), timeout=120)
-                 for job_id in ids]
+        infos = [
+            wait_status(c, job_id, ("successful", "failed", "dismissed"), timeout=120)
+            for job_id in ids
+        ]
         assert [i["status"] for i in infos] == ["successful"] * 3, infos
         assert infos[0]["attempt"] == 2  # the interrupted one ran again, once
         listed = c.get("/jobs", params={"limit": 100}).json()["jobs"]
@@ -53,8 +56,7 @@ def test_sigkill_server_mid_run_then_restart(server_factory: Callable[..., Serve
             job = store.get(job_id)
             assert job is not None and job.result_dir is not None
             # only the winning attempt's files remain, and they are whole
-            assert sorted(os.listdir(server.data_dir / "results" / job_id)) == \
-                [str(job.attempt)]
+            assert sorted(os.listdir(server.data_dir / "results" / job_id)) == [str(job.attempt)]
             manifest = c.get(f"/jobs/{job_id}/results").json()
             body = c.get(manifest["trajectory"]["href"]).content
             assert hashlib.sha256(body).hexdigest() == manifest["trajectory"]["sha256"]
@@ -66,7 +68,8 @@ def test_sigkill_server_mid_run_then_restart(server_factory: Callable[..., Serve
 
 
 def test_sigterm_releases_running_job_without_using_an_attempt(
-        server_factory: Callable[..., Server]) -> None:
+    server_factory: Callable[..., Server],
+) -> None:
     server = server_factory(env={"CEM_WORKERS": "1", "CEM_MAX_ATTEMPTS": "1"})
     case = chain_case(1000, 0.1)  # several seconds
     with server.client() as c:

@@ -27,17 +27,34 @@ import pytest
 from svc_harness import Server
 
 
-def test_schemathesis_finds_no_server_error(server_factory: Callable[..., Server],
-                                            tmp_path: Path) -> None:
+def test_schemathesis_finds_no_server_error(
+    server_factory: Callable[..., Server], tmp_path: Path
+) -> None:
     st = shutil.which("schemathesis") or str(Path(sys.executable).with_name("schemathesis"))
     if not Path(st).exists():
         pytest.skip("schemathesis is not installed (pip install -e .[test])")
     server = server_factory(env={"CEM_WORKERS": "0", "CEM_MAX_ACTIVE_JOBS_PER_OWNER": "2"})
-    cmd = [st, "run", f"{server.url}/openapi.json", "--checks", "all",
-           "--exclude-checks", "positive_data_acceptance,use_after_free",
-           "--exclude-path", "/jobs/{jobID}/events",
-           "--max-examples", "8", "--workers", "1", "--max-time", "45",
-           "--request-timeout", "10", "--seed", "20261212"]
+    cmd = [
+        st,
+        "run",
+        f"{server.url}/openapi.json",
+        "--checks",
+        "all",
+        "--exclude-checks",
+        "positive_data_acceptance,use_after_free",
+        "--exclude-path",
+        "/jobs/{jobID}/events",
+        "--max-examples",
+        "8",
+        "--workers",
+        "1",
+        "--max-time",
+        "45",
+        "--request-timeout",
+        "10",
+        "--seed",
+        "20261212",
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=150, cwd=tmp_path)
     report = out.stdout[-6000:] + out.stderr[-2000:]
     assert out.returncode == 0, report + "\n--- server log ---\n" + server.tail(40)

@@ -21,10 +21,21 @@ def store(tmp_path: Path) -> JobStore:
     return JobStore(Database(tmp_path / "jobs.sqlite3"))
 
 
-def submit(store: JobStore, owner: str = "alice", key: str | None = None, h: str = "h1",
-           max_active: int = 100):
-    return store.submit(owner=owner, process_id="cem-simulation", case=CASE, request_hash=h,
-                        idem_key=key, max_active=max_active)
+def submit(
+    store: JobStore,
+    owner: str = "alice",
+    key: str | None = None,
+    h: str = "h1",
+    max_active: int = 100,
+):
+    return store.submit(
+        owner=owner,
+        process_id="cem-simulation",
+        case=CASE,
+        request_hash=h,
+        idem_key=key,
+        max_active=max_active,
+    )
 
 
 def test_pragmas_wal_and_full_sync(store: JobStore) -> None:
@@ -42,18 +53,37 @@ def test_submit_claim_finish_is_fenced(store: JobStore) -> None:
     assert store.heartbeat(job_id=job.id, attempt=1, worker="w1", lease_s=10, progress=40)
     assert not store.heartbeat(job_id=job.id, attempt=1, worker="w2", lease_s=10, progress=50)
     # lost lease: requeued, next claim is attempt 2; attempt 1 can no longer write
-    assert store.lost(job_id=job.id, attempt=1, worker=None, detail="x", max_attempts=3) == \
-        "accepted"
+    assert (
+        store.lost(job_id=job.id, attempt=1, worker=None, detail="x", max_attempts=3) == "accepted"
+    )
     claim2 = store.claim(worker="w2", lease_s=10)
     assert claim2 is not None and claim2.attempt == 2
-    assert not store.finish(job_id=job.id, attempt=1, worker="w1", status="successful",
-                            message="stale", manifest={"a": 1}, result_dir="/x")
-    assert store.finish(job_id=job.id, attempt=2, worker="w2", status="successful",
-                        message="ok", manifest={"a": 2}, result_dir="/y")
+    assert not store.finish(
+        job_id=job.id,
+        attempt=1,
+        worker="w1",
+        status="successful",
+        message="stale",
+        manifest={"a": 1},
+        result_dir="/x",
+    )
+    assert store.finish(
+        job_id=job.id,
+        attempt=2,
+        worker="w2",
+        status="successful",
+        message="ok",
+        manifest={"a": 2},
+        result_dir="/y",
+    )
     final = store.get(job.id)
     assert final is not None
-    assert (final.status, final.progress, final.manifest, final.crashes) == \
-        ("successful", 100, {"a": 2}, 1)
+    assert (final.status, final.progress, final.manifest, final.crashes) == (
+        "successful",
+        100,
+        {"a": 2},
+        1,
+    )
     outcomes = [a["outcome"] for a in store.attempts(job.id)]
     assert outcomes == ["crashed", "successful"]
 
@@ -75,8 +105,17 @@ def test_graceful_release_does_not_use_an_attempt(store: JobStore) -> None:
     for _ in range(5):
         claim = store.claim(worker="w", lease_s=10)
         assert claim is not None
-        assert store.lost(job_id=job.id, attempt=claim.attempt, worker="w", detail="shutdown",
-                          max_attempts=3, count_crash=False) == "accepted"
+        assert (
+            store.lost(
+                job_id=job.id,
+                attempt=claim.attempt,
+                worker="w",
+                detail="shutdown",
+                max_attempts=3,
+                count_crash=False,
+            )
+            == "accepted"
+        )
     final = store.get(job.id)
     assert final is not None and final.status == "accepted" and final.crashes == 0
 
@@ -173,8 +212,15 @@ def test_dismissing_a_finished_job_removes_it(store: JobStore) -> None:
     job, _ = submit(store, key="k")
     claim = store.claim(worker="w", lease_s=10)
     assert claim is not None
-    store.finish(job_id=job.id, attempt=1, worker="w", status="successful", message="ok",
-                 manifest={"a": 1}, result_dir="/r")
+    store.finish(
+        job_id=job.id,
+        attempt=1,
+        worker="w",
+        status="successful",
+        message="ok",
+        manifest={"a": 1},
+        result_dir="/r",
+    )
     found = store.dismiss(job.id, owner="alice")
     assert found is not None and found[1] == "successful" and found[0].status == "dismissed"
     assert store.get(job.id) is None and store.list_jobs(owner="alice") == []

@@ -34,14 +34,26 @@ class FakeHandle:
         if self.behaviour == "ok" and self.polls > 1:
             rd = self.work_dir.parent.parent / "results" / self.job_id / str(self.attempt)
             rd.mkdir(parents=True, exist_ok=True)
-            return {"status": "successful", "message": "complete", "manifest": {"x": 1},
-                    "result_dir": str(rd)}
+            return {
+                "status": "successful",
+                "message": "complete",
+                "manifest": {"x": 1},
+                "result_dir": str(rd),
+            }
         if self.behaviour == "crash":
-            return {"status": "crashed", "failure": "signal", "signal": "SIGKILL",
-                    "message": "worker killed by SIGKILL"}
+            return {
+                "status": "crashed",
+                "failure": "signal",
+                "signal": "SIGKILL",
+                "message": "worker killed by SIGKILL",
+            }
         if self.behaviour == "xcpu":
-            return {"status": "crashed", "failure": "signal", "signal": "SIGXCPU",
-                    "message": "worker killed by SIGXCPU"}
+            return {
+                "status": "crashed",
+                "failure": "signal",
+                "signal": "SIGXCPU",
+                "message": "worker killed by SIGXCPU",
+            }
         if self.behaviour == "fail":
             return {"status": "failed", "failure": "unstable_time_step", "message": "dt"}
         if "cancel" in self.signals and self.behaviour == "hang":
@@ -94,11 +106,15 @@ class FakeExecutor:
         pass
 
 
-def make(tmp_path: Path, script: list[str], **kw: Any) -> tuple[Supervisor, JobStore,
-                                                                  FakeExecutor]:
-    settings = Settings(data_dir=tmp_path, stop_grace_s=kw.pop("grace", 0.05), lease_s=5,
-                        retry_backoff_s=0.0,
-                        max_attempts=3, **kw)
+def make(tmp_path: Path, script: list[str], **kw: Any) -> tuple[Supervisor, JobStore, FakeExecutor]:
+    settings = Settings(
+        data_dir=tmp_path,
+        stop_grace_s=kw.pop("grace", 0.05),
+        lease_s=5,
+        retry_backoff_s=0.0,
+        max_attempts=3,
+        **kw,
+    )
     store = JobStore(Database(settings.db_path))
     ex = FakeExecutor(script)
     sup = Supervisor(settings, store, ex)
@@ -107,8 +123,14 @@ def make(tmp_path: Path, script: list[str], **kw: Any) -> tuple[Supervisor, JobS
 
 
 def submit(store: JobStore) -> str:
-    job, _ = store.submit(owner="a", process_id="cem-simulation", case={}, request_hash="h",
-                          idem_key=None, max_active=10)
+    job, _ = store.submit(
+        owner="a",
+        process_id="cem-simulation",
+        case={},
+        request_hash="h",
+        idem_key=None,
+        max_active=10,
+    )
     return job.id
 
 
@@ -152,8 +174,11 @@ def test_numerical_failure_is_not_retried(tmp_path: Path) -> None:
     job_id = submit(store)
     run_ticks(sup, 5)
     job = store.get(job_id)
-    assert job is not None and (job.status, job.failure, job.attempt) == \
-        ("failed", "unstable_time_step", 1)
+    assert job is not None and (job.status, job.failure, job.attempt) == (
+        "failed",
+        "unstable_time_step",
+        1,
+    )
 
 
 def test_cpu_limit_fails_at_once(tmp_path: Path) -> None:
@@ -164,10 +189,10 @@ def test_cpu_limit_fails_at_once(tmp_path: Path) -> None:
     assert job is not None and (job.status, job.failure) == ("failed", "cpu_time_limit")
 
 
-@pytest.mark.parametrize("behaviour, expected", [("hang", ["cancel"]),
-                                                 ("stubborn", ["cancel", "term", "kill"])])
-def test_dismiss_running_stops_worker(tmp_path: Path, behaviour: str,
-                                      expected: list[str]) -> None:
+@pytest.mark.parametrize(
+    "behaviour, expected", [("hang", ["cancel"]), ("stubborn", ["cancel", "term", "kill"])]
+)
+def test_dismiss_running_stops_worker(tmp_path: Path, behaviour: str, expected: list[str]) -> None:
     sup, store, ex = make(tmp_path, [behaviour])
     job_id = submit(store)
     run_ticks(sup, 2)

@@ -36,24 +36,42 @@ CEM = Path(sys.executable).with_name("cem")
 # Two bonded discs stacked on a base, the top wall pressing down at 1 cm/s: a P-H probe
 # in 160 steps.
 STACK: dict[str, Any] = {
-    "name": "stack", "dt": 2.5e-5, "duration": 0.004,
+    "name": "stack",
+    "dt": 2.5e-5,
+    "duration": 0.004,
     "elements": [{"x": 0.0, "y": 0.08, "r": 0.08}, {"x": 0.0, "y": 0.239, "r": 0.08}],
-    "walls": [{"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
-              {"name": "top", "point": [0.0, 0.319], "normal": [0.0, -1.0],
-               "velocity": [0.0, -1.0]}],
-    "contacts": {"element_element": {"kn": 1e7, "ks": 2.5e6, "mu": 0.0, "cohesion": 1e5},
-                 "element_wall": {"kn": 2e7, "ks": 5e6, "mu": 0.5, "cohesion": 0.0}},
-    "ph": {"wall": "top", "base": "base"}, "output": {"every": 8},
+    "walls": [
+        {"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
+        {"name": "top", "point": [0.0, 0.319], "normal": [0.0, -1.0], "velocity": [0.0, -1.0]},
+    ],
+    "contacts": {
+        "element_element": {"kn": 1e7, "ks": 2.5e6, "mu": 0.0, "cohesion": 1e5},
+        "element_wall": {"kn": 2e7, "ks": 5e6, "mu": 0.5, "cohesion": 0.0},
+    },
+    "ph": {"wall": "top", "base": "base"},
+    "output": {"every": 8},
 }
 # A disc rolling on a sticky wall with a tiny rotation limit: the kernel's ROTATION_LIMIT bit.
 ROLLING: dict[str, Any] = {
-    "name": "rolling", "dt": 1e-6, "duration": 1e-3, "gravity": [0.0, -980.0],
+    "name": "rolling",
+    "dt": 1e-6,
+    "duration": 1e-3,
+    "gravity": [0.0, -980.0],
     "elements": [{"x": 0.0, "y": 0.08 - 2.7732e-4, "r": 0.08, "vx": 1.0, "omega": -12.5}],
     "walls": [{"name": "tape", "point": [-10.0, 0.0], "normal": [0.0, 1.0]}],
-    "contacts": {"element_element": {"kn": 1e7, "ks": 2.5e6},
-                 "element_wall": {"kn": 2e7, "ks": 5e6, "zeta_n": 0.0, "zeta_s": 0.0,
-                                  "mu": 0.89, "cohesion": 1e5}},
-    "guards": {"theta_max": 0.001}, "output": {"every": 100},
+    "contacts": {
+        "element_element": {"kn": 1e7, "ks": 2.5e6},
+        "element_wall": {
+            "kn": 2e7,
+            "ks": 5e6,
+            "zeta_n": 0.0,
+            "zeta_s": 0.0,
+            "mu": 0.89,
+            "cohesion": 1e5,
+        },
+    },
+    "guards": {"theta_max": 0.001},
+    "output": {"every": 100},
 }
 
 
@@ -78,8 +96,17 @@ def stack_runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     case = write_case(tmp / "stack.json", STACK)
     out = [tmp / "stiff.h5", tmp / "soft.h5"]
     assert cem("run", case, "-o", out[0], "-q").exit_code == 0
-    soft = cem("run", case, "-o", out[1], "-q", "--set", "contacts.element_element.kn=5e6",
-               "--set", "name=stack-soft")
+    soft = cem(
+        "run",
+        case,
+        "-o",
+        out[1],
+        "-q",
+        "--set",
+        "contacts.element_element.kn=5e6",
+        "--set",
+        "name=stack-soft",
+    )
     assert soft.exit_code == 0, soft.output
     return out
 
@@ -108,18 +135,22 @@ def test_unknown_example_is_invalid() -> None:
 
 
 # -- invalid input -------------------------------------------------------------------------
-@pytest.mark.parametrize(("overrides", "field"), [
-    (["elements[0].r=-0.08"], "elements[0].r"),
-    (["elements[0].vy=NaN"], "elements[0].vy"),
-    (["gravity=[0, Infinity]"], "gravity[1]"),
-    (["colour=1"], "colour"),
-    (["elements[0].colour=1"], "elements[0].colour"),
-    (["no.such.path=1"], "no.such.path"),
-    (["dt=0.01"], "dt"),
-])
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [
+        (["elements[0].r=-0.08"], "elements[0].r"),
+        (["elements[0].vy=NaN"], "elements[0].vy"),
+        (["gravity=[0, Infinity]"], "gravity[1]"),
+        (["colour=1"], "colour"),
+        (["elements[0].colour=1"], "elements[0].colour"),
+        (["no.such.path=1"], "no.such.path"),
+        (["dt=0.01"], "dt"),
+    ],
+)
 @pytest.mark.parametrize("command", ["run", "check-dt"])
-def test_invalid_case_exits_2_and_names_the_field(tmp_path: Path, command: str,
-                                                  overrides: list[str], field: str) -> None:
+def test_invalid_case_exits_2_and_names_the_field(
+    tmp_path: Path, command: str, overrides: list[str], field: str
+) -> None:
     out = tmp_path / "out.h5"
     args = ["-o", out] if command == "run" else []
     sets = [a for o in overrides for a in ("--set", o)]
@@ -171,16 +202,23 @@ def test_run_threads_option_reaches_the_case(tmp_path: Path) -> None:
         assert json.loads(f["parameters/case"][()])["threads"] == 2
 
 
-@pytest.mark.parametrize(("source", "overrides", "cause"), [
-    # dt 23x the true limit, let past the static check by a tiny declared impact speed:
-    # the host's energy guard catches the blow-up.
-    ("rebound", ['guards={"impact_speed": 1e-8, "check_every": 4}', "dt=0.002",
-                 "duration=0.1"], "energy_blow_up"),
-    # a rolling contact beyond guards.theta_max: the kernel's status bit.
-    ("rolling", [], "rotation_too_large"),
-])
-def test_numerical_failure_exits_3_with_cause_and_remedy(tmp_path: Path, source: str,
-                                                         overrides: list[str], cause: str) -> None:
+@pytest.mark.parametrize(
+    ("source", "overrides", "cause"),
+    [
+        # dt 23x the true limit, let past the static check by a tiny declared impact speed:
+        # the host's energy guard catches the blow-up.
+        (
+            "rebound",
+            ['guards={"impact_speed": 1e-8, "check_every": 4}', "dt=0.002", "duration=0.1"],
+            "energy_blow_up",
+        ),
+        # a rolling contact beyond guards.theta_max: the kernel's status bit.
+        ("rolling", [], "rotation_too_large"),
+    ],
+)
+def test_numerical_failure_exits_3_with_cause_and_remedy(
+    tmp_path: Path, source: str, overrides: list[str], cause: str
+) -> None:
     case = source if source == "rebound" else write_case(tmp_path / "c.json", ROLLING)
     out = tmp_path / "failed.h5"
     sets = [a for o in overrides for a in ("--set", o)]
@@ -217,11 +255,28 @@ def test_cancelled_run_keeps_a_readable_file(tmp_path: Path) -> None:
 @pytest.mark.skipif(not CEM.exists(), reason="console script not installed (pip install -e .)")
 def test_ctrl_c_cancels_the_cli_run(tmp_path: Path) -> None:
     out = tmp_path / "interrupted.h5"
-    env = {**os.environ, "NUMBA_CACHE_DIR": os.environ.get(
-        "NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[2] / ".numba-cache"))}
-    proc = subprocess.Popen([str(CEM), "run", "rebound", "-o", str(out), "--set", "duration=1e3",
-                             "--set", "output.frames=false"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, env=env)
+    env = {
+        **os.environ,
+        "NUMBA_CACHE_DIR": os.environ.get(
+            "NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[2] / ".numba-cache")
+        ),
+    }
+    proc = subprocess.Popen(
+        [
+            str(CEM),
+            "run",
+            "rebound",
+            "-o",
+            str(out),
+            "--set",
+            "duration=1e3",
+            "--set",
+            "output.frames=false",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
     try:
         deadline = time.monotonic() + 60.0
         while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
@@ -244,10 +299,16 @@ def test_info_reports_status_size_peak_and_provenance(stack_runs: list[Path]) ->
     result = cem("info", stack_runs[0])
     assert result.exit_code == 0, result.output
     text = result.stdout
-    for line in ("case        stack", "status      complete (finished)", "elements    2",
-                 "frames      21  (t = 0 .. 0.004 s)", "P-H peak    P = ",
-                 "breaks      tension 0, slip 0  (0 contacts)", "  cem_version      0.1.0",
-                 "  critical_dt      "):
+    for line in (
+        "case        stack",
+        "status      complete (finished)",
+        "elements    2",
+        "frames      21  (t = 0 .. 0.004 s)",
+        "P-H peak    P = ",
+        "breaks      tension 0, slip 0  (0 contacts)",
+        "  cem_version      0.1.0",
+        "  critical_dt      ",
+    ):
         assert line in text
     data = json.loads(cem("info", stack_runs[0], "--json").stdout)
     assert data["frames"] == 21 and data["time_span"] == pytest.approx([0.0, 0.004])
@@ -307,10 +368,12 @@ def test_plot_ph_overlays_several_files(stack_runs: list[Path], tmp_path: Path) 
     assert_png(png)
 
 
-@pytest.mark.parametrize("mode", [["--snapshot", "0.003"], ["--trajectories"],
-                                  ["--trajectories", "--since", "0.002"]])
-def test_plot_snapshot_and_trajectories(stack_runs: list[Path], tmp_path: Path,
-                                        mode: list[str]) -> None:
+@pytest.mark.parametrize(
+    "mode", [["--snapshot", "0.003"], ["--trajectories"], ["--trajectories", "--since", "0.002"]]
+)
+def test_plot_snapshot_and_trajectories(
+    stack_runs: list[Path], tmp_path: Path, mode: list[str]
+) -> None:
     png = tmp_path / "scene.png"
     result = cem("plot", stack_runs[0], *mode, "-o", png)
     assert result.exit_code == 0, result.output
@@ -352,8 +415,18 @@ def test_allow_unstable_flag_runs_and_marks_the_file(tmp_path: Path) -> None:
     out = tmp_path / "u.h5"
     refused = cem("run", "rebound", "-o", out, "--set", "dt=2e-4", "--set", "duration=0.002")
     assert refused.exit_code == EXIT_INVALID and "dt" in refused.stderr
-    ran = cem("run", "rebound", "-o", out, "--set", "dt=2e-4", "--set", "duration=0.002",
-              "--allow-unstable", "-q")
+    ran = cem(
+        "run",
+        "rebound",
+        "-o",
+        out,
+        "--set",
+        "dt=2e-4",
+        "--set",
+        "duration=0.002",
+        "--allow-unstable",
+        "-q",
+    )
     assert ran.exit_code == 0, ran.output
     with h5py.File(out, "r") as f:
         assert f["parameters/provenance"].attrs["allow_unstable"]

@@ -20,50 +20,93 @@ from cem_core.io.xdmf import write_xdmf
 REPO = Path(__file__).resolve().parents[2]
 N, T = 5, 7
 EL = "particles/elements"
-ENERGY_UNITS = {"kinetic": "erg", "rotational": "erg", "gravitational": "erg",
-                "elastic": "erg", "dissipated": "erg", "balance_error": "erg"}
+ENERGY_UNITS = {
+    "kinetic": "erg",
+    "rotational": "erg",
+    "gravitational": "erg",
+    "elastic": "erg",
+    "dissipated": "erg",
+    "balance_error": "erg",
+}
 
 
 def fixed(rng: np.random.Generator) -> dict[str, np.ndarray]:
-    return {"radius": rng.uniform(0.5, 1.5, N), "mass": rng.uniform(1, 5, N),
-            "ids": np.arange(100, 100 + N), "species": rng.integers(0, 3, N)}
+    return {
+        "radius": rng.uniform(0.5, 1.5, N),
+        "mass": rng.uniform(1, 5, N),
+        "ids": np.arange(100, 100 + N),
+        "species": rng.integers(0, 3, N),
+    }
 
 
 def new_writer(path: Path, rng: np.random.Generator, **kw: object) -> H5MDWriter:
-    return H5MDWriter(path, **fixed(rng), case_json='{"name": "test"}', schema_version="1.0",
-                      creator_version="0.1.0", author="Tester", **kw)
+    return H5MDWriter(
+        path,
+        **fixed(rng),
+        case_json='{"name": "test"}',
+        schema_version="1.0",
+        creator_version="0.1.0",
+        author="Tester",
+        **kw,
+    )
 
 
 def frames(rng: np.random.Generator, n: int = T) -> list[dict]:
-    return [{"step": 10 * t, "time": 1e-3 * t, "position": rng.normal(size=(N, 2)),
-             "velocity": rng.normal(size=(N, 2)), "orientation": rng.normal(size=N),
-             "angular_velocity": rng.normal(size=N)} for t in range(n)]
+    return [
+        {
+            "step": 10 * t,
+            "time": 1e-3 * t,
+            "position": rng.normal(size=(N, 2)),
+            "velocity": rng.normal(size=(N, 2)),
+            "orientation": rng.normal(size=N),
+            "angular_velocity": rng.normal(size=N),
+        }
+        for t in range(n)
+    ]
 
 
 def breaks(rng: np.random.Generator, n: int = 3) -> dict[str, np.ndarray]:
-    return {"step": np.arange(n) * 10, "time": np.arange(n) * 1e-3,
-            "i": rng.integers(0, N, n), "j": np.array([1, -1, -2][:n]),
-            "x": rng.normal(size=n), "y": rng.normal(size=n), "mode": np.array([0, 1, 0][:n]),
-            "width": rng.uniform(0, 0.1, n)}
+    return {
+        "step": np.arange(n) * 10,
+        "time": np.arange(n) * 1e-3,
+        "i": rng.integers(0, N, n),
+        "j": np.array([1, -1, -2][:n]),
+        "x": rng.normal(size=n),
+        "y": rng.normal(size=n),
+        "mode": np.array([0, 1, 0][:n]),
+        "width": rng.uniform(0, 0.1, n),
+    }
 
 
 def write_run(path: Path, seed: int = 0, status: str = "complete") -> dict:
     """Write T frames, observables and 3 breaks; return what was written."""
     rng = np.random.default_rng(seed)
     w = new_writer(path, rng)
-    data = {"frames": frames(rng), "energy": [], "walls": [], "breaks": breaks(rng),
-            "fixed": fixed(np.random.default_rng(seed))}
+    data = {
+        "frames": frames(rng),
+        "energy": [],
+        "walls": [],
+        "breaks": breaks(rng),
+        "fixed": fixed(np.random.default_rng(seed)),
+    }
     for fr in data["frames"]:
         w.append_frame(**fr)
         energy = {k: float(rng.normal()) for k in ENERGY_UNITS}
         walls = {"top/position": rng.normal(size=2), "top/force": rng.normal(size=2)}
         w.append_observables("energy", fr["step"], fr["time"], energy, ENERGY_UNITS)
-        w.append_observables("walls", fr["step"], fr["time"], walls,
-                             {"top/position": "cm", "top/force": "dyn"})
-        w.append_observables("contacts", fr["step"], fr["time"],
-                             {"count": 4, "bonded": 3, "broken_points": 2}, {})
-        w.append_observables("ph", fr["step"], fr["time"], {"height": 1.0, "load": 2.0},
-                             {"height": "cm", "load": "dyn"})
+        w.append_observables(
+            "walls", fr["step"], fr["time"], walls, {"top/position": "cm", "top/force": "dyn"}
+        )
+        w.append_observables(
+            "contacts", fr["step"], fr["time"], {"count": 4, "bonded": 3, "broken_points": 2}, {}
+        )
+        w.append_observables(
+            "ph",
+            fr["step"],
+            fr["time"],
+            {"height": 1.0, "load": 2.0},
+            {"height": "cm", "load": "dyn"},
+        )
         data["energy"].append(energy)
         data["walls"].append(walls)
     w.append_breaks(data["breaks"])
@@ -88,8 +131,12 @@ def test_checker_accepts_written_file_and_layout_attributes(tmp_path: Path) -> N
         box = f[f"{EL}/box"]
         assert box.attrs["dimension"] == 2
         assert box.attrs["boundary"].tolist() == [b"none", b"none"]
-        units = {"position": "cm", "velocity": "cm s-1", "orientation": "rad",
-                 "angular_velocity": "rad s-1"}
+        units = {
+            "position": "cm",
+            "velocity": "cm s-1",
+            "orientation": "rad",
+            "angular_velocity": "rad s-1",
+        }
         for name, unit in units.items():
             assert f[f"{EL}/{name}/value"].attrs["unit"] == unit
             assert f[f"{EL}/{name}/time"].attrs["unit"] == "s"
@@ -106,7 +153,11 @@ def test_checker_accepts_written_file_and_layout_attributes(tmp_path: Path) -> N
         assert f["parameters/case"].attrs["schema_version"] == "1.0"
         prov = f["parameters/provenance"].attrs
         assert (prov["host"], prov["seed"], prov["dt"], bool(prov["jit"])) == (
-            "node1", 0, 1e-6, True)
+            "node1",
+            0,
+            1e-6,
+            True,
+        )
         assert (f.attrs["status"], f.attrs["message"]) == ("complete", "done")
 
 
@@ -126,8 +177,10 @@ def test_checker_accepts_written_file_and_layout_attributes(tmp_path: Path) -> N
         (lambda f: f["observables/energy/kinetic/time"].resize(T + 2, axis=0), "length"),
         (lambda f: f["events/breaks/x"].resize(1, axis=0), "equal length"),
         (lambda f: f.attrs.__setitem__("status", "weird"), "status"),
-        (lambda f: f.__delitem__(f"{EL}/radius") or f[EL].create_dataset("radius", data=[1.0]),
-         "radius"),
+        (
+            lambda f: f.__delitem__(f"{EL}/radius") or f[EL].create_dataset("radius", data=[1.0]),
+            "radius",
+        ),
     ],
 )
 def test_checker_reports_damage(
@@ -163,21 +216,29 @@ def test_round_trip_exact_and_hard_links(tmp_path: Path) -> None:
             assert el[f"{name}/step"].dtype == np.int64
         np.testing.assert_array_equal(el["position/step"][()], [x["step"] for x in fr])
         np.testing.assert_array_equal(el["position/time"][()], [x["time"] for x in fr])
-        for key, name in (("radius", "radius"), ("mass", "mass"), ("ids", "id"),
-                          ("species", "species")):
+        for key, name in (
+            ("radius", "radius"),
+            ("mass", "mass"),
+            ("ids", "id"),
+            ("species", "species"),
+        ):
             np.testing.assert_array_equal(el[name][()], data["fixed"][key])
         for name in ENERGY_UNITS:
-            np.testing.assert_array_equal(f[f"observables/energy/{name}/value"][()],
-                                          [e[name] for e in data["energy"]])
-        np.testing.assert_array_equal(f["observables/walls/top/force/value"][()],
-                                      [w["top/force"] for w in data["walls"]])
+            np.testing.assert_array_equal(
+                f[f"observables/energy/{name}/value"][()], [e[name] for e in data["energy"]]
+            )
+        np.testing.assert_array_equal(
+            f["observables/walls/top/force/value"][()], [w["top/force"] for w in data["walls"]]
+        )
         assert f["observables/contacts/broken_points/value"][()].tolist() == [2] * T
         for key, col in data["breaks"].items():
             np.testing.assert_array_equal(f[f"events/breaks/{key}"][()], col)
         # hard links: one object, four links, for the frame elements' step and time
         for axis in ("step", "time"):
-            infos = [h5py.h5o.get_info(el[f"{n}/{axis}"].id) for n in
-                     ("position", "velocity", "orientation", "angular_velocity")]
+            infos = [
+                h5py.h5o.get_info(el[f"{n}/{axis}"].id)
+                for n in ("position", "velocity", "orientation", "angular_velocity")
+            ]
             assert len({i.addr for i in infos}) == 1 and infos[0].rc == 4
             assert el[f"position/{axis}"] == el[f"velocity/{axis}"]
         energy = [h5py.h5o.get_info(f[f"observables/energy/{n}/step"].id) for n in ENERGY_UNITS]
@@ -224,10 +285,18 @@ os._exit(3)  # die without closing: no atexit, no finalizers
 
 
 def run_python(code: str, *args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get(
-        "PYTHONPATH", "")])}
-    return subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=REPO,
-                          capture_output=True, text=True, timeout=120)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+    }
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        env=env,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_flushed_frames_survive_a_crash(tmp_path: Path) -> None:
@@ -251,8 +320,10 @@ def test_status_running_cancelled_failed(tmp_path: Path) -> None:
         assert f.attrs["status"] == "running"
         assert f[f"{EL}/position/value"].shape == (1, N, 2)
     # another process (e.g. the job service) can check the file while the writer holds it
-    proc = run_python("import sys; from cem_core.io.h5md import check_h5md; "
-                      "print(check_h5md(sys.argv[1]))", str(tmp_path / "open.h5"))
+    proc = run_python(
+        "import sys; from cem_core.io.h5md import check_h5md; print(check_h5md(sys.argv[1]))",
+        str(tmp_path / "open.h5"),
+    )
     assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
     w.close("cancelled", "user asked")
     w.close("complete")  # idempotent: the first final status stays
@@ -310,8 +381,16 @@ def test_invalid_input_is_rejected(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="closed"):
         w.append_frame(**fr[1])
     with pytest.raises(ValueError):
-        H5MDWriter(tmp_path / "n.h5", radius=np.ones(3), mass=np.ones(2), ids=np.arange(3),
-                   species=np.zeros(3), case_json="{}", schema_version="1", creator_version="0")
+        H5MDWriter(
+            tmp_path / "n.h5",
+            radius=np.ones(3),
+            mass=np.ones(2),
+            ids=np.arange(3),
+            species=np.zeros(3),
+            case_json="{}",
+            schema_version="1",
+            creator_version="0",
+        )
 
 
 def test_compression_and_chunks(tmp_path: Path) -> None:
@@ -331,8 +410,11 @@ def test_compression_and_chunks(tmp_path: Path) -> None:
 
     with h5py.File(path, "r") as f:
         f.visititems(visit)
-    assert {f"{EL}/position/value", "events/breaks/mode",
-            "observables/walls/top/force/value"} <= set(appendable)
+    assert {
+        f"{EL}/position/value",
+        "events/breaks/mode",
+        "observables/walls/top/force/value",
+    } <= set(appendable)
     assert any(name.endswith("/step") for name in appendable)  # hard links: visited once
     # large frames are split along the element axis, never above 1 MiB
     for n in (1, 1000, 10**5, 10**7):
@@ -362,7 +444,7 @@ def test_xdmf_sidecar_reads_in_vtk(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     data = write_run(path, seed=7)
     xmf = tmp_path / "run.xmf"
     assert xmf.exists() and write_xdmf(path) == xmf
-    assert 'run.h5:/particles/elements/position/value' in xmf.read_text()
+    assert "run.h5:/particles/elements/position/value" in xmf.read_text()
     assert str(tmp_path) not in xmf.read_text()  # relative file name
     monkeypatch.chdir(tmp_path.parent)  # relative names resolve against the .xmf, not cwd
     reader, times = _read_xdmf(xmf)
@@ -377,15 +459,13 @@ def test_xdmf_sidecar_reads_in_vtk(tmp_path: Path, monkeypatch: pytest.MonkeyPat
         pd = grid.GetPointData()
         names = {pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())}
         assert {"radius", "velocity", "orientation", "angular_velocity"} <= names
-        np.testing.assert_array_equal(vtk_to_numpy(pd.GetArray("radius")),
-                                      data["fixed"]["radius"])
+        np.testing.assert_array_equal(vtk_to_numpy(pd.GetArray("radius")), data["fixed"]["radius"])
         vel = vtk_to_numpy(pd.GetArray("velocity"))
         assert vel.shape == (N, 3)
         np.testing.assert_array_equal(vel[:, :2], data["frames"][t]["velocity"])
         np.testing.assert_array_equal(vel[:, 2], 0.0)
         for name in ("orientation", "angular_velocity"):
-            np.testing.assert_array_equal(vtk_to_numpy(pd.GetArray(name)),
-                                          data["frames"][t][name])
+            np.testing.assert_array_equal(vtk_to_numpy(pd.GetArray(name)), data["frames"][t][name])
 
 
 def test_xdmf_without_frames(tmp_path: Path) -> None:

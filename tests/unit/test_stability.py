@@ -111,7 +111,12 @@ def test_presets_set_the_measured_safety_factor(preset: str | None, safety: floa
 
 
 def test_explicit_fields_win_over_a_preset() -> None:
-    doc = {**example_case("rebound"), "preset": "fast", "dt_safety": 0.3,
-           "integration": "sampled", "integration_points": 8}
+    doc = {
+        **example_case("rebound"),
+        "preset": "fast",
+        "dt_safety": 0.3,
+        "integration": "sampled",
+        "integration_points": 8,
+    }
     case = load_case(doc)
     assert (case.dt_safety, case.integration, case.integration_points) == (0.3, "sampled", 8)

@@ -95,8 +95,7 @@ def test_time_elements_have_equal_lengths_and_consistent_clocks(result: tuple) -
             step, t, value = grp["step"][()], grp["time"][()], grp["value"]
             assert len(step) == len(t) == value.shape[0] >= 2, name
             assert np.all(np.diff(step) > 0), name
-            np.testing.assert_allclose(t, step * summary.dt, rtol=1e-9, atol=1e-15,
-                                       err_msg=name)
+            np.testing.assert_allclose(t, step * summary.dt, rtol=1e-9, atol=1e-15, err_msg=name)
         position = elements[f"{EL}/position"]
         assert position["step"][-1] == summary.steps
         assert position["step"][0] == 0
@@ -115,8 +114,9 @@ def test_xdmf_sidecar_opens_in_vtk_with_every_frame(result: tuple) -> None:
     reader.AddObserver("ErrorEvent", lambda obj, event: errors.append(event))
     reader.SetFileName(str(xmf))
     reader.UpdateInformation()
-    times = list(reader.GetOutputInformation(0).Get(
-        vtk.vtkStreamingDemandDrivenPipeline.TIME_STEPS()) or [])
+    times = list(
+        reader.GetOutputInformation(0).Get(vtk.vtkStreamingDemandDrivenPipeline.TIME_STEPS()) or []
+    )
     with h5py.File(path, "r") as f:
         expected = f[f"{EL}/position/time"][()]
         last = f[f"{EL}/position/value"][-1]
