@@ -416,6 +416,8 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             hist = p.hist.copy()
             opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
             try:
+                nb = contacts.n_blocks(len(p.a))
+                parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
                 args = (
                     (p.a, p.b, hist, p.res.copy(), p.fc.copy()),
                     (sim.x, sim.v, sim.alpha),
@@ -423,6 +425,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                     sim.pp,
                     opts,
                     sim.work[:1],
+                    parts,
                 )
                 rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
                 ev = np.zeros((4 * len(p.a) + 16, 8))
@@ -430,11 +433,11 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                 F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
                 res, fc = args[0][3], args[0][4]
                 start, entries = p.by_element
-                targs = (p.a, p.b, hist, res, sim.x, sim.radius, tally, ev, nev, 0.0, 0.0)
+                targs = (p.a, p.b, res, sim.x, sim.radius, parts, tally, ev, nev, 0.0, 0.0)
 
                 def sc() -> None:
                     nev[0] = 0  # noqa: B023
-                    scatter.gather_pairs_serial(start, entries, res, fc, F, T)  # noqa: B023
+                    scatter.gather_pairs_serial(start, entries, fc, F, T)  # noqa: B023
                     scatter.tally_pairs(*targs)  # noqa: B023
 
                 sc_t = best(sc)
@@ -692,9 +695,9 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "### Where a step's time goes (N = 1e4, serial)",
         "",
-        "The contact-row kernel (`pair_rows_serial`: geometry, the law, history) and the "
-        "force gather and tally (`gather_pairs_serial`, `tally_pairs`) timed alone on "
-        "the same rows, against `advance(1)` (CPU time, best "
+        "The contact-row kernel (`pair_rows_serial`: geometry, the law, history, the block "
+        "tallies) and the force gather and tally sum (`gather_pairs_serial`, `tally_pairs`) "
+        "timed alone on the same rows, against `advance(1)` (CPU time, best "
         "of 5 x 5 calls); the rest is the wall rows, the integration and the guards.",
         "",
         table(

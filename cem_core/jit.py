@@ -57,6 +57,7 @@ numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this mod
 __all__ = [
     "CACHE_DIR",
     "borrow",
+    "get_thread_id",
     "inline_kernel",
     "kernel",
     "parallel_kernel",
@@ -65,6 +66,7 @@ __all__ = [
 ]
 
 prange = numba.prange
+get_thread_id = numba.get_thread_id
 
 _OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
 

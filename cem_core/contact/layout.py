@@ -37,6 +37,7 @@ Result row (per contact, rewritten every step)::
     R_XBREAK          mean label of the points that failed in tension [cm]
     R_B               b = |contact region| [cm]
     R_STATUS          status bits (cem_core.status)
+    R_ONSET           1 on the step the contact starts to slip (set by the tally), else 0
     R_NREG, R_REG     the new region: count and intervals, copied into H_III by the caller
 """
 
@@ -54,7 +55,7 @@ H_NIII = 13
 H_III = 14
 H_NC0 = H_III + 2 * MAX_INTERVALS
 H_C0 = H_NC0 + 1
-N_HIST = H_C0 + 2 * MAX_INTERVALS
+N_HIST = H_C0 + 2 * MAX_INTERVALS + 1  # 48: whole cache lines per row
 
 FLAG_ACTIVE = 1
 FLAG_HAS_C0 = 2
@@ -63,9 +64,10 @@ FLAG_SLIPPING = 4
 R_FN, R_FS, R_M, R_MS, R_U, R_DISS = 0, 1, 2, 3, 4, 5
 R_WI, R_WT, R_WBREAK, R_WSLIP, R_XBREAK, R_B = 6, 7, 8, 9, 10, 11
 R_STATUS = 12
-R_NREG = 13
-R_REG = 14
-N_RES = R_REG + 2 * MAX_INTERVALS
+R_ONSET = 13
+R_NREG = 14
+R_REG = 15
+N_RES = R_REG + 2 * MAX_INTERVALS + 1  # 32: whole cache lines per row
 
 # Force/torque row of a contact in the global frame, scattered onto elements serially.
 C_FX, C_FY, C_TI, C_TJ = 0, 1, 2, 3

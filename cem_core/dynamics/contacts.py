@@ -22,6 +22,7 @@ from cem_core.contact.layout import (
     C_TJ,
     FLAG_ACTIVE,
     FLAG_HAS_C0,
+    FLAG_SLIPPING,
     H_A0P,
     H_ALPHA_I0,
     H_ALPHA_J0,
@@ -37,13 +38,19 @@ from cem_core.contact.layout import (
     H_SW,
     MAX_INTERVALS,
     R_B,
+    R_DISS,
     R_FN,
     R_FS,
     R_M,
     R_MS,
     R_NREG,
+    R_ONSET,
     R_REG,
     R_STATUS,
+    R_U,
+    R_WBREAK,
+    R_WSLIP,
+    R_WT,
 )
 from cem_core.contact.pair import (
     angle_between,
@@ -52,7 +59,14 @@ from cem_core.contact.pair import (
     wall_coefficients,
     wrap_angle,
 )
-from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
+from cem_core.jit import (
+    borrow,
+    get_thread_id,
+    inline_kernel,
+    kernel,
+    parallel_kernel,
+    prange,
+)
 
 _K2 = 2 * MAX_INTERVALS
 
@@ -286,13 +300,58 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     out[R_STATUS] = st
 
 
+ROW_BLOCK = 256
+"""Rows per block of the pair kernels. Each block also sums its rows' tallies, and the host
+adds the blocks in order, so the sums are the same for any number of threads."""
+
+
+@inline_kernel
+def slip_onset(h, out):
+    """True on the step a contact starts to slip; keeps the flag in the history row."""
+    flags = int(h[H_FLAGS])
+    slipping = out[R_WSLIP] > 0.0
+    onset = slipping and not flags & FLAG_SLIPPING
+    if flags:
+        h[H_FLAGS] = float(flags | FLAG_SLIPPING) if slipping else float(flags & ~FLAG_SLIPPING)
+    return onset
+
+
+@inline_kernel
+def _tally_row(h, out, sums):
+    """Add row ``out`` to sums = (U, diss, count, bonded, broken, status bits, events);
+    keep the slip flag in ``h`` and mark the step a slip starts in R_ONSET."""
+    u, diss, count, bonded, broken, st, n_ev = sums
+    st |= int(out[R_STATUS])
+    if out[R_B] == 0.0 and out[R_WBREAK] == 0.0:
+        return u, diss, count, bonded, broken, st, n_ev
+    u += out[R_U]
+    diss += out[R_DISS]
+    if out[R_B] > 0.0:
+        count += 1.0
+    if out[R_WT] > 0.0:
+        bonded += 1.0
+    onset = slip_onset(h, out)
+    out[R_ONSET] = 1.0 if onset else 0.0
+    if out[R_WBREAK] > 0.0:
+        broken += 1.0
+    if out[R_WBREAK] > 0.0 or onset:
+        n_ev += 1
+    return u, diss, count, bonded, broken, st, n_ev
+
+
 @kernel
-def pair_block(lo, hi, table, kin, body, pp, opts, work):
-    """Pair rows lo <= k < hi with one scratch row ``work`` (the rows are inlined here: a
-    call per row, passing a dozen arrays, cost about a quarter of the row's time)."""
-    table, kin, body, pp, work = borrow((table, kin, body, pp, work))
-    for k in range(lo, hi):
+def pair_block(b, table, kin, body, pp, opts, work, parts):
+    """Pair rows of block b (ROW_BLOCK rows) with one scratch row ``work``, and the block's
+    tallies: parts = (sums (B, 5), status bits (B,), event rows (B,)). The rows are inlined
+    here: a call per row, passing a dozen arrays, cost about a quarter of the row's time."""
+    table, kin, body, pp, work, parts = borrow((table, kin, body, pp, work, parts))
+    _, _, hist, res, _ = table
+    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+    for k in range(b * ROW_BLOCK, min(res.shape[0], (b + 1) * ROW_BLOCK)):
         pair_row(k, table, kin, body, pp, opts, work)
+        sums = _tally_row(hist[k], res[k], sums)
+    part, part_st, part_ev = parts
+    part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4], part_st[b], part_ev[b] = sums
 
 
 @kernel
@@ -303,16 +362,21 @@ def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
         wall_row(k, table, kin, body, pw, walls, opts, work)
 
 
-def _pair_rows(table, kin, body, pp, opts, work):
-    """All pair rows, in one block of consecutive rows per row of ``work`` (its scratch).
+def _pair_rows(table, kin, body, pp, opts, work, parts):
+    """All pair rows, block by block (:func:`pair_block`); ``work`` has a scratch row per
+    thread, ``parts`` a row per block.
 
     The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
     """
-    n = table[0].shape[0]
-    size = (n + work.shape[0] - 1) // work.shape[0]
-    for b in prange(work.shape[0]):
-        pair_block(b * size, min(n, (b + 1) * size), table, kin, body, pp, opts, work[b])
+    for b in prange(parts[0].shape[0]):
+        pair_block(b, table, kin, body, pp, opts, work[get_thread_id()], parts)
+
+
+@inline_kernel
+def n_blocks(rows):
+    """Blocks of ROW_BLOCK rows that cover ``rows`` rows (the length of ``parts``)."""
+    return (rows + ROW_BLOCK - 1) // ROW_BLOCK
 
 
 def _wall_rows(table, kin, body, pw, walls, opts, work):

@@ -22,8 +22,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from cem_core import status
 from cem_core.dynamics.contacts import (
+    n_blocks,
     pair_rows_parallel,
     pair_rows_serial,
     wall_rows_parallel,
@@ -167,6 +170,8 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     n = x.shape[0]
     half_skin_sq = 0.25 * skin * skin
     n_rows = pi.shape[0] + ei.shape[0]
+    nb = n_blocks(pi.shape[0])
+    parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
     st = 0
     done = 0
     while done < n_steps:
@@ -181,12 +186,12 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         if pi.shape[0] > 0:
             table = (pi, pj, p_hist, p_res, p_fc)
             if parallel:
-                pair_rows_parallel(table, kin, body, pp, opts, work)
-                gather_pairs_parallel(p_start, p_entries, p_res, p_fc, F, T)
+                pair_rows_parallel(table, kin, body, pp, opts, work, parts)
+                gather_pairs_parallel(p_start, p_entries, p_fc, F, T)
             else:
-                pair_rows_serial(table, kin, body, pp, opts, work[:1])
-                gather_pairs_serial(p_start, p_entries, p_res, p_fc, F, T)
-            st |= tally_pairs(pi, pj, p_hist, p_res, x, r, tally, events, n_events, step, t)
+                pair_rows_serial(table, kin, body, pp, opts, work[:1], parts)
+                gather_pairs_serial(p_start, p_entries, p_fc, F, T)
+            st |= tally_pairs(pi, pj, p_res, x, r, parts, tally, events, n_events, step, t)
         else:
             F[:, :] = 0.0
             T[:] = 0.0

@@ -2,11 +2,11 @@
 
 Pair forces are gathered per element (:func:`gather_pairs_serial` / ``_parallel``, one
 source): each element adds its rows in row order, exactly the sums a serial scatter in row
-order makes, so the result does not depend on the threads. The tallies, the slip flags and
-the event log (:func:`tally_pairs`) and the few wall rows (:func:`scatter_walls`) stay
-serial, in row order. Event rows are (step, time, i, j, x, y, mode, width) with
-j = -1 - wall for an element-wall contact and mode 0 = tension failure (eq. 7), 1 = onset
-of slip (eq. 6).
+order makes, so the result does not depend on the threads. The pair tallies are summed per
+block of rows by the row kernels and added here in block order, with the event log
+(:func:`tally_pairs`); the few wall rows (:func:`scatter_walls`) stay serial, in row order.
+Event rows are (step, time, i, j, x, y, mode, width) with j = -1 - wall for an
+element-wall contact and mode 0 = tension failure (eq. 7), 1 = onset of slip (eq. 6).
 """
 
 from __future__ import annotations
@@ -16,10 +16,9 @@ from cem_core.contact.layout import (
     C_FY,
     C_TI,
     C_TJ,
-    FLAG_SLIPPING,
-    H_FLAGS,
     R_B,
     R_DISS,
+    R_ONSET,
     R_STATUS,
     R_U,
     R_WBREAK,
@@ -27,6 +26,7 @@ from cem_core.contact.layout import (
     R_WT,
     R_XBREAK,
 )
+from cem_core.dynamics.contacts import ROW_BLOCK, slip_onset
 from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
@@ -50,27 +50,19 @@ def _log(events, n_events, step, time, i, j, px, py, mode, width):
         n_events[0] = e + 1
 
 
-@inline_kernel
-def _slip_onset(h, out):
-    """True on the step a contact starts to slip; keeps the flag in the history row."""
-    flags = int(h[H_FLAGS])
-    slipping = out[R_WSLIP] > 0.0
-    onset = slipping and not flags & FLAG_SLIPPING
-    if flags:
-        h[H_FLAGS] = float(flags | FLAG_SLIPPING) if slipping else float(flags & ~FLAG_SLIPPING)
-    return onset
+def _gather_pairs(start, entries, fc, F, T):
+    """F [dyn] and T [dyn cm] of every element from its pair rows.
 
-
-def _gather_pairs(start, entries, res, fc, F, T):
-    """F [dyn] and T [dyn cm] of every element from its pair rows (F, T start at zero)."""
+    Rows without a contact region carry fc = 0 (the row kernel writes zeros), so they are
+    added like the others: the gather reads only ``fc`` (one cache line a row), not the
+    result rows.
+    """
     for e in prange(F.shape[0]):
         fx = 0.0
         fy = 0.0
         tz = 0.0
         for q in range(start[e], start[e + 1]):
             k = entries[q] >> 1
-            if res[k, R_B] == 0.0 and res[k, R_WBREAK] == 0.0:
-                continue
             if entries[q] & 1:
                 fx -= fc[k, C_FX]
                 fy -= fc[k, C_FY]
@@ -89,27 +81,25 @@ gather_pairs_parallel = parallel_kernel(_gather_pairs)
 
 
 @kernel
-def tally_pairs(pi, pj, hist, res, x, r, tally, events, n_events, step, time):
-    """tally = [U, diss, count, bonded, broken] of the pair rows; slip flags; events.
-
-    Returns the OR of the rows' status bits.
-    """
-    hist, res = borrow((hist, res))
+def tally_pairs(pi, pj, res, x, r, parts, tally, events, n_events, step, time):
+    """Sum the block tallies of the pair rows (parts = (sums, status bits, event rows) of
+    :func:`cem_core.dynamics.contacts.pair_block`) into tally = [U, diss, count, bonded,
+    broken] and log the blocks' break and slip events in row order. Returns the OR of the
+    rows' status bits."""
+    res = borrow(res)
+    part, part_st, part_ev = borrow(parts)
     st = 0
-    for k in range(pi.shape[0]):
-        out = res[k]
-        if out[R_B] == 0.0 and out[R_WBREAK] == 0.0:
-            st |= int(out[R_STATUS])
+    for b in range(part.shape[0]):
+        for q in range(5):
+            tally[q] += part[b, q]
+        st |= part_st[b]
+        if part_ev[b] == 0:
             continue
-        tally[0] += out[R_U]
-        tally[1] += out[R_DISS]
-        if out[R_B] > 0.0:
-            tally[2] += 1.0
-        if out[R_WT] > 0.0:
-            tally[3] += 1.0
-        st |= int(out[R_STATUS])
-        onset = _slip_onset(hist[k], out)
-        if out[R_WBREAK] > 0.0 or onset:
+        for k in range(b * ROW_BLOCK, min(res.shape[0], (b + 1) * ROW_BLOCK)):
+            out = res[k]
+            onset = out[R_ONSET] > 0.0
+            if not (out[R_WBREAK] > 0.0 or onset):
+                continue
             i = pi[k]
             j = pj[k]
             ex = x[j, 0] - x[i, 0]
@@ -123,7 +113,6 @@ def tally_pairs(pi, pj, hist, res, x, r, tally, events, n_events, step, time):
             cx = x[i, 0] + ex * ri_p
             cy = x[i, 1] + ey * ri_p
             if out[R_WBREAK] > 0.0:
-                tally[4] += 1.0
                 xb = out[R_XBREAK]
                 _log(
                     events,
@@ -193,7 +182,7 @@ def scatter_walls(
         if out[R_WT] > 0.0:
             tally[3] += 1.0
         st |= int(out[R_STATUS])
-        onset = _slip_onset(hist[k], out)
+        onset = slip_onset(hist[k], out)
         if out[R_WBREAK] > 0.0 or onset:
             nx, ny = w_n[w, 0], w_n[w, 1]
             cx = x[i, 0] - nx * r[i]

@@ -129,9 +129,10 @@ class Simulation:
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
         self.parallel = bool(parallel)
-        # scratch of the contact law: one row per block of rows (4 blocks per thread)
-        blocks = 4 * numba.get_num_threads() if self.parallel else 1
-        self.work = np.empty((blocks, WORK))
+        # scratch of the contact law: a row per thread (pair rows: numba.get_thread_id) and
+        # per block of wall rows (4 blocks per thread)
+        blocks = max(4 * numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
+        self.work = np.empty((blocks if self.parallel else 1, WORK))
         self.clock = np.zeros(2)  # (t [s], step)
         self.F = np.zeros((n, 2))
         self.T = np.zeros(n)

@@ -29,6 +29,20 @@ from cem_core.contact.layout import (
 from cem_core.dynamics.neighbours import build_pairs, map_rows, merge_pairs, pair_keys
 from cem_core.jit import kernel
 
+_LINE = 64  # bytes in a cache line
+
+
+def rows_array(k: int, width: int, zero: bool) -> np.ndarray:
+    """A (k, width) float64 array whose rows start on cache-line boundaries.
+
+    Every row of hist and res (widths multiples of 8 floats) then starts a line of its own,
+    so a step's hot columns, the first 16 of a row, touch two lines instead of three.
+    """
+    pad = _LINE // 8
+    buf = (np.zeros if zero else np.empty)(k * width + pad)
+    skip = (-buf.ctypes.data % _LINE) // 8
+    return buf[skip : skip + k * width].reshape(k, width)
+
 
 @dataclass
 class ContactTable:
@@ -51,8 +65,8 @@ class ContactTable:
         return cls(
             a=keys // max(n_b, 1),
             b=keys % max(n_b, 1),
-            hist=np.zeros((k, N_HIST)),
-            res=np.zeros((k, N_RES)),
+            hist=rows_array(k, N_HIST, zero=True),
+            res=rows_array(k, N_RES, zero=True),
             fc=np.zeros((k, N_FC)),
             n_b=n_b,
         )
@@ -81,8 +95,8 @@ class ContactTable:
         table = ContactTable(
             a=keys // max(self.n_b, 1),
             b=keys % max(self.n_b, 1),
-            hist=np.empty((k, N_HIST)),
-            res=np.empty((k, N_RES)),
+            hist=rows_array(k, N_HIST, zero=False),
+            res=rows_array(k, N_RES, zero=False),
             fc=np.zeros((k, N_FC)),
             n_b=self.n_b,
         )

@@ -155,8 +155,8 @@ def _pairs(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("seed", [0, 1])
 def test_force_gather_equals_the_row_order_scatter_serial_and_parallel(seed: int) -> None:
     """The per-element gather adds each element's rows in row order: bit for bit the sums of
-    a serial scatter in row order, with one thread or two; idle rows (b = 0, nothing broken)
-    add nothing."""
+    a serial scatter in row order, with one thread or two; idle rows (b = 0, whose forces the
+    row kernel zeroes) add nothing."""
     from cem_core.contact import layout as lay
     from cem_core.dynamics.scatter import gather_pairs_parallel, gather_pairs_serial
     from cem_core.dynamics.tables import element_rows
@@ -164,12 +164,12 @@ def test_force_gather_equals_the_row_order_scatter_serial_and_parallel(seed: int
     n = 400
     pi, pj = _pairs(n, seed)
     rng = np.random.default_rng(seed + 10)
-    res = np.zeros((len(pi), lay.N_RES))
-    res[:, lay.R_B] = rng.random(len(pi)) > 0.2
+    idle = rng.random(len(pi)) < 0.2
     fc = rng.normal(size=(len(pi), lay.N_FC))
+    fc[idle] = 0.0
     F_ref, T_ref = np.zeros((n, 2)), np.zeros(n)
     for k in range(len(pi)):
-        if res[k, lay.R_B] == 0.0:
+        if idle[k]:
             continue
         F_ref[pi[k]] += fc[k, :2]
         F_ref[pj[k]] -= fc[k, :2]
@@ -182,7 +182,7 @@ def test_force_gather_equals_the_row_order_scatter_serial_and_parallel(seed: int
                                                           gather_pairs_parallel)):  # fmt: skip
             numba.set_num_threads(threads)
             F, T = np.full((n, 2), np.nan), np.full(n, np.nan)
-            gather(start, entries, res, fc, F, T)
+            gather(start, entries, fc, F, T)
             assert np.array_equal(F, F_ref) and np.array_equal(T, T_ref)
     finally:
         numba.set_num_threads(before)

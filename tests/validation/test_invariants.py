@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from cem_core.contact import layout as lay
+from cem_core.dynamics.contacts import ROW_BLOCK
 from cem_core.dynamics.integrate import (
     E_DISS,
     E_ELASTIC,
@@ -228,11 +229,15 @@ def test_pair_order_does_not_matter():
     assert np.allclose(a.omega, b.omega[::-1], rtol=1e-9, atol=0)
 
 
-def test_serial_and_parallel_trajectories_are_identical():
-    a = _packing(parallel=False)
-    b = _packing(parallel=True)
-    assert a.advance(1000) == 0 and b.advance(1000) == 0
+@pytest.mark.parametrize(("n", "seed", "steps"), [(6, 11, 1000), (30, 3, 400)])
+def test_serial_and_parallel_trajectories_are_identical(n, seed, steps):
+    """n = 30: 900 discs, several blocks of pair rows shared between the threads."""
+    a = _packing(parallel=False, n=n, seed=seed)
+    b = _packing(parallel=True, n=n, seed=seed)
+    assert a.advance(steps) == 0 and b.advance(steps) == 0
     assert a.rebuilds > 1  # neighbour rebuilds happened on the way
+    if n > 6:
+        assert len(a.pairs.a) > 4 * ROW_BLOCK
     for name in ("x", "v", "alpha", "omega", "F", "T", "energy"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert np.array_equal(a.pairs.hist, b.pairs.hist)
