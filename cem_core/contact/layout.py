@@ -69,7 +69,7 @@ R_NREG = 14
 R_REG = 15
 N_RES = R_REG + 2 * MAX_INTERVALS + 1  # 32: whole cache lines per row
 
-# Force/torque row of a contact in the global frame, scattered onto elements serially.
+# Force/torque row of a contact in the global frame, gathered onto its two elements.
 C_FX, C_FY, C_TI, C_TJ = 0, 1, 2, 3
 N_FC = 4
 

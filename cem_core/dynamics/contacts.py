@@ -2,9 +2,9 @@
 
 Each row of a contact table is independent, so the row loops run under ``prange``; they are
 compiled twice from the same source, serial and parallel (:mod:`cem_core.jit`). Forces are
-written per row into ``fc`` and scattered onto elements afterwards, serially and in row
-order (:mod:`cem_core.dynamics.scatter`), so the serial and parallel builds give identical
-results bit for bit.
+written per row into ``fc`` and gathered onto elements afterwards in row order, and the
+tallies are summed per fixed block of rows (:mod:`cem_core.dynamics.scatter`), so the
+serial and parallel builds give identical results bit for bit.
 
 ``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad]).
 """
