@@ -173,6 +173,17 @@ def _accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
 
 
 @inline_kernel
+def _run(sums, a, b, kind, coef, kmc, eta_dt):
+    """``sums`` plus the integrals over the run [a, b] of kind 1 (elastic: codes 1, 3),
+    +-2 (capped, f_s of that sign: code 2) or 0 (nothing to integrate)."""
+    if kind == 0.0:
+        return sums
+    if kind == 1.0:
+        return _accumulate(sums, a, b, 1, 1.0, coef, kmc, eta_dt)
+    return _accumulate(sums, a, b, 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt)
+
+
+@inline_kernel
 def _store_sums(res, sums):
     res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U], res[R_DISS] = sums
 
@@ -349,6 +360,12 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         br[q + 1] = v
     tiny = 1e-13 * (hi - lo)
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    # Consecutive pieces with the same integrand are integrated as one run: codes 1 and 3
+    # share the elastic one, code 2 the capped one of its sign (run kind 1, +2 or -2; 0 is
+    # no integrand). Gauss-Legendre is exact on the run as on its pieces (degree <= 4).
+    run_a = 0.0
+    run_b = 0.0
+    run_kind = 0.0
     for p in range(nb - 1):
         a = br[p]
         b = br[p + 1]
@@ -358,11 +375,18 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         fn = a0 + xm * (a1 + xm * a2)
         fs = s0 + xm * s1
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, xm))
-        if code == 1 or code == 2 or code == 3:
-            sgn = 1.0 if fs >= 0.0 else -1.0
-            sums = _accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt)
+        kind = 0.0
+        if code == 1 or code == 3:
+            kind = 1.0
+        elif code == 2:
+            kind = 2.0 if fs >= 0.0 else -2.0
+        if kind != run_kind:
+            sums = _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
+            run_kind = kind
+            run_a = a
+        run_b = b
         _record(res, a, b, code, 2.0 * tiny)
-    _store_sums(res, sums)
+    _store_sums(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt))
 
 
 @inline_kernel
