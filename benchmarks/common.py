@@ -398,8 +398,36 @@ def machine_line(m: dict[str, str]) -> str:
 
 def table(header: list[str], rows: list[list[Any]]) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    out += ["| " + " | ".join(str(c).replace("|", "/") for c in row) + " |" for row in rows]
     return "\n".join(out)
+
+
+def source_state() -> str:
+    """The cem_core the numbers were measured with: the commit of this work tree and any
+    uncommitted change to cem_core/, or the other tree that was imported."""
+    import subprocess
+
+    import cem_core
+
+    root = Path(__file__).resolve().parents[1]
+    where = Path(cem_core.__file__).resolve().parents[1]
+    if where != root:
+        label = os.environ.get("CEM_BENCH_SOURCE", "")
+        return f"{where / 'cem_core'}" + (f" ({label})" if label else "") + ", not this work tree"
+
+    def git(*a: str) -> str:
+        try:
+            return subprocess.run(
+                ["git", *a], cwd=root, capture_output=True, text=True, timeout=30
+            ).stdout.rstrip("\n")
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    head = git("rev-parse", "--short", "HEAD").strip() or "?"
+    dirty = [ln[3:] for ln in git("status", "--porcelain", "--", "cem_core").splitlines()]
+    return f"commit {head}" + (
+        f" with uncommitted changes to {', '.join(dirty)}" if dirty else ", cem_core clean"
+    )
 
 
 def write_section(name: str, body: str) -> None:

@@ -30,10 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -46,45 +43,25 @@ from common import (
     COHESION,
     DENSITY,
     DT,
-    GRAVITY,
     KN,
     KS,
-    MU,
     ZETA,
     active_contacts,
     machine,
     machine_line,
     settled_state,
     sim_from_state,
+    source_state,
     table,
     write_section,
 )
+from compile_time import compile_times
+from model_only import model_only
 
 import cem_core.jit
 
 SIZES = (1_000, 10_000, 100_000)
 MODES = ((0, "exact"), (16, "sampled 16"))
-
-
-def _git_rev() -> str:
-    root = Path(__file__).resolve().parents[1]
-    where = Path(cem_core.jit.__file__).resolve().parents[1]
-    if where != root:
-        label = os.environ.get("CEM_BENCH_SOURCE", "")
-        return f"{where / 'cem_core'}" + (f" ({label})" if label else "") + ", not this work tree"
-    try:
-        rev = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "cem_core"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-        return rev + (" (cem_core modified)" if dirty else "")
-    except OSError:
-        return "?"
 
 
 def _threads(k: int) -> None:
@@ -273,121 +250,6 @@ def scaling(rows: list[dict[str, Any]]) -> list[list[Any]]:
     return out
 
 
-# -- 3. model only what a scene requires -----------------------------------------------------
-def _constants(cohesion: float) -> dict[str, float]:
-    return {"kn": KN, "ks": KS, "zeta_n": ZETA, "zeta_s": ZETA, "mu": MU, "cohesion": cohesion}
-
-
-def scene_case(
-    state: dict, steps: int, *, walls: bool, gravity: bool, cohesion: float, outputs: bool
-) -> dict[str, Any]:
-    x, r, width = state["x"], state["r"], float(state["width"])
-    case: dict[str, Any] = {
-        "name": "throughput-scene",
-        "dt": DT,
-        "duration": steps * DT,
-        "gravity": list(GRAVITY) if gravity else [0.0, 0.0],
-        "materials": {"default": {"density": DENSITY}},
-        "elements": [
-            {"x": float(a), "y": float(b), "r": float(c)} for (a, b), c in zip(x, r, strict=True)
-        ],
-        "contacts": {"element_element": _constants(cohesion)},
-        "output": {
-            "every": 50,
-            "frames": outputs,
-            "energy": outputs,
-            "contacts": outputs,
-            "events": outputs,
-        },
-        "threads": 1,
-    }
-    if walls:
-        case["walls"] = [
-            {"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
-            {"name": "left", "point": [0.0, 0.0], "normal": [1.0, 0.0]},
-            {"name": "right", "point": [width, 0.0], "normal": [-1.0, 0.0]},
-        ]
-        case["contacts"]["element_wall"] = _constants(cohesion)
-    return case
-
-
-MODEL_VARIANTS = [
-    ("full scene: walls, gravity, c = 1e5, outputs on", True, True, COHESION, True),
-    ("without walls", False, True, COHESION, True),
-    ("with c = 0", True, True, 0.0, True),
-    ("outputs (frames, energy, contacts, events) off", True, True, COHESION, False),
-    ("everything absent: no walls, g = 0, c = 0, outputs off", False, False, 0.0, False),
-]
-
-
-class _AdvanceClock:
-    """Times every ``Simulation.advance`` call while installed (the stepping kernels)."""
-
-    def __init__(self) -> None:
-        from cem_core.dynamics.system import Simulation
-
-        self.cls = Simulation
-        self.inner = Simulation.advance
-        self.seconds = 0.0
-
-    def __enter__(self) -> _AdvanceClock:
-        inner = self.inner
-
-        def timed(sim: Any, n_steps: int) -> int:
-            t = time.perf_counter()
-            try:
-                return inner(sim, n_steps)
-            finally:
-                self.seconds += time.perf_counter() - t
-
-        self.cls.advance = timed  # type: ignore[method-assign]
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.cls.advance = self.inner  # type: ignore[method-assign]
-
-
-def model_only(n: int, settle: int, steps: int, reps: int) -> list[list[Any]]:
-    """Each variant through ``cem_core.run``: its stepping loop, the time inside the
-    stepping kernels (``Simulation.advance``) in the same run, and the start-up."""
-    from cem_core import run
-
-    state = settled_state(n, settle)
-    out = []
-    loops: dict[str, float] = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for label, walls, gravity, cohesion, outputs in MODEL_VARIANTS:
-            case = scene_case(
-                state, steps, walls=walls, gravity=gravity, cohesion=cohesion, outputs=outputs
-            )
-            best = None
-            for k in range(reps):
-                with _AdvanceClock() as clock:
-                    t = time.perf_counter()
-                    summary = run(case, Path(tmp) / f"s{k}.h5")
-                    total = time.perf_counter() - t
-                if best is None or summary.wall_time_s < best[0]:
-                    best = (summary.wall_time_s, clock.seconds, total)
-            loop, stepping, total = best  # type: ignore[misc]
-            loops[label] = loop
-            share = (loop - stepping) / loop * 100
-            verdict = "" if outputs else (" (<= 2%)" if share <= 2.0 else " (**> 2%**)")
-            out.append(
-                [
-                    label,
-                    f"{loop / steps * 1e3:.3f}",
-                    f"{stepping / steps * 1e3:.3f}",
-                    f"{share:.2f}%{verdict}",
-                    f"{total - loop:.3f}",
-                ]
-            )
-            print("  " + " | ".join(out[-1]))
-    full = loops[MODEL_VARIANTS[0][0]]
-    for row, (label, *_) in zip(out, MODEL_VARIANTS, strict=True):
-        row.append("" if row is out[0] else f"{(full - loops[label]) / full * 100:+.1f}%")
-    return out
-
-
 # -- 4. where a step's time goes -------------------------------------------------------------
 def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
     """Whole step against the contact-row kernel and the scatter alone (serial)."""
@@ -459,96 +321,6 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             )
             print("  " + " | ".join(str(c) for c in out[-1]))
     return out
-
-
-# -- 5. compile time -------------------------------------------------------------------------
-_FIRST_STEP = r"""
-import json, sys, time
-t0 = time.perf_counter()
-import numpy as np
-from cem_core.dynamics.system import Simulation, Walls
-t1 = time.perf_counter()
-import numba
-prm = np.array([1e7, 0.25e7, 1.0, 1.0, 0.0, 1e5])
-def sim(parallel):
-    walls = Walls(["base"], np.zeros((1, 2)), np.array([[0.0, 1.0]]), np.array([[1.0, 0.0]]),
-                  np.full(1, np.inf), np.zeros((1, 2)), np.ones(1, np.int64))
-    return Simulation(x=np.array([[0.0, 0.0799], [0.1599, 0.0799]]), radius=np.full(2, 0.08),
-                      density=np.full(2, 2.5), species=np.zeros(2, np.int64),
-                      pp=prm.reshape(1, 1, 6), pw=prm.reshape(1, 1, 6), dt=2.5e-5, walls=walls,
-                      gravity=(0.0, -980.0), parallel=parallel)
-s = sim(False)
-st = s.advance(1)
-t2 = time.perf_counter()
-if "serial-only" not in sys.argv:
-    numba.set_num_threads(2)
-    p = sim(True)
-    st |= p.advance(1)
-t3 = time.perf_counter()
-from cem_core import example_case, run
-import tempfile, pathlib
-case = example_case("rebound")
-case["duration"] = 4 * case["dt"]
-t4 = time.perf_counter()
-run(case, pathlib.Path(tempfile.mkdtemp()) / "r.h5")
-t5 = time.perf_counter()
-print(json.dumps({"import": t1 - t0, "serial": t2 - t1,
-                  "parallel": None if "serial-only" in sys.argv else t3 - t2,
-                  "run": t5 - t4, "status": st}))
-"""
-
-
-def compile_times(cold_parallel: bool) -> list[list[Any]]:
-    """Cold: a fresh, empty NUMBA_CACHE_DIR; warm: the cache this benchmark already filled."""
-    out = []
-    with tempfile.TemporaryDirectory() as cache:
-        for label, base, flags in (
-            ("cold (empty cache)", cache, [] if cold_parallel else ["serial-only"]),
-            ("warm (cached)", _cache_base(), []),
-        ):
-            env = dict(os.environ, NUMBA_CACHE_DIR=base)
-            t = time.perf_counter()
-            proc = subprocess.run(
-                [sys.executable, "-c", _FIRST_STEP, *flags],
-                env=env,
-                capture_output=True,
-                text=True,
-                check=False,
-            )
-            total = time.perf_counter() - t
-            if proc.returncode:
-                raise RuntimeError(proc.stderr[-2000:])
-            d = json.loads(proc.stdout.strip().splitlines()[-1])
-            warn = "cannot cache" in proc.stderr.lower()
-            out.append(
-                [
-                    label,
-                    f"{d['import']:.2f}",
-                    f"{d['serial']:.2f}",
-                    "not run" if d["parallel"] is None else f"{d['parallel']:.2f}",
-                    f"{d['run']:.2f}",
-                    f"{total:.2f}",
-                    "yes: "
-                    + "; ".join(
-                        sorted(
-                            {
-                                ln.split('"')[1]
-                                for ln in proc.stderr.splitlines()
-                                if "Cannot cache" in ln and '"' in ln
-                            }
-                        )
-                    )
-                    if warn
-                    else "no",
-                ]
-            )
-            print("  " + " | ".join(str(c) for c in out[-1]))
-    return out
-
-
-def _cache_base() -> str:
-    """The NUMBA_CACHE_DIR this process was started with (cem_core.jit appends a digest)."""
-    return str(Path(cem_core.jit.CACHE_DIR).parent)
 
 
 # -- peer helpers ----------------------------------------------------------------------------
@@ -663,7 +435,7 @@ def main(argv: list[str] | None = None) -> int:
     body = [
         "## Throughput (`benchmarks/throughput.py`)",
         "",
-        f"Command: `{cmd}` ({elapsed:.0f} s). cem_core at {_git_rev()}.",
+        f"Command: `{cmd}` ({elapsed:.0f} s). cem_core: {source_state()}.",
         machine_line(m),
         f"Numba threading layer of the 2-thread runs: {', '.join(layers) or '-'}"
         + ("" if layers == ["omp"] else " (**not omp**)")

@@ -49,9 +49,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numba
 import numpy as np
 import tradeoff_cases as tc
+from common import RESULTS, source_state, table, write_section
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 FIGURE = ROOT / "docs" / "figures" / "tradeoff.png"
 PAPER_DT = tc.PAPER_DT
 FACTORS = (8.0, 4.0, 2.0, 1.0, 0.5, 0.25, 0.125, 0.0625)
@@ -539,12 +539,6 @@ def row(p: tc.Point) -> list[str]:
     ]
 
 
-def md_table(rows: list[list[str]], header: list[str]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(str(c).replace("|", "/") for c in r) + " |" for r in rows]
-    return "\n".join(out)
-
-
 def case_tables(pts: list[tc.Point]) -> str:
     parts = []
     for case, ps in by_case(pts).items():
@@ -555,14 +549,14 @@ def case_tables(pts: list[tc.Point]) -> str:
             f"critical_dt = {g(ps[0].critical_dt, 4)} s. Exact integration at every "
             "Δt, every integration at the paper's Δt:\n"
         )
-        parts.append(md_table([row(p) for p in main], HEADER))
+        parts.append(table(HEADER, [row(p) for p in main]))
         rest = [p for p in ps if p not in main]
         if rest:
             parts.append(
                 f"\n<details><summary>the other {len(rest)} points (sampled "
                 "integration at every Δt)</summary>\n"
             )
-            parts.append(md_table([row(p) for p in rest], HEADER))
+            parts.append(table(HEADER, [row(p) for p in rest]))
             parts.append("\n</details>")
         parts.append("")
     return "\n".join(parts)
@@ -642,38 +636,6 @@ def plot(pts: list[tc.Point], path: Path) -> None:
     plt.close(fig)
 
 
-def core_state() -> str:
-    """The commit and any uncommitted change to cem_core/ the numbers were measured with."""
-    import subprocess
-
-    def git(*a: str) -> str:
-        try:
-            return subprocess.run(
-                ["git", *a], cwd=ROOT, capture_output=True, text=True, timeout=30
-            ).stdout.rstrip("\n")
-        except (OSError, subprocess.SubprocessError):
-            return ""
-
-    head = git("rev-parse", "--short", "HEAD").strip() or "?"
-    dirty = [ln[3:] for ln in git("status", "--porcelain", "--", "cem_core").splitlines()]
-    return f"commit {head}" + (
-        f" with uncommitted changes to {', '.join(dirty)}" if dirty else ", cem_core clean"
-    )
-
-
-def write_section(body: str) -> None:
-    """Replace (or append) the text between the tradeoff markers of RESULTS.md."""
-    begin, end = "<!-- tradeoff:start -->", "<!-- tradeoff:end -->"
-    text = RESULTS.read_text() if RESULTS.exists() else "# Benchmark results\n"
-    block = f"{begin}\n{body.rstrip()}\n{end}"
-    if begin in text and end in text:
-        head, rest = text.split(begin, 1)
-        text = head + block + rest.split(end, 1)[1]
-    else:
-        text = text.rstrip() + "\n\n" + block + "\n"
-    RESULTS.write_text(text)
-
-
 def _frac(v: float | None) -> str:
     return "below the grid" if v is None else f"{v:.3g}"
 
@@ -745,7 +707,7 @@ def recommended(choice: dict[str, Any]) -> str:
                 + ("" if c["integration"] is not None else "; no mode passes: exact"),
             ]
         )
-    return md_table(rows, ["preset", "dt_safety", "integration", "integration_points", "basis"])
+    return table(["preset", "dt_safety", "integration", "integration_points", "basis"], rows)
 
 
 def verification_table(checks: dict[str, list[tc.Point]], choice: dict[str, Any]) -> str:
@@ -765,8 +727,7 @@ def verification_table(checks: dict[str, list[tc.Point]], choice: dict[str, Any]
                     else ("excluded" if p.case in EXCLUDED_CASES else "**no**"),
                 ]
             )
-    return md_table(
-        rows,
+    return table(
         [
             "preset",
             "case",
@@ -780,6 +741,7 @@ def verification_table(checks: dict[str, list[tc.Point]], choice: dict[str, Any]
             "stable",
             "passes",
         ],
+        rows,
     )
 
 
@@ -843,7 +805,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{numba.__version__}, one thread; load average {load0} at the start, {load1} at the "
         "end (shared machine). **Cost is CPU time** (`time.process_time`) of the stepping "
         "alone, kernels warm; wall time is shown next to it; contact-steps/s is on CPU time. "
-        f"Core: {core_state()}.",
+        f"Core: {source_state()}.",
         "",
         "References:",
         f"* rebound ζ=1: V'/V plateau = {rb_ref['plateau']:.5f}, the Richardson extrapolation "
@@ -929,7 +891,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_write:
         if not any(tmp.iterdir()):
             tmp.rmdir()
-        write_section(text)
+        write_section("tradeoff", text)
         log(f"wrote {RESULTS} and {FIGURE}")
     else:
         log(f"figure: {figure}")

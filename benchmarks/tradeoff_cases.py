@@ -382,6 +382,21 @@ CHAIN_SETTLE = 2.0  # s, as the test (the pinned chain's slowest mode is lightly
 BUILD_DT = 5e-5  # s, of the prescribed bond build (zeta = 0: dt only labels the steps)
 
 
+def _verdict(bad: int, guard: str, sim: Simulation, bal: Balance) -> tuple[bool, str]:
+    """(stable, note) of a run: its status bits, the energy guard, then the balance error."""
+    if bad:
+        try:
+            raise_for_status(bad, sim.step, sim.time)
+        except NumericalError as exc:
+            return False, type(exc).__name__
+        return False, ""
+    if guard:
+        return False, guard
+    if bal.relative() > UNSTABLE_BALANCE:
+        return False, f"energy balance error > {UNSTABLE_BALANCE}"
+    return True, ""
+
+
 def chain_critical_dt() -> float:
     """critical_dt of the ``bar-slow`` example (the same 5 bonded discs, Table 1, zeta 1)."""
     return float(critical_dt(load_case(example_case("bar-slow"))))
@@ -463,17 +478,7 @@ def chain_point(dt: float, n_sample: int, law: str, crit: float) -> Point:
         if not math.isfinite(err) or err > ENERGY_GROWTH * max(scale, 1e-300):
             guard = "EnergyBlowUp"
             break
-    note, stable = "", True
-    if bad:
-        stable = False
-        try:
-            raise_for_status(bad, sim.step, sim.time)
-        except NumericalError as exc:
-            note = type(exc).__name__
-    elif guard:
-        stable, note = False, guard
-    elif bal.relative() > UNSTABLE_BALANCE:
-        stable, note = False, f"energy balance error > {UNSTABLE_BALANCE}"
+    stable, note = _verdict(bad, guard, sim, bal)
     if dt > limit:
         note = (note + "; " if note else "") + f"dt > running limit {limit:.3g} s"
     last = trace[-5:] if len(trace) >= 5 else [math.nan]
@@ -590,17 +595,7 @@ def uniaxial_point(spec: Specimen, dt: float, n_sample: int, law: str) -> Point:
         travel = float(np.hypot(*(sim.walls.a[top] - a0)))
         if travel >= wall_travel or (travel >= drop_after and p < drop * peak):
             break
-    note, stable = "", True
-    if bad:
-        stable = False
-        try:
-            raise_for_status(bad, sim.step, sim.time)
-        except NumericalError as exc:
-            note = type(exc).__name__
-    elif guard:
-        stable, note = False, guard
-    elif bal.relative() > UNSTABLE_BALANCE:
-        stable, note = False, f"energy balance error > {UNSTABLE_BALANCE}"
+    stable, note = _verdict(bad, guard, sim, bal)
     if over_limit < 1.0:
         note = (note + "; " if note else "") + "dt > running limit"
     H_arr, P_arr = np.array(H), np.array(P)
