@@ -213,3 +213,23 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
     assert ca == cb and ca[0] > 0
     for p, q in zip(a, b, strict=True):
         assert np.array_equal(p, q)
+
+
+def test_contact_rows_start_on_cache_lines() -> None:
+    """History and result rows are whole cache lines (48 and 32 floats) and start on 64-byte
+    boundaries, after a rebuild as at creation; new rows are zero, kept rows carried."""
+    from cem_core.contact import layout as lay
+    from cem_core.dynamics.tables import ContactTable
+
+    keys = np.array([3, 7, 12, 40], np.int64)
+    t = ContactTable.from_keys(keys, 10)
+    t.hist[:] = np.arange(t.hist.size).reshape(t.hist.shape)
+    t.hist[:, lay.H_FLAGS] = lay.FLAG_ACTIVE
+    u = t.rebuilt(np.array([5, 12], np.int64))
+    for arr, width in ((t.hist, lay.N_HIST), (t.res, lay.N_RES), (u.hist, lay.N_HIST),
+                       (u.res, lay.N_RES)):  # fmt: skip
+        assert arr.shape[1] == width and (width * 8) % 64 == 0
+        assert arr.ctypes.data % 64 == 0 and arr.flags.c_contiguous
+    assert u.keys.tolist() == [3, 5, 7, 12, 40]
+    assert np.array_equal(u.hist[[0, 2, 3, 4]], t.hist)
+    assert not u.hist[1].any() and not u.res[1].any()

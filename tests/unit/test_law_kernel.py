@@ -367,6 +367,22 @@ def test_c_zero_closed_forms(seed):
     assert _kernel(dict(st, mu=0.0))["F_s"] == 0.0
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_frictionless_cohesionless_window_is_one_capped_piece(seed):
+    """c = mu = 0: the Mohr-Coulomb lines are f_s = 0 and the cap is f_s = 0 on both sides,
+    so the exact law does not split region I there. All of I slips, F_s and M_s vanish, and
+    F_n, M, U agree with 20000 sampled cells to the midpoint rule's accuracy."""
+    rng = np.random.default_rng(5000 + seed)
+    st = _random_state(rng, wall=bool(seed % 2))
+    st.update(delta=rng.uniform(2e-4, 2e-3), c=0.0, mu=0.0)
+    ex = _kernel(st)
+    sa = _kernel(st, n_sample=20000)
+    assert ex["F_s"] == 0.0 and ex["M_s"] == 0.0
+    assert ex["width_slip"] == pytest.approx(ex["width_compressive"], rel=1e-12)
+    for key in ("F_n", "M", "U"):
+        assert ex[key] == pytest.approx(sa[key], rel=1e-5, abs=1e-9 * abs(ex["F_n"]) + 1e-300)
+
+
 # --------------------------------------------------------------------------------------------
 # mirror symmetry of the pair order: i <-> j, x -> -x
 # --------------------------------------------------------------------------------------------
