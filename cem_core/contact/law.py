@@ -13,7 +13,10 @@ integrals (10). Two integration modes share that order:
 * ``n_sample == 0``: exact. The window hull(I ∪ III) is split at the roots of f_n, of
   f_n^2 + f_s^2 = c^2, of the Mohr-Coulomb lines f_s = ±(c + mu f_n) and at the ends of the
   III intervals. Region membership is constant on each piece, and 3-point Gauss-Legendre
-  integrates every integrand (degree <= 4) exactly.
+  integrates every integrand (degree <= 4) exactly. Two common windows need no split and
+  skip it with the same operations: a frictionless cohesionless contact (region I, one
+  piece) and a bonded contact whose window III - I - III stays inside the limits (one
+  elastic run).
 * ``n_sample = N > 0``: N midpoint cells over the window; O(h^2) error where f is
   continuous and O(h) at the jumps (III edges, the eq. (7) cut-off).
 
@@ -41,6 +44,7 @@ from cem_core.contact.layout import (
     R_M,
     R_MS,
     R_NREG,
+    R_ONSET,
     R_REG,
     R_STATUS,
     R_U,
@@ -52,7 +56,7 @@ from cem_core.contact.layout import (
 )
 from cem_core.contact.roots import WORK as ROOTS_WORK
 from cem_core.contact.roots import quadratic_roots, real_roots, roots_le2
-from cem_core.jit import inline_kernel, kernel
+from cem_core.jit import inline_kernel
 
 _GL_X = math.sqrt(3.0 / 5.0)
 _GL_W0 = 8.0 / 9.0
@@ -183,44 +187,58 @@ def _run(sums, a, b, kind, coef, kmc, eta_dt):
     return _accumulate(sums, a, b, 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt)
 
 
+NO_WIDTHS = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0)
+"""Widths of an empty window: (|I|, |II ∩ III|, broken, slipping [cm], sum of broken label x
+width [cm^2], new-region count, its last end [cm], status bits), as :func:`_record` keeps them."""
+
+
 @inline_kernel
-def _store_sums(res, sums):
+def _store(res, sums, widths):
+    """The integrals and the widths into the result row (every column before R_REG)."""
     res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U], res[R_DISS] = sums
+    w_i, w_t, w_break, w_slip, x_break, n_reg, _, st = widths
+    res[R_WI] = w_i
+    res[R_WT] = w_t
+    res[R_WBREAK] = w_break
+    res[R_WSLIP] = w_slip
+    res[R_XBREAK] = x_break / w_break if w_break > 0.0 else 0.0
+    res[R_B] = w_i + w_t
+    res[R_STATUS] = st
+    res[R_ONSET] = 0.0
+    res[R_NREG] = n_reg
 
 
 @inline_kernel
-def _record(res, a, b, code, tol):
-    """Widths, break position and the new region for a classified piece [a, b].
+def _record(res, a, b, code, tol, widths):
+    """``widths`` (as NO_WIDTHS) plus the classified piece [a, b]; the new region's intervals
+    go to res[R_REG:].
 
     A piece starting within ``tol`` [cm] of the last interval's end extends that interval.
     """
+    w_i, w_t, w_break, w_slip, x_break, n, last, st = widths
     length = b - a
-    if code == 1 or code == 2:
-        res[R_WI] += length
-        if code == 2:
-            res[R_WSLIP] += length
-    elif code == 3:
-        res[R_WT] += length
-    elif code == 4:
-        res[R_WBREAK] += length
-        res[R_XBREAK] += length * 0.5 * (a + b)
-        return
     if code == 0:
-        return
-    n = int(res[R_NREG])
-    if n > 0 and a <= res[R_REG + 2 * n - 1] + tol:
+        return widths
+    if code == 4:
+        return w_i, w_t, w_break + length, w_slip, x_break + length * 0.5 * (a + b), n, last, st
+    if code == 3:
+        w_t += length
+    else:
+        w_i += length
+        if code == 2:
+            w_slip += length
+    if n > 0 and a <= last + tol:
         res[R_REG + 2 * n - 1] = b
-        return
+        return w_i, w_t, w_break, w_slip, x_break, n, b, st
     if n == MAX_INTERVALS:
-        res[R_STATUS] = float(int(res[R_STATUS]) | status.HISTORY_OVERFLOW)
         res[R_REG + 2 * n - 1] = b
-        return
+        return w_i, w_t, w_break, w_slip, x_break, n, b, st | status.HISTORY_OVERFLOW
     res[R_REG + 2 * n] = a
     res[R_REG + 2 * n + 1] = b
-    res[R_NREG] = n + 1
+    return w_i, w_t, w_break, w_slip, x_break, n + 1, b, st
 
 
-@kernel
+@inline_kernel  # inlined into the row kernels: as a call it cost a tenth of a row
 def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, res, work):
     """Evaluate the contact law; write F_n, F_s, M, M_s, U, widths and the new region to res.
 
@@ -235,8 +253,6 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     res      result row, filled here (R_* columns; the intervals past R_NREG are not written)
     work     scratch of at least WORK floats (a per-thread row: the law allocates nothing)
     """
-    for k in range(R_REG):
-        res[k] = 0.0
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     c = abs(prm[P_C])
     # first step (A8): the elastic width, with the overlap floored at half this step's
@@ -263,7 +279,9 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
                 eff[k] = iii[k]
             n_eff = n_iii
     has_i, x1, x2 = quadratic_roots(a0, a1, a2) if a2 != 0.0 else (False, 0.0, 0.0)
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     if not has_i and n_eff == 0:
+        _store(res, zero, NO_WIDTHS)
         return
     lo = x1 if has_i else eff[0]
     hi = x2 if has_i else eff[2 * n_eff - 1]
@@ -271,6 +289,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         lo = min(lo, eff[0])
         hi = max(hi, eff[2 * n_eff - 1])
     if hi <= lo:
+        _store(res, zero, NO_WIDTHS)
         return
     fp = (a0, a1, a2, s0, s1)
     eta_dt = (eta_dt_n, eta_dt_s)
@@ -279,9 +298,6 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         _sampled(res, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
     else:
         _exact(res, lo, hi, (has_i, x1, x2), coef, kmc, eta_dt, fp, eff, n_eff, work)
-    if res[R_WBREAK] > 0.0:
-        res[R_XBREAK] /= res[R_WBREAK]
-    res[R_B] = res[R_WI] + res[R_WT]
 
 
 @inline_kernel
@@ -305,6 +321,40 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     has_i, x1, x2 = region_i
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
+    if n_eff == 1 and has_i:
+        # The common bonded window III - I - III: region I inside one III interval, and the
+        # bound of |f_n| and |f_s| below c over it. Then no point fails or slips, the tensile
+        # limit has no root, and the general split below would give the pieces II, I, II:
+        # one elastic run. Same operations, same order, so the same results to the bit.
+        tiny = 1e-13 * (hi - lo)
+        e0 = eff[0]
+        e1 = eff[1]
+        if (
+            x1 - e0 > tiny
+            and e1 - x2 > tiny
+            and x2 - x1 > tiny
+            and not _tension_limit_reached(a0, a1, a2, s0, s1, c, e0, e1)
+        ):
+            res[R_REG] = e0
+            res[R_REG + 1] = e1
+            sums = _run((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), e0, e1, 1.0, coef, kmc, eta_dt)
+            widths = (x2 - x1, (x1 - e0) + (e1 - x2), 0.0, 0.0, 0.0, 1, e1, 0)
+            _store(res, sums, widths)
+            return
+    if n_eff == 0 and c == 0.0 and mu == 0.0:
+        # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
+        # Mohr-Coulomb lines below); the general split would find no break-point inside it
+        xm = 0.5 * (lo + hi)
+        fs = s0 + xm * s1
+        code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, False)
+        kind = 0.0
+        if code == 1:
+            kind = 1.0
+        elif code == 2:
+            kind = 2.0 if fs >= 0.0 else -2.0
+        sums = _run((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), lo, hi, kind, coef, kmc, eta_dt)
+        _store(res, sums, _record(res, lo, hi, code, 2e-13 * (hi - lo), NO_WIDTHS))
+        return
     br = work[_W_BR:_W_TMP]
     nb = 0
     br[nb] = lo
@@ -366,6 +416,7 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     run_a = 0.0
     run_b = 0.0
     run_kind = 0.0
+    widths = NO_WIDTHS
     for p in range(nb - 1):
         a = br[p]
         b = br[p + 1]
@@ -385,8 +436,8 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             run_kind = kind
             run_a = a
         run_b = b
-        _record(res, a, b, code, 2.0 * tiny)
-    _store_sums(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt))
+        widths = _record(res, a, b, code, 2.0 * tiny, widths)
+    _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
 
 
 @inline_kernel
@@ -396,6 +447,7 @@ def _sampled(res, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
     mu, c = kmc[2], kmc[3]
     h = (hi - lo) / n
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    widths = NO_WIDTHS
     for k in range(n):
         x = lo + (k + 0.5) * h
         fn = a0 + x * (a1 + x * a2)
@@ -403,5 +455,5 @@ def _sampled(res, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
             sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
-        _record(res, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h)
-    _store_sums(res, sums)
+        widths = _record(res, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
+    _store(res, sums, widths)

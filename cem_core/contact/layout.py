@@ -18,8 +18,9 @@ History row (per contact, survives neighbour rebuilds)::
     H_A0P..H_B1P  coefficients of u_n(t-dt, x) = A0 + A1 x + A2 x^2 and u_s(t-dt, x) = B0 + B1 x
     H_BPREV       b(t-dt) [cm]: measure of the contact region at the previous step, eq. (5)
     H_ALPHA_I0    alpha_i at contact start [rad];  H_ALPHA_J0 the same for j
-    H_N0X, H_N0Y  the unit n-axis at contact start [-]
-    H_PHI         phi - phi0 [rad]: the unwrapped rotation of the n-axis since contact start
+    H_N0X, H_N0Y  the anchor: the unit n-axis at contact start, or when last re-anchored [-]
+    H_PHI         phi - phi0 at the anchor [rad]: the rotation of the n-axis from its start
+                  direction to the anchor (unwrapped: it adds the turns between re-anchors)
     H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3)
     H_FLAGS       bit field, FLAG_*
     H_NIII, H_III region III: count and MAX_INTERVALS (lo, hi) label intervals [cm]

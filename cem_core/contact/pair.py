@@ -22,22 +22,25 @@ from cem_core.jit import inline_kernel
 
 SERIES_MAX = 0.1
 """|theta| [rad] up to which :func:`sin_one_minus_cos` sums the series: there the first
-omitted terms, theta^11/11! and theta^12/12!, are below 3e-18 of the sums (under an ulp)."""
+omitted terms, theta^13/13! and theta^14/14!, are below 2e-22 of the sums (under an ulp)."""
 
 
 @inline_kernel
 def sin_one_minus_cos(theta):
     """(sin(theta), 1 - cos(theta)), both without cancellation."""
     if abs(theta) <= SERIES_MAX:
+        # Estrin's scheme: the powers and the pairs of terms are computed side by side, so
+        # the chain of dependent operations is half as long as Horner's
         t2 = theta * theta
-        s = theta * (
-            1.0 - t2 * (1.0 / 6.0) * (1.0 - t2 * (1.0 / 20.0) * (1.0 - t2 * (1.0 / 42.0)
-            * (1.0 - t2 * (1.0 / 72.0))))
-        )  # fmt: skip
-        omc = 0.5 * t2 * (
-            1.0 - t2 * (1.0 / 12.0) * (1.0 - t2 * (1.0 / 30.0) * (1.0 - t2 * (1.0 / 56.0)
-            * (1.0 - t2 * (1.0 / 90.0))))
-        )  # fmt: skip
+        t4 = t2 * t2
+        s = theta + (theta * t2) * (
+            ((-1.0 / 6.0) + t2 * (1.0 / 120.0))
+            + t4 * ((-1.0 / 5040.0) + t2 * (1.0 / 362880.0) + t4 * (-1.0 / 39916800.0))
+        )
+        omc = 0.5 * t2 + t4 * (
+            ((-1.0 / 24.0) + t2 * (1.0 / 720.0))
+            + t4 * ((-1.0 / 40320.0) + t2 * (1.0 / 3628800.0) + t4 * (-1.0 / 479001600.0))
+        )
         return s, omc
     h = math.sin(0.5 * theta)
     return math.sin(theta), 2.0 * h * h
@@ -92,19 +95,26 @@ def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, varian
     return fn_c, fs_c, ti, tj
 
 
-@inline_kernel
-def wrap_angle(a):
-    """a wrapped into (-pi, pi]."""
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+AXIS_SERIES_MAX = 0.01
+"""|sin| of an axis turn up to which :func:`axis_turn` sums the asin series: there the first
+omitted term, 63 y^11 / 2816, is below 3e-22 of the sum."""
 
 
 @inline_kernel
-def angle_between(y, x):
-    """atan2(y, x) [rad] for y = sin, x = cos of an angle (times a length): the series of
-    atan(y/x) when |y| <= x/100 (the rotation of a contact axis within a few steps; terms
-    to t^9, the next below 1e-20 of the sum), libm's atan2 otherwise."""
-    if x > 0.0 and abs(y) <= 0.01 * x:
-        t = y / x
-        t2 = t * t
-        return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0)))))
-    return math.atan2(y, x)
+def axis_turn(n0x, n0y, ex, ey):
+    """(angle [rad] from the unit axis n0 to the unit axis e, far).
+
+    For a turn with |sin| <= AXIS_SERIES_MAX (an axis within a few steps of its anchor) the
+    angle is the asin series of y = n0 x e, with no division: for unit vectors y is the sine
+    to round-off. Beyond, it is libm's atan2 and ``far`` is True: the caller then re-anchors
+    at e, so that later turns are small again.
+    """
+    y = n0x * ey - n0y * ex
+    x = n0x * ex + n0y * ey
+    if x > 0.0 and abs(y) <= AXIS_SERIES_MAX:
+        y2 = y * y
+        turn = y + (y * y2) * (
+            ((1.0 / 6.0) + y2 * (3.0 / 40.0)) + (y2 * y2) * ((5.0 / 112.0) + y2 * (35.0 / 1152.0))
+        )
+        return turn, False
+    return math.atan2(y, x), True

@@ -53,11 +53,10 @@ from cem_core.contact.layout import (
     R_WT,
 )
 from cem_core.contact.pair import (
-    angle_between,
+    axis_turn,
     pair_coefficients,
     resultants,
     wall_coefficients,
-    wrap_angle,
 )
 from cem_core.jit import (
     borrow,
@@ -188,10 +187,14 @@ def pair_row(k, table, kin, body, pp, opts, work):
         prev, _, _ = pair_coefficients(delta_prev, 0.0, 0.0, r[i], r[j])
         for q in range(5):
             h[H_A0P + q] = prev[q]
-    # phi - phi0: the n-axis turned from its start direction, unwrapped across +-pi
-    turned = angle_between(h[H_N0X] * eny - h[H_N0Y] * enx, h[H_N0X] * enx + h[H_N0Y] * eny)
-    phi = h[H_PHI] + wrap_angle(turned - h[H_PHI])
-    h[H_PHI] = phi
+    # phi - phi0: the rotation of the n-axis since contact start, the anchor's plus the turn
+    # from the anchor direction (re-anchored here when that turn is no longer small)
+    turned, far = axis_turn(h[H_N0X], h[H_N0Y], enx, eny)
+    phi = h[H_PHI] + turned
+    if far:
+        h[H_PHI] = phi
+        h[H_N0X] = enx
+        h[H_N0Y] = eny
     theta_i = (alpha[i] - h[H_ALPHA_I0]) - phi
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])

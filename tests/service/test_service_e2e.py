@@ -193,8 +193,8 @@ def test_resource_limits_fail_the_job_naming_the_limit(
     name, value = limit.split("=")
     limited = server_factory(data_dir=tmp_path / "limits", env={name: value})
     doc = ph_case()
-    if case == "chain":  # 2000 bonded discs for 10,000 steps (several s of CPU), a small file
-        doc = chain_case(2000, 0.25, every=100_000)
+    if case == "chain":  # 2000 bonded discs for 40,000 steps (over 10 s of CPU), a small file
+        doc = chain_case(2000, 1.0, every=100_000)
     with limited.client() as c:
         info = wait_status(c, submit(c, doc).json()["jobID"], ("failed", "successful"), timeout=120)
     assert (info["status"], info["failure"], info["attempt"]) == ("failed", failure, 1), info

@@ -2,8 +2,9 @@
 
 * ``sin_one_minus_cos``: the Taylor series for |theta| <= SERIES_MAX against 60-digit
   decimal values, and continuous across the switch to libm;
-* ``angle_between``: the atan series for |y| <= x/100 against 60-digit decimal atan, and
-  libm's atan2 beyond;
+* ``axis_turn``: the asin series for turns with |sin| <= 1/100 against the 60-digit decimal
+  angle between the two axes, libm's atan2 beyond, and the re-anchored rotation of a contact
+  axis through several whole turns;
 * ``borrow``: views that share memory, leave non-array members alone and leak nothing.
 """
 
@@ -19,7 +20,7 @@ import pytest
 from numba.core.runtime import _nrt_python as _nrt
 from numba.core.runtime import rtsys
 
-from cem_core.contact.pair import SERIES_MAX, angle_between, sin_one_minus_cos
+from cem_core.contact.pair import AXIS_SERIES_MAX, SERIES_MAX, axis_turn, sin_one_minus_cos
 from cem_core.jit import borrow, kernel
 
 getcontext().prec = 60
@@ -56,8 +57,8 @@ def _sin_omc(theta):
 
 
 @kernel
-def _angle(y, x):
-    return angle_between(y, x)
+def _turn(n0x, n0y, ex, ey):
+    return axis_turn(n0x, n0y, ex, ey)
 
 
 def _rel(a: float, exact: Decimal) -> float:
@@ -90,23 +91,88 @@ def test_no_step_at_the_switch() -> None:
 
 def test_zero_angle_is_exact() -> None:
     assert _sin_omc(0.0) == (0.0, 0.0)
-    assert _angle(0.0, 1.0) == 0.0
+    assert _turn(1.0, 0.0, 1.0, 0.0) == (0.0, False)
 
 
-@pytest.mark.parametrize("t", [1e-15, -3e-9, 1e-5, 0.004, -0.0099, 0.01])
-@pytest.mark.parametrize("x", [1.0, 0.7, 1e-3])
-def test_atan_series_matches_the_decimal_value(t: float, x: float) -> None:
-    y = t * x
-    got = _angle(y, x)
-    exact = dec_atan(Decimal(y) / Decimal(x))
-    assert _rel(got, exact) <= 3 * ULP
+def _unit(angle: float) -> tuple[float, float]:
+    return math.cos(angle), math.sin(angle)
 
 
-@pytest.mark.parametrize(
-    ("y", "x"), [(0.0101, 1.0), (0.5, 0.5), (1.0, 0.0), (0.3, -0.9), (-0.001, -1.0), (-1, 1e-9)]
-)
-def test_outside_the_series_it_is_atan2(y: float, x: float) -> None:
-    assert _angle(y, x) == math.atan2(y, x)
+def dec_angle(n0: tuple[float, float], e: tuple[float, float]) -> Decimal:
+    """The angle from n0 to e, from their float components in 60 digits (atan series)."""
+    a = [Decimal(v) for v in n0 + e]
+    y = a[0] * a[3] - a[1] * a[2]
+    x = a[0] * a[2] + a[1] * a[3]
+    return dec_atan(y / x)
+
+
+@pytest.mark.parametrize("turn", [1e-15, -3e-9, 1e-5, 0.004, -0.0099, 0.00999])
+@pytest.mark.parametrize("start", [0.0, 0.7, -2.0, 3.1])
+def test_asin_series_matches_the_decimal_angle(turn: float, start: float) -> None:
+    n0, e = _unit(start), _unit(start + turn)
+    got, far = _turn(*n0, *e)
+    assert not far
+    exact = dec_angle(n0, e)
+    # the series assumes |n0| = |e| = 1: their float norms add about an ulp each; and the
+    # cross product y rounds its two products, an absolute error of up to an ulp of each
+    rounding_y = ULP * (abs(n0[0] * e[1]) + abs(n0[1] * e[0]))
+    assert float(abs(Decimal(got) - exact)) <= 4 * ULP * abs(turn) + rounding_y
+
+
+@pytest.mark.parametrize("turn", [0.0101, 0.5, 1.5, 2.9, -0.3, -3.0])
+def test_beyond_the_series_it_is_atan2_and_asks_for_a_new_anchor(turn: float) -> None:
+    n0, e = _unit(0.4), _unit(0.4 + turn)
+    got, far = _turn(*n0, *e)
+    y = n0[0] * e[1] - n0[1] * e[0]
+    x = n0[0] * e[0] + n0[1] * e[1]
+    assert far and got == math.atan2(y, x)
+    assert abs(y) > AXIS_SERIES_MAX or x <= 0.0
+
+
+def test_no_step_at_the_series_switch() -> None:
+    n0 = _unit(0.0)
+    below = _turn(*n0, math.sqrt(1 - AXIS_SERIES_MAX**2), AXIS_SERIES_MAX)
+    above = _turn(*n0, math.sqrt(1 - AXIS_SERIES_MAX**2), math.nextafter(AXIS_SERIES_MAX, 1.0))
+    assert not below[1] and above[1]
+    assert below[0] == pytest.approx(above[0], rel=4 * ULP, abs=0.0)
+
+
+def test_a_contact_axis_keeps_its_unwrapped_rotation_through_three_whole_turns() -> None:
+    """Disc j rolls round disc i without slip for three turns (6 pi rad, 0.003 rad a step):
+    the contact re-anchors every few steps, and its relative rotations theta_i, theta_j, which
+    the co-rotation keeps at zero, must stay at round-off. A lost or doubled 2 pi would show as
+    a rotation of 2 pi and raise the rotation limit."""
+    from cem_core.contact import layout as lay
+    from cem_core.dynamics.system import Simulation
+
+    r = np.array([0.5, 0.5])
+    dist = 0.999
+    sim = Simulation(x=np.array([[0.0, 0.0], [dist, 0.0]]), v=np.zeros((2, 2)),
+                     omega=np.zeros(2), radius=r, density=np.array([2.5, 2.5]),
+                     species=np.array([0, 0]), pp=np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.5, 1e5]]]),
+                     pw=np.zeros((1, 0, 6)), dt=1e-6)  # fmt: skip
+    step = 0.003
+    n_steps = round(6 * math.pi / step)
+    anchors = set()
+    for k in range(1, n_steps + 1):
+        angle = k * step
+        sim.x[0] = 0.0
+        sim.x[1] = (dist * math.cos(angle), dist * math.sin(angle))
+        sim.v[:] = 0.0
+        sim.omega[:] = 0.0
+        sim.alpha[:] = angle  # both discs turn with the axis: no relative rotation
+        assert sim.advance(1) == 0, f"status bits raised at step {k}"
+        h = sim.pairs.hist[0]
+        anchors.add(float(h[lay.H_PHI]))
+        res = sim.pairs.res[0]
+        assert abs(res[lay.R_FS]) <= 1e-9 * abs(res[lay.R_FN])
+        assert abs(res[lay.R_M]) <= 1e-9 * abs(res[lay.R_FN]) * r[0]
+    h = sim.pairs.hist[0]
+    e = (math.cos(n_steps * step), math.sin(n_steps * step))
+    turn, _ = _turn(h[lay.H_N0X], h[lay.H_N0Y], *e)
+    # phi - phi0: from the axis at the first step (the contact starts there) to the last
+    assert h[lay.H_PHI] + turn == pytest.approx((n_steps - 1) * step, abs=1e-9)
+    assert len(anchors) > 1000  # it re-anchored all the way round
 
 
 @kernel
