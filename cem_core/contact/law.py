@@ -56,7 +56,7 @@ from cem_core.contact.layout import (
 )
 from cem_core.contact.roots import WORK as ROOTS_WORK
 from cem_core.contact.roots import quadratic_roots, real_roots, roots_le2
-from cem_core.jit import inline_kernel
+from cem_core.jit import inline_kernel, kernel
 
 _GL_X = math.sqrt(3.0 / 5.0)
 _GL_W0 = 8.0 / 9.0
@@ -317,15 +317,30 @@ def _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
 
 @inline_kernel
 def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
-    """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I."""
+    """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I.
+
+    Two common windows need no split (:func:`_split`, compiled out of line) and take the
+    same operations in the same order, so the same results to the bit.
+    """
     has_i, x1, x2 = region_i
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if n_eff == 0 and c == 0.0 and mu == 0.0:
+        # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
+        # Mohr-Coulomb lines in _split); the split would find no break-point inside it
+        xm = 0.5 * (lo + hi)
+        fs = s0 + xm * s1
+        code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, False)
+        sums = zero
+        if code != 0:
+            sums = _accumulate(zero, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
+        _store(res, sums, _record(res, lo, hi, code, 2.0 * (1e-13 * (hi - lo)), NO_WIDTHS))
+        return
     if n_eff == 1 and has_i:
-        # The common bonded window III - I - III: region I inside one III interval, and the
+        # the common bonded window III - I - III: region I inside one III interval, and the
         # bound of |f_n| and |f_s| below c over it. Then no point fails or slips, the tensile
-        # limit has no root, and the general split below would give the pieces II, I, II:
-        # one elastic run. Same operations, same order, so the same results to the bit.
+        # limit has no root, and the split would give the pieces II, I, II: one elastic run
         tiny = 1e-13 * (hi - lo)
         e0 = eff[0]
         e1 = eff[1]
@@ -337,24 +352,18 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         ):
             res[R_REG] = e0
             res[R_REG + 1] = e1
-            sums = _run((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), e0, e1, 1.0, coef, kmc, eta_dt)
-            widths = (x2 - x1, (x1 - e0) + (e1 - x2), 0.0, 0.0, 0.0, 1, e1, 0)
-            _store(res, sums, widths)
+            sums = _accumulate(zero, e0, e1, 1, 1.0, coef, kmc, eta_dt)
+            _store(res, sums, (x2 - x1, (x1 - e0) + (e1 - x2), 0.0, 0.0, 0.0, 1, e1, 0))
             return
-    if n_eff == 0 and c == 0.0 and mu == 0.0:
-        # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
-        # Mohr-Coulomb lines below); the general split would find no break-point inside it
-        xm = 0.5 * (lo + hi)
-        fs = s0 + xm * s1
-        code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, False)
-        kind = 0.0
-        if code == 1:
-            kind = 1.0
-        elif code == 2:
-            kind = 2.0 if fs >= 0.0 else -2.0
-        sums = _run((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), lo, hi, kind, coef, kmc, eta_dt)
-        _store(res, sums, _record(res, lo, hi, code, 2e-13 * (hi - lo), NO_WIDTHS))
-        return
+    _split(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+
+
+@kernel
+def _split(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
+    """The window split at every break-point, each piece classified and integrated."""
+    has_i, x1, x2 = region_i
+    a0, a1, a2, s0, s1 = fp
+    mu, c = kmc[2], kmc[3]
     br = work[_W_BR:_W_TMP]
     nb = 0
     br[nb] = lo
@@ -440,7 +449,7 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
 
 
-@inline_kernel
+@kernel
 def _sampled(res, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
     """Midpoint rule with n cells over [lo, hi]."""
     a0, a1, a2, s0, s1 = fp
