@@ -71,7 +71,7 @@ def test_sigterm_releases_running_job_without_using_an_attempt(
     server_factory: Callable[..., Server],
 ) -> None:
     server = server_factory(env={"CEM_WORKERS": "1", "CEM_MAX_ATTEMPTS": "1"})
-    case = chain_case(1000, 0.1)  # several seconds
+    case = chain_case(1000, 0.5)  # 20,000 steps: several seconds on the current kernels
     with server.client() as c:
         job_id = submit(c, case).json()["jobID"]
         wait_for(lambda: c.get(f"/jobs/{job_id}").json()["progress"] > 5, 60, what="progress")
