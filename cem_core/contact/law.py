@@ -187,6 +187,8 @@ def _run(sums, a, b, kind, coef, kmc, eta_dt):
     return _accumulate(sums, a, b, 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt)
 
 
+NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+"""The integrals of an empty window, in :func:`_point`'s order."""
 NO_WIDTHS = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0)
 """Widths of an empty window: (|I|, |II ∩ III|, broken, slipping [cm], sum of broken label x
 width [cm^2], new-region count, its last end [cm], status bits), as :func:`_record` keeps them."""
@@ -279,9 +281,8 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
                 eff[k] = iii[k]
             n_eff = n_iii
     has_i, x1, x2 = quadratic_roots(a0, a1, a2) if a2 != 0.0 else (False, 0.0, 0.0)
-    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     if not has_i and n_eff == 0:
-        _store(res, zero, NO_WIDTHS)
+        _store(res, NO_SUMS, NO_WIDTHS)
         return
     lo = x1 if has_i else eff[0]
     hi = x2 if has_i else eff[2 * n_eff - 1]
@@ -289,7 +290,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         lo = min(lo, eff[0])
         hi = max(hi, eff[2 * n_eff - 1])
     if hi <= lo:
-        _store(res, zero, NO_WIDTHS)
+        _store(res, NO_SUMS, NO_WIDTHS)
         return
     fp = (a0, a1, a2, s0, s1)
     eta_dt = (eta_dt_n, eta_dt_s)
@@ -316,6 +317,12 @@ def _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
 
 
 @inline_kernel
+def _tiny(lo, hi):
+    """Pieces of the window [lo, hi] no longer than this [cm] are left out of the split."""
+    return 1e-13 * (hi - lo)
+
+
+@inline_kernel
 def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I.
 
@@ -325,23 +332,22 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     has_i, x1, x2 = region_i
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
-    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    tiny = _tiny(lo, hi)
     if n_eff == 0 and c == 0.0 and mu == 0.0:
         # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
         # Mohr-Coulomb lines in _split); the split would find no break-point inside it
         xm = 0.5 * (lo + hi)
         fs = s0 + xm * s1
         code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, False)
-        sums = zero
+        sums = NO_SUMS
         if code != 0:
-            sums = _accumulate(zero, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
-        _store(res, sums, _record(res, lo, hi, code, 2.0 * (1e-13 * (hi - lo)), NO_WIDTHS))
+            sums = _accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
+        _store(res, sums, _record(res, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
         return
     if n_eff == 1 and has_i:
         # the common bonded window III - I - III: region I inside one III interval, and the
         # bound of |f_n| and |f_s| below c over it. Then no point fails or slips, the tensile
         # limit has no root, and the split would give the pieces II, I, II: one elastic run
-        tiny = 1e-13 * (hi - lo)
         e0 = eff[0]
         e1 = eff[1]
         if (
@@ -350,10 +356,10 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             and x2 - x1 > tiny
             and not _tension_limit_reached(a0, a1, a2, s0, s1, c, e0, e1)
         ):
-            res[R_REG] = e0
-            res[R_REG + 1] = e1
-            sums = _accumulate(zero, e0, e1, 1, 1.0, coef, kmc, eta_dt)
-            _store(res, sums, (x2 - x1, (x1 - e0) + (e1 - x2), 0.0, 0.0, 0.0, 1, e1, 0))
+            widths = _record(res, e0, x1, 3, 2.0 * tiny, NO_WIDTHS)
+            widths = _record(res, x1, x2, 1, 2.0 * tiny, widths)
+            widths = _record(res, x2, e1, 3, 2.0 * tiny, widths)
+            _store(res, _accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
             return
     _split(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
 
@@ -417,8 +423,8 @@ def _split(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             br[q + 1] = br[q]
             q -= 1
         br[q + 1] = v
-    tiny = 1e-13 * (hi - lo)
-    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    tiny = _tiny(lo, hi)
+    sums = NO_SUMS
     # Consecutive pieces with the same integrand are integrated as one run: codes 1 and 3
     # share the elastic one, code 2 the capped one of its sign (run kind 1, +2 or -2; 0 is
     # no integrand). Gauss-Legendre is exact on the run as on its pieces (degree <= 4).
@@ -455,7 +461,7 @@ def _sampled(res, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
     h = (hi - lo) / n
-    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    sums = NO_SUMS
     widths = NO_WIDTHS
     for k in range(n):
         x = lo + (k + 0.5) * h
