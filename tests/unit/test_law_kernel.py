@@ -383,6 +383,32 @@ def test_frictionless_cohesionless_window_is_one_capped_piece(seed):
         assert ex[key] == pytest.approx(sa[key], rel=1e-5, abs=1e-9 * abs(ex["F_n"]) + 1e-300)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_bonded_window_inside_its_limits_equals_the_split(seed):
+    """A bonded window III - I - III whose |f_n|, |f_s| stay below c is integrated without the
+    break-point split. The same window with its region III given as two abutting intervals
+    goes through the split (two intervals), which must find the same single elastic run: the
+    integrals equal to the bit, the widths and the new region to round-off, nothing broken
+    or slipping, and the new region the whole III interval."""
+    rng = np.random.default_rng(7000 + seed)
+    st = _random_state(rng, wall=bool(seed % 2))
+    st.update(delta=rng.uniform(2e-5, 1e-4), c=1e6, prev=None)
+    ((x1, x2),) = _kernel(dict(st, region_iii=[], c0=None))["region"]  # region I alone
+    e0 = x1 - rng.uniform(0.2, 1.0) * (x2 - x1)
+    e1 = x2 + rng.uniform(0.2, 1.0) * (x2 - x1)
+    one = _kernel(dict(st, region_iii=[(e0, e1)], c0=None))
+    mid = e0 + (x1 - e0) * rng.uniform(0.2, 0.8)  # inside the left tensile part
+    two = _kernel(dict(st, region_iii=[(e0, mid), (mid, e1)], c0=None))
+    assert one["width_tensile"] > 0.0 and one["width_compressive"] > 0.0
+    assert one["width_broken"] == 0.0 and one["width_slip"] == 0.0
+    assert one["region"] == [(e0, e1)]
+    for key in ("F_n", "F_s", "M", "M_s", "U"):
+        assert one[key] == two[key], key
+    for key in ("width_compressive", "width_tensile", "b_new"):
+        assert one[key] == pytest.approx(two[key], rel=1e-13), key
+    assert two["region"] == [(e0, e1)]
+
+
 # --------------------------------------------------------------------------------------------
 # mirror symmetry of the pair order: i <-> j, x -> -x
 # --------------------------------------------------------------------------------------------
