@@ -332,8 +332,10 @@ def settled_state(n: int, steps: int, cohesion: float = COHESION, seed: int = 1)
         "x0": x,
         "pairs_keys": sim.pairs.keys,
         "pairs_hist": sim.pairs.hist,
+        "pairs_spill": sim.pairs.spill,
         "walls_keys": sim.wall_rows.keys,
         "walls_hist": sim.wall_rows.hist,
+        "walls_spill": sim.wall_rows.spill,
     }
     cache.parent.mkdir(parents=True, exist_ok=True)
     np.savez(cache, **state)
@@ -351,10 +353,12 @@ def sim_from_state(state: dict, **kw: Any):
     sim.omega[:] = state["omega"]
     saved = ContactTable.from_keys(state["pairs_keys"], len(state["r"]))
     saved.hist[:] = state["pairs_hist"]
+    saved.spill[:] = state["pairs_spill"]
     sim.pairs = saved.rebuilt(sim.pairs.keys)
     if walls:
         saved = ContactTable.from_keys(state["walls_keys"], 3)
         saved.hist[:] = state["walls_hist"]
+        saved.spill[:] = state["walls_spill"]
         sim.wall_rows = saved.rebuilt(sim.wall_rows.keys)
     sim.rebuild()
     return sim

@@ -251,6 +251,15 @@ def scaling(rows: list[dict[str, Any]]) -> list[list[Any]]:
 
 
 # -- 4. where a step's time goes -------------------------------------------------------------
+def aligned_copy(a: np.ndarray) -> np.ndarray:
+    """A copy of a table array with its rows on cache lines, as the tables keep them."""
+    from cem_core.dynamics.tables import rows_array
+
+    out = rows_array(*a.shape, zero=False)
+    out[:] = a
+    return out
+
+
 def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
     """Whole step against the contact-row kernel and the scatter alone (serial)."""
     from cem_core.dynamics import contacts, scatter
@@ -275,13 +284,13 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
 
             step = best(lambda: sim.advance(1))  # noqa: B023
             p = sim.pairs
-            hist = p.hist.copy()
+            hist, spill, res = (aligned_copy(a) for a in (p.hist, p.spill, p.res))
             opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
             try:
                 nb = contacts.n_blocks(len(p.a))
                 parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
                 args = (
-                    (p.a, p.b, hist, p.res.copy(), p.fc.copy()),
+                    (p.a, p.b, hist, spill, res, p.fc.copy()),
                     (sim.x, sim.v, sim.alpha),
                     (sim.radius, sim.mass, sim.species),
                     sim.pp,
@@ -293,7 +302,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                 ev = np.zeros((4 * len(p.a) + 16, 8))
                 nev = np.zeros(1, np.int64)
                 F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
-                res, fc = args[0][3], args[0][4]
+                fc = args[0][5]
                 start, entries = p.by_element
                 targs = (p.a, p.b, res, sim.x, sim.radius, parts, tally, ev, nev, 0.0, 0.0)
 

@@ -20,8 +20,9 @@ integrals (10). Two integration modes share that order:
 * ``n_sample = N > 0``: N midpoint cells over the window; O(h^2) error where f is
   continuous and O(h) at the jumps (III edges, the eq. (7) cut-off).
 
-Results go to ``res`` (columns R_* of :mod:`cem_core.contact.layout`), including the new
-contact region, which the caller stores as region III for the next step.
+Results go to ``res`` (columns R_* of :mod:`cem_core.contact.layout`). The new contact
+region's intervals go to the scratch row, ``work[W_REGION:]`` (their count to res[R_NREG]),
+and the caller stores them as region III for the next step.
 """
 
 from __future__ import annotations
@@ -45,7 +46,6 @@ from cem_core.contact.layout import (
     R_MS,
     R_NREG,
     R_ONSET,
-    R_REG,
     R_STATUS,
     R_U,
     R_WBREAK,
@@ -63,13 +63,15 @@ _GL_W0 = 8.0 / 9.0
 _GL_W1 = 5.0 / 9.0
 _MAX_BREAKS = 4 * MAX_INTERVALS + 16
 _MAX_EFF = 2 * MAX_INTERVALS
-# scratch layout of ``work``: effective III, break-points, roots, a polynomial, root work
+# scratch layout of ``work``: effective III, break-points, roots, a polynomial, root work,
+# and the new region (an output: W_REGION is where the caller reads it)
 _W_EFF = 0
 _W_BR = _W_EFF + 2 * _MAX_EFF
 _W_TMP = _W_BR + _MAX_BREAKS
 _W_POLY = _W_TMP + 4
 _W_ROOTS = _W_POLY + 5
-WORK = _W_ROOTS + ROOTS_WORK
+W_REGION = _W_ROOTS + ROOTS_WORK
+WORK = W_REGION + 2 * MAX_INTERVALS
 
 
 @inline_kernel
@@ -196,7 +198,7 @@ width [cm^2], new-region count, its last end [cm], status bits), as :func:`_reco
 
 @inline_kernel
 def _store(res, sums, widths):
-    """The integrals and the widths into the result row (every column before R_REG)."""
+    """The integrals, the widths and the new region's count into the result row."""
     res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U], res[R_DISS] = sums
     w_i, w_t, w_break, w_slip, x_break, n_reg, _, st = widths
     res[R_WI] = w_i
@@ -211,9 +213,9 @@ def _store(res, sums, widths):
 
 
 @inline_kernel
-def _record(res, a, b, code, tol, widths):
+def _record(reg, a, b, code, tol, widths):
     """``widths`` (as NO_WIDTHS) plus the classified piece [a, b]; the new region's intervals
-    go to res[R_REG:].
+    go to ``reg`` (flat lo, hi pairs).
 
     A piece starting within ``tol`` [cm] of the last interval's end extends that interval.
     """
@@ -230,19 +232,20 @@ def _record(res, a, b, code, tol, widths):
         if code == 2:
             w_slip += length
     if n > 0 and a <= last + tol:
-        res[R_REG + 2 * n - 1] = b
+        reg[2 * n - 1] = b
         return w_i, w_t, w_break, w_slip, x_break, n, b, st
     if n == MAX_INTERVALS:
-        res[R_REG + 2 * n - 1] = b
+        reg[2 * n - 1] = b
         return w_i, w_t, w_break, w_slip, x_break, n, b, st | status.HISTORY_OVERFLOW
-    res[R_REG + 2 * n] = a
-    res[R_REG + 2 * n + 1] = b
+    reg[2 * n] = a
+    reg[2 * n + 1] = b
     return w_i, w_t, w_break, w_slip, x_break, n + 1, b, st
 
 
 @inline_kernel  # inlined into the row kernels: as a call it cost a tenth of a row
 def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, res, work):
-    """Evaluate the contact law; write F_n, F_s, M, M_s, U, widths and the new region to res.
+    """Evaluate the contact law: F_n, F_s, M, M_s, U and the widths to res, the new region to
+    work[W_REGION:].
 
     coef     (A0, A1, A2, B0, B1, A0p, A1p, A2p, B0p, B1p): u now and at t-dt [cm, cm/cm^k]
     prm      parameter row (P_* columns): kn, ks, zeta_n, zeta_s, mu, cohesion c
@@ -252,8 +255,9 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     iii      region III as flat (lo, hi) pairs [cm]; n_iii how many
     c0       Type 3 frozen region C0 (same form); n_c0 how many; use_c0 applies III ∩ C0
     n_sample 0 = exact piecewise integration, N > 0 = N sampled cells
-    res      result row, filled here (R_* columns; the intervals past R_NREG are not written)
-    work     scratch of at least WORK floats (a per-thread row: the law allocates nothing)
+    res      result row, filled here (R_* columns)
+    work     scratch of at least WORK floats (a per-thread row: the law allocates nothing);
+             on return work[W_REGION:] holds the new region's res[R_NREG] intervals
     """
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     c = abs(prm[P_C])
@@ -272,6 +276,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     s1 = ks * B1 + eta_dt_s * (B1 - Q1)
 
     eff = work[_W_EFF:_W_BR]
+    reg = work[W_REGION:WORK]
     n_eff = 0
     if c > 0.0:  # with c = 0 region II has measure zero: no tension path at all (§5.5(7))
         if use_c0:
@@ -296,9 +301,9 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     eta_dt = (eta_dt_n, eta_dt_s)
     kmc = (kn, ks, prm[P_MU], c)
     if n_sample > 0:
-        _sampled(res, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
+        _sampled(res, reg, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
     else:
-        _exact(res, lo, hi, (has_i, x1, x2), coef, kmc, eta_dt, fp, eff, n_eff, work)
+        _exact(res, reg, lo, hi, (has_i, x1, x2), coef, kmc, eta_dt, fp, eff, n_eff, work)
 
 
 @inline_kernel
@@ -323,7 +328,7 @@ def _tiny(lo, hi):
 
 
 @inline_kernel
-def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
+def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I.
 
     Two common windows need no split (:func:`_split`, compiled out of line) and take the
@@ -342,7 +347,7 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         sums = NO_SUMS
         if code != 0:
             sums = _accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
-        _store(res, sums, _record(res, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
+        _store(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
         return
     if n_eff == 1 and has_i:
         # the common bonded window III - I - III: region I inside one III interval, and the
@@ -356,16 +361,16 @@ def _exact(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             and x2 - x1 > tiny
             and not _tension_limit_reached(a0, a1, a2, s0, s1, c, e0, e1)
         ):
-            widths = _record(res, e0, x1, 3, 2.0 * tiny, NO_WIDTHS)
-            widths = _record(res, x1, x2, 1, 2.0 * tiny, widths)
-            widths = _record(res, x2, e1, 3, 2.0 * tiny, widths)
+            widths = _record(reg, e0, x1, 3, 2.0 * tiny, NO_WIDTHS)
+            widths = _record(reg, x1, x2, 1, 2.0 * tiny, widths)
+            widths = _record(reg, x2, e1, 3, 2.0 * tiny, widths)
             _store(res, _accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
             return
-    _split(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+    _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
 
 
 @kernel
-def _split(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
+def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     """The window split at every break-point, each piece classified and integrated."""
     has_i, x1, x2 = region_i
     a0, a1, a2, s0, s1 = fp
@@ -451,12 +456,12 @@ def _split(res, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             run_kind = kind
             run_a = a
         run_b = b
-        widths = _record(res, a, b, code, 2.0 * tiny, widths)
+        widths = _record(reg, a, b, code, 2.0 * tiny, widths)
     _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
 
 
 @kernel
-def _sampled(res, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
+def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
     """Midpoint rule with n cells over [lo, hi]."""
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
@@ -470,5 +475,5 @@ def _sampled(res, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
             sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
-        widths = _record(res, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
+        widths = _record(reg, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
     _store(res, sums, widths)

@@ -1,8 +1,14 @@
 """Column layout of the packed arrays that the contact kernels share.
 
 Kernels are stateless: everything a contact remembers between steps lives in one row of a
-``hist`` array, and everything a step produces for it lives in one row of a ``res`` array.
-The columns are named here, once.
+``hist`` array (and, for a contact region of more than one interval or a Type 3 region C0,
+one row of a ``spill`` array), and everything a step produces for it lives in one row of a
+``res`` array. The columns are named here, once.
+
+The rows are as short as the step's work allows, because at N = 1e5 a step streams every row
+through the cache: ``hist`` (16 floats) holds all that a step reads and writes for a contact
+whose region is one interval, ``res`` (16) what it writes; ``spill`` is read only for the
+rarer regions.
 
 Parameter rows (one per pair class; CEM_MODEL.md §1.7)::
 
@@ -23,8 +29,14 @@ History row (per contact, survives neighbour rebuilds)::
                   direction to the anchor (unwrapped: it adds the turns between re-anchors)
     H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3)
     H_FLAGS       bit field, FLAG_*
-    H_NIII, H_III region III: count and MAX_INTERVALS (lo, hi) label intervals [cm]
-    H_NC0, H_C0   Type 3 frozen region C0 (same form), valid when FLAG_HAS_C0 is set
+    H_NIII, H_III region III: count of its (lo, hi) label intervals [cm] (at most
+                  MAX_INTERVALS), and the first of them
+
+Spill row (per contact, survives neighbour rebuilds; read when H_NIII > 1 or FLAG_HAS_C0)::
+
+    S_III         region III intervals 2..MAX_INTERVALS, flat (lo, hi) pairs [cm]
+    S_NC0, S_C0   Type 3 frozen region C0: count and MAX_INTERVALS (lo, hi) intervals [cm],
+                  valid when FLAG_HAS_C0 is set
 
 Result row (per contact, rewritten every step)::
 
@@ -39,7 +51,8 @@ Result row (per contact, rewritten every step)::
     R_B               b = |contact region| [cm]
     R_STATUS          status bits (cem_core.status)
     R_ONSET           1 on the step the contact starts to slip (set by the tally), else 0
-    R_NREG, R_REG     the new region: count and intervals, copied into H_III by the caller
+    R_NREG            intervals in the new contact region (eq. 9); the law writes the
+                      intervals to its scratch row, and the caller stores them as region III
 """
 
 MAX_INTERVALS = 8
@@ -54,9 +67,12 @@ H_SW = 11
 H_FLAGS = 12
 H_NIII = 13
 H_III = 14
-H_NC0 = H_III + 2 * MAX_INTERVALS
-H_C0 = H_NC0 + 1
-N_HIST = H_C0 + 2 * MAX_INTERVALS + 1  # 48: whole cache lines per row
+N_HIST = H_III + 2  # 16: two cache lines per row
+
+S_III = 0
+S_NC0 = S_III + 2 * (MAX_INTERVALS - 1)
+S_C0 = S_NC0 + 1
+N_SPILL = S_C0 + 2 * MAX_INTERVALS + 1  # 32: whole cache lines per row
 
 FLAG_ACTIVE = 1
 FLAG_HAS_C0 = 2
@@ -67,8 +83,7 @@ R_WI, R_WT, R_WBREAK, R_WSLIP, R_XBREAK, R_B = 6, 7, 8, 9, 10, 11
 R_STATUS = 12
 R_ONSET = 13
 R_NREG = 14
-R_REG = 15
-N_RES = R_REG + 2 * MAX_INTERVALS + 1  # 32: whole cache lines per row
+N_RES = 16  # two cache lines per row
 
 # Force/torque row of a contact in the global frame, gathered onto its two elements.
 C_FX, C_FY, C_TI, C_TJ = 0, 1, 2, 3

@@ -6,7 +6,8 @@ written per row into ``fc`` and gathered onto elements afterwards in row order, 
 tallies are summed per fixed block of rows (:mod:`cem_core.dynamics.scatter`), so the
 serial and parallel builds give identical results bit for bit.
 
-``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad]).
+``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad]). A table is the tuple
+(a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 import math
 
 from cem_core import status
-from cem_core.contact.law import evaluate
+from cem_core.contact.law import W_REGION, WORK, evaluate
 from cem_core.contact.layout import (
     C_FX,
     C_FY,
@@ -27,12 +28,10 @@ from cem_core.contact.layout import (
     H_ALPHA_I0,
     H_ALPHA_J0,
     H_BPREV,
-    H_C0,
     H_FLAGS,
     H_III,
     H_N0X,
     H_N0Y,
-    H_NC0,
     H_NIII,
     H_PHI,
     H_SW,
@@ -45,12 +44,14 @@ from cem_core.contact.layout import (
     R_MS,
     R_NREG,
     R_ONSET,
-    R_REG,
     R_STATUS,
     R_U,
     R_WBREAK,
     R_WSLIP,
     R_WT,
+    S_C0,
+    S_III,
+    S_NC0,
 )
 from cem_core.contact.pair import (
     axis_turn,
@@ -68,29 +69,37 @@ from cem_core.jit import (
 )
 
 _K2 = 2 * MAX_INTERVALS
+_W_III = WORK  # region III gathered from hist and spill, when it has more than one interval
+ROW_WORK = -(-(_W_III + _K2) // 8) * 8
+"""Floats in a scratch row of the row kernels: the law's (law.WORK) and region III's, in
+whole cache lines, so that no two threads' rows share a line."""
 
 
 @inline_kernel
 def _idle(res_row, fc_row):
-    for q in range(R_REG):
+    for q in range(res_row.shape[0]):
         res_row[q] = 0.0
     for q in range(fc_row.shape[0]):
         fc_row[q] = 0.0
 
 
 @inline_kernel
-def _store_history(h, coef, out):
-    """Current u coefficients, b and region become the history of the next step."""
+def _store_history(h, spill, coef, out, reg):
+    """Current u coefficients, b and region (``reg``, from the law) become the history of
+    the next step: the region's first interval in ``h``, any others in ``spill``."""
     for q in range(5):
         h[H_A0P + q] = coef[q]
     if out[R_B] > 0.0:  # a separation keeps the last width: see the restart rule below
         h[H_BPREV] = out[R_B]
     n = int(out[R_NREG])
     h[H_NIII] = n
-    for q in range(2 * n):
-        h[H_III + q] = out[R_REG + q]
     if n == 0:  # the contact region vanished: completely separated (sec. 2.4)
         h[H_FLAGS] = 0.0
+        return
+    h[H_III] = reg[0]
+    h[H_III + 1] = reg[1]
+    for q in range(2, 2 * n):
+        spill[S_III + q - 2] = reg[q]
 
 
 @inline_kernel
@@ -124,34 +133,44 @@ def _restart_width(h, delta, delta_prev):
 
 
 @inline_kernel
-def _law(h, coef, prm, mm, dt, n_sample, use_c0, out, work):
+def _law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
+    """The law on this row's history; returns the new region's intervals (in ``work``)."""
     flags = int(h[H_FLAGS])
-    n_c0 = int(h[H_NC0]) if flags & FLAG_HAS_C0 else 0
+    n_c0 = int(spill[S_NC0]) if flags & FLAG_HAS_C0 else 0
+    n_iii = int(h[H_NIII])
+    iii = h[H_III : H_III + 2]
+    if n_iii > 1:
+        iii = work[_W_III:ROW_WORK]
+        iii[0] = h[H_III]
+        iii[1] = h[H_III + 1]
+        for q in range(2, 2 * n_iii):
+            iii[q] = spill[S_III + q - 2]
     evaluate(
         coef,
         prm,
         mm,
         dt,
         h[H_BPREV],
-        h[H_III : H_III + _K2],
-        int(h[H_NIII]),
-        h[H_C0 : H_C0 + _K2],
+        iii,
+        n_iii,
+        spill[S_C0 : S_C0 + _K2],
         n_c0,
         use_c0,
         n_sample,
         out,
         work,
     )
+    return work[W_REGION:WORK]
 
 
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
 
-    table = (pi, pj, hist, res, fc); kin = (x [cm], v [cm/s], alpha [rad]);
-    body = (r [cm], m [g], species); work = this thread's scratch row.
+    table = (pi, pj, hist, spill, res, fc); kin = (x [cm], v [cm/s], alpha [rad]);
+    body = (r [cm], m [g], species); work = this thread's scratch row (ROW_WORK floats).
     """
-    pi, pj, hist, res, fc = table
+    pi, pj, hist, spill, res, fc = table
     x, v, alpha = kin
     r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
@@ -199,7 +218,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
     coef = _with_prev(cur, h)
-    _law(h, coef, pp[species[i], species[j]], min(m[i], m[j]), dt, n_sample, use_c0, out, work)
+    mm = min(m[i], m[j])
+    reg = _law(h, spill[k], coef, pp[species[i], species[j]], mm, dt, n_sample, use_c0, out, work)
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
         out[R_FS],
@@ -214,7 +234,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
         d,
         variant,
     )
-    _store_history(h, coef, out)
+    _store_history(h, spill[k], coef, out, reg)
     fx = -f_n * enx - f_s * eny
     fy = -f_n * eny + f_s * enx
     fc[k, C_FX] = fx
@@ -239,7 +259,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     the segment a + s*tangent, 0 <= s <= length (length = inf: a line, any s), whose unit normal
     N_w points to the side where elements are.
     """
-    ei, wi, hist, res, fc = table
+    ei, wi, hist, spill, res, fc = table
     x, v, alpha = kin
     r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
@@ -282,11 +302,11 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     theta_i = alpha[i] - h[H_ALPHA_I0]
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
     coef = _with_prev(cur, h)
-    _law(h, coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
+    reg = _law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
     )
-    _store_history(h, coef, out)
+    _store_history(h, spill[k], coef, out, reg)
     fx = -f_n * enx + f_s * etx
     fy = -f_n * eny + f_s * ety
     fc[k, C_FX] = fx
@@ -348,7 +368,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts):
     tallies: parts = (sums (B, 5), status bits (B,), event rows (B,)). The rows are inlined
     here: a call per row, passing a dozen arrays, cost about a quarter of the row's time."""
     table, kin, body, pp, work, parts = borrow((table, kin, body, pp, work, parts))
-    _, _, hist, res, _ = table
+    _, _, hist, _, res, _ = table
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
     for k in range(b * ROW_BLOCK, min(res.shape[0], (b + 1) * ROW_BLOCK)):
         pair_row(k, table, kin, body, pp, opts, work)

@@ -140,14 +140,14 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
            (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2))
     fixed  (r [cm], m [g], inertia [g cm^2], species)
     walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
-    ee     (pi, pj, hist, res, fc, pp, start, entries): element-element table, parameters
+    ee     (pi, pj, hist, spill, res, fc, pp, start, entries): element-element table, parameters
            [S,S,6] and the table's rows per element (``ContactTable.by_element``)
-    ew     (ei, wi, hist, res, fc, pw): element-wall table and parameters [S,W,6]
+    ew     (ei, wi, hist, spill, res, fc, pw): element-wall table and parameters [S,W,6]
     consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], skin [cm])
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
     cons   (mask (N,), velocity (N,3))
     ev     (events (E,8), count (1,))
-    acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, law.WORK), e_el (N,4)):
+    acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, contacts.ROW_WORK), e_el (N,4)):
            scratch and running sums; energy[E_DISS] and energy[E_WORK] accumulate over the
            whole run; the contact rows run in B blocks, each with its own scratch row of
            ``work``; e_el holds each element's energies of the step (``_kick_drift``).
@@ -158,8 +158,8 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     x, v, alpha, omega, clock, x_ref, wall_ref = state
     r, m, inertia, species = fixed
     w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls
-    pi, pj, p_hist, p_res, p_fc, pp, p_start, p_entries = ee
-    ei, wi, w_hist, w_res, w_fc, pw = ew
+    pi, pj, p_hist, p_spill, p_res, p_fc, pp, p_start, p_entries = ee
+    ei, wi, w_hist, w_spill, w_res, w_fc, pw = ew
     g, dt, n_sample, variant, use_c0, theta_max, skin = consts
     events, n_events = ev
     F, T, tally, energy, work, e_el = acc
@@ -184,7 +184,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         w_load[:] = 0.0
         tally[:] = 0.0
         if pi.shape[0] > 0:
-            table = (pi, pj, p_hist, p_res, p_fc)
+            table = (pi, pj, p_hist, p_spill, p_res, p_fc)
             if parallel:
                 pair_rows_parallel(table, kin, body, pp, opts, work, parts)
                 gather_pairs_parallel(p_start, p_entries, p_fc, F, T)
@@ -196,7 +196,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             F[:, :] = 0.0
             T[:] = 0.0
         if ei.shape[0] > 0:
-            table = (ei, wi, w_hist, w_res, w_fc)
+            table = (ei, wi, w_hist, w_spill, w_res, w_fc)
             if parallel:
                 wall_rows_parallel(table, kin, body, pw, wall_geo, opts, work)
             else:

@@ -15,14 +15,15 @@ import numba
 import numpy as np
 
 from cem_core import status
-from cem_core.contact.law import WORK
 from cem_core.contact.layout import N_PARAMS
+from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.scatter import N_EV
 from cem_core.dynamics.tables import (
     ContactTable,
     freeze_regions,
     pair_candidates,
+    rows_array,
     wall_candidates,
 )
 
@@ -132,7 +133,7 @@ class Simulation:
         # scratch of the contact law: a row per thread (pair rows: numba.get_thread_id) and
         # per block of wall rows (4 blocks per thread)
         blocks = max(4 * numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
-        self.work = np.empty((blocks if self.parallel else 1, WORK))
+        self.work = rows_array(blocks if self.parallel else 1, ROW_WORK, zero=False)
         self.clock = np.zeros(2)  # (t [s], step)
         self.F = np.zeros((n, 2))
         self.T = np.zeros(n)
@@ -204,6 +205,7 @@ class Simulation:
                     self.pairs.a,
                     self.pairs.b,
                     self.pairs.hist,
+                    self.pairs.spill,
                     self.pairs.res,
                     self.pairs.fc,
                     self.pp,
@@ -213,6 +215,7 @@ class Simulation:
                     self.wall_rows.a,
                     self.wall_rows.b,
                     self.wall_rows.hist,
+                    self.wall_rows.spill,
                     self.wall_rows.res,
                     self.wall_rows.fc,
                     self.pw,

@@ -16,15 +16,17 @@ import numpy as np
 from cem_core.contact.layout import (
     FLAG_ACTIVE,
     FLAG_HAS_C0,
-    H_C0,
     H_FLAGS,
     H_III,
-    H_NC0,
     H_NIII,
     MAX_INTERVALS,
     N_FC,
     N_HIST,
     N_RES,
+    N_SPILL,
+    S_C0,
+    S_III,
+    S_NC0,
 )
 from cem_core.dynamics.neighbours import build_pairs, map_rows, merge_pairs, pair_keys
 from cem_core.jit import kernel
@@ -35,8 +37,8 @@ _LINE = 64  # bytes in a cache line
 def rows_array(k: int, width: int, zero: bool) -> np.ndarray:
     """A (k, width) float64 array whose rows start on cache-line boundaries.
 
-    Every row of hist and res (widths multiples of 8 floats) then starts a line of its own,
-    so a step's hot columns, the first 16 of a row, touch two lines instead of three.
+    Every row of hist, spill and res (widths multiples of 8 floats) then starts a line of its
+    own: a hist or res row of 16 floats is two lines, not three.
     """
     pad = _LINE // 8
     buf = (np.zeros if zero else np.empty)(k * width + pad)
@@ -46,11 +48,13 @@ def rows_array(k: int, width: int, zero: bool) -> np.ndarray:
 
 @dataclass
 class ContactTable:
-    """Rows of one kind of contact. ``a``/``b`` are (i, j) or (element, wall) [int64]."""
+    """Rows of one kind of contact. ``a``/``b`` are (i, j) or (element, wall) [int64];
+    hist, spill, res and fc have the columns of :mod:`cem_core.contact.layout`."""
 
     a: np.ndarray
     b: np.ndarray
     hist: np.ndarray
+    spill: np.ndarray
     res: np.ndarray
     fc: np.ndarray
     n_b: int  # key base: number of elements (pairs) or of walls (wall rows)
@@ -66,6 +70,7 @@ class ContactTable:
             a=keys // max(n_b, 1),
             b=keys % max(n_b, 1),
             hist=rows_array(k, N_HIST, zero=True),
+            spill=rows_array(k, N_SPILL, zero=True),
             res=rows_array(k, N_RES, zero=True),
             fc=np.zeros((k, N_FC)),
             n_b=n_b,
@@ -96,13 +101,31 @@ class ContactTable:
             a=keys // max(self.n_b, 1),
             b=keys % max(self.n_b, 1),
             hist=rows_array(k, N_HIST, zero=False),
+            spill=rows_array(k, N_SPILL, zero=False),
             res=rows_array(k, N_RES, zero=False),
             fc=np.zeros((k, N_FC)),
             n_b=self.n_b,
         )
         carry_rows(rows, self.hist, table.hist)
+        carry_rows(rows, self.spill, table.spill)
         carry_rows(rows, self.res, table.res)
         return table
+
+    def region(self, k: int) -> np.ndarray:
+        """Region III of row k as (lo, hi) label intervals [cm], shape (n, 2)."""
+        n = int(self.hist[k, H_NIII])
+        flat = np.concatenate((self.hist[k, H_III : H_III + 2], self.spill[k, S_III:S_NC0]))
+        return flat[: 2 * n].reshape(n, 2).copy()
+
+    def set_region(self, k: int, intervals: np.ndarray) -> None:
+        """Make sorted disjoint (lo, hi) label intervals [cm] the region III of row k."""
+        iv = np.asarray(intervals, np.float64).reshape(-1, 2)
+        if not 0 < len(iv) <= MAX_INTERVALS:
+            raise ValueError(f"a region has 1 to {MAX_INTERVALS} intervals, not {len(iv)}")
+        flat = iv.ravel()
+        self.hist[k, H_NIII] = len(iv)
+        self.hist[k, H_III : H_III + 2] = flat[:2]
+        self.spill[k, S_III : S_III + len(flat) - 2] = flat[2:]
 
 
 @kernel
@@ -169,10 +192,8 @@ def freeze_regions(table: ContactTable) -> int:
     """Type 3 bonding instant: C0 := region III of every active row. Returns rows frozen."""
     flags = table.hist[:, H_FLAGS].astype(np.int64)
     active = (flags & FLAG_ACTIVE) != 0
-    k2 = 2 * MAX_INTERVALS
-    table.hist[:, H_NC0] = np.where(active, table.hist[:, H_NIII], 0.0)
-    table.hist[:, H_C0 : H_C0 + k2] = np.where(
-        active[:, None], table.hist[:, H_III : H_III + k2], 0.0
-    )
+    iii = np.concatenate((table.hist[:, H_III : H_III + 2], table.spill[:, S_III:S_NC0]), axis=1)
+    table.spill[:, S_NC0] = np.where(active, table.hist[:, H_NIII], 0.0)
+    table.spill[:, S_C0 : S_C0 + 2 * MAX_INTERVALS] = np.where(active[:, None], iii, 0.0)
     table.hist[:, H_FLAGS] = np.where(active, flags | FLAG_HAS_C0, flags & ~FLAG_HAS_C0)
     return int(active.sum())

@@ -5,7 +5,9 @@
 * ``axis_turn``: the asin series for turns with |sin| <= 1/100 against the 60-digit decimal
   angle between the two axes, libm's atan2 beyond, and the re-anchored rotation of a contact
   axis through several whole turns;
-* ``borrow``: views that share memory, leave non-array members alone and leak nothing.
+* ``borrow``: views that share memory, leave non-array members alone and leak nothing;
+* the short rows: a contact's history in 16 floats, with a region of several intervals (and
+  Type 3's C0) in the spill row, through rebuilds, the row kernels and the bonding instant.
 """
 
 from __future__ import annotations
@@ -282,20 +284,93 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
 
 
 def test_contact_rows_start_on_cache_lines() -> None:
-    """History and result rows are whole cache lines (48 and 32 floats) and start on 64-byte
-    boundaries, after a rebuild as at creation; new rows are zero, kept rows carried."""
+    """History, spill and result rows are whole cache lines (16, 32 and 16 floats) and start
+    on 64-byte boundaries, after a rebuild as at creation; new rows are zero, kept rows
+    carried, and with them a region of several intervals."""
     from cem_core.contact import layout as lay
     from cem_core.dynamics.tables import ContactTable
 
     keys = np.array([3, 7, 12, 40], np.int64)
     t = ContactTable.from_keys(keys, 10)
     t.hist[:] = np.arange(t.hist.size).reshape(t.hist.shape)
+    t.spill[:] = np.arange(t.spill.size).reshape(t.spill.shape) + 0.5
     t.hist[:, lay.H_FLAGS] = lay.FLAG_ACTIVE
+    region = np.array([[-0.2, -0.1], [0.0, 0.1], [0.15, 0.3]])
+    t.set_region(2, region)
     u = t.rebuilt(np.array([5, 12], np.int64))
-    for arr, width in ((t.hist, lay.N_HIST), (t.res, lay.N_RES), (u.hist, lay.N_HIST),
-                       (u.res, lay.N_RES)):  # fmt: skip
-        assert arr.shape[1] == width and (width * 8) % 64 == 0
-        assert arr.ctypes.data % 64 == 0 and arr.flags.c_contiguous
+    widths = {"hist": lay.N_HIST, "spill": lay.N_SPILL, "res": lay.N_RES}
+    for table in (t, u):
+        for name, width in widths.items():
+            arr = getattr(table, name)
+            assert arr.shape[1] == width and (width * 8) % 64 == 0
+            assert arr.ctypes.data % 64 == 0 and arr.flags.c_contiguous
     assert u.keys.tolist() == [3, 5, 7, 12, 40]
     assert np.array_equal(u.hist[[0, 2, 3, 4]], t.hist)
-    assert not u.hist[1].any() and not u.res[1].any()
+    assert np.array_equal(u.spill[[0, 2, 3, 4]], t.spill)
+    assert not u.hist[1].any() and not u.spill[1].any() and not u.res[1].any()
+    assert np.array_equal(u.region(3), region)
+    with pytest.raises(ValueError, match="1 to 8 intervals"):
+        u.set_region(0, np.zeros((lay.MAX_INTERVALS + 1, 2)))
+
+
+def _bonded_pair(c0: bool):
+    """Two discs pressed together by 1e-3 cm, bonded (c = 1e12: no point fails), at rest and
+    held, after their first contact step."""
+    from cem_core.dynamics.system import Simulation
+
+    sim = Simulation(x=np.array([[0.0, 0.0], [0.199, 0.0]]), v=np.zeros((2, 2)),
+                     omega=np.zeros(2), radius=np.array([0.1, 0.1]),
+                     density=np.array([2.5, 2.5]), species=np.array([0, 0]),
+                     pp=np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.5, 1e12]]]),
+                     pw=np.zeros((1, 0, 6)), dt=1e-7, use_c0=c0)  # fmt: skip
+    assert sim.advance(1) == 0
+    return sim
+
+
+def _held_step(sim) -> None:
+    x = sim.x.copy()
+    assert sim.advance(1) == 0
+    sim.x[:] = x
+    sim.v[:] = 0.0
+    sim.omega[:] = 0.0
+
+
+def test_a_region_of_several_intervals_goes_through_the_spill_row() -> None:
+    """Region III planted as region I and two disjoint tensile pieces beside it: the law must
+    read all three (the pieces' width comes back as the bonded tensile width |II ∩ III|) and
+    the row must store all three again (in hist and spill) for the next step."""
+    from cem_core.contact import layout as lay
+
+    sim = _bonded_pair(False)
+    rows = sim.pairs
+    (lo, hi), = rows.region(0)  # fmt: skip
+    planted = np.array([[lo, hi], [hi + 1e-3, hi + 1.5e-3], [hi + 2e-3, hi + 2.6e-3]])
+    rows.set_region(0, planted)
+    for _ in range(3):
+        _held_step(sim)
+        res = rows.res[0]
+        assert int(res[lay.R_NREG]) == 3 and int(rows.hist[0, lay.H_NIII]) == 3
+        assert np.allclose(rows.region(0), planted, rtol=0.0, atol=1e-12)
+        # the planted pieces are 1.1e-3 wide; region I moves by round-off on a held step
+        assert res[lay.R_WT] == pytest.approx(1.1e-3, abs=1e-8)
+        assert res[lay.R_WBREAK] == 0.0 and res[lay.R_WI] == pytest.approx(hi - lo, abs=1e-8)
+
+
+def test_the_bonding_instant_freezes_every_interval_of_the_region() -> None:
+    """Type 3: C0 := region III, all its intervals (hist and spill). With III ∩ C0 applied,
+    a piece of III outside C0 carries no tension: planting a fourth piece after the freeze
+    leaves the tensile width that of the three frozen ones."""
+    from cem_core.contact import layout as lay
+
+    sim = _bonded_pair(True)
+    rows = sim.pairs
+    (lo, hi), = rows.region(0)  # fmt: skip
+    planted = np.array([[lo, hi], [hi + 1e-3, hi + 1.5e-3], [hi + 2e-3, hi + 2.6e-3]])
+    rows.set_region(0, planted)
+    assert sim.freeze_bonds() == 1
+    assert int(rows.spill[0, lay.S_NC0]) == 3
+    assert np.array_equal(rows.spill[0, lay.S_C0 : lay.S_C0 + 6], planted.ravel())
+    rows.set_region(0, np.vstack([planted, [[hi + 3e-3, hi + 3.5e-3]]]))
+    _held_step(sim)
+    assert rows.res[0, lay.R_WT] == pytest.approx(1.1e-3, abs=1e-8)
+    assert int(rows.res[0, lay.R_NREG]) == 3

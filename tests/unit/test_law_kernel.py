@@ -48,10 +48,11 @@ K2 = 2 * lay.MAX_INTERVALS
 # helpers
 # --------------------------------------------------------------------------------------------
 def evaluate(*args):
-    """law.evaluate, passing the scratch row (law.WORK floats) that the kernel API now takes."""
-    if hasattr(law, "WORK"):
-        return law.evaluate(*args, np.zeros(law.WORK))
-    return law.evaluate(*args)
+    """law.evaluate with a scratch row (law.WORK floats); returns the new region's intervals,
+    which the law leaves in the scratch row, as a flat (lo, hi) array (res[R_NREG] of them)."""
+    work = np.zeros(law.WORK)
+    law.evaluate(*args, work)
+    return work[law.W_REGION :]
 
 
 def real_roots(c, deg, lo, hi, out):
@@ -86,7 +87,7 @@ def _kernel(st, n_sample=0):
     iii = st.get("region_iii", [])
     c0 = st.get("c0")
     res = np.zeros(lay.N_RES)
-    evaluate(
+    region = evaluate(
         coef,
         prm,
         float(st["m"]),
@@ -106,7 +107,7 @@ def _kernel(st, n_sample=0):
         "width_tensile": res[lay.R_WT], "width_broken": res[lay.R_WBREAK],
         "width_slip": res[lay.R_WSLIP], "status": int(res[lay.R_STATUS]),
         "region": [
-            (res[lay.R_REG + 2 * k], res[lay.R_REG + 2 * k + 1])
+            (region[2 * k], region[2 * k + 1])
             for k in range(int(res[lay.R_NREG]))
         ],
         "coeffs": cur, "r_i_prime": rip, "r_j_prime": rjp,

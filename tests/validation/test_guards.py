@@ -195,12 +195,10 @@ def test_guard_history_overflow(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         def advance(self, n_steps: int) -> int:
             st = super().advance(1)
             if not Fragmented.planted and len(self.wall_rows.a):
-                h = self.wall_rows.hist[0]
-                a = float(self.wall_rows.res[0, lay.R_REG + 1])  # right end of region I
-                for k in range(lay.MAX_INTERVALS):
-                    lo = a + 1e-3 * (k + 1)
-                    h[lay.H_III + 2 * k], h[lay.H_III + 2 * k + 1] = lo, lo + 5e-4
-                h[lay.H_NIII] = lay.MAX_INTERVALS
+                rows = self.wall_rows
+                a = float(rows.region(0)[-1, 1])  # right end of region I
+                lo = a + 1e-3 * np.arange(1, lay.MAX_INTERVALS + 1)
+                rows.set_region(0, np.stack([lo, lo + 5e-4], axis=1))
                 Fragmented.planted = True
             return st or (super().advance(n_steps - 1) if n_steps > 1 else 0)
 
