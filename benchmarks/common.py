@@ -19,6 +19,10 @@ this). A short settle under gravity (:func:`settled_state`) then builds the cont
 The box has a fixed height and a width proportional to N (N = 1e3 is about square), so the
 pressure profile, and hence the contact count per disc, is the same at every N: that is what
 the fitted cost exponent needs.
+
+The discs are numbered as ``cem run`` numbers every case's elements internally, along a Z-order
+curve (:func:`cem_core.ordering.spatial_order`), unless ``numbering="deposited"`` asks for
+the order of deposition (the throughput benchmark measures what that costs).
 """
 
 from __future__ import annotations
@@ -211,7 +215,7 @@ def box_width(n: int) -> float:
 
 
 def packing(
-    n: int, seed: int = 1, squeeze: float = 1e-3, preload: bool = True
+    n: int, seed: int = 1, squeeze: float = 1e-3, preload: bool = True, numbering: str = "spatial"
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """(x [cm] (n,2), r [cm] (n,), box width [cm]) of a settled drop-and-roll heap.
 
@@ -232,6 +236,11 @@ def packing(
         # (calibrated so that the floor carries the heap's weight at the first step)
         load = DENSITY * -GRAVITY[1] * area / (width * height) * 2.0 * float(r.mean()) * 1.15
         x = _deposit(r, width, squeeze, xs, height, load)
+    if numbering == "spatial":
+        from cem_core.ordering import spatial_order
+
+        order = spatial_order(x, r)
+        x, r = x[order], r[order]
     return x, r, width
 
 
@@ -299,7 +308,9 @@ def active_contacts(sim: Any) -> tuple[int, int]:
     return int((sim.pairs.res[:, R_B] > 0).sum()), int((sim.wall_rows.res[:, R_B] > 0).sum())
 
 
-def settled_state(n: int, steps: int, cohesion: float = COHESION, seed: int = 1) -> dict:
+def settled_state(
+    n: int, steps: int, cohesion: float = COHESION, seed: int = 1, numbering: str = "spatial"
+) -> dict:
     """The packing after ``steps`` steps under gravity with walls (c = cohesion), as arrays.
 
     Cached under ~/.cache/cem/bench (keyed on the arguments, this file and the kernel
@@ -311,12 +322,12 @@ def settled_state(n: int, steps: int, cohesion: float = COHESION, seed: int = 1)
 
     key = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:10]
     kernels = Path(CACHE_DIR).name
-    name = f"settled-{n}-{steps}-{cohesion:g}-{seed}-{key}-{kernels}.npz"
+    name = f"settled-{n}-{steps}-{cohesion:g}-{seed}-{numbering}-{key}-{kernels}.npz"
     cache = Path(os.environ.get("CEM_BENCH_CACHE", Path.home() / ".cache" / "cem" / "bench")) / name
     if cache.exists():
         z = np.load(cache)
         return {k: z[k] for k in z.files}
-    x, r, width = packing(n, seed)
+    x, r, width = packing(n, seed, numbering=numbering)
     sim = make_sim(x, r, width, cohesion=cohesion, parallel=numba.get_num_threads() > 1)
     bad = sim.advance(steps)
     if bad:

@@ -250,6 +250,37 @@ def scaling(rows: list[dict[str, Any]]) -> list[list[Any]]:
     return out
 
 
+def numbering(n: int, settle: int, quick: bool) -> list[list[Any]]:
+    """Serial exact step of the N packing numbered along the Z-order curve (as `cem run`
+    numbers every case) against the same packing numbered in order of deposition."""
+    out = []
+    for cohesion in (0.0, COHESION):
+        ms = {}
+        for order in ("spatial", "deposited"):
+            state = settled_state(n, settle, numbering=order)
+            r = measure(
+                state,
+                cohesion=cohesion,
+                n_sample=0,
+                threads=1,
+                steps=steps_for(n, quick),
+                reps=2 if quick else 3,
+            )
+            ms[order] = r["s_per_step"]
+            out.append(
+                [
+                    "bonded (c = 1e5)" if cohesion > 0 else "cohesionless",
+                    "Z-order (cem run)" if order == "spatial" else "deposition",
+                    f"{r['s_per_step'] * 1e3:.2f}",
+                    f"{r['particle_steps']:.3g}",
+                    f"{r['contacts_per_disc']:.3f}",
+                    f"{ms[order] / ms['spatial']:.2f}",
+                ]
+            )
+            print("  " + " | ".join(out[-1]))
+    return out
+
+
 # -- 4. where a step's time goes -------------------------------------------------------------
 def aligned_copy(a: np.ndarray) -> np.ndarray:
     """A copy of a table array with its rows on cache lines, as the tables keep them."""
@@ -431,6 +462,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = throughput(tuple(a.sizes), settle, a.quick)
     layers = sorted({r["layer"] for r in rows if r["threads"] > 1})
     fit = scaling(rows)
+    n_big = max(a.sizes)
+    print(f"# element numbering (N = {n_big:,}, serial)")
+    nums = numbering(n_big, settle, a.quick)
     print("# where a step's time goes (N = 1e4, serial)")
     n_mid = 10_000 if 10_000 in a.sizes else a.sizes[0]
     brk = breakdown(n_mid, settle)
@@ -472,6 +506,26 @@ def main(argv: list[str] | None = None) -> int:
         table(
             ["contacts", "integration", "threads", "N", "contacts/disc", "slope", "in target"],
             fit,
+        ),
+        "",
+        f"### Element numbering (N = {n_big:,}, serial, exact)",
+        "",
+        "The same packing numbered along a Z-order curve of cells one largest diameter wide "
+        "(`cem_core.ordering.spatial_order`: what `cem run` does with every case, writing the "
+        "results in the case's own numbering; the tables above use it) and in the order the "
+        "discs were deposited, which scatters a contact's second disc across memory. Same "
+        "timing as the throughput table.",
+        "",
+        table(
+            [
+                "contacts",
+                "numbering",
+                "ms/step",
+                "particle-steps/s",
+                "contacts/disc",
+                "cost against Z-order",
+            ],
+            nums,
         ),
         "",
         "### Where a step's time goes (N = 1e4, serial)",

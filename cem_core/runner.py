@@ -40,6 +40,7 @@ from cem_core.generators import element_count
 from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
+from cem_core.ordering import spatial_order
 from cem_core.scene import Scene, build_scene, param_tables
 from cem_core.stability import (
     impact_overlap_ratio,
@@ -184,8 +185,14 @@ def _class_limit(case: Case) -> float:
 class _Recorder:
     """Writes the samples a case asked for; absent outputs are never computed."""
 
-    def __init__(self, case: Case, sim: Simulation, writer: H5MDWriter) -> None:
+    def __init__(
+        self, case: Case, sim: Simulation, writer: H5MDWriter, numbering: tuple[np.ndarray, ...]
+    ) -> None:
+        """numbering = (order, rank): the simulation's element k is the case's element
+        order[k], and the case's element u is the simulation's rank[u]. The results are
+        written in the case's numbering."""
         self.case, self.sim, self.w = case, sim, writer
+        self.order, self.rank = numbering
         self.e0: float | None = None
         self.peak = (0.0, math.nan, math.nan)  # (P, H, t)
         self.ph_idx = None
@@ -220,7 +227,7 @@ class _Recorder:
         sim, out, w = self.sim, self.case.output, self.w
         step, t = sim.step, sim.time
         if out.frames:
-            w.append_frame(step, t, sim.x, sim.v, sim.alpha, sim.omega)
+            self.frame()
         for k, name in enumerate(sim.walls.names):
             w.append_observables(
                 f"walls/{name}",
@@ -280,15 +287,26 @@ class _Recorder:
             )
         self.events()
 
+    def frame(self) -> None:
+        """Positions, velocities and rotations now, in the case's numbering."""
+        sim, k = self.sim, self.rank
+        self.w.append_frame(sim.step, sim.time, sim.x[k], sim.v[k], sim.alpha[k], sim.omega[k])
+
     def events(self) -> None:
         ev = self.sim.take_events()
         if self.case.output.events and len(ev):
+            a = self.order[ev[:, 2].astype(np.int64)]
+            b = ev[:, 3].astype(np.int64)  # -1 - w for a wall
+            pair = b >= 0
+            b = np.where(pair, self.order[np.maximum(b, 0)], b)
+            i = np.where(pair, np.minimum(a, b), a)  # a pair as (i, j), i < j, again
+            j = np.where(pair, np.maximum(a, b), b)
             self.w.append_breaks(
                 {
                     "step": ev[:, 0].astype(np.int64),
                     "time": ev[:, 1],
-                    "i": ev[:, 2].astype(np.int64),
-                    "j": ev[:, 3].astype(np.int64),
+                    "i": i,
+                    "j": j,
                     "x": ev[:, 4],
                     "y": ev[:, 5],
                     "mode": ev[:, 6].astype(np.int8),
@@ -415,6 +433,8 @@ def run(
     """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc."""
     case = load_case(case)
     scene = build_scene(case)
+    order = spatial_order(scene.x, scene.radius)
+    scene = scene.reordered(order)
     dt, crit = choose_dt(case, scene)
     threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
@@ -423,17 +443,18 @@ def run(
     total = round(case.duration / dt)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
+    rank = np.argsort(order)  # the case's element u is the simulation's rank[u]
     writer = H5MDWriter(
         out_path,
-        radius=sim.radius,
-        mass=sim.mass,
+        radius=sim.radius[rank],
+        mass=sim.mass[rank],
         ids=np.arange(len(sim.radius)),
-        species=sim.species,
+        species=sim.species[rank],
         case_json=json.dumps(case.model_dump(mode="json")),
         schema_version=SCHEMA_VERSION,
         creator_version=__version__,
     )
-    rec = _Recorder(case, sim, writer)
+    rec = _Recorder(case, sim, writer, (order, rank))
     warnings = []
     if dt > crit:
         warnings.append(
@@ -445,9 +466,8 @@ def run(
     done_stages: list[str] = []
     state, message = "complete", "finished"
     try:
-        writer.append_frame(
-            0, 0.0, sim.x, sim.v, sim.alpha, sim.omega
-        ) if case.output.frames else None
+        if case.output.frames:
+            rec.frame()
         message = _loop(case, scene, sim, rec, stages, total, progress, should_stop, done_stages)
     except NumericalError as exc:
         state, message = "failed", str(exc)

@@ -8,7 +8,7 @@ smaller radius) or behind a wall, and references to elements that do not exist.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -42,6 +42,26 @@ class Scene:
     @property
     def mass(self) -> np.ndarray:
         return self.density * math.pi * self.radius**2
+
+    def reordered(self, order: np.ndarray) -> Scene:
+        """The same scene with its elements renumbered: new element k is old order[k]; the
+        loads follow their elements."""
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        loads = self.loads
+        return replace(
+            self,
+            x=self.x[order],
+            v=self.v[order],
+            alpha=self.alpha[order],
+            omega=self.omega[order],
+            radius=self.radius[order],
+            density=self.density[order],
+            species=self.species[order],
+            loads=Loads(rank[loads.element], loads.force, loads.t0, loads.ramp),
+            cons_mask=self.cons_mask[order],
+            cons_vel=self.cons_vel[order],
+        )
 
 
 def params_row(c: ContactConstants, cohesion: bool = True) -> np.ndarray:
