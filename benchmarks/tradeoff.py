@@ -857,9 +857,9 @@ def main(argv: list[str] | None = None) -> int:
         "per metric; the table shows each raw error and, in brackets, the part beyond the "
         "floor, sqrt(max(0, e² − floor²)); the rules use the bracketed part.",
         "",
-        "The pull-off's energy balance error of 1.0 is real bookkeeping: the work done on a "
-        f"bond up to its rupture ({_rupture_work(po)}) leaves the elastic energy when its "
-        "points fail, and is booked neither as dissipation nor anywhere else.",
+        "A pull-off's energy balance closes through the rupture: the energy that the "
+        "failing points' springs held is booked as dissipated at the step they fail "
+        f"(docs/AMBIGUITIES.md C7; the work done on the bond: {_rupture_work(po)}).",
         "",
         "'stable' = no NumericalError, no energy blow-up (the runner's guard, 10× the energy "
         "scale), energy created below the energy scale (chain, uniaxial) and, for the rebound, "

@@ -179,6 +179,30 @@ def _accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
 
 
 @inline_kernel
+def _spring_energy(x, coef, kmc):
+    """1/2 kn u_n^2 + 1/2 ks u_s^2 at label x [erg/cm]: what the springs there hold."""
+    un = coef[0] + x * (coef[1] + x * coef[2])
+    us = coef[3] + x * coef[4]
+    return 0.5 * kmc[0] * un * un + 0.5 * kmc[1] * us * us
+
+
+@inline_kernel
+def _released(sums, a, b, coef, kmc):
+    """``sums`` with the elastic energy of the springs on [a, b] [erg] added to the
+    dissipation: the piece failed in tension this step (eq. 7), and what its springs held
+    leaves the elastic energy for good. 3-point Gauss-Legendre, exact for the quartic."""
+    half = 0.5 * (b - a)
+    mid = 0.5 * (a + b)
+    energy = half * (
+        _GL_W0 * _spring_energy(mid, coef, kmc)
+        + _GL_W1 * _spring_energy(mid - _GL_X * half, coef, kmc)
+        + _GL_W1 * _spring_energy(mid + _GL_X * half, coef, kmc)
+    )
+    s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
+    return s_fn, s_m, s_fs, s_ms, s_u, s_d + energy
+
+
+@inline_kernel
 def _run(sums, a, b, kind, coef, kmc, eta_dt):
     """``sums`` plus the integrals over the run [a, b] of kind 1 (elastic: codes 1, 3),
     +-2 (capped, f_s of that sign: code 2) or 0 (nothing to integrate)."""
@@ -451,6 +475,8 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             kind = 1.0
         elif code == 2:
             kind = 2.0 if fs >= 0.0 else -2.0
+        elif code == 4:
+            sums = _released(sums, a, b, coef, kmc)
         if kind != run_kind:
             sums = _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
             run_kind = kind
@@ -475,5 +501,8 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
             sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
+        elif code == 4:  # the cell's springs failed (see _released)
+            s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
+            sums = s_fn, s_m, s_fs, s_ms, s_u, s_d + h * _spring_energy(x, coef, kmc)
         widths = _record(reg, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
     _store(res, sums, widths)

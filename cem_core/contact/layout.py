@@ -43,7 +43,8 @@ Result row (per contact, rewritten every step)::
     R_FN, R_FS, R_M   F_n [dyn], F_s [dyn], M = M_theta [dyn cm], eq. (10)
     R_MS              M_s = int f_s x dx [dyn cm] (energy-consistent variant)
     R_U               elastic energy int 1/2 kn u_n^2 + 1/2 ks u_s^2 dx [erg]
-    R_DISS            dashpot work over the step [erg]
+    R_DISS            energy dissipated over the step [erg]: the dashpot work, and the elastic
+                      energy of the points that failed in tension this step (eq. 7)
     R_WI, R_WT        compressive width |I| and bonded tensile width |II ∩ III| [cm]
     R_WBREAK          width that failed in tension this step, eq. (7) [cm]
     R_WSLIP           width capped by Mohr-Coulomb this step, eq. (6) [cm]

@@ -699,3 +699,41 @@ def test_simulation_rows_match_reference_step_by_step(kind):
     assert len(rows) > 200
     if kind == "wall-restarts":
         assert starts > 10  # the cycling of §4b's separation phase, on both sides
+
+
+@pytest.mark.parametrize("n_sample", [0, 64])
+def test_points_that_fail_in_tension_book_their_energy_as_dissipated(n_sample):
+    """A pulled bond without damping: region III = [-a0, a0] from a compression to d0, now
+    at delta = -0.002 cm, c = 1e5. f_n = kn (delta - x^2 / 2r*) < 0 everywhere, and
+    |f_n| > c beyond |x| = xb = sqrt(2 r* (c/kn + delta)): the edges fail (eq. 7). Their
+    springs' energy, int 1/2 kn u_n^2 dx over the failed width (u_s = 0), must be the
+    step's dissipation; the middle stays bonded and elastic. Exact integration to
+    round-off; N sampled cells misplace each edge by up to a cell."""
+    r, d0, delta, kn, c = 0.08, 0.01, -0.002, 1e7, 1e5
+    rs = r / 2
+    a0 = math.sqrt(2 * rs * d0)
+    xb = math.sqrt(2 * rs * (c / kn + delta))
+    cur, _, _ = pair_coefficients(delta, 0.0, 0.0, r, r)
+    coef = tuple(float(q) for q in cur) * 2  # u(t - dt) = u(t): no dashpot term
+    prm = np.array([kn, 0.25e7, 0.0, 0.0, 0.0, c])
+    res = np.zeros(lay.N_RES)
+    evaluate(coef, prm, M_EL, 1e-5, 2 * a0, _flat([(-a0, a0)]), 1, _flat([]), 0, False,
+             n_sample, res)  # fmt: skip
+
+    def primitive(x: float) -> float:  # of (delta - x^2 / 2 r*)^2
+        return delta**2 * x - delta * x**3 / (3 * rs) + x**5 / (20 * rs**2)
+
+    def density(x: float) -> float:  # 1/2 kn u_n^2 [erg/cm]
+        return 0.5 * kn * (delta - x * x / (2 * rs)) ** 2
+
+    released = 2 * 0.5 * kn * (primitive(a0) - primitive(xb))
+    kept = 2 * 0.5 * kn * primitive(xb)
+    if n_sample == 0:
+        tol_w, tol_e, tol_u = 1e-12 * a0, 1e-12 * released, 1e-12 * kept
+    else:
+        h = 2 * a0 / n_sample
+        tol_w, tol_e, tol_u = 2 * h, 2 * h * density(a0), 2 * h * density(xb)
+    assert abs(res[lay.R_WBREAK] - 2 * (a0 - xb)) <= tol_w
+    assert abs(res[lay.R_DISS] - released) <= tol_e
+    assert abs(res[lay.R_U] - kept) <= tol_u
+    assert released > 0.1 * kept  # the check is not lost in the tolerance

@@ -18,7 +18,17 @@ import numpy as np
 import pytest
 
 from cem_core.contact import layout as lay
-from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
+from cem_core.dynamics.integrate import (
+    E_DISS,
+    E_ELASTIC,
+    E_KIN,
+    E_ROT,
+    E_WORK,
+    FIX_ROT,
+    FIX_X,
+    FIX_Y,
+    PRESCRIBED,
+)
 from cem_core.dynamics.system import Simulation
 
 R = 0.08
@@ -148,3 +158,25 @@ def test_type3_new_contact_carries_no_tension():
     rows = _pull(sim)
     assert np.all(rows[:, 1] >= 0.0)
     assert -S < rows[-1, 0] <= 0.0
+
+
+@pytest.mark.parametrize("d0", [0.01, 0.001])
+def test_a_rupture_books_the_energy_its_bond_held(d0):
+    """Without damping, the work done on the pair (by the prescribed motion) is what the bond
+    stores, and after its rupture what failed in tension (eq. 7) has dissipated: nothing
+    else takes energy. The balance kin + elastic + dissipated - work must close through the
+    whole pull, the energy of every failing point booked at the step it fails."""
+    sim = _pair()
+    _compress_to(sim, d0)
+    e = sim.energy
+    e0 = e[E_KIN] + e[E_ROT] + e[E_ELASTIC] + e[E_DISS] - e[E_WORK]
+    stored = e[E_ELASTIC]
+    rows = _pull(sim)
+    assert rows[-1, 2] == 0.0  # separated
+    e = sim.energy
+    err = abs(e[E_KIN] + e[E_ROT] + e[E_ELASTIC] + e[E_DISS] - e[E_WORK] - e0)
+    assert e[E_ELASTIC] == 0.0
+    assert e[E_DISS] > stored  # the compression's energy and the pull's work
+    # measured 4e-5 (d0 = 0.01) and 3e-5 (0.001) of it: the work of the prescribed motion
+    # is summed per step; without the rupture's energy the error is all of it
+    assert err <= 1e-3 * e[E_DISS]
