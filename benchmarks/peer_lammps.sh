@@ -164,7 +164,7 @@ text = "\n".join([
     f"the median overlap), kt = {info['kt']:.4g}, gamma_n = {info['gamma_n']:.4g} 1/s (zeta = 1), "
     f"gamma_t = gamma_n / 2, xmu = 0, skin {info['skin']:.3g} cm, {l1['steps']} steps; its "
     "particle-steps/s = N steps / loop time. Ours: `Simulation.advance`, exact integration, "
-    "best of 3 (2 with --quick) short runs from the settled state. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last step).",
+    "best of 3 (2 with --quick) short runs from the settled state, serial and 2-thread runs alternating. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last step).",
     "",
     table(["code", "threads", "particle-steps/s", "ours / LAMMPS", "contacts/disc",
            "2-thread speedup"], rows),

@@ -135,6 +135,22 @@ def measure(
     }
 
 
+def serial_and_parallel(
+    state: dict, *, cohesion: float, n_sample: int, steps: int, reps: int
+) -> dict[int, dict[str, Any]]:
+    """{threads: the best of ``reps`` runs} for 1 and 2 threads, the runs alternating, so
+    that a slow spell of this shared machine hits both and the speedup stays fair."""
+    best: dict[int, dict[str, Any]] = {}
+    for _ in range(reps):
+        for threads in (1, 2):
+            r = measure(
+                state, cohesion=cohesion, n_sample=n_sample, threads=threads, steps=steps, reps=1
+            )
+            if threads not in best or r["s_per_step"] < best[threads]["s_per_step"]:
+                best[threads] = r
+    return best
+
+
 # -- 1. throughput ---------------------------------------------------------------------------
 def throughput(sizes: tuple[int, ...], settle: int, quick: bool) -> list[dict[str, Any]]:
     rows = []
@@ -145,15 +161,14 @@ def throughput(sizes: tuple[int, ...], settle: int, quick: bool) -> list[dict[st
         print(f"# N={n}: packing + {settle}-step settle ready in {time.perf_counter() - t:.1f} s")
         for cohesion in (0.0, COHESION):
             for n_sample, _ in MODES:
-                for threads in (1, 2):
-                    r = measure(
-                        state,
-                        cohesion=cohesion,
-                        n_sample=n_sample,
-                        threads=threads,
-                        steps=steps_for(n, quick),
-                        reps=2 if quick else 3,
-                    )
+                runs = serial_and_parallel(
+                    state,
+                    cohesion=cohesion,
+                    n_sample=n_sample,
+                    steps=steps_for(n, quick),
+                    reps=2 if quick else 3,
+                )
+                for threads, r in runs.items():
                     r["settle"] = settle
                     rows.append(r)
                     print(
@@ -416,15 +431,10 @@ def peer(n: int, settle: int, quick: bool) -> dict[str, Any]:
     state = settled_state(n, settle)
     out: dict[str, Any] = {"n": n}
     for cohesion in (0.0, COHESION):
-        for threads in (1, 2):
-            r = measure(
-                state,
-                cohesion=cohesion,
-                n_sample=0,
-                threads=threads,
-                steps=steps_for(n, quick),
-                reps=2 if quick else 3,
-            )
+        runs = serial_and_parallel(
+            state, cohesion=cohesion, n_sample=0, steps=steps_for(n, quick), reps=2 if quick else 3
+        )
+        for threads, r in runs.items():
             key = f"{'bonded' if cohesion > 0 else 'cohesionless'}_{threads}"
             out[key] = r["particle_steps"]
             out[key + "_contacts_per_disc"] = r["contacts_per_disc"]
@@ -493,7 +503,8 @@ def main(argv: list[str] | None = None) -> int:
         "= element-element rows with b > 0 over N (the wall rows are given apart); "
         "contact-steps/s counts both. Times are the best of "
         f"{2 if a.quick else 3} runs of `advance(steps)`, each from the settled state, "
-        "neighbour rebuilds included. Load average at the end: "
+        "neighbour rebuilds included; the serial and 2-thread runs of a row alternate, so "
+        "that a slow spell of the shared machine hits both. Load average at the end: "
         + " ".join(Path("/proc/loadavg").read_text().split()[:3])
         + ".",
         "",
