@@ -7,7 +7,9 @@ counting-sorted into cells of side ``2*max(r) + gap`` (slightly enlarged against
 over the bounding box of the positions, and each element scans its own and the 8
 neighbouring cells. The grid never has more than ``4*N + 16`` cells: a very spread-out set
 gets larger cells instead, which stays exact (only slower if the set is also clustered).
-Pairs are counted, then written (two passes), so none is ever dropped.
+Each element's distances are tested once, its pairs written into a buffer sized by the
+elements of its cells, and compacted; a clustered set whose cells hold many elements counts
+first and writes second instead. No pair is ever dropped.
 
 Inputs are not validated and the kernels never raise. They are total all the same: an
 element with a non-finite position never satisfies the pair test and is not binned; an
@@ -130,6 +132,25 @@ def _sort_slice(a, lo, hi):
         a[q + 1] = v
 
 
+@inline_kernel
+def _reach(i, cx, cy, nx, ny, start):
+    """Elements in the cells that element i scans: a bound of its candidate count."""
+    if cx[i] < 0:
+        return 0
+    k = 0
+    for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
+        lo = gy * nx + max(cx[i] - 1, 0)
+        hi = gy * nx + min(cx[i] + 2, nx)
+        k += start[hi] - start[lo]
+    return k
+
+
+_ONE_PASS = 64
+"""Scanned elements per element (on average) up to which :func:`build_pairs` tests every
+distance once, writing into a buffer of the bounds; beyond (a clustered set in few cells)
+it counts first and writes second, so that its memory stays O(pairs)."""
+
+
 @parallel_kernel
 def build_pairs(x, r, gap):
     """All candidate pairs (i < j) with ``|x_i - x_j| < r_i + r_j + gap``.
@@ -143,17 +164,33 @@ def build_pairs(x, r, gap):
     n = x.shape[0]
     cx, cy, nx, ny, start, items = _bin(x, r, gap)
     none = np.zeros(0, np.int64)
+    bound = np.zeros(n + 1, np.int64)
+    for i in prange(n):
+        bound[i + 1] = _reach(i, cx, cy, nx, ny, start)
+    for i in range(n):
+        bound[i + 1] += bound[i]
+    one_pass = bound[n] <= _ONE_PASS * n
+    buf = np.empty(bound[n] if one_pass else 0, np.int64)
     cnt = np.zeros(n + 1, np.int64)
     for i in prange(n):
-        cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, items, none, 0)
+        if one_pass:
+            cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, items, buf, bound[i])
+            _sort_slice(buf, bound[i], bound[i] + cnt[i + 1])
+        else:
+            cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, items, none, 0)
     for i in range(n):
         cnt[i + 1] += cnt[i]
     pi = np.empty(cnt[n], np.int64)
     pj = np.empty(cnt[n], np.int64)
     for i in prange(n):
-        _scan(i, x, r, gap, cx, cy, nx, ny, start, items, pj, cnt[i])
-        _sort_slice(pj, cnt[i], cnt[i + 1])
-        pi[cnt[i] : cnt[i + 1]] = i
+        if one_pass:
+            for q in range(cnt[i + 1] - cnt[i]):
+                pj[cnt[i] + q] = buf[bound[i] + q]
+        else:
+            _scan(i, x, r, gap, cx, cy, nx, ny, start, items, pj, cnt[i])
+            _sort_slice(pj, cnt[i], cnt[i + 1])
+        for q in range(cnt[i], cnt[i + 1]):
+            pi[q] = i
     return pi, pj
 
 

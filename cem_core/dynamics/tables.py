@@ -101,13 +101,13 @@ class ContactTable:
             a=keys // max(self.n_b, 1),
             b=keys % max(self.n_b, 1),
             hist=rows_array(k, N_HIST, zero=False),
-            spill=rows_array(k, N_SPILL, zero=False),
+            spill=rows_array(k, N_SPILL, zero=True),
             res=rows_array(k, N_RES, zero=False),
             fc=np.zeros((k, N_FC)),
             n_b=self.n_b,
         )
         carry_rows(rows, self.hist, table.hist)
-        carry_rows(rows, self.spill, table.spill)
+        carry_spill(rows, self.hist, self.spill, table.spill)
         carry_rows(rows, self.res, table.res)
         return table
 
@@ -158,6 +158,17 @@ def carry_rows(rows, src, dst):
         else:
             for c in range(dst.shape[1]):
                 dst[k, c] = 0.0
+
+
+@kernel
+def carry_spill(rows, hist, src, dst):
+    """dst[k] = src[rows[k]] for the kept rows that use their spill row (a region of more
+    than one interval, or a Type 3 C0); the others keep dst's zeros, as nothing reads them."""
+    for k in range(rows.shape[0]):
+        q = rows[k]
+        if q >= 0 and (hist[q, H_NIII] > 1.0 or int(hist[q, H_FLAGS]) & FLAG_HAS_C0):
+            for c in range(dst.shape[1]):
+                dst[k, c] = src[q, c]
 
 
 @kernel

@@ -286,7 +286,8 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
 def test_contact_rows_start_on_cache_lines() -> None:
     """History, spill and result rows are whole cache lines (16, 32 and 16 floats) and start
     on 64-byte boundaries, after a rebuild as at creation; new rows are zero, kept rows
-    carried, and with them a region of several intervals."""
+    carried, and with them a region of several intervals (the spill row only where it is
+    used)."""
     from cem_core.contact import layout as lay
     from cem_core.dynamics.tables import ContactTable
 
@@ -297,6 +298,7 @@ def test_contact_rows_start_on_cache_lines() -> None:
     t.hist[:, lay.H_FLAGS] = lay.FLAG_ACTIVE
     region = np.array([[-0.2, -0.1], [0.0, 0.1], [0.15, 0.3]])
     t.set_region(2, region)
+    t.hist[1, lay.H_NIII] = 1.0  # key 7: a one-interval region and no C0 need no spill row
     u = t.rebuilt(np.array([5, 12], np.int64))
     widths = {"hist": lay.N_HIST, "spill": lay.N_SPILL, "res": lay.N_RES}
     for table in (t, u):
@@ -306,7 +308,8 @@ def test_contact_rows_start_on_cache_lines() -> None:
             assert arr.ctypes.data % 64 == 0 and arr.flags.c_contiguous
     assert u.keys.tolist() == [3, 5, 7, 12, 40]
     assert np.array_equal(u.hist[[0, 2, 3, 4]], t.hist)
-    assert np.array_equal(u.spill[[0, 2, 3, 4]], t.spill)
+    assert np.array_equal(u.spill[[0, 3, 4]], t.spill[[0, 2, 3]])
+    assert not u.spill[2].any()  # not carried: nothing reads it
     assert not u.hist[1].any() and not u.spill[1].any() and not u.res[1].any()
     assert np.array_equal(u.region(3), region)
     with pytest.raises(ValueError, match="1 to 8 intervals"):

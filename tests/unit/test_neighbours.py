@@ -80,9 +80,12 @@ def test_tiny_sets(n):
     assert check(x, r, 0.0) == (1 if n == 2 else 0)
 
 
-def test_coincident_centres_all_pair():
-    x = np.tile([[3.0, -4.0]], (40, 1))
-    assert check(x, np.full(40, 0.1), 0.0) == 40 * 39 // 2
+@pytest.mark.parametrize("n", [40, 200])
+def test_coincident_centres_all_pair(n):
+    """40 in one cell: one pass into the bounded buffer; 200: more than 64 scanned elements
+    per element, so the search counts first and writes second (memory O(pairs))."""
+    x = np.tile([[3.0, -4.0]], (n, 1))
+    assert check(x, np.full(n, 0.1), 0.0) == n * (n - 1) // 2
 
 
 def test_huge_negative_and_spread_out():
