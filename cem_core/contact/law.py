@@ -198,6 +198,12 @@ def _released(sums, a, b, coef, kmc):
         + _GL_W1 * _spring_energy(mid - _GL_X * half, coef, kmc)
         + _GL_W1 * _spring_energy(mid + _GL_X * half, coef, kmc)
     )
+    return _dissipated(sums, energy)
+
+
+@inline_kernel
+def _dissipated(sums, energy):
+    """``sums`` with ``energy`` [erg] added to the dissipation."""
     s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
     return s_fn, s_m, s_fs, s_ms, s_u, s_d + energy
 
@@ -502,7 +508,6 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         if code == 1 or code == 2 or code == 3:
             sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
         elif code == 4:  # the cell's springs failed (see _released)
-            s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
-            sums = s_fn, s_m, s_fs, s_ms, s_u, s_d + h * _spring_energy(x, coef, kmc)
+            sums = _dissipated(sums, h * _spring_energy(x, coef, kmc))
         widths = _record(reg, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
     _store(res, sums, widths)
