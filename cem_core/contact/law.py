@@ -13,10 +13,10 @@ integrals (10). Two integration modes share that order:
 * ``n_sample == 0``: exact. The window hull(I ∪ III) is split at the roots of f_n, of
   f_n^2 + f_s^2 = c^2, of the Mohr-Coulomb lines f_s = ±(c + mu f_n) and at the ends of the
   III intervals. Region membership is constant on each piece, and 3-point Gauss-Legendre
-  integrates every integrand (degree <= 4) exactly. Two common windows need no split and
+  integrates every integrand (degree <= 4) exactly. Three common windows need no split and
   skip it with the same operations: a frictionless cohesionless contact (region I, one
-  piece) and a bonded contact whose window III - I - III stays inside the limits (one
-  elastic run).
+  piece), a cohesionless contact with friction (region I split only where |f_s| = mu f_n)
+  and a bonded contact whose window III - I - III stays inside the limits (one elastic run).
 * ``n_sample = N > 0``: N midpoint cells over the window; O(h^2) error where f is
   continuous and O(h) at the jumps (III edges, the eq. (7) cut-off).
 
@@ -361,7 +361,7 @@ def _tiny(lo, hi):
 def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I.
 
-    Two common windows need no split (:func:`_split`, compiled out of line) and take the
+    Three common windows need no split (:func:`_split`, compiled out of line) and take the
     same operations in the same order, so the same results to the bit.
     """
     has_i, x1, x2 = region_i
@@ -378,6 +378,10 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         if code != 0:
             sums = _accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
         _store(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
+        return
+    if n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
+        # cohesionless with friction: region I split only at the Mohr-Coulomb lines
+        _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp)
         return
     if n_eff == 1 and has_i:
         # the common bonded window III - I - III: region I inside one III interval, and the
@@ -397,6 +401,86 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             _store(res, _accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
             return
     _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+
+
+@inline_kernel
+def _coulomb_roots(sgn, lo, hi, fp, mu):
+    """(n, r1, r2): the roots in (lo, hi) of f_s = sgn mu f_n (c = 0), as roots_le2 gives
+    them (the same stable quadratic, so the same values); unused ones are ``hi``."""
+    a0, a1, a2, s0, s1 = fp
+    ok, r1, r2 = quadratic_roots(s0 - sgn * (0.0 + mu * a0), s1 - sgn * mu * a1, -sgn * mu * a2)
+    if not ok:
+        return 0, hi, hi
+    n = 0
+    out1 = hi
+    out2 = hi
+    if lo < r1 < hi:
+        out1 = r1
+        n += 1
+    if lo < r2 < hi and r2 != r1:
+        if n == 0:
+            out1 = r2
+        else:
+            out2 = r2
+        n += 1
+    return n, out1, out2
+
+
+@inline_kernel
+def _sorted4(p, q, r, s):
+    """p, q, r, s in ascending order (a sorting network)."""
+    if q < p:
+        p, q = q, p
+    if s < r:
+        r, s = s, r
+    if r < p:
+        p, r = r, p
+    if s < q:
+        q, s = s, q
+    if r < q:
+        q, r = r, q
+    return p, q, r, s
+
+
+@inline_kernel
+def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
+    """Region I = [lo, hi] of a cohesionless contact with friction (c = 0, mu > 0), split
+    where |f_s| = mu f_n (eq. 6): the pieces, classifications and runs of :func:`_split`
+    (whose break-points here are lo, hi and these roots), so the same results to the bit,
+    with the break-points in registers."""
+    a0, a1, a2, s0, s1 = fp
+    mu = kmc[2]
+    _, p1, p2 = _coulomb_roots(1.0, lo, hi, fp, mu)
+    _, q1, q2 = _coulomb_roots(-1.0, lo, hi, fp, mu)
+    m1, m2, m3, m4 = _sorted4(p1, p2, q1, q2)
+    breaks = (lo, m1, m2, m3, m4, hi)
+    tiny = _tiny(lo, hi)
+    sums = NO_SUMS
+    run_a = 0.0
+    run_b = 0.0
+    run_kind = 0.0
+    widths = NO_WIDTHS
+    for p in range(5):
+        a = breaks[p]
+        b = breaks[p + 1]
+        if b - a <= tiny:
+            continue
+        xm = 0.5 * (a + b)
+        fn = a0 + xm * (a1 + xm * a2)
+        fs = s0 + xm * s1
+        code = _classify(fn, fs, 0.0, mu, False)
+        kind = 0.0
+        if code == 1:
+            kind = 1.0
+        elif code == 2:
+            kind = 2.0 if fs >= 0.0 else -2.0
+        if kind != run_kind:
+            sums = _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
+            run_kind = kind
+            run_a = a
+        run_b = b
+        widths = _record(reg, a, b, code, 2.0 * tiny, widths)
+    _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
 
 
 @kernel

@@ -410,6 +410,82 @@ def test_bonded_window_inside_its_limits_equals_the_split(seed):
     assert two["region"] == [(e0, e1)]
 
 
+def _through_the_split(coef, prm, m, dt, b_prev):
+    """(res, region) of a cohesionless window (c = 0, no region III) sent through
+    ``law._split``, with the prologue of ``law.evaluate`` (eta, f_n and f_s, region I)."""
+    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    b_eta = b_prev if b_prev > 0.0 else law.elastic_width(max(A0, 0.5 * abs(A0 - P0)), A1, A2)
+    eta_n, eta_s = law.damping_coefficients(prm, m, b_eta)
+    en, es = eta_n / dt, eta_s / dt
+    kn, ks, mu = prm[lay.P_KN], prm[lay.P_KS], prm[lay.P_MU]
+    fp = (kn * A0 + en * (A0 - P0), kn * A1 + en * (A1 - P1), kn * A2 + en * (A2 - P2),
+          ks * B0 + es * (B0 - Q0), ks * B1 + es * (B1 - Q1))  # fmt: skip
+    has_i, x1, x2 = roots.quadratic_roots(fp[0], fp[1], fp[2])
+    assert has_i
+    res = np.zeros(lay.N_RES)
+    work = np.zeros(law.WORK)
+    reg = work[law.W_REGION :]
+    law._split(res, reg, x1, x2, (has_i, x1, x2), coef, (kn, ks, mu, 0.0), (en, es), fp,
+               work[: 2 * K2], 0, work)  # fmt: skip
+    return res, reg
+
+
+def _frictional_state(seed):
+    """A random compressed contact without cohesion, with friction and a nearby previous
+    state, approaching (so the dashpots act and region I exists)."""
+    rng = np.random.default_rng(9000 + seed)
+    st = _random_state(rng, wall=bool(seed % 2))
+    delta = rng.uniform(2e-5, 1e-3)
+    # rotations small enough for a stick zone in the middle of region I
+    st.update(
+        theta_i=rng.uniform(-2e-3, 2e-3), theta_j=0.0 if st["wall"] else rng.uniform(-2e-3, 2e-3)
+    )
+    prev = field_coefficients(
+        delta=delta - rng.uniform(0.0, 1e-6),  # approaching: the dashpot adds compression
+        theta_i=st["theta_i"] - rng.uniform(-1e-4, 1e-4),
+        theta_j=0.0 if st["wall"] else st["theta_j"] - rng.uniform(-1e-4, 1e-4),
+        r_i=st["r_i"], r_j=st["r_j"], wall=st["wall"], s_w=st["s_w"] - rng.uniform(-1e-6, 1e-6),
+    )  # fmt: skip
+    st.update(delta=delta, c=0.0, mu=rng.uniform(0.05, 1.0), prev=prev, region_iii=[], c0=None)
+    return st
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_frictional_window_equals_the_split(seed):
+    """A cohesionless contact with friction (c = 0, mu > 0) is split only where |f_s| =
+    mu f_n, without the general break-point machinery. The same window sent through the
+    split must give the same result row and new region, to the bit."""
+    st = _frictional_state(seed)
+    cur, _, _ = (
+        (*wall_coefficients(st["delta"], st["theta_i"], st["r_i"], st["s_w"]), 0.0)
+        if st["wall"]
+        else pair_coefficients(st["delta"], st["theta_i"], st["theta_j"], st["r_i"], st["r_j"])
+    )
+    prev = st["prev"]
+    pv = cur if prev is None else tuple(prev[k] for k in COEFF_KEYS)
+    coef = tuple(float(q) for q in cur) + tuple(float(q) for q in pv)
+    prm = np.array([st["kn"], st["ks"], st["zeta_n"], st["zeta_s"], st["mu"], 0.0])
+    args = (coef, prm, float(st["m"]), float(st["dt"]), float(st["b_prev"]))
+    res = np.zeros(lay.N_RES)
+    region = evaluate(*args, _flat([]), 0, _flat([]), 0, False, 0, res)
+    split, split_region = _through_the_split(*args)
+    assert np.array_equal(res, split)
+    n = int(res[lay.R_NREG])
+    assert n == 1 and np.array_equal(region[:2], split_region[:2])
+    assert res[lay.R_WI] > 0.0
+
+
+def test_frictional_windows_slip_at_their_edges():
+    """The random frictional windows above do slip: |f_s| > mu f_n near the edges of region I,
+    where f_n -> 0, unless f_s vanishes there. Most windows have slip and stick pieces."""
+    slip = stick = 0
+    for seed in range(16):
+        out = _kernel(_frictional_state(seed))
+        slip += out["width_slip"] > 0.0
+        stick += out["width_slip"] < out["width_compressive"]
+    assert slip >= 8 and stick >= 8
+
+
 # --------------------------------------------------------------------------------------------
 # mirror symmetry of the pair order: i <-> j, x -> -x
 # --------------------------------------------------------------------------------------------
