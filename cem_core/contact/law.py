@@ -442,7 +442,7 @@ def _sorted4(p, q, r, s):
     return p, q, r, s
 
 
-@inline_kernel
+@kernel  # out of line, like _split: inlined it tripled the cold first step (211 s)
 def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
     """Region I = [lo, hi] of a cohesionless contact with friction (c = 0, mu > 0), split
     where |f_s| = mu f_n (eq. 6): the pieces, classifications and runs of :func:`_split`
