@@ -44,3 +44,10 @@ def spatial_order(x: np.ndarray, r: np.ndarray) -> np.ndarray:
     cell = np.clip(np.floor((x - x.min(axis=0)) / side), 0.0, limit)
     key = _spread(cell[:, 0]) | (_spread(cell[:, 1]) << np.uint64(1))
     return np.argsort(key, kind="stable")
+
+
+def inverse(order: np.ndarray) -> np.ndarray:
+    """rank with rank[order[k]] = k: where each of the case's elements sits."""
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return rank

@@ -40,7 +40,7 @@ from cem_core.generators import element_count
 from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
-from cem_core.ordering import spatial_order
+from cem_core.ordering import inverse, spatial_order
 from cem_core.scene import Scene, build_scene, param_tables
 from cem_core.stability import (
     impact_overlap_ratio,
@@ -443,7 +443,7 @@ def run(
     total = round(case.duration / dt)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    rank = np.argsort(order)  # the case's element u is the simulation's rank[u]
+    rank = inverse(order)  # the case's element u is the simulation's rank[u]
     writer = H5MDWriter(
         out_path,
         radius=sim.radius[rank],

@@ -19,6 +19,7 @@ from cem_core.dynamics.neighbours import build_pairs
 from cem_core.dynamics.system import Loads, Walls
 from cem_core.errors import CaseError
 from cem_core.generators import expand
+from cem_core.ordering import inverse
 
 
 @dataclass
@@ -46,8 +47,7 @@ class Scene:
     def reordered(self, order: np.ndarray) -> Scene:
         """The same scene with its elements renumbered: new element k is old order[k]; the
         loads follow their elements."""
-        rank = np.empty_like(order)
-        rank[order] = np.arange(len(order))
+        rank = inverse(order)
         loads = self.loads
         return replace(
             self,

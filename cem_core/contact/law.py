@@ -351,6 +351,38 @@ def _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
     return fn_max * fn_max + fs_max * fs_max >= c * c
 
 
+NO_RUN = (NO_SUMS, 0.0, 0.0, 0.0, NO_WIDTHS)
+"""An empty piecewise integration: (sums, run start, run end, run kind, widths)."""
+
+
+@inline_kernel
+def _add_piece(run, a, b, code, fs, tol, reg, coef, kmc, eta_dt):
+    """``run`` (as NO_RUN) plus the classified piece [a, b]. Consecutive pieces with the same
+    integrand are integrated as one run: codes 1 and 3 share the elastic one, code 2 the
+    capped one of its sign (run kind 1, +2 or -2; 0 is no integrand). Gauss-Legendre is
+    exact on the run as on its pieces (degree <= 4)."""
+    sums, run_a, run_b, run_kind, widths = run
+    kind = 0.0
+    if code == 1 or code == 3:
+        kind = 1.0
+    elif code == 2:
+        kind = 2.0 if fs >= 0.0 else -2.0
+    elif code == 4:
+        sums = _released(sums, a, b, coef, kmc)
+    if kind != run_kind:
+        sums = _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
+        run_kind = kind
+        run_a = a
+    return sums, run_a, b, run_kind, _record(reg, a, b, code, tol, widths)
+
+
+@inline_kernel
+def _store_run(res, run, coef, kmc, eta_dt):
+    """The last run integrated, and everything into the result row."""
+    sums, run_a, run_b, run_kind, widths = run
+    _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
+
+
 @inline_kernel
 def _tiny(lo, hi):
     """Pieces of the window [lo, hi] no longer than this [cm] are left out of the split."""
@@ -455,32 +487,17 @@ def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
     m1, m2, m3, m4 = _sorted4(p1, p2, q1, q2)
     breaks = (lo, m1, m2, m3, m4, hi)
     tiny = _tiny(lo, hi)
-    sums = NO_SUMS
-    run_a = 0.0
-    run_b = 0.0
-    run_kind = 0.0
-    widths = NO_WIDTHS
+    run = NO_RUN
     for p in range(5):
         a = breaks[p]
         b = breaks[p + 1]
         if b - a <= tiny:
             continue
         xm = 0.5 * (a + b)
-        fn = a0 + xm * (a1 + xm * a2)
         fs = s0 + xm * s1
-        code = _classify(fn, fs, 0.0, mu, False)
-        kind = 0.0
-        if code == 1:
-            kind = 1.0
-        elif code == 2:
-            kind = 2.0 if fs >= 0.0 else -2.0
-        if kind != run_kind:
-            sums = _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
-            run_kind = kind
-            run_a = a
-        run_b = b
-        widths = _record(reg, a, b, code, 2.0 * tiny, widths)
-    _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
+        code = _classify(a0 + xm * (a1 + xm * a2), fs, 0.0, mu, False)
+        run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
+    _store_run(res, run, coef, kmc, eta_dt)
 
 
 @kernel
@@ -543,37 +560,17 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             q -= 1
         br[q + 1] = v
     tiny = _tiny(lo, hi)
-    sums = NO_SUMS
-    # Consecutive pieces with the same integrand are integrated as one run: codes 1 and 3
-    # share the elastic one, code 2 the capped one of its sign (run kind 1, +2 or -2; 0 is
-    # no integrand). Gauss-Legendre is exact on the run as on its pieces (degree <= 4).
-    run_a = 0.0
-    run_b = 0.0
-    run_kind = 0.0
-    widths = NO_WIDTHS
+    run = NO_RUN
     for p in range(nb - 1):
         a = br[p]
         b = br[p + 1]
         if b - a <= tiny:
             continue
         xm = 0.5 * (a + b)
-        fn = a0 + xm * (a1 + xm * a2)
         fs = s0 + xm * s1
-        code = _classify(fn, fs, c, mu, _inside(eff, n_eff, xm))
-        kind = 0.0
-        if code == 1 or code == 3:
-            kind = 1.0
-        elif code == 2:
-            kind = 2.0 if fs >= 0.0 else -2.0
-        elif code == 4:
-            sums = _released(sums, a, b, coef, kmc)
-        if kind != run_kind:
-            sums = _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
-            run_kind = kind
-            run_a = a
-        run_b = b
-        widths = _record(reg, a, b, code, 2.0 * tiny, widths)
-    _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
+        code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, _inside(eff, n_eff, xm))
+        run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
+    _store_run(res, run, coef, kmc, eta_dt)
 
 
 @kernel

@@ -168,13 +168,16 @@ def test_a_rupture_books_the_energy_its_bond_held(d0):
     whole pull, the energy of every failing point booked at the step it fails."""
     sim = _pair()
     _compress_to(sim, d0)
-    e = sim.energy
-    e0 = e[E_KIN] + e[E_ROT] + e[E_ELASTIC] + e[E_DISS] - e[E_WORK]
-    stored = e[E_ELASTIC]
+
+    def balance(e):
+        return e[E_KIN] + e[E_ROT] + e[E_ELASTIC] + e[E_DISS] - e[E_WORK]
+
+    e0 = balance(sim.energy)
+    stored = sim.energy[E_ELASTIC]
     rows = _pull(sim)
     assert rows[-1, 2] == 0.0  # separated
     e = sim.energy
-    err = abs(e[E_KIN] + e[E_ROT] + e[E_ELASTIC] + e[E_DISS] - e[E_WORK] - e0)
+    err = abs(balance(e) - e0)
     assert e[E_ELASTIC] == 0.0
     assert e[E_DISS] > stored  # the compression's energy and the pull's work
     # measured 4e-5 (d0 = 0.01) and 3e-5 (0.001) of it: the work of the prescribed motion
