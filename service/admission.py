@@ -46,7 +46,9 @@ def _num(x: Any) -> float:
 def _generated(gen: dict[str, Any]) -> int:
     """An upper estimate of the elements a generator makes, without running it."""
     if gen.get("generator") == "slope":
-        sizes = gen.get("sizes") or []
+        sizes = gen.get("sizes")
+        if not isinstance(sizes, list):  # not a list: the schema rejects it, with its field
+            sizes = []
         d = min((_num(s.get("diameter")) for s in sizes if isinstance(s, dict)), default=0.0)
         area = abs(_num(gen.get("x1")) - _num(gen.get("x0"))) * abs(_num(gen.get("height")))
         if d <= 0:

@@ -174,6 +174,14 @@ def test_negative_radius(api: dict[str, Any], case: dict[str, Any]) -> None:
     assert any("elements" in e["field"] and "r" in e["field"] for e in doc["errors"]), doc
 
 
+def test_generator_sizes_not_a_list(api: dict[str, Any], case: dict[str, Any]) -> None:
+    """The cost precheck reads a generator's sizes before validation: a number there (found
+    by schemathesis) is a 422 naming the field, not a 500."""
+    case["elements"] = {"generator": "slope", "x0": 0.0, "x1": 10.0, "height": 5.0, "sizes": 0.3}
+    doc = problem(submit(api["alice"], case), 422)
+    assert any("sizes" in e["field"] for e in doc["errors"]), doc
+
+
 def test_oversized_case_names_the_limit(api: dict[str, Any], case: dict[str, Any]) -> None:
     case["duration"] = float(case["duration"]) * 1e6
     doc = problem(submit(api["alice"], case), 422)
