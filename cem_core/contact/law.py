@@ -86,9 +86,29 @@ def damping_coefficients(prm, m, b):
     """eta_n, eta_s [dyn s/cm^3] of eq. (5) for smaller mass m [g] and width b [cm]."""
     if b <= 0.0:
         return 0.0, 0.0
-    eta_n = prm[P_ZETA_N] * 2.0 * math.sqrt(m * prm[P_KN] / b)
-    eta_s = prm[P_ZETA_S] * 2.0 * math.sqrt(m * prm[P_KS] / b)
+    m_b = m / b
+    eta_n = prm[P_ZETA_N] * 2.0 * math.sqrt(m_b * prm[P_KN])
+    eta_s = prm[P_ZETA_S] * 2.0 * math.sqrt(m_b * prm[P_KS])
     return eta_n, eta_s
+
+
+@inline_kernel
+def distributed(coef, prm, m, dt, b_eta):
+    """(a0, a1, a2, s0, s1), (eta_n / dt, eta_s / dt): the distributed forces of eq. (4)
+    with the dashpots of eq. (5), f_n = a0 + a1 x + a2 x^2 [dyn/cm^2] and f_s = s0 + s1 x,
+    for the width b_eta [cm] that sets the damping."""
+    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    eta_n, eta_s = damping_coefficients(prm, m, b_eta)
+    inv_dt = 1.0 / dt  # the same for every row: the compiler takes it out of the row loops
+    eta_dt_n = eta_n * inv_dt
+    eta_dt_s = eta_s * inv_dt
+    kn, ks = prm[P_KN], prm[P_KS]
+    a0 = kn * A0 + eta_dt_n * (A0 - P0)
+    a1 = kn * A1 + eta_dt_n * (A1 - P1)
+    a2 = kn * A2 + eta_dt_n * (A2 - P2)
+    s0 = ks * B0 + eta_dt_s * (B0 - Q0)
+    s1 = ks * B1 + eta_dt_s * (B1 - Q1)
+    return (a0, a1, a2, s0, s1), (eta_dt_n, eta_dt_s)
 
 
 @inline_kernel
@@ -135,13 +155,13 @@ def _classify(fn, fs, c, mu, in_iii):
 
 
 @inline_kernel
-def _point(sums, x, w, code, sgn, coef, kmc, eta_dt):
+def _point(sums, x, w, code, sgn, coef, kmc, eta_dt, half_inv_ks):
     """``sums`` plus the integrands at label x [cm] with weight w [cm] (region ``code``).
 
     sums = (int f_n, int f_n x, int f_s, int f_s x, U, dashpot work), as in R_FN, R_M, R_FS,
     R_MS, R_U, R_DISS; kmc = (kn, ks, mu, c). On a capped point (code 2)
     f_s = sgn (c + mu f_n), and the shear spring holds only the energy of the force it can
-    carry, f_s^2 / (2 ks) (docs/AMBIGUITIES.md C7).
+    carry, f_s^2 / (2 ks) = f_s^2 half_inv_ks (:func:`_half_inv`; docs/AMBIGUITIES.md C7).
     """
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     eta_dt_n, eta_dt_s = eta_dt
@@ -155,7 +175,7 @@ def _point(sums, x, w, code, sgn, coef, kmc, eta_dt):
     shear_energy = 0.5 * ks * us * us
     if code == 2:
         fs = sgn * (c + mu * fn)
-        shear_energy = 0.5 * fs * fs / ks if ks > 0.0 else 0.0
+        shear_energy = fs * fs * half_inv_ks
     s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
     return (
         s_fn + w * fn,
@@ -168,14 +188,21 @@ def _point(sums, x, w, code, sgn, coef, kmc, eta_dt):
 
 
 @inline_kernel
+def _half_inv(ks):
+    """1 / (2 ks) [cm^3/dyn], 0 for ks = 0: a capped point's shear energy per f_s^2."""
+    return 0.5 / ks if ks > 0.0 else 0.0
+
+
+@inline_kernel
 def _accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
     """``sums`` plus the integrals over the piece [a, b] (3-point Gauss-Legendre: exact to
     degree 5)."""
     half = 0.5 * (b - a)
     mid = 0.5 * (a + b)
-    sums = _point(sums, mid, _GL_W0 * half, code, sgn, coef, kmc, eta_dt)
-    sums = _point(sums, mid - _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt)
-    return _point(sums, mid + _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt)
+    e = _half_inv(kmc[1])
+    sums = _point(sums, mid, _GL_W0 * half, code, sgn, coef, kmc, eta_dt, e)
+    sums = _point(sums, mid - _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt, e)
+    return _point(sums, mid + _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt, e)
 
 
 @inline_kernel
@@ -289,21 +316,13 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     work     scratch of at least WORK floats (a per-thread row: the law allocates nothing);
              on return work[W_REGION:] holds the new region's res[R_NREG] intervals
     """
-    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    A0, A1, A2 = coef[0], coef[1], coef[2]
     c = abs(prm[P_C])
     # first step (A8): the elastic width, with the overlap floored at half this step's
     # approach, so that a touch at delta -> 0+ does not give eta -> infinity (C1)
-    b_eta = b_prev if b_prev > 0.0 else elastic_width(max(A0, 0.5 * abs(A0 - P0)), A1, A2)
-    eta_n, eta_s = damping_coefficients(prm, m, b_eta)
-    eta_dt_n = eta_n / dt
-    eta_dt_s = eta_s / dt
-    kn, ks = prm[P_KN], prm[P_KS]
-    # f_n = a0 + a1 x + a2 x^2,  f_s = s0 + s1 x   (eq. 4)
-    a0 = kn * A0 + eta_dt_n * (A0 - P0)
-    a1 = kn * A1 + eta_dt_n * (A1 - P1)
-    a2 = kn * A2 + eta_dt_n * (A2 - P2)
-    s0 = ks * B0 + eta_dt_s * (B0 - Q0)
-    s1 = ks * B1 + eta_dt_s * (B1 - Q1)
+    b_eta = b_prev if b_prev > 0.0 else elastic_width(max(A0, 0.5 * abs(A0 - coef[5])), A1, A2)
+    fp, eta_dt = distributed(coef, prm, m, dt, b_eta)
+    a0, a1, a2 = fp[0], fp[1], fp[2]
 
     eff = work[_W_EFF:_W_BR]
     reg = work[W_REGION:WORK]
@@ -327,9 +346,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     if hi <= lo:
         _store(res, NO_SUMS, NO_WIDTHS)
         return
-    fp = (a0, a1, a2, s0, s1)
-    eta_dt = (eta_dt_n, eta_dt_s)
-    kmc = (kn, ks, prm[P_MU], c)
+    kmc = (prm[P_KN], prm[P_KS], prm[P_MU], c)
     if n_sample > 0:
         _sampled(res, reg, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
     else:
@@ -390,6 +407,21 @@ def _tiny(lo, hi):
 
 
 @inline_kernel
+def one_piece(lo, hi, coef, kmc, eta_dt, fp):
+    """(sums, region code) of a window [lo, hi] that is one piece of one region: classified
+    at its midpoint, integrated as :func:`_split` integrates a lone piece (codes 1 and 2; a
+    cohesionless window has no region II)."""
+    a0, a1, a2, s0, s1 = fp
+    xm = 0.5 * (lo + hi)
+    fs = s0 + xm * s1
+    code = _classify(a0 + xm * (a1 + xm * a2), fs, kmc[3], kmc[2], False)
+    sums = NO_SUMS
+    if code != 0:
+        sums = _accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
+    return sums, code
+
+
+@inline_kernel
 def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I.
 
@@ -403,12 +435,7 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     if n_eff == 0 and c == 0.0 and mu == 0.0:
         # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
         # Mohr-Coulomb lines in _split); the split would find no break-point inside it
-        xm = 0.5 * (lo + hi)
-        fs = s0 + xm * s1
-        code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, False)
-        sums = NO_SUMS
-        if code != 0:
-            sums = _accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
+        sums, code = one_piece(lo, hi, coef, kmc, eta_dt, fp)
         _store(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
         return
     if n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
@@ -436,7 +463,7 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
 
 
 @inline_kernel
-def _coulomb_roots(sgn, lo, hi, fp, mu):
+def coulomb_roots(sgn, lo, hi, fp, mu):
     """(n, r1, r2): the roots in (lo, hi) of f_s = sgn mu f_n (c = 0), as roots_le2 gives
     them (the same stable quadratic, so the same values); unused ones are ``hi``."""
     a0, a1, a2, s0, s1 = fp
@@ -482,8 +509,8 @@ def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
     with the break-points in registers."""
     a0, a1, a2, s0, s1 = fp
     mu = kmc[2]
-    _, p1, p2 = _coulomb_roots(1.0, lo, hi, fp, mu)
-    _, q1, q2 = _coulomb_roots(-1.0, lo, hi, fp, mu)
+    _, p1, p2 = coulomb_roots(1.0, lo, hi, fp, mu)
+    _, q1, q2 = coulomb_roots(-1.0, lo, hi, fp, mu)
     m1, m2, m3, m4 = _sorted4(p1, p2, q1, q2)
     breaks = (lo, m1, m2, m3, m4, hi)
     tiny = _tiny(lo, hi)
@@ -579,6 +606,7 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
     h = (hi - lo) / n
+    e = _half_inv(kmc[1])
     sums = NO_SUMS
     widths = NO_WIDTHS
     for k in range(n):
@@ -587,7 +615,7 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         fs = s0 + x * s1
         code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
-            sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
+            sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt, e)
         elif code == 4:  # the cell's springs failed (see _released)
             sums = _dissipated(sums, h * _spring_energy(x, coef, kmc))
         widths = _record(reg, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)

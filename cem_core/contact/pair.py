@@ -26,41 +26,58 @@ omitted terms, theta^13/13! and theta^14/14!, are below 2e-22 of the sums (under
 
 
 @inline_kernel
+def sin_series(theta):
+    """(sin(theta), 1 - cos(theta)) from their Taylor series: |theta| <= SERIES_MAX only.
+
+    Estrin's scheme: the powers and the pairs of terms are computed side by side, so the
+    chain of dependent operations is half as long as Horner's. No branch: the row lanes
+    (:mod:`cem_core.dynamics.lanes`) evaluate it four rows at a time.
+    """
+    t2 = theta * theta
+    t4 = t2 * t2
+    s = theta + (theta * t2) * (
+        ((-1.0 / 6.0) + t2 * (1.0 / 120.0))
+        + t4 * ((-1.0 / 5040.0) + t2 * (1.0 / 362880.0) + t4 * (-1.0 / 39916800.0))
+    )
+    omc = 0.5 * t2 + t4 * (
+        ((-1.0 / 24.0) + t2 * (1.0 / 720.0))
+        + t4 * ((-1.0 / 40320.0) + t2 * (1.0 / 3628800.0) + t4 * (-1.0 / 479001600.0))
+    )
+    return s, omc
+
+
+@inline_kernel
 def sin_one_minus_cos(theta):
     """(sin(theta), 1 - cos(theta)), both without cancellation."""
     if abs(theta) <= SERIES_MAX:
-        # Estrin's scheme: the powers and the pairs of terms are computed side by side, so
-        # the chain of dependent operations is half as long as Horner's
-        t2 = theta * theta
-        t4 = t2 * t2
-        s = theta + (theta * t2) * (
-            ((-1.0 / 6.0) + t2 * (1.0 / 120.0))
-            + t4 * ((-1.0 / 5040.0) + t2 * (1.0 / 362880.0) + t4 * (-1.0 / 39916800.0))
-        )
-        omc = 0.5 * t2 + t4 * (
-            ((-1.0 / 24.0) + t2 * (1.0 / 720.0))
-            + t4 * ((-1.0 / 40320.0) + t2 * (1.0 / 3628800.0) + t4 * (-1.0 / 479001600.0))
-        )
-        return s, omc
+        return sin_series(theta)
     h = math.sin(0.5 * theta)
     return math.sin(theta), 2.0 * h * h
 
 
 @inline_kernel
-def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
-    """(A0, A1, A2, B0, B1), r_i', r_j' of eqs. (1)-(3) for an element pair."""
+def pair_polynomials(delta, rot_i, rot_j, r_i, r_j):
+    """(A0, A1, A2, B0, B1), r_i', r_j' of eqs. (1)-(3), with rot_i = (sin theta_i,
+    1 - cos theta_i) and rot_j likewise."""
     R = r_i + r_j
-    r_star = r_i * r_j / R
-    ri_p = r_i - delta * r_j / R
-    rj_p = r_j - delta * r_i / R
-    si, ci = sin_one_minus_cos(theta_i)
-    sj, cj = sin_one_minus_cos(theta_j)
+    inv_R = 1.0 / R
+    r_star = r_i * r_j * inv_R
+    ri_p = r_i - delta * r_j * inv_R
+    rj_p = r_j - delta * r_i * inv_R
+    si, ci = rot_i
+    sj, cj = rot_j
     A0 = delta - ri_p * ci - rj_p * cj
     A1 = sj - si
     A2 = -0.5 / r_star
     B0 = -ri_p * si - rj_p * sj
     B1 = ci - cj
     return (A0, A1, A2, B0, B1), ri_p, rj_p
+
+
+@inline_kernel
+def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
+    """(A0, A1, A2, B0, B1), r_i', r_j' of eqs. (1)-(3) for an element pair."""
+    return pair_polynomials(delta, sin_one_minus_cos(theta_i), sin_one_minus_cos(theta_j), r_i, r_j)
 
 
 @inline_kernel
@@ -112,9 +129,14 @@ def axis_turn(n0x, n0y, ex, ey):
     y = n0x * ey - n0y * ex
     x = n0x * ex + n0y * ey
     if x > 0.0 and abs(y) <= AXIS_SERIES_MAX:
-        y2 = y * y
-        turn = y + (y * y2) * (
-            ((1.0 / 6.0) + y2 * (3.0 / 40.0)) + (y2 * y2) * ((5.0 / 112.0) + y2 * (35.0 / 1152.0))
-        )
-        return turn, False
+        return asin_series(y), False
     return math.atan2(y, x), True
+
+
+@inline_kernel
+def asin_series(y):
+    """asin(y) from its series: |y| <= AXIS_SERIES_MAX only (no branch, like sin_series)."""
+    y2 = y * y
+    return y + (y * y2) * (
+        ((1.0 / 6.0) + y2 * (3.0 / 40.0)) + (y2 * y2) * ((5.0 / 112.0) + y2 * (35.0 / 1152.0))
+    )

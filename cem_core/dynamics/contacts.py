@@ -59,6 +59,16 @@ from cem_core.contact.pair import (
     resultants,
     wall_coefficients,
 )
+from cem_core.dynamics.lanes import (
+    L_OK,
+    L_ROW,
+    LANE_WORK,
+    LANES,
+    gather_lanes,
+    lane_law,
+    lanes_apply,
+    store_lane,
+)
 from cem_core.jit import (
     borrow,
     get_thread_id,
@@ -70,9 +80,11 @@ from cem_core.jit import (
 
 _K2 = 2 * MAX_INTERVALS
 _W_III = WORK  # region III gathered from hist and spill, when it has more than one interval
-ROW_WORK = -(-(_W_III + _K2) // 8) * 8
-"""Floats in a scratch row of the row kernels: the law's (law.WORK) and region III's, in
-whole cache lines, so that no two threads' rows share a line."""
+_W_LANES = -(-(_W_III + _K2) // 8) * 8  # the lanes buffer, on a cache line of its own
+ROW_WORK = _W_LANES + LANE_WORK
+"""Floats in a scratch row of the row kernels: the law's (law.WORK), region III's and the
+lanes' (:mod:`cem_core.dynamics.lanes`), in whole cache lines, so that no two threads' rows
+share a line."""
 
 
 @inline_kernel
@@ -184,7 +196,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     R = r[i] + r[j]
     delta = R - d
     if d > 0.0:
-        enx, eny = dx / d, dy / d
+        inv_d = 1.0 / d
+        enx, eny = dx * inv_d, dy * inv_d
     else:  # coincident centres: any axis is as good; take +X
         enx, eny = 1.0, 0.0
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
@@ -365,14 +378,35 @@ def _tally_row(h, out, sums):
 @kernel
 def pair_block(b, table, kin, body, pp, opts, work, parts):
     """Pair rows of block b (ROW_BLOCK rows) with one scratch row ``work``, and the block's
-    tallies: parts = (sums (B, 5), status bits (B,), event rows (B,)). The rows are inlined
-    here: a call per row, passing a dozen arrays, cost about a quarter of the row's time."""
+    tallies: parts = (sums (B, 5), status bits (B,), event rows (B,)).
+
+    The rows go LANES at a time: the cohesionless rows that the SIMD lanes serve take their
+    results from :func:`~cem_core.dynamics.lanes.lane_law`, every other row runs
+    :func:`pair_row`. The rows are inlined here: a call per row, passing a dozen arrays, cost
+    about a quarter of the row's time."""
     table, kin, body, pp, work, parts = borrow((table, kin, body, pp, work, parts))
     _, _, hist, _, res, _ = table
+    dt, n_sample, variant, _, theta_max = opts
+    use_lanes = lanes_apply(n_sample, variant)
+    buf = work[_W_LANES:ROW_WORK]
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
-    for k in range(b * ROW_BLOCK, min(res.shape[0], (b + 1) * ROW_BLOCK)):
-        pair_row(k, table, kin, body, pp, opts, work)
-        sums = _tally_row(hist[k], res[k], sums)
+    k_end = min(res.shape[0], (b + 1) * ROW_BLOCK)
+    for k0 in range(b * ROW_BLOCK, k_end, LANES):
+        k1 = min(k0 + LANES, k_end)
+        n = 0
+        if use_lanes:
+            n = gather_lanes(k0, k1, table, kin, body, pp, buf)
+            lane_law(buf, n, dt, theta_max)
+        q = 0
+        for k in range(k0, k1):
+            if q < n and int(buf[L_ROW * LANES + q]) == k:
+                q += 1
+                if buf[L_OK * LANES + q - 1] != 0.0:
+                    store_lane(k, q - 1, table, buf)
+                    continue
+            pair_row(k, table, kin, body, pp, opts, work)
+        for k in range(k0, k1):
+            sums = _tally_row(hist[k], res[k], sums)
     part, part_st, part_ev = parts
     part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4], part_st[b], part_ev[b] = sums
 

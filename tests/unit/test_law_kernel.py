@@ -413,13 +413,10 @@ def test_bonded_window_inside_its_limits_equals_the_split(seed):
 def _through_the_split(coef, prm, m, dt, b_prev):
     """(res, region) of a cohesionless window (c = 0, no region III) sent through
     ``law._split``, with the prologue of ``law.evaluate`` (eta, f_n and f_s, region I)."""
-    A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
+    A0, A1, A2, P0 = coef[0], coef[1], coef[2], coef[5]
     b_eta = b_prev if b_prev > 0.0 else law.elastic_width(max(A0, 0.5 * abs(A0 - P0)), A1, A2)
-    eta_n, eta_s = law.damping_coefficients(prm, m, b_eta)
-    en, es = eta_n / dt, eta_s / dt
+    fp, (en, es) = law.distributed(coef, prm, m, dt, b_eta)
     kn, ks, mu = prm[lay.P_KN], prm[lay.P_KS], prm[lay.P_MU]
-    fp = (kn * A0 + en * (A0 - P0), kn * A1 + en * (A1 - P1), kn * A2 + en * (A2 - P2),
-          ks * B0 + es * (B0 - Q0), ks * B1 + es * (B1 - Q1))  # fmt: skip
     has_i, x1, x2 = roots.quadratic_roots(fp[0], fp[1], fp[2])
     assert has_i
     res = np.zeros(lay.N_RES)

@@ -1,0 +1,310 @@
+"""The common pair row, four rows at a time: SIMD lanes for a frictionless cohesionless contact.
+
+Most rows of a cohesionless frictionless step (c = mu = 0) are an active contact whose
+region I is one piece: small rotations (the series of :mod:`cem_core.contact.pair`), an
+n-axis near its anchor and b(t - dt) > 0. For those rows the step is arithmetic without a
+branch that Numba cannot turn into a select, so LLVM's loop vectorizer runs it over SIMD
+lanes (4 doubles with AVX2) when the rows are laid out as columns: :func:`lane_law` is that
+loop. The scalar row was latency-bound, a long chain of square roots and divisions that one
+row at a time cannot overlap.
+
+A frictional row does not qualify: f_n falls to 0 at both ends of region I, so any shear
+there slips, and the window is nearly always cut at the Mohr-Coulomb lines into three pieces
+(law._frictional). A bonded row has region III. Both run the scalar row.
+
+A block of rows goes through three passes (:func:`cem_core.dynamics.contacts.pair_block`):
+``gather_lanes`` copies each candidate row's inputs into a lane of ``buf`` (columns of
+LANES floats, one per field L_*), ``lane_law`` computes every lane, and the caller stores a
+lane's results where its row's own checks passed (L_OK) and runs the scalar
+:func:`~cem_core.dynamics.contacts.pair_row` for every other row. ``lane_law`` composes the
+scalar row's own functions in the same order, so both give the same results to the bit.
+
+``buf`` is one flat array and field f of lane q is ``buf[f * LANES + q]``: constant offsets
+from one base, which lets LLVM prove that the lanes do not overlap (with a column array
+each it gave up: "too many memory checks").
+"""
+
+from __future__ import annotations
+
+import math
+
+from cem_core import status
+from cem_core.contact.law import distributed, one_piece
+from cem_core.contact.layout import (
+    C_FX,
+    C_FY,
+    C_TI,
+    C_TJ,
+    FLAG_ACTIVE,
+    H_A0P,
+    H_ALPHA_I0,
+    H_ALPHA_J0,
+    H_BPREV,
+    H_FLAGS,
+    H_III,
+    H_N0X,
+    H_N0Y,
+    H_NIII,
+    H_PHI,
+    P_C,
+    P_KN,
+    P_KS,
+    P_MU,
+    P_ZETA_N,
+    P_ZETA_S,
+    R_B,
+    R_DISS,
+    R_FN,
+    R_FS,
+    R_M,
+    R_MS,
+    R_NREG,
+    R_ONSET,
+    R_STATUS,
+    R_U,
+    R_WBREAK,
+    R_WI,
+    R_WSLIP,
+    R_WT,
+    R_XBREAK,
+    VARIANT_PAPER,
+)
+from cem_core.contact.pair import (
+    AXIS_SERIES_MAX,
+    SERIES_MAX,
+    asin_series,
+    pair_polynomials,
+    resultants,
+    sin_series,
+)
+from cem_core.contact.roots import quadratic_roots
+from cem_core.jit import inline_kernel, kernel
+
+LANES = 64
+"""Rows per pass [-]: the lanes' N_FIELDS fields fill 22 kB, inside the L1 cache."""
+
+# inputs, written by gather_lanes
+L_ROW = 0  # the row's index in its table
+L_DX, L_DY = 1, 2  # x_j - x_i [cm]
+L_RI, L_RJ = 3, 4  # r_i, r_j [cm]
+L_MM = 5  # the smaller mass [g]
+L_AI, L_AJ = 6, 7  # alpha_i - alpha_i0, alpha_j - alpha_j0 [rad]
+L_N0X, L_N0Y, L_PHI = 8, 9, 10  # the anchor and phi - phi0 at it (H_N0X, H_N0Y, H_PHI)
+L_PREV = 11  # 5 fields: u at t - dt (H_A0P..H_B1P)
+L_BPREV = 16  # b(t - dt) [cm]
+L_PRM = 17  # 4 fields: kn, ks, zeta_n, zeta_s
+# outputs, written by lane_law
+L_CUR = 21  # 5 fields: A0..B1 now
+L_SUMS = 26  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
+L_FX, L_FY, L_TI, L_TJ = 32, 33, 34, 35  # force on i [dyn], torques [dyn cm]
+L_WI, L_WSLIP = 36, 37  # |I| and its capped width [cm]
+L_NREG = 38  # intervals in the new region: 0 or 1
+L_LO, L_HI = 39, 40  # the new region [cm]
+L_STATUS = 41  # status bits of the row
+L_OK = 42  # 1 where the lane's result is the row's, 0 where the scalar row must run
+N_FIELDS = 43
+LANE_WORK = N_FIELDS * LANES
+"""Floats in a lanes buffer."""
+
+
+@inline_kernel
+def lanes_apply(n_sample, variant):
+    """True when the lanes can serve a table's rows: exact integration, the paper's law."""
+    return n_sample == 0 and variant == VARIANT_PAPER
+
+
+@inline_kernel
+def gather_lanes(k0, k1, table, kin, body, pp, buf):
+    """Lanes for the candidate rows k0 <= k < k1 (active, c = mu = 0); returns how many.
+
+    At most LANES rows: k1 - k0 <= LANES.
+    """
+    pi, pj, hist, _, _, _ = table
+    x, _, alpha = kin
+    r, m, species = body
+    n = 0
+    for k in range(k0, k1):
+        h = hist[k]
+        i = pi[k]
+        j = pj[k]
+        prm = pp[species[i], species[j]]
+        if not (int(h[H_FLAGS]) & FLAG_ACTIVE and prm[P_C] == 0.0 and prm[P_MU] == 0.0):
+            continue
+        buf[L_ROW * LANES + n] = k
+        buf[L_DX * LANES + n] = x[j, 0] - x[i, 0]
+        buf[L_DY * LANES + n] = x[j, 1] - x[i, 1]
+        buf[L_RI * LANES + n] = r[i]
+        buf[L_RJ * LANES + n] = r[j]
+        buf[L_MM * LANES + n] = min(m[i], m[j])
+        buf[L_AI * LANES + n] = alpha[i] - h[H_ALPHA_I0]
+        buf[L_AJ * LANES + n] = alpha[j] - h[H_ALPHA_J0]
+        buf[L_N0X * LANES + n] = h[H_N0X]
+        buf[L_N0Y * LANES + n] = h[H_N0Y]
+        buf[L_PHI * LANES + n] = h[H_PHI]
+        for q in range(5):
+            buf[(L_PREV + q) * LANES + n] = h[H_A0P + q]
+        buf[L_BPREV * LANES + n] = h[H_BPREV]
+        buf[(L_PRM + 0) * LANES + n] = prm[P_KN]
+        buf[(L_PRM + 1) * LANES + n] = prm[P_KS]
+        buf[(L_PRM + 2) * LANES + n] = prm[P_ZETA_N]
+        buf[(L_PRM + 3) * LANES + n] = prm[P_ZETA_S]
+        n += 1
+    return n
+
+
+@inline_kernel
+def _lane(buf, f, q):
+    return buf[f * LANES + q]
+
+
+@kernel
+def lane_law(buf, n, dt, theta_max):
+    """The pair row of lanes 0 <= q < n (see the module docstring), without branches.
+
+    Each lane computes what :func:`~cem_core.dynamics.contacts.pair_row` computes for an
+    active row with c = mu = 0, in the same order; L_OK says whether the row is one the
+    lanes serve: d > 0, the axis turn and both rotations inside their series, and
+    b(t - dt) > 0.
+    """
+    for q in range(n):
+        dx = _lane(buf, L_DX, q)
+        dy = _lane(buf, L_DY, q)
+        r_i = _lane(buf, L_RI, q)
+        r_j = _lane(buf, L_RJ, q)
+        d = math.sqrt(dx * dx + dy * dy)
+        R = r_i + r_j
+        delta = R - d
+        inv_d = 1.0 / d
+        enx = dx * inv_d
+        eny = dy * inv_d
+        n0x = _lane(buf, L_N0X, q)
+        n0y = _lane(buf, L_N0Y, q)
+        y = n0x * eny - n0y * enx
+        axis_ok = n0x * enx + n0y * eny > 0.0 and abs(y) <= AXIS_SERIES_MAX
+        phi = _lane(buf, L_PHI, q) + asin_series(y)
+        theta_i = _lane(buf, L_AI, q) - phi
+        theta_j = _lane(buf, L_AJ, q) - phi
+        cur, ri_p, rj_p = pair_polynomials(
+            delta, sin_series(theta_i), sin_series(theta_j), r_i, r_j
+        )
+        coef = (
+            cur[0],
+            cur[1],
+            cur[2],
+            cur[3],
+            cur[4],
+            _lane(buf, L_PREV, q),
+            _lane(buf, L_PREV + 1, q),
+            _lane(buf, L_PREV + 2, q),
+            _lane(buf, L_PREV + 3, q),
+            _lane(buf, L_PREV + 4, q),
+        )
+        kn = _lane(buf, L_PRM, q)
+        ks = _lane(buf, L_PRM + 1, q)
+        prm = (kn, ks, _lane(buf, L_PRM + 2, q), _lane(buf, L_PRM + 3, q), 0.0, 0.0)
+        b_prev = _lane(buf, L_BPREV, q)
+        fp, eta_dt = distributed(coef, prm, _lane(buf, L_MM, q), dt, b_prev)
+        a2 = fp[2]
+        root_ok, lo, hi = quadratic_roots(fp[0], fp[1], a2)
+        has_i = root_ok and a2 != 0.0 and hi > lo
+        kmc = (kn, ks, 0.0, 0.0)
+        sums, code = one_piece(lo, hi, coef, kmc, eta_dt, fp)
+        if not has_i:
+            sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            code = 0
+        width = hi - lo
+        w_i = 0.0 + width if code != 0 else 0.0
+        f_n, f_s, t_i, t_j = resultants(
+            sums[0],
+            sums[2],
+            sums[1],
+            sums[3],
+            theta_i,
+            theta_j,
+            ri_p,
+            rj_p,
+            r_j / R,
+            r_i / R,
+            d,
+            VARIANT_PAPER,
+        )
+        fx = -f_n * enx - f_s * eny
+        fy = -f_n * eny + f_s * enx
+        st = 0
+        if abs(theta_i) > theta_max or abs(theta_j) > theta_max:
+            st |= status.ROTATION_LIMIT
+        if delta > 0.5 * min(r_i, r_j):
+            st |= status.OVERLAP_LIMIT
+        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i + t_j)):
+            st |= status.NON_FINITE
+        ok = (
+            d > 0.0
+            and axis_ok
+            and abs(theta_i) <= SERIES_MAX
+            and abs(theta_j) <= SERIES_MAX
+            and b_prev > 0.0
+        )
+        # written out: a tuple indexed by a loop variable goes through memory, and LLVM then
+        # gives up on vectorizing the loop
+        buf[L_CUR * LANES + q] = cur[0]
+        buf[(L_CUR + 1) * LANES + q] = cur[1]
+        buf[(L_CUR + 2) * LANES + q] = cur[2]
+        buf[(L_CUR + 3) * LANES + q] = cur[3]
+        buf[(L_CUR + 4) * LANES + q] = cur[4]
+        buf[L_SUMS * LANES + q] = sums[0]
+        buf[(L_SUMS + 1) * LANES + q] = sums[1]
+        buf[(L_SUMS + 2) * LANES + q] = sums[2]
+        buf[(L_SUMS + 3) * LANES + q] = sums[3]
+        buf[(L_SUMS + 4) * LANES + q] = sums[4]
+        buf[(L_SUMS + 5) * LANES + q] = sums[5]
+        buf[L_FX * LANES + q] = fx
+        buf[L_FY * LANES + q] = fy
+        buf[L_TI * LANES + q] = t_i
+        buf[L_TJ * LANES + q] = t_j
+        buf[L_WI * LANES + q] = w_i
+        buf[L_WSLIP * LANES + q] = 0.0 + width if code == 2 else 0.0
+        buf[L_NREG * LANES + q] = 1.0 if code != 0 else 0.0
+        buf[L_LO * LANES + q] = lo
+        buf[L_HI * LANES + q] = hi
+        buf[L_STATUS * LANES + q] = st
+        buf[L_OK * LANES + q] = 1.0 if ok else 0.0
+
+
+@inline_kernel
+def store_lane(k, q, table, buf):
+    """Lane q's results into row k, as the scalar row stores them (law._store,
+    contacts._store_history)."""
+    _, _, hist, _, res, fc = table
+    h = hist[k]
+    out = res[k]
+    out[R_FN] = _lane(buf, L_SUMS, q)
+    out[R_M] = _lane(buf, L_SUMS + 1, q)
+    out[R_FS] = _lane(buf, L_SUMS + 2, q)
+    out[R_MS] = _lane(buf, L_SUMS + 3, q)
+    out[R_U] = _lane(buf, L_SUMS + 4, q)
+    out[R_DISS] = _lane(buf, L_SUMS + 5, q)
+    w_i = _lane(buf, L_WI, q)
+    out[R_WI] = w_i
+    out[R_WT] = 0.0
+    out[R_WBREAK] = 0.0
+    out[R_WSLIP] = _lane(buf, L_WSLIP, q)
+    out[R_XBREAK] = 0.0
+    out[R_B] = w_i + 0.0
+    out[R_STATUS] = _lane(buf, L_STATUS, q)
+    out[R_ONSET] = 0.0
+    n_reg = _lane(buf, L_NREG, q)
+    out[R_NREG] = n_reg
+    for p in range(5):
+        h[H_A0P + p] = _lane(buf, L_CUR + p, q)
+    if out[R_B] > 0.0:
+        h[H_BPREV] = out[R_B]
+    h[H_NIII] = n_reg
+    if n_reg == 0.0:
+        h[H_FLAGS] = 0.0
+    else:
+        h[H_III] = _lane(buf, L_LO, q)
+        h[H_III + 1] = _lane(buf, L_HI, q)
+    fc[k, C_FX] = _lane(buf, L_FX, q)
+    fc[k, C_FY] = _lane(buf, L_FY, q)
+    fc[k, C_TI] = _lane(buf, L_TI, q)
+    fc[k, C_TJ] = _lane(buf, L_TJ, q)

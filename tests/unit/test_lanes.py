@@ -1,0 +1,137 @@
+"""The SIMD lanes of the pair rows against the scalar row, to the bit.
+
+:mod:`cem_core.dynamics.lanes` serves the common frictionless cohesionless row four rows at a
+time; every row it does not serve runs the scalar ``pair_row``. Both must give the same
+history, results and forces to the bit, on rows that the lanes serve and on each kind of row
+they hand back (a large rotation, an axis far from its anchor, b(t - dt) = 0, friction,
+cohesion, a first touch, no contact).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cem_core.contact.layout import (
+    H_ALPHA_I0,
+    H_BPREV,
+    H_FLAGS,
+    H_N0X,
+    H_N0Y,
+    P_C,
+    P_MU,
+)
+from cem_core.dynamics import contacts, lanes
+from cem_core.dynamics.system import Simulation
+from cem_core.jit import kernel
+
+
+@kernel
+def scalar_rows(table, kin, body, pp, opts, work, parts):
+    """Every pair row through the scalar row and the block tallies, as before the lanes."""
+    hist, res = table[2], table[4]
+    for b in range(parts[0].shape[0]):
+        sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+        for k in range(b * contacts.ROW_BLOCK, min(res.shape[0], (b + 1) * contacts.ROW_BLOCK)):
+            contacts.pair_row(k, table, kin, body, pp, opts, work)
+            sums = contacts._tally_row(hist[k], res[k], sums)
+        part, part_st, part_ev = parts
+        part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
+        part_st[b], part_ev[b] = sums[5], sums[6]
+
+
+def heap(seed: int, species: int) -> Simulation:
+    """A compressed, shaken polydisperse patch of discs: most pairs in contact, moving and
+    turning, with pair classes of different constants."""
+    rng = np.random.default_rng(seed)
+    side = 14
+    n = side * side
+    r = rng.uniform(0.09, 0.11, n)
+    col, row = np.meshgrid(np.arange(side), np.arange(side))
+    g = np.stack([col + 0.5 * (row % 2), row * np.sqrt(0.75)], -1).reshape(-1, 2) * 0.19
+    x = g + rng.normal(0.0, 0.004, (n, 2))  # a triangular lattice: six neighbours each
+    sp = rng.integers(0, species, n)
+    pp = np.empty((species, species, 6))
+    for a in range(species):
+        for b in range(species):
+            pp[a, b] = [1e7 * (1 + 0.5 * (a + b)), 0.25e7, 0.5, 0.5, 0.0, 0.0]
+    return Simulation(
+        x=x,
+        radius=r,
+        density=np.full(n, 2.5),
+        species=sp,
+        pp=pp,
+        pw=np.zeros((species, 0, 6)),
+        dt=2e-6,
+        v=rng.normal(0.0, 20.0, (n, 2)),
+        omega=rng.normal(0.0, 200.0, n),
+    )
+
+
+def both(sim: Simulation) -> tuple[tuple, tuple, int]:
+    """The rows and block tallies of one step by pair_rows_serial (lanes) and by
+    scalar_rows, from the same state; and how many rows the lanes served."""
+    p = sim.pairs
+    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
+    kin = (sim.x, sim.v, sim.alpha)
+    body = (sim.radius, sim.mass, sim.species)
+    runs = []
+    for lane_rows in (True, False):
+        table = (p.a, p.b, p.hist.copy(), p.spill.copy(), p.res.copy(), p.fc.copy())
+        work = np.zeros((1, contacts.ROW_WORK))
+        nb = contacts.n_blocks(len(p.a))
+        parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
+        if lane_rows:
+            contacts.pair_rows_serial(table, kin, body, sim.pp, opts, work, parts)
+        else:
+            scalar_rows(table, kin, body, sim.pp, opts, work[0], parts)
+        runs.append(table + parts)
+    served = 0
+    buf = np.zeros(lanes.LANE_WORK)
+    for k0 in range(0, len(p.a), lanes.LANES):
+        k1 = min(k0 + lanes.LANES, len(p.a))
+        table = (p.a, p.b, p.hist, p.spill, p.res, p.fc)
+        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf)
+        lanes.lane_law(buf, n, sim.dt, sim.theta_max)
+        served += int(buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n].sum())
+    return runs[0], runs[1], served
+
+
+def assert_same_bits(a: tuple, b: tuple) -> None:
+    names = ("hist", "spill", "res", "fc", "block sums", "block status", "block events")
+    for name, x, y in zip(names, a[2:], b[2:], strict=True):
+        assert np.array_equal(x.view(np.int64), y.view(np.int64)), name
+
+
+@pytest.mark.parametrize("species", [1, 3])
+def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
+    sim = heap(species, species)
+    sim.advance(30)
+    active = int(np.count_nonzero(sim.pairs.hist[:, H_FLAGS]))
+    lane_rows, scalar, served = both(sim)
+    assert active > 1.5 * len(sim.radius)  # a dense patch: most candidate pairs touch
+    assert served > 0.8 * active  # the lanes serve most of them...
+    assert_same_bits(lane_rows, scalar)  # ...and change no bit
+
+
+def test_rows_the_lanes_hand_back() -> None:
+    """Rows outside the lanes' series, without a previous width, or with friction or
+    cohesion, go to the scalar row: the same bits, and fewer rows served."""
+    sim = heap(7, 2)
+    sim.advance(30)
+    h = sim.pairs.hist
+    active = np.flatnonzero(h[:, H_FLAGS])
+    _, _, served_before = both(sim)
+    pick = active[::5]
+    h[pick[0::4], H_ALPHA_I0] += 0.2  # |theta_i| beyond SERIES_MAX
+    turn = 0.05  # beyond AXIS_SERIES_MAX: the axis re-anchors
+    n0x, n0y = h[pick[1::4], H_N0X].copy(), h[pick[1::4], H_N0Y].copy()
+    h[pick[1::4], H_N0X] = np.cos(turn) * n0x - np.sin(turn) * n0y
+    h[pick[1::4], H_N0Y] = np.sin(turn) * n0x + np.cos(turn) * n0y
+    h[pick[2::4], H_BPREV] = 0.0  # the first step's elastic width
+    sim.pp[1, 1, P_MU] = 0.3  # friction between species 1
+    sim.pp[0, 1, P_C] = sim.pp[1, 0, P_C] = 1e4  # cohesion between species 0 and 1
+    lane_rows, scalar, served = both(sim)
+    assert_same_bits(lane_rows, scalar)
+    assert served < served_before - len(pick[0::4]) - len(pick[1::4]) - len(pick[2::4])
+    assert served > 0
