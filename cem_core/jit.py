@@ -48,6 +48,8 @@ CACHE_DIR = _kernel_cache_dir()
 os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
 
 import numba  # noqa: E402
+from llvmlite import ir  # noqa: E402
+from numba.core import cgutils  # noqa: E402
 from numba.core import types as nbtypes  # noqa: E402
 from numba.extending import intrinsic  # noqa: E402
 from numba.np.arrayobj import make_array, populate_array  # noqa: E402
@@ -62,6 +64,7 @@ __all__ = [
     "kernel",
     "parallel_kernel",
     "prange",
+    "prefetch_write",
     "threading_layer",
 ]
 
@@ -129,6 +132,30 @@ def _unowned(context: Any, builder: Any, ty: nbtypes.Type, value: Any) -> Any:
         return value
     context.nrt.incref(builder, ty, value)  # the result of an intrinsic is a new reference
     return value
+
+
+@intrinsic
+def prefetch_write(typingctx: Any, ary: nbtypes.Type, index: nbtypes.Type) -> Any:
+    """Ask the cache for the line holding ``ary[index]`` (1-D), to be written soon.
+
+    LLVM's ``llvm.prefetch`` (x86 ``prefetchw``); it never faults and changes no value.
+    The pair rows write their result and force rows, which no earlier pass of the step
+    reads: a store to a line that is not in the cache waits for it, a prefetch does not.
+    """
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        aryty = sig.args[0]
+        arr = make_array(aryty)(context, builder, value=args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, arr, [args[1]], wraparound=False)
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        # (address, write = 1, locality = 3: keep in all levels, data cache = 1)
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(1), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return nbtypes.none(ary, index), codegen
 
 
 @intrinsic

@@ -78,7 +78,7 @@ from cem_core.contact.pair import (
     sin_series,
 )
 from cem_core.contact.roots import quadratic_roots
-from cem_core.jit import inline_kernel, kernel
+from cem_core.jit import inline_kernel, kernel, prefetch_write
 
 LANES = 64
 """Rows per pass [-]: the lanes' N_FIELDS fields fill 22 kB, inside the L1 cache."""
@@ -116,14 +116,19 @@ def lanes_apply(n_sample, variant):
 @inline_kernel
 def gather_lanes(k0, k1, table, kin, body, pp, buf):
     """Lanes for the candidate rows k0 <= k < k1 (active, c = mu = 0); returns how many.
+    The result and force rows of all rows k0..k1 are prefetched for writing.
 
     At most LANES rows: k1 - k0 <= LANES.
     """
-    pi, pj, hist, _, _, _ = table
+    pi, pj, hist, _, res, fc = table
     x, _, alpha = kin
     r, m, species = body
     n = 0
     for k in range(k0, k1):
+        # the rows that store_lane or pair_row will write: on their way while the lanes run
+        prefetch_write(res[k], 0)
+        prefetch_write(res[k], 8)
+        prefetch_write(fc[k], 0)
         h = hist[k]
         i = pi[k]
         j = pj[k]
