@@ -29,7 +29,7 @@ from cem_core.contact.layout import (
     S_NC0,
 )
 from cem_core.dynamics.neighbours import build_pairs, map_rows, merge_pairs, pair_keys
-from cem_core.jit import kernel
+from cem_core.jit import kernel, parallel_kernel, prange
 
 _LINE = 64  # bytes in a cache line
 
@@ -106,9 +106,7 @@ class ContactTable:
             fc=np.zeros((k, N_FC)),
             n_b=self.n_b,
         )
-        carry_rows(rows, self.hist, table.hist)
-        carry_spill(rows, self.hist, self.spill, table.spill)
-        carry_rows(rows, self.res, table.res)
+        carry(rows, (self.hist, self.spill, self.res), (table.hist, table.spill, table.res))
         return table
 
     def region(self, k: int) -> np.ndarray:
@@ -147,28 +145,29 @@ def element_rows(pi, pj, n):
     return start, entries
 
 
-@kernel
-def carry_rows(rows, src, dst):
-    """dst[k] = src[rows[k]] where rows[k] >= 0, else zeros (one pass, no temporaries)."""
-    for k in range(rows.shape[0]):
+@parallel_kernel
+def carry(rows, src, dst):
+    """Rows of a rebuilt table from the old one: dst[k] = src[rows[k]] for the history and
+    result rows where rows[k] >= 0, else zeros; the spill row only where it is used (a region
+    of more than one interval, or a Type 3 C0), as nothing reads the others, which keep
+    dst's zeros. src and dst are (hist, spill, res); one pass, rows in parallel."""
+    s_hist, s_spill, s_res = src
+    d_hist, d_spill, d_res = dst
+    for k in prange(rows.shape[0]):
         q = rows[k]
         if q >= 0:
-            for c in range(dst.shape[1]):
-                dst[k, c] = src[q, c]
+            for c in range(d_hist.shape[1]):
+                d_hist[k, c] = s_hist[q, c]
+            for c in range(d_res.shape[1]):
+                d_res[k, c] = s_res[q, c]
+            if s_hist[q, H_NIII] > 1.0 or int(s_hist[q, H_FLAGS]) & FLAG_HAS_C0:
+                for c in range(d_spill.shape[1]):
+                    d_spill[k, c] = s_spill[q, c]
         else:
-            for c in range(dst.shape[1]):
-                dst[k, c] = 0.0
-
-
-@kernel
-def carry_spill(rows, hist, src, dst):
-    """dst[k] = src[rows[k]] for the kept rows that use their spill row (a region of more
-    than one interval, or a Type 3 C0); the others keep dst's zeros, as nothing reads them."""
-    for k in range(rows.shape[0]):
-        q = rows[k]
-        if q >= 0 and (hist[q, H_NIII] > 1.0 or int(hist[q, H_FLAGS]) & FLAG_HAS_C0):
-            for c in range(dst.shape[1]):
-                dst[k, c] = src[q, c]
+            for c in range(d_hist.shape[1]):
+                d_hist[k, c] = 0.0
+            for c in range(d_res.shape[1]):
+                d_res[k, c] = 0.0
 
 
 @kernel
