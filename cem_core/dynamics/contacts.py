@@ -4,7 +4,9 @@ Each row of a contact table is independent, so the row loops run under ``prange`
 compiled twice from the same source, serial and parallel (:mod:`cem_core.jit`). Forces are
 written per row into ``fc`` and gathered onto elements afterwards in row order, and the
 tallies are summed per fixed block of rows (:mod:`cem_core.dynamics.scatter`), so the
-serial and parallel builds give identical results bit for bit.
+serial and parallel builds give identical results bit for bit. Within a block, the
+frictionless cohesionless rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes`
+(the same bits as :func:`pair_row`, four rows at a time).
 
 ``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad]). A table is the tuple
 (a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
