@@ -254,8 +254,9 @@ width [cm^2], new-region count, its last end [cm], status bits), as :func:`_reco
 
 
 @inline_kernel
-def _store(res, sums, widths):
-    """The integrals, the widths and the new region's count into the result row."""
+def store_result(res, sums, widths):
+    """The integrals, the widths and the new region's count into the result row (sums as
+    NO_SUMS, widths as NO_WIDTHS)."""
     res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U], res[R_DISS] = sums
     w_i, w_t, w_break, w_slip, x_break, n_reg, _, st = widths
     res[R_WI] = w_i
@@ -336,7 +337,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
             n_eff = n_iii
     has_i, x1, x2 = quadratic_roots(a0, a1, a2) if a2 != 0.0 else (False, 0.0, 0.0)
     if not has_i and n_eff == 0:
-        _store(res, NO_SUMS, NO_WIDTHS)
+        store_result(res, NO_SUMS, NO_WIDTHS)
         return
     lo = x1 if has_i else eff[0]
     hi = x2 if has_i else eff[2 * n_eff - 1]
@@ -344,7 +345,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         lo = min(lo, eff[0])
         hi = max(hi, eff[2 * n_eff - 1])
     if hi <= lo:
-        _store(res, NO_SUMS, NO_WIDTHS)
+        store_result(res, NO_SUMS, NO_WIDTHS)
         return
     kmc = (prm[P_KN], prm[P_KS], prm[P_MU], c)
     if n_sample > 0:
@@ -397,7 +398,7 @@ def _add_piece(run, a, b, code, fs, tol, reg, coef, kmc, eta_dt):
 def _store_run(res, run, coef, kmc, eta_dt):
     """The last run integrated, and everything into the result row."""
     sums, run_a, run_b, run_kind, widths = run
-    _store(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
+    store_result(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
 
 
 @inline_kernel
@@ -436,7 +437,7 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
         # Mohr-Coulomb lines in _split); the split would find no break-point inside it
         sums, code = one_piece(lo, hi, coef, kmc, eta_dt, fp)
-        _store(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
+        store_result(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
         return
     if n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
         # cohesionless with friction: region I split only at the Mohr-Coulomb lines
@@ -457,7 +458,7 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             widths = _record(reg, e0, x1, 3, 2.0 * tiny, NO_WIDTHS)
             widths = _record(reg, x1, x2, 1, 2.0 * tiny, widths)
             widths = _record(reg, x2, e1, 3, 2.0 * tiny, widths)
-            _store(res, _accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
+            store_result(res, _accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
             return
     _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
 
@@ -619,4 +620,4 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         elif code == 4:  # the cell's springs failed (see _released)
             sums = _dissipated(sums, h * _spring_energy(x, coef, kmc))
         widths = _record(reg, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
-    _store(res, sums, widths)
+    store_result(res, sums, widths)

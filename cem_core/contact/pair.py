@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+from cem_core import status
 from cem_core.contact.layout import VARIANT_CONSISTENT
 from cem_core.jit import inline_kernel
 
@@ -140,3 +141,18 @@ def asin_series(y):
     return y + (y * y2) * (
         ((1.0 / 6.0) + y2 * (3.0 / 40.0)) + (y2 * y2) * ((5.0 / 112.0) + y2 * (35.0 / 1152.0))
     )
+
+
+@inline_kernel
+def limit_status(theta_i, theta_j, theta_max, delta, r_min, fx, fy, torques):
+    """Status bits of a contact row's step: a rotation beyond theta_max [rad], an overlap
+    beyond half the smaller radius r_min [cm], a force fx, fy [dyn] or a torque sum [dyn cm]
+    that is not finite."""
+    st = 0
+    if abs(theta_i) > theta_max or abs(theta_j) > theta_max:
+        st |= status.ROTATION_LIMIT
+    if delta > 0.5 * r_min:
+        st |= status.OVERLAP_LIMIT
+    if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(torques)):
+        st |= status.NON_FINITE
+    return st

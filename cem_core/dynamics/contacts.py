@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import math
 
-from cem_core import status
-from cem_core.contact.law import W_REGION, WORK, evaluate
+from cem_core.contact.law import W_REGION, WORK, evaluate, store_result
 from cem_core.contact.layout import (
     C_FX,
     C_FY,
@@ -57,19 +56,32 @@ from cem_core.contact.layout import (
 )
 from cem_core.contact.pair import (
     axis_turn,
+    limit_status,
     pair_coefficients,
     resultants,
     wall_coefficients,
 )
 from cem_core.dynamics.lanes import (
+    L_CUR,
+    L_FX,
+    L_FY,
+    L_HI,
+    L_LO,
+    L_NREG,
     L_OK,
     L_ROW,
+    L_STATUS,
+    L_SUMS,
+    L_TI,
+    L_TJ,
+    L_WI,
+    L_WSLIP,
     LANE_WORK,
     LANES,
     gather_lanes,
+    lane,
     lane_law,
     lanes_apply,
-    store_lane,
 )
 from cem_core.jit import (
     borrow,
@@ -114,6 +126,40 @@ def _store_history(h, spill, coef, out, reg):
     h[H_III + 1] = reg[1]
     for q in range(2, 2 * n):
         spill[S_III + q - 2] = reg[q]
+
+
+@inline_kernel
+def _store_lane(k, q, table, buf):
+    """Lane q's results (:func:`cem_core.dynamics.lanes.lane_law`) into row k, stored as
+    the scalar row stores them: one interval of region I at most, no region II."""
+    _, _, hist, spill, res, fc = table
+    out = res[k]
+    sums = (
+        lane(buf, L_SUMS, q),
+        lane(buf, L_SUMS + 1, q),
+        lane(buf, L_SUMS + 2, q),
+        lane(buf, L_SUMS + 3, q),
+        lane(buf, L_SUMS + 4, q),
+        lane(buf, L_SUMS + 5, q),
+    )
+    hi = lane(buf, L_HI, q)
+    n_reg = int(lane(buf, L_NREG, q))
+    st = int(lane(buf, L_STATUS, q))
+    store_result(
+        out, sums, (lane(buf, L_WI, q), 0.0, 0.0, lane(buf, L_WSLIP, q), 0.0, n_reg, hi, st)
+    )
+    cur = (
+        lane(buf, L_CUR, q),
+        lane(buf, L_CUR + 1, q),
+        lane(buf, L_CUR + 2, q),
+        lane(buf, L_CUR + 3, q),
+        lane(buf, L_CUR + 4, q),
+    )
+    _store_history(hist[k], spill[k], cur, out, (lane(buf, L_LO, q), hi))
+    fc[k, C_FX] = lane(buf, L_FX, q)
+    fc[k, C_FY] = lane(buf, L_FY, q)
+    fc[k, C_TI] = lane(buf, L_TI, q)
+    fc[k, C_TJ] = lane(buf, L_TJ, q)
 
 
 @inline_kernel
@@ -256,14 +302,9 @@ def pair_row(k, table, kin, body, pp, opts, work):
     fc[k, C_FY] = fy
     fc[k, C_TI] = t_i
     fc[k, C_TJ] = t_j
-    st = int(out[R_STATUS])
-    if abs(theta_i) > theta_max or abs(theta_j) > theta_max:
-        st |= status.ROTATION_LIMIT
-    if delta > 0.5 * min(r[i], r[j]):
-        st |= status.OVERLAP_LIMIT
-    if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i + t_j)):
-        st |= status.NON_FINITE
-    out[R_STATUS] = st
+    out[R_STATUS] = int(out[R_STATUS]) | limit_status(
+        theta_i, theta_j, theta_max, delta, min(r[i], r[j]), fx, fy, t_i + t_j
+    )
 
 
 @inline_kernel
@@ -328,14 +369,9 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     fc[k, C_FY] = fy
     fc[k, C_TI] = t_i
     fc[k, C_TJ] = 0.0
-    st = int(out[R_STATUS])
-    if abs(theta_i) > theta_max:
-        st |= status.ROTATION_LIMIT
-    if delta > 0.5 * r[i]:
-        st |= status.OVERLAP_LIMIT
-    if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i)):
-        st |= status.NON_FINITE
-    out[R_STATUS] = st
+    out[R_STATUS] = int(out[R_STATUS]) | limit_status(
+        theta_i, 0.0, theta_max, delta, r[i], fx, fy, t_i
+    )
 
 
 ROW_BLOCK = 256
@@ -404,7 +440,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts):
             if q < n and int(buf[L_ROW * LANES + q]) == k:
                 q += 1
                 if buf[L_OK * LANES + q - 1] != 0.0:
-                    store_lane(k, q - 1, table, buf)
+                    _store_lane(k, q - 1, table, buf)
                     continue
             pair_row(k, table, kin, body, pp, opts, work)
         for k in range(k0, k1):

@@ -28,23 +28,16 @@ from __future__ import annotations
 
 import math
 
-from cem_core import status
 from cem_core.contact.law import distributed, one_piece
 from cem_core.contact.layout import (
-    C_FX,
-    C_FY,
-    C_TI,
-    C_TJ,
     FLAG_ACTIVE,
     H_A0P,
     H_ALPHA_I0,
     H_ALPHA_J0,
     H_BPREV,
     H_FLAGS,
-    H_III,
     H_N0X,
     H_N0Y,
-    H_NIII,
     H_PHI,
     P_C,
     P_KN,
@@ -52,27 +45,13 @@ from cem_core.contact.layout import (
     P_MU,
     P_ZETA_N,
     P_ZETA_S,
-    R_B,
-    R_DISS,
-    R_FN,
-    R_FS,
-    R_M,
-    R_MS,
-    R_NREG,
-    R_ONSET,
-    R_STATUS,
-    R_U,
-    R_WBREAK,
-    R_WI,
-    R_WSLIP,
-    R_WT,
-    R_XBREAK,
     VARIANT_PAPER,
 )
 from cem_core.contact.pair import (
     AXIS_SERIES_MAX,
     SERIES_MAX,
     asin_series,
+    limit_status,
     pair_polynomials,
     resultants,
     sin_series,
@@ -125,7 +104,7 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf):
     r, m, species = body
     n = 0
     for k in range(k0, k1):
-        # the rows that store_lane or pair_row will write: on their way while the lanes run
+        # the rows that the lane store or pair_row will write: on their way while the lanes run
         prefetch_write(res[k], 0)
         prefetch_write(res[k], 8)
         prefetch_write(fc[k], 0)
@@ -158,7 +137,8 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf):
 
 
 @inline_kernel
-def _lane(buf, f, q):
+def lane(buf, f, q):
+    """Field f of lane q."""
     return buf[f * LANES + q]
 
 
@@ -172,23 +152,23 @@ def lane_law(buf, n, dt, theta_max):
     b(t - dt) > 0.
     """
     for q in range(n):
-        dx = _lane(buf, L_DX, q)
-        dy = _lane(buf, L_DY, q)
-        r_i = _lane(buf, L_RI, q)
-        r_j = _lane(buf, L_RJ, q)
+        dx = lane(buf, L_DX, q)
+        dy = lane(buf, L_DY, q)
+        r_i = lane(buf, L_RI, q)
+        r_j = lane(buf, L_RJ, q)
         d = math.sqrt(dx * dx + dy * dy)
         R = r_i + r_j
         delta = R - d
         inv_d = 1.0 / d
         enx = dx * inv_d
         eny = dy * inv_d
-        n0x = _lane(buf, L_N0X, q)
-        n0y = _lane(buf, L_N0Y, q)
+        n0x = lane(buf, L_N0X, q)
+        n0y = lane(buf, L_N0Y, q)
         y = n0x * eny - n0y * enx
         axis_ok = n0x * enx + n0y * eny > 0.0 and abs(y) <= AXIS_SERIES_MAX
-        phi = _lane(buf, L_PHI, q) + asin_series(y)
-        theta_i = _lane(buf, L_AI, q) - phi
-        theta_j = _lane(buf, L_AJ, q) - phi
+        phi = lane(buf, L_PHI, q) + asin_series(y)
+        theta_i = lane(buf, L_AI, q) - phi
+        theta_j = lane(buf, L_AJ, q) - phi
         cur, ri_p, rj_p = pair_polynomials(
             delta, sin_series(theta_i), sin_series(theta_j), r_i, r_j
         )
@@ -198,17 +178,17 @@ def lane_law(buf, n, dt, theta_max):
             cur[2],
             cur[3],
             cur[4],
-            _lane(buf, L_PREV, q),
-            _lane(buf, L_PREV + 1, q),
-            _lane(buf, L_PREV + 2, q),
-            _lane(buf, L_PREV + 3, q),
-            _lane(buf, L_PREV + 4, q),
+            lane(buf, L_PREV, q),
+            lane(buf, L_PREV + 1, q),
+            lane(buf, L_PREV + 2, q),
+            lane(buf, L_PREV + 3, q),
+            lane(buf, L_PREV + 4, q),
         )
-        kn = _lane(buf, L_PRM, q)
-        ks = _lane(buf, L_PRM + 1, q)
-        prm = (kn, ks, _lane(buf, L_PRM + 2, q), _lane(buf, L_PRM + 3, q), 0.0, 0.0)
-        b_prev = _lane(buf, L_BPREV, q)
-        fp, eta_dt = distributed(coef, prm, _lane(buf, L_MM, q), dt, b_prev)
+        kn = lane(buf, L_PRM, q)
+        ks = lane(buf, L_PRM + 1, q)
+        prm = (kn, ks, lane(buf, L_PRM + 2, q), lane(buf, L_PRM + 3, q), 0.0, 0.0)
+        b_prev = lane(buf, L_BPREV, q)
+        fp, eta_dt = distributed(coef, prm, lane(buf, L_MM, q), dt, b_prev)
         a2 = fp[2]
         root_ok, lo, hi = quadratic_roots(fp[0], fp[1], a2)
         has_i = root_ok and a2 != 0.0 and hi > lo
@@ -235,13 +215,7 @@ def lane_law(buf, n, dt, theta_max):
         )
         fx = -f_n * enx - f_s * eny
         fy = -f_n * eny + f_s * enx
-        st = 0
-        if abs(theta_i) > theta_max or abs(theta_j) > theta_max:
-            st |= status.ROTATION_LIMIT
-        if delta > 0.5 * min(r_i, r_j):
-            st |= status.OVERLAP_LIMIT
-        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(t_i + t_j)):
-            st |= status.NON_FINITE
+        st = limit_status(theta_i, theta_j, theta_max, delta, min(r_i, r_j), fx, fy, t_i + t_j)
         ok = (
             d > 0.0
             and axis_ok
@@ -273,43 +247,3 @@ def lane_law(buf, n, dt, theta_max):
         buf[L_HI * LANES + q] = hi
         buf[L_STATUS * LANES + q] = st
         buf[L_OK * LANES + q] = 1.0 if ok else 0.0
-
-
-@inline_kernel
-def store_lane(k, q, table, buf):
-    """Lane q's results into row k, as the scalar row stores them (law._store,
-    contacts._store_history)."""
-    _, _, hist, _, res, fc = table
-    h = hist[k]
-    out = res[k]
-    out[R_FN] = _lane(buf, L_SUMS, q)
-    out[R_M] = _lane(buf, L_SUMS + 1, q)
-    out[R_FS] = _lane(buf, L_SUMS + 2, q)
-    out[R_MS] = _lane(buf, L_SUMS + 3, q)
-    out[R_U] = _lane(buf, L_SUMS + 4, q)
-    out[R_DISS] = _lane(buf, L_SUMS + 5, q)
-    w_i = _lane(buf, L_WI, q)
-    out[R_WI] = w_i
-    out[R_WT] = 0.0
-    out[R_WBREAK] = 0.0
-    out[R_WSLIP] = _lane(buf, L_WSLIP, q)
-    out[R_XBREAK] = 0.0
-    out[R_B] = w_i + 0.0
-    out[R_STATUS] = _lane(buf, L_STATUS, q)
-    out[R_ONSET] = 0.0
-    n_reg = _lane(buf, L_NREG, q)
-    out[R_NREG] = n_reg
-    for p in range(5):
-        h[H_A0P + p] = _lane(buf, L_CUR + p, q)
-    if out[R_B] > 0.0:
-        h[H_BPREV] = out[R_B]
-    h[H_NIII] = n_reg
-    if n_reg == 0.0:
-        h[H_FLAGS] = 0.0
-    else:
-        h[H_III] = _lane(buf, L_LO, q)
-        h[H_III + 1] = _lane(buf, L_HI, q)
-    fc[k, C_FX] = _lane(buf, L_FX, q)
-    fc[k, C_FY] = _lane(buf, L_FY, q)
-    fc[k, C_TI] = _lane(buf, L_TI, q)
-    fc[k, C_TJ] = _lane(buf, L_TJ, q)
