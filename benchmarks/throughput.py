@@ -59,9 +59,12 @@ from compile_time import compile_times
 from model_only import model_only
 
 import cem_core.jit
+from cem_core.contact.layout import P_MU
 
 SIZES = (1_000, 10_000, 100_000)
 MODES = ((0, "exact"), (16, "sampled 16"))
+FRICTION = 0.5
+"""mu [-] of the breakdown's frictional rows: the heap's own constants otherwise."""
 
 
 def _threads(k: int) -> None:
@@ -312,10 +315,16 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
 
     state = settled_state(n, settle)
     out = []
-    for cohesion in (0.0, COHESION):
+    for label, cohesion, mu in (
+        ("cohesionless", 0.0, 0.0),
+        (f"frictional (mu = {FRICTION:g})", 0.0, FRICTION),
+        ("bonded", COHESION, 0.0),
+    ):
         for n_sample, mode in MODES:
             _threads(1)
             sim = sim_from_state(state, cohesion=cohesion, n_sample=n_sample)
+            sim.pp[..., P_MU] = mu
+            sim.pw[..., P_MU] = mu
             sim.advance(2)
 
             def best(f: Any, inner: int = 5) -> float:
@@ -364,7 +373,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             rows = len(p.a)
             out.append(
                 [
-                    "bonded" if cohesion > 0 else "cohesionless",
+                    label,
                     mode,
                     f"{step * 1e3:.2f}",
                     f"{rows_t * 1e3:.2f} ({rows_t / step * 100:.0f}%)",
@@ -544,7 +553,9 @@ def main(argv: list[str] | None = None) -> int:
         "The contact-row kernel (`pair_rows_serial`: geometry, the law, history, the block "
         "tallies) and the force gather and tally sum (`gather_pairs_serial`, `tally_pairs`) "
         "timed alone on the same rows, against `advance(1)` (CPU time, best "
-        "of 5 x 5 calls); the rest is the wall rows, the integration and the guards.",
+        "of 5 x 5 calls); the rest is the wall rows, the integration and the guards. "
+        f"Frictional: the cohesionless heap with mu = {FRICTION:g} between discs and on the "
+        "walls.",
         "",
         table(
             [

@@ -140,7 +140,7 @@ def _inside(iv, n, x):
 
 
 @inline_kernel
-def _classify(fn, fs, c, mu, in_iii):
+def classify(fn, fs, c, mu, in_iii):
     """Region code of a point: 1 compressive (I), 2 capped I, 3 bonded II∩III, 4 broken, 0 none."""
     if fn >= 0.0:
         if abs(fs) > c + mu * fn:
@@ -194,7 +194,7 @@ def _half_inv(ks):
 
 
 @inline_kernel
-def _accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
+def accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
     """``sums`` plus the integrals over the piece [a, b] (3-point Gauss-Legendre: exact to
     degree 5)."""
     half = 0.5 * (b - a)
@@ -242,8 +242,8 @@ def _run(sums, a, b, kind, coef, kmc, eta_dt):
     if kind == 0.0:
         return sums
     if kind == 1.0:
-        return _accumulate(sums, a, b, 1, 1.0, coef, kmc, eta_dt)
-    return _accumulate(sums, a, b, 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt)
+        return accumulate(sums, a, b, 1, 1.0, coef, kmc, eta_dt)
+    return accumulate(sums, a, b, 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt)
 
 
 NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -355,7 +355,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
 
 
 @inline_kernel
-def _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
+def tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
     """False when max |f_n|^2 + max |f_s|^2 < c^2 on [wl, wr]: f_n^2 + f_s^2 = c^2 has no
     root there. f_n is a quadratic (extremes at the ends or its vertex), f_s is linear."""
     fl = a0 + wl * (a1 + wl * a2)
@@ -402,7 +402,7 @@ def _store_run(res, run, coef, kmc, eta_dt):
 
 
 @inline_kernel
-def _tiny(lo, hi):
+def tiny_piece(lo, hi):
     """Pieces of the window [lo, hi] no longer than this [cm] are left out of the split."""
     return 1e-13 * (hi - lo)
 
@@ -415,11 +415,26 @@ def one_piece(lo, hi, coef, kmc, eta_dt, fp):
     a0, a1, a2, s0, s1 = fp
     xm = 0.5 * (lo + hi)
     fs = s0 + xm * s1
-    code = _classify(a0 + xm * (a1 + xm * a2), fs, kmc[3], kmc[2], False)
+    code = classify(a0 + xm * (a1 + xm * a2), fs, kmc[3], kmc[2], False)
     sums = NO_SUMS
     if code != 0:
-        sums = _accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
+        sums = accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
     return sums, code
+
+
+@inline_kernel
+def one_elastic_run(x1, x2, e0, e1, tiny, fp, c):
+    """True when the bonded window III - I - III is one elastic run: region I = [x1, x2]
+    inside the one III interval [e0, e1], each of the three pieces longer than ``tiny`` [cm],
+    and the bound of |f_n| and |f_s| below c over [e0, e1]. Then no point fails or slips, the
+    tensile limit has no root, and the split would give the pieces II, I, II."""
+    a0, a1, a2, s0, s1 = fp
+    return (
+        x1 - e0 > tiny
+        and e1 - x2 > tiny
+        and x2 - x1 > tiny
+        and not tension_limit_reached(a0, a1, a2, s0, s1, c, e0, e1)
+    )
 
 
 @inline_kernel
@@ -430,9 +445,9 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     same operations in the same order, so the same results to the bit.
     """
     has_i, x1, x2 = region_i
-    a0, a1, a2, s0, s1 = fp
+    a2 = fp[2]
     mu, c = kmc[2], kmc[3]
-    tiny = _tiny(lo, hi)
+    tiny = tiny_piece(lo, hi)
     if n_eff == 0 and c == 0.0 and mu == 0.0:
         # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
         # Mohr-Coulomb lines in _split); the split would find no break-point inside it
@@ -444,21 +459,14 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp)
         return
     if n_eff == 1 and has_i:
-        # the common bonded window III - I - III: region I inside one III interval, and the
-        # bound of |f_n| and |f_s| below c over it. Then no point fails or slips, the tensile
-        # limit has no root, and the split would give the pieces II, I, II: one elastic run
+        # the common bonded window III - I - III (see one_elastic_run)
         e0 = eff[0]
         e1 = eff[1]
-        if (
-            x1 - e0 > tiny
-            and e1 - x2 > tiny
-            and x2 - x1 > tiny
-            and not _tension_limit_reached(a0, a1, a2, s0, s1, c, e0, e1)
-        ):
+        if one_elastic_run(x1, x2, e0, e1, tiny, fp, c):
             widths = _record(reg, e0, x1, 3, 2.0 * tiny, NO_WIDTHS)
             widths = _record(reg, x1, x2, 1, 2.0 * tiny, widths)
             widths = _record(reg, x2, e1, 3, 2.0 * tiny, widths)
-            store_result(res, _accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
+            store_result(res, accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
             return
     _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
 
@@ -487,7 +495,7 @@ def coulomb_roots(sgn, lo, hi, fp, mu):
 
 
 @inline_kernel
-def _sorted4(p, q, r, s):
+def sorted4(p, q, r, s):
     """p, q, r, s in ascending order (a sorting network)."""
     if q < p:
         p, q = q, p
@@ -512,9 +520,9 @@ def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
     mu = kmc[2]
     _, p1, p2 = coulomb_roots(1.0, lo, hi, fp, mu)
     _, q1, q2 = coulomb_roots(-1.0, lo, hi, fp, mu)
-    m1, m2, m3, m4 = _sorted4(p1, p2, q1, q2)
+    m1, m2, m3, m4 = sorted4(p1, p2, q1, q2)
     breaks = (lo, m1, m2, m3, m4, hi)
-    tiny = _tiny(lo, hi)
+    tiny = tiny_piece(lo, hi)
     run = NO_RUN
     for p in range(5):
         a = breaks[p]
@@ -523,7 +531,7 @@ def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
             continue
         xm = 0.5 * (a + b)
         fs = s0 + xm * s1
-        code = _classify(a0 + xm * (a1 + xm * a2), fs, 0.0, mu, False)
+        code = classify(a0 + xm * (a1 + xm * a2), fs, 0.0, mu, False)
         run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
     _store_run(res, run, coef, kmc, eta_dt)
 
@@ -558,7 +566,7 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         # |f_n| and |f_s| on the window shows it has no root there
         wl = max(lo, eff[0])
         wr = min(hi, eff[2 * n_eff - 1])
-        if _tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
+        if tension_limit_reached(a0, a1, a2, s0, s1, c, wl, wr):
             poly[0] = a0 * a0 + s0 * s0 - c * c
             poly[1] = 2.0 * a0 * a1 + 2.0 * s0 * s1
             poly[2] = a1 * a1 + 2.0 * a0 * a2 + s1 * s1
@@ -587,7 +595,7 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             br[q + 1] = br[q]
             q -= 1
         br[q + 1] = v
-    tiny = _tiny(lo, hi)
+    tiny = tiny_piece(lo, hi)
     run = NO_RUN
     for p in range(nb - 1):
         a = br[p]
@@ -596,7 +604,7 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             continue
         xm = 0.5 * (a + b)
         fs = s0 + xm * s1
-        code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, _inside(eff, n_eff, xm))
+        code = classify(a0 + xm * (a1 + xm * a2), fs, c, mu, _inside(eff, n_eff, xm))
         run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
     _store_run(res, run, coef, kmc, eta_dt)
 
@@ -614,7 +622,7 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         x = lo + (k + 0.5) * h
         fn = a0 + x * (a1 + x * a2)
         fs = s0 + x * s1
-        code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
+        code = classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
             sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt, e)
         elif code == 4:  # the cell's springs failed (see _released)

@@ -5,8 +5,8 @@ compiled twice from the same source, serial and parallel (:mod:`cem_core.jit`). 
 written per row into ``fc`` and gathered onto elements afterwards in row order, and the
 tallies are summed per fixed block of rows (:mod:`cem_core.dynamics.scatter`), so the
 serial and parallel builds give identical results bit for bit. Within a block, the
-frictionless cohesionless rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes`
-(the same bits as :func:`pair_row`, four rows at a time).
+common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the same bits as
+:func:`pair_row`, four rows at a time).
 
 ``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad]). A table is the tuple
 (a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
@@ -62,6 +62,7 @@ from cem_core.contact.pair import (
     wall_coefficients,
 )
 from cem_core.dynamics.lanes import (
+    BONDED,
     L_CUR,
     L_FX,
     L_FY,
@@ -76,12 +77,14 @@ from cem_core.dynamics.lanes import (
     L_TJ,
     L_WI,
     L_WSLIP,
+    L_WT,
     LANE_WORK,
     LANES,
     gather_lanes,
     lane,
-    lane_law,
+    lane_window,
     lanes_apply,
+    run_lanes,
 )
 from cem_core.jit import (
     borrow,
@@ -130,8 +133,8 @@ def _store_history(h, spill, coef, out, reg):
 
 @inline_kernel
 def _store_lane(k, q, table, buf):
-    """Lane q's results (:func:`cem_core.dynamics.lanes.lane_law`) into row k, stored as
-    the scalar row stores them: one interval of region I at most, no region II."""
+    """Lane q's results (:mod:`cem_core.dynamics.lanes`) into row k, stored as the scalar
+    row stores them: a new region of one interval at most, no failure."""
     _, _, hist, spill, res, fc = table
     out = res[k]
     sums = (
@@ -145,9 +148,9 @@ def _store_lane(k, q, table, buf):
     hi = lane(buf, L_HI, q)
     n_reg = int(lane(buf, L_NREG, q))
     st = int(lane(buf, L_STATUS, q))
-    store_result(
-        out, sums, (lane(buf, L_WI, q), 0.0, 0.0, lane(buf, L_WSLIP, q), 0.0, n_reg, hi, st)
-    )
+    w_i = lane(buf, L_WI, q)
+    w_t = lane(buf, L_WT, q)
+    store_result(out, sums, (w_i, w_t, 0.0, lane(buf, L_WSLIP, q), 0.0, n_reg, hi, st))
     cur = (
         lane(buf, L_CUR, q),
         lane(buf, L_CUR + 1, q),
@@ -418,14 +421,16 @@ def pair_block(b, table, kin, body, pp, opts, work, parts):
     """Pair rows of block b (ROW_BLOCK rows) with one scratch row ``work``, and the block's
     tallies: parts = (sums (B, 5), status bits (B,), event rows (B,)).
 
-    The rows go LANES at a time: the cohesionless rows that the SIMD lanes serve take their
-    results from :func:`~cem_core.dynamics.lanes.lane_law`, every other row runs
-    :func:`pair_row`. The rows are inlined here: a call per row, passing a dozen arrays, cost
-    about a quarter of the row's time."""
+    The rows go LANES at a time: the rows that the SIMD lanes serve (the table's window,
+    :func:`~cem_core.dynamics.lanes.lane_window`) take their results from the lane law,
+    every other row runs :func:`pair_row`. The rows are inlined here: a call per row,
+    passing a dozen arrays, cost about a quarter of the row's time."""
     table, kin, body, pp, work, parts = borrow((table, kin, body, pp, work, parts))
     _, _, hist, _, res, _ = table
-    dt, n_sample, variant, _, theta_max = opts
-    use_lanes = lanes_apply(n_sample, variant)
+    dt, n_sample, variant, use_c0, theta_max = opts
+    window = lane_window(pp)
+    # Type 3 intersects region III with C0: no bonded row is one interval of III alone
+    use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
     buf = work[_W_LANES:ROW_WORK]
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
     k_end = min(res.shape[0], (b + 1) * ROW_BLOCK)
@@ -433,8 +438,8 @@ def pair_block(b, table, kin, body, pp, opts, work, parts):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if use_lanes:
-            n = gather_lanes(k0, k1, table, kin, body, pp, buf)
-            lane_law(buf, n, dt, theta_max)
+            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window)
+            run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):
             if q < n and int(buf[L_ROW * LANES + q]) == k:

@@ -1,10 +1,12 @@
 """The SIMD lanes of the pair rows against the scalar row, to the bit.
 
-:mod:`cem_core.dynamics.lanes` serves the common frictionless cohesionless row four rows at a
-time; every row it does not serve runs the scalar ``pair_row``. Both must give the same
-history, results and forces to the bit, on rows that the lanes serve and on each kind of row
-they hand back (a large rotation, an axis far from its anchor, b(t - dt) = 0, friction,
-cohesion, a first touch, no contact).
+:mod:`cem_core.dynamics.lanes` serves the common rows of a table's window (frictionless
+cohesionless, bonded, or cohesionless with friction) four rows at a time; every row it does
+not serve runs the scalar ``pair_row``. Both must give the same history, results and forces
+to the bit, on rows that the lanes serve and on each kind of row they hand back (a large
+rotation, an axis far from its anchor, b(t - dt) = 0, a class of another window, a first
+touch, no contact; for bonded lanes: a region III of two intervals, a tensile limit within
+reach, Type 3).
 """
 
 from __future__ import annotations
@@ -16,10 +18,15 @@ from cem_core.contact.layout import (
     H_ALPHA_I0,
     H_BPREV,
     H_FLAGS,
+    H_III,
     H_N0X,
     H_N0Y,
+    H_NIII,
     P_C,
     P_MU,
+    R_WSLIP,
+    R_WT,
+    S_III,
 )
 from cem_core.dynamics import contacts, lanes
 from cem_core.dynamics.system import Simulation
@@ -86,13 +93,16 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         else:
             scalar_rows(table, kin, body, sim.pp, opts, work[0], parts)
         runs.append(table + parts)
+    window = lanes.lane_window(sim.pp)
+    if window == lanes.BONDED and sim.use_c0:
+        return runs[0], runs[1], 0
     served = 0
     buf = np.zeros(lanes.LANE_WORK)
     for k0 in range(0, len(p.a), lanes.LANES):
         k1 = min(k0 + lanes.LANES, len(p.a))
         table = (p.a, p.b, p.hist, p.spill, p.res, p.fc)
-        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf)
-        lanes.lane_law(buf, n, sim.dt, sim.theta_max)
+        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window)
+        lanes.run_lanes(buf, n, sim.dt, sim.theta_max, window)
         served += int(buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n].sum())
     return runs[0], runs[1], served
 
@@ -115,8 +125,9 @@ def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
 
 
 def test_rows_the_lanes_hand_back() -> None:
-    """Rows outside the lanes' series, without a previous width, or with friction or
-    cohesion, go to the scalar row: the same bits, and fewer rows served."""
+    """Rows outside the lanes' series, without a previous width, or with friction go to the
+    scalar row: the same bits, and fewer rows served. (A class with cohesion turns the table
+    to the bonded lanes: test_bonded_rows_the_lanes_hand_back.)"""
     sim = heap(7, 2)
     sim.advance(30)
     h = sim.pairs.hist
@@ -130,8 +141,80 @@ def test_rows_the_lanes_hand_back() -> None:
     h[pick[1::4], H_N0Y] = np.sin(turn) * n0x + np.cos(turn) * n0y
     h[pick[2::4], H_BPREV] = 0.0  # the first step's elastic width
     sim.pp[1, 1, P_MU] = 0.3  # friction between species 1
-    sim.pp[0, 1, P_C] = sim.pp[1, 0, P_C] = 1e4  # cohesion between species 0 and 1
     lane_rows, scalar, served = both(sim)
     assert_same_bits(lane_rows, scalar)
     assert served < served_before - len(pick[0::4]) - len(pick[1::4]) - len(pick[2::4])
     assert served > 0
+
+
+def bonded_heap(seed: int, species: int, cohesion: float) -> Simulation:
+    """The heap with cohesion c [dyn/cm^2] in every pair class, after 30 steps: its contact
+    regions are region III of the next step."""
+    sim = heap(seed, species)
+    sim.pp[..., P_C] = cohesion
+    sim.advance(30)
+    return sim
+
+
+@pytest.mark.parametrize("species", [1, 3])
+def test_bonded_lanes_give_the_scalar_rows_bits(species: int) -> None:
+    sim = bonded_heap(species, species, 1e6)
+    active = int(np.count_nonzero(sim.pairs.hist[:, H_FLAGS]))
+    lane_rows, scalar, served = both(sim)
+    assert active > 1.5 * len(sim.radius)
+    assert np.count_nonzero(lane_rows[4][:, R_WT]) > 0.7 * active  # bonded: II ∩ III
+    # a shaken patch: a contact closing this step has a region I wider than its III, and its
+    # window goes to the scalar split (107 of the 135 rows handed back at seed 1)
+    assert served > 0.6 * active
+    assert_same_bits(lane_rows, scalar)
+
+
+def test_bonded_rows_the_lanes_hand_back() -> None:
+    """Bonded rows whose region III has two intervals or lost its one, whose tensile limit is
+    within reach, or in a frictionless cohesionless class, run the scalar row: the same bits,
+    and fewer rows served; with Type 3's C0 no row takes the lanes."""
+    sim = bonded_heap(11, 2, 1e6)
+    h, spill = sim.pairs.hist, sim.pairs.spill
+    active = np.flatnonzero(h[:, H_FLAGS])
+    _, _, served_before = both(sim)
+    assert served_before > 0.6 * len(active)
+    pick = active[::5]
+    two = pick[0::3]  # region III cut in two: [e0, m] and [m + gap, e1]
+    e0, e1 = h[two, H_III].copy(), h[two, H_III + 1].copy()
+    mid = 0.5 * (e0 + e1)
+    h[two, H_NIII] = 2.0
+    h[two, H_III + 1] = mid
+    spill[two, S_III] = mid + 0.01 * (e1 - e0)
+    spill[two, S_III + 1] = e1
+    h[pick[1::3], H_NIII] = 0.0  # no region III: a new contact region
+    sim.pp[0, 0, P_C] = 0.0  # a cohesionless frictionless class: scalar in a bonded table
+    lane_rows, scalar, served = both(sim)
+    assert_same_bits(lane_rows, scalar)
+    assert served < served_before - len(two) - len(pick[1::3])
+    assert served > 0
+    weak = bonded_heap(11, 1, 1.0)  # c = 1 dyn/cm^2: every row's limit is within reach
+    lane_rows, scalar, served = both(weak)
+    assert_same_bits(lane_rows, scalar)
+    assert served == 0
+    sim.use_c0 = True
+    lane_rows, scalar, _ = both(sim)
+    assert_same_bits(lane_rows, scalar)
+
+
+@pytest.mark.parametrize("species", [1, 3])
+def test_frictional_lanes_give_the_scalar_rows_bits(species: int) -> None:
+    """Cohesionless rows with friction: region I cut at the Mohr-Coulomb lines, its pieces
+    integrated in runs, in lanes; a class without friction runs the scalar row."""
+    sim = heap(20 + species, species)
+    sim.pp[..., P_MU] = 0.5
+    sim.advance(30)
+    active = int(np.count_nonzero(sim.pairs.hist[:, H_FLAGS]))
+    lane_rows, scalar, served = both(sim)
+    assert np.count_nonzero(lane_rows[4][:, R_WSLIP]) > 0.5 * active  # slipping pieces
+    assert served > 0.8 * active
+    assert_same_bits(lane_rows, scalar)
+    if species > 1:  # (with one class, mu = 0 everywhere turns the table frictionless)
+        sim.pp[0, 0, P_MU] = 0.0
+        lane_rows, scalar, served_mixed = both(sim)
+        assert_same_bits(lane_rows, scalar)
+        assert 0 < served_mixed < served
