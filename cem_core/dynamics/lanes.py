@@ -11,16 +11,16 @@ windows:
 
 For those rows the step is arithmetic without a branch that Numba cannot turn into a select,
 so LLVM's loop vectorizer runs it over SIMD lanes (4 doubles with AVX2) when the rows are
-laid out as columns: :func:`lane_law`, :func:`bonded_lane_law` and :func:`frictional_lane_law`
-are those loops, one body compiled for each window. The scalar row was latency-bound, a long
-chain of square roots and divisions that one row at a time cannot overlap. A table's lanes
-serve one window (:func:`lane_window`): bonded when some pair class has cohesion, else
-frictional when some has friction, else frictionless.
+laid out as columns: :func:`lane_law` and :func:`bonded_lane_law` are those loops, one body
+compiled for each window. The scalar row was latency-bound, a long chain of square roots and
+divisions that one row at a time cannot overlap. A table's lanes serve one window
+(:func:`lane_window`): bonded when some pair class has cohesion, else frictionless.
 
-A frictional cohesionless row does not qualify: f_n falls to 0 at both ends of region I, so
+A frictional cohesionless row runs the scalar row: f_n falls to 0 at both ends of region I, so
 any shear there slips, and the window is nearly always cut at the Mohr-Coulomb lines into
-three pieces (law._frictional). It runs the scalar row, as do rows that fail, slip or hold a
-region of several intervals.
+three pieces (law._frictional), integrated in runs. A lane law for it gave the same bits and
+1.5x the step, but its compile more than doubled the cold first step. Rows that fail, slip
+or hold a region of several intervals run the scalar row too.
 
 A block of rows goes through three passes (:func:`cem_core.dynamics.contacts.pair_block`):
 ``gather_lanes`` copies each candidate row's inputs into a lane of ``buf`` (columns of
@@ -41,12 +41,9 @@ import math
 from cem_core.contact.law import (
     NO_SUMS,
     accumulate,
-    classify,
-    coulomb_roots,
     distributed,
     one_elastic_run,
     one_piece,
-    sorted4,
     tiny_piece,
 )
 from cem_core.contact.layout import (
@@ -82,7 +79,7 @@ from cem_core.contact.roots import quadratic_roots
 from cem_core.jit import inline_kernel, kernel, prefetch_write
 
 LANES = 64
-"""Rows per pass [-]: the lanes' N_FIELDS fields fill 24.6 kB, inside the L1 cache."""
+"""Rows per pass [-]: the lanes' N_FIELDS fields fill 24 kB, inside the L1 cache."""
 
 # inputs, written by gather_lanes
 L_ROW = 0  # the row's index in its table
@@ -96,17 +93,16 @@ L_BPREV = 16  # b(t - dt) [cm]
 L_PRM = 17  # 4 fields: kn, ks, zeta_n, zeta_s
 L_C = 21  # cohesion c [dyn/cm^2] (bonded lanes)
 L_E0, L_E1 = 22, 23  # region III, one interval [cm] (bonded lanes)
-L_MU = 24  # friction coefficient mu [-] (frictional lanes)
 # outputs, written by the lane law
-L_CUR = 25  # 5 fields: A0..B1 now
-L_SUMS = 30  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
-L_FX, L_FY, L_TI, L_TJ = 36, 37, 38, 39  # force on i [dyn], torques [dyn cm]
-L_WI, L_WT, L_WSLIP = 40, 41, 42  # |I|, |II ∩ III| and the capped width [cm]
-L_NREG = 43  # intervals in the new region: 0 or 1
-L_LO, L_HI = 44, 45  # the new region [cm]
-L_STATUS = 46  # status bits of the row
-L_OK = 47  # 1 where the lane's result is the row's, 0 where the scalar row must run
-N_FIELDS = 48
+L_CUR = 24  # 5 fields: A0..B1 now
+L_SUMS = 29  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
+L_FX, L_FY, L_TI, L_TJ = 35, 36, 37, 38  # force on i [dyn], torques [dyn cm]
+L_WI, L_WT, L_WSLIP = 39, 40, 41  # |I|, |II ∩ III| and the capped width [cm]
+L_NREG = 42  # intervals in the new region: 0 or 1
+L_LO, L_HI = 43, 44  # the new region [cm]
+L_STATUS = 45  # status bits of the row
+L_OK = 46  # 1 where the lane's result is the row's, 0 where the scalar row must run
+N_FIELDS = 47
 LANE_WORK = N_FIELDS * LANES
 """Floats in a lanes buffer."""
 
@@ -117,35 +113,29 @@ def lanes_apply(n_sample, variant):
     return n_sample == 0 and variant == VARIANT_PAPER
 
 
-FRICTIONLESS, BONDED, FRICTIONAL = 0, 1, 2
+FRICTIONLESS, BONDED = 0, 1
 """The windows that lanes serve: a table's rows take one of them (:func:`lane_window`)."""
 
 
 @inline_kernel
 def lane_window(pp):
-    """The window a table's lanes serve: BONDED when some pair class has cohesion,
-    FRICTIONAL when none has but some has friction, else FRICTIONLESS. Rows of the other
-    classes run the scalar row."""
-    window = FRICTIONLESS
+    """The window a table's lanes serve: BONDED when some pair class has cohesion, else
+    FRICTIONLESS. Rows of the other classes run the scalar row."""
     for a in range(pp.shape[0]):
         for b in range(pp.shape[1]):
             if pp[a, b, P_C] != 0.0:
                 return BONDED
-            if pp[a, b, P_MU] != 0.0:
-                window = FRICTIONAL
-    return window
+    return FRICTIONLESS
 
 
 @inline_kernel
 def _served(h, prm, window):
     """True for a row that the lanes try: active, and of its table's window (bonded rows with
-    one III interval, cohesionless rows with friction, or frictionless cohesionless rows)."""
+    one III interval, or frictionless cohesionless rows)."""
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         return False
     if window == BONDED:
         return prm[P_C] != 0.0 and h[H_NIII] == 1.0
-    if window == FRICTIONAL:
-        return prm[P_C] == 0.0 and prm[P_MU] != 0.0
     return prm[P_C] == 0.0 and prm[P_MU] == 0.0
 
 
@@ -193,8 +183,6 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window):
             buf[L_C * LANES + n] = abs(prm[P_C])
             buf[L_E0 * LANES + n] = h[H_III]
             buf[L_E1 * LANES + n] = h[H_III + 1]
-        elif window == FRICTIONAL:
-            buf[L_MU * LANES + n] = prm[P_MU]
         n += 1
     return n
 
@@ -206,99 +194,15 @@ def lane(buf, f, q):
 
 
 @inline_kernel
-def _frictional_piece(state, a, b, tiny, fp, coef, kmc, eta_dt):
-    """``state`` plus the piece [a, b] of a frictional window, as law._frictional adds it
-    (left out when no longer than ``tiny`` [cm]) with law._add_piece and law._record, but
-    with the new region in registers.
-
-    state = (sums, run start, run end, run kind, |I|, slipping width, intervals of the new
-    region, its start, its last end); a second interval only counts to 2 (the lane is then
-    handed back: law._record would store it).
-    """
-    sums, run_a, run_b, run_kind, w_i, w_slip, n, reg_lo, last = state
-    a0, a1, a2, s0, s1 = fp
-    xm = 0.5 * (a + b)
-    fs = s0 + xm * s1
-    code = classify(a0 + xm * (a1 + xm * a2), fs, 0.0, kmc[2], False)
-    kind = 0.0
-    if code == 1:
-        kind = 1.0
-    elif code == 2:
-        kind = 2.0 if fs >= 0.0 else -2.0
-    take = b - a > tiny
-    ended = accumulate(
-        sums,
-        run_a,
-        run_b,
-        1 if run_kind == 1.0 else 2,
-        1.0 if run_kind > 0.0 else -1.0,
-        coef,
-        kmc,
-        eta_dt,
-    )
-    if take and kind != run_kind:
-        if run_kind != 0.0:
-            sums = ended
-        run_kind = kind
-        run_a = a
-    if take:
-        run_b = b
-    if take and code != 0:
-        length = b - a
-        w_i += length
-        if code == 2:
-            w_slip += length
-        if n == 0:
-            reg_lo = a
-            n = 1
-        elif not a <= last + 2.0 * tiny:
-            n = 2
-        last = b
-    return sums, run_a, run_b, run_kind, w_i, w_slip, n, reg_lo, last
-
-
-@inline_kernel
-def _frictional_window(lo, hi, fp, coef, kmc, eta_dt):
-    """(sums, |I|, slipping width, intervals, region start, region end) of law._frictional:
-    region I = [lo, hi] split where |f_s| = mu f_n, its pieces classified and integrated in
-    runs, in the same order."""
-    mu = kmc[2]
-    _, p1, p2 = coulomb_roots(1.0, lo, hi, fp, mu)
-    _, q1, q2 = coulomb_roots(-1.0, lo, hi, fp, mu)
-    m1, m2, m3, m4 = sorted4(p1, p2, q1, q2)
-    tiny = tiny_piece(lo, hi)
-    state = (NO_SUMS, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0)
-    state = _frictional_piece(state, lo, m1, tiny, fp, coef, kmc, eta_dt)
-    state = _frictional_piece(state, m1, m2, tiny, fp, coef, kmc, eta_dt)
-    state = _frictional_piece(state, m2, m3, tiny, fp, coef, kmc, eta_dt)
-    state = _frictional_piece(state, m3, m4, tiny, fp, coef, kmc, eta_dt)
-    state = _frictional_piece(state, m4, hi, tiny, fp, coef, kmc, eta_dt)
-    sums, run_a, run_b, run_kind, w_i, w_slip, n, reg_lo, last = state
-    ended = accumulate(
-        sums,
-        run_a,
-        run_b,
-        1 if run_kind == 1.0 else 2,
-        1.0 if run_kind > 0.0 else -1.0,
-        coef,
-        kmc,
-        eta_dt,
-    )
-    if run_kind != 0.0:
-        sums = ended
-    return sums, w_i, w_slip, n, reg_lo, last
-
-
-@inline_kernel
 def _lane_law(buf, n, dt, theta_max, window):
     """The pair row of lanes 0 <= q < n (see the module docstring), without branches.
 
     Each lane computes what :func:`~cem_core.dynamics.contacts.pair_row` computes for an
-    active row of the window (FRICTIONLESS, BONDED, FRICTIONAL), in the same order: one
-    piece of region I; the window III - I - III of one elastic run
-    (:func:`cem_core.contact.law.one_elastic_run`); region I cut at the Mohr-Coulomb lines.
-    L_OK says whether the row is one the lanes serve: d > 0, the axis turn and both
-    rotations inside their series, b(t - dt) > 0, and the window's own condition.
+    active row of the window (FRICTIONLESS, BONDED), in the same order: one piece of
+    region I, or the window III - I - III of one elastic run
+    (:func:`cem_core.contact.law.one_elastic_run`). L_OK says whether the row is one the
+    lanes serve: d > 0, the axis turn and both rotations inside their series, b(t - dt) > 0,
+    and the window's own condition.
     """
     for q in range(n):
         dx = lane(buf, L_DX, q)
@@ -355,22 +259,6 @@ def _lane_law(buf, n, dt, theta_max, window):
             w_i = 0.0 + (x2 - x1)
             w_slip = 0.0
             n_reg = 1.0
-        elif window == FRICTIONAL:
-            mu = lane(buf, L_MU, q)
-            sums, w_i, w_slip, n_piece, lo, hi = _frictional_window(
-                x1, x2, fp, coef, (kn, ks, mu, 0.0), eta_dt
-            )
-            w_t = 0.0
-            n_reg = 1.0 * n_piece
-            empty = not (has_i and x2 > x1)
-            # law._exact takes law._split for mu a2 = 0; a region of two intervals is stored
-            # by law._record
-            run_ok = empty or (mu * a2 != 0.0 and n_piece <= 1)
-            if empty:
-                sums = NO_SUMS
-                w_i = 0.0
-                w_slip = 0.0
-                n_reg = 0.0
         else:
             lo = x1
             hi = x2
@@ -448,18 +336,10 @@ def bonded_lane_law(buf, n, dt, theta_max):
     _lane_law(buf, n, dt, theta_max, BONDED)
 
 
-@kernel
-def frictional_lane_law(buf, n, dt, theta_max):
-    """Frictional cohesionless lanes 0 <= q < n (:func:`_lane_law`)."""
-    _lane_law(buf, n, dt, theta_max, FRICTIONAL)
-
-
 @inline_kernel
 def run_lanes(buf, n, dt, theta_max, window):
     """The lane law of ``window`` over lanes 0 <= q < n."""
     if window == BONDED:
         bonded_lane_law(buf, n, dt, theta_max)
-    elif window == FRICTIONAL:
-        frictional_lane_law(buf, n, dt, theta_max)
     else:
         lane_law(buf, n, dt, theta_max)

@@ -1,12 +1,11 @@
 """The SIMD lanes of the pair rows against the scalar row, to the bit.
 
 :mod:`cem_core.dynamics.lanes` serves the common rows of a table's window (frictionless
-cohesionless, bonded, or cohesionless with friction) four rows at a time; every row it does
-not serve runs the scalar ``pair_row``. Both must give the same history, results and forces
-to the bit, on rows that the lanes serve and on each kind of row they hand back (a large
-rotation, an axis far from its anchor, b(t - dt) = 0, a class of another window, a first
-touch, no contact; for bonded lanes: a region III of two intervals, a tensile limit within
-reach, Type 3).
+cohesionless, or bonded) four rows at a time; every row it does not serve runs the scalar
+``pair_row``. Both must give the same history, results and forces to the bit, on rows that
+the lanes serve and on each kind of row they hand back (a large rotation, an axis far from
+its anchor, b(t - dt) = 0, friction, a class of another window, a first touch, no contact;
+for bonded lanes: a region III of two intervals, a tensile limit within reach, Type 3).
 """
 
 from __future__ import annotations
@@ -24,7 +23,6 @@ from cem_core.contact.layout import (
     H_NIII,
     P_C,
     P_MU,
-    R_WSLIP,
     R_WT,
     S_III,
 )
@@ -199,22 +197,3 @@ def test_bonded_rows_the_lanes_hand_back() -> None:
     sim.use_c0 = True
     lane_rows, scalar, _ = both(sim)
     assert_same_bits(lane_rows, scalar)
-
-
-@pytest.mark.parametrize("species", [1, 3])
-def test_frictional_lanes_give_the_scalar_rows_bits(species: int) -> None:
-    """Cohesionless rows with friction: region I cut at the Mohr-Coulomb lines, its pieces
-    integrated in runs, in lanes; a class without friction runs the scalar row."""
-    sim = heap(20 + species, species)
-    sim.pp[..., P_MU] = 0.5
-    sim.advance(30)
-    active = int(np.count_nonzero(sim.pairs.hist[:, H_FLAGS]))
-    lane_rows, scalar, served = both(sim)
-    assert np.count_nonzero(lane_rows[4][:, R_WSLIP]) > 0.5 * active  # slipping pieces
-    assert served > 0.8 * active
-    assert_same_bits(lane_rows, scalar)
-    if species > 1:  # (with one class, mu = 0 everywhere turns the table frictionless)
-        sim.pp[0, 0, P_MU] = 0.0
-        lane_rows, scalar, served_mixed = both(sim)
-        assert_same_bits(lane_rows, scalar)
-        assert 0 < served_mixed < served
