@@ -82,6 +82,7 @@ from cem_core.dynamics.lanes import (
     LANES,
     gather_lanes,
     lane,
+    lane5,
     lane_window,
     lanes_apply,
     run_lanes,
@@ -137,28 +138,14 @@ def _store_lane(k, q, table, buf):
     row stores them: a new region of one interval at most, no failure."""
     _, _, hist, spill, res, fc = table
     out = res[k]
-    sums = (
-        lane(buf, L_SUMS, q),
-        lane(buf, L_SUMS + 1, q),
-        lane(buf, L_SUMS + 2, q),
-        lane(buf, L_SUMS + 3, q),
-        lane(buf, L_SUMS + 4, q),
-        lane(buf, L_SUMS + 5, q),
-    )
+    sums = (*lane5(buf, L_SUMS, q), lane(buf, L_SUMS + 5, q))
     hi = lane(buf, L_HI, q)
     n_reg = int(lane(buf, L_NREG, q))
     st = int(lane(buf, L_STATUS, q))
     w_i = lane(buf, L_WI, q)
     w_t = lane(buf, L_WT, q)
     store_result(out, sums, (w_i, w_t, 0.0, lane(buf, L_WSLIP, q), 0.0, n_reg, hi, st))
-    cur = (
-        lane(buf, L_CUR, q),
-        lane(buf, L_CUR + 1, q),
-        lane(buf, L_CUR + 2, q),
-        lane(buf, L_CUR + 3, q),
-        lane(buf, L_CUR + 4, q),
-    )
-    _store_history(hist[k], spill[k], cur, out, (lane(buf, L_LO, q), hi))
+    _store_history(hist[k], spill[k], lane5(buf, L_CUR, q), out, (lane(buf, L_LO, q), hi))
     fc[k, C_FX] = lane(buf, L_FX, q)
     fc[k, C_FY] = lane(buf, L_FY, q)
     fc[k, C_TI] = lane(buf, L_TI, q)

@@ -194,6 +194,19 @@ def lane(buf, f, q):
 
 
 @inline_kernel
+def lane5(buf, f, q):
+    """Fields f..f+4 of lane q: a polynomial's five coefficients (L_PREV, L_CUR) or the
+    first five sums."""
+    return (
+        lane(buf, f, q),
+        lane(buf, f + 1, q),
+        lane(buf, f + 2, q),
+        lane(buf, f + 3, q),
+        lane(buf, f + 4, q),
+    )
+
+
+@inline_kernel
 def _lane_law(buf, n, dt, theta_max, window):
     """The pair row of lanes 0 <= q < n (see the module docstring), without branches.
 
@@ -225,18 +238,7 @@ def _lane_law(buf, n, dt, theta_max, window):
         cur, ri_p, rj_p = pair_polynomials(
             delta, sin_series(theta_i), sin_series(theta_j), r_i, r_j
         )
-        coef = (
-            cur[0],
-            cur[1],
-            cur[2],
-            cur[3],
-            cur[4],
-            lane(buf, L_PREV, q),
-            lane(buf, L_PREV + 1, q),
-            lane(buf, L_PREV + 2, q),
-            lane(buf, L_PREV + 3, q),
-            lane(buf, L_PREV + 4, q),
-        )
+        coef = cur + lane5(buf, L_PREV, q)
         kn = lane(buf, L_PRM, q)
         ks = lane(buf, L_PRM + 1, q)
         prm = (kn, ks, lane(buf, L_PRM + 2, q), lane(buf, L_PRM + 3, q), 0.0, 0.0)
