@@ -140,7 +140,7 @@ def _inside(iv, n, x):
 
 
 @inline_kernel
-def _classify(fn, fs, c, mu, in_iii):
+def classify(fn, fs, c, mu, in_iii):
     """Region code of a point: 1 compressive (I), 2 capped I, 3 bonded II∩III, 4 broken, 0 none."""
     if fn >= 0.0:
         if abs(fs) > c + mu * fn:
@@ -415,7 +415,7 @@ def one_piece(lo, hi, coef, kmc, eta_dt, fp):
     a0, a1, a2, s0, s1 = fp
     xm = 0.5 * (lo + hi)
     fs = s0 + xm * s1
-    code = _classify(a0 + xm * (a1 + xm * a2), fs, kmc[3], kmc[2], False)
+    code = classify(a0 + xm * (a1 + xm * a2), fs, kmc[3], kmc[2], False)
     sums = NO_SUMS
     if code != 0:
         sums = accumulate(NO_SUMS, lo, hi, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt)
@@ -495,7 +495,7 @@ def coulomb_roots(sgn, lo, hi, fp, mu):
 
 
 @inline_kernel
-def _sorted4(p, q, r, s):
+def sorted4(p, q, r, s):
     """p, q, r, s in ascending order (a sorting network)."""
     if q < p:
         p, q = q, p
@@ -520,7 +520,7 @@ def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
     mu = kmc[2]
     _, p1, p2 = coulomb_roots(1.0, lo, hi, fp, mu)
     _, q1, q2 = coulomb_roots(-1.0, lo, hi, fp, mu)
-    m1, m2, m3, m4 = _sorted4(p1, p2, q1, q2)
+    m1, m2, m3, m4 = sorted4(p1, p2, q1, q2)
     breaks = (lo, m1, m2, m3, m4, hi)
     tiny = tiny_piece(lo, hi)
     run = NO_RUN
@@ -531,7 +531,7 @@ def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
             continue
         xm = 0.5 * (a + b)
         fs = s0 + xm * s1
-        code = _classify(a0 + xm * (a1 + xm * a2), fs, 0.0, mu, False)
+        code = classify(a0 + xm * (a1 + xm * a2), fs, 0.0, mu, False)
         run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
     _store_run(res, run, coef, kmc, eta_dt)
 
@@ -604,7 +604,7 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             continue
         xm = 0.5 * (a + b)
         fs = s0 + xm * s1
-        code = _classify(a0 + xm * (a1 + xm * a2), fs, c, mu, _inside(eff, n_eff, xm))
+        code = classify(a0 + xm * (a1 + xm * a2), fs, c, mu, _inside(eff, n_eff, xm))
         run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
     _store_run(res, run, coef, kmc, eta_dt)
 
@@ -622,7 +622,7 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         x = lo + (k + 0.5) * h
         fn = a0 + x * (a1 + x * a2)
         fs = s0 + x * s1
-        code = _classify(fn, fs, c, mu, _inside(eff, n_eff, x))
+        code = classify(fn, fs, c, mu, _inside(eff, n_eff, x))
         if code == 1 or code == 2 or code == 3:
             sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt, e)
         elif code == 4:  # the cell's springs failed (see _released)

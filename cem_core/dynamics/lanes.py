@@ -13,14 +13,20 @@ For those rows the step is arithmetic without a branch that Numba cannot turn in
 so LLVM's loop vectorizer runs it over SIMD lanes (4 doubles with AVX2) when the rows are
 laid out as columns: :func:`lane_law` and :func:`bonded_lane_law` are those loops, one body
 compiled for each window. The scalar row was latency-bound, a long chain of square roots and
-divisions that one row at a time cannot overlap. A table's lanes serve one window
-(:func:`lane_window`): bonded when some pair class has cohesion, else frictionless.
+divisions that one row at a time cannot overlap.
 
-A frictional cohesionless row runs the scalar row: f_n falls to 0 at both ends of region I, so
-any shear there slips, and the window is nearly always cut at the Mohr-Coulomb lines into
-three pieces (law._frictional), integrated in runs. A lane law for it gave the same bits and
-1.5x the step, but its compile more than doubled the cold first step. Rows that fail, slip
-or hold a region of several intervals run the scalar row too.
+A cohesionless row with friction has a third window: f_n falls to 0 at both ends of region I,
+so any shear there slips, and region I is nearly always cut at the Mohr-Coulomb lines into
+pieces (law._frictional) that are integrated in runs: slip, stick, slip.
+:func:`frictional_lane_law` keeps the runs in registers. It is a body of its own, sharing
+only the steps before region I (:func:`_lane_head`) and after the sums (:func:`_lane_forces`):
+Numba types and lowers every branch of an inlined body, taken or not, so a window's code in
+the other windows' body made each of their kernels compile it too (the cold first step went
+from 240 to 557 s).
+
+A table's lanes serve one window (:func:`lane_window`): bonded when some pair class has
+cohesion, else frictional when some has friction, else frictionless. Rows of the other
+windows run the scalar row, as do rows that fail or hold a region of several intervals.
 
 A block of rows goes through three passes (:func:`cem_core.dynamics.contacts.pair_block`):
 ``gather_lanes`` copies each candidate row's inputs into a lane of ``buf`` (columns of
@@ -41,9 +47,12 @@ import math
 from cem_core.contact.law import (
     NO_SUMS,
     accumulate,
+    classify,
+    coulomb_roots,
     distributed,
     one_elastic_run,
     one_piece,
+    sorted4,
     tiny_piece,
 )
 from cem_core.contact.layout import (
@@ -79,7 +88,7 @@ from cem_core.contact.roots import quadratic_roots
 from cem_core.jit import inline_kernel, kernel, prefetch_write
 
 LANES = 64
-"""Rows per pass [-]: the lanes' N_FIELDS fields fill 24 kB, inside the L1 cache."""
+"""Rows per pass [-]: the lanes' N_FIELDS fields fill 24.6 kB, inside the L1 cache."""
 
 # inputs, written by gather_lanes
 L_ROW = 0  # the row's index in its table
@@ -93,16 +102,17 @@ L_BPREV = 16  # b(t - dt) [cm]
 L_PRM = 17  # 4 fields: kn, ks, zeta_n, zeta_s
 L_C = 21  # cohesion c [dyn/cm^2] (bonded lanes)
 L_E0, L_E1 = 22, 23  # region III, one interval [cm] (bonded lanes)
+L_MU = 24  # friction coefficient mu [-] (frictional lanes)
 # outputs, written by the lane law
-L_CUR = 24  # 5 fields: A0..B1 now
-L_SUMS = 29  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
-L_FX, L_FY, L_TI, L_TJ = 35, 36, 37, 38  # force on i [dyn], torques [dyn cm]
-L_WI, L_WT, L_WSLIP = 39, 40, 41  # |I|, |II ∩ III| and the capped width [cm]
-L_NREG = 42  # intervals in the new region: 0 or 1
-L_LO, L_HI = 43, 44  # the new region [cm]
-L_STATUS = 45  # status bits of the row
-L_OK = 46  # 1 where the lane's result is the row's, 0 where the scalar row must run
-N_FIELDS = 47
+L_CUR = 25  # 5 fields: A0..B1 now
+L_SUMS = 30  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
+L_FX, L_FY, L_TI, L_TJ = 36, 37, 38, 39  # force on i [dyn], torques [dyn cm]
+L_WI, L_WT, L_WSLIP = 40, 41, 42  # |I|, |II ∩ III| and the capped width [cm]
+L_NREG = 43  # intervals in the new region: 0 or 1
+L_LO, L_HI = 44, 45  # the new region [cm]
+L_STATUS = 46  # status bits of the row
+L_OK = 47  # 1 where the lane's result is the row's, 0 where the scalar row must run
+N_FIELDS = 48
 LANE_WORK = N_FIELDS * LANES
 """Floats in a lanes buffer."""
 
@@ -113,29 +123,35 @@ def lanes_apply(n_sample, variant):
     return n_sample == 0 and variant == VARIANT_PAPER
 
 
-FRICTIONLESS, BONDED = 0, 1
+FRICTIONLESS, BONDED, FRICTIONAL = 0, 1, 2
 """The windows that lanes serve: a table's rows take one of them (:func:`lane_window`)."""
 
 
 @inline_kernel
 def lane_window(pp):
     """The window a table's lanes serve: BONDED when some pair class has cohesion, else
-    FRICTIONLESS. Rows of the other classes run the scalar row."""
+    FRICTIONAL when some has friction, else FRICTIONLESS. Rows of the other classes run the
+    scalar row."""
+    window = FRICTIONLESS
     for a in range(pp.shape[0]):
         for b in range(pp.shape[1]):
             if pp[a, b, P_C] != 0.0:
                 return BONDED
-    return FRICTIONLESS
+            if pp[a, b, P_MU] != 0.0:
+                window = FRICTIONAL
+    return window
 
 
 @inline_kernel
 def _served(h, prm, window):
     """True for a row that the lanes try: active, and of its table's window (bonded rows with
-    one III interval, or frictionless cohesionless rows)."""
+    one III interval, cohesionless rows with friction, or frictionless cohesionless rows)."""
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         return False
     if window == BONDED:
         return prm[P_C] != 0.0 and h[H_NIII] == 1.0
+    if window == FRICTIONAL:
+        return prm[P_C] == 0.0 and prm[P_MU] != 0.0
     return prm[P_C] == 0.0 and prm[P_MU] == 0.0
 
 
@@ -183,6 +199,8 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window):
             buf[L_C * LANES + n] = abs(prm[P_C])
             buf[L_E0 * LANES + n] = h[H_III]
             buf[L_E1 * LANES + n] = h[H_III + 1]
+        elif window == FRICTIONAL:
+            buf[L_MU * LANES + n] = prm[P_MU]
         n += 1
     return n
 
@@ -207,46 +225,120 @@ def lane5(buf, f, q):
 
 
 @inline_kernel
+def _lane_head(buf, q, dt):
+    """Lane q up to region I, as pair_row and law.evaluate compute it: the geometry, the
+    rotations, u now and at t - dt, the distributed forces and the roots of f_n.
+
+    Returns (d, R, delta, en, checks, theta, cur, rp, coef, kn, ks, fp, eta_dt, region_i)
+    with en = (enx, eny), checks = (whether the axis turn is inside its series, b(t - dt)),
+    theta = (theta_i, theta_j), rp = (r_i', r_j') and region_i = (has_i, x1, x2).
+    """
+    dx = lane(buf, L_DX, q)
+    dy = lane(buf, L_DY, q)
+    r_i = lane(buf, L_RI, q)
+    r_j = lane(buf, L_RJ, q)
+    d = math.sqrt(dx * dx + dy * dy)
+    R = r_i + r_j
+    delta = R - d
+    inv_d = 1.0 / d
+    enx = dx * inv_d
+    eny = dy * inv_d
+    n0x = lane(buf, L_N0X, q)
+    n0y = lane(buf, L_N0Y, q)
+    y = n0x * eny - n0y * enx
+    axis_ok = n0x * enx + n0y * eny > 0.0 and abs(y) <= AXIS_SERIES_MAX
+    phi = lane(buf, L_PHI, q) + asin_series(y)
+    theta_i = lane(buf, L_AI, q) - phi
+    theta_j = lane(buf, L_AJ, q) - phi
+    cur, ri_p, rj_p = pair_polynomials(delta, sin_series(theta_i), sin_series(theta_j), r_i, r_j)
+    coef = cur + lane5(buf, L_PREV, q)
+    kn = lane(buf, L_PRM, q)
+    ks = lane(buf, L_PRM + 1, q)
+    prm = (kn, ks, lane(buf, L_PRM + 2, q), lane(buf, L_PRM + 3, q), 0.0, 0.0)
+    b_prev = lane(buf, L_BPREV, q)
+    fp, eta_dt = distributed(coef, prm, lane(buf, L_MM, q), dt, b_prev)
+    a2 = fp[2]
+    root_ok, x1, x2 = quadratic_roots(fp[0], fp[1], a2)
+    has_i = root_ok and a2 != 0.0
+    return (
+        d,
+        R,
+        delta,
+        (enx, eny),
+        (axis_ok, b_prev),
+        (theta_i, theta_j),
+        cur,
+        (ri_p, rj_p),
+        coef,
+        kn,
+        ks,
+        fp,
+        eta_dt,
+        (has_i, x1, x2),
+    )
+
+
+@inline_kernel
+def _lane_forces(buf, q, theta_max, head, sums):
+    """Lane q's force on i [dyn], torques [dyn cm] and status bits from ``head``
+    (:func:`_lane_head`) and its window's sums (as law.NO_SUMS), and whether the row is one
+    the lanes serve as far as its geometry goes: d > 0, the axis turn and both rotations
+    inside their series, b(t - dt) > 0.
+
+    Returns (fx, fy, t_i, t_j, status bits, ok). The caller stores the results into ``buf``
+    in its own body: LLVM did not vectorize the loop with those stores in an inlined
+    function.
+    """
+    d, R, delta, en, checks, theta, _, rp, _, _, _, _, _, _ = head
+    enx, eny = en
+    axis_ok, b_prev = checks
+    theta_i, theta_j = theta
+    r_i = lane(buf, L_RI, q)
+    r_j = lane(buf, L_RJ, q)
+    f_n, f_s, t_i, t_j = resultants(
+        sums[0],
+        sums[2],
+        sums[1],
+        sums[3],
+        theta_i,
+        theta_j,
+        rp[0],
+        rp[1],
+        r_j / R,
+        r_i / R,
+        d,
+        VARIANT_PAPER,
+    )
+    fx = -f_n * enx - f_s * eny
+    fy = -f_n * eny + f_s * enx
+    st = limit_status(theta_i, theta_j, theta_max, delta, min(r_i, r_j), fx, fy, t_i + t_j)
+    # last, as in the scalar row: before the law, LLVM threaded the law's own test of
+    # b(t - dt) through this one and no longer vectorized the loop
+    ok = (
+        d > 0.0
+        and axis_ok
+        and abs(theta_i) <= SERIES_MAX
+        and abs(theta_j) <= SERIES_MAX
+        and b_prev > 0.0
+    )
+    return fx, fy, t_i, t_j, st, ok
+
+
+@inline_kernel
 def _lane_law(buf, n, dt, theta_max, window):
-    """The pair row of lanes 0 <= q < n (see the module docstring), without branches.
+    """The pair row of lanes 0 <= q < n (see the module docstring), without branches, for
+    the windows FRICTIONLESS and BONDED.
 
     Each lane computes what :func:`~cem_core.dynamics.contacts.pair_row` computes for an
-    active row of the window (FRICTIONLESS, BONDED), in the same order: one piece of
-    region I, or the window III - I - III of one elastic run
-    (:func:`cem_core.contact.law.one_elastic_run`). L_OK says whether the row is one the
-    lanes serve: d > 0, the axis turn and both rotations inside their series, b(t - dt) > 0,
-    and the window's own condition.
+    active row of the window, in the same order: one piece of region I, or the window
+    III - I - III of one elastic run (:func:`cem_core.contact.law.one_elastic_run`). L_OK
+    says whether the row is one the lanes serve (:func:`_lane_head`, and the window's own
+    condition).
     """
     for q in range(n):
-        dx = lane(buf, L_DX, q)
-        dy = lane(buf, L_DY, q)
-        r_i = lane(buf, L_RI, q)
-        r_j = lane(buf, L_RJ, q)
-        d = math.sqrt(dx * dx + dy * dy)
-        R = r_i + r_j
-        delta = R - d
-        inv_d = 1.0 / d
-        enx = dx * inv_d
-        eny = dy * inv_d
-        n0x = lane(buf, L_N0X, q)
-        n0y = lane(buf, L_N0Y, q)
-        y = n0x * eny - n0y * enx
-        axis_ok = n0x * enx + n0y * eny > 0.0 and abs(y) <= AXIS_SERIES_MAX
-        phi = lane(buf, L_PHI, q) + asin_series(y)
-        theta_i = lane(buf, L_AI, q) - phi
-        theta_j = lane(buf, L_AJ, q) - phi
-        cur, ri_p, rj_p = pair_polynomials(
-            delta, sin_series(theta_i), sin_series(theta_j), r_i, r_j
-        )
-        coef = cur + lane5(buf, L_PREV, q)
-        kn = lane(buf, L_PRM, q)
-        ks = lane(buf, L_PRM + 1, q)
-        prm = (kn, ks, lane(buf, L_PRM + 2, q), lane(buf, L_PRM + 3, q), 0.0, 0.0)
-        b_prev = lane(buf, L_BPREV, q)
-        fp, eta_dt = distributed(coef, prm, lane(buf, L_MM, q), dt, b_prev)
-        a2 = fp[2]
-        root_ok, x1, x2 = quadratic_roots(fp[0], fp[1], a2)
-        has_i = root_ok and a2 != 0.0
+        head = _lane_head(buf, q, dt)
+        coef, kn, ks, fp, eta_dt, region_i = head[8:]
+        has_i, x1, x2 = region_i
         if window == BONDED:
             # the window hull(I, III) of law.evaluate, and its one elastic run over III
             e0 = lane(buf, L_E0, q)
@@ -274,33 +366,10 @@ def _lane_law(buf, n, dt, theta_max, window):
             w_i = 0.0 + (hi - lo) if code != 0 else 0.0
             w_slip = 0.0 + (hi - lo) if code == 2 else 0.0
             n_reg = 1.0 if code != 0 else 0.0
-        f_n, f_s, t_i, t_j = resultants(
-            sums[0],
-            sums[2],
-            sums[1],
-            sums[3],
-            theta_i,
-            theta_j,
-            ri_p,
-            rj_p,
-            r_j / R,
-            r_i / R,
-            d,
-            VARIANT_PAPER,
-        )
-        fx = -f_n * enx - f_s * eny
-        fy = -f_n * eny + f_s * enx
-        st = limit_status(theta_i, theta_j, theta_max, delta, min(r_i, r_j), fx, fy, t_i + t_j)
-        ok = (
-            d > 0.0
-            and axis_ok
-            and abs(theta_i) <= SERIES_MAX
-            and abs(theta_j) <= SERIES_MAX
-            and b_prev > 0.0
-            and run_ok
-        )
-        # written out: a tuple indexed by a loop variable goes through memory, and LLVM then
-        # gives up on vectorizing the loop
+        fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
+        cur = head[6]
+        # written out, here: a tuple indexed by a loop variable goes through memory, and
+        # stores in an inlined function kept LLVM from vectorizing the loop as well
         buf[L_CUR * LANES + q] = cur[0]
         buf[(L_CUR + 1) * LANES + q] = cur[1]
         buf[(L_CUR + 2) * LANES + q] = cur[2]
@@ -323,7 +392,143 @@ def _lane_law(buf, n, dt, theta_max, window):
         buf[L_LO * LANES + q] = lo
         buf[L_HI * LANES + q] = hi
         buf[L_STATUS * LANES + q] = st
-        buf[L_OK * LANES + q] = 1.0 if ok else 0.0
+        buf[L_OK * LANES + q] = 1.0 if ok and run_ok else 0.0
+
+
+RUN_SLOTS = 3
+"""Runs of a frictional window that a lane integrates [-]: slip, stick, slip. f_s is linear
+and mu f_n concave on region I, so a stick run is never cut in two; a window of more runs is
+handed back to the scalar row."""
+
+
+@inline_kernel
+def _frictional_piece(state, a, b, tiny, fp, mu):
+    """``state`` plus the piece [a, b] of a frictional window, as law._frictional adds it
+    (left out when no longer than ``tiny`` [cm]): law._add_piece's runs and law._record's
+    widths, in registers.
+
+    state = (runs, the last run's slot, |I|, capped width, intervals of the new region, its
+    start, its last end); runs = RUN_SLOTS (start, end, kind) triples. A run beyond the slots
+    puts the slot at RUN_SLOTS, a second interval the count at 2: the lane is handed back.
+    """
+    runs, slot, w_i, w_slip, n, reg_lo, last = state
+    a0, a1, a2, s0, s1 = fp
+    xm = 0.5 * (a + b)
+    fs = s0 + xm * s1
+    code = classify(a0 + xm * (a1 + xm * a2), fs, 0.0, mu, False)
+    kind = 0.0
+    if code == 1:
+        kind = 1.0
+    elif code == 2:
+        kind = 2.0 if fs >= 0.0 else -2.0
+    take = b - a > tiny
+    (a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2) = runs
+    # one select per register (& does not short-circuit): a chain of ifs on ``slot``
+    # becomes a switch, which the loop vectorizer cannot turn into selects
+    current = k_2
+    current = k_1 if slot == 1 else current
+    current = k_0 if slot == 0 else current
+    new = take & ((slot < 0) | (kind != current))
+    slot = min(slot + 1, RUN_SLOTS) if new else slot
+    a_0 = a if new & (slot == 0) else a_0
+    a_1 = a if new & (slot == 1) else a_1
+    a_2 = a if new & (slot == 2) else a_2
+    k_0 = kind if new & (slot == 0) else k_0
+    k_1 = kind if new & (slot == 1) else k_1
+    k_2 = kind if new & (slot == 2) else k_2
+    b_0 = b if take & (slot == 0) else b_0
+    b_1 = b if take & (slot == 1) else b_1
+    b_2 = b if take & (slot == 2) else b_2
+    if take and code != 0:
+        length = b - a
+        w_i += length
+        if code == 2:
+            w_slip += length
+        if n == 0:
+            reg_lo = a
+            n = 1
+        elif not a <= last + 2.0 * tiny:
+            n = 2
+        last = b
+    return ((a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2)), slot, w_i, w_slip, n, reg_lo, last
+
+
+@inline_kernel
+def _run_sums(sums, run, coef, kmc, eta_dt):
+    """``sums`` plus the run = (start, end, kind) as law._run integrates it (kind 0: none)."""
+    a, b, kind = run
+    ended = accumulate(
+        sums, a, b, 1 if kind == 1.0 else 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt
+    )
+    return ended if kind != 0.0 else sums
+
+
+@kernel
+def frictional_lane_law(buf, n, dt, theta_max):
+    """Frictional cohesionless lanes 0 <= q < n (see the module docstring), without branches.
+
+    Each lane computes what law._frictional computes for an active row: region I = [x1, x2]
+    split where |f_s| = mu f_n, its pieces classified and integrated in runs, in the same
+    order. L_OK also needs mu a2 != 0 (law._exact takes the split otherwise), a new region of
+    one interval, and runs that fit the slots; an empty region I is served (no sums).
+    """
+    for q in range(n):
+        head = _lane_head(buf, q, dt)
+        coef, kn, ks, fp, eta_dt, region_i = head[8:]
+        has_i, x1, x2 = region_i
+        mu = lane(buf, L_MU, q)
+        _, p1, p2 = coulomb_roots(1.0, x1, x2, fp, mu)
+        _, q1, q2 = coulomb_roots(-1.0, x1, x2, fp, mu)
+        m1, m2, m3, m4 = sorted4(p1, p2, q1, q2)
+        tiny = tiny_piece(x1, x2)
+        empty = (0.0, 0.0, 0.0)
+        state = ((empty, empty, empty), -1, 0.0, 0.0, 0, 0.0, 0.0)
+        state = _frictional_piece(state, x1, m1, tiny, fp, mu)
+        state = _frictional_piece(state, m1, m2, tiny, fp, mu)
+        state = _frictional_piece(state, m2, m3, tiny, fp, mu)
+        state = _frictional_piece(state, m3, m4, tiny, fp, mu)
+        state = _frictional_piece(state, m4, x2, tiny, fp, mu)
+        runs, slot, w_i, w_slip, n_piece, lo, hi = state
+        kmc = (kn, ks, mu, 0.0)
+        sums = _run_sums(NO_SUMS, runs[0], coef, kmc, eta_dt)
+        sums = _run_sums(sums, runs[1], coef, kmc, eta_dt)
+        sums = _run_sums(sums, runs[2], coef, kmc, eta_dt)
+        n_reg = 1.0 * n_piece
+        none = not (has_i and x2 > x1)
+        run_ok = none or (mu * fp[2] != 0.0 and n_piece <= 1 and slot < RUN_SLOTS)
+        if none:
+            sums = NO_SUMS
+            w_i = 0.0
+            w_slip = 0.0
+            n_reg = 0.0
+        w_t = 0.0
+        fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
+        cur = head[6]
+        # written out, here: a tuple indexed by a loop variable goes through memory, and
+        # stores in an inlined function kept LLVM from vectorizing the loop as well
+        buf[L_CUR * LANES + q] = cur[0]
+        buf[(L_CUR + 1) * LANES + q] = cur[1]
+        buf[(L_CUR + 2) * LANES + q] = cur[2]
+        buf[(L_CUR + 3) * LANES + q] = cur[3]
+        buf[(L_CUR + 4) * LANES + q] = cur[4]
+        buf[L_SUMS * LANES + q] = sums[0]
+        buf[(L_SUMS + 1) * LANES + q] = sums[1]
+        buf[(L_SUMS + 2) * LANES + q] = sums[2]
+        buf[(L_SUMS + 3) * LANES + q] = sums[3]
+        buf[(L_SUMS + 4) * LANES + q] = sums[4]
+        buf[(L_SUMS + 5) * LANES + q] = sums[5]
+        buf[L_FX * LANES + q] = fx
+        buf[L_FY * LANES + q] = fy
+        buf[L_TI * LANES + q] = t_i
+        buf[L_TJ * LANES + q] = t_j
+        buf[L_WI * LANES + q] = w_i
+        buf[L_WT * LANES + q] = w_t
+        buf[L_WSLIP * LANES + q] = w_slip
+        buf[L_NREG * LANES + q] = n_reg
+        buf[L_LO * LANES + q] = lo
+        buf[L_HI * LANES + q] = hi
+        buf[L_STATUS * LANES + q] = st
+        buf[L_OK * LANES + q] = 1.0 if ok and run_ok else 0.0
 
 
 @kernel
@@ -343,5 +548,7 @@ def run_lanes(buf, n, dt, theta_max, window):
     """The lane law of ``window`` over lanes 0 <= q < n."""
     if window == BONDED:
         bonded_lane_law(buf, n, dt, theta_max)
+    elif window == FRICTIONAL:
+        frictional_lane_law(buf, n, dt, theta_max)
     else:
         lane_law(buf, n, dt, theta_max)

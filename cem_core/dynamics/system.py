@@ -21,6 +21,7 @@ from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.scatter import N_EV
 from cem_core.dynamics.tables import (
     ContactTable,
+    RowStore,
     freeze_regions,
     pair_candidates,
     rows_array,
@@ -141,6 +142,7 @@ class Simulation:
         self.energy = np.zeros(N_ENERGY)
         self.e_el = np.zeros((n, 4))  # per-element energies of a step, summed in order
         self.pairs = ContactTable.empty(n)
+        self._spare: RowStore | None = None  # the pair rows' store before the last rebuild
         self.wall_rows = ContactTable.empty(len(self.walls))
         self._events: list[np.ndarray] = []
         self._ev = np.zeros((0, N_EV))
@@ -158,8 +160,13 @@ class Simulation:
         return int(self.clock[1])
 
     def rebuild(self) -> None:
-        """New candidate rows from the current positions; history carried over by key."""
-        self.pairs = self.pairs.rebuilt(pair_candidates(self.x, self.radius, self.skin))
+        """New candidate rows from the current positions; history carried over by key.
+
+        The pair rows go into the store of the table before the last rebuild, which nothing
+        holds any more (a caller that keeps ``pairs`` across two rebuilds sees it reused)."""
+        old = self.pairs
+        self.pairs = old.rebuilt(pair_candidates(self.x, self.radius, self.skin), self._spare)
+        self._spare = old.store
         w = self.walls
         if len(w):
             keys = wall_candidates(

@@ -47,9 +47,45 @@ def rows_array(k: int, width: int, zero: bool) -> np.ndarray:
 
 
 @dataclass
+class RowStore:
+    """The row arrays of a contact table, with room for ``capacity`` rows.
+
+    A rebuild writes its rows into a store that has room for them (:meth:`with_room`), the
+    one its simulation used before the last rebuild: memory whose pages were touched before.
+    A fresh array's pages each fault on their first touch, and at N = 1e4 (22k rows) that
+    cost 6-8 ms for the rows of a rebuild against 1.7-1.9 ms to fill them again.
+    """
+
+    hist: np.ndarray  # (capacity, N_HIST)
+    spill: np.ndarray  # (capacity, N_SPILL)
+    res: np.ndarray  # (capacity, N_RES)
+    fc: np.ndarray  # (capacity, N_FC)
+
+    @property
+    def capacity(self) -> int:
+        return self.hist.shape[0]
+
+    @classmethod
+    def with_room(cls, k: int, spare: RowStore | None) -> RowStore:
+        """``spare`` if it has room for k rows, else a new store with room for k and an
+        eighth more (a settling packing gains rows between rebuilds). A new store's spill
+        rows are zero."""
+        if spare is not None and spare.capacity >= k:
+            return spare
+        cap = k + k // 8
+        return cls(
+            hist=rows_array(cap, N_HIST, zero=False),
+            spill=rows_array(cap, N_SPILL, zero=True),
+            res=rows_array(cap, N_RES, zero=False),
+            fc=np.empty((cap, N_FC)),
+        )
+
+
+@dataclass
 class ContactTable:
     """Rows of one kind of contact. ``a``/``b`` are (i, j) or (element, wall) [int64];
-    hist, spill, res and fc have the columns of :mod:`cem_core.contact.layout`."""
+    hist, spill, res and fc have the columns of :mod:`cem_core.contact.layout`. A rebuilt
+    table's rows are the first rows of ``store``."""
 
     a: np.ndarray
     b: np.ndarray
@@ -58,6 +94,7 @@ class ContactTable:
     res: np.ndarray
     fc: np.ndarray
     n_b: int  # key base: number of elements (pairs) or of walls (wall rows)
+    store: RowStore | None = None
 
     @classmethod
     def empty(cls, n_b: int) -> ContactTable:
@@ -90,23 +127,31 @@ class ContactTable:
     def active(self) -> np.ndarray:
         return (self.hist[:, H_FLAGS].astype(np.int64) & FLAG_ACTIVE) != 0
 
-    def rebuilt(self, new_keys: np.ndarray) -> ContactTable:
+    def rebuilt(self, new_keys: np.ndarray, spare: RowStore | None = None) -> ContactTable:
         """A table over ``new_keys`` ∪ active rows; history and last results carried over
-        by key, new rows zero."""
+        by key, new rows zero. Its rows go into ``spare`` when it has room for them
+        (:meth:`RowStore.with_room`): a store that no table in use holds."""
         old = self.keys
         keys = merge_pairs(old, self.active, new_keys)
         rows = map_rows(old, keys)
         k = len(keys)
+        store = RowStore.with_room(k, spare)
         table = ContactTable(
             a=keys // max(self.n_b, 1),
             b=keys % max(self.n_b, 1),
-            hist=rows_array(k, N_HIST, zero=False),
-            spill=rows_array(k, N_SPILL, zero=True),
-            res=rows_array(k, N_RES, zero=False),
-            fc=np.zeros((k, N_FC)),
+            hist=store.hist[:k],
+            spill=store.spill[:k],
+            res=store.res[:k],
+            fc=store.fc[:k],
             n_b=self.n_b,
+            store=store,
         )
-        carry(rows, (self.hist, self.spill, self.res), (table.hist, table.spill, table.res))
+        carry(
+            rows,
+            (self.hist, self.spill, self.res),
+            (table.hist, table.spill, table.res, table.fc),
+            store is spare,
+        )
         return table
 
     def region(self, k: int) -> np.ndarray:
@@ -146,28 +191,36 @@ def element_rows(pi, pj, n):
 
 
 @parallel_kernel
-def carry(rows, src, dst):
+def carry(rows, src, dst, reused):
     """Rows of a rebuilt table from the old one: dst[k] = src[rows[k]] for the history and
     result rows where rows[k] >= 0, else zeros; the spill row only where it is used (a region
-    of more than one interval, or a Type 3 C0), as nothing reads the others, which keep
-    dst's zeros. src and dst are (hist, spill, res); one pass, rows in parallel."""
+    of more than one interval, or a Type 3 C0), zeros elsewhere (written only when the
+    store is ``reused``: a new one is zero); the force rows zero. src = (hist, spill, res),
+    dst = (hist, spill, res, fc); one pass, rows in parallel."""
     s_hist, s_spill, s_res = src
-    d_hist, d_spill, d_res = dst
+    d_hist, d_spill, d_res, d_fc = dst
     for k in prange(rows.shape[0]):
         q = rows[k]
+        spill = False
         if q >= 0:
             for c in range(d_hist.shape[1]):
                 d_hist[k, c] = s_hist[q, c]
             for c in range(d_res.shape[1]):
                 d_res[k, c] = s_res[q, c]
-            if s_hist[q, H_NIII] > 1.0 or int(s_hist[q, H_FLAGS]) & FLAG_HAS_C0:
-                for c in range(d_spill.shape[1]):
-                    d_spill[k, c] = s_spill[q, c]
+            spill = s_hist[q, H_NIII] > 1.0 or (int(s_hist[q, H_FLAGS]) & FLAG_HAS_C0) != 0
         else:
             for c in range(d_hist.shape[1]):
                 d_hist[k, c] = 0.0
             for c in range(d_res.shape[1]):
                 d_res[k, c] = 0.0
+        if spill:
+            for c in range(d_spill.shape[1]):
+                d_spill[k, c] = s_spill[q, c]
+        elif reused:
+            for c in range(d_spill.shape[1]):
+                d_spill[k, c] = 0.0
+        for c in range(d_fc.shape[1]):
+            d_fc[k, c] = 0.0
 
 
 @kernel

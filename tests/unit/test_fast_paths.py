@@ -314,6 +314,66 @@ def test_contact_rows_start_on_cache_lines() -> None:
     assert np.array_equal(u.region(3), region)
     with pytest.raises(ValueError, match="1 to 8 intervals"):
         u.set_region(0, np.zeros((lay.MAX_INTERVALS + 1, 2)))
+    # the same rebuild into a used store (RowStore.with_room): full of another table's rows
+    spare = u.store
+    expected = {name: getattr(u, name).copy() for name in widths}
+    for arr in (spare.hist, spare.spill, spare.res, spare.fc):
+        arr[:] = 7.0
+    v = t.rebuilt(np.array([5, 12], np.int64), spare)
+    assert v.store is spare and v.hist.ctypes.data == spare.hist.ctypes.data
+    for name in widths:
+        assert np.array_equal(getattr(v, name), expected[name]), name
+    assert not v.fc.any()
+    big = ContactTable.from_keys(np.arange(spare.capacity + 1, dtype=np.int64), 100)
+    w = big.rebuilt(big.keys, spare)  # no room: a new store
+    assert w.store is not spare and w.store.capacity >= len(w.keys)
+
+
+def test_rebuilds_reuse_the_row_store() -> None:
+    """A simulation's rebuilds alternate between two row stores once they have room, and
+    give the same bits as rebuilds into new arrays."""
+    from cem_core.contact.layout import H_FLAGS
+    from cem_core.dynamics.system import Simulation
+
+    side = 14
+    col, row = np.meshgrid(np.arange(side), np.arange(side))
+    x = np.stack([col, row], -1).reshape(-1, 2) * 0.205  # a square lattice, gaps of 0.005
+    n = len(x)
+    v = np.random.default_rng(4).normal(0.0, 50.0, (n, 2))
+    prm = np.array([1e7, 0.25e7, 0.5, 0.5, 0.3, 0.0]).reshape(1, 1, 6)
+
+    def sim() -> Simulation:
+        return Simulation(
+            x=x,
+            radius=np.full(n, 0.1),
+            density=np.full(n, 2.5),
+            species=np.zeros(n, np.int64),
+            pp=prm,
+            pw=np.zeros((1, 0, 6)),
+            dt=2e-6,
+            v=v,
+        )
+
+    a, b = sim(), sim()
+    rebuild_b = b.rebuild
+
+    def into_new_arrays() -> None:
+        b._spare = None
+        rebuild_b()
+
+    b.rebuild = into_new_arrays  # type: ignore[method-assign]
+    stores = []
+    for _ in range(40):
+        assert a.advance(20) == 0 and b.advance(20) == 0
+        stores.append(a.pairs.store)
+        if a.rebuilds > 8:
+            break
+    assert a.rebuilds == b.rebuilds > 8
+    assert np.count_nonzero(a.pairs.hist[:, H_FLAGS]) > 0  # contacts, opening and closing
+    assert len({id(s) for s in stores[-10:]}) == 2  # two stores, in turn
+    for name in ("hist", "spill", "res", "fc"):
+        assert np.array_equal(getattr(a.pairs, name), getattr(b.pairs, name)), name
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
 
 
 def _bonded_pair(c0: bool):

@@ -1,11 +1,12 @@
 """The SIMD lanes of the pair rows against the scalar row, to the bit.
 
 :mod:`cem_core.dynamics.lanes` serves the common rows of a table's window (frictionless
-cohesionless, or bonded) four rows at a time; every row it does not serve runs the scalar
-``pair_row``. Both must give the same history, results and forces to the bit, on rows that
-the lanes serve and on each kind of row they hand back (a large rotation, an axis far from
-its anchor, b(t - dt) = 0, friction, a class of another window, a first touch, no contact;
-for bonded lanes: a region III of two intervals, a tensile limit within reach, Type 3).
+cohesionless, bonded, or cohesionless with friction) four rows at a time; every row it does
+not serve runs the scalar ``pair_row``. Both must give the same history, results and forces
+to the bit, on rows that the lanes serve and on each kind of row they hand back (a large
+rotation, an axis far from its anchor, b(t - dt) = 0, a class of another window, a first
+touch, no contact; for bonded lanes: a region III of two intervals, a tensile limit within
+reach, Type 3).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from cem_core.contact.layout import (
     H_NIII,
     P_C,
     P_MU,
+    R_WSLIP,
     R_WT,
     S_III,
 )
@@ -123,9 +125,10 @@ def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
 
 
 def test_rows_the_lanes_hand_back() -> None:
-    """Rows outside the lanes' series, without a previous width, or with friction go to the
-    scalar row: the same bits, and fewer rows served. (A class with cohesion turns the table
-    to the bonded lanes: test_bonded_rows_the_lanes_hand_back.)"""
+    """Rows outside the lanes' series or without a previous width go to the scalar row: the
+    same bits, and fewer rows served. (A class with cohesion or friction turns the table to
+    the bonded or frictional lanes: test_bonded_rows_the_lanes_hand_back,
+    test_frictional_lanes_give_the_scalar_rows_bits.)"""
     sim = heap(7, 2)
     sim.advance(30)
     h = sim.pairs.hist
@@ -138,10 +141,9 @@ def test_rows_the_lanes_hand_back() -> None:
     h[pick[1::4], H_N0X] = np.cos(turn) * n0x - np.sin(turn) * n0y
     h[pick[1::4], H_N0Y] = np.sin(turn) * n0x + np.cos(turn) * n0y
     h[pick[2::4], H_BPREV] = 0.0  # the first step's elastic width
-    sim.pp[1, 1, P_MU] = 0.3  # friction between species 1
     lane_rows, scalar, served = both(sim)
     assert_same_bits(lane_rows, scalar)
-    assert served < served_before - len(pick[0::4]) - len(pick[1::4]) - len(pick[2::4])
+    assert served <= served_before - len(pick[0::4]) - len(pick[1::4]) - len(pick[2::4])
     assert served > 0
 
 
@@ -197,3 +199,28 @@ def test_bonded_rows_the_lanes_hand_back() -> None:
     sim.use_c0 = True
     lane_rows, scalar, _ = both(sim)
     assert_same_bits(lane_rows, scalar)
+
+
+@pytest.mark.parametrize("species", [1, 3])
+def test_frictional_lanes_give_the_scalar_rows_bits(species: int) -> None:
+    """Cohesionless rows with friction: region I cut at the Mohr-Coulomb lines, its pieces
+    integrated in runs, in lanes; a frictionless class in a frictional table, and rows outside
+    the lanes' series, run the scalar row."""
+    sim = heap(20 + species, species)
+    sim.pp[..., P_MU] = 0.5
+    sim.advance(30)
+    active = np.flatnonzero(sim.pairs.hist[:, H_FLAGS])
+    lane_rows, scalar, served = both(sim)
+    assert np.count_nonzero(lane_rows[4][:, R_WSLIP]) > 0.5 * len(active)  # slipping pieces
+    assert served > 0.8 * len(active)
+    assert_same_bits(lane_rows, scalar)
+    sim.pairs.hist[active[::7], H_ALPHA_I0] += 0.2  # |theta_i| beyond SERIES_MAX
+    lane_rows, scalar, served_turned = both(sim)
+    assert_same_bits(lane_rows, scalar)
+    # fewer served, by at most the rows turned (some of which the lanes handed back before)
+    assert served - len(active[::7]) <= served_turned < served
+    if species > 1:  # (with one class, mu = 0 everywhere turns the table frictionless)
+        sim.pp[0, 0, P_MU] = 0.0
+        lane_rows, scalar, served_mixed = both(sim)
+        assert_same_bits(lane_rows, scalar)
+        assert 0 < served_mixed < served_turned
