@@ -18,11 +18,11 @@ divisions that one row at a time cannot overlap.
 A cohesionless row with friction has a third window: f_n falls to 0 at both ends of region I,
 so any shear there slips, and region I is nearly always cut at the Mohr-Coulomb lines into
 pieces (law._frictional) that are integrated in runs: slip, stick, slip.
-:func:`frictional_lane_law` keeps the runs in registers. It is a body of its own, sharing
-only the steps before region I (:func:`_lane_head`) and after the sums (:func:`_lane_forces`):
-Numba types and lowers every branch of an inlined body, taken or not, so a window's code in
-the other windows' body made each of their kernels compile it too (the cold first step went
-from 240 to 557 s).
+:func:`frictional_lane_law` keeps the runs in registers. It is a body of its own that shares
+with the others only the steps before region I (:func:`_lane_head`) and after the sums
+(:func:`_lane_forces`, :func:`_store_lane_results`): Numba types and lowers every branch of
+an inlined body, taken or not, so a window's code in the other windows' body made each of
+their kernels compile it too (the cold first step went from 240 to 557 s).
 
 A table's lanes serve one window (:func:`lane_window`): bonded when some pair class has
 cohesion, else frictional when some has friction, else frictionless. Rows of the other
@@ -285,9 +285,7 @@ def _lane_forces(buf, q, theta_max, head, sums):
     the lanes serve as far as its geometry goes: d > 0, the axis turn and both rotations
     inside their series, b(t - dt) > 0.
 
-    Returns (fx, fy, t_i, t_j, status bits, ok). The caller stores the results into ``buf``
-    in its own body: LLVM did not vectorize the loop with those stores in an inlined
-    function.
+    Returns (fx, fy, t_i, t_j, status bits, ok), for :func:`_store_lane_results`.
     """
     d, R, delta, en, checks, theta, _, rp, _, _, _, _, _, _ = head
     enx, eny = en
@@ -322,6 +320,45 @@ def _lane_forces(buf, q, theta_max, head, sums):
         and b_prev > 0.0
     )
     return fx, fy, t_i, t_j, st, ok
+
+
+@inline_kernel
+def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok):
+    """Lane q's results into ``buf``: u now (A0..B1), the sums (as law.NO_SUMS), forces =
+    (fx, fy [dyn], t_i, t_j [dyn cm], status bits), widths = (|I|, |II ∩ III|, capped width
+    [cm], intervals in the new region), the new region = (lo, hi) [cm], and whether the lane's
+    result is the row's.
+
+    Written out field by field: a tuple indexed by a loop variable goes through memory, and
+    LLVM then gives up on vectorizing the loop. (With the resultants in the same inlined
+    function as these stores, it gave up as well.)
+    """
+    fx, fy, t_i, t_j, st = forces
+    w_i, w_t, w_slip, n_reg = widths
+    lo, hi = region
+    buf[L_CUR * LANES + q] = cur[0]
+    buf[(L_CUR + 1) * LANES + q] = cur[1]
+    buf[(L_CUR + 2) * LANES + q] = cur[2]
+    buf[(L_CUR + 3) * LANES + q] = cur[3]
+    buf[(L_CUR + 4) * LANES + q] = cur[4]
+    buf[L_SUMS * LANES + q] = sums[0]
+    buf[(L_SUMS + 1) * LANES + q] = sums[1]
+    buf[(L_SUMS + 2) * LANES + q] = sums[2]
+    buf[(L_SUMS + 3) * LANES + q] = sums[3]
+    buf[(L_SUMS + 4) * LANES + q] = sums[4]
+    buf[(L_SUMS + 5) * LANES + q] = sums[5]
+    buf[L_FX * LANES + q] = fx
+    buf[L_FY * LANES + q] = fy
+    buf[L_TI * LANES + q] = t_i
+    buf[L_TJ * LANES + q] = t_j
+    buf[L_WI * LANES + q] = w_i
+    buf[L_WT * LANES + q] = w_t
+    buf[L_WSLIP * LANES + q] = w_slip
+    buf[L_NREG * LANES + q] = n_reg
+    buf[L_LO * LANES + q] = lo
+    buf[L_HI * LANES + q] = hi
+    buf[L_STATUS * LANES + q] = st
+    buf[L_OK * LANES + q] = 1.0 if ok else 0.0
 
 
 @inline_kernel
@@ -367,32 +404,9 @@ def _lane_law(buf, n, dt, theta_max, window):
             w_slip = 0.0 + (hi - lo) if code == 2 else 0.0
             n_reg = 1.0 if code != 0 else 0.0
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
-        cur = head[6]
-        # written out, here: a tuple indexed by a loop variable goes through memory, and
-        # stores in an inlined function kept LLVM from vectorizing the loop as well
-        buf[L_CUR * LANES + q] = cur[0]
-        buf[(L_CUR + 1) * LANES + q] = cur[1]
-        buf[(L_CUR + 2) * LANES + q] = cur[2]
-        buf[(L_CUR + 3) * LANES + q] = cur[3]
-        buf[(L_CUR + 4) * LANES + q] = cur[4]
-        buf[L_SUMS * LANES + q] = sums[0]
-        buf[(L_SUMS + 1) * LANES + q] = sums[1]
-        buf[(L_SUMS + 2) * LANES + q] = sums[2]
-        buf[(L_SUMS + 3) * LANES + q] = sums[3]
-        buf[(L_SUMS + 4) * LANES + q] = sums[4]
-        buf[(L_SUMS + 5) * LANES + q] = sums[5]
-        buf[L_FX * LANES + q] = fx
-        buf[L_FY * LANES + q] = fy
-        buf[L_TI * LANES + q] = t_i
-        buf[L_TJ * LANES + q] = t_j
-        buf[L_WI * LANES + q] = w_i
-        buf[L_WT * LANES + q] = w_t
-        buf[L_WSLIP * LANES + q] = w_slip
-        buf[L_NREG * LANES + q] = n_reg
-        buf[L_LO * LANES + q] = lo
-        buf[L_HI * LANES + q] = hi
-        buf[L_STATUS * LANES + q] = st
-        buf[L_OK * LANES + q] = 1.0 if ok and run_ok else 0.0
+        forces = (fx, fy, t_i, t_j, st)
+        widths = (w_i, w_t, w_slip, n_reg)
+        _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok)
 
 
 RUN_SLOTS = 3
@@ -503,32 +517,9 @@ def frictional_lane_law(buf, n, dt, theta_max):
             n_reg = 0.0
         w_t = 0.0
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
-        cur = head[6]
-        # written out, here: a tuple indexed by a loop variable goes through memory, and
-        # stores in an inlined function kept LLVM from vectorizing the loop as well
-        buf[L_CUR * LANES + q] = cur[0]
-        buf[(L_CUR + 1) * LANES + q] = cur[1]
-        buf[(L_CUR + 2) * LANES + q] = cur[2]
-        buf[(L_CUR + 3) * LANES + q] = cur[3]
-        buf[(L_CUR + 4) * LANES + q] = cur[4]
-        buf[L_SUMS * LANES + q] = sums[0]
-        buf[(L_SUMS + 1) * LANES + q] = sums[1]
-        buf[(L_SUMS + 2) * LANES + q] = sums[2]
-        buf[(L_SUMS + 3) * LANES + q] = sums[3]
-        buf[(L_SUMS + 4) * LANES + q] = sums[4]
-        buf[(L_SUMS + 5) * LANES + q] = sums[5]
-        buf[L_FX * LANES + q] = fx
-        buf[L_FY * LANES + q] = fy
-        buf[L_TI * LANES + q] = t_i
-        buf[L_TJ * LANES + q] = t_j
-        buf[L_WI * LANES + q] = w_i
-        buf[L_WT * LANES + q] = w_t
-        buf[L_WSLIP * LANES + q] = w_slip
-        buf[L_NREG * LANES + q] = n_reg
-        buf[L_LO * LANES + q] = lo
-        buf[L_HI * LANES + q] = hi
-        buf[L_STATUS * LANES + q] = st
-        buf[L_OK * LANES + q] = 1.0 if ok and run_ok else 0.0
+        forces = (fx, fy, t_i, t_j, st)
+        widths = (w_i, w_t, w_slip, n_reg)
+        _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok)
 
 
 @kernel
