@@ -10,7 +10,8 @@ the tangential field carries the sliding integral s_w [cm].
 1 - cos(theta) is never computed as 1 minus cos(theta): that form loses every digit of u_n
 when theta ~ 1e-8 (CEM_MODEL.md §5.5(8)). :func:`sin_one_minus_cos` gives both functions of
 a rotation at once, from their Taylor series for the small angles of a contact (cheaper than
-the libm calls, which took a tenth of a contact row) and from 2 sin^2(theta/2) beyond.
+the libm calls, which took a tenth of a contact row), at the half angle up to SMALL_MAX, and
+from libm's sin and 2 sin^2(theta/2) beyond.
 """
 
 from __future__ import annotations
@@ -47,11 +48,31 @@ def sin_series(theta):
     return s, omc
 
 
+SMALL_MAX = 2.0 * SERIES_MAX
+"""|theta| [rad] up to which :func:`sin_small` gives both functions without libm."""
+
+
+@inline_kernel
+def sin_small(theta):
+    """(sin(theta), 1 - cos(theta)) for |theta| <= SMALL_MAX: the series at theta, or, beyond
+    SERIES_MAX, at theta/2 with sin = 2 s c and 1 - cos = 2 s^2 (s, c of the half angle).
+
+    Both are computed and one chosen, with no branch that Numba cannot turn into a select:
+    the row lanes (:mod:`cem_core.dynamics.lanes`) evaluate it four rows at a time. Rotations
+    past SERIES_MAX are common where nothing resists them (a frictionless contact's discs
+    turn freely); before the half angle, their rows left the lanes.
+    """
+    whole = sin_series(theta)
+    s, omc = sin_series(0.5 * theta)
+    half = (2.0 * s * (1.0 - omc), 2.0 * s * s)
+    return whole if abs(theta) <= SERIES_MAX else half
+
+
 @inline_kernel
 def sin_one_minus_cos(theta):
     """(sin(theta), 1 - cos(theta)), both without cancellation."""
-    if abs(theta) <= SERIES_MAX:
-        return sin_series(theta)
+    if abs(theta) <= SMALL_MAX:
+        return sin_small(theta)
     h = math.sin(0.5 * theta)
     return math.sin(theta), 2.0 * h * h
 
@@ -113,9 +134,10 @@ def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, varian
     return fn_c, fs_c, ti, tj
 
 
-AXIS_SERIES_MAX = 0.01
+AXIS_SERIES_MAX = 0.03
 """|sin| of an axis turn up to which :func:`axis_turn` sums the asin series: there the first
-omitted term, 63 y^11 / 2816, is below 3e-22 of the sum."""
+omitted term, 63 y^11 / 2816, is below 1.4e-17 of the sum (an eighth of an ulp). The wider
+the range, the less often a contact re-anchors, a step that leaves the row lanes."""
 
 
 @inline_kernel

@@ -1,8 +1,8 @@
 """The speed paths of the contact rows, each against the slow form it replaces.
 
-* ``sin_one_minus_cos``: the Taylor series for |theta| <= SERIES_MAX against 60-digit
-  decimal values, and continuous across the switch to libm;
-* ``axis_turn``: the asin series for turns with |sin| <= 1/100 against the 60-digit decimal
+* ``sin_one_minus_cos``: the Taylor series for |theta| <= SERIES_MAX and at the half angle up
+  to SMALL_MAX against 60-digit decimal values, and continuous across both switches;
+* ``axis_turn``: the asin series for turns with |sin| <= 3/100 against the 60-digit decimal
   angle between the two axes, libm's atan2 beyond, and the re-anchored rotation of a contact
   axis through several whole turns;
 * ``borrow``: views that share memory, leave non-array members alone and leak nothing;
@@ -22,7 +22,13 @@ import pytest
 from numba.core.runtime import _nrt_python as _nrt
 from numba.core.runtime import rtsys
 
-from cem_core.contact.pair import AXIS_SERIES_MAX, SERIES_MAX, axis_turn, sin_one_minus_cos
+from cem_core.contact.pair import (
+    AXIS_SERIES_MAX,
+    SERIES_MAX,
+    SMALL_MAX,
+    axis_turn,
+    sin_one_minus_cos,
+)
 from cem_core.jit import borrow, kernel
 
 getcontext().prec = 60
@@ -49,7 +55,7 @@ def dec_omc(theta: float) -> Decimal:
 
 
 def dec_atan(t: Decimal) -> Decimal:
-    """atan(t) for |t| <= 1/100 (alternating series)."""
+    """atan(t) for |t| <= 3/100 (alternating series)."""
     return _series(t, t, lambda term, k: -term * t * t * (2 * k - 1) / (2 * k + 1))
 
 
@@ -67,7 +73,7 @@ def _rel(a: float, exact: Decimal) -> float:
     return float(abs((Decimal(a) - exact) / exact))
 
 
-THETAS = [1e-12, 3e-9, 1e-6, 2.5e-4, 0.01, 0.05, 0.0999, SERIES_MAX]
+THETAS = [1e-12, 3e-9, 1e-6, 2.5e-4, 0.01, 0.05, 0.0999, SERIES_MAX, 0.1000001, 0.15, SMALL_MAX]
 
 
 @pytest.mark.parametrize("theta", THETAS + [-t for t in THETAS])
@@ -77,16 +83,17 @@ def test_series_matches_the_decimal_values_to_round_off(theta: float) -> None:
     assert _rel(omc, dec_omc(theta)) <= 2 * ULP
 
 
-@pytest.mark.parametrize("theta", [0.1000001, 0.3, 1.0, 3.0, -0.5, 10.0])
+@pytest.mark.parametrize("theta", [0.2000001, 0.3, 1.0, 3.0, -0.5, 10.0])
 def test_beyond_the_series_it_is_two_sin_squared_of_the_half_angle(theta: float) -> None:
     s, omc = _sin_omc(theta)
     assert s == math.sin(theta)
     assert omc == 2.0 * math.sin(0.5 * theta) ** 2
 
 
-def test_no_step_at_the_switch() -> None:
-    below = _sin_omc(SERIES_MAX)
-    above = _sin_omc(math.nextafter(SERIES_MAX, 1.0))
+@pytest.mark.parametrize("switch", [SERIES_MAX, SMALL_MAX])
+def test_no_step_at_the_switches(switch: float) -> None:
+    below = _sin_omc(switch)
+    above = _sin_omc(math.nextafter(switch, 1.0))
     assert below[0] == pytest.approx(above[0], rel=4 * ULP, abs=0.0)
     assert below[1] == pytest.approx(above[1], rel=4 * ULP, abs=0.0)
 
@@ -108,7 +115,7 @@ def dec_angle(n0: tuple[float, float], e: tuple[float, float]) -> Decimal:
     return dec_atan(y / x)
 
 
-@pytest.mark.parametrize("turn", [1e-15, -3e-9, 1e-5, 0.004, -0.0099, 0.00999])
+@pytest.mark.parametrize("turn", [1e-15, -3e-9, 1e-5, 0.004, -0.0099, 0.02, -0.0299])
 @pytest.mark.parametrize("start", [0.0, 0.7, -2.0, 3.1])
 def test_asin_series_matches_the_decimal_angle(turn: float, start: float) -> None:
     n0, e = _unit(start), _unit(start + turn)
@@ -121,7 +128,7 @@ def test_asin_series_matches_the_decimal_angle(turn: float, start: float) -> Non
     assert float(abs(Decimal(got) - exact)) <= 4 * ULP * abs(turn) + rounding_y
 
 
-@pytest.mark.parametrize("turn", [0.0101, 0.5, 1.5, 2.9, -0.3, -3.0])
+@pytest.mark.parametrize("turn", [0.0301, 0.5, 1.5, 2.9, -0.3, -3.0])
 def test_beyond_the_series_it_is_atan2_and_asks_for_a_new_anchor(turn: float) -> None:
     n0, e = _unit(0.4), _unit(0.4 + turn)
     got, far = _turn(*n0, *e)
@@ -174,7 +181,8 @@ def test_a_contact_axis_keeps_its_unwrapped_rotation_through_three_whole_turns()
     turn, _ = _turn(h[lay.H_N0X], h[lay.H_N0Y], *e)
     # phi - phi0: from the axis at the first step (the contact starts there) to the last
     assert h[lay.H_PHI] + turn == pytest.approx((n_steps - 1) * step, abs=1e-9)
-    assert len(anchors) > 1000  # it re-anchored all the way round
+    # it re-anchored all the way round: once the turn from its anchor passes AXIS_SERIES_MAX
+    assert len(anchors) > 0.9 * 6 * math.pi / (AXIS_SERIES_MAX + step)
 
 
 @kernel
