@@ -236,14 +236,16 @@ def _dissipated(sums, energy):
 
 
 @inline_kernel
-def _run(sums, a, b, kind, coef, kmc, eta_dt):
+def add_run(sums, a, b, kind, coef, kmc, eta_dt):
     """``sums`` plus the integrals over the run [a, b] of kind 1 (elastic: codes 1, 3),
-    +-2 (capped, f_s of that sign: code 2) or 0 (nothing to integrate)."""
-    if kind == 0.0:
-        return sums
-    if kind == 1.0:
-        return accumulate(sums, a, b, 1, 1.0, coef, kmc, eta_dt)
-    return accumulate(sums, a, b, 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt)
+    +-2 (capped, f_s of that sign: code 2) or 0 (nothing to integrate).
+
+    One integration, kept or not: no branch that the row lanes cannot turn into a select
+    (:mod:`cem_core.dynamics.lanes`), and one copy of ``accumulate`` where it is inlined."""
+    ended = accumulate(
+        sums, a, b, 1 if kind == 1.0 else 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt
+    )
+    return ended if kind != 0.0 else sums
 
 
 NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -388,7 +390,7 @@ def _add_piece(run, a, b, code, fs, tol, reg, coef, kmc, eta_dt):
     elif code == 4:
         sums = _released(sums, a, b, coef, kmc)
     if kind != run_kind:
-        sums = _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
+        sums = add_run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
         run_kind = kind
         run_a = a
     return sums, run_a, b, run_kind, _record(reg, a, b, code, tol, widths)
@@ -398,7 +400,7 @@ def _add_piece(run, a, b, code, fs, tol, reg, coef, kmc, eta_dt):
 def _store_run(res, run, coef, kmc, eta_dt):
     """The last run integrated, and everything into the result row."""
     sums, run_a, run_b, run_kind, widths = run
-    store_result(res, _run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
+    store_result(res, add_run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
 
 
 @inline_kernel

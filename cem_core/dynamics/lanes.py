@@ -47,6 +47,7 @@ import math
 from cem_core.contact.law import (
     NO_SUMS,
     accumulate,
+    add_run,
     classify,
     coulomb_roots,
     distributed,
@@ -467,16 +468,6 @@ def _frictional_piece(state, a, b, tiny, fp, mu):
     return ((a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2)), slot, w_i, w_slip, n, reg_lo, last
 
 
-@inline_kernel
-def _run_sums(sums, run, coef, kmc, eta_dt):
-    """``sums`` plus the run = (start, end, kind) as law._run integrates it (kind 0: none)."""
-    a, b, kind = run
-    ended = accumulate(
-        sums, a, b, 1 if kind == 1.0 else 2, 1.0 if kind > 0.0 else -1.0, coef, kmc, eta_dt
-    )
-    return ended if kind != 0.0 else sums
-
-
 @kernel
 def frictional_lane_law(buf, n, dt, theta_max):
     """Frictional cohesionless lanes 0 <= q < n (see the module docstring), without branches.
@@ -504,9 +495,10 @@ def frictional_lane_law(buf, n, dt, theta_max):
         state = _frictional_piece(state, m4, x2, tiny, fp, mu)
         runs, slot, w_i, w_slip, n_piece, lo, hi = state
         kmc = (kn, ks, mu, 0.0)
-        sums = _run_sums(NO_SUMS, runs[0], coef, kmc, eta_dt)
-        sums = _run_sums(sums, runs[1], coef, kmc, eta_dt)
-        sums = _run_sums(sums, runs[2], coef, kmc, eta_dt)
+        (a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2) = runs
+        sums = add_run(NO_SUMS, a_0, b_0, k_0, coef, kmc, eta_dt)
+        sums = add_run(sums, a_1, b_1, k_1, coef, kmc, eta_dt)
+        sums = add_run(sums, a_2, b_2, k_2, coef, kmc, eta_dt)
         n_reg = 1.0 * n_piece
         none = not (has_i and x2 > x1)
         run_ok = none or (mu * fp[2] != 0.0 and n_piece <= 1 and slot < RUN_SLOTS)
