@@ -344,6 +344,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             try:
                 nb = contacts.n_blocks(len(p.a))
                 parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
+                F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
                 args = (
                     (p.a, p.b, hist, spill, res, p.fc.copy()),
                     (sim.x, sim.v, sim.alpha),
@@ -352,18 +353,15 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                     opts,
                     sim.work[:1],
                     parts,
+                    (F, T, True),
                 )
                 rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
                 ev = np.zeros((4 * len(p.a) + 16, 8))
                 nev = np.zeros(1, np.int64)
-                F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
-                fc = args[0][5]
-                start, entries = p.by_element
                 targs = (p.a, p.b, res, sim.x, sim.radius, parts, tally, ev, nev, 0.0, 0.0)
 
                 def sc() -> None:
                     nev[0] = 0  # noqa: B023
-                    scatter.gather_pairs_serial(start, entries, fc, F, T)  # noqa: B023
                     scatter.tally_pairs(*targs)  # noqa: B023
 
                 sc_t = best(sc)
@@ -551,7 +549,7 @@ def main(argv: list[str] | None = None) -> int:
         "### Where a step's time goes (N = 1e4, serial)",
         "",
         "The contact-row kernel (`pair_rows_serial`: geometry, the law, history, the block "
-        "tallies) and the force gather and tally sum (`gather_pairs_serial`, `tally_pairs`) "
+        "tallies, the forces onto the elements) and the tally sum (`tally_pairs`) "
         "timed alone on the same rows, against `advance(1)` (CPU time, best "
         "of 5 x 5 calls); the rest is the wall rows, the integration and the guards. "
         f"Frictional: the cohesionless heap with mu = {FRICTION:g} between discs and on the "
@@ -564,7 +562,7 @@ def main(argv: list[str] | None = None) -> int:
                 "step [ms]",
                 "pair rows [ms]",
                 "ns per row",
-                "gather + tally [ms]",
+                "tally sum [ms]",
                 "rest [ms]",
                 "rows / active",
             ],

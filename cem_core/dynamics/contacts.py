@@ -2,8 +2,9 @@
 
 Each row of a contact table is independent, so the row loops run under ``prange``; they are
 compiled twice from the same source, serial and parallel (:mod:`cem_core.jit`). Forces are
-written per row into ``fc`` and gathered onto elements afterwards in row order, and the
-tallies are summed per fixed block of rows (:mod:`cem_core.dynamics.scatter`), so the
+written per row into ``fc``; the serial build adds them onto the elements as it goes, in row
+order, and the parallel build gathers them afterwards in the same order
+(:mod:`cem_core.dynamics.scatter`). The tallies are summed per fixed block of rows, so the
 serial and parallel builds give identical results bit for bit. Within a block, the
 common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the same bits as
 :func:`pair_row`, four rows at a time).
@@ -403,17 +404,36 @@ def _tally_row(h, out, sums):
     return u, diss, count, bonded, broken, st, n_ev
 
 
+@inline_kernel
+def _add_forces(k, table, F, T):
+    """Row k's force and torques onto its two elements (F [dyn], T [dyn cm]), as the gather
+    of :mod:`cem_core.dynamics.scatter` adds them: in ascending k, the same sums."""
+    pi, pj, _, _, _, fc = table
+    i = pi[k]
+    j = pj[k]
+    F[i, 0] += fc[k, C_FX]
+    F[i, 1] += fc[k, C_FY]
+    T[i] += fc[k, C_TI]
+    F[j, 0] -= fc[k, C_FX]
+    F[j, 1] -= fc[k, C_FY]
+    T[j] += fc[k, C_TJ]
+
+
 @kernel
-def pair_block(b, table, kin, body, pp, opts, work, parts):
+def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
     """Pair rows of block b (ROW_BLOCK rows) with one scratch row ``work``, and the block's
     tallies: parts = (sums (B, 5), status bits (B,), event rows (B,)).
 
     The rows go LANES at a time: the rows that the SIMD lanes serve (the table's window,
     :func:`~cem_core.dynamics.lanes.lane_window`) take their results from the lane law,
-    every other row runs :func:`pair_row`. The rows are inlined here: a call per row,
-    passing a dozen arrays, cost about a quarter of the row's time."""
-    table, kin, body, pp, work, parts = borrow((table, kin, body, pp, work, parts))
+    every other row runs :func:`pair_row`. Each row is tallied as it is done, and with
+    forces = (F, T, True) its force and torques are added to its elements there as well
+    (:func:`_add_forces`; serial only: the blocks must run in order, one at a time). The
+    rows are inlined here: a call per row, passing a dozen arrays, cost about a quarter of
+    the row's time."""
+    table, kin, body, pp, work, parts, forces = borrow((table, kin, body, pp, work, parts, forces))
     _, _, hist, _, res, _ = table
+    F, T, add = forces
     dt, n_sample, variant, use_c0, theta_max = opts
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
@@ -429,14 +449,17 @@ def pair_block(b, table, kin, body, pp, opts, work, parts):
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):
+            served = False
             if q < n and int(buf[L_ROW * LANES + q]) == k:
+                served = buf[L_OK * LANES + q] != 0.0
                 q += 1
-                if buf[L_OK * LANES + q - 1] != 0.0:
-                    _store_lane(k, q - 1, table, buf)
-                    continue
-            pair_row(k, table, kin, body, pp, opts, work)
-        for k in range(k0, k1):
+            if served:
+                _store_lane(k, q - 1, table, buf)
+            else:
+                pair_row(k, table, kin, body, pp, opts, work)
             sums = _tally_row(hist[k], res[k], sums)
+            if add:
+                _add_forces(k, table, F, T)
     part, part_st, part_ev = parts
     part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4], part_st[b], part_ev[b] = sums
 
@@ -449,15 +472,18 @@ def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
         wall_row(k, table, kin, body, pw, walls, opts, work)
 
 
-def _pair_rows(table, kin, body, pp, opts, work, parts):
+def _pair_rows(table, kin, body, pp, opts, work, parts, forces):
     """All pair rows, block by block (:func:`pair_block`); ``work`` has a scratch row per
-    thread, ``parts`` a row per block.
+    thread, ``parts`` a row per block. forces = (F [dyn] (N, 2), T [dyn cm] (N,), add): with
+    add, the rows' forces are added to F and T (zero them first) in row order, which only
+    the serial build may ask; without, the caller gathers them
+    (:mod:`cem_core.dynamics.scatter`).
 
     The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
     """
     for b in prange(parts[0].shape[0]):
-        pair_block(b, table, kin, body, pp, opts, work[get_thread_id()], parts)
+        pair_block(b, table, kin, body, pp, opts, work[get_thread_id()], parts, forces)
 
 
 @inline_kernel

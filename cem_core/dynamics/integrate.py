@@ -3,8 +3,8 @@
 One step, in this order (written once, here):
 
 1. contact rows (pairs, then walls) -> law -> per-row forces (``contacts``);
-2. pair forces gathered per element, then the wall rows, tallies, break/slip events
-   (``scatter``);
+2. pair forces onto elements (added by the serial rows in row order, gathered per element
+   after threaded rows), then the wall rows, tallies, break/slip events (``scatter``);
 3. external loads F_ext(t) = F0 * ramp(t);
 4. kick: v(n+1/2) = v(n-1/2) + dt a(n) (translation and rotation), then constraints;
 5. energy snapshot at time n (velocities averaged over the two half steps);
@@ -34,7 +34,6 @@ from cem_core.dynamics.contacts import (
 )
 from cem_core.dynamics.scatter import (
     gather_pairs_parallel,
-    gather_pairs_serial,
     scatter_walls,
     tally_pairs,
 )
@@ -185,12 +184,15 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         tally[:] = 0.0
         if pi.shape[0] > 0:
             table = (pi, pj, p_hist, p_spill, p_res, p_fc)
+            # serial: each row adds its forces as it is done; threads: gathered afterwards
+            forces = (F, T, not parallel)
             if parallel:
-                pair_rows_parallel(table, kin, body, pp, opts, work, parts)
+                pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces)
                 gather_pairs_parallel(p_start, p_entries, p_fc, F, T)
             else:
-                pair_rows_serial(table, kin, body, pp, opts, work[:1], parts)
-                gather_pairs_serial(p_start, p_entries, p_fc, F, T)
+                F[:, :] = 0.0
+                T[:] = 0.0
+                pair_rows_serial(table, kin, body, pp, opts, work[:1], parts, forces)
             st |= tally_pairs(pi, pj, p_res, x, r, parts, tally, events, n_events, step, t)
         else:
             F[:, :] = 0.0

@@ -1,8 +1,9 @@
 """Per-contact forces onto elements and walls, the tallies, and the break-event log.
 
-Pair forces are gathered per element (:func:`gather_pairs_serial` / ``_parallel``, one
-source): each element adds its rows in row order, exactly the sums a serial scatter in row
-order makes, so the result does not depend on the threads. The pair tallies are summed per
+Pair forces of threaded rows are gathered per element (:func:`gather_pairs_parallel`): each
+element adds its rows in row order, exactly the sums that the serial rows make as they add
+each row's forces in row order (:func:`cem_core.dynamics.contacts.pair_block`), so the
+result does not depend on the threads. The pair tallies are summed per
 block of rows by the row kernels and added here in block order, with the event log
 (:func:`tally_pairs`); the few wall rows (:func:`scatter_walls`) stay serial, in row order.
 Event rows are (step, time, i, j, x, y, mode, width) with j = -1 - wall for an
@@ -76,7 +77,6 @@ def _gather_pairs(start, entries, fc, F, T):
         T[e] = tz
 
 
-gather_pairs_serial = kernel(_gather_pairs)
 gather_pairs_parallel = parallel_kernel(_gather_pairs)
 
 

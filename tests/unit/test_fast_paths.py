@@ -229,12 +229,12 @@ def _pairs(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_force_gather_equals_the_row_order_scatter_serial_and_parallel(seed: int) -> None:
+def test_force_gather_equals_the_row_order_scatter_on_one_or_two_threads(seed: int) -> None:
     """The per-element gather adds each element's rows in row order: bit for bit the sums of
     a serial scatter in row order, with one thread or two; idle rows (b = 0, whose forces the
     row kernel zeroes) add nothing."""
     from cem_core.contact import layout as lay
-    from cem_core.dynamics.scatter import gather_pairs_parallel, gather_pairs_serial
+    from cem_core.dynamics.scatter import gather_pairs_parallel
     from cem_core.dynamics.tables import element_rows
 
     n = 400
@@ -254,11 +254,10 @@ def test_force_gather_equals_the_row_order_scatter_serial_and_parallel(seed: int
     start, entries = element_rows(pi, pj, n)
     before = numba.get_num_threads()
     try:
-        for threads, gather in ((1, gather_pairs_serial), (min(2, numba.config.NUMBA_NUM_THREADS),
-                                                          gather_pairs_parallel)):  # fmt: skip
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
             numba.set_num_threads(threads)
             F, T = np.full((n, 2), np.nan), np.full(n, np.nan)
-            gather(start, entries, fc, F, T)
+            gather_pairs_parallel(start, entries, fc, F, T)
             assert np.array_equal(F, F_ref) and np.array_equal(T, T_ref)
     finally:
         numba.set_num_threads(before)

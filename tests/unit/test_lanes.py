@@ -29,6 +29,7 @@ from cem_core.contact.layout import (
     S_III,
 )
 from cem_core.dynamics import contacts, lanes
+from cem_core.dynamics.scatter import gather_pairs_parallel
 from cem_core.dynamics.system import Simulation
 from cem_core.jit import kernel
 
@@ -76,23 +77,27 @@ def heap(seed: int, species: int) -> Simulation:
 
 
 def both(sim: Simulation) -> tuple[tuple, tuple, int]:
-    """The rows and block tallies of one step by pair_rows_serial (lanes) and by
-    scalar_rows, from the same state; and how many rows the lanes served."""
+    """The rows, block tallies and element forces of one step by pair_rows_serial (lanes,
+    forces added row by row) and by scalar_rows (forces gathered from its rows), from the
+    same state; and how many rows the lanes served."""
     p = sim.pairs
     opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
     kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)
+    n = len(sim.radius)
     runs = []
     for lane_rows in (True, False):
         table = (p.a, p.b, p.hist.copy(), p.spill.copy(), p.res.copy(), p.fc.copy())
         work = np.zeros((1, contacts.ROW_WORK))
         nb = contacts.n_blocks(len(p.a))
         parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
+        F, T = np.zeros((n, 2)), np.zeros(n)
         if lane_rows:
-            contacts.pair_rows_serial(table, kin, body, sim.pp, opts, work, parts)
+            contacts.pair_rows_serial(table, kin, body, sim.pp, opts, work, parts, (F, T, True))
         else:
             scalar_rows(table, kin, body, sim.pp, opts, work[0], parts)
-        runs.append(table + parts)
+            gather_pairs_parallel(*p.by_element, table[5], F, T)
+        runs.append(table + parts + (F, T))
     window = lanes.lane_window(sim.pp)
     if window == lanes.BONDED and sim.use_c0:
         return runs[0], runs[1], 0
@@ -108,7 +113,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
 
 
 def assert_same_bits(a: tuple, b: tuple) -> None:
-    names = ("hist", "spill", "res", "fc", "block sums", "block status", "block events")
+    names = ("hist", "spill", "res", "fc", "block sums", "block status", "block events", "F", "T")
     for name, x, y in zip(names, a[2:], b[2:], strict=True):
         assert np.array_equal(x.view(np.int64), y.view(np.int64)), name
 
