@@ -10,8 +10,8 @@ the tangential field carries the sliding integral s_w [cm].
 1 - cos(theta) is never computed as 1 minus cos(theta): that form loses every digit of u_n
 when theta ~ 1e-8 (CEM_MODEL.md §5.5(8)). :func:`sin_one_minus_cos` gives both functions of
 a rotation at once, from their Taylor series for the small angles of a contact (cheaper than
-the libm calls, which took a tenth of a contact row), at the half angle up to SMALL_MAX, and
-from libm's sin and 2 sin^2(theta/2) beyond.
+the libm calls, which took a tenth of a contact row), and from libm's sin and
+2 sin^2(theta/2) beyond.
 """
 
 from __future__ import annotations
@@ -22,9 +22,14 @@ from cem_core import status
 from cem_core.contact.layout import VARIANT_CONSISTENT
 from cem_core.jit import inline_kernel
 
-SERIES_MAX = 0.1
+SERIES_MAX = 0.25
 """|theta| [rad] up to which :func:`sin_one_minus_cos` sums the series: there the first
-omitted terms, theta^13/13! and theta^14/14!, are below 2e-22 of the sums (under an ulp)."""
+omitted terms, theta^13/13! and theta^14/14!, are below 1e-17 of the sums (a tenth of an
+ulp). Against 60-digit values at 10,001 points of (0, 0.25], the worst errors are 0.57 ulp
+for sin and 1.43 ulp for 1 - cos (libm's sin and 2 sin^2(theta/2): 0.49 and 1.46).
+Rotations of a tenth of a radian and more are common where nothing resists them (a
+frictionless contact's discs turn freely): the row lanes (:mod:`cem_core.dynamics.lanes`)
+serve rotations up to here."""
 
 
 @inline_kernel
@@ -48,31 +53,11 @@ def sin_series(theta):
     return s, omc
 
 
-SMALL_MAX = 2.0 * SERIES_MAX
-"""|theta| [rad] up to which :func:`sin_small` gives both functions without libm."""
-
-
-@inline_kernel
-def sin_small(theta):
-    """(sin(theta), 1 - cos(theta)) for |theta| <= SMALL_MAX: the series at theta, or, beyond
-    SERIES_MAX, at theta/2 with sin = 2 s c and 1 - cos = 2 s^2 (s, c of the half angle).
-
-    Both are computed and one chosen, with no branch that Numba cannot turn into a select:
-    the row lanes (:mod:`cem_core.dynamics.lanes`) evaluate it four rows at a time. Rotations
-    past SERIES_MAX are common where nothing resists them (a frictionless contact's discs
-    turn freely); before the half angle, their rows left the lanes.
-    """
-    whole = sin_series(theta)
-    s, omc = sin_series(0.5 * theta)
-    half = (2.0 * s * (1.0 - omc), 2.0 * s * s)
-    return whole if abs(theta) <= SERIES_MAX else half
-
-
 @inline_kernel
 def sin_one_minus_cos(theta):
     """(sin(theta), 1 - cos(theta)), both without cancellation."""
-    if abs(theta) <= SMALL_MAX:
-        return sin_small(theta)
+    if abs(theta) <= SERIES_MAX:
+        return sin_series(theta)
     h = math.sin(0.5 * theta)
     return math.sin(theta), 2.0 * h * h
 

@@ -78,12 +78,12 @@ from cem_core.contact.layout import (
 )
 from cem_core.contact.pair import (
     AXIS_SERIES_MAX,
-    SMALL_MAX,
+    SERIES_MAX,
     asin_series,
     limit_status,
     pair_polynomials,
     resultants,
-    sin_small,
+    sin_series,
 )
 from cem_core.contact.roots import quadratic_roots
 from cem_core.jit import inline_kernel, kernel, prefetch_write
@@ -251,7 +251,7 @@ def _lane_head(buf, q, dt):
     phi = lane(buf, L_PHI, q) + asin_series(y)
     theta_i = lane(buf, L_AI, q) - phi
     theta_j = lane(buf, L_AJ, q) - phi
-    cur, ri_p, rj_p = pair_polynomials(delta, sin_small(theta_i), sin_small(theta_j), r_i, r_j)
+    cur, ri_p, rj_p = pair_polynomials(delta, sin_series(theta_i), sin_series(theta_j), r_i, r_j)
     coef = cur + lane5(buf, L_PREV, q)
     kn = lane(buf, L_PRM, q)
     ks = lane(buf, L_PRM + 1, q)
@@ -316,8 +316,8 @@ def _lane_forces(buf, q, theta_max, head, sums):
     ok = (
         d > 0.0
         and axis_ok
-        and abs(theta_i) <= SMALL_MAX
-        and abs(theta_j) <= SMALL_MAX
+        and abs(theta_i) <= SERIES_MAX
+        and abs(theta_j) <= SERIES_MAX
         and b_prev > 0.0
     )
     return fx, fy, t_i, t_j, st, ok

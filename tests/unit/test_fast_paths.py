@@ -1,7 +1,7 @@
 """The speed paths of the contact rows, each against the slow form it replaces.
 
-* ``sin_one_minus_cos``: the Taylor series for |theta| <= SERIES_MAX and at the half angle up
-  to SMALL_MAX against 60-digit decimal values, and continuous across both switches;
+* ``sin_one_minus_cos``: the Taylor series for |theta| <= SERIES_MAX against 60-digit decimal
+  values, and continuous across the switch to libm;
 * ``axis_turn``: the asin series for turns with |sin| <= 3/100 against the 60-digit decimal
   angle between the two axes, libm's atan2 beyond, and the re-anchored rotation of a contact
   axis through several whole turns;
@@ -25,7 +25,6 @@ from numba.core.runtime import rtsys
 from cem_core.contact.pair import (
     AXIS_SERIES_MAX,
     SERIES_MAX,
-    SMALL_MAX,
     axis_turn,
     sin_one_minus_cos,
 )
@@ -73,7 +72,7 @@ def _rel(a: float, exact: Decimal) -> float:
     return float(abs((Decimal(a) - exact) / exact))
 
 
-THETAS = [1e-12, 3e-9, 1e-6, 2.5e-4, 0.01, 0.05, 0.0999, SERIES_MAX, 0.1000001, 0.15, SMALL_MAX]
+THETAS = [1e-12, 3e-9, 1e-6, 2.5e-4, 0.01, 0.05, 0.1, 0.15, 0.2, 0.2499, SERIES_MAX]
 
 
 @pytest.mark.parametrize("theta", THETAS + [-t for t in THETAS])
@@ -83,17 +82,16 @@ def test_series_matches_the_decimal_values_to_round_off(theta: float) -> None:
     assert _rel(omc, dec_omc(theta)) <= 2 * ULP
 
 
-@pytest.mark.parametrize("theta", [0.2000001, 0.3, 1.0, 3.0, -0.5, 10.0])
+@pytest.mark.parametrize("theta", [0.2500001, 0.3, 1.0, 3.0, -0.5, 10.0])
 def test_beyond_the_series_it_is_two_sin_squared_of_the_half_angle(theta: float) -> None:
     s, omc = _sin_omc(theta)
     assert s == math.sin(theta)
     assert omc == 2.0 * math.sin(0.5 * theta) ** 2
 
 
-@pytest.mark.parametrize("switch", [SERIES_MAX, SMALL_MAX])
-def test_no_step_at_the_switches(switch: float) -> None:
-    below = _sin_omc(switch)
-    above = _sin_omc(math.nextafter(switch, 1.0))
+def test_no_step_at_the_switch() -> None:
+    below = _sin_omc(SERIES_MAX)
+    above = _sin_omc(math.nextafter(SERIES_MAX, 1.0))
     assert below[0] == pytest.approx(above[0], rel=4 * ULP, abs=0.0)
     assert below[1] == pytest.approx(above[1], rel=4 * ULP, abs=0.0)
 

@@ -127,10 +127,10 @@ def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
     assert active > 1.5 * len(sim.radius)  # a dense patch: most candidate pairs touch
     assert served > 0.8 * active  # the lanes serve most of them...
     assert_same_bits(lane_rows, scalar)  # ...and change no bit
-    # rotations past SERIES_MAX, in the half-angle series: served as well, to the bit
+    # rotations of a tenth of a radian and more, still inside the series: served, to the bit
     h = sim.pairs.hist
     turned = np.flatnonzero(h[:, H_FLAGS])[::2]
-    h[turned, H_ALPHA_I0] -= 0.14
+    h[turned, H_ALPHA_I0] -= 0.2
     lane_rows, scalar, served_turned = both(sim)
     assert_same_bits(lane_rows, scalar)
     assert served_turned > served - 0.1 * len(turned)
@@ -147,7 +147,7 @@ def test_rows_the_lanes_hand_back() -> None:
     active = np.flatnonzero(h[:, H_FLAGS])
     _, _, served_before = both(sim)
     pick = active[::5]
-    h[pick[0::4], H_ALPHA_I0] += 0.3  # |theta_i| beyond SMALL_MAX
+    h[pick[0::4], H_ALPHA_I0] += 0.4  # |theta_i| beyond SERIES_MAX
     turn = 0.05  # beyond AXIS_SERIES_MAX: the axis re-anchors
     n0x, n0y = h[pick[1::4], H_N0X].copy(), h[pick[1::4], H_N0Y].copy()
     h[pick[1::4], H_N0X] = np.cos(turn) * n0x - np.sin(turn) * n0y
@@ -226,7 +226,7 @@ def test_frictional_lanes_give_the_scalar_rows_bits(species: int) -> None:
     assert np.count_nonzero(lane_rows[4][:, R_WSLIP]) > 0.5 * len(active)  # slipping pieces
     assert served > 0.8 * len(active)
     assert_same_bits(lane_rows, scalar)
-    sim.pairs.hist[active[::7], H_ALPHA_I0] += 0.3  # |theta_i| beyond SMALL_MAX
+    sim.pairs.hist[active[::7], H_ALPHA_I0] += 0.4  # |theta_i| beyond SERIES_MAX
     lane_rows, scalar, served_turned = both(sim)
     assert_same_bits(lane_rows, scalar)
     # fewer served, by at most the rows turned (some of which the lanes handed back before)
