@@ -75,25 +75,35 @@ def _loads(loads, F, T, t, v, dt, work_rate_only):
 def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
     """Steps 4-6 for every element; e_el[i] = (kinetic, rotational, -gravitational energy
     at time n, constraint work of the step) [erg], summed by the caller in element order.
-    Returns (elements moved beyond skin/2 since the rebuild, elements not finite)."""
-    x, v, alpha, omega, x_ref = state
+    Returns (elements moved beyond skin/2 since the rebuild, elements not finite).
+
+    The (N, k) arrays are read through flat views (C-contiguous arrays): with constant
+    strides LLVM vectorizes the loop, which the 2-D arrays' run-time strides kept it from
+    ("unsafe dependent memory operations")."""
+    x_2d, v_2d, alpha, omega, x_ref_2d = state
     m, inertia = fixed
-    c_mask, c_vel = cons
+    c_mask, c_vel_3d = cons
+    x = x_2d.reshape(-1)
+    v = v_2d.reshape(-1)
+    x_ref = x_ref_2d.reshape(-1)
+    c_vel = c_vel_3d.reshape(-1)
+    f = F.reshape(-1)
+    e = e_el.reshape(-1)
     moved = 0
     bad = 0
-    for i in prange(x.shape[0]):
-        vx0 = v[i, 0]
-        vy0 = v[i, 1]
+    for i in prange(alpha.shape[0]):
+        vx0 = v[2 * i]
+        vy0 = v[2 * i + 1]
         w0 = omega[i]
-        vx = vx0 + dt * (F[i, 0] / m[i] + g[0])
-        vy = vy0 + dt * (F[i, 1] / m[i] + g[1])
+        vx = vx0 + dt * (f[2 * i] / m[i] + g[0])
+        vy = vy0 + dt * (f[2 * i + 1] / m[i] + g[1])
         wz = w0 + dt * T[i] / inertia[i]
         mask = c_mask[i]
         w_cons = 0.0
         if mask:
-            vx_c = _constrain(mask, c_vel[i, 0], vx, FIX_X)
-            vy_c = _constrain(mask, c_vel[i, 1], vy, FIX_Y)
-            wz_c = _constrain(mask, c_vel[i, 2], wz, FIX_ROT)
+            vx_c = _constrain(mask, c_vel[3 * i], vx, FIX_X)
+            vy_c = _constrain(mask, c_vel[3 * i + 1], vy, FIX_Y)
+            wz_c = _constrain(mask, c_vel[3 * i + 2], wz, FIX_ROT)
             # work of the reaction that enforces the constraint
             w_cons = m[i] * (
                 (vx_c - vx) * 0.5 * (vx0 + vx_c) + (vy_c - vy) * 0.5 * (vy0 + vy_c)
@@ -102,23 +112,27 @@ def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
         ax = 0.5 * (vx0 + vx)
         ay = 0.5 * (vy0 + vy)
         aw = 0.5 * (w0 + wz)
-        e_el[i, 0] = 0.5 * m[i] * (ax * ax + ay * ay)
-        e_el[i, 1] = 0.5 * inertia[i] * aw * aw
-        e_el[i, 2] = m[i] * (g[0] * x[i, 0] + g[1] * x[i, 1])
-        e_el[i, 3] = w_cons
-        v[i, 0] = vx
-        v[i, 1] = vy
+        px = x[2 * i]
+        py = x[2 * i + 1]
+        e[4 * i] = 0.5 * m[i] * (ax * ax + ay * ay)
+        e[4 * i + 1] = 0.5 * inertia[i] * aw * aw
+        e[4 * i + 2] = m[i] * (g[0] * px + g[1] * py)
+        e[4 * i + 3] = w_cons
+        v[2 * i] = vx
+        v[2 * i + 1] = vy
         omega[i] = wz
-        x[i, 0] += dt * vx
-        x[i, 1] += dt * vy
+        px += dt * vx
+        py += dt * vy
+        x[2 * i] = px
+        x[2 * i + 1] = py
         alpha[i] += dt * wz
-        ddx = x[i, 0] - x_ref[i, 0]
-        ddy = x[i, 1] - x_ref[i, 1]
+        ddx = px - x_ref[2 * i]
+        ddy = py - x_ref[2 * i + 1]
         if ddx * ddx + ddy * ddy > half_skin_sq:
             moved += 1
         if not (
-            math.isfinite(x[i, 0])
-            and math.isfinite(x[i, 1])
+            math.isfinite(px)
+            and math.isfinite(py)
             and math.isfinite(wz)
             and math.isfinite(vx)
             and math.isfinite(vy)

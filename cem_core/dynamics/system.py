@@ -120,7 +120,9 @@ class Simulation:
         self.cons_mask = (
             np.zeros(n, np.int64) if cons_mask is None else np.asarray(cons_mask, np.int64)
         )
-        self.cons_vel = np.zeros((n, 3)) if cons_vel is None else np.asarray(cons_vel, np.float64)
+        self.cons_vel = (
+            np.zeros((n, 3)) if cons_vel is None else np.ascontiguousarray(cons_vel, np.float64)
+        )
         self.gravity = np.array(gravity, dtype=np.float64)
         self.dt = float(dt)
         self.n_sample = int(n_sample)
