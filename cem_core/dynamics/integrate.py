@@ -154,7 +154,8 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     fixed  (r [cm], m [g], inertia [g cm^2], species)
     walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
     ee     (pi, pj, hist, spill, res, fc, pp, start, entries): element-element table, parameters
-           [S,S,6] and the table's rows per element (``ContactTable.by_element``)
+           [S,S,6] and the table's rows per element (``ContactTable.by_element``; read only
+           with ``parallel``, for the threaded gather)
     ew     (ei, wi, hist, spill, res, fc, pw): element-wall table and parameters [S,W,6]
     consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], skin [cm])
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])

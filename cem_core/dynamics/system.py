@@ -28,6 +28,10 @@ from cem_core.dynamics.tables import (
     wall_candidates,
 )
 
+_NO_ROWS = (np.zeros(1, np.int64), np.zeros(0, np.int64))
+"""(start, entries) for the serial step, which adds each pair row's forces as it goes and
+needs no per-element rows (:attr:`ContactTable.by_element`, for the threaded gather)."""
+
 
 @dataclass
 class Walls:
@@ -218,7 +222,7 @@ class Simulation:
                     self.pairs.res,
                     self.pairs.fc,
                     self.pp,
-                    *self.pairs.by_element,
+                    *(self.pairs.by_element if self.parallel else _NO_ROWS),
                 ),
                 (
                     self.wall_rows.a,
