@@ -8,12 +8,13 @@
 #    disc masses rho pi r^2) as a LAMMPS data file, with a linear stiffness equal to our secant
 #    stiffness (4/3) kn sqrt(2 r*) delta^(1/2) at the packing's median overlap, damping at
 #    zeta = 1, mu = 0, the same dt, skin, walls (base and two sides) and gravity;
-# 3. runs LAMMPS serial and on 2 MPI ranks (OpenMP threads when the build has the OPENMP
-#    package), parses "Loop time of T on P procs for S steps with N atoms" into
-#    particle-steps/s, and counts contacts per disc at the first and last step;
-# 4. measures ours on the same packing in the same run (throughput.py --peer N) and prints
-#    our particle-steps/s over LAMMPS's: cohesionless and bonded (c = 1e5), exact
-#    integration, serial and 2 threads, and both 2-thread speedups.
+# 3. in 3 rounds (2 with --quick), runs LAMMPS serial and on 2 MPI ranks (OpenMP threads when
+#    the build has the OPENMP package), parsing "Loop time of T on P procs for S steps with N
+#    atoms" into particle-steps/s and counting contacts per disc at the first and last step,
+#    then ours on the same packing (throughput.py --peer N --peer-reps 1): cohesionless and
+#    bonded (c = 1e5), exact integration, serial and 2 threads;
+# 4. prints our particle-steps/s over LAMMPS's, each the best of its rounds, and both 2-thread
+#    speedups.
 # The table also goes to the peer_lammps section of benchmarks/RESULTS.md (unless --no-write).
 set -euo pipefail
 
@@ -60,8 +61,9 @@ INFO="$("$PY" "$HERE/throughput.py" $QUICK --export-lammps "$N" "$WORK/packing.d
 get() { "$PY" -c "import json,sys; print(json.loads(sys.argv[1])['$1'])" "$INFO"; }
 WIDTH="$(get width)"; KN="$(get kn)"; KT="$(get kt)"; GN="$(get gamma_n)"; SKIN="$(get skin)"
 DT="$(get dt)"
-# steps: about 3e7 particle-steps per run (a few seconds of LAMMPS)
+# steps: about 3e7 particle-steps per run (a few seconds of LAMMPS); REPS rounds (below)
 STEPS="$("$PY" -c "print(max(200, int((1e7 if '$QUICK' else 3e7) / $N) // 100 * 100))")"
+REPS="$([ -n "$QUICK" ] && echo 2 || echo 3)"
 GT="$("$PY" -c "print(0.5 * $GN)")"
 
 cat >"$WORK/in.peer" <<EOF
@@ -90,9 +92,9 @@ thermo          $STEPS
 run             $STEPS
 EOF
 
-run_lmp() {  # label, command...
-  local label="$1"; shift
-  local out="$WORK/$label.log"
+run_lmp() {  # label, rep, command...: one run, as a JSON line
+  local label="$1" rep="$2"; shift 2
+  local out="$WORK/$label.$rep.log"
   "$@" -in "$WORK/in.peer" -log none >"$out" 2>&1 || { cat "$out" >&2; exit 1; }
   # Loop time of T on P procs for S steps with N atoms
   local loop
@@ -101,6 +103,7 @@ run_lmp() {  # label, command...
   t="$(echo "$loop" | awk '{print $4}')"
   steps="$(echo "$loop" | awk '{print $9}')"
   atoms="$(echo "$loop" | awk '{print $12}')"
+  echo "#   LAMMPS $label, run $rep: loop time $t s" >&2
   # contacts per disc (contact/atom counts each pair twice) at the first and last thermo step
   local c0 c1
   c0="$(awk '/^ *Step /{getline; print $3; exit}' "$out")"
@@ -111,27 +114,47 @@ run_lmp() {  # label, command...
     'cpu': '''$(grep -m1 'CPU use' "$out" || true)'''}))"
 }
 
-echo "# LAMMPS serial, $STEPS steps" >&2
-L1="$(run_lmp serial "$LMP")"
 if [ "$HAS_OMP" = 1 ]; then
-  echo "# LAMMPS 2 OpenMP threads" >&2
-  L2="$(OMP_NUM_THREADS=2 run_lmp omp2 "$LMP" -sf omp -pk omp 2)"
   L2KIND="2 OpenMP threads"
 else
-  echo "# LAMMPS 2 MPI ranks" >&2
-  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
-  L2="$(run_lmp mpi2 mpirun -np 2 --bind-to none "$LMP")"
   L2KIND="2 MPI ranks"
+  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
 fi
+# REPS rounds, each LAMMPS serial, LAMMPS on two, then ours (one serial and one 2-thread run of
+# each scene): a slow spell of this shared machine hits both codes, and each figure is the best
+# of its REPS runs
+L1S=""; L2S=""; OURS=""
+for rep in $(seq "$REPS"); do
+  echo "# round $rep of $REPS: LAMMPS ($STEPS steps), then cem" >&2
+  L1S="$L1S$(run_lmp serial "$rep" "$LMP");"
+  if [ "$HAS_OMP" = 1 ]; then
+    L2S="$L2S$(OMP_NUM_THREADS=2 run_lmp omp2 "$rep" "$LMP" -sf omp -pk omp 2);"
+  else
+    L2S="$L2S$(run_lmp mpi2 "$rep" mpirun -np 2 --bind-to none "$LMP");"
+  fi
+  OURS="$OURS$("$PY" "$HERE/throughput.py" $QUICK --peer "$N" --peer-reps 1 | tail -1);"
+done
 
-echo "# cem on the same packing" >&2
-OURS="$("$PY" "$HERE/throughput.py" $QUICK --peer "$N" | tail -1)"
-
-BENCH_DIR="$HERE" "$PY" - "$L1" "$L2" "$OURS" "$INFO" "$L2KIND" "$LMP ${LMP_VERSION}" "$WRITE" "$QUICK" "$N" <<'EOF'
+BENCH_DIR="$HERE" "$PY" - "$L1S" "$L2S" "$OURS" "$INFO" "$L2KIND" "$LMP ${LMP_VERSION}" "$WRITE" "$QUICK" "$N" "$REPS" <<'EOF'
 import json, os, sys
 sys.path.insert(0, os.environ["BENCH_DIR"])
-l1, l2, ours, info = (json.loads(a) for a in sys.argv[1:5])
+def runs(arg):
+    return [json.loads(r) for r in arg.split(";") if r]
+
+l1 = min(runs(sys.argv[1]), key=lambda r: r["loop_s"])
+l2 = min(runs(sys.argv[2]), key=lambda r: r["loop_s"])
+ours = {}
+for r in runs(sys.argv[3]):  # the best of our rounds, figure by figure
+    for key, value in r.items():
+        if key.endswith(("_1", "_2")) and key in ours:
+            if value > ours[key]:
+                ours[key] = value
+                ours[key + "_contacts_per_disc"] = r[key + "_contacts_per_disc"]
+        elif key not in ours:
+            ours[key] = value
+info = json.loads(sys.argv[4])
 l2kind, lmp, write, quick, n = sys.argv[5], sys.argv[6], sys.argv[7] == "1", sys.argv[8], sys.argv[9]
+reps = int(sys.argv[10])
 from common import machine, machine_line, table, write_section
 
 def cpd(x):
@@ -162,9 +185,11 @@ text = "\n".join([
     "0.16-0.30 cm, disc masses 2.5 pi r^2), walls (base, two sides), gravity and dt = "
     f"{info['dt']:g} s. LAMMPS: linear kn = {info['kn']:.4g} dyn/cm (our secant stiffness at "
     f"the median overlap), kt = {info['kt']:.4g}, gamma_n = {info['gamma_n']:.4g} 1/s (zeta = 1), "
-    f"gamma_t = gamma_n / 2, xmu = 0, skin {info['skin']:.3g} cm, {l1['steps']} steps; its "
-    "particle-steps/s = N steps / loop time. Ours: `Simulation.advance`, exact integration, "
-    "best of 3 (2 with --quick) short runs from the settled state, serial and 2-thread runs alternating. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last step).",
+    f"gamma_t = gamma_n / 2, xmu = 0, skin {info['skin']:.3g} cm, {l1['steps']} steps, the "
+    f"best of {reps} runs; its particle-steps/s = N steps / loop time. Ours: `Simulation.advance`, exact integration, "
+    f"one serial and one 2-thread run of {ours['steps']} steps per round from the settled "
+    f"state. {reps} rounds, each LAMMPS serial, LAMMPS {l2kind}, then ours; every figure is the "
+    "best of its runs. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last step).",
     "",
     table(["code", "threads", "particle-steps/s", "ours / LAMMPS", "contacts/disc",
            "2-thread speedup"], rows),

@@ -376,7 +376,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                     f"{step * 1e3:.2f}",
                     f"{rows_t * 1e3:.2f} ({rows_t / step * 100:.0f}%)",
                     f"{rows_t / rows * 1e9:.0f}",
-                    f"{sc_t * 1e3:.2f} ({sc_t / step * 100:.0f}%)",
+                    f"{sc_t * 1e3:.3f} ({sc_t / step * 100:.1f}%)",
                     f"{(step - rows_t - sc_t) * 1e3:.2f}",
                     f"{rows:,} / {_counts(sim)[0]:,}",
                 ]
@@ -434,12 +434,12 @@ def export_lammps(n: int, path: Path, settle: int) -> dict[str, Any]:
     }
 
 
-def peer(n: int, settle: int, quick: bool) -> dict[str, Any]:
+def peer(n: int, settle: int, quick: bool, reps: int) -> dict[str, Any]:
     state = settled_state(n, settle)
-    out: dict[str, Any] = {"n": n}
+    out: dict[str, Any] = {"n": n, "steps": steps_for(n, quick)}
     for cohesion in (0.0, COHESION):
         runs = serial_and_parallel(
-            state, cohesion=cohesion, n_sample=0, steps=steps_for(n, quick), reps=2 if quick else 3
+            state, cohesion=cohesion, n_sample=0, steps=steps_for(n, quick), reps=reps
         )
         for threads, r in runs.items():
             key = f"{'bonded' if cohesion > 0 else 'cohesionless'}_{threads}"
@@ -461,6 +461,9 @@ def main(argv: list[str] | None = None) -> int:
         help="also compile the 2-thread kernels cold (minutes on 2 busy cores)",
     )
     ap.add_argument("--peer", type=int, metavar="N", help="JSON of our figures for the peer")
+    ap.add_argument(
+        "--peer-reps", type=int, metavar="R", help="runs per figure with --peer (3; 2 with --quick)"
+    )
     ap.add_argument("--export-lammps", nargs=2, metavar=("N", "PATH"))
     a = ap.parse_args(argv)
     settle = 100 if a.quick else 300
@@ -469,7 +472,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(info))
         return 0
     if a.peer:
-        print(json.dumps(peer(a.peer, settle, a.quick)))
+        reps = a.peer_reps or (2 if a.quick else 3)
+        print(json.dumps(peer(a.peer, settle, a.quick, reps)))
         return 0
     m = machine()
     started = time.perf_counter()
