@@ -22,12 +22,7 @@ import pytest
 from numba.core.runtime import _nrt_python as _nrt
 from numba.core.runtime import rtsys
 
-from cem_core.contact.pair import (
-    AXIS_SERIES_MAX,
-    SERIES_MAX,
-    axis_turn,
-    sin_one_minus_cos,
-)
+from cem_core.contact.pair import AXIS_SERIES_MAX, SERIES_MAX, axis_turn, sin_one_minus_cos
 from cem_core.jit import borrow, kernel
 
 getcontext().prec = 60
@@ -286,6 +281,39 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
     assert ca == cb and ca[0] > 0
     for p, q in zip(a, b, strict=True):
         assert np.array_equal(p, q)
+
+
+def test_a_strided_prescribed_velocity_runs_as_its_contiguous_copy() -> None:
+    """Kick-drift reads (N, k) arrays through flat views: a Simulation given a strided
+    cons_vel (a view into a wider array) must step exactly as with a contiguous copy."""
+    from cem_core.dynamics.system import Simulation
+
+    n = 4
+    wide = np.zeros((n, 6))
+    wide[:, 0] = 1.5  # vx prescribed on element 0's fixed components below
+    wide[:, 2] = -0.5
+    wide[:, 4] = 3.0
+    strided = wide[:, ::2]
+    assert not strided.flags.c_contiguous
+
+    def run(cons_vel: np.ndarray) -> np.ndarray:
+        sim = Simulation(
+            x=np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]),
+            radius=np.full(n, 0.1),
+            density=np.full(n, 2.5),
+            species=np.zeros(n, np.int64),
+            pp=np.array([[[1e7, 0.25e7, 0.5, 0.5, 0.0, 0.0]]]),
+            pw=np.zeros((1, 0, 6)),
+            dt=1e-5,
+            cons_mask=np.array([1 | 2 | 4 | 8, 0, 0, 0]),
+            cons_vel=cons_vel,
+        )
+        assert sim.advance(20) == 0
+        return np.concatenate((sim.x.ravel(), sim.v.ravel(), sim.omega))
+
+    moved = run(strided)
+    assert moved[0] == pytest.approx(20 * 1e-5 * 1.5)  # element 0 follows its prescribed vx
+    assert np.array_equal(moved, run(np.ascontiguousarray(strided)))
 
 
 def test_contact_rows_start_on_cache_lines() -> None:
