@@ -214,6 +214,12 @@ def _law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
     return work[W_REGION:WORK]
 
 
+_APART = 1.0 + 1e-10
+"""Squared distance over (r_i + r_j)^2 [-] beyond which d > r_i + r_j holds whatever the
+rounding of d^2, (r_i + r_j)^2 and the square root (each within 2^-53): the rows that stay
+apart skip the square root and give the same result as when they take it."""
+
+
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
@@ -231,8 +237,12 @@ def pair_row(k, table, kin, body, pp, opts, work):
     out = res[k]
     dx = x[j, 0] - x[i, 0]
     dy = x[j, 1] - x[i, 1]
-    d = math.sqrt(dx * dx + dy * dy)
+    d_sq = dx * dx + dy * dy
     R = r[i] + r[j]
+    if d_sq > R * R * _APART and not int(h[H_FLAGS]) & FLAG_ACTIVE:
+        _idle(out, fc[k])  # an idle row that stays apart: d > R for sure, no square root
+        return
+    d = math.sqrt(d_sq)
     delta = R - d
     if d > 0.0:
         inv_d = 1.0 / d

@@ -25,14 +25,16 @@ import numpy as np
 
 from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange
 
-__all__ = ["build_pairs", "map_rows", "max_displacement_sq", "merge_pairs", "pair_keys"]
+__all__ = ["build_pairs", "max_displacement_sq", "pair_keys"]
 
 _GROW = 1.0 + 1e-6  # cell-size margin: covers rounding in the cell index up to ~1e9 cells
 
 
 @kernel
 def _bin(x, r, gap):
-    """Counting sort into the grid. Returns (cx, cy, nx, ny, start, items); cx = -1: unbinned."""
+    """Counting sort into the grid. Returns (cx, cy, nx, ny, start, (items, cells)); cx = -1:
+    unbinned. Cell c holds the elements items[start[c]:start[c + 1]], ascending, and cells has
+    their (x, y, r) in the same order: a scan reads a row of cells as one contiguous run."""
     n = x.shape[0]
     cx = np.full(n, -1, np.int64)
     cy = np.full(n, -1, np.int64)
@@ -54,7 +56,7 @@ def _bin(x, r, gap):
             ymax = max(ymax, x[i, 1])
     cut = 2.0 * rmax + gap
     if nfin < 2 or not cut > 0.0:  # no pair can satisfy d < r_i + r_j + gap <= cut
-        return cx, cy, 0, 0, np.zeros(1, np.int64), np.zeros(0, np.int64)
+        return cx, cy, 0, 0, np.zeros(1, np.int64), (np.zeros(0, np.int64), np.zeros((0, 3)))
     # Half coordinates keep the extent finite even for positions near the float64 limit.
     ex = 0.5 * xmax - 0.5 * xmin
     ey = 0.5 * ymax - 0.5 * ymin
@@ -83,37 +85,46 @@ def _bin(x, r, gap):
         start[c + 1] += start[c]
     fill = start[:-1].copy()
     items = np.empty(nfin, np.int64)
+    cells = np.empty((nfin, 3))
     for i in range(n):  # ascending i: each cell's list is sorted
         if cx[i] >= 0:
             c = cy[i] * nx + cx[i]
             items[fill[c]] = i
+            cells[fill[c], 0] = x[i, 0]
+            cells[fill[c], 1] = x[i, 1]
+            cells[fill[c], 2] = r[i]
             fill[c] += 1
-    return cx, cy, nx, ny, start, items
+    return cx, cy, nx, ny, start, (items, cells)
 
 
 @inline_kernel
-def _scan(i, x, r, gap, cx, cy, nx, ny, start, items, out, pos):
+def _scan(i, x, r, gap, cx, cy, nx, ny, start, binned, out, pos):
     """Visit the candidates j > i of element i; write them to out[pos:] if out is non-empty.
 
-    Returns the number of pairs found.
+    The three cells of each grid row are adjacent in the binned order, so each row is one run
+    of ``binned`` = (items, cells) (:func:`_bin`). Returns the number of pairs found.
     """
+    items, cells = binned
     k = 0
     if cx[i] < 0:
         return 0
+    xi = x[i, 0]
+    yi = x[i, 1]
+    ri = r[i]
     for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
-        for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
-            c = gy * nx + gx
-            for m in range(start[c], start[c + 1]):
-                j = items[m]
-                if j <= i:
-                    continue
-                dx = x[i, 0] - x[j, 0]
-                dy = x[i, 1] - x[j, 1]
-                cut = r[i] + r[j] + gap
-                if cut > 0.0 and dx * dx + dy * dy < cut * cut:
-                    if out.shape[0] > 0:
-                        out[pos + k] = j
-                    k += 1
+        lo = start[gy * nx + max(cx[i] - 1, 0)]
+        hi = start[gy * nx + min(cx[i] + 2, nx)]
+        for m in range(lo, hi):
+            j = items[m]
+            if j <= i:
+                continue
+            dx = xi - cells[m, 0]
+            dy = yi - cells[m, 1]
+            cut = ri + cells[m, 2] + gap
+            if cut > 0.0 and dx * dx + dy * dy < cut * cut:
+                if out.shape[0] > 0:
+                    out[pos + k] = j
+                k += 1
     return k
 
 
@@ -162,7 +173,7 @@ def build_pairs(x, r, gap):
     lexicographically by (pi, pj). O(N) time and memory for a packing.
     """
     n = x.shape[0]
-    cx, cy, nx, ny, start, items = _bin(x, r, gap)
+    cx, cy, nx, ny, start, binned = _bin(x, r, gap)
     none = np.zeros(0, np.int64)
     bound = np.zeros(n + 1, np.int64)
     for i in prange(n):
@@ -174,10 +185,10 @@ def build_pairs(x, r, gap):
     cnt = np.zeros(n + 1, np.int64)
     for i in prange(n):
         if one_pass:
-            cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, items, buf, bound[i])
+            cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, binned, buf, bound[i])
             _sort_slice(buf, bound[i], bound[i] + cnt[i + 1])
         else:
-            cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, items, none, 0)
+            cnt[i + 1] = _scan(i, x, r, gap, cx, cy, nx, ny, start, binned, none, 0)
     for i in range(n):
         cnt[i + 1] += cnt[i]
     pi = np.empty(cnt[n], np.int64)
@@ -187,7 +198,7 @@ def build_pairs(x, r, gap):
             for q in range(cnt[i + 1] - cnt[i]):
                 pj[cnt[i] + q] = buf[bound[i] + q]
         else:
-            _scan(i, x, r, gap, cx, cy, nx, ny, start, items, pj, cnt[i])
+            _scan(i, x, r, gap, cx, cy, nx, ny, start, binned, pj, cnt[i])
             _sort_slice(pj, cnt[i], cnt[i + 1])
         for q in range(cnt[i], cnt[i + 1]):
             pi[q] = i
@@ -205,55 +216,6 @@ def pair_keys(pi, pj, n):
     for k in range(pi.shape[0]):
         keys[k] = pi[k] * np.int64(n) + pj[k]
     return keys
-
-
-@kernel
-def merge_pairs(keys_old, active_old, keys_new):
-    """Sorted union of ``keys_new`` and the active old keys ``keys_old[active_old]``.
-
-    keys_old : (P_old,) int64 ascending unique keys of the previous pair list.
-    active_old : (P_old,) bool, True where that contact is active (must be kept even if it
-    left the candidate range). keys_new : (P_new,) int64 ascending unique keys from the
-    rebuild. Returns (P,) int64 ascending unique keys.
-    """
-    na = keys_old.shape[0]
-    nb = keys_new.shape[0]
-    out = np.empty(na + nb, np.int64)
-    a = 0
-    b = 0
-    k = 0
-    while a < na or b < nb:
-        if a < na and not active_old[a]:
-            a += 1
-        elif b >= nb or (a < na and keys_old[a] < keys_new[b]):
-            out[k] = keys_old[a]
-            a += 1
-            k += 1
-        else:
-            if a < na and keys_old[a] == keys_new[b]:
-                a += 1
-            out[k] = keys_new[b]
-            b += 1
-            k += 1
-    return out[:k].copy()
-
-
-@kernel
-def map_rows(keys_from, keys_to):
-    """Row of each ``keys_to`` entry in ``keys_from``, or -1 where it is absent.
-
-    keys_from : (P_from,) int64 ascending unique keys (e.g. the old pair list).
-    keys_to : (P_to,) int64 ascending unique keys (e.g. the new pair list).
-    Returns (P_to,) int64 indices into keys_from. Linear merge, O(P_from + P_to).
-    """
-    idx = np.full(keys_to.shape[0], -1, np.int64)
-    a = 0
-    for b in range(keys_to.shape[0]):
-        while a < keys_from.shape[0] and keys_from[a] < keys_to[b]:
-            a += 1
-        if a < keys_from.shape[0] and keys_from[a] == keys_to[b]:
-            idx[b] = a
-    return idx
 
 
 @kernel

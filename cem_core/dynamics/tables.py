@@ -28,7 +28,7 @@ from cem_core.contact.layout import (
     S_III,
     S_NC0,
 )
-from cem_core.dynamics.neighbours import build_pairs, map_rows, merge_pairs, pair_keys
+from cem_core.dynamics.neighbours import build_pairs, pair_keys
 from cem_core.jit import kernel, parallel_kernel, prange
 
 _LINE = 64  # bytes in a cache line
@@ -123,22 +123,16 @@ class ContactTable:
         ``entries[start[e]:start[e + 1]]``, each 2k (e is the row's i) or 2k + 1 (its j)."""
         return element_rows(self.a, self.b, self.n_b)
 
-    @property
-    def active(self) -> np.ndarray:
-        return (self.hist[:, H_FLAGS].astype(np.int64) & FLAG_ACTIVE) != 0
-
     def rebuilt(self, new_keys: np.ndarray, spare: RowStore | None = None) -> ContactTable:
         """A table over ``new_keys`` ∪ active rows; history and last results carried over
         by key, new rows zero. Its rows go into ``spare`` when it has room for them
         (:meth:`RowStore.with_room`): a store that no table in use holds."""
-        old = self.keys
-        keys = merge_pairs(old, self.active, new_keys)
-        rows = map_rows(old, keys)
-        k = len(keys)
+        a, b, rows = merged_rows(self.a, self.b, self.hist, new_keys, max(self.n_b, 1))
+        k = len(rows)
         store = RowStore.with_room(k, spare)
         table = ContactTable(
-            a=keys // max(self.n_b, 1),
-            b=keys % max(self.n_b, 1),
+            a=a,
+            b=b,
             hist=store.hist[:k],
             spill=store.spill[:k],
             res=store.res[:k],
@@ -188,6 +182,46 @@ def element_rows(pi, pj, n):
         entries[fill[pj[k]]] = 2 * k + 1
         fill[pj[k]] += 1
     return start, entries
+
+
+@kernel
+def merged_rows(a_old, b_old, hist_old, keys_new, n_b):
+    """(a, b, rows) of a rebuilt table: the sorted union of the keys ``keys_new`` (ascending)
+    and the old rows that are active, each key as a = key // n_b and b = key % n_b, and
+    rows[k] the old row of key k (-1 for a key the old table does not have). The old rows
+    (a_old, b_old, hist_old) are in ascending key order a * n_b + b. One merge pass; a key
+    that the old table has takes its a and b from there."""
+    na = a_old.shape[0]
+    nb = keys_new.shape[0]
+    a = np.empty(na + nb, np.int64)
+    b = np.empty(na + nb, np.int64)
+    rows = np.empty(na + nb, np.int64)
+    p = 0
+    q = 0
+    k = 0
+    while p < na or q < nb:
+        key_p = a_old[p] * n_b + b_old[p] if p < na else 0
+        if q >= nb or (p < na and key_p < keys_new[q]):  # an old row that is no candidate
+            if int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
+                a[k] = a_old[p]
+                b[k] = b_old[p]
+                rows[k] = p
+                k += 1
+            p += 1
+        elif p < na and key_p == keys_new[q]:  # an old row that is a candidate again
+            a[k] = a_old[p]
+            b[k] = b_old[p]
+            rows[k] = p
+            k += 1
+            p += 1
+            q += 1
+        else:  # a new candidate
+            a[k] = keys_new[q] // n_b
+            b[k] = keys_new[q] % n_b
+            rows[k] = -1
+            k += 1
+            q += 1
+    return a[:k], b[:k], rows[:k]
 
 
 @parallel_kernel

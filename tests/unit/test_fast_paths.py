@@ -470,3 +470,28 @@ def test_the_bonding_instant_freezes_every_interval_of_the_region() -> None:
     _held_step(sim)
     assert rows.res[0, lay.R_WT] == pytest.approx(1.1e-3, abs=1e-8)
     assert int(rows.res[0, lay.R_NREG]) == 3
+
+
+@pytest.mark.parametrize("eps", [1e-6, 1e-10, 5e-11, 1e-11, 1e-15, 0.0, -1e-15, -1e-11, -1e-10])
+def test_an_idle_row_starts_exactly_where_the_discs_overlap(eps: float) -> None:
+    """Idle rows clearly apart skip the square root (contacts._APART). Just beyond touch, at,
+    and just inside it, a row must start exactly when r_i + r_j - sqrt(dx^2 + dy^2) > 0 in
+    float64, as it does when it takes the square root."""
+    from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, R_B
+    from cem_core.dynamics.system import Simulation
+
+    r = np.array([0.1, 0.13])
+    angle = 0.3
+    d = (r[0] + r[1]) * (1.0 + eps)
+    x = np.array([[0.01, -0.02], [0.01 + d * math.cos(angle), -0.02 + d * math.sin(angle)]])
+    sim = Simulation(x=x, radius=r, density=np.full(2, 2.5), species=np.zeros(2, np.int64),
+                     pp=np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.0, 0.0]]]),
+                     pw=np.zeros((1, 0, 6)), dt=1e-7)  # fmt: skip
+    assert len(sim.pairs.a) == 1
+    dx, dy = x[1] - x[0]
+    starts = (r[0] + r[1]) - math.sqrt(dx * dx + dy * dy) > 0.0
+    assert sim.advance(1) == 0
+    assert bool(int(sim.pairs.hist[0, H_FLAGS]) & FLAG_ACTIVE) == starts
+    assert (sim.pairs.res[0, R_B] > 0.0) == starts
+    if not starts:
+        assert not sim.pairs.res[0].any() and not sim.pairs.fc[0].any()

@@ -7,13 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cem_core.dynamics.neighbours import (
-    build_pairs,
-    map_rows,
-    max_displacement_sq,
-    merge_pairs,
-    pair_keys,
-)
+from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, N_HIST
+from cem_core.dynamics.neighbours import build_pairs, max_displacement_sq, pair_keys
+from cem_core.dynamics.tables import merged_rows
 
 
 def brute_pairs(x, r, gap):
@@ -137,40 +133,51 @@ def test_pair_keys_sorted():
     assert np.all(np.diff(keys) > 0)
 
 
-def test_merge_pairs_keeps_active_old_drops_inactive():
+def _old_rows(keys, active, n_b):
+    """An old table's (a, b, hist) for ascending keys, FLAG_ACTIVE where ``active``."""
+    keys = np.asarray(keys, np.int64)
+    hist = np.zeros((len(keys), N_HIST))
+    hist[:, H_FLAGS] = np.where(active, float(FLAG_ACTIVE | 4), 4.0)  # other bits set too
+    return keys // n_b, keys % n_b, hist
+
+
+def test_merged_rows_keeps_active_old_drops_inactive():
     old = np.array([1, 4, 6, 9, 12], np.int64)
     act = np.array([True, False, True, False, True])
     new = np.array([2, 4, 6, 7, 20], np.int64)
-    np.testing.assert_array_equal(merge_pairs(old, act, new), [1, 2, 4, 6, 7, 12, 20])
-    np.testing.assert_array_equal(merge_pairs(old, ~act, new), [2, 4, 6, 7, 9, 20])
-    empty = np.zeros(0, np.int64)
-    np.testing.assert_array_equal(merge_pairs(empty, np.zeros(0, bool), new), new)
-    np.testing.assert_array_equal(merge_pairs(old, act, empty), [1, 6, 12])
+    a, b, rows = merged_rows(*_old_rows(old, act, 5), new, 5)
+    np.testing.assert_array_equal(a * 5 + b, [1, 2, 4, 6, 7, 12, 20])
+    np.testing.assert_array_equal(rows, [0, -1, 1, 2, -1, 4, -1])
+    a, b, rows = merged_rows(*_old_rows(old, ~act, 5), new, 5)
+    np.testing.assert_array_equal(a * 5 + b, [2, 4, 6, 7, 9, 20])
+    np.testing.assert_array_equal(rows, [-1, 1, 2, -1, 3, -1])
+    none = _old_rows(np.zeros(0, np.int64), np.zeros(0, bool), 5)
+    a, b, rows = merged_rows(*none, new, 5)
+    np.testing.assert_array_equal(a, new // 5)
+    np.testing.assert_array_equal(b, new % 5)
+    np.testing.assert_array_equal(rows, np.full(5, -1))
+    a, b, rows = merged_rows(*_old_rows(old, act, 5), np.zeros(0, np.int64), 5)
+    np.testing.assert_array_equal(a * 5 + b, [1, 6, 12])
+    np.testing.assert_array_equal(rows, [0, 2, 4])
 
 
 @settings(max_examples=200, deadline=None)
 @given(
     old=st.sets(st.integers(0, 60)),
     new=st.sets(st.integers(0, 60)),
+    n_b=st.integers(1, 9),
     seed=st.integers(0, 2**32 - 1),
 )
-def test_merge_and_map_rows_property(old, new, seed):
+def test_merged_rows_property(old, new, n_b, seed):
     ko = np.array(sorted(old), np.int64)
     kn = np.array(sorted(new), np.int64)
     act = np.random.default_rng(seed).random(len(ko)) < 0.5
-    union = merge_pairs(ko, act, kn)
-    np.testing.assert_array_equal(union, sorted(set(ko[act].tolist()) | new))
-    idx = map_rows(ko, union)
-    want = [ko.tolist().index(k) if k in old else -1 for k in union.tolist()]
-    np.testing.assert_array_equal(idx, want)
-
-
-def test_map_rows_examples():
-    frm = np.array([3, 5, 8, 13], np.int64)
-    to = np.array([1, 5, 8, 9, 13, 40], np.int64)
-    np.testing.assert_array_equal(map_rows(frm, to), [-1, 1, 2, -1, 3, -1])
-    np.testing.assert_array_equal(map_rows(np.zeros(0, np.int64), to), np.full(6, -1))
-    assert map_rows(frm, np.zeros(0, np.int64)).shape == (0,)
+    a, b, rows = merged_rows(*_old_rows(ko, act, n_b), kn, n_b)
+    union = sorted(set(ko[act].tolist()) | new)
+    np.testing.assert_array_equal(a * n_b + b, union)
+    assert np.all((b >= 0) & (b < n_b))
+    want = [ko.tolist().index(k) if k in old else -1 for k in union]
+    np.testing.assert_array_equal(rows, want)
 
 
 def test_max_displacement_sq():
