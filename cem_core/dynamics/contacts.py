@@ -81,11 +81,13 @@ from cem_core.dynamics.lanes import (
     L_WT,
     LANE_WORK,
     LANES,
+    fill_params,
     gather_lanes,
     lane,
     lane5,
     lane_window,
     lanes_apply,
+    one_class,
     run_lanes,
 )
 from cem_core.jit import (
@@ -440,7 +442,8 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
     forces = (F, T, True) its force and torques are added to its elements there as well
     (:func:`_add_forces`; serial only: the blocks must run in order, one at a time). The
     rows are inlined here: a call per row, passing a dozen arrays, cost about a quarter of
-    the row's time."""
+    the row's time. A table of one pair class reads its parameter lanes from ``work`` as
+    :func:`~cem_core.dynamics.lanes.fill_params` left them (:func:`_pair_rows` fills them)."""
     table, kin, body, pp, work, parts, forces = borrow((table, kin, body, pp, work, parts, forces))
     _, _, hist, _, res, _ = table
     F, T, add = forces
@@ -448,6 +451,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
+    same_params = one_class(pp)
     buf = work[_W_LANES:ROW_WORK]
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
     k_end = min(res.shape[0], (b + 1) * ROW_BLOCK)
@@ -455,7 +459,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if use_lanes:
-            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window)
+            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params)
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):
@@ -484,7 +488,8 @@ def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
 
 def _pair_rows(table, kin, body, pp, opts, work, parts, forces):
     """All pair rows, block by block (:func:`pair_block`); ``work`` has a scratch row per
-    thread, ``parts`` a row per block. forces = (F [dyn] (N, 2), T [dyn cm] (N,), add): with
+    thread (a table of one pair class has its parameter lanes written there first, once),
+    ``parts`` a row per block. forces = (F [dyn] (N, 2), T [dyn cm] (N,), add): with
     add, the rows' forces are added to F and T (zero them first) in row order, which only
     the serial build may ask; without, the caller gathers them
     (:mod:`cem_core.dynamics.scatter`).
@@ -492,6 +497,10 @@ def _pair_rows(table, kin, body, pp, opts, work, parts, forces):
     The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
     """
+    if one_class(pp):  # the parameter lanes of every thread's scratch row, once a step
+        window = lane_window(pp)
+        for t in range(work.shape[0]):
+            fill_params(work[t, _W_LANES:ROW_WORK], pp[0, 0], window)
     for b in prange(parts[0].shape[0]):
         pair_block(b, table, kin, body, pp, opts, work[get_thread_id()], parts, forces)
 

@@ -157,9 +157,38 @@ def _served(h, prm, window):
 
 
 @inline_kernel
-def gather_lanes(k0, k1, table, kin, body, pp, buf, window):
+def one_class(pp):
+    """True for a table of one pair class: its parameter lanes are the same in every row and
+    are written once (:func:`fill_params`), not by :func:`gather_lanes` row by row."""
+    return pp.shape[0] == 1 and pp.shape[1] == 1
+
+
+@inline_kernel
+def _put_params(buf, q, prm, window):
+    """Lane q's parameter fields (L_PRM, and L_C or L_MU as the window reads them)."""
+    buf[(L_PRM + 0) * LANES + q] = prm[P_KN]
+    buf[(L_PRM + 1) * LANES + q] = prm[P_KS]
+    buf[(L_PRM + 2) * LANES + q] = prm[P_ZETA_N]
+    buf[(L_PRM + 3) * LANES + q] = prm[P_ZETA_S]
+    if window == BONDED:
+        buf[L_C * LANES + q] = abs(prm[P_C])
+    elif window == FRICTIONAL:
+        buf[L_MU * LANES + q] = prm[P_MU]
+
+
+@inline_kernel
+def fill_params(buf, prm, window):
+    """The parameter fields of every lane of ``buf`` from one pair class's row ``prm``."""
+    for q in range(LANES):
+        _put_params(buf, q, prm, window)
+
+
+@inline_kernel
+def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params):
     """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
-    many. The result and force rows of all rows k0..k1 are prefetched for writing.
+    many. The result and force rows of all rows k0..k1 are prefetched for writing. With
+    ``same_params`` (a table of one pair class, :func:`one_class`) the parameter fields are
+    left as :func:`fill_params` wrote them.
 
     At most LANES rows: k1 - k0 <= LANES.
     """
@@ -175,7 +204,7 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window):
         h = hist[k]
         i = pi[k]
         j = pj[k]
-        prm = pp[species[i], species[j]]
+        prm = pp[0, 0] if same_params else pp[species[i], species[j]]
         if not _served(h, prm, window):
             continue
         buf[L_ROW * LANES + n] = k
@@ -192,16 +221,11 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window):
         for q in range(5):
             buf[(L_PREV + q) * LANES + n] = h[H_A0P + q]
         buf[L_BPREV * LANES + n] = h[H_BPREV]
-        buf[(L_PRM + 0) * LANES + n] = prm[P_KN]
-        buf[(L_PRM + 1) * LANES + n] = prm[P_KS]
-        buf[(L_PRM + 2) * LANES + n] = prm[P_ZETA_N]
-        buf[(L_PRM + 3) * LANES + n] = prm[P_ZETA_S]
+        if not same_params:
+            _put_params(buf, n, prm, window)
         if window == BONDED:
-            buf[L_C * LANES + n] = abs(prm[P_C])
             buf[L_E0 * LANES + n] = h[H_III]
             buf[L_E1 * LANES + n] = h[H_III + 1]
-        elif window == FRICTIONAL:
-            buf[L_MU * LANES + n] = prm[P_MU]
         n += 1
     return n
 

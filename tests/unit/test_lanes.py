@@ -106,7 +106,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     for k0 in range(0, len(p.a), lanes.LANES):
         k1 = min(k0 + lanes.LANES, len(p.a))
         table = (p.a, p.b, p.hist, p.spill, p.res, p.fc)
-        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window)
+        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window, False)
         lanes.run_lanes(buf, n, sim.dt, sim.theta_max, window)
         served += int(buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n].sum())
     return runs[0], runs[1], served
