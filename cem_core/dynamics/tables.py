@@ -190,7 +190,8 @@ def merged_rows(a_old, b_old, hist_old, keys_new, n_b):
     and the old rows that are active, each key as a = key // n_b and b = key % n_b, and
     rows[k] the old row of key k (-1 for a key the old table does not have). The old rows
     (a_old, b_old, hist_old) are in ascending key order a * n_b + b. One merge pass; a key
-    that the old table has takes its a and b from there."""
+    that the old table has takes its a and b from there. a and b are copied out of the
+    merge's room (old rows + new keys), so that the table they key holds only its own rows."""
     na = a_old.shape[0]
     nb = keys_new.shape[0]
     a = np.empty(na + nb, np.int64)
@@ -221,7 +222,7 @@ def merged_rows(a_old, b_old, hist_old, keys_new, n_b):
             rows[k] = -1
             k += 1
             q += 1
-    return a[:k], b[:k], rows[:k]
+    return a[:k].copy(), b[:k].copy(), rows[:k]
 
 
 @parallel_kernel
