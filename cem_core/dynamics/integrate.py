@@ -48,9 +48,10 @@ N_ENERGY = 7
 
 @inline_kernel
 def _constrain(mask, presc, new, fixbit):
-    if mask & fixbit:
-        return presc if mask & PRESCRIBED else 0.0
-    return new
+    """The velocity component after the constraint bits ``mask``: ``new``, or 0 or ``presc``
+    where ``fixbit`` is set. Two selects: no branch, so that the element loop vectorizes."""
+    given = presc if mask & PRESCRIBED else 0.0
+    return given if mask & fixbit else new
 
 
 @inline_kernel
@@ -79,7 +80,9 @@ def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
 
     The (N, k) arrays are read through flat views (C-contiguous arrays): with constant
     strides LLVM vectorizes the loop, which the 2-D arrays' run-time strides kept it from
-    ("unsafe dependent memory operations")."""
+    ("unsafe dependent memory operations"). The body has no branch either (the constraints
+    are selects, the counts non-short-circuit ``&``): with the constraint branch and the
+    short-circuit tests LLVM kept the loop scalar, 0.127 ms against 0.073 ms at N = 1e4."""
     x_2d, v_2d, alpha, omega, x_ref_2d = state
     m, inertia = fixed
     c_mask, c_vel_3d = cons
@@ -99,16 +102,15 @@ def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
         vy = vy0 + dt * (f[2 * i + 1] / m[i] + g[1])
         wz = w0 + dt * T[i] / inertia[i]
         mask = c_mask[i]
-        w_cons = 0.0
-        if mask:
-            vx_c = _constrain(mask, c_vel[3 * i], vx, FIX_X)
-            vy_c = _constrain(mask, c_vel[3 * i + 1], vy, FIX_Y)
-            wz_c = _constrain(mask, c_vel[3 * i + 2], wz, FIX_ROT)
-            # work of the reaction that enforces the constraint
-            w_cons = m[i] * (
-                (vx_c - vx) * 0.5 * (vx0 + vx_c) + (vy_c - vy) * 0.5 * (vy0 + vy_c)
-            ) + inertia[i] * (wz_c - wz) * 0.5 * (w0 + wz_c)
-            vx, vy, wz = vx_c, vy_c, wz_c
+        vx_c = _constrain(mask, c_vel[3 * i], vx, FIX_X)
+        vy_c = _constrain(mask, c_vel[3 * i + 1], vy, FIX_Y)
+        wz_c = _constrain(mask, c_vel[3 * i + 2], wz, FIX_ROT)
+        # work of the reaction that enforces the constraint (exactly 0 for a free element)
+        w_cons = m[i] * (
+            (vx_c - vx) * 0.5 * (vx0 + vx_c) + (vy_c - vy) * 0.5 * (vy0 + vy_c)
+        ) + inertia[i] * (wz_c - wz) * 0.5 * (w0 + wz_c)
+        w_cons = w_cons if mask else 0.0
+        vx, vy, wz = vx_c, vy_c, wz_c
         ax = 0.5 * (vx0 + vx)
         ay = 0.5 * (vy0 + vy)
         aw = 0.5 * (w0 + wz)
@@ -128,16 +130,15 @@ def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
         alpha[i] += dt * wz
         ddx = px - x_ref[2 * i]
         ddy = py - x_ref[2 * i + 1]
-        if ddx * ddx + ddy * ddy > half_skin_sq:
-            moved += 1
-        if not (
+        moved += 1 if ddx * ddx + ddy * ddy > half_skin_sq else 0
+        finite = (
             math.isfinite(px)
-            and math.isfinite(py)
-            and math.isfinite(wz)
-            and math.isfinite(vx)
-            and math.isfinite(vy)
-        ):
-            bad += 1
+            & math.isfinite(py)
+            & math.isfinite(wz)
+            & math.isfinite(vx)
+            & math.isfinite(vy)
+        )
+        bad += 0 if finite else 1
     return moved, bad
 
 
