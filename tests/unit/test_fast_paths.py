@@ -283,6 +283,37 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
         assert np.array_equal(p, q)
 
 
+def test_kick_drift_applies_each_constraint_bit() -> None:
+    """A fixed component stops, whatever cons_vel holds there, unless PRESCRIBED gives it
+    cons_vel; free components keep their kick. The constraint's work is m (v_c - v)(v0 + v_c)/2
+    per fixed component (the inertia for the rotation), and exactly 0 for a free element."""
+    from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED, kick_drift_serial
+
+    every = FIX_X | FIX_Y | FIX_ROT
+    masks = np.array([0, FIX_X, FIX_Y | FIX_ROT, every | PRESCRIBED, FIX_ROT | PRESCRIBED])
+    n = len(masks)
+    v0, w0 = np.tile([1.0, -2.0], (n, 1)), np.full(n, 3.0)
+    mass, inertia = np.full(n, 2.0), np.full(n, 0.5)
+    F, T, dt = np.full((n, 2), 4.0), np.full(n, 1.0), 0.1
+    vel = np.tile([7.0, 8.0, 9.0], (n, 1))  # on every row: read only where PRESCRIBED is set
+    x, v, alpha, omega, e_el = np.zeros((n, 2)), v0.copy(), np.zeros(n), w0.copy(), np.zeros((n, 4))
+    kick_drift_serial(
+        (x, v, alpha, omega, x.copy()), (mass, inertia), np.zeros(2), dt, (masks, vel), F, T,
+        e_el, 1.0,
+    )  # fmt: skip
+    vk, wk = v0 + dt * (F / mass[:, None]), w0 + dt * T / inertia  # the free kick
+    want_v = np.array([vk[0], [0.0, vk[1, 1]], [vk[2, 0], 0.0], [7.0, 8.0], vk[4]])
+    want_w = np.array([wk[0], wk[1], 0.0, 9.0, 9.0])
+    np.testing.assert_allclose(v, want_v, rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(omega, want_w, rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(x, dt * want_v, rtol=1e-15, atol=0.0)
+    fixed = (masks[:, None] & np.array([FIX_X, FIX_Y])) != 0
+    work = (mass[:, None] * (want_v - vk) * 0.5 * (v0 + want_v) * fixed).sum(axis=1)
+    work += inertia * (want_w - wk) * 0.5 * (w0 + want_w) * ((masks & FIX_ROT) != 0)
+    np.testing.assert_allclose(e_el[:, 3], work, rtol=1e-12, atol=0.0)
+    assert e_el[0, 3] == 0.0 and not np.signbit(e_el[0, 3])
+
+
 def test_a_strided_prescribed_velocity_runs_as_its_contiguous_copy() -> None:
     """Kick-drift reads (N, k) arrays through flat views: a Simulation given a strided
     cons_vel (a view into a wider array) must step exactly as with a contiguous copy."""
