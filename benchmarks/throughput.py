@@ -59,7 +59,7 @@ from compile_time import compile_times
 from model_only import model_only
 
 import cem_core.jit
-from cem_core.contact.layout import H_SW, P_MU
+from cem_core.contact.layout import P_MU
 
 SIZES = (1_000, 10_000, 100_000)
 MODES = ((0, "exact"), (16, "sampled 16"))
@@ -327,30 +327,19 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             sim.pw[..., P_MU] = mu
             sim.advance(2)
 
-            def best(f: Any, inner: int = 5, reset: Any = None) -> float:
-                """CPU time of f (serial: steadier on a shared machine), the best of reps
-                means of ``inner`` calls, each after ``reset`` (untimed) if given."""
+            def best(f: Any, inner: int = 5) -> float:
                 f()
                 ts = []
                 for _ in range(reps):
-                    el = 0.0
+                    t = time.process_time()  # serial: CPU time is steadier on a shared machine
                     for _ in range(inner):
-                        if reset is not None:
-                            reset()
-                        t = time.process_time()
                         f()
-                        el += time.process_time() - t
-                    ts.append(el / inner)
+                    ts.append((time.process_time() - t) / inner)
                 return min(ts)
 
             step = best(lambda: sim.advance(1))  # noqa: B023
             p = sim.pairs
             hist, spill, res = (aligned_copy(a) for a in (p.hist, p.spill, p.res))
-            wakes = hist[:, H_SW].copy()  # each timed call sleeps the rows this step does
-
-            def reset() -> None:
-                hist[:, H_SW] = wakes  # noqa: B023
-
             opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
             try:
                 nb = contacts.n_blocks(len(p.a))
@@ -358,7 +347,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                 F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
                 args = (
                     (p.a, p.b, hist, spill, res, p.fc.copy()),
-                    (sim.x, sim.v, sim.alpha, sim.shift),
+                    (sim.x, sim.v, sim.alpha),
                     (sim.radius, sim.mass, sim.species),
                     sim.pp,
                     opts,
@@ -366,7 +355,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                     parts,
                     (F, T, True),
                 )
-                rows_t = best(lambda: contacts.pair_rows_serial(*args), reset=reset)  # noqa: B023
+                rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
                 ev = np.zeros((4 * len(p.a) + 16, 8))
                 nev = np.zeros(1, np.int64)
                 targs = (p.a, p.b, res, sim.x, sim.radius, parts, tally, ev, nev, 0.0, 0.0)

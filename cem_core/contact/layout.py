@@ -27,9 +27,7 @@ History row (per contact, survives neighbour rebuilds)::
     H_N0X, H_N0Y  the anchor: the unit n-axis at contact start, or when last re-anchored [-]
     H_PHI         phi - phi0 at the anchor [rad]: the rotation of the n-axis from its start
                   direction to the anchor (unwrapped: it adds the turns between re-anchors)
-    H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3);
-                  in an idle pair row, its wake [cm]: the row sleeps while the two elements'
-                  shifts since the last rebuild sum to less (contacts.pair_row), else 0
+    H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3)
     H_FLAGS       bit field, FLAG_*
     H_NIII, H_III region III: count of its (lo, hi) label intervals [cm] (at most
                   MAX_INTERVALS), and the first of them

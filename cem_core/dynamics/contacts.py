@@ -221,58 +221,29 @@ _APART = 1.0 + 1e-10
 rounding of d^2, (r_i + r_j)^2 and the square root (each within 2^-53): the rows that stay
 apart skip the square root and give the same result as when they take it."""
 
-_WAKE_MARGIN = 1e-12
-"""Rounding margin of a wake [-], times d + r_i + r_j: the gap d - r_i - r_j and the shifts
-are each computed within a few 2^-53 of themselves, and the shifts stay below skin/2."""
-
-
-@inline_kernel
-def _wake(d_sq, R, shifted):
-    """The wake [cm] of an idle row found apart: d^2 = ``d_sq`` [cm^2] > R^2, R = r_i + r_j
-    [cm], and ``shifted`` = shift_i + shift_j [cm], the elements' shifts since the last
-    rebuild.
-
-    Each element has moved by at most shift_i(now) + shift_i(then) since this step (both are
-    distances from its position at the rebuild), so the gap d - R can close only once
-    shift_i + shift_j reaches (d - R) - shifted. Until then the row stays apart, and its step
-    is what this one's is: zero results and forces, no history (:func:`pair_row`)."""
-    d = math.sqrt(d_sq)
-    return (d - R) - shifted - _WAKE_MARGIN * (d + R)
-
 
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
-    """Process element-element contact row k (i = pi[k] < j = pj[k]); returns False for a
-    row that sleeps this step (its result and force rows hold the zeros of an idle row, so
-    that the caller may skip its tally and forces too), else True.
+    """Process element-element contact row k (i = pi[k] < j = pj[k]).
 
-    table = (pi, pj, hist, spill, res, fc); kin = (x [cm], v [cm/s], alpha [rad], shift [cm]);
+    table = (pi, pj, hist, spill, res, fc); kin = (x [cm], v [cm/s], alpha [rad]);
     body = (r [cm], m [g], species); work = this thread's scratch row (ROW_WORK floats).
-
-    An idle row found apart gets a wake (:func:`_wake`, in H_SW) and sleeps, unvisited,
-    until the shifts of its elements reach it: they grow by at most the elements' steps, so
-    it wakes no later than the step its contact could start. A rebuild wakes every row.
     """
     pi, pj, hist, spill, res, fc = table
-    x, v, alpha, shift = kin
+    x, v, alpha = kin
     r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
     i = pi[k]
     j = pj[k]
     h = hist[k]
-    idle = not int(h[H_FLAGS]) & FLAG_ACTIVE
-    shifted = shift[i] + shift[j]
-    if idle and shifted < h[H_SW]:
-        return False
     out = res[k]
     dx = x[j, 0] - x[i, 0]
     dy = x[j, 1] - x[i, 1]
     d_sq = dx * dx + dy * dy
     R = r[i] + r[j]
-    if d_sq > R * R * _APART and idle:
-        h[H_SW] = _wake(d_sq, R, shifted)
-        _idle(out, fc[k])  # an idle row that stays apart: d > R for sure
-        return True
+    if d_sq > R * R * _APART and not int(h[H_FLAGS]) & FLAG_ACTIVE:
+        _idle(out, fc[k])  # an idle row that stays apart: d > R for sure, no square root
+        return
     d = math.sqrt(d_sq)
     delta = R - d
     if d > 0.0:
@@ -280,11 +251,10 @@ def pair_row(k, table, kin, body, pp, opts, work):
         enx, eny = dx * inv_d, dy * inv_d
     else:  # coincident centres: any axis is as good; take +X
         enx, eny = 1.0, 0.0
-    if idle:
-        h[H_SW] = 0.0  # awake: touching, or its contact starts
+    if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         if not delta > 0.0:
             _idle(out, fc[k])
-            return True
+            return
         # contact starts: reference angles, and u(t - dt) from the previous geometry
         h[H_FLAGS] = float(FLAG_ACTIVE)
         h[H_ALPHA_I0] = alpha[i]
@@ -338,7 +308,6 @@ def pair_row(k, table, kin, body, pp, opts, work):
     out[R_STATUS] = int(out[R_STATUS]) | limit_status(
         theta_i, theta_j, theta_max, delta, min(r[i], r[j]), fx, fy, t_i + t_j
     )
-    return True
 
 
 @inline_kernel
@@ -350,7 +319,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     N_w points to the side where elements are.
     """
     ei, wi, hist, spill, res, fc = table
-    x, v, alpha, _ = kin
+    x, v, alpha = kin
     r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
     w_a, w_n, w_t, w_len, w_v, w_on = walls
@@ -471,8 +440,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
     :func:`~cem_core.dynamics.lanes.lane_window`) take their results from the lane law,
     every other row runs :func:`pair_row`. Each row is tallied as it is done, and with
     forces = (F, T, True) its force and torques are added to its elements there as well
-    (:func:`_add_forces`; serial only: the blocks must run in order, one at a time), but for
-    a row that sleeps (an idle row kept apart, :func:`pair_row`), whose zeros change no sum. The
+    (:func:`_add_forces`; serial only: the blocks must run in order, one at a time). The
     rows are inlined here: a call per row, passing a dozen arrays, cost about a quarter of
     the row's time. A table of one pair class reads its parameter lanes from ``work`` as
     :func:`~cem_core.dynamics.lanes.fill_params` left them (:func:`_pair_rows` fills them)."""
@@ -499,15 +467,13 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
             if q < n and int(buf[L_ROW * LANES + q]) == k:
                 served = buf[L_OK * LANES + q] != 0.0
                 q += 1
-            awake = True
             if served:
                 _store_lane(k, q - 1, table, buf)
             else:
-                awake = pair_row(k, table, kin, body, pp, opts, work)
-            if awake:  # a sleeping row's zeros add nothing (a sum from +0 never turns -0)
-                sums = _tally_row(hist[k], res[k], sums)
-                if add:
-                    _add_forces(k, table, F, T)
+                pair_row(k, table, kin, body, pp, opts, work)
+            sums = _tally_row(hist[k], res[k], sums)
+            if add:
+                _add_forces(k, table, F, T)
     part, part_st, part_ev = parts
     part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4], part_st[b], part_ev[b] = sums
 

@@ -73,15 +73,10 @@ def _loads(loads, F, T, t, v, dt, work_rate_only):
     return p
 
 
-def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, shift, half_skin_sq):
+def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
     """Steps 4-6 for every element; e_el[i] = (kinetic, rotational, -gravitational energy
-    at time n, constraint work of the step) [erg], summed by the caller in element order,
-    and shift[i] = |x_i - x_ref_i| [cm] after the drift (:func:`shifts`).
+    at time n, constraint work of the step) [erg], summed by the caller in element order.
     Returns (elements moved beyond skin/2 since the rebuild, elements not finite).
-
-    ``shift`` is an argument of its own: as a member of ``state``, the parallel build lost
-    its stores (Numba 0.68: a 1-D array unpacked from a tuple argument and only written in
-    the prange loop; test_kick_drift_serial_and_parallel_agree_bit_for_bit catches it).
 
     The (N, k) arrays are read through flat views (C-contiguous arrays): with constant
     strides LLVM vectorizes the loop, which the 2-D arrays' run-time strides kept it from
@@ -135,9 +130,7 @@ def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, shift, half_skin_sq):
         alpha[i] += dt * wz
         ddx = px - x_ref[2 * i]
         ddy = py - x_ref[2 * i + 1]
-        d2 = ddx * ddx + ddy * ddy
-        shift[i] = math.sqrt(d2)
-        moved += 1 if d2 > half_skin_sq else 0
+        moved += 1 if ddx * ddx + ddy * ddy > half_skin_sq else 0
         finite = (
             math.isfinite(px)
             & math.isfinite(py)
@@ -153,24 +146,12 @@ kick_drift_serial = kernel(_kick_drift)
 kick_drift_parallel = parallel_kernel(_kick_drift)
 
 
-@inline_kernel
-def shifts(x, x_ref, shift):
-    """shift[i] = |x_i - x_ref_i| [cm]: each element's displacement since the last rebuild,
-    which the pair rows' wakes are measured in (contacts.pair_row). The step loop sets it
-    once as it starts, since the host may have moved elements, and _kick_drift keeps it."""
-    for i in range(x.shape[0]):
-        dx = x[i, 0] - x_ref[i, 0]
-        dy = x[i, 1] - x_ref[i, 1]
-        shift[i] = math.sqrt(dx * dx + dy * dy)
-
-
 @kernel
 def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, parallel):
     """Run up to n_steps leapfrog steps; return (steps done, status bits).
 
     state  (x [cm] (N,2), v [cm/s] (N,2), alpha [rad] (N,), omega [rad/s] (N,), clock (2,) =
-           (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2), shift
-           [cm] (N,) scratch: |x - x_ref|, set here)
+           (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2))
     fixed  (r [cm], m [g], inertia [g cm^2], species)
     walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
     ee     (pi, pj, hist, spill, res, fc, pp, start, entries): element-element table, parameters
@@ -189,7 +170,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
         (state, fixed, walls, ee, ew, loads, cons, ev, acc)
     )
-    x, v, alpha, omega, clock, x_ref, wall_ref, shift = state
+    x, v, alpha, omega, clock, x_ref, wall_ref = state
     r, m, inertia, species = fixed
     w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls
     pi, pj, p_hist, p_spill, p_res, p_fc, pp, p_start, p_entries = ee
@@ -199,14 +180,13 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     F, T, tally, energy, work, e_el = acc
     opts = (dt, n_sample, variant, use_c0, theta_max)
     wall_geo = (w_a, w_n, w_t, w_len, w_v, w_on)
-    kin = (x, v, alpha, shift)
+    kin = (x, v, alpha)
     body = (r, m, species)
     n = x.shape[0]
     half_skin_sq = 0.25 * skin * skin
     n_rows = pi.shape[0] + ei.shape[0]
     nb = n_blocks(pi.shape[0])
     parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
-    shifts(x, x_ref, shift)
     st = 0
     done = 0
     while done < n_steps:
@@ -266,11 +246,11 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         kd_state = (x, v, alpha, omega, x_ref)
         if parallel:
             n_moved, n_bad = kick_drift_parallel(
-                kd_state, (m, inertia), g, dt, cons, F, T, e_el, shift, half_skin_sq
+                kd_state, (m, inertia), g, dt, cons, F, T, e_el, half_skin_sq
             )
         else:
             n_moved, n_bad = kick_drift_serial(
-                kd_state, (m, inertia), g, dt, cons, F, T, e_el, shift, half_skin_sq
+                kd_state, (m, inertia), g, dt, cons, F, T, e_el, half_skin_sq
             )
         moved = n_moved > 0
         if n_bad > 0:

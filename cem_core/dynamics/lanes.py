@@ -193,7 +193,7 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params):
     At most LANES rows: k1 - k0 <= LANES.
     """
     pi, pj, hist, _, res, fc = table
-    x, _, alpha, _ = kin
+    x, _, alpha = kin
     r, m, species = body
     n = 0
     for k in range(k0, k1):

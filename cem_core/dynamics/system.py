@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from cem_core import status
-from cem_core.contact.layout import H_SW, N_PARAMS
+from cem_core.contact.layout import N_PARAMS
 from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.scatter import N_EV
@@ -147,7 +147,6 @@ class Simulation:
         self.tally = np.zeros(6)
         self.energy = np.zeros(N_ENERGY)
         self.e_el = np.zeros((n, 4))  # per-element energies of a step, summed in order
-        self.shift = np.zeros(n)  # [cm] |x - x_ref|, kept by the step loop (integrate.shifts)
         self.pairs = ContactTable.empty(n)
         self._spare: RowStore | None = None  # the pair rows' store before the last rebuild
         self.wall_rows = ContactTable.empty(len(self.walls))
@@ -173,7 +172,6 @@ class Simulation:
         holds any more (a caller that keeps ``pairs`` across two rebuilds sees it reused)."""
         old = self.pairs
         self.pairs = old.rebuilt(pair_candidates(self.x, self.radius, self.skin), self._spare)
-        self.pairs.hist[:, H_SW] = 0.0  # wakes are measured from x_ref: every pair row wakes
         self._spare = old.store
         w = self.walls
         if len(w):
@@ -213,16 +211,7 @@ class Simulation:
         w = self.walls
         while left > 0:
             done, st = advance(
-                (
-                    self.x,
-                    self.v,
-                    self.alpha,
-                    self.omega,
-                    self.clock,
-                    self.x_ref,
-                    self.wall_ref,
-                    self.shift,
-                ),
+                (self.x, self.v, self.alpha, self.omega, self.clock, self.x_ref, self.wall_ref),
                 (self.radius, self.mass, self.inertia, self.species),
                 (w.a, w.normal, w.tangent, w.length, w.velocity, w.active, w.force, w.load),
                 (

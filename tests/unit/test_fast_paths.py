@@ -269,14 +269,12 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
         mask = np.where(rng.random(n) < 0.1, 1 | 4 | 8, 0).astype(np.int64)
         vel = rng.normal(size=(n, 3))
         e_el = np.zeros((n, 4))
-        x_ref, shift = x.copy(), np.zeros(n)
+        x_ref = x.copy()
         counts = kernel_fn(
             (x, v, alpha, omega, x_ref), (mass, inertia), np.array([0.0, -980.0]), 1e-3,
-            (mask, vel), F, T, e_el, shift, 1e-6,
+            (mask, vel), F, T, e_el, 1e-6,
         )  # fmt: skip
-        d = x - x_ref  # the step's drift: shift = |x - x_ref|, as integrate.shifts has it
-        assert np.array_equal(shift, np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]))
-        return (x, v, alpha, omega, e_el, shift), counts
+        return (x, v, alpha, omega, e_el), counts
 
     a, ca = step(kick_drift_serial)
     b, cb = step(kick_drift_parallel)
@@ -301,7 +299,7 @@ def test_kick_drift_applies_each_constraint_bit() -> None:
     x, v, alpha, omega, e_el = np.zeros((n, 2)), v0.copy(), np.zeros(n), w0.copy(), np.zeros((n, 4))
     kick_drift_serial(
         (x, v, alpha, omega, x.copy()), (mass, inertia), np.zeros(2), dt, (masks, vel), F, T,
-        e_el, np.zeros(n), 1.0,
+        e_el, 1.0,
     )  # fmt: skip
     vk, wk = v0 + dt * (F / mass[:, None]), w0 + dt * T / inertia  # the free kick
     want_v = np.array([vk[0], [0.0, vk[1, 1]], [vk[2, 0], 0.0], [7.0, 8.0], vk[4]])

@@ -82,7 +82,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     same state; and how many rows the lanes served."""
     p = sim.pairs
     opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
-    kin = (sim.x, sim.v, sim.alpha, sim.shift)
+    kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)
     n = len(sim.radius)
     runs = []
