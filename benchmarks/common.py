@@ -362,15 +362,17 @@ def sim_from_state(state: dict, **kw: Any):
     sim.v[:] = state["v"]
     sim.alpha[:] = state["alpha"]
     sim.omega[:] = state["omega"]
-    saved = ContactTable.from_keys(state["pairs_keys"], len(state["r"]))
-    saved.hist[:] = state["pairs_hist"]
-    saved.spill[:] = state["pairs_spill"]
-    sim.pairs = saved.rebuilt(sim.pairs.keys)
+
+    def saved(kind: str, n_b: int) -> ContactTable:
+        order = np.argsort(state[f"{kind}_keys"], kind="stable")  # a table's rows: by key
+        table = ContactTable.from_keys(state[f"{kind}_keys"][order], n_b)
+        table.hist[:] = state[f"{kind}_hist"][order]
+        table.spill[:] = state[f"{kind}_spill"][order]
+        return table
+
+    sim.pairs = saved("pairs", len(state["r"])).rebuilt(np.sort(sim.pairs.keys))
     if walls:
-        saved = ContactTable.from_keys(state["walls_keys"], 3)
-        saved.hist[:] = state["walls_hist"]
-        saved.spill[:] = state["walls_spill"]
-        sim.wall_rows = saved.rebuilt(sim.wall_rows.keys)
+        sim.wall_rows = saved("walls", 3).rebuilt(np.sort(sim.wall_rows.keys))
     sim.rebuild()
     return sim
 

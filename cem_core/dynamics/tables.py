@@ -4,6 +4,13 @@ A table is keyed canonically: (i, j) with i < j for pairs, (i, w) for element-wa
 A rebuild takes the new candidates of the neighbour search, adds every row that is still
 active (a bond can stretch beyond the candidate range), and carries each surviving row's
 history over by key (CEM_MODEL.md §5.5(3)).
+
+A rebuilt table lists the rows that are active first and the others after them, each group in
+ascending key order (:func:`active_first`): the step's row loop then meets long runs of rows
+that take the same path. In key order, the idle rows of a heap (a fifth of its rows) sat
+between the contacts, and at N = 1e4 the row kernel took 71.2-72.7 ns a row against
+63.6-64.3 with the same rows active first (the branches that tell the two apart, and fuller
+SIMD lanes).
 """
 
 from __future__ import annotations
@@ -95,6 +102,7 @@ class ContactTable:
     fc: np.ndarray
     n_b: int  # key base: number of elements (pairs) or of walls (wall rows)
     store: RowStore | None = None
+    split: int = 0  # rows [0, split) and [split, len) each ascend by key (active_first)
 
     @classmethod
     def empty(cls, n_b: int) -> ContactTable:
@@ -102,6 +110,7 @@ class ContactTable:
 
     @classmethod
     def from_keys(cls, keys: np.ndarray, n_b: int) -> ContactTable:
+        """A table of zero rows for ``keys`` (ascending), in that order."""
         k = len(keys)
         return cls(
             a=keys // max(n_b, 1),
@@ -115,6 +124,7 @@ class ContactTable:
 
     @property
     def keys(self) -> np.ndarray:
+        """The rows' keys a * n_b + b, in row order (ascending within each run, see split)."""
         return pair_keys(self.a, self.b, self.n_b)
 
     @cached_property
@@ -124,10 +134,12 @@ class ContactTable:
         return element_rows(self.a, self.b, self.n_b)
 
     def rebuilt(self, new_keys: np.ndarray, spare: RowStore | None = None) -> ContactTable:
-        """A table over ``new_keys`` ∪ active rows; history and last results carried over
-        by key, new rows zero. Its rows go into ``spare`` when it has room for them
+        """A table over ``new_keys`` (ascending) ∪ active rows, the active rows first
+        (:func:`active_first`); history and last results carried over by key, new rows
+        zero. Its rows go into ``spare`` when it has room for them
         (:meth:`RowStore.with_room`): a store that no table in use holds."""
-        a, b, rows = merged_rows(self.a, self.b, self.hist, new_keys, max(self.n_b, 1))
+        a, b, rows = merged_rows(self.a, self.b, self.hist, self.split, new_keys, max(self.n_b, 1))
+        a, b, rows, split = active_first(a, b, rows, self.hist)
         k = len(rows)
         store = RowStore.with_room(k, spare)
         table = ContactTable(
@@ -139,6 +151,7 @@ class ContactTable:
             fc=store.fc[:k],
             n_b=self.n_b,
             store=store,
+            split=split,
         )
         carry(
             rows,
@@ -185,44 +198,83 @@ def element_rows(pi, pj, n):
 
 
 @kernel
-def merged_rows(a_old, b_old, hist_old, keys_new, n_b):
+def merged_rows(a_old, b_old, hist_old, split, keys_new, n_b):
     """(a, b, rows) of a rebuilt table: the sorted union of the keys ``keys_new`` (ascending)
     and the old rows that are active, each key as a = key // n_b and b = key % n_b, and
     rows[k] the old row of key k (-1 for a key the old table does not have). The old rows
-    (a_old, b_old, hist_old) are in ascending key order a * n_b + b. One merge pass; a key
-    that the old table has takes its a and b from there. a and b are copied out of the
-    merge's room (old rows + new keys), so that the table they key holds only its own rows."""
+    (a_old, b_old, hist_old) are two runs, 0 <= p < split and split <= p < len, each in
+    ascending key order a * n_b + b (a table's order, :func:`active_first`; split = 0: one
+    run). One merge pass; a key that the old table has takes its a and b from there. a and b
+    are copied out of the merge's room (old rows + new keys), so that the table they key
+    holds only its own rows."""
     na = a_old.shape[0]
     nb = keys_new.shape[0]
     a = np.empty(na + nb, np.int64)
     b = np.empty(na + nb, np.int64)
     rows = np.empty(na + nb, np.int64)
-    p = 0
+    p1 = 0  # the next old row of each run
+    p2 = split
     q = 0
     k = 0
-    while p < na or q < nb:
-        key_p = a_old[p] * n_b + b_old[p] if p < na else 0
-        if q >= nb or (p < na and key_p < keys_new[q]):  # an old row that is no candidate
-            if int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
-                a[k] = a_old[p]
-                b[k] = b_old[p]
-                rows[k] = p
-                k += 1
-            p += 1
-        elif p < na and key_p == keys_new[q]:  # an old row that is a candidate again
-            a[k] = a_old[p]
-            b[k] = b_old[p]
-            rows[k] = p
-            k += 1
-            p += 1
-            q += 1
-        else:  # a new candidate
+    while p1 < split or p2 < na or q < nb:
+        # the old row with the smaller key of the two runs' next rows, if any
+        key_1 = a_old[p1] * n_b + b_old[p1] if p1 < split else 0
+        key_2 = a_old[p2] * n_b + b_old[p2] if p2 < na else 0
+        first = p1 < split and (p2 >= na or key_1 < key_2)
+        has_p = first or p2 < na
+        p = p1 if first else p2
+        key_p = key_1 if first else key_2
+        if q < nb and not (has_p and key_p <= keys_new[q]):  # a new candidate
             a[k] = keys_new[q] // n_b
             b[k] = keys_new[q] % n_b
             rows[k] = -1
             k += 1
             q += 1
+            continue
+        # old row p: a candidate again, or no candidate (kept while it is active)
+        again = q < nb and key_p == keys_new[q]
+        if again or int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
+            a[k] = a_old[p]
+            b[k] = b_old[p]
+            rows[k] = p
+            k += 1
+        if again:
+            q += 1
+        if first:
+            p1 += 1
+        else:
+            p2 += 1
     return a[:k].copy(), b[:k].copy(), rows[:k]
+
+
+@kernel
+def active_first(a, b, rows, hist_old):
+    """(a, b, rows, split) of :func:`merged_rows` reordered: first the rows whose old row
+    (``rows``, into ``hist_old``) is active, then the others (new rows among them), each
+    group in the order given; split = the number of the first."""
+    n = rows.shape[0]
+    split = 0
+    for k in range(n):
+        q = rows[k]
+        if q >= 0 and int(hist_old[q, H_FLAGS]) & FLAG_ACTIVE:
+            split += 1
+    a_out = np.empty(n, np.int64)
+    b_out = np.empty(n, np.int64)
+    rows_out = np.empty(n, np.int64)
+    lo = 0
+    hi = split
+    for k in range(n):
+        q = rows[k]
+        at = hi
+        if q >= 0 and int(hist_old[q, H_FLAGS]) & FLAG_ACTIVE:
+            at = lo
+            lo += 1
+        else:
+            hi += 1
+        a_out[at] = a[k]
+        b_out[at] = b[k]
+        rows_out[at] = q
+    return a_out, b_out, rows_out, split
 
 
 @parallel_kernel

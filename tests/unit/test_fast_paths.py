@@ -370,12 +370,12 @@ def test_contact_rows_start_on_cache_lines() -> None:
             arr = getattr(table, name)
             assert arr.shape[1] == width and (width * 8) % 64 == 0
             assert arr.ctypes.data % 64 == 0 and arr.flags.c_contiguous
-    assert u.keys.tolist() == [3, 5, 7, 12, 40]
-    assert np.array_equal(u.hist[[0, 2, 3, 4]], t.hist)
-    assert np.array_equal(u.spill[[0, 3, 4]], t.spill[[0, 2, 3]])
-    assert not u.spill[2].any()  # not carried: nothing reads it
-    assert not u.hist[1].any() and not u.spill[1].any() and not u.res[1].any()
-    assert np.array_equal(u.region(3), region)
+    assert u.keys.tolist() == [3, 7, 12, 40, 5] and u.split == 4  # the active rows first
+    assert np.array_equal(u.hist[:4], t.hist)
+    assert np.array_equal(u.spill[[0, 2, 3]], t.spill[[0, 2, 3]])
+    assert not u.spill[1].any()  # not carried: nothing reads it
+    assert not u.hist[4].any() and not u.spill[4].any() and not u.res[4].any()
+    assert np.array_equal(u.region(2), region)
     with pytest.raises(ValueError, match="1 to 8 intervals"):
         u.set_region(0, np.zeros((lay.MAX_INTERVALS + 1, 2)))
     # the same rebuild into a used store (RowStore.with_room): full of another table's rows
@@ -438,6 +438,11 @@ def test_rebuilds_reuse_the_row_store() -> None:
     for name in ("hist", "spill", "res", "fc"):
         assert np.array_equal(getattr(a.pairs, name), getattr(b.pairs, name)), name
     assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
+    a.rebuild()  # a rebuild lists the active rows first, each group in key order
+    keys, split, flags = a.pairs.keys, a.pairs.split, a.pairs.hist[:, H_FLAGS]
+    assert 0 < split < len(keys)
+    assert np.all(np.diff(keys[:split]) > 0) and np.all(np.diff(keys[split:]) > 0)
+    assert np.all(flags[:split] != 0) and not flags[split:].any()
 
 
 def _bonded_pair(c0: bool):
