@@ -6,7 +6,7 @@ active (a bond can stretch beyond the candidate range), and carries each survivi
 history over by key (CEM_MODEL.md §5.5(3)).
 
 A rebuilt table lists the rows that are active first and the others after them, each group in
-ascending key order (:func:`active_first`): the step's row loop then meets long runs of rows
+ascending key order (:func:`merged_rows`): the step's row loop then meets long runs of rows
 that take the same path. In key order, the idle rows of a heap (a fifth of its rows) sat
 between the contacts, and at N = 1e4 the row kernel took 71.2-72.7 ns a row against
 63.6-64.3 with the same rows active first (the branches that tell the two apart, and fuller
@@ -102,7 +102,7 @@ class ContactTable:
     fc: np.ndarray
     n_b: int  # key base: number of elements (pairs) or of walls (wall rows)
     store: RowStore | None = None
-    split: int = 0  # rows [0, split) and [split, len) each ascend by key (active_first)
+    split: int = 0  # rows [0, split) and [split, len) each ascend by key (merged_rows)
 
     @classmethod
     def empty(cls, n_b: int) -> ContactTable:
@@ -135,11 +135,12 @@ class ContactTable:
 
     def rebuilt(self, new_keys: np.ndarray, spare: RowStore | None = None) -> ContactTable:
         """A table over ``new_keys`` (ascending) ∪ active rows, the active rows first
-        (:func:`active_first`); history and last results carried over by key, new rows
+        (:func:`merged_rows`); history and last results carried over by key, new rows
         zero. Its rows go into ``spare`` when it has room for them
         (:meth:`RowStore.with_room`): a store that no table in use holds."""
-        a, b, rows = merged_rows(self.a, self.b, self.hist, self.split, new_keys, max(self.n_b, 1))
-        a, b, rows, split = active_first(a, b, rows, self.hist)
+        a, b, rows, split = merged_rows(
+            self.a, self.b, self.hist, self.split, new_keys, max(self.n_b, 1)
+        )
         k = len(rows)
         store = RowStore.with_room(k, spare)
         table = ContactTable(
@@ -199,23 +200,31 @@ def element_rows(pi, pj, n):
 
 @kernel
 def merged_rows(a_old, b_old, hist_old, split, keys_new, n_b):
-    """(a, b, rows) of a rebuilt table: the sorted union of the keys ``keys_new`` (ascending)
+    """(a, b, rows, split) of a rebuilt table: the union of the keys ``keys_new`` (ascending)
     and the old rows that are active, each key as a = key // n_b and b = key % n_b, and
-    rows[k] the old row of key k (-1 for a key the old table does not have). The old rows
-    (a_old, b_old, hist_old) are two runs, 0 <= p < split and split <= p < len, each in
-    ascending key order a * n_b + b (a table's order, :func:`active_first`; split = 0: one
-    run). One merge pass; a key that the old table has takes its a and b from there. a and b
-    are copied out of the merge's room (old rows + new keys), so that the table they key
-    holds only its own rows."""
+    rows[k] the old row of key k (-1 for a key the old table does not have). The keys of the
+    old rows that are active come first, then the others (new keys among them), each group
+    ascending; the split returned is the number of the first group.
+
+    The old rows (a_old, b_old, hist_old) are two runs, 0 <= p < split and split <= p < len,
+    each in ascending key order a * n_b + b: a table's own order (split = 0: one run). One
+    merge pass writes each row into its group; a key that the old table has takes its a and
+    b from there. a and b are copied out of the merge's room (old rows + new keys), so that
+    the table they key holds only its own rows."""
     na = a_old.shape[0]
     nb = keys_new.shape[0]
     a = np.empty(na + nb, np.int64)
     b = np.empty(na + nb, np.int64)
     rows = np.empty(na + nb, np.int64)
+    first_group = 0  # every active old row is kept: they are the first group
+    for p in range(na):
+        if int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
+            first_group += 1
+    lo = 0  # where the next row of each group goes
+    hi = first_group
     p1 = 0  # the next old row of each run
     p2 = split
     q = 0
-    k = 0
     while p1 < split or p2 < na or q < nb:
         # the old row with the smaller key of the two runs' next rows, if any
         key_1 = a_old[p1] * n_b + b_old[p1] if p1 < split else 0
@@ -225,56 +234,31 @@ def merged_rows(a_old, b_old, hist_old, split, keys_new, n_b):
         p = p1 if first else p2
         key_p = key_1 if first else key_2
         if q < nb and not (has_p and key_p <= keys_new[q]):  # a new candidate
-            a[k] = keys_new[q] // n_b
-            b[k] = keys_new[q] % n_b
-            rows[k] = -1
-            k += 1
+            a[hi] = keys_new[q] // n_b
+            b[hi] = keys_new[q] % n_b
+            rows[hi] = -1
+            hi += 1
             q += 1
             continue
-        # old row p: a candidate again, or no candidate (kept while it is active)
+        # old row p: kept when it is active (first group) or a candidate again (second)
         again = q < nb and key_p == keys_new[q]
-        if again or int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
-            a[k] = a_old[p]
-            b[k] = b_old[p]
-            rows[k] = p
-            k += 1
+        active = (int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE) != 0
+        if active or again:
+            at = lo if active else hi
+            a[at] = a_old[p]
+            b[at] = b_old[p]
+            rows[at] = p
+            if active:
+                lo += 1
+            else:
+                hi += 1
         if again:
             q += 1
         if first:
             p1 += 1
         else:
             p2 += 1
-    return a[:k].copy(), b[:k].copy(), rows[:k]
-
-
-@kernel
-def active_first(a, b, rows, hist_old):
-    """(a, b, rows, split) of :func:`merged_rows` reordered: first the rows whose old row
-    (``rows``, into ``hist_old``) is active, then the others (new rows among them), each
-    group in the order given; split = the number of the first."""
-    n = rows.shape[0]
-    split = 0
-    for k in range(n):
-        q = rows[k]
-        if q >= 0 and int(hist_old[q, H_FLAGS]) & FLAG_ACTIVE:
-            split += 1
-    a_out = np.empty(n, np.int64)
-    b_out = np.empty(n, np.int64)
-    rows_out = np.empty(n, np.int64)
-    lo = 0
-    hi = split
-    for k in range(n):
-        q = rows[k]
-        at = hi
-        if q >= 0 and int(hist_old[q, H_FLAGS]) & FLAG_ACTIVE:
-            at = lo
-            lo += 1
-        else:
-            hi += 1
-        a_out[at] = a[k]
-        b_out[at] = b[k]
-        rows_out[at] = q
-    return a_out, b_out, rows_out, split
+    return a[:hi].copy(), b[:hi].copy(), rows[:hi], first_group
 
 
 @parallel_kernel

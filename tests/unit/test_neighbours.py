@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, N_HIST
 from cem_core.dynamics.neighbours import build_pairs, max_displacement_sq, pair_keys
-from cem_core.dynamics.tables import active_first, merged_rows
+from cem_core.dynamics.tables import merged_rows
 
 
 def brute_pairs(x, r, gap):
@@ -145,23 +145,27 @@ def test_merged_rows_keeps_active_old_drops_inactive():
     old = np.array([1, 4, 6, 9, 12], np.int64)
     act = np.array([True, False, True, False, True])
     new = np.array([2, 4, 6, 7, 20], np.int64)
-    a, b, rows = merged_rows(*_old_rows(old, act, 5), 0, new, 5)
-    np.testing.assert_array_equal(a * 5 + b, [1, 2, 4, 6, 7, 12, 20])
-    np.testing.assert_array_equal(rows, [0, -1, 1, 2, -1, 4, -1])
-    a, b, rows = merged_rows(*_old_rows(old, ~act, 5), 0, new, 5)
-    np.testing.assert_array_equal(a * 5 + b, [2, 4, 6, 7, 9, 20])
-    np.testing.assert_array_equal(rows, [-1, 1, 2, -1, 3, -1])
+    a, b, rows, split = merged_rows(*_old_rows(old, act, 5), 0, new, 5)
+    np.testing.assert_array_equal(a * 5 + b, [1, 6, 12, 2, 4, 7, 20])  # the active ones first
+    np.testing.assert_array_equal(rows, [0, 2, 4, -1, 1, -1, -1])
+    assert split == 3
+    a, b, rows, split = merged_rows(*_old_rows(old, ~act, 5), 0, new, 5)
+    np.testing.assert_array_equal(a * 5 + b, [4, 9, 2, 6, 7, 20])
+    np.testing.assert_array_equal(rows, [1, 3, -1, 2, -1, -1])
+    assert split == 2
     none = _old_rows(np.zeros(0, np.int64), np.zeros(0, bool), 5)
-    a, b, rows = merged_rows(*none, 0, new, 5)
+    a, b, rows, split = merged_rows(*none, 0, new, 5)
     np.testing.assert_array_equal(a, new // 5)
     np.testing.assert_array_equal(b, new % 5)
     np.testing.assert_array_equal(rows, np.full(5, -1))
-    a, b, rows = merged_rows(*_old_rows(old, act, 5), 0, np.zeros(0, np.int64), 5)
+    assert split == 0
+    a, b, rows, split = merged_rows(*_old_rows(old, act, 5), 0, np.zeros(0, np.int64), 5)
     np.testing.assert_array_equal(a * 5 + b, [1, 6, 12])
     np.testing.assert_array_equal(rows, [0, 2, 4])
+    assert split == 3
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(
     old=st.sets(st.integers(0, 60)),
     new=st.sets(st.integers(0, 60)),
@@ -169,35 +173,21 @@ def test_merged_rows_keeps_active_old_drops_inactive():
     seed=st.integers(0, 2**32 - 1),
 )
 def test_merged_rows_property(old, new, n_b, seed):
-    """The old rows as a table holds them: two runs, each ascending by key (active_first)."""
+    """The old rows as a table holds them: two runs, each ascending by key."""
     rng = np.random.default_rng(seed)
     ko = np.array(sorted(old), np.int64)
     in_first = rng.random(len(ko)) < 0.5
     ko = np.concatenate([ko[in_first], ko[~in_first]])
     kn = np.array(sorted(new), np.int64)
     act = rng.random(len(ko)) < 0.5
-    a, b, rows = merged_rows(*_old_rows(ko, act, n_b), int(in_first.sum()), kn, n_b)
-    union = sorted(set(ko[act].tolist()) | new)
+    a, b, rows, split = merged_rows(*_old_rows(ko, act, n_b), int(in_first.sum()), kn, n_b)
+    active = set(ko[act].tolist())
+    union = sorted(active) + sorted(new - active)
     np.testing.assert_array_equal(a * n_b + b, union)
+    assert split == len(active)
     assert np.all((b >= 0) & (b < n_b))
     want = [ko.tolist().index(k) if k in old else -1 for k in union]
     np.testing.assert_array_equal(rows, want)
-
-
-@settings(max_examples=200, deadline=None)
-@given(n=st.integers(0, 40), n_old=st.integers(1, 40), seed=st.integers(0, 2**32 - 1))
-def test_active_first_is_a_stable_partition(n, n_old, seed):
-    rng = np.random.default_rng(seed)
-    rows = rng.integers(-1, n_old, n)  # -1: a new row
-    hist = np.zeros((n_old, N_HIST))
-    hist[:, H_FLAGS] = np.where(rng.random(n_old) < 0.6, float(FLAG_ACTIVE | 4), 4.0)
-    a, b = rng.integers(0, 99, n), rng.integers(0, 99, n)
-    a2, b2, rows2, split = active_first(a, b, rows, hist)
-    active = np.array([q >= 0 and hist[q, H_FLAGS] == FLAG_ACTIVE | 4 for q in rows], bool)
-    order = np.concatenate([np.flatnonzero(active), np.flatnonzero(~active)]).astype(np.int64)
-    assert split == active.sum()
-    for got, given_ in ((a2, a), (b2, b), (rows2, rows)):
-        np.testing.assert_array_equal(got, given_[order])
 
 
 def test_max_displacement_sq():
