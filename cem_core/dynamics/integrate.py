@@ -73,28 +73,24 @@ def _loads(loads, F, T, t, v, dt, work_rate_only):
     return p
 
 
-def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
-    """Steps 4-6 for every element; e_el[i] = (kinetic, rotational, -gravitational energy
-    at time n, constraint work of the step) [erg], summed by the caller in element order.
-    Returns (elements moved beyond skin/2 since the rebuild, elements not finite).
+@kernel
+def _kick_drift_flat(state, fixed, g, dt, cons, f, T, e, half_skin_sq):
+    """Steps 4-6 for the elements of flat views (:func:`_flat`): every (N, k) array is read
+    as k floats per element, so that with constant strides LLVM vectorizes the loop, which
+    the 2-D arrays' run-time strides kept it from ("unsafe dependent memory operations").
+    e[4 i:4 i + 4] = (kinetic, rotational, -gravitational energy at time n, constraint work of
+    the step) [erg], summed by the caller in element order. Returns (elements moved beyond
+    skin/2 since the rebuild, elements not finite).
 
-    The (N, k) arrays are read through flat views (C-contiguous arrays): with constant
-    strides LLVM vectorizes the loop, which the 2-D arrays' run-time strides kept it from
-    ("unsafe dependent memory operations"). The body has no branch either (the constraints
-    are selects, the counts non-short-circuit ``&``): with the constraint branch and the
-    short-circuit tests LLVM kept the loop scalar, 0.127 ms against 0.073 ms at N = 1e4."""
-    x_2d, v_2d, alpha, omega, x_ref_2d = state
+    The body has no branch either (the constraints are selects, the counts non-short-circuit
+    ``&``): with the constraint branch and the short-circuit tests LLVM kept the loop scalar,
+    0.127 ms against 0.073 ms at N = 1e4."""
+    x, v, alpha, omega, x_ref = state
     m, inertia = fixed
-    c_mask, c_vel_3d = cons
-    x = x_2d.reshape(-1)
-    v = v_2d.reshape(-1)
-    x_ref = x_ref_2d.reshape(-1)
-    c_vel = c_vel_3d.reshape(-1)
-    f = F.reshape(-1)
-    e = e_el.reshape(-1)
+    c_mask, c_vel = cons
     moved = 0
     bad = 0
-    for i in prange(alpha.shape[0]):
+    for i in range(alpha.shape[0]):
         vx0 = v[2 * i]
         vy0 = v[2 * i + 1]
         w0 = omega[i]
@@ -142,8 +138,64 @@ def _kick_drift(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
     return moved, bad
 
 
-kick_drift_serial = kernel(_kick_drift)
-kick_drift_parallel = parallel_kernel(_kick_drift)
+@inline_kernel
+def _flat(state, cons, F, e_el, lo, hi):
+    """(state, cons, F, e_el) of :func:`kick_drift_serial` as flat views of the elements
+    lo <= i < hi (C-contiguous arrays)."""
+    x, v, alpha, omega, x_ref = state
+    c_mask, c_vel = cons
+    flat_state = (
+        x.reshape(-1)[2 * lo : 2 * hi],
+        v.reshape(-1)[2 * lo : 2 * hi],
+        alpha[lo:hi],
+        omega[lo:hi],
+        x_ref.reshape(-1)[2 * lo : 2 * hi],
+    )
+    flat_cons = (c_mask[lo:hi], c_vel.reshape(-1)[3 * lo : 3 * hi])
+    return flat_state, flat_cons, F.reshape(-1)[2 * lo : 2 * hi], e_el.reshape(-1)[4 * lo : 4 * hi]
+
+
+@kernel
+def _kick_drift_chunk(lo, hi, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
+    """Steps 4-6 for the elements lo <= i < hi (:func:`_kick_drift_flat` on their views)."""
+    flat_state, flat_cons, f, e = _flat(state, cons, F, e_el, lo, hi)
+    m, inertia = fixed
+    return _kick_drift_flat(
+        flat_state, (m[lo:hi], inertia[lo:hi]), g, dt, flat_cons, f, T[lo:hi], e, half_skin_sq
+    )
+
+
+@kernel
+def kick_drift_serial(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
+    """Steps 4-6 for every element; state = (x, v, alpha, omega, x_ref), fixed = (m,
+    inertia), cons = (mask, velocity), e_el (N, 4) the energies (:func:`_kick_drift_flat`)."""
+    n = state[2].shape[0]
+    return _kick_drift_chunk(0, n, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq)
+
+
+KICK_CHUNK = 1024
+"""Elements per chunk of :func:`kick_drift_parallel` [-]."""
+
+
+def _kick_drift_chunks(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
+    """Steps 4-6 for every element, as :func:`kick_drift_serial`, in chunks of KICK_CHUNK
+    elements on threads. Each chunk runs the serial kernel: the element loop as a prange
+    body did not vectorize (0.118 ms on one thread, 0.066 on two at N = 1e4, against 0.066
+    for the serial kernel)."""
+    n = state[2].shape[0]
+    moved = 0
+    bad = 0
+    for c in prange(-(-n // KICK_CHUNK)):
+        lo = c * KICK_CHUNK
+        moved_c, bad_c = _kick_drift_chunk(
+            lo, min(n, lo + KICK_CHUNK), state, fixed, g, dt, cons, F, T, e_el, half_skin_sq
+        )
+        moved += moved_c
+        bad += bad_c
+    return moved, bad
+
+
+kick_drift_parallel = parallel_kernel(_kick_drift_chunks)
 
 
 @kernel
@@ -165,7 +217,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, contacts.ROW_WORK), e_el (N,4)):
            scratch and running sums; energy[E_DISS] and energy[E_WORK] accumulate over the
            whole run; the contact rows run in B blocks, each with its own scratch row of
-           ``work``; e_el holds each element's energies of the step (``_kick_drift``).
+           ``work``; e_el holds each element's energies of the step (``_kick_drift_flat``).
     """
     state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
         (state, fixed, walls, ee, ew, loads, cons, ev, acc)

@@ -257,11 +257,11 @@ def test_force_gather_equals_the_row_order_scatter_on_one_or_two_threads(seed: i
 
 
 def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
-    from cem_core.dynamics.integrate import kick_drift_parallel, kick_drift_serial
+    from cem_core.dynamics.integrate import KICK_CHUNK, kick_drift_parallel, kick_drift_serial
 
     def step(kernel_fn):
         rng = np.random.default_rng(3)
-        n = 600
+        n = 2 * KICK_CHUNK + 600  # three chunks on the threads, the last one short
         x, v = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
         alpha, omega = rng.normal(size=n), rng.normal(size=n)
         mass, inertia = rng.random(n) + 0.5, rng.random(n) + 0.5

@@ -123,9 +123,13 @@ def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
     sim = heap(species, species)
     sim.advance(30)
     active = int(np.count_nonzero(sim.pairs.hist[:, H_FLAGS]))
+    p = sim.pairs
+    gap = np.hypot(*(sim.x[p.b] - sim.x[p.a]).T) - sim.radius[p.a] - sim.radius[p.b]
+    apart = int(np.count_nonzero((p.hist[:, H_FLAGS] == 0) & (gap > 1e-9)))
     lane_rows, scalar, served = both(sim)
     assert active > 1.5 * len(sim.radius)  # a dense patch: most candidate pairs touch
     assert served > 0.8 * active  # the lanes serve most of them...
+    assert apart > 0  # ...gather_lanes finishes the idle rows that stay apart...
     assert_same_bits(lane_rows, scalar)  # ...and change no bit
     # rotations of a tenth of a radian and more, still inside the series: served, to the bit
     h = sim.pairs.hist
