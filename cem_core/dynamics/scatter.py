@@ -57,6 +57,11 @@ def _gather_pairs(start, entries, fc, F, T):
     Rows without a contact region carry fc = 0 (the row kernel writes zeros), so they are
     added like the others: the gather reads only ``fc`` (one cache line a row), not the
     result rows.
+
+    No branch on the side, two selects: e is the i of half its rows and the j of the
+    others, in no order a predictor learns, and the branch took 0.233 ms on one thread
+    against 0.156 at N = 1e4 (0.116 against 0.073 on two). The j side adds -1 times the
+    force: f + (-1 x) is f - x to the bit.
     """
     for e in prange(F.shape[0]):
         fx = 0.0
@@ -64,14 +69,11 @@ def _gather_pairs(start, entries, fc, F, T):
         tz = 0.0
         for q in range(start[e], start[e + 1]):
             k = entries[q] >> 1
-            if entries[q] & 1:
-                fx -= fc[k, C_FX]
-                fy -= fc[k, C_FY]
-                tz += fc[k, C_TJ]
-            else:
-                fx += fc[k, C_FX]
-                fy += fc[k, C_FY]
-                tz += fc[k, C_TI]
+            j_side = entries[q] & 1 != 0  # e is the row's j, else its i
+            sign = -1.0 if j_side else 1.0
+            fx += sign * fc[k, C_FX]
+            fy += sign * fc[k, C_FY]
+            tz += fc[k, C_TJ if j_side else C_TI]
         F[e, 0] = fx
         F[e, 1] = fy
         T[e] = tz
