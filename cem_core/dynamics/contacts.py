@@ -63,13 +63,11 @@ from cem_core.contact.pair import (
     wall_coefficients,
 )
 from cem_core.dynamics.lanes import (
-    APART,
     BONDED,
     L_CUR,
     L_FX,
     L_FY,
     L_HI,
-    L_IDLE,
     L_LO,
     L_NREG,
     L_OK,
@@ -85,7 +83,6 @@ from cem_core.dynamics.lanes import (
     LANES,
     fill_params,
     gather_lanes,
-    idle_row,
     lane,
     lane5,
     lane_window,
@@ -109,6 +106,14 @@ ROW_WORK = _W_LANES + LANE_WORK
 """Floats in a scratch row of the row kernels: the law's (law.WORK), region III's and the
 lanes' (:mod:`cem_core.dynamics.lanes`), in whole cache lines, so that no two threads' rows
 share a line."""
+
+
+@inline_kernel
+def _idle(res_row, fc_row):
+    for q in range(res_row.shape[0]):
+        res_row[q] = 0.0
+    for q in range(fc_row.shape[0]):
+        fc_row[q] = 0.0
 
 
 @inline_kernel
@@ -211,12 +216,20 @@ def _law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
     return work[W_REGION:WORK]
 
 
+_APART = 1.0 + 1e-10
+"""Squared distance over (r_i + r_j)^2 [-] beyond which d > r_i + r_j holds whatever the
+rounding of d^2, (r_i + r_j)^2 and the square root (each within 2^-53): the rows that stay
+apart skip the square root and give the same result as when they take it."""
+
+
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
 
     table = (pi, pj, hist, spill, res, fc); kin = (x [cm], v [cm/s], alpha [rad]);
     body = (r [cm], m [g], species); work = this thread's scratch row (ROW_WORK floats).
+    Returns True for an idle row (no contact, zeros written), which adds nothing to the
+    tallies or to the forces.
     """
     pi, pj, hist, spill, res, fc = table
     x, v, alpha = kin
@@ -230,9 +243,9 @@ def pair_row(k, table, kin, body, pp, opts, work):
     dy = x[j, 1] - x[i, 1]
     d_sq = dx * dx + dy * dy
     R = r[i] + r[j]
-    if d_sq > R * R * APART and not int(h[H_FLAGS]) & FLAG_ACTIVE:
-        idle_row(out, fc[k])  # an idle row that stays apart: d > R for sure, no square root
-        return
+    if d_sq > R * R * _APART and not int(h[H_FLAGS]) & FLAG_ACTIVE:
+        _idle(out, fc[k])  # an idle row that stays apart: d > R for sure, no square root
+        return True
     d = math.sqrt(d_sq)
     delta = R - d
     if d > 0.0:
@@ -242,8 +255,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
         enx, eny = 1.0, 0.0
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         if not delta > 0.0:
-            idle_row(out, fc[k])
-            return
+            _idle(out, fc[k])
+            return True
         # contact starts: reference angles, and u(t - dt) from the previous geometry
         h[H_FLAGS] = float(FLAG_ACTIVE)
         h[H_ALPHA_I0] = alpha[i]
@@ -297,6 +310,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
     out[R_STATUS] = int(out[R_STATUS]) | limit_status(
         theta_i, theta_j, theta_max, delta, min(r[i], r[j]), fx, fy, t_i + t_j
     )
+    return False
 
 
 @inline_kernel
@@ -328,7 +342,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     etx, ety = -eny, enx
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         if not (delta > 0.0 and inside):
-            idle_row(out, fc[k])
+            _idle(out, fc[k])
             return
         h[H_FLAGS] = float(FLAG_ACTIVE)
         h[H_ALPHA_I0] = alpha[i]
@@ -343,7 +357,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
             h[H_A0P + q] = prev[q]
     elif not inside:  # slid off the end of a segment, or the wall was removed
         h[H_FLAGS] = 0.0
-        idle_row(out, fc[k])
+        _idle(out, fc[k])
         return
     else:
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
@@ -427,8 +441,8 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
 
     The rows go LANES at a time: the rows that the SIMD lanes serve (the table's window,
     :func:`~cem_core.dynamics.lanes.lane_window`) take their results from the lane law,
-    the idle rows that stay apart are finished by the gather (L_IDLE), and every other row
-    runs :func:`pair_row`. Each row is tallied as it is done, and with
+    every other row runs :func:`pair_row`. Each row but an idle one is tallied as it is done
+    (an idle row adds nothing), and with
     forces = (F, T, True) its force and torques are added to its elements there as well
     (:func:`_add_forces`; serial only: the blocks must run in order, one at a time). The
     rows are inlined here: a call per row, passing a dozen arrays, cost about a quarter of
@@ -459,10 +473,8 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
                 q += 1
             if served:
                 _store_lane(k, q - 1, table, buf)
-            elif use_lanes and buf[L_IDLE * LANES + k - k0] != 0.0:
-                continue  # finished by gather_lanes: an idle row, nothing to tally or add
-            else:
-                pair_row(k, table, kin, body, pp, opts, work)
+            elif pair_row(k, table, kin, body, pp, opts, work):
+                continue  # an idle row (a fifth of a settled heap's): nothing to tally or add
             sums = _tally_row(hist[k], res[k], sums)
             if add:
                 _add_forces(k, table, F, T)

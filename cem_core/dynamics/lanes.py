@@ -89,12 +89,7 @@ from cem_core.contact.roots import quadratic_roots
 from cem_core.jit import inline_kernel, kernel, prefetch_write
 
 LANES = 64
-"""Rows per pass [-]: the lanes' N_FIELDS fields fill 25.1 kB, inside the L1 cache."""
-
-APART = 1.0 + 1e-10
-"""Squared distance over (r_i + r_j)^2 [-] beyond which d > r_i + r_j holds whatever the
-rounding of d^2, (r_i + r_j)^2 and the square root (each within 2^-53): the rows that stay
-apart skip the square root and give the same result as when they take it."""
+"""Rows per pass [-]: the lanes' N_FIELDS fields fill 24.6 kB, inside the L1 cache."""
 
 # inputs, written by gather_lanes
 L_ROW = 0  # the row's index in its table
@@ -118,9 +113,7 @@ L_NREG = 43  # intervals in the new region: 0 or 1
 L_LO, L_HI = 44, 45  # the new region [cm]
 L_STATUS = 46  # status bits of the row
 L_OK = 47  # 1 where the lane's result is the row's, 0 where the scalar row must run
-# written by gather_lanes for every row k0 <= k < k1 of the pass, in slot k - k0
-L_IDLE = 48  # 1 where the gather finished the row itself: idle, and it stays apart
-N_FIELDS = 49
+N_FIELDS = 48
 LANE_WORK = N_FIELDS * LANES
 """Floats in a lanes buffer."""
 
@@ -191,24 +184,11 @@ def fill_params(buf, prm, window):
 
 
 @inline_kernel
-def idle_row(res_row, fc_row):
-    """A row without a contact region: zero results and forces."""
-    for q in range(res_row.shape[0]):
-        res_row[q] = 0.0
-    for q in range(fc_row.shape[0]):
-        fc_row[q] = 0.0
-
-
-@inline_kernel
 def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params):
     """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
     many. The result and force rows of all rows k0..k1 are prefetched for writing. With
     ``same_params`` (a table of one pair class, :func:`one_class`) the parameter fields are
     left as :func:`fill_params` wrote them.
-
-    An idle row whose elements stay apart (as pair_row tests it) is finished here: its
-    zeros are written and L_IDLE is 1 in its slot, so the caller neither runs pair_row for
-    it nor tallies it (an idle row adds nothing). A fifth of a settled heap's rows are such.
 
     At most LANES rows: k1 - k0 <= LANES.
     """
@@ -224,15 +204,6 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params):
         h = hist[k]
         i = pi[k]
         j = pj[k]
-        apart = False
-        if not int(h[H_FLAGS]) & FLAG_ACTIVE:
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            R = r[i] + r[j]
-            apart = dx * dx + dy * dy > R * R * APART
-            if apart:
-                idle_row(res[k], fc[k])
-        buf[L_IDLE * LANES + k - k0] = 1.0 if apart else 0.0
         prm = pp[0, 0] if same_params else pp[species[i], species[j]]
         if not _served(h, prm, window):
             continue
