@@ -75,9 +75,10 @@ def _loads(loads, F, T, t, v, dt, work_rate_only):
 
 @kernel
 def _kick_drift_flat(state, fixed, g, dt, cons, f, T, e, half_skin_sq):
-    """Steps 4-6 for the elements of flat views (:func:`_flat`): every (N, k) array is read
-    as k floats per element, so that with constant strides LLVM vectorizes the loop, which
-    the 2-D arrays' run-time strides kept it from ("unsafe dependent memory operations").
+    """Steps 4-6 for the elements of flat views (:func:`_kick_drift_chunk`): every (N, k)
+    array is read as k floats per element, so that with constant strides LLVM vectorizes the
+    loop, which the 2-D arrays' run-time strides kept it from ("unsafe dependent memory
+    operations").
     e[4 i:4 i + 4] = (kinetic, rotational, -gravitational energy at time n, constraint work of
     the step) [erg], summed by the caller in element order. Returns (elements moved beyond
     skin/2 since the rebuild, elements not finite).
@@ -138,11 +139,12 @@ def _kick_drift_flat(state, fixed, g, dt, cons, f, T, e, half_skin_sq):
     return moved, bad
 
 
-@inline_kernel
-def _flat(state, cons, F, e_el, lo, hi):
-    """(state, cons, F, e_el) of :func:`kick_drift_serial` as flat views of the elements
-    lo <= i < hi (C-contiguous arrays)."""
+@kernel
+def _kick_drift_chunk(lo, hi, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
+    """Steps 4-6 for the elements lo <= i < hi: :func:`_kick_drift_flat` on flat views of
+    their rows (C-contiguous arrays), each starting at element lo."""
     x, v, alpha, omega, x_ref = state
+    m, inertia = fixed
     c_mask, c_vel = cons
     flat_state = (
         x.reshape(-1)[2 * lo : 2 * hi],
@@ -151,17 +153,16 @@ def _flat(state, cons, F, e_el, lo, hi):
         omega[lo:hi],
         x_ref.reshape(-1)[2 * lo : 2 * hi],
     )
-    flat_cons = (c_mask[lo:hi], c_vel.reshape(-1)[3 * lo : 3 * hi])
-    return flat_state, flat_cons, F.reshape(-1)[2 * lo : 2 * hi], e_el.reshape(-1)[4 * lo : 4 * hi]
-
-
-@kernel
-def _kick_drift_chunk(lo, hi, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
-    """Steps 4-6 for the elements lo <= i < hi (:func:`_kick_drift_flat` on their views)."""
-    flat_state, flat_cons, f, e = _flat(state, cons, F, e_el, lo, hi)
-    m, inertia = fixed
     return _kick_drift_flat(
-        flat_state, (m[lo:hi], inertia[lo:hi]), g, dt, flat_cons, f, T[lo:hi], e, half_skin_sq
+        flat_state,
+        (m[lo:hi], inertia[lo:hi]),
+        g,
+        dt,
+        (c_mask[lo:hi], c_vel.reshape(-1)[3 * lo : 3 * hi]),
+        F.reshape(-1)[2 * lo : 2 * hi],
+        T[lo:hi],
+        e_el.reshape(-1)[4 * lo : 4 * hi],
+        half_skin_sq,
     )
 
 
