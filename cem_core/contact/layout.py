@@ -78,6 +78,7 @@ N_SPILL = S_C0 + 2 * MAX_INTERVALS + 1  # 32: whole cache lines per row
 FLAG_ACTIVE = 1
 FLAG_HAS_C0 = 2
 FLAG_SLIPPING = 4
+FLAG_IDLE = 8  # an idle pair row whose result and force rows hold the zeros it last wrote
 
 R_FN, R_FS, R_M, R_MS, R_U, R_DISS = 0, 1, 2, 3, 4, 5
 R_WI, R_WT, R_WBREAK, R_WSLIP, R_XBREAK, R_B = 6, 7, 8, 9, 10, 11

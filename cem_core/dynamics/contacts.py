@@ -25,6 +25,7 @@ from cem_core.contact.layout import (
     C_TJ,
     FLAG_ACTIVE,
     FLAG_HAS_C0,
+    FLAG_IDLE,
     FLAG_SLIPPING,
     H_A0P,
     H_ALPHA_I0,
@@ -90,6 +91,7 @@ from cem_core.dynamics.lanes import (
     one_class,
     run_lanes,
 )
+from cem_core.dynamics.records import APART, restart_width, start_pair
 from cem_core.jit import (
     borrow,
     get_thread_id,
@@ -114,6 +116,18 @@ def _idle(res_row, fc_row):
         res_row[q] = 0.0
     for q in range(fc_row.shape[0]):
         fc_row[q] = 0.0
+
+
+@inline_kernel
+def _idle_pair(h, res_row, fc_row):
+    """An idle pair row: zeros in its result and force rows, written on its first idle step
+    only (FLAG_IDLE). A settled heap's idle rows (a seventh of its rows) mostly stay idle from
+    step to step, and rewriting their 20 zeros was most of their cost. Nothing else writes
+    those rows: a rebuild carries a row's history and results together and zeroes its force
+    row, and the flag goes with the first contact (:func:`.records.start_pair`)."""
+    if not int(h[H_FLAGS]) & FLAG_IDLE:
+        _idle(res_row, fc_row)
+        h[H_FLAGS] = float(FLAG_IDLE)
 
 
 @inline_kernel
@@ -173,19 +187,6 @@ def _with_prev(cur, h):
 
 
 @inline_kernel
-def _restart_width(h, delta, delta_prev):
-    """b(t - dt) of a record that starts now (docs/AMBIGUITIES.md C2).
-
-    A first touch or a re-approach (delta growing) starts with b = 0, so eq. (5) takes the
-    elastic width (A8). A pair whose region emptied while it still overlaps and that keeps
-    separating restarts with the width it had when it separated: it does not get the wide
-    elastic width, whose small eta would push it apart again at every step.
-    """
-    if not 0.0 < delta < delta_prev:
-        h[H_BPREV] = 0.0
-
-
-@inline_kernel
 def _law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
     """The law on this row's history; returns the new region's intervals (in ``work``)."""
     flags = int(h[H_FLAGS])
@@ -216,23 +217,17 @@ def _law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
     return work[W_REGION:WORK]
 
 
-_APART = 1.0 + 1e-10
-"""Squared distance over (r_i + r_j)^2 [-] beyond which d > r_i + r_j holds whatever the
-rounding of d^2, (r_i + r_j)^2 and the square root (each within 2^-53): the rows that stay
-apart skip the square root and give the same result as when they take it."""
-
-
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
 
     table = (pi, pj, hist, spill, res, fc); kin = (x [cm], v [cm/s], alpha [rad]);
     body = (r [cm], m [g], species); work = this thread's scratch row (ROW_WORK floats).
-    Returns True for an idle row (no contact, zeros written), which adds nothing to the
-    tallies or to the forces.
+    Returns True for an idle row (no contact, zeros in its result and force rows), which adds
+    nothing to the tallies or to the forces.
     """
     pi, pj, hist, spill, res, fc = table
-    x, v, alpha = kin
+    x, _, alpha = kin
     r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
     i = pi[k]
@@ -243,8 +238,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     dy = x[j, 1] - x[i, 1]
     d_sq = dx * dx + dy * dy
     R = r[i] + r[j]
-    if d_sq > R * R * _APART and not int(h[H_FLAGS]) & FLAG_ACTIVE:
-        _idle(out, fc[k])  # an idle row that stays apart: d > R for sure, no square root
+    if d_sq > R * R * APART and not int(h[H_FLAGS]) & FLAG_ACTIVE:
+        _idle_pair(h, out, fc[k])  # an idle row that stays apart: d > R for sure, no square root
         return True
     d = math.sqrt(d_sq)
     delta = R - d
@@ -255,23 +250,9 @@ def pair_row(k, table, kin, body, pp, opts, work):
         enx, eny = 1.0, 0.0
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         if not delta > 0.0:
-            _idle(out, fc[k])
+            _idle_pair(h, out, fc[k])
             return True
-        # contact starts: reference angles, and u(t - dt) from the previous geometry
-        h[H_FLAGS] = float(FLAG_ACTIVE)
-        h[H_ALPHA_I0] = alpha[i]
-        h[H_ALPHA_J0] = alpha[j]
-        h[H_N0X] = enx
-        h[H_N0Y] = eny
-        h[H_PHI] = 0.0
-        h[H_NIII] = 0.0
-        dxp = dx - dt * (v[j, 0] - v[i, 0])
-        dyp = dy - dt * (v[j, 1] - v[i, 1])
-        delta_prev = R - math.sqrt(dxp * dxp + dyp * dyp)
-        _restart_width(h, delta, delta_prev)
-        prev, _, _ = pair_coefficients(delta_prev, 0.0, 0.0, r[i], r[j])
-        for q in range(5):
-            h[H_A0P + q] = prev[q]
+        start_pair(h, i, j, dx, dy, R, delta, (enx, eny), kin, r, dt)
     # phi - phi0: the rotation of the n-axis since contact start, the anchor's plus the turn
     # from the anchor direction (re-anchored here when that turn is no longer small)
     turned, far = axis_turn(h[H_N0X], h[H_N0Y], enx, eny)
@@ -351,7 +332,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         gap_prev = gap - dt * (
             (v[i, 0] - w_v[w, 0]) * w_n[w, 0] + (v[i, 1] - w_v[w, 1]) * w_n[w, 1]
         )
-        _restart_width(h, delta, r[i] - gap_prev)
+        restart_width(h, delta, r[i] - gap_prev)
         prev, _ = wall_coefficients(r[i] - gap_prev, 0.0, r[i], 0.0)
         for q in range(5):
             h[H_A0P + q] = prev[q]
@@ -463,7 +444,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if use_lanes:
-            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params)
+            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt)
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):

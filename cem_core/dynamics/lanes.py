@@ -86,6 +86,7 @@ from cem_core.contact.pair import (
     sin_series,
 )
 from cem_core.contact.roots import quadratic_roots
+from cem_core.dynamics.records import starts_now
 from cem_core.jit import inline_kernel, kernel, prefetch_write
 
 LANES = 64
@@ -145,10 +146,8 @@ def lane_window(pp):
 
 @inline_kernel
 def _served(h, prm, window):
-    """True for a row that the lanes try: active, and of its table's window (bonded rows with
+    """True for an active row that the lanes try: one of its table's window (bonded rows with
     one III interval, cohesionless rows with friction, or frictionless cohesionless rows)."""
-    if not int(h[H_FLAGS]) & FLAG_ACTIVE:
-        return False
     if window == BONDED:
         return prm[P_C] != 0.0 and h[H_NIII] == 1.0
     if window == FRICTIONAL:
@@ -184,13 +183,17 @@ def fill_params(buf, prm, window):
 
 
 @inline_kernel
-def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params):
+def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
     """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
     many. The result and force rows of all rows k0..k1 are prefetched for writing. With
     ``same_params`` (a table of one pair class, :func:`one_class`) the parameter fields are
     left as :func:`fill_params` wrote them.
 
-    At most LANES rows: k1 - k0 <= LANES.
+    An idle record whose pair overlaps now is started here (:func:`.records.starts_now`, as
+    pair_row starts it), so that the lanes serve its first step too: on a settled heap about
+    1,500 of 23,000 rows per step are pairs that separate while they overlap, whose region
+    empties and whose record starts again at the next step, and their scalar rows took
+    90 ns each. At most LANES rows: k1 - k0 <= LANES.
     """
     pi, pj, hist, _, res, fc = table
     x, _, alpha = kin
@@ -204,12 +207,16 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params):
         h = hist[k]
         i = pi[k]
         j = pj[k]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        if not int(h[H_FLAGS]) & FLAG_ACTIVE and not starts_now(h, i, j, dx, dy, kin, r, dt):
+            continue
         prm = pp[0, 0] if same_params else pp[species[i], species[j]]
         if not _served(h, prm, window):
             continue
         buf[L_ROW * LANES + n] = k
-        buf[L_DX * LANES + n] = x[j, 0] - x[i, 0]
-        buf[L_DY * LANES + n] = x[j, 1] - x[i, 1]
+        buf[L_DX * LANES + n] = dx
+        buf[L_DY * LANES + n] = dy
         buf[L_RI * LANES + n] = r[i]
         buf[L_RJ * LANES + n] = r[j]
         buf[L_MM * LANES + n] = min(m[i], m[j])

@@ -396,7 +396,7 @@ def test_contact_rows_start_on_cache_lines() -> None:
 def test_rebuilds_reuse_the_row_store() -> None:
     """A simulation's rebuilds alternate between two row stores once they have room, and
     give the same bits as rebuilds into new arrays."""
-    from cem_core.contact.layout import H_FLAGS
+    from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS
     from cem_core.dynamics.system import Simulation
 
     side = 14
@@ -440,9 +440,10 @@ def test_rebuilds_reuse_the_row_store() -> None:
     assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
     a.rebuild()  # a rebuild lists the active rows first, each group in key order
     keys, split, flags = a.pairs.keys, a.pairs.split, a.pairs.hist[:, H_FLAGS]
+    active = (flags.astype(np.int64) & FLAG_ACTIVE) != 0
     assert 0 < split < len(keys)
     assert np.all(np.diff(keys[:split]) > 0) and np.all(np.diff(keys[split:]) > 0)
-    assert np.all(flags[:split] != 0) and not flags[split:].any()
+    assert np.all(active[:split]) and not active[split:].any()
 
 
 def _bonded_pair(c0: bool):
@@ -510,7 +511,7 @@ def test_the_bonding_instant_freezes_every_interval_of_the_region() -> None:
 
 @pytest.mark.parametrize("eps", [1e-6, 1e-10, 5e-11, 1e-11, 1e-15, 0.0, -1e-15, -1e-11, -1e-10])
 def test_an_idle_row_starts_exactly_where_the_discs_overlap(eps: float) -> None:
-    """Idle rows clearly apart skip the square root (contacts._APART). Just beyond touch, at,
+    """Idle rows clearly apart skip the square root (records.APART). Just beyond touch, at,
     and just inside it, a row must start exactly when r_i + r_j - sqrt(dx^2 + dy^2) > 0 in
     float64, as it does when it takes the square root."""
     from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, R_B

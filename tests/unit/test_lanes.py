@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 
 from cem_core.contact.layout import (
+    FLAG_ACTIVE,
+    FLAG_IDLE,
     H_ALPHA_I0,
     H_BPREV,
     H_FLAGS,
@@ -48,7 +50,12 @@ def scalar_rows(table, kin, body, pp, opts, work, parts):
         part_st[b], part_ev[b] = sums[5], sums[6]
 
 
-def heap(seed: int, species: int) -> Simulation:
+def active_rows(hist: np.ndarray) -> np.ndarray:
+    """The rows of ``hist`` whose record is active."""
+    return np.flatnonzero(hist[:, H_FLAGS].astype(np.int64) & FLAG_ACTIVE)
+
+
+def heap(seed: int, species: int, parallel: bool = False) -> Simulation:
     """A compressed, shaken polydisperse patch of discs: most pairs in contact, moving and
     turning, with pair classes of different constants."""
     rng = np.random.default_rng(seed)
@@ -73,6 +80,7 @@ def heap(seed: int, species: int) -> Simulation:
         dt=2e-6,
         v=rng.normal(0.0, 20.0, (n, 2)),
         omega=rng.normal(0.0, 200.0, n),
+        parallel=parallel,
     )
 
 
@@ -98,18 +106,27 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
             scalar_rows(table, kin, body, sim.pp, opts, work[0], parts)
             gather_pairs_parallel(*p.by_element, table[5], F, T)
         runs.append(table + parts + (F, T))
+    return runs[0], runs[1], len(served_rows(sim))
+
+
+def served_rows(sim: Simulation) -> np.ndarray:
+    """The pair rows whose step the lanes serve, from the simulation's state (left as it is)."""
+    p = sim.pairs
     window = lanes.lane_window(sim.pp)
     if window == lanes.BONDED and sim.use_c0:
-        return runs[0], runs[1], 0
-    served = 0
+        return np.zeros(0, np.int64)
+    kin = (sim.x, sim.v, sim.alpha)
+    body = (sim.radius, sim.mass, sim.species)
     buf = np.zeros(lanes.LANE_WORK)
+    table = (p.a, p.b, p.hist.copy(), p.spill, p.res, p.fc)  # the gather starts records
+    rows = []
     for k0 in range(0, len(p.a), lanes.LANES):
         k1 = min(k0 + lanes.LANES, len(p.a))
-        table = (p.a, p.b, p.hist, p.spill, p.res, p.fc)
-        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window, False)
+        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window, False, sim.dt)
         lanes.run_lanes(buf, n, sim.dt, sim.theta_max, window)
-        served += int(buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n].sum())
-    return runs[0], runs[1], served
+        ok = buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n] != 0.0
+        rows.append(buf[lanes.L_ROW * lanes.LANES : lanes.L_ROW * lanes.LANES + n][ok])
+    return np.concatenate(rows).astype(np.int64)
 
 
 def assert_same_bits(a: tuple, b: tuple) -> None:
@@ -122,10 +139,12 @@ def assert_same_bits(a: tuple, b: tuple) -> None:
 def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
     sim = heap(species, species)
     sim.advance(30)
-    active = int(np.count_nonzero(sim.pairs.hist[:, H_FLAGS]))
+    active = len(active_rows(sim.pairs.hist))
     p = sim.pairs
     gap = np.hypot(*(sim.x[p.b] - sim.x[p.a]).T) - sim.radius[p.a] - sim.radius[p.b]
-    apart = int(np.count_nonzero((p.hist[:, H_FLAGS] == 0) & (gap > 1e-9)))
+    idle = np.ones(len(p.a), bool)
+    idle[active_rows(p.hist)] = False
+    apart = int(np.count_nonzero(idle & (gap > 1e-9)))
     lane_rows, scalar, served = both(sim)
     assert active > 1.5 * len(sim.radius)  # a dense patch: most candidate pairs touch
     assert served > 0.8 * active  # the lanes serve most of them...
@@ -133,11 +152,69 @@ def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
     assert_same_bits(lane_rows, scalar)  # ...and change no bit
     # rotations of a tenth of a radian and more, still inside the series: served, to the bit
     h = sim.pairs.hist
-    turned = np.flatnonzero(h[:, H_FLAGS])[::2]
+    turned = active_rows(h)[::2]
     h[turned, H_ALPHA_I0] -= 0.2
     lane_rows, scalar, served_turned = both(sim)
     assert_same_bits(lane_rows, scalar)
     assert served_turned > served - 0.1 * len(turned)
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.5])
+def test_records_that_start_are_served(friction: float) -> None:
+    """A record that starts this step (its pair overlaps, its record is idle) is started by
+    the lanes' gather, and served when it has a width to start from: a pair whose region
+    emptied while it overlaps and that keeps separating restarts with the width it had
+    (docs/AMBIGUITIES.md C2). A first touch (b = 0) or a re-approach starts there too and goes
+    to the scalar row. The same bits as the scalar rows, which start every record themselves."""
+    sim = heap(31, 2)
+    sim.pp[..., P_MU] = friction
+    sim.advance(30)
+    p = sim.pairs
+    h = p.hist
+    reset = active_rows(h)[::3]  # as the law leaves a region that emptied: idle, width kept
+    assert np.all(h[reset, H_BPREV] > 0.0)
+    h[reset, H_FLAGS] = 0.0
+    first = reset[::4]  # ...and first touches
+    h[first, H_BPREV] = 0.0
+    lane_rows, scalar, _ = both(sim)
+    assert_same_bits(lane_rows, scalar)
+    R = sim.radius[p.a] + sim.radius[p.b]
+    e = sim.x[p.b] - sim.x[p.a]
+    ep = e - sim.dt * (sim.v[p.b] - sim.v[p.a])
+    delta = R - np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1])  # as start_pair computes them
+    delta_prev = R - np.sqrt(ep[:, 0] * ep[:, 0] + ep[:, 1] * ep[:, 1])
+    keeps = (delta > 0.0) & (delta < delta_prev)  # restart_width keeps the width
+    keeps[first] = False
+    served = np.isin(reset, served_rows(sim))
+    assert not served[~keeps[reset]].any()
+    assert keeps[reset].sum() > 10
+    if friction == 0.0:  # theta = 0 and the axis at its anchor: nothing to hand back
+        assert served[keeps[reset]].all()
+    else:  # unless its pieces do not fit the lanes' runs
+        assert served[keeps[reset]].mean() > 0.5
+
+
+def test_idle_rows_hold_zeros() -> None:
+    """A pair row idle since its last step keeps the zeros it wrote then in its result and
+    force rows (FLAG_IDLE) instead of writing them again: over 400 steps and rebuilds of a
+    shaken patch, serial and on threads, every row flagged idle holds zeros, no active
+    record carries the flag, and the two builds agree to the bit."""
+    runs = []
+    for parallel in (False, True):
+        sim = heap(41, 1, parallel)
+        idle_seen = 0
+        for _ in range(20):
+            assert sim.advance(20) == 0
+            p = sim.pairs
+            flags = p.hist[:, H_FLAGS].astype(np.int64)
+            idle = (flags & FLAG_IDLE) != 0
+            assert not (idle & ((flags & FLAG_ACTIVE) != 0)).any()
+            assert not p.res[idle].any() and not p.fc[idle].any()
+            idle_seen += int(idle.sum())
+        assert sim.rebuilds > 1 and idle_seen > 0
+        runs.append((sim.x.copy(), sim.pairs.hist.copy(), sim.pairs.res.copy()))
+    for a, b in zip(*runs, strict=True):
+        assert np.array_equal(a.view(np.int64), b.view(np.int64))
 
 
 def test_rows_the_lanes_hand_back() -> None:
@@ -148,7 +225,7 @@ def test_rows_the_lanes_hand_back() -> None:
     sim = heap(7, 2)
     sim.advance(30)
     h = sim.pairs.hist
-    active = np.flatnonzero(h[:, H_FLAGS])
+    active = active_rows(h)
     _, _, served_before = both(sim)
     pick = active[::5]
     h[pick[0::4], H_ALPHA_I0] += 0.4  # |theta_i| beyond SERIES_MAX
@@ -175,7 +252,7 @@ def bonded_heap(seed: int, species: int, cohesion: float) -> Simulation:
 @pytest.mark.parametrize("species", [1, 3])
 def test_bonded_lanes_give_the_scalar_rows_bits(species: int) -> None:
     sim = bonded_heap(species, species, 1e6)
-    active = int(np.count_nonzero(sim.pairs.hist[:, H_FLAGS]))
+    active = len(active_rows(sim.pairs.hist))
     lane_rows, scalar, served = both(sim)
     assert active > 1.5 * len(sim.radius)
     assert np.count_nonzero(lane_rows[4][:, R_WT]) > 0.7 * active  # bonded: II ∩ III
@@ -191,7 +268,7 @@ def test_bonded_rows_the_lanes_hand_back() -> None:
     and fewer rows served; with Type 3's C0 no row takes the lanes."""
     sim = bonded_heap(11, 2, 1e6)
     h, spill = sim.pairs.hist, sim.pairs.spill
-    active = np.flatnonzero(h[:, H_FLAGS])
+    active = active_rows(h)
     _, _, served_before = both(sim)
     assert served_before > 0.6 * len(active)
     pick = active[::5]
@@ -225,7 +302,7 @@ def test_frictional_lanes_give_the_scalar_rows_bits(species: int) -> None:
     sim = heap(20 + species, species)
     sim.pp[..., P_MU] = 0.5
     sim.advance(30)
-    active = np.flatnonzero(sim.pairs.hist[:, H_FLAGS])
+    active = active_rows(sim.pairs.hist)
     lane_rows, scalar, served = both(sim)
     assert np.count_nonzero(lane_rows[4][:, R_WSLIP]) > 0.5 * len(active)  # slipping pieces
     assert served > 0.8 * len(active)

@@ -84,6 +84,17 @@ def test_coincident_centres_all_pair(n):
     assert check(x, np.full(n, 0.1), 0.0) == n * (n - 1) // 2
 
 
+def test_crowded_cells_count_first_and_write_only_pairs():
+    """300 discs in a unit square with a cell side of 0.2: about 100 scanned elements per
+    element, so the search counts first and writes second, and only about one in eight
+    scanned elements is a pair. The writing pass must put exactly the pairs in each element's
+    slice, none into the next element's."""
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0.0, 1.0, (300, 2))
+    n_pairs = check(x, np.full(300, 0.1), 0.0)
+    assert 0 < n_pairs < 300 * 299 // 2 // 4
+
+
 def test_huge_negative_and_spread_out():
     x, r = packing(11, 500)
     check(x + np.array([1e9, -3e9]), r, 0.01)  # offset far from the origin

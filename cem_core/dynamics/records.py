@@ -1,0 +1,90 @@
+"""A contact record that starts: the step a pair comes into contact, or comes back (sec. 2.4).
+
+Two kernels start pair records, the same way: :func:`cem_core.dynamics.contacts.pair_row`,
+and the lanes' gather (:func:`cem_core.dynamics.lanes.gather_lanes`), which starts them so
+that the SIMD lanes serve a record's first step as well. The element-wall row starts its
+records itself, with the b(t - dt) rule of :func:`restart_width`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from cem_core.contact.layout import (
+    FLAG_ACTIVE,
+    H_A0P,
+    H_ALPHA_I0,
+    H_ALPHA_J0,
+    H_BPREV,
+    H_FLAGS,
+    H_N0X,
+    H_N0Y,
+    H_NIII,
+    H_PHI,
+)
+from cem_core.contact.pair import pair_coefficients
+from cem_core.jit import inline_kernel
+
+APART = 1.0 + 1e-10
+"""Squared distance over (r_i + r_j)^2 [-] beyond which d > r_i + r_j holds whatever the
+rounding of d^2, (r_i + r_j)^2 and the square root (each within 2^-53): the rows that stay
+apart skip the square root and give the same result as when they take it."""
+
+
+@inline_kernel
+def restart_width(h, delta, delta_prev):
+    """b(t - dt) of a record that starts now (docs/AMBIGUITIES.md C2).
+
+    A first touch or a re-approach (delta growing) starts with b = 0, so eq. (5) takes the
+    elastic width (A8). A pair whose region emptied while it still overlaps and that keeps
+    separating restarts with the width it had when it separated: it does not get the wide
+    elastic width, whose small eta would push it apart again at every step.
+    """
+    if not 0.0 < delta < delta_prev:
+        h[H_BPREV] = 0.0
+
+
+@inline_kernel
+def start_pair(h, i, j, dx, dy, R, delta, en, kin, r, dt):
+    """Start the record ``h`` of pair (i, j) at this step: the reference angles alpha_i0 and
+    alpha_j0, the anchor n-axis en = (enx, eny), phi - phi0 = 0, no region III, and
+    u(t - dt) from the geometry of the previous step, x - dt v (b(t - dt) by
+    :func:`restart_width`).
+
+    dx, dy = x_j - x_i [cm]; R = r_i + r_j and delta = R - d [cm]; kin = (x [cm],
+    v [cm/s], alpha [rad]); r [cm]; dt [s].
+    """
+    _, v, alpha = kin
+    h[H_FLAGS] = float(FLAG_ACTIVE)
+    h[H_ALPHA_I0] = alpha[i]
+    h[H_ALPHA_J0] = alpha[j]
+    h[H_N0X] = en[0]
+    h[H_N0Y] = en[1]
+    h[H_PHI] = 0.0
+    h[H_NIII] = 0.0
+    dxp = dx - dt * (v[j, 0] - v[i, 0])
+    dyp = dy - dt * (v[j, 1] - v[i, 1])
+    delta_prev = R - math.sqrt(dxp * dxp + dyp * dyp)
+    restart_width(h, delta, delta_prev)
+    prev, _, _ = pair_coefficients(delta_prev, 0.0, 0.0, r[i], r[j])
+    for q in range(5):
+        h[H_A0P + q] = prev[q]
+
+
+@inline_kernel
+def starts_now(h, i, j, dx, dy, kin, r, dt):
+    """Whether the idle record ``h`` of pair (i, j) starts at this step, started if so: the
+    pair overlaps (delta > 0) with distinct centres. A record that does not start is left
+    as it is, for :func:`cem_core.dynamics.contacts.pair_row` (an idle row, or coincident
+    centres)."""
+    d_sq = dx * dx + dy * dy
+    R = r[i] + r[j]
+    if d_sq > R * R * APART:
+        return False
+    d = math.sqrt(d_sq)
+    delta = R - d
+    if not (delta > 0.0 and d > 0.0):
+        return False
+    inv_d = 1.0 / d
+    start_pair(h, i, j, dx, dy, R, delta, (dx * inv_d, dy * inv_d), kin, r, dt)
+    return True
