@@ -455,7 +455,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
             if served:
                 _store_lane(k, q - 1, table, buf)
             elif pair_row(k, table, kin, body, pp, opts, work):
-                continue  # an idle row (a fifth of a settled heap's): nothing to tally or add
+                continue  # an idle row (a seventh of a settled heap's): nothing to tally or add
             sums = _tally_row(hist[k], res[k], sums)
             if add:
                 _add_forces(k, table, F, T)

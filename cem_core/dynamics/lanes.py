@@ -29,11 +29,12 @@ cohesion, else frictional when some has friction, else frictionless. Rows of the
 windows run the scalar row, as do rows that fail or hold a region of several intervals.
 
 A block of rows goes through three passes (:func:`cem_core.dynamics.contacts.pair_block`):
-``gather_lanes`` copies each candidate row's inputs into a lane of ``buf`` (columns of
-LANES floats, one per field L_*), the lane law computes every lane, and the caller stores a
-lane's results where its row's own checks passed (L_OK) and runs the scalar
-:func:`~cem_core.dynamics.contacts.pair_row` for every other row. The lane law composes the
-scalar row's own functions in the same order, so both give the same results to the bit.
+``gather_lanes`` starts the records that start now and copies each candidate row's inputs
+into a lane of ``buf`` (columns of LANES floats, one per field L_*), the lane law computes
+every lane, and the caller stores a lane's results where its row's own checks passed (L_OK)
+and runs the scalar :func:`~cem_core.dynamics.contacts.pair_row` for every other row. The
+lane law composes the scalar row's own functions in the same order, so both give the same
+results to the bit.
 
 ``buf`` is one flat array and field f of lane q is ``buf[f * LANES + q]``: constant offsets
 from one base, which lets LLVM prove that the lanes do not overlap (with a column array
