@@ -91,7 +91,7 @@ from cem_core.dynamics.lanes import (
     one_class,
     run_lanes,
 )
-from cem_core.dynamics.records import APART, restart_width, start_pair
+from cem_core.dynamics.records import APART, pair_axis, restart_width, start_pair
 from cem_core.jit import (
     borrow,
     get_thread_id,
@@ -243,11 +243,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
         return True
     d = math.sqrt(d_sq)
     delta = R - d
-    if d > 0.0:
-        inv_d = 1.0 / d
-        enx, eny = dx * inv_d, dy * inv_d
-    else:  # coincident centres: any axis is as good; take +X
-        enx, eny = 1.0, 0.0
+    enx, eny = pair_axis(dx, dy, d)
     if not int(h[H_FLAGS]) & FLAG_ACTIVE:
         if not delta > 0.0:
             _idle_pair(h, out, fc[k])

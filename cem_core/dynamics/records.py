@@ -72,19 +72,27 @@ def start_pair(h, i, j, dx, dy, R, delta, en, kin, r, dt):
 
 
 @inline_kernel
+def pair_axis(dx, dy, d):
+    """The unit n-axis (enx, eny) from i to j, for dx, dy = x_j - x_i and d = |x_j - x_i|
+    [cm]; coincident centres (d = 0) take +X: any axis is as good."""
+    if d > 0.0:
+        inv_d = 1.0 / d
+        return dx * inv_d, dy * inv_d
+    return 1.0, 0.0
+
+
+@inline_kernel
 def starts_now(h, i, j, dx, dy, kin, r, dt):
-    """Whether the idle record ``h`` of pair (i, j) starts at this step, started if so: the
-    pair overlaps (delta > 0) with distinct centres. A record that does not start is left
-    as it is, for :func:`cem_core.dynamics.contacts.pair_row` (an idle row, or coincident
-    centres)."""
+    """Whether the idle record ``h`` of pair (i, j) starts at this step, started if so, as
+    :func:`cem_core.dynamics.contacts.pair_row` starts it: when the pair overlaps
+    (delta > 0). A record that does not start is left as it is (an idle row)."""
     d_sq = dx * dx + dy * dy
     R = r[i] + r[j]
     if d_sq > R * R * APART:
         return False
     d = math.sqrt(d_sq)
     delta = R - d
-    if not (delta > 0.0 and d > 0.0):
+    if not delta > 0.0:
         return False
-    inv_d = 1.0 / d
-    start_pair(h, i, j, dx, dy, R, delta, (dx * inv_d, dy * inv_d), kin, r, dt)
+    start_pair(h, i, j, dx, dy, R, delta, pair_axis(dx, dy, d), kin, r, dt)
     return True

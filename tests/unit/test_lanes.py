@@ -194,6 +194,20 @@ def test_records_that_start_are_served(friction: float) -> None:
         assert served[keeps[reset]].mean() > 0.5
 
 
+def test_coincident_centres_start_as_in_the_scalar_row() -> None:
+    """Two discs on one centre: the lanes' gather starts their record on the +X axis, as
+    pair_row does, and hands the row back (d = 0 is outside the lanes): the same bits."""
+    sim = Simulation(x=np.zeros((2, 2)), radius=np.array([0.1, 0.12]),
+                     density=np.full(2, 2.5), species=np.zeros(2, np.int64),
+                     pp=np.array([[[1e7, 0.25e7, 0.5, 0.5, 0.0, 0.0]]]),
+                     pw=np.zeros((1, 0, 6)), dt=1e-7)  # fmt: skip
+    lane_rows, scalar, served = both(sim)
+    assert_same_bits(lane_rows, scalar)
+    assert served == 0
+    h = lane_rows[2]
+    assert int(h[0, H_FLAGS]) & FLAG_ACTIVE and (h[0, H_N0X], h[0, H_N0Y]) == (1.0, 0.0)
+
+
 def test_idle_rows_hold_zeros() -> None:
     """A pair row idle since its last step keeps the zeros it wrote then in its result and
     force rows (FLAG_IDLE) instead of writing them again: over 400 steps and rebuilds of a
