@@ -48,6 +48,7 @@ CACHE_DIR = _kernel_cache_dir()
 os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
 
 import numba  # noqa: E402
+import numpy as np  # noqa: E402
 from llvmlite import ir  # noqa: E402
 from numba.core import cgutils  # noqa: E402
 from numba.core import types as nbtypes  # noqa: E402
@@ -66,6 +67,7 @@ __all__ = [
     "prange",
     "prefetch_write",
     "threading_layer",
+    "unsigned",
 ]
 
 prange = numba.prange
@@ -132,6 +134,15 @@ def _unowned(context: Any, builder: Any, ty: nbtypes.Type, value: Any) -> Any:
         return value
     context.nrt.incref(builder, ty, value)  # the result of an intrinsic is a new reference
     return value
+
+
+@inline_kernel
+def unsigned(i: int) -> int:
+    """The index ``i`` (never negative) as an unsigned integer. Numba indexes an array with a
+    signed integer through the wraparound of negative indices, a compare and a select at
+    every access that LLVM keeps wherever it cannot prove i >= 0 (a lane count that grows
+    row by row, an element number read from a table); an unsigned index has no wraparound."""
+    return np.uint64(i)
 
 
 @intrinsic

@@ -99,6 +99,7 @@ from cem_core.jit import (
     kernel,
     parallel_kernel,
     prange,
+    unsigned,
 )
 
 _K2 = 2 * MAX_INTERVALS
@@ -230,8 +231,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     x, _, alpha = kin
     r, m, species = body
     dt, n_sample, variant, use_c0, theta_max = opts
-    i = pi[k]
-    j = pj[k]
+    i = unsigned(pi[k])
+    j = unsigned(pj[k])
     h = hist[k]
     out = res[k]
     dx = x[j, 0] - x[i, 0]
@@ -401,8 +402,8 @@ def _add_forces(k, table, F, T):
     """Row k's force and torques onto its two elements (F [dyn], T [dyn cm]), as the gather
     of :mod:`cem_core.dynamics.scatter` adds them: in ascending k, the same sums."""
     pi, pj, _, _, _, fc = table
-    i = pi[k]
-    j = pj[k]
+    i = unsigned(pi[k])
+    j = unsigned(pj[k])
     F[i, 0] += fc[k, C_FX]
     F[i, 1] += fc[k, C_FY]
     T[i] += fc[k, C_TI]
@@ -445,8 +446,8 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
         q = 0
         for k in range(k0, k1):
             served = False
-            if q < n and int(buf[L_ROW * LANES + q]) == k:
-                served = buf[L_OK * LANES + q] != 0.0
+            if q < n and int(lane(buf, L_ROW, q)) == k:
+                served = lane(buf, L_OK, q) != 0.0
                 q += 1
             if served:
                 _store_lane(k, q - 1, table, buf)

@@ -88,7 +88,7 @@ from cem_core.contact.pair import (
 )
 from cem_core.contact.roots import quadratic_roots
 from cem_core.dynamics.records import starts_now
-from cem_core.jit import inline_kernel, kernel, prefetch_write
+from cem_core.jit import inline_kernel, kernel, prefetch_write, unsigned
 
 LANES = 64
 """Rows per pass [-]: the lanes' N_FIELDS fields fill 24.6 kB, inside the L1 cache."""
@@ -166,14 +166,14 @@ def one_class(pp):
 @inline_kernel
 def _put_params(buf, q, prm, window):
     """Lane q's parameter fields (L_PRM, and L_C or L_MU as the window reads them)."""
-    buf[(L_PRM + 0) * LANES + q] = prm[P_KN]
-    buf[(L_PRM + 1) * LANES + q] = prm[P_KS]
-    buf[(L_PRM + 2) * LANES + q] = prm[P_ZETA_N]
-    buf[(L_PRM + 3) * LANES + q] = prm[P_ZETA_S]
+    buf[_slot(L_PRM + 0, q)] = prm[P_KN]
+    buf[_slot(L_PRM + 1, q)] = prm[P_KS]
+    buf[_slot(L_PRM + 2, q)] = prm[P_ZETA_N]
+    buf[_slot(L_PRM + 3, q)] = prm[P_ZETA_S]
     if window == BONDED:
-        buf[L_C * LANES + q] = abs(prm[P_C])
+        buf[_slot(L_C, q)] = abs(prm[P_C])
     elif window == FRICTIONAL:
-        buf[L_MU * LANES + q] = prm[P_MU]
+        buf[_slot(L_MU, q)] = prm[P_MU]
 
 
 @inline_kernel
@@ -206,8 +206,8 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
         prefetch_write(res[k], 8)
         prefetch_write(fc[k], 0)
         h = hist[k]
-        i = pi[k]
-        j = pj[k]
+        i = unsigned(pi[k])
+        j = unsigned(pj[k])
         dx = x[j, 0] - x[i, 0]
         dy = x[j, 1] - x[i, 1]
         if not int(h[H_FLAGS]) & FLAG_ACTIVE and not starts_now(h, i, j, dx, dy, kin, r, dt):
@@ -215,33 +215,41 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
         prm = pp[0, 0] if same_params else pp[species[i], species[j]]
         if not _served(h, prm, window):
             continue
-        buf[L_ROW * LANES + n] = k
-        buf[L_DX * LANES + n] = dx
-        buf[L_DY * LANES + n] = dy
-        buf[L_RI * LANES + n] = r[i]
-        buf[L_RJ * LANES + n] = r[j]
-        buf[L_MM * LANES + n] = min(m[i], m[j])
-        buf[L_AI * LANES + n] = alpha[i] - h[H_ALPHA_I0]
-        buf[L_AJ * LANES + n] = alpha[j] - h[H_ALPHA_J0]
-        buf[L_N0X * LANES + n] = h[H_N0X]
-        buf[L_N0Y * LANES + n] = h[H_N0Y]
-        buf[L_PHI * LANES + n] = h[H_PHI]
+        buf[_slot(L_ROW, n)] = k
+        buf[_slot(L_DX, n)] = dx
+        buf[_slot(L_DY, n)] = dy
+        buf[_slot(L_RI, n)] = r[i]
+        buf[_slot(L_RJ, n)] = r[j]
+        buf[_slot(L_MM, n)] = min(m[i], m[j])
+        buf[_slot(L_AI, n)] = alpha[i] - h[H_ALPHA_I0]
+        buf[_slot(L_AJ, n)] = alpha[j] - h[H_ALPHA_J0]
+        buf[_slot(L_N0X, n)] = h[H_N0X]
+        buf[_slot(L_N0Y, n)] = h[H_N0Y]
+        buf[_slot(L_PHI, n)] = h[H_PHI]
         for q in range(5):
-            buf[(L_PREV + q) * LANES + n] = h[H_A0P + q]
-        buf[L_BPREV * LANES + n] = h[H_BPREV]
+            buf[_slot(L_PREV + q, n)] = h[H_A0P + q]
+        buf[_slot(L_BPREV, n)] = h[H_BPREV]
         if not same_params:
             _put_params(buf, n, prm, window)
         if window == BONDED:
-            buf[L_E0 * LANES + n] = h[H_III]
-            buf[L_E1 * LANES + n] = h[H_III + 1]
+            buf[_slot(L_E0, n)] = h[H_III]
+            buf[_slot(L_E1, n)] = h[H_III + 1]
         n += 1
     return n
 
 
 @inline_kernel
+def _slot(f, q):
+    """The index of field f of lane q in a lanes buffer, unsigned (:func:`cem_core.jit.unsigned`):
+    the gather's lane count and the store's lane grow row by row, and a signed index cost a
+    compare and a select at every access."""
+    return unsigned(f * LANES + q)
+
+
+@inline_kernel
 def lane(buf, f, q):
     """Field f of lane q."""
-    return buf[f * LANES + q]
+    return buf[_slot(f, q)]
 
 
 @inline_kernel
@@ -369,29 +377,29 @@ def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok):
     fx, fy, t_i, t_j, st = forces
     w_i, w_t, w_slip, n_reg = widths
     lo, hi = region
-    buf[L_CUR * LANES + q] = cur[0]
-    buf[(L_CUR + 1) * LANES + q] = cur[1]
-    buf[(L_CUR + 2) * LANES + q] = cur[2]
-    buf[(L_CUR + 3) * LANES + q] = cur[3]
-    buf[(L_CUR + 4) * LANES + q] = cur[4]
-    buf[L_SUMS * LANES + q] = sums[0]
-    buf[(L_SUMS + 1) * LANES + q] = sums[1]
-    buf[(L_SUMS + 2) * LANES + q] = sums[2]
-    buf[(L_SUMS + 3) * LANES + q] = sums[3]
-    buf[(L_SUMS + 4) * LANES + q] = sums[4]
-    buf[(L_SUMS + 5) * LANES + q] = sums[5]
-    buf[L_FX * LANES + q] = fx
-    buf[L_FY * LANES + q] = fy
-    buf[L_TI * LANES + q] = t_i
-    buf[L_TJ * LANES + q] = t_j
-    buf[L_WI * LANES + q] = w_i
-    buf[L_WT * LANES + q] = w_t
-    buf[L_WSLIP * LANES + q] = w_slip
-    buf[L_NREG * LANES + q] = n_reg
-    buf[L_LO * LANES + q] = lo
-    buf[L_HI * LANES + q] = hi
-    buf[L_STATUS * LANES + q] = st
-    buf[L_OK * LANES + q] = 1.0 if ok else 0.0
+    buf[_slot(L_CUR, q)] = cur[0]
+    buf[_slot(L_CUR + 1, q)] = cur[1]
+    buf[_slot(L_CUR + 2, q)] = cur[2]
+    buf[_slot(L_CUR + 3, q)] = cur[3]
+    buf[_slot(L_CUR + 4, q)] = cur[4]
+    buf[_slot(L_SUMS, q)] = sums[0]
+    buf[_slot(L_SUMS + 1, q)] = sums[1]
+    buf[_slot(L_SUMS + 2, q)] = sums[2]
+    buf[_slot(L_SUMS + 3, q)] = sums[3]
+    buf[_slot(L_SUMS + 4, q)] = sums[4]
+    buf[_slot(L_SUMS + 5, q)] = sums[5]
+    buf[_slot(L_FX, q)] = fx
+    buf[_slot(L_FY, q)] = fy
+    buf[_slot(L_TI, q)] = t_i
+    buf[_slot(L_TJ, q)] = t_j
+    buf[_slot(L_WI, q)] = w_i
+    buf[_slot(L_WT, q)] = w_t
+    buf[_slot(L_WSLIP, q)] = w_slip
+    buf[_slot(L_NREG, q)] = n_reg
+    buf[_slot(L_LO, q)] = lo
+    buf[_slot(L_HI, q)] = hi
+    buf[_slot(L_STATUS, q)] = st
+    buf[_slot(L_OK, q)] = 1.0 if ok else 0.0
 
 
 @inline_kernel

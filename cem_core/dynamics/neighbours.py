@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange
+from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange, unsigned
 
 __all__ = ["build_pairs", "max_displacement_sq", "pair_keys"]
 
@@ -122,13 +122,14 @@ def _scan(i, x, r, gap, cx, cy, nx, ny, start, binned, out, pos, room):
         lo = start[gy * nx + max(cx[i] - 1, 0)]
         hi = start[gy * nx + min(cx[i] + 2, nx)]
         for m in range(lo, hi):
-            j = items[m]
-            dx = xi - cells[m, 0]
-            dy = yi - cells[m, 1]
-            cut = ri + cells[m, 2] + gap
+            u = unsigned(m)
+            j = items[u]
+            dx = xi - cells[u, 0]
+            dy = yi - cells[u, 1]
+            cut = ri + cells[u, 2] + gap
             hit = (j > i) & (cut > 0.0) & (dx * dx + dy * dy < cut * cut)
             if room or (write and hit):
-                out[pos + k] = j
+                out[unsigned(pos + k)] = j
             k += 1 if hit else 0
     return k
 

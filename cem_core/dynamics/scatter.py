@@ -28,7 +28,7 @@ from cem_core.contact.layout import (
     R_XBREAK,
 )
 from cem_core.dynamics.contacts import ROW_BLOCK, slip_onset
-from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
+from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange, unsigned
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
 N_EV = 8
@@ -68,8 +68,9 @@ def _gather_pairs(start, entries, fc, F, T):
         fy = 0.0
         tz = 0.0
         for q in range(start[e], start[e + 1]):
-            k = entries[q] >> 1
-            j_side = entries[q] & 1 != 0  # e is the row's j, else its i
+            entry = entries[unsigned(q)]
+            k = unsigned(entry >> 1)
+            j_side = entry & 1 != 0  # e is the row's j, else its i
             sign = -1.0 if j_side else 1.0
             fx += sign * fc[k, C_FX]
             fy += sign * fc[k, C_FY]
