@@ -445,17 +445,18 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):
+            row = unsigned(k)  # the row's index into the table (cem_core.jit.unsigned)
             served = False
             if q < n and int(lane(buf, L_ROW, q)) == k:
                 served = lane(buf, L_OK, q) != 0.0
                 q += 1
             if served:
-                _store_lane(k, q - 1, table, buf)
-            elif pair_row(k, table, kin, body, pp, opts, work):
+                _store_lane(row, q - 1, table, buf)
+            elif pair_row(row, table, kin, body, pp, opts, work):
                 continue  # an idle row (a seventh of a settled heap's): nothing to tally or add
-            sums = _tally_row(hist[k], res[k], sums)
+            sums = _tally_row(hist[row], res[row], sums)
             if add:
-                _add_forces(k, table, F, T)
+                _add_forces(row, table, F, T)
     part, part_st, part_ev = parts
     part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4], part_st[b], part_ev[b] = sums
 

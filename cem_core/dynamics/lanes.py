@@ -36,9 +36,9 @@ and runs the scalar :func:`~cem_core.dynamics.contacts.pair_row` for every other
 lane law composes the scalar row's own functions in the same order, so both give the same
 results to the bit.
 
-``buf`` is one flat array and field f of lane q is ``buf[f * LANES + q]``: constant offsets
-from one base, which lets LLVM prove that the lanes do not overlap (with a column array
-each it gave up: "too many memory checks").
+``buf`` is one flat array and field f of lane q is ``buf[f * LANES + q]`` (:func:`_slot`):
+constant offsets from one base, which lets LLVM prove that the lanes do not overlap (with a
+column array each it gave up: "too many memory checks").
 """
 
 from __future__ import annotations
@@ -201,13 +201,14 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
     r, m, species = body
     n = 0
     for k in range(k0, k1):
+        row = unsigned(k)
         # the rows that the lane store or pair_row will write: on their way while the lanes run
-        prefetch_write(res[k], 0)
-        prefetch_write(res[k], 8)
-        prefetch_write(fc[k], 0)
-        h = hist[k]
-        i = unsigned(pi[k])
-        j = unsigned(pj[k])
+        prefetch_write(res[row], 0)
+        prefetch_write(res[row], 8)
+        prefetch_write(fc[row], 0)
+        h = hist[row]
+        i = unsigned(pi[row])
+        j = unsigned(pj[row])
         dx = x[j, 0] - x[i, 0]
         dy = x[j, 1] - x[i, 1]
         if not int(h[H_FLAGS]) & FLAG_ACTIVE and not starts_now(h, i, j, dx, dy, kin, r, dt):
