@@ -101,7 +101,10 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
         F, T = np.zeros((n, 2)), np.zeros(n)
         if lane_rows:
-            contacts.pair_rows_serial(table, kin, body, sim.pp, opts, work, parts, (F, T, True))
+            tasks = contacts.block_tasks(p.hist, 1)
+            contacts.pair_rows_serial(
+                table, kin, body, sim.pp, opts, work, parts, (F, T, True), tasks
+            )
         else:
             scalar_rows(table, kin, body, sim.pp, opts, work[0], parts)
             gather_pairs_parallel(*p.by_element, table[5], F, T)
