@@ -354,7 +354,6 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                     sim.work[:1],
                     parts,
                     (F, T, True),
-                    contacts.block_tasks(hist, 1),
                 )
                 rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
                 ev = np.zeros((4 * len(p.a) + 16, 8))

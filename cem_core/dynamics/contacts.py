@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from cem_core.contact.law import W_REGION, WORK, evaluate, store_result
 from cem_core.contact.layout import (
     C_FX,
@@ -471,16 +469,13 @@ def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
         wall_row(k, table, kin, body, pw, walls, opts, work)
 
 
-def _pair_rows(table, kin, body, pp, opts, work, parts, forces, tasks):
+def _pair_rows(table, kin, body, pp, opts, work, parts, forces):
     """All pair rows, block by block (:func:`pair_block`); ``work`` has a scratch row per
     thread (a table of one pair class has its parameter lanes written there first, once),
     ``parts`` a row per block. forces = (F [dyn] (N, 2), T [dyn cm] (N,), add): with
     add, the rows' forces are added to F and T (zero them first) in row order, which only
     the serial build may ask; without, the caller gathers them
-    (:mod:`cem_core.dynamics.scatter`). Task t runs the blocks tasks[t] <= b < tasks[t + 1]
-    in order (:func:`block_tasks`); the threads share the tasks out in order, one run each
-    when there are as many tasks as threads. Each block keeps its own tallies, so the
-    results do not depend on the tasks.
+    (:mod:`cem_core.dynamics.scatter`).
 
     The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
@@ -489,45 +484,8 @@ def _pair_rows(table, kin, body, pp, opts, work, parts, forces, tasks):
         window = lane_window(pp)
         for t in range(work.shape[0]):
             fill_params(work[t, _W_LANES:ROW_WORK], pp[0, 0], window)
-    for t in prange(tasks.shape[0] - 1):
-        for b in range(tasks[t], tasks[t + 1]):
-            pair_block(b, table, kin, body, pp, opts, work[get_thread_id()], parts, forces)
-
-
-IDLE_COST = 0.4
-"""What a pair row without a contact region costs a step, in rows with one [-]. On the
-settled N = 1e4 heap an all-idle block of ROW_BLOCK rows took 12.4-12.9 µs against
-30.3-33.4 µs for an all-active one (each block timed alone, serially)."""
-
-
-@kernel
-def block_tasks(hist, n_tasks):
-    """Boundaries (n_tasks + 1,) of n_tasks runs of consecutive row blocks with about equal
-    cost, for the threads of :func:`_pair_rows`: a row with a contact region (FLAG_ACTIVE)
-    costs 1, any other IDLE_COST. A rebuilt table lists its active rows first
-    (:func:`cem_core.dynamics.tables.merged_rows`), so equal numbers of blocks gave the first
-    thread most of the work: on the settled N = 1e4 heap, 11,241 active rows of 11,264
-    against 9,038 of 10,972. Each boundary is the block boundary nearest its share."""
-    nb = n_blocks(hist.shape[0])
-    bounds = np.zeros(n_tasks + 1, np.int64)
-    bounds[n_tasks] = nb
-    if n_tasks == 1 or nb == 0:
-        for t in range(1, n_tasks):
-            bounds[t] = nb
-        return bounds
-    cum = np.zeros(nb + 1)  # cum[b]: the cost of the blocks before block b
-    for k in range(hist.shape[0]):
-        b = k // ROW_BLOCK
-        cum[b + 1] += 1.0 if int(hist[k, H_FLAGS]) & FLAG_ACTIVE else IDLE_COST
-    for b in range(nb):
-        cum[b + 1] += cum[b]
-    b = 0
-    for t in range(1, n_tasks):
-        share = cum[nb] * t / n_tasks
-        while b < nb and abs(cum[b + 1] - share) <= abs(cum[b] - share):
-            b += 1
-        bounds[t] = b
-    return bounds
+    for b in prange(parts[0].shape[0]):
+        pair_block(b, table, kin, body, pp, opts, work[get_thread_id()], parts, forces)
 
 
 @inline_kernel

@@ -207,10 +207,9 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
            (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2))
     fixed  (r [cm], m [g], inertia [g cm^2], species)
     walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
-    ee     (pi, pj, hist, spill, res, fc, pp, start, entries, tasks): element-element table,
-           parameters [S,S,6], the table's rows per element (``ContactTable.by_element``;
-           read only with ``parallel``, for the threaded gather) and the runs of row blocks
-           that the threads share out (``contacts.block_tasks``)
+    ee     (pi, pj, hist, spill, res, fc, pp, start, entries): element-element table, parameters
+           [S,S,6] and the table's rows per element (``ContactTable.by_element``; read only
+           with ``parallel``, for the threaded gather)
     ew     (ei, wi, hist, spill, res, fc, pw): element-wall table and parameters [S,W,6]
     consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], skin [cm])
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
@@ -227,7 +226,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     x, v, alpha, omega, clock, x_ref, wall_ref = state
     r, m, inertia, species = fixed
     w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls
-    pi, pj, p_hist, p_spill, p_res, p_fc, pp, p_start, p_entries, p_tasks = ee
+    pi, pj, p_hist, p_spill, p_res, p_fc, pp, p_start, p_entries = ee
     ei, wi, w_hist, w_spill, w_res, w_fc, pw = ew
     g, dt, n_sample, variant, use_c0, theta_max, skin = consts
     events, n_events = ev
@@ -257,12 +256,12 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             # serial: each row adds its forces as it is done; threads: gathered afterwards
             forces = (F, T, not parallel)
             if parallel:
-                pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces, p_tasks)
+                pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces)
                 gather_pairs_parallel(p_start, p_entries, p_fc, F, T)
             else:
                 F[:, :] = 0.0
                 T[:] = 0.0
-                pair_rows_serial(table, kin, body, pp, opts, work[:1], parts, forces, p_tasks)
+                pair_rows_serial(table, kin, body, pp, opts, work[:1], parts, forces)
             st |= tally_pairs(pi, pj, p_res, x, r, parts, tally, events, n_events, step, t)
         else:
             F[:, :] = 0.0

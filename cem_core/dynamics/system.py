@@ -16,7 +16,7 @@ import numpy as np
 
 from cem_core import status
 from cem_core.contact.layout import N_PARAMS
-from cem_core.dynamics.contacts import ROW_WORK, block_tasks
+from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.scatter import N_EV
 from cem_core.dynamics.tables import (
@@ -210,8 +210,6 @@ class Simulation:
         left = int(n_steps)
         w = self.walls
         while left > 0:
-            # the threads' runs of row blocks, balanced on the rows' contacts at this rebuild
-            tasks = block_tasks(self.pairs.hist, numba.get_num_threads() if self.parallel else 1)
             done, st = advance(
                 (self.x, self.v, self.alpha, self.omega, self.clock, self.x_ref, self.wall_ref),
                 (self.radius, self.mass, self.inertia, self.species),
@@ -225,7 +223,6 @@ class Simulation:
                     self.pairs.fc,
                     self.pp,
                     *(self.pairs.by_element if self.parallel else _NO_ROWS),
-                    tasks,
                 ),
                 (
                     self.wall_rows.a,

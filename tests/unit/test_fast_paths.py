@@ -256,37 +256,6 @@ def test_force_gather_equals_the_row_order_scatter_on_one_or_two_threads(seed: i
         numba.set_num_threads(before)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_block_tasks_share_the_rows_cost_out_evenly(seed: int) -> None:
-    """Each task boundary is the block boundary nearest its share of the rows' cost (an
-    active row 1, any other IDLE_COST), against a plain-numpy reference; so no task is
-    further from its share than one block. Active rows first, as a rebuilt table lists them."""
-    from cem_core.contact.layout import FLAG_ACTIVE, FLAG_IDLE, H_FLAGS, N_HIST
-    from cem_core.dynamics.contacts import IDLE_COST, ROW_BLOCK, block_tasks
-
-    rng = np.random.default_rng(seed)
-    rows = int(rng.integers(5 * ROW_BLOCK, 40 * ROW_BLOCK))
-    hist = np.zeros((rows, N_HIST))
-    active = np.sort(rng.random(rows))[::-1] < rng.uniform(0.5, 0.95)
-    hist[active, H_FLAGS] = FLAG_ACTIVE | 4 * rng.integers(0, 2, int(active.sum()))
-    hist[~active, H_FLAGS] = FLAG_IDLE * rng.integers(0, 2, int((~active).sum()))
-    cost = np.where(active, 1.0, IDLE_COST)
-    nb = -(-rows // ROW_BLOCK)
-    per_block = np.add.reduceat(cost, np.arange(0, rows, ROW_BLOCK))
-    cum = np.concatenate(([0.0], np.cumsum(per_block)))
-    for n_tasks in (1, 2, 3, 5):
-        bounds = block_tasks(hist, n_tasks)
-        ref = [0]
-        for t in range(1, n_tasks):
-            d = np.abs(cum - cum[-1] * t / n_tasks)
-            ref.append(int(np.flatnonzero(d <= d.min() * (1 + 1e-12)).max()))
-        ref.append(nb)
-        assert bounds.tolist() == ref
-        task_cost = cum[bounds[1:]] - cum[bounds[:-1]]
-        assert np.all(np.abs(task_cost - cum[-1] / n_tasks) <= per_block.max())
-    assert block_tasks(np.zeros((0, N_HIST)), 2).tolist() == [0, 0, 0]
-
-
 def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
     from cem_core.dynamics.integrate import KICK_CHUNK, kick_drift_parallel, kick_drift_serial
 

@@ -101,10 +101,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
         F, T = np.zeros((n, 2)), np.zeros(n)
         if lane_rows:
-            tasks = contacts.block_tasks(p.hist, 1)
-            contacts.pair_rows_serial(
-                table, kin, body, sim.pp, opts, work, parts, (F, T, True), tasks
-            )
+            contacts.pair_rows_serial(table, kin, body, sim.pp, opts, work, parts, (F, T, True))
         else:
             scalar_rows(table, kin, body, sim.pp, opts, work[0], parts)
             gather_pairs_parallel(*p.by_element, table[5], F, T)
