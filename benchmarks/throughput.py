@@ -343,7 +343,12 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
             try:
                 nb = contacts.n_blocks(len(p.a))
-                parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
+                parts = (
+                    np.empty((nb, 5)),
+                    np.empty(nb, np.int64),
+                    np.empty(nb, np.int64),
+                    np.empty((nb, contacts.ROW_BLOCK), np.int64),
+                )
                 F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
                 args = (
                     (p.a, p.b, hist, spill, res, p.fc.copy()),

@@ -415,7 +415,11 @@ def _add_forces(k, table, F, T):
 @kernel
 def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
     """Pair rows of block b (ROW_BLOCK rows) with one scratch row ``work``, and the block's
-    tallies: parts = (sums (B, 5), status bits (B,), event rows (B,)).
+    tallies: parts = (sums (B, 5), status bits (B,), event counts (B,), event rows (B,
+    ROW_BLOCK)): the rows of block b that break or start to slip this step are
+    parts[3][b, :parts[2][b]], in row order, so that the event log reads those rows alone.
+    The block lists them after its rows, while they are in this thread's cache (a check in
+    the row loop instead made the serial rows 3-5 % slower).
 
     The rows go LANES at a time: the rows that the SIMD lanes serve (the table's window,
     :func:`~cem_core.dynamics.lanes.lane_window`) take their results from the lane law,
@@ -429,6 +433,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
     table, kin, body, pp, work, parts, forces = borrow((table, kin, body, pp, work, parts, forces))
     _, _, hist, _, res, _ = table
     F, T, add = forces
+    event_rows = parts[3]
     dt, n_sample, variant, use_c0, theta_max = opts
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
@@ -457,7 +462,15 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
             sums = _tally_row(hist[row], res[row], sums)
             if add:
                 _add_forces(row, table, F, T)
-    part, part_st, part_ev = parts
+    if sums[6] > 0:  # list the block's event rows: the rows the tally counted as events
+        q = 0
+        for k in range(b * ROW_BLOCK, k_end):
+            out = res[unsigned(k)]
+            tallied = out[R_B] > 0.0 or out[R_WBREAK] > 0.0
+            if tallied and (out[R_WBREAK] > 0.0 or out[R_ONSET] > 0.0):
+                event_rows[b, q] = k
+                q += 1
+    part, part_st, part_ev, _ = parts
     part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4], part_st[b], part_ev[b] = sums
 
 

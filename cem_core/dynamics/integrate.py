@@ -26,6 +26,7 @@ import numpy as np
 
 from cem_core import status
 from cem_core.dynamics.contacts import (
+    ROW_BLOCK,
     n_blocks,
     pair_rows_parallel,
     pair_rows_serial,
@@ -166,31 +167,70 @@ def _kick_drift_chunk(lo, hi, state, fixed, g, dt, cons, F, T, e_el, half_skin_s
     )
 
 
-@kernel
-def kick_drift_serial(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
-    """Steps 4-6 for every element; state = (x, v, alpha, omega, x_ref), fixed = (m,
-    inertia), cons = (mask, velocity), e_el (N, 4) the energies (:func:`_kick_drift_flat`)."""
-    n = state[2].shape[0]
-    return _kick_drift_chunk(0, n, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq)
-
-
 KICK_CHUNK = 1024
-"""Elements per chunk of :func:`kick_drift_parallel` [-]."""
+"""Elements per chunk of the element update [-] (:func:`kick_drift_serial`)."""
 
 
-def _kick_drift_chunks(state, fixed, g, dt, cons, F, T, e_el, half_skin_sq):
+@inline_kernel
+def n_chunks(n):
+    """Chunks of KICK_CHUNK elements that cover n elements (the rows of ``e_part``)."""
+    return (n + KICK_CHUNK - 1) // KICK_CHUNK
+
+
+@inline_kernel
+def _chunk_energies(c, e_el, e_part):
+    """The energies of chunk c's elements summed in element order into e_part[c, :4]
+    (kinetic, rotational, -gravitational, constraint work [erg]): four sums in one pass, so
+    that their chains of adds overlap."""
+    lo = c * KICK_CHUNK
+    hi = min(e_el.shape[0], lo + KICK_CHUNK)
+    kinetic = 0.0
+    rotational = 0.0
+    gravitational = 0.0
+    work = 0.0
+    for i in range(lo, hi):
+        kinetic += e_el[i, 0]
+        rotational += e_el[i, 1]
+        gravitational += e_el[i, 2]
+        work += e_el[i, 3]
+    e_part[c, 0] = kinetic
+    e_part[c, 1] = rotational
+    e_part[c, 2] = gravitational
+    e_part[c, 3] = work
+
+
+@kernel
+def kick_drift_serial(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_sq):
+    """Steps 4-6 for every element; state = (x, v, alpha, omega, x_ref), fixed = (m,
+    inertia), cons = (mask, velocity), e_el (N, 4) the energies (:func:`_kick_drift_flat`),
+    e_part (chunks, 8) their sums per chunk of KICK_CHUNK elements (:func:`_chunk_energies`,
+    the sums that :func:`kick_drift_parallel` makes). Returns (elements moved beyond
+    skin/2, elements not finite)."""
+    n = state[2].shape[0]
+    counts = _kick_drift_chunk(0, n, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq)
+    for c in range(n_chunks(n)):
+        _chunk_energies(c, e_el, e_part)
+    return counts
+
+
+def _kick_drift_chunks(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_sq):
     """Steps 4-6 for every element, as :func:`kick_drift_serial`, in chunks of KICK_CHUNK
-    elements on threads. Each chunk runs the serial kernel: the element loop as a prange
-    body did not vectorize (0.118 ms on one thread, 0.066 on two at N = 1e4, against 0.066
-    for the serial kernel)."""
+    elements on threads, each chunk summing its own energies.
+
+    Each chunk runs the serial kernel: the element loop as a prange body did not vectorize
+    (0.118 ms on one thread, 0.066 on two at N = 1e4, against 0.066 for the serial kernel).
+    The step then adds a few sums per chunk instead of reading every element's energies:
+    after the threaded update half of those rows were in the other thread's cache, and each
+    went back there at its next write."""
     n = state[2].shape[0]
     moved = 0
     bad = 0
-    for c in prange(-(-n // KICK_CHUNK)):
+    for c in prange(n_chunks(n)):
         lo = c * KICK_CHUNK
         moved_c, bad_c = _kick_drift_chunk(
             lo, min(n, lo + KICK_CHUNK), state, fixed, g, dt, cons, F, T, e_el, half_skin_sq
         )
+        _chunk_energies(c, e_el, e_part)
         moved += moved_c
         bad += bad_c
     return moved, bad
@@ -239,7 +279,13 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     half_skin_sq = 0.25 * skin * skin
     n_rows = pi.shape[0] + ei.shape[0]
     nb = n_blocks(pi.shape[0])
-    parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
+    e_part = np.empty((n_chunks(n), 8))  # a cache line per chunk
+    parts = (
+        np.empty((nb, 5)),
+        np.empty(nb, np.int64),
+        np.empty(nb, np.int64),
+        np.empty((nb, ROW_BLOCK), np.int64),
+    )
     st = 0
     done = 0
     while done < n_steps:
@@ -299,11 +345,11 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         kd_state = (x, v, alpha, omega, x_ref)
         if parallel:
             n_moved, n_bad = kick_drift_parallel(
-                kd_state, (m, inertia), g, dt, cons, F, T, e_el, half_skin_sq
+                kd_state, (m, inertia), g, dt, cons, F, T, e_el, e_part, half_skin_sq
             )
         else:
             n_moved, n_bad = kick_drift_serial(
-                kd_state, (m, inertia), g, dt, cons, F, T, e_el, half_skin_sq
+                kd_state, (m, inertia), g, dt, cons, F, T, e_el, e_part, half_skin_sq
             )
         moved = n_moved > 0
         if n_bad > 0:
@@ -312,11 +358,11 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         re = 0.0
         pe = 0.0
         w_cons = 0.0
-        for i in range(n):
-            ke += e_el[i, 0]
-            re += e_el[i, 1]
-            pe -= e_el[i, 2]
-            w_cons += e_el[i, 3]
+        for c in range(e_part.shape[0]):
+            ke += e_part[c, 0]
+            re += e_part[c, 1]
+            pe -= e_part[c, 2]
+            w_cons += e_part[c, 3]
         w_loads = _loads(loads, F, T, t, v, dt, True) * dt if has_loads else 0.0
         if not (math.isfinite(ke) and math.isfinite(re) and math.isfinite(tally[0])):
             st |= status.NON_FINITE

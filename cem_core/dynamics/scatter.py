@@ -27,7 +27,7 @@ from cem_core.contact.layout import (
     R_WT,
     R_XBREAK,
 )
-from cem_core.dynamics.contacts import ROW_BLOCK, slip_onset
+from cem_core.dynamics.contacts import slip_onset
 from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange, unsigned
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
@@ -85,24 +85,27 @@ gather_pairs_parallel = parallel_kernel(_gather_pairs)
 
 @kernel
 def tally_pairs(pi, pj, res, x, r, parts, tally, events, n_events, step, time):
-    """Sum the block tallies of the pair rows (parts = (sums, status bits, event rows) of
-    :func:`cem_core.dynamics.contacts.pair_block`) into tally = [U, diss, count, bonded,
-    broken] and log the blocks' break and slip events in row order. Returns the OR of the
-    rows' status bits."""
+    """Sum the block tallies of the pair rows (parts = (sums, status bits, event counts,
+    event rows) of :func:`cem_core.dynamics.contacts.pair_block`) into tally = [U, diss,
+    count, bonded, broken] and log the blocks' break and slip events in row order. Returns
+    the OR of the rows' status bits.
+
+    Only the event rows are read. Scanning every result row of a block with an event read
+    1,500-1,760 rows a step on the settled N = 1e4 heap without cohesion (8-11 slip onsets
+    in 6-7 of its 87 blocks), on the main thread, many of them written by the other
+    thread's rows; each such line then had to go back to that thread's cache at its next
+    write."""
     res = borrow(res)
-    part, part_st, part_ev = borrow(parts)
+    part, part_st, part_ev, part_rows = borrow(parts)
     st = 0
     for b in range(part.shape[0]):
         for q in range(5):
             tally[q] += part[b, q]
         st |= part_st[b]
-        if part_ev[b] == 0:
-            continue
-        for k in range(b * ROW_BLOCK, min(res.shape[0], (b + 1) * ROW_BLOCK)):
+        for q in range(part_ev[b]):
+            k = part_rows[b, q]
             out = res[k]
             onset = out[R_ONSET] > 0.0
-            if not (out[R_WBREAK] > 0.0 or onset):
-                continue
             i = pi[k]
             j = pj[k]
             ex = x[j, 0] - x[i, 0]

@@ -257,6 +257,8 @@ def test_force_gather_equals_the_row_order_scatter_on_one_or_two_threads(seed: i
 
 
 def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
+    """The same bits on one thread and on several, the chunks' energy sums included, and
+    each chunk's sums are its elements' energies added in element order."""
     from cem_core.dynamics.integrate import KICK_CHUNK, kick_drift_parallel, kick_drift_serial
 
     def step(kernel_fn):
@@ -268,19 +270,25 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
         F, T = rng.normal(size=(n, 2)), rng.normal(size=n)
         mask = np.where(rng.random(n) < 0.1, 1 | 4 | 8, 0).astype(np.int64)
         vel = rng.normal(size=(n, 3))
-        e_el = np.zeros((n, 4))
+        e_el, e_part = np.zeros((n, 4)), np.full((3, 8), np.nan)
         x_ref = x.copy()
         counts = kernel_fn(
             (x, v, alpha, omega, x_ref), (mass, inertia), np.array([0.0, -980.0]), 1e-3,
-            (mask, vel), F, T, e_el, 1e-6,
+            (mask, vel), F, T, e_el, e_part, 1e-6,
         )  # fmt: skip
-        return (x, v, alpha, omega, e_el), counts
+        return (x, v, alpha, omega, e_el, e_part[:, :4]), counts
 
     a, ca = step(kick_drift_serial)
     b, cb = step(kick_drift_parallel)
     assert ca == cb and ca[0] > 0
     for p, q in zip(a, b, strict=True):
         assert np.array_equal(p, q)
+    e_el, e_part = a[4], a[5]
+    for c in range(3):
+        want = np.zeros(4)
+        for i in range(c * KICK_CHUNK, min(len(e_el), (c + 1) * KICK_CHUNK)):
+            want += e_el[i]  # in element order, as the chunk adds them
+        assert np.array_equal(e_part[c], want)
 
 
 def test_kick_drift_applies_each_constraint_bit() -> None:
@@ -299,7 +307,7 @@ def test_kick_drift_applies_each_constraint_bit() -> None:
     x, v, alpha, omega, e_el = np.zeros((n, 2)), v0.copy(), np.zeros(n), w0.copy(), np.zeros((n, 4))
     kick_drift_serial(
         (x, v, alpha, omega, x.copy()), (mass, inertia), np.zeros(2), dt, (masks, vel), F, T,
-        e_el, 1.0,
+        e_el, np.zeros((1, 8)), 1.0,
     )  # fmt: skip
     vk, wk = v0 + dt * (F / mass[:, None]), w0 + dt * T / inertia  # the free kick
     want_v = np.array([vk[0], [0.0, vk[1, 1]], [vk[2, 0], 0.0], [7.0, 8.0], vk[4]])

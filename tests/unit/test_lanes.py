@@ -17,6 +17,7 @@ import pytest
 from cem_core.contact.layout import (
     FLAG_ACTIVE,
     FLAG_IDLE,
+    FLAG_SLIPPING,
     H_ALPHA_I0,
     H_BPREV,
     H_FLAGS,
@@ -26,6 +27,9 @@ from cem_core.contact.layout import (
     H_NIII,
     P_C,
     P_MU,
+    R_B,
+    R_ONSET,
+    R_WBREAK,
     R_WSLIP,
     R_WT,
     S_III,
@@ -38,14 +42,18 @@ from cem_core.jit import kernel
 
 @kernel
 def scalar_rows(table, kin, body, pp, opts, work, parts):
-    """Every pair row through the scalar row and the block tallies, as before the lanes."""
+    """Every pair row through the scalar row and the block tallies, as before the lanes,
+    each block's event rows listed in row order."""
     hist, res = table[2], table[4]
-    for b in range(parts[0].shape[0]):
+    part, part_st, part_ev, part_rows = parts
+    for b in range(part.shape[0]):
         sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
         for k in range(b * contacts.ROW_BLOCK, min(res.shape[0], (b + 1) * contacts.ROW_BLOCK)):
             contacts.pair_row(k, table, kin, body, pp, opts, work)
+            n_ev = sums[6]
             sums = contacts._tally_row(hist[k], res[k], sums)
-        part, part_st, part_ev = parts
+            if sums[6] > n_ev:  # a break or the onset of slip
+                part_rows[b, n_ev] = k
         part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
         part_st[b], part_ev[b] = sums[5], sums[6]
 
@@ -98,7 +106,12 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         table = (p.a, p.b, p.hist.copy(), p.spill.copy(), p.res.copy(), p.fc.copy())
         work = np.zeros((1, contacts.ROW_WORK))
         nb = contacts.n_blocks(len(p.a))
-        parts = (np.empty((nb, 5)), np.empty(nb, np.int64), np.empty(nb, np.int64))
+        parts = (
+            np.empty((nb, 5)),
+            np.empty(nb, np.int64),
+            np.zeros(nb, np.int64),
+            np.full((nb, contacts.ROW_BLOCK), -1, np.int64),
+        )
         F, T = np.zeros((n, 2)), np.zeros(n)
         if lane_rows:
             contacts.pair_rows_serial(table, kin, body, sim.pp, opts, work, parts, (F, T, True))
@@ -130,7 +143,11 @@ def served_rows(sim: Simulation) -> np.ndarray:
 
 
 def assert_same_bits(a: tuple, b: tuple) -> None:
-    names = ("hist", "spill", "res", "fc", "block sums", "block status", "block events", "F", "T")
+    names = (
+        *("hist", "spill", "res", "fc"),
+        *("block sums", "block status", "block events", "block event rows"),
+        *("F", "T"),
+    )
     for name, x, y in zip(names, a[2:], b[2:], strict=True):
         assert np.array_equal(x.view(np.int64), y.view(np.int64)), name
 
@@ -157,6 +174,26 @@ def test_lanes_give_the_scalar_rows_bits(species: int) -> None:
     lane_rows, scalar, served_turned = both(sim)
     assert_same_bits(lane_rows, scalar)
     assert served_turned > served - 0.1 * len(turned)
+
+
+def test_each_block_lists_its_event_rows_in_row_order() -> None:
+    """The rows that break or start to slip, read from the results (a tallied row with
+    W_BREAK > 0 or the onset mark), are the blocks' event rows, in row order, from the lanes
+    as from the scalar rows; the log reads those rows alone (scatter.tally_pairs). With every
+    slip flag cleared, each frictionless contact that slips (any shear) starts to slip."""
+    sim = heap(1, 1)
+    sim.advance(30)
+    h = sim.pairs.hist
+    h[:, H_FLAGS] = (h[:, H_FLAGS].astype(np.int64) & ~FLAG_SLIPPING).astype(np.float64)
+    lane_rows, scalar, _ = both(sim)
+    assert_same_bits(lane_rows, scalar)
+    res, counts, rows = lane_rows[4], lane_rows[8], lane_rows[9]
+    tallied = (res[:, R_B] > 0.0) | (res[:, R_WBREAK] > 0.0)
+    event = tallied & ((res[:, R_WBREAK] > 0.0) | (res[:, R_ONSET] > 0.0))
+    assert counts.sum() > len(sim.radius)  # onsets in every block
+    assert np.all(counts > 0)
+    listed = np.concatenate([rows[b, : counts[b]] for b in range(len(counts))])
+    assert np.array_equal(listed, np.flatnonzero(event))
 
 
 @pytest.mark.parametrize("friction", [0.0, 0.5])
