@@ -342,13 +342,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             hist, spill, res = (aligned_copy(a) for a in (p.hist, p.spill, p.res))
             opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
             try:
-                nb = contacts.n_blocks(len(p.a))
-                parts = (
-                    np.empty((nb, 5)),
-                    np.empty(nb, np.int64),
-                    np.empty(nb, np.int64),
-                    np.empty((nb, contacts.ROW_BLOCK), np.int64),
-                )
+                parts = contacts.block_parts(len(p.a))
                 F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
                 args = (
                     (p.a, p.b, hist, spill, res, p.fc.copy()),

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from cem_core.contact.law import W_REGION, WORK, evaluate, store_result
 from cem_core.contact.layout import (
     C_FX,
@@ -505,6 +507,19 @@ def _pair_rows(table, kin, body, pp, opts, work, parts, forces):
 def n_blocks(rows):
     """Blocks of ROW_BLOCK rows that cover ``rows`` rows (the length of ``parts``)."""
     return (rows + ROW_BLOCK - 1) // ROW_BLOCK
+
+
+@kernel
+def block_parts(rows):
+    """The ``parts`` of :func:`pair_block` for a table of ``rows`` rows, unwritten: sums
+    (B, 5), status bits (B,), event counts (B,) and event rows (B, ROW_BLOCK)."""
+    nb = n_blocks(rows)
+    return (
+        np.empty((nb, 5)),
+        np.empty(nb, np.int64),
+        np.empty(nb, np.int64),
+        np.empty((nb, ROW_BLOCK), np.int64),
+    )
 
 
 def _wall_rows(table, kin, body, pw, walls, opts, work):

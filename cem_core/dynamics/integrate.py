@@ -26,8 +26,7 @@ import numpy as np
 
 from cem_core import status
 from cem_core.dynamics.contacts import (
-    ROW_BLOCK,
-    n_blocks,
+    block_parts,
     pair_rows_parallel,
     pair_rows_serial,
     wall_rows_parallel,
@@ -278,14 +277,8 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     n = x.shape[0]
     half_skin_sq = 0.25 * skin * skin
     n_rows = pi.shape[0] + ei.shape[0]
-    nb = n_blocks(pi.shape[0])
     e_part = np.empty((n_chunks(n), 8))  # a cache line per chunk
-    parts = (
-        np.empty((nb, 5)),
-        np.empty(nb, np.int64),
-        np.empty(nb, np.int64),
-        np.empty((nb, ROW_BLOCK), np.int64),
-    )
+    parts = block_parts(pi.shape[0])
     st = 0
     done = 0
     while done < n_steps:
