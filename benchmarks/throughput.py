@@ -342,7 +342,8 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             hist, spill, res = (aligned_copy(a) for a in (p.hist, p.spill, p.res))
             opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
             try:
-                parts = contacts.block_parts(len(p.a))
+                blk_start = p.blocks[0]
+                parts = contacts.block_parts(len(blk_start) - 1)
                 F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
                 args = (
                     (p.a, p.b, hist, spill, res, p.fc.copy()),
@@ -353,6 +354,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                     sim.work[:1],
                     parts,
                     (F, T, True),
+                    (blk_start, np.array([0, len(blk_start) - 1], np.int64)),
                 )
                 rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
                 ev = np.zeros((4 * len(p.a) + 16, 8))

@@ -96,7 +96,6 @@ from cem_core.dynamics.lanes import (
 from cem_core.dynamics.records import APART, pair_axis, restart_width, start_pair
 from cem_core.jit import (
     borrow,
-    get_thread_id,
     inline_kernel,
     kernel,
     parallel_kernel,
@@ -415,10 +414,11 @@ def _add_forces(k, table, F, T):
 
 
 @kernel
-def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
-    """Pair rows of block b (ROW_BLOCK rows) with one scratch row ``work``, and the block's
-    tallies: parts = (sums (B, 5), status bits (B,), event counts (B,), event rows (B,
-    ROW_BLOCK)): the rows of block b that break or start to slip this step are
+def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
+    """Pair rows of block b (rows [blk_start[b], blk_start[b + 1]), at most ROW_BLOCK) with one
+    scratch row ``work``, and the block's tallies: parts = (sums (B, 5), status bits (B,),
+    event counts (B,), event rows (B, ROW_BLOCK)): the rows of block b that break or start
+    to slip this step are
     parts[3][b, :parts[2][b]], in row order, so that the event log reads those rows alone.
     The block lists them after its rows, while they are in this thread's cache (a check in
     the row loop instead made the serial rows 3-5 % slower).
@@ -443,8 +443,9 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
     same_params = one_class(pp)
     buf = work[_W_LANES:ROW_WORK]
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
-    k_end = min(res.shape[0], (b + 1) * ROW_BLOCK)
-    for k0 in range(b * ROW_BLOCK, k_end, LANES):
+    k_start = blk_start[b]
+    k_end = blk_start[b + 1]
+    for k0 in range(k_start, k_end, LANES):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if use_lanes:
@@ -466,7 +467,7 @@ def pair_block(b, table, kin, body, pp, opts, work, parts, forces):
                 _add_forces(row, table, F, T)
     if sums[6] > 0:  # list the block's event rows: the rows the tally counted as events
         q = 0
-        for k in range(b * ROW_BLOCK, k_end):
+        for k in range(k_start, k_end):
             out = res[unsigned(k)]
             tallied = out[R_B] > 0.0 or out[R_WBREAK] > 0.0
             if tallied and (out[R_WBREAK] > 0.0 or out[R_ONSET] > 0.0):
@@ -484,41 +485,38 @@ def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
         wall_row(k, table, kin, body, pw, walls, opts, work)
 
 
-def _pair_rows(table, kin, body, pp, opts, work, parts, forces):
-    """All pair rows, block by block (:func:`pair_block`); ``work`` has a scratch row per
-    thread (a table of one pair class has its parameter lanes written there first, once),
-    ``parts`` a row per block. forces = (F [dyn] (N, 2), T [dyn cm] (N,), add): with
-    add, the rows' forces are added to F and T (zero them first) in row order, which only
-    the serial build may ask; without, the caller gathers them
+def _pair_rows(table, kin, body, pp, opts, work, parts, forces, blocks):
+    """All pair rows, block by block (:func:`pair_block`), in tasks of whole domains: blocks =
+    (blk_start (B + 1,), blk_bounds (T + 1,)), task t the blocks [blk_bounds[t],
+    blk_bounds[t + 1]) in order, with the scratch row work[t] (a table of one pair class has
+    its parameter lanes written there first, once); ``parts`` has a row per block
+    (:func:`cem_core.dynamics.domains.domain_tasks`). forces = (F [dyn] (N, 2), T [dyn cm]
+    (N,), add): with add, the rows' forces are added to F and T (zero them first) in row
+    order, which only the serial build, one task, may ask; without, the caller gathers them
     (:mod:`cem_core.dynamics.scatter`).
 
     The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
     """
-    if one_class(pp):  # the parameter lanes of every thread's scratch row, once a step
+    blk_start, blk_bounds = blocks
+    if one_class(pp):  # the parameter lanes of every task's scratch row, once a step
         window = lane_window(pp)
-        for t in range(work.shape[0]):
+        for t in range(blk_bounds.shape[0] - 1):
             fill_params(work[t, _W_LANES:ROW_WORK], pp[0, 0], window)
-    for b in prange(parts[0].shape[0]):
-        pair_block(b, table, kin, body, pp, opts, work[get_thread_id()], parts, forces)
-
-
-@inline_kernel
-def n_blocks(rows):
-    """Blocks of ROW_BLOCK rows that cover ``rows`` rows (the length of ``parts``)."""
-    return (rows + ROW_BLOCK - 1) // ROW_BLOCK
+    for t in prange(blk_bounds.shape[0] - 1):
+        for b in range(blk_bounds[t], blk_bounds[t + 1]):
+            pair_block(b, blk_start, table, kin, body, pp, opts, work[t], parts, forces)
 
 
 @kernel
-def block_parts(rows):
-    """The ``parts`` of :func:`pair_block` for a table of ``rows`` rows, unwritten: sums
-    (B, 5), status bits (B,), event counts (B,) and event rows (B, ROW_BLOCK)."""
-    nb = n_blocks(rows)
+def block_parts(n_blocks):
+    """The ``parts`` of :func:`pair_block` for n_blocks blocks, unwritten: sums (B, 5), status
+    bits (B,), event counts (B,) and event rows (B, ROW_BLOCK)."""
     return (
-        np.empty((nb, 5)),
-        np.empty(nb, np.int64),
-        np.empty(nb, np.int64),
-        np.empty((nb, ROW_BLOCK), np.int64),
+        np.empty((n_blocks, 5)),
+        np.empty(n_blocks, np.int64),
+        np.empty(n_blocks, np.int64),
+        np.empty((n_blocks, ROW_BLOCK), np.int64),
     )
 
 

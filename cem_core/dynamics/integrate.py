@@ -32,6 +32,7 @@ from cem_core.dynamics.contacts import (
     wall_rows_parallel,
     wall_rows_serial,
 )
+from cem_core.dynamics.domains import DOMAIN, n_domains
 from cem_core.dynamics.scatter import (
     gather_pairs_parallel,
     scatter_walls,
@@ -166,23 +167,13 @@ def _kick_drift_chunk(lo, hi, state, fixed, g, dt, cons, F, T, e_el, half_skin_s
     )
 
 
-KICK_CHUNK = 1024
-"""Elements per chunk of the element update [-] (:func:`kick_drift_serial`)."""
-
-
-@inline_kernel
-def n_chunks(n):
-    """Chunks of KICK_CHUNK elements that cover n elements (the rows of ``e_part``)."""
-    return (n + KICK_CHUNK - 1) // KICK_CHUNK
-
-
 @inline_kernel
 def _chunk_energies(c, e_el, e_part):
-    """The energies of chunk c's elements summed in element order into e_part[c, :4]
+    """The energies of domain c's elements summed in element order into e_part[c, :4]
     (kinetic, rotational, -gravitational, constraint work [erg]): four sums in one pass, so
     that their chains of adds overlap."""
-    lo = c * KICK_CHUNK
-    hi = min(e_el.shape[0], lo + KICK_CHUNK)
+    lo = c * DOMAIN
+    hi = min(e_el.shape[0], lo + DOMAIN)
     kinetic = 0.0
     rotational = 0.0
     gravitational = 0.0
@@ -202,40 +193,47 @@ def _chunk_energies(c, e_el, e_part):
 def kick_drift_serial(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_sq):
     """Steps 4-6 for every element; state = (x, v, alpha, omega, x_ref), fixed = (m,
     inertia), cons = (mask, velocity), e_el (N, 4) the energies (:func:`_kick_drift_flat`),
-    e_part (chunks, 8) their sums per chunk of KICK_CHUNK elements (:func:`_chunk_energies`,
+    e_part (domains, 8) their sums per domain of DOMAIN elements (:func:`_chunk_energies`,
     the sums that :func:`kick_drift_parallel` makes). Returns (elements moved beyond
     skin/2, elements not finite)."""
     n = state[2].shape[0]
     counts = _kick_drift_chunk(0, n, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq)
-    for c in range(n_chunks(n)):
+    for c in range(n_domains(n)):
         _chunk_energies(c, e_el, e_part)
     return counts
 
 
-def _kick_drift_chunks(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_sq):
-    """Steps 4-6 for every element, as :func:`kick_drift_serial`, in chunks of KICK_CHUNK
-    elements on threads, each chunk summing its own energies.
+def _kick_drift_tasks(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_sq, el_bounds):
+    """Steps 4-6 for every element, as :func:`kick_drift_serial`, in tasks of whole domains
+    on threads (task t the elements [el_bounds[t], el_bounds[t + 1]),
+    :func:`cem_core.dynamics.domains.domain_tasks`), domain by domain, each summing its own
+    energies.
 
-    Each chunk runs the serial kernel: the element loop as a prange body did not vectorize
+    Each domain runs the serial kernel: the element loop as a prange body did not vectorize
     (0.118 ms on one thread, 0.066 on two at N = 1e4, against 0.066 for the serial kernel).
-    The step then adds a few sums per chunk instead of reading every element's energies:
+    The step then adds a few sums per domain instead of reading every element's energies:
     after the threaded update half of those rows were in the other thread's cache, and each
     went back there at its next write."""
     n = state[2].shape[0]
     moved = 0
     bad = 0
-    for c in prange(n_chunks(n)):
-        lo = c * KICK_CHUNK
-        moved_c, bad_c = _kick_drift_chunk(
-            lo, min(n, lo + KICK_CHUNK), state, fixed, g, dt, cons, F, T, e_el, half_skin_sq
-        )
-        _chunk_energies(c, e_el, e_part)
-        moved += moved_c
-        bad += bad_c
+    for t in prange(el_bounds.shape[0] - 1):
+        moved_t = 0
+        bad_t = 0
+        for c in range(el_bounds[t] // DOMAIN, n_domains(el_bounds[t + 1])):
+            lo = c * DOMAIN
+            moved_c, bad_c = _kick_drift_chunk(
+                lo, min(n, lo + DOMAIN), state, fixed, g, dt, cons, F, T, e_el, half_skin_sq
+            )
+            _chunk_energies(c, e_el, e_part)
+            moved_t += moved_c
+            bad_t += bad_c
+        moved += moved_t
+        bad += bad_t
     return moved, bad
 
 
-kick_drift_parallel = parallel_kernel(_kick_drift_chunks)
+kick_drift_parallel = parallel_kernel(_kick_drift_tasks)
 
 
 @kernel
@@ -246,9 +244,11 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
            (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2))
     fixed  (r [cm], m [g], inertia [g cm^2], species)
     walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
-    ee     (pi, pj, hist, spill, res, fc, pp, start, entries): element-element table, parameters
-           [S,S,6] and the table's rows per element (``ContactTable.by_element``; read only
-           with ``parallel``, for the threaded gather)
+    ee     (pi, pj, hist, spill, res, fc, pp, start, entries, blk_start, blk_bounds,
+           el_bounds): element-element table, parameters [S,S,6], the table's rows per element
+           (``ContactTable.by_element``; read only with ``parallel``, for the threaded
+           gather), its blocks (``ContactTable.blocks``) and the tasks' blocks and elements
+           (:func:`cem_core.dynamics.domains.domain_tasks`; one task without ``parallel``)
     ew     (ei, wi, hist, spill, res, fc, pw): element-wall table and parameters [S,W,6]
     consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], skin [cm])
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
@@ -256,8 +256,9 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     ev     (events (E,8), count (1,))
     acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, contacts.ROW_WORK), e_el (N,4)):
            scratch and running sums; energy[E_DISS] and energy[E_WORK] accumulate over the
-           whole run; the contact rows run in B blocks, each with its own scratch row of
-           ``work``; e_el holds each element's energies of the step (``_kick_drift_flat``).
+           whole run; each task of pair rows has its own scratch row of ``work``, and so
+           does each of the B blocks of wall rows; e_el holds each element's energies of
+           the step (``_kick_drift_flat``).
     """
     state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
         (state, fixed, walls, ee, ew, loads, cons, ev, acc)
@@ -265,7 +266,20 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     x, v, alpha, omega, clock, x_ref, wall_ref = state
     r, m, inertia, species = fixed
     w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls
-    pi, pj, p_hist, p_spill, p_res, p_fc, pp, p_start, p_entries = ee
+    (
+        pi,
+        pj,
+        p_hist,
+        p_spill,
+        p_res,
+        p_fc,
+        pp,
+        p_start,
+        p_entries,
+        blk_start,
+        blk_bounds,
+        el_bounds,
+    ) = ee
     ei, wi, w_hist, w_spill, w_res, w_fc, pw = ew
     g, dt, n_sample, variant, use_c0, theta_max, skin = consts
     events, n_events = ev
@@ -277,8 +291,9 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     n = x.shape[0]
     half_skin_sq = 0.25 * skin * skin
     n_rows = pi.shape[0] + ei.shape[0]
-    e_part = np.empty((n_chunks(n), 8))  # a cache line per chunk
-    parts = block_parts(pi.shape[0])
+    e_part = np.empty((n_domains(n), 8))  # a cache line per domain
+    parts = block_parts(blk_start.shape[0] - 1)
+    blocks = (blk_start, blk_bounds)
     st = 0
     done = 0
     while done < n_steps:
@@ -295,12 +310,12 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             # serial: each row adds its forces as it is done; threads: gathered afterwards
             forces = (F, T, not parallel)
             if parallel:
-                pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces)
-                gather_pairs_parallel(p_start, p_entries, p_fc, F, T)
+                pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces, blocks)
+                gather_pairs_parallel(p_start, p_entries, p_fc, F, T, el_bounds)
             else:
                 F[:, :] = 0.0
                 T[:] = 0.0
-                pair_rows_serial(table, kin, body, pp, opts, work[:1], parts, forces)
+                pair_rows_serial(table, kin, body, pp, opts, work, parts, forces, blocks)
             st |= tally_pairs(pi, pj, p_res, x, r, parts, tally, events, n_events, step, t)
         else:
             F[:, :] = 0.0
@@ -338,7 +353,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         kd_state = (x, v, alpha, omega, x_ref)
         if parallel:
             n_moved, n_bad = kick_drift_parallel(
-                kd_state, (m, inertia), g, dt, cons, F, T, e_el, e_part, half_skin_sq
+                kd_state, (m, inertia), g, dt, cons, F, T, e_el, e_part, half_skin_sq, el_bounds
             )
         else:
             n_moved, n_bad = kick_drift_serial(

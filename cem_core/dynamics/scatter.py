@@ -51,8 +51,10 @@ def _log(events, n_events, step, time, i, j, px, py, mode, width):
         n_events[0] = e + 1
 
 
-def _gather_pairs(start, entries, fc, F, T):
-    """F [dyn] and T [dyn cm] of every element from its pair rows.
+def _gather_pairs(start, entries, fc, F, T, el_bounds):
+    """F [dyn] and T [dyn cm] of every element from its pair rows, in tasks: task t the
+    elements [el_bounds[t], el_bounds[t + 1]) (:func:`cem_core.dynamics.domains.domain_tasks`,
+    the elements of the domains whose rows the same task ran).
 
     Rows without a contact region carry fc = 0 (the row kernel writes zeros), so they are
     added like the others: the gather reads only ``fc`` (one cache line a row), not the
@@ -63,21 +65,22 @@ def _gather_pairs(start, entries, fc, F, T):
     against 0.156 at N = 1e4 (0.116 against 0.073 on two). The j side adds -1 times the
     force: f + (-1 x) is f - x to the bit.
     """
-    for e in prange(F.shape[0]):
-        fx = 0.0
-        fy = 0.0
-        tz = 0.0
-        for q in range(start[e], start[e + 1]):
-            entry = entries[unsigned(q)]
-            k = unsigned(entry >> 1)
-            j_side = entry & 1 != 0  # e is the row's j, else its i
-            sign = -1.0 if j_side else 1.0
-            fx += sign * fc[k, C_FX]
-            fy += sign * fc[k, C_FY]
-            tz += fc[k, C_TJ if j_side else C_TI]
-        F[e, 0] = fx
-        F[e, 1] = fy
-        T[e] = tz
+    for t in prange(el_bounds.shape[0] - 1):
+        for e in range(el_bounds[t], el_bounds[t + 1]):
+            fx = 0.0
+            fy = 0.0
+            tz = 0.0
+            for q in range(start[e], start[e + 1]):
+                entry = entries[unsigned(q)]
+                k = unsigned(entry >> 1)
+                j_side = entry & 1 != 0  # e is the row's j, else its i
+                sign = -1.0 if j_side else 1.0
+                fx += sign * fc[k, C_FX]
+                fy += sign * fc[k, C_FY]
+                tz += fc[k, C_TJ if j_side else C_TI]
+            F[e, 0] = fx
+            F[e, 1] = fy
+            T[e] = tz
 
 
 gather_pairs_parallel = parallel_kernel(_gather_pairs)

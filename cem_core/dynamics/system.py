@@ -17,6 +17,7 @@ import numpy as np
 from cem_core import status
 from cem_core.contact.layout import N_PARAMS
 from cem_core.dynamics.contacts import ROW_WORK
+from cem_core.dynamics.domains import domain_tasks
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.scatter import N_EV
 from cem_core.dynamics.tables import (
@@ -137,8 +138,8 @@ class Simulation:
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
         self.parallel = bool(parallel)
-        # scratch of the contact law: a row per thread (pair rows: numba.get_thread_id) and
-        # per block of wall rows (4 blocks per thread)
+        # scratch of the contact law: a row per task of pair rows (a task per thread,
+        # cem_core.dynamics.domains) and per block of wall rows (4 blocks per thread)
         blocks = max(4 * numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
         self.work = rows_array(blocks if self.parallel else 1, ROW_WORK, zero=False)
         self.clock = np.zeros(2)  # (t [s], step)
@@ -154,6 +155,8 @@ class Simulation:
         self._ev = np.zeros((0, N_EV))
         self._n_ev = np.zeros(1, np.int64)
         self.rebuilds = 0
+        self._task_table: ContactTable | None = None  # the table that _task_bounds cut
+        self._task_bounds = (np.zeros(1, np.int64), np.zeros(1, np.int64))
         self.rebuild()
 
     # -- bookkeeping -------------------------------------------------------------------
@@ -205,6 +208,19 @@ class Simulation:
         return freeze_regions(self.pairs) + freeze_regions(self.wall_rows)
 
     # -- stepping ----------------------------------------------------------------------
+    def _tasks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(blk_bounds, el_bounds) of the pair table in use: its domains cut into a task per
+        thread, or one task without ``parallel`` (:func:`~cem_core.dynamics.domains.domain_tasks`);
+        made again for a new table or a new thread count."""
+        p = self.pairs
+        n_tasks = numba.get_num_threads() if self.parallel else 1
+        if self._task_table is not p or len(self._task_bounds[0]) != n_tasks + 1:
+            self._task_table = p
+            self._task_bounds = domain_tasks(
+                p.dom_start, p.dom_split, p.blocks[1], len(self.x), n_tasks
+            )
+        return self._task_bounds
+
     def advance(self, n_steps: int) -> int:
         """Run n_steps; return the failure status bits (0 = all steps done and sound)."""
         left = int(n_steps)
@@ -223,6 +239,8 @@ class Simulation:
                     self.pairs.fc,
                     self.pp,
                     *(self.pairs.by_element if self.parallel else _NO_ROWS),
+                    self.pairs.blocks[0],
+                    *self._tasks(),
                 ),
                 (
                     self.wall_rows.a,

@@ -5,12 +5,13 @@ A rebuild takes the new candidates of the neighbour search, adds every row that 
 active (a bond can stretch beyond the candidate range), and carries each surviving row's
 history over by key (CEM_MODEL.md §5.5(3)).
 
-A rebuilt table lists the rows that are active first and the others after them, each group in
-ascending key order (:func:`merged_rows`): the step's row loop then meets long runs of rows
-that take the same path. In key order, the idle rows of a heap (a fifth of its rows) sat
-between the contacts, and at N = 1e4 the row kernel took 71.2-72.7 ns a row against
-63.6-64.3 with the same rows active first (the branches that tell the two apart, and fuller
-SIMD lanes).
+A rebuilt table lists its rows domain by domain (a // DOMAIN, :mod:`cem_core.dynamics.domains`:
+the unit of the threads' split), and in each domain the rows that are active first and the
+others after them, each group in ascending key order (:func:`merged_rows`): the step's row
+loop then meets long runs of rows that take the same path. In key order, the idle rows of a
+heap (a fifth of its rows) sat between the contacts, and at N = 1e4 the row kernel took
+71.2-72.7 ns a row against 63.6-64.3 with the same rows active first (the branches that tell
+the two apart, and fuller SIMD lanes).
 """
 
 from __future__ import annotations
@@ -35,8 +36,9 @@ from cem_core.contact.layout import (
     S_III,
     S_NC0,
 )
+from cem_core.dynamics.domains import DOMAIN, domain_blocks, domain_starts
 from cem_core.dynamics.neighbours import build_pairs, pair_keys
-from cem_core.jit import kernel, parallel_kernel, prange
+from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange
 
 _LINE = 64  # bytes in a cache line
 
@@ -75,14 +77,14 @@ class RowStore:
     @classmethod
     def with_room(cls, k: int, spare: RowStore | None) -> RowStore:
         """``spare`` if it has room for k rows, else a new store with room for k and an
-        eighth more (a settling packing gains rows between rebuilds). A new store's spill
-        rows are zero."""
+        eighth more (a settling packing gains rows between rebuilds). Its rows are not
+        written: :func:`carry` fills them."""
         if spare is not None and spare.capacity >= k:
             return spare
         cap = k + k // 8
         return cls(
             hist=rows_array(cap, N_HIST, zero=False),
-            spill=rows_array(cap, N_SPILL, zero=True),
+            spill=rows_array(cap, N_SPILL, zero=False),
             res=rows_array(cap, N_RES, zero=False),
             fc=np.empty((cap, N_FC)),
         )
@@ -101,8 +103,9 @@ class ContactTable:
     res: np.ndarray
     fc: np.ndarray
     n_b: int  # key base: number of elements (pairs) or of walls (wall rows)
+    dom_start: np.ndarray  # (D + 1,): domain d's rows are [dom_start[d], dom_start[d + 1])
+    dom_split: np.ndarray  # (D,): [dom_start[d], dom_split[d]) and the rest of d ascend by key
     store: RowStore | None = None
-    split: int = 0  # rows [0, split) and [split, len) each ascend by key (merged_rows)
 
     @classmethod
     def empty(cls, n_b: int) -> ContactTable:
@@ -112,20 +115,31 @@ class ContactTable:
     def from_keys(cls, keys: np.ndarray, n_b: int) -> ContactTable:
         """A table of zero rows for ``keys`` (ascending), in that order."""
         k = len(keys)
+        a = keys // max(n_b, 1)
+        dom_start, dom_split = domain_starts(a, int(a[-1]) // DOMAIN + 1 if k else 0)
         return cls(
-            a=keys // max(n_b, 1),
+            a=a,
             b=keys % max(n_b, 1),
             hist=rows_array(k, N_HIST, zero=True),
             spill=rows_array(k, N_SPILL, zero=True),
             res=rows_array(k, N_RES, zero=True),
             fc=np.zeros((k, N_FC)),
             n_b=n_b,
+            dom_start=dom_start,
+            dom_split=dom_split,
         )
 
     @property
     def keys(self) -> np.ndarray:
-        """The rows' keys a * n_b + b, in row order (ascending within each run, see split)."""
+        """The rows' keys a * n_b + b, in row order (ascending within each of a domain's two
+        groups, see dom_split)."""
         return pair_keys(self.a, self.b, self.n_b)
+
+    @cached_property
+    def blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(blk_start, dom_blk) of :func:`cem_core.dynamics.domains.domain_blocks`: the
+        blocks of pair rows, none across a domain."""
+        return domain_blocks(self.dom_start)
 
     @cached_property
     def by_element(self) -> tuple[np.ndarray, np.ndarray]:
@@ -134,12 +148,13 @@ class ContactTable:
         return element_rows(self.a, self.b, self.n_b)
 
     def rebuilt(self, new_keys: np.ndarray, spare: RowStore | None = None) -> ContactTable:
-        """A table over ``new_keys`` (ascending) ∪ active rows, the active rows first
-        (:func:`merged_rows`); history and last results carried over by key, new rows
-        zero. Its rows go into ``spare`` when it has room for them
-        (:meth:`RowStore.with_room`): a store that no table in use holds."""
-        a, b, rows, split = merged_rows(
-            self.a, self.b, self.hist, self.split, new_keys, max(self.n_b, 1)
+        """A table over ``new_keys`` (ascending) ∪ active rows, domain by domain, the active
+        rows first in each (:func:`merged_rows`); history and last results carried over by
+        key, new rows zero (their spill rows are not in use: :func:`carry`). Its rows go into
+        ``spare`` when it has room for them (:meth:`RowStore.with_room`): a store that no
+        table in use holds."""
+        a, b, rows, dom_start, dom_split = merged_rows(
+            self.a, self.b, self.hist, self.dom_start, self.dom_split, new_keys, max(self.n_b, 1)
         )
         k = len(rows)
         store = RowStore.with_room(k, spare)
@@ -151,14 +166,14 @@ class ContactTable:
             res=store.res[:k],
             fc=store.fc[:k],
             n_b=self.n_b,
+            dom_start=dom_start,
+            dom_split=dom_split,
             store=store,
-            split=split,
         )
         carry(
             rows,
             (self.hist, self.spill, self.res),
             (table.hist, table.spill, table.res, table.fc),
-            store is spare,
         )
         return table
 
@@ -199,97 +214,120 @@ def element_rows(pi, pj, n):
 
 
 @kernel
-def merged_rows(a_old, b_old, hist_old, split, keys_new, n_b):
-    """(a, b, rows, split) of a rebuilt table: the union of the keys ``keys_new`` (ascending)
-    and the old rows that are active, each key as a = key // n_b and b = key % n_b, and
-    rows[k] the old row of key k (-1 for a key the old table does not have). The keys of the
-    old rows that are active come first, then the others (new keys among them), each group
-    ascending; the split returned is the number of the first group.
+def merged_rows(a_old, b_old, hist_old, dom_start, dom_split, keys_new, n_b):
+    """(a, b, rows, dom_start, dom_split) of a rebuilt table: the union of the keys
+    ``keys_new`` (ascending) and the old rows that are active, each key as a = key // n_b and
+    b = key % n_b, and rows[k] the old row of key k (-1 for a key the old table does not
+    have). The rows go domain by domain (the domain of a key is a // DOMAIN); in each, the
+    keys of the old rows that are active come first, then the others (new keys among them),
+    each group ascending: domain d's rows are [dom_start[d], dom_start[d + 1]), its first group
+    [dom_start[d], dom_split[d]).
 
-    The old rows (a_old, b_old, hist_old) are two runs, 0 <= p < split and split <= p < len,
-    each in ascending key order a * n_b + b: a table's own order (split = 0: one run). One
-    merge pass writes each row into its group; a key that the old table has takes its a and
-    b from there. a and b are copied out of the merge's room (old rows + new keys), so that
-    the table they key holds only its own rows."""
+    The old rows (a_old, b_old, hist_old) are laid out the same way (dom_start, dom_split of
+    the old table): in each domain two runs, each ascending by key. One merge pass a domain
+    writes each row into its group; a key that the old table has takes its a and b from
+    there. a and b are copied out of the merge's room (old rows + new keys), so that the table
+    they key holds only its own rows."""
     na = a_old.shape[0]
     nb = keys_new.shape[0]
+    n_old = dom_split.shape[0]
+    n_dom = max(n_old, keys_new[nb - 1] // n_b // DOMAIN + 1) if nb > 0 else n_old
     a = np.empty(na + nb, np.int64)
     b = np.empty(na + nb, np.int64)
     rows = np.empty(na + nb, np.int64)
-    first_group = 0  # every active old row is kept: they are the first group
-    for p in range(na):
-        if int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
-            first_group += 1
-    lo = 0  # where the next row of each group goes
-    hi = first_group
-    p1 = 0  # the next old row of each run
-    p2 = split
-    q = 0
-    while p1 < split or p2 < na or q < nb:
-        # the old row with the smaller key of the two runs' next rows, if any
-        key_1 = a_old[p1] * n_b + b_old[p1] if p1 < split else 0
-        key_2 = a_old[p2] * n_b + b_old[p2] if p2 < na else 0
-        first = p1 < split and (p2 >= na or key_1 < key_2)
-        has_p = first or p2 < na
-        p = p1 if first else p2
-        key_p = key_1 if first else key_2
-        if q < nb and not (has_p and key_p <= keys_new[q]):  # a new candidate
-            a[hi] = keys_new[q] // n_b
-            b[hi] = keys_new[q] % n_b
-            rows[hi] = -1
-            hi += 1
-            q += 1
-            continue
-        # old row p: kept when it is active (first group) or a candidate again (second)
-        again = q < nb and key_p == keys_new[q]
-        active = (int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE) != 0
-        if active or again:
-            at = lo if active else hi
-            a[at] = a_old[p]
-            b[at] = b_old[p]
-            rows[at] = p
-            if active:
-                lo += 1
-            else:
+    new_start = np.empty(n_dom + 1, np.int64)
+    new_split = np.empty(n_dom, np.int64)
+    out = 0  # where the domain's rows begin
+    q = 0  # the next new key
+    for d in range(n_dom):
+        p1 = dom_start[d] if d < n_old else na  # the next old row of each run
+        end1 = dom_split[d] if d < n_old else na
+        p2 = end1
+        end2 = dom_start[d + 1] if d < n_old else na
+        q_end = q  # the new keys of domain d are [q, q_end)
+        while q_end < nb and keys_new[q_end] // n_b // DOMAIN == d:
+            q_end += 1
+        first_group = 0  # every active old row is kept: they are the first group
+        for p in range(p1, end2):
+            if int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
+                first_group += 1
+        lo = out  # where the next row of each group goes
+        hi = out + first_group
+        new_start[d] = out
+        new_split[d] = hi
+        while p1 < end1 or p2 < end2 or q < q_end:
+            # the old row with the smaller key of the two runs' next rows, if any
+            key_1 = a_old[p1] * n_b + b_old[p1] if p1 < end1 else 0
+            key_2 = a_old[p2] * n_b + b_old[p2] if p2 < end2 else 0
+            first = p1 < end1 and (p2 >= end2 or key_1 < key_2)
+            has_p = first or p2 < end2
+            p = p1 if first else p2
+            key_p = key_1 if first else key_2
+            if q < q_end and not (has_p and key_p <= keys_new[q]):  # a new candidate
+                a[hi] = keys_new[q] // n_b
+                b[hi] = keys_new[q] % n_b
+                rows[hi] = -1
                 hi += 1
-        if again:
-            q += 1
-        if first:
-            p1 += 1
-        else:
-            p2 += 1
-    return a[:hi].copy(), b[:hi].copy(), rows[:hi], first_group
+                q += 1
+                continue
+            # old row p: kept when it is active (first group) or a candidate again (second)
+            again = q < q_end and key_p == keys_new[q]
+            active = (int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE) != 0
+            if active or again:
+                at = lo if active else hi
+                a[at] = a_old[p]
+                b[at] = b_old[p]
+                rows[at] = p
+                if active:
+                    lo += 1
+                else:
+                    hi += 1
+            if again:
+                q += 1
+            if first:
+                p1 += 1
+            else:
+                p2 += 1
+        out = hi
+    new_start[n_dom] = out
+    return a[:out].copy(), b[:out].copy(), rows[:out], new_start, new_split
+
+
+@inline_kernel
+def spill_in_use(h):
+    """True when the spill row of history row ``h`` holds something a row kernel reads: a
+    region III of more than one interval, or a Type 3 C0 (layout)."""
+    return h[H_NIII] > 1.0 or (int(h[H_FLAGS]) & FLAG_HAS_C0) != 0
 
 
 @parallel_kernel
-def carry(rows, src, dst, reused):
+def carry(rows, src, dst):
     """Rows of a rebuilt table from the old one: dst[k] = src[rows[k]] for the history and
-    result rows where rows[k] >= 0, else zeros; the spill row only where it is used (a region
-    of more than one interval, or a Type 3 C0), zeros elsewhere (written only when the
-    store is ``reused``: a new one is zero); the force rows zero. src = (hist, spill, res),
-    dst = (hist, spill, res, fc); one pass, rows in parallel."""
+    result rows where rows[k] >= 0, else zeros; the spill row only where it is in use (a
+    region of more than one interval, or a Type 3 C0); the force rows zero. src = (hist,
+    spill, res), dst = (hist, spill, res, fc); one pass, rows in parallel.
+
+    A spill row not in use is left as it is: its content is not defined, and the row kernels
+    read a spill row only where the history row says it is in use (layout: H_NIII > 1 or
+    FLAG_HAS_C0). Zeroing those rows took half the pass (1.2 against 0.6 ms a rebuild at
+    N = 1e4, 22k rows)."""
     s_hist, s_spill, s_res = src
     d_hist, d_spill, d_res, d_fc = dst
     for k in prange(rows.shape[0]):
         q = rows[k]
-        spill = False
         if q >= 0:
             for c in range(d_hist.shape[1]):
                 d_hist[k, c] = s_hist[q, c]
             for c in range(d_res.shape[1]):
                 d_res[k, c] = s_res[q, c]
-            spill = s_hist[q, H_NIII] > 1.0 or (int(s_hist[q, H_FLAGS]) & FLAG_HAS_C0) != 0
+            if spill_in_use(s_hist[q]):
+                for c in range(d_spill.shape[1]):
+                    d_spill[k, c] = s_spill[q, c]
         else:
             for c in range(d_hist.shape[1]):
                 d_hist[k, c] = 0.0
             for c in range(d_res.shape[1]):
                 d_res[k, c] = 0.0
-        if spill:
-            for c in range(d_spill.shape[1]):
-                d_spill[k, c] = s_spill[q, c]
-        elif reused:
-            for c in range(d_spill.shape[1]):
-                d_spill[k, c] = 0.0
         for c in range(d_fc.shape[1]):
             d_fc[k, c] = 0.0
 

@@ -249,21 +249,24 @@ def test_force_gather_equals_the_row_order_scatter_on_one_or_two_threads(seed: i
     try:
         for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
             numba.set_num_threads(threads)
-            F, T = np.full((n, 2), np.nan), np.full(n, np.nan)
-            gather_pairs_parallel(start, entries, fc, F, T)
-            assert np.array_equal(F, F_ref) and np.array_equal(T, T_ref)
+            for cuts in ([0, n], [0, 137, n], [0, 0, 256, n]):  # tasks, one of them empty
+                F, T = np.full((n, 2), np.nan), np.full(n, np.nan)
+                gather_pairs_parallel(start, entries, fc, F, T, np.array(cuts, np.int64))
+                assert np.array_equal(F, F_ref) and np.array_equal(T, T_ref)
     finally:
         numba.set_num_threads(before)
 
 
 def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
-    """The same bits on one thread and on several, the chunks' energy sums included, and
-    each chunk's sums are its elements' energies added in element order."""
-    from cem_core.dynamics.integrate import KICK_CHUNK, kick_drift_parallel, kick_drift_serial
+    """The same bits on one thread and in tasks on several, the domains' energy sums
+    included, and each domain's sums are its elements' energies added in element order."""
+    from cem_core.dynamics.domains import DOMAIN
+    from cem_core.dynamics.integrate import kick_drift_parallel, kick_drift_serial
 
-    def step(kernel_fn):
+    n = 2 * DOMAIN + 100  # three domains, the last one short
+
+    def step(cuts: list[int] | None):
         rng = np.random.default_rng(3)
-        n = 2 * KICK_CHUNK + 600  # three chunks on the threads, the last one short
         x, v = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
         alpha, omega = rng.normal(size=n), rng.normal(size=n)
         mass, inertia = rng.random(n) + 0.5, rng.random(n) + 0.5
@@ -272,22 +275,28 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
         vel = rng.normal(size=(n, 3))
         e_el, e_part = np.zeros((n, 4)), np.full((3, 8), np.nan)
         x_ref = x.copy()
-        counts = kernel_fn(
+        args = (
             (x, v, alpha, omega, x_ref), (mass, inertia), np.array([0.0, -980.0]), 1e-3,
             (mask, vel), F, T, e_el, e_part, 1e-6,
         )  # fmt: skip
+        if cuts is None:
+            counts = kick_drift_serial(*args)
+        else:
+            counts = kick_drift_parallel(*args, np.array(cuts, np.int64))
         return (x, v, alpha, omega, e_el, e_part[:, :4]), counts
 
-    a, ca = step(kick_drift_serial)
-    b, cb = step(kick_drift_parallel)
-    assert ca == cb and ca[0] > 0
-    for p, q in zip(a, b, strict=True):
-        assert np.array_equal(p, q)
+    a, ca = step(None)
+    assert ca[0] > 0
+    for cuts in ([0, n], [0, DOMAIN, n], [0, 2 * DOMAIN, 2 * DOMAIN, n]):
+        b, cb = step(cuts)
+        assert ca == cb
+        for p, q in zip(a, b, strict=True):
+            assert np.array_equal(p, q)
     e_el, e_part = a[4], a[5]
     for c in range(3):
         want = np.zeros(4)
-        for i in range(c * KICK_CHUNK, min(len(e_el), (c + 1) * KICK_CHUNK)):
-            want += e_el[i]  # in element order, as the chunk adds them
+        for i in range(c * DOMAIN, min(len(e_el), (c + 1) * DOMAIN)):
+            want += e_el[i]  # in element order, as the domain adds them
         assert np.array_equal(e_part[c], want)
 
 
@@ -359,7 +368,7 @@ def test_contact_rows_start_on_cache_lines() -> None:
     """History, spill and result rows are whole cache lines (16, 32 and 16 floats) and start
     on 64-byte boundaries, after a rebuild as at creation; new rows are zero, kept rows
     carried, and with them a region of several intervals (the spill row only where it is
-    used)."""
+    in use; a spill row not in use is not written)."""
     from cem_core.contact import layout as lay
     from cem_core.dynamics.tables import ContactTable
 
@@ -378,11 +387,11 @@ def test_contact_rows_start_on_cache_lines() -> None:
             arr = getattr(table, name)
             assert arr.shape[1] == width and (width * 8) % 64 == 0
             assert arr.ctypes.data % 64 == 0 and arr.flags.c_contiguous
-    assert u.keys.tolist() == [3, 7, 12, 40, 5] and u.split == 4  # the active rows first
+    assert u.keys.tolist() == [3, 7, 12, 40, 5]  # one domain: the active rows first
+    assert u.dom_start.tolist() == [0, 5] and u.dom_split.tolist() == [4]
     assert np.array_equal(u.hist[:4], t.hist)
     assert np.array_equal(u.spill[[0, 2, 3]], t.spill[[0, 2, 3]])
-    assert not u.spill[1].any()  # not carried: nothing reads it
-    assert not u.hist[4].any() and not u.spill[4].any() and not u.res[4].any()
+    assert not u.hist[4].any() and not u.res[4].any()  # a new row: its spill row not in use
     assert np.array_equal(u.region(2), region)
     with pytest.raises(ValueError, match="1 to 8 intervals"):
         u.set_region(0, np.zeros((lay.MAX_INTERVALS + 1, 2)))
@@ -393,8 +402,10 @@ def test_contact_rows_start_on_cache_lines() -> None:
         arr[:] = 7.0
     v = t.rebuilt(np.array([5, 12], np.int64), spare)
     assert v.store is spare and v.hist.ctypes.data == spare.hist.ctypes.data
-    for name in widths:
+    for name in ("hist", "res"):
         assert np.array_equal(getattr(v, name), expected[name]), name
+    assert np.array_equal(v.spill[[0, 2, 3]], expected["spill"][[0, 2, 3]])
+    assert np.all(v.spill[[1, 4]] == 7.0)  # not in use: left as the other table wrote them
     assert not v.fc.any()
     big = ContactTable.from_keys(np.arange(spare.capacity + 1, dtype=np.int64), 100)
     w = big.rebuilt(big.keys, spare)  # no room: a new store
@@ -443,15 +454,92 @@ def test_rebuilds_reuse_the_row_store() -> None:
     assert a.rebuilds == b.rebuilds > 8
     assert np.count_nonzero(a.pairs.hist[:, H_FLAGS]) > 0  # contacts, opening and closing
     assert len({id(s) for s in stores[-10:]}) == 2  # two stores, in turn
-    for name in ("hist", "spill", "res", "fc"):
+    for name in ("hist", "res", "fc"):
         assert np.array_equal(getattr(a.pairs, name), getattr(b.pairs, name)), name
+    assert _spill_in_use(a.pairs) == _spill_in_use(b.pairs)
     assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
     a.rebuild()  # a rebuild lists the active rows first, each group in key order
-    keys, split, flags = a.pairs.keys, a.pairs.split, a.pairs.hist[:, H_FLAGS]
+    keys, flags = a.pairs.keys, a.pairs.hist[:, H_FLAGS]
+    (split,) = a.pairs.dom_split  # 196 elements: one domain
+    assert a.pairs.dom_start.tolist() == [0, len(keys)]
     active = (flags.astype(np.int64) & FLAG_ACTIVE) != 0
     assert 0 < split < len(keys)
     assert np.all(np.diff(keys[:split]) > 0) and np.all(np.diff(keys[split:]) > 0)
     assert np.all(active[:split]) and not active[split:].any()
+
+
+def _spill_in_use(table) -> list[tuple[int, list[float]]]:
+    """The spill values that the row kernels read, per row that has any: region III's
+    intervals after the first (H_NIII > 1), and with FLAG_HAS_C0 the count and intervals of
+    C0 (layout)."""
+    from cem_core.contact import layout as lay
+
+    used = []
+    for k, h in enumerate(table.hist):
+        row = table.spill[k]
+        n_iii = int(h[lay.H_NIII])
+        values = list(row[lay.S_III : lay.S_III + 2 * (n_iii - 1)]) if n_iii > 1 else []
+        if int(h[lay.H_FLAGS]) & lay.FLAG_HAS_C0:
+            n_c0 = int(row[lay.S_NC0])
+            values += [float(n_c0), *row[lay.S_C0 : lay.S_C0 + 2 * n_c0]]
+        if values:
+            used.append((k, values))
+    return used
+
+
+def test_a_spill_row_not_in_use_is_never_read() -> None:
+    """A rebuild leaves the spill rows that are not in use as the store held them (carry).
+    Here a second run has every such row set to NaN after each rebuild: a bonded lattice,
+    shaken and spun, whose bonds are frozen as Type 3's C0 halfway, and whose new contacts
+    then close without one. Every state and result bit must be the first run's, and so must
+    every spill value in use."""
+    from cem_core.contact import layout as lay
+    from cem_core.dynamics.system import Simulation
+
+    side = 12
+    col, row = np.meshgrid(np.arange(side), np.arange(side))
+    x = np.stack([col, row], -1).reshape(-1, 2) * 0.199  # overlaps of 0.001 cm: bonded
+    n = len(x)
+    rng = np.random.default_rng(7)
+    v, omega = rng.normal(0.0, 50.0, (n, 2)), rng.normal(0.0, 500.0, n)
+    prm = np.array([1e7, 0.25e7, 0.3, 0.3, 0.3, 1e5]).reshape(1, 1, 6)
+
+    def sim() -> Simulation:
+        return Simulation(x=x, radius=np.full(n, 0.1), density=np.full(n, 2.5),
+                          species=np.zeros(n, np.int64), pp=prm, pw=np.zeros((1, 0, 6)),
+                          dt=2e-6, v=v, omega=omega)  # fmt: skip
+
+    def poison(table) -> int:
+        flags = table.hist[:, lay.H_FLAGS].astype(np.int64)
+        unused = (table.hist[:, lay.H_NIII] <= 1.0) & (flags & lay.FLAG_HAS_C0 == 0)
+        table.spill[unused] = np.nan
+        return int(unused.sum())
+
+    a, b = sim(), sim()
+    rebuild_b = b.rebuild
+    poisoned = [poison(b.pairs)]
+
+    def rebuild_poisoned() -> None:
+        rebuild_b()
+        poisoned.append(poison(b.pairs))
+
+    b.rebuild = rebuild_poisoned  # type: ignore[method-assign]
+    frozen = []
+    for chunk in range(30):
+        if chunk == 10:
+            frozen = [a.freeze_bonds(), b.freeze_bonds()]
+            a.use_c0 = b.use_c0 = True
+        assert a.advance(10) == 0 and b.advance(10) == 0
+    assert a.rebuilds == b.rebuilds >= 4
+    assert len(poisoned) == b.rebuilds  # the first, in the constructor, and the run's
+    assert frozen[0] == frozen[1] > n  # most rows read C0 from their spill rows
+    assert min(poisoned) > 0.2 * len(b.pairs.a)  # and many rows did not
+    for name in ("hist", "res", "fc"):
+        assert np.array_equal(getattr(a.pairs, name), getattr(b.pairs, name)), name
+    for name in ("x", "v", "alpha", "omega"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert _spill_in_use(a.pairs) == _spill_in_use(b.pairs)
+    assert np.isnan(b.pairs.spill).any()
 
 
 def _bonded_pair(c0: bool):

@@ -41,14 +41,14 @@ from cem_core.jit import kernel
 
 
 @kernel
-def scalar_rows(table, kin, body, pp, opts, work, parts):
+def scalar_rows(table, kin, body, pp, opts, work, parts, blk_start):
     """Every pair row through the scalar row and the block tallies, as before the lanes,
     each block's event rows listed in row order."""
     hist, res = table[2], table[4]
     part, part_st, part_ev, part_rows = parts
     for b in range(part.shape[0]):
         sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
-        for k in range(b * contacts.ROW_BLOCK, min(res.shape[0], (b + 1) * contacts.ROW_BLOCK)):
+        for k in range(blk_start[b], blk_start[b + 1]):
             contacts.pair_row(k, table, kin, body, pp, opts, work)
             n_ev = sums[6]
             sums = contacts._tally_row(hist[k], res[k], sums)
@@ -105,7 +105,8 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     for lane_rows in (True, False):
         table = (p.a, p.b, p.hist.copy(), p.spill.copy(), p.res.copy(), p.fc.copy())
         work = np.zeros((1, contacts.ROW_WORK))
-        nb = contacts.n_blocks(len(p.a))
+        blk_start = p.blocks[0]
+        nb = len(blk_start) - 1
         parts = (
             np.empty((nb, 5)),
             np.empty(nb, np.int64),
@@ -114,10 +115,13 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         )
         F, T = np.zeros((n, 2)), np.zeros(n)
         if lane_rows:
-            contacts.pair_rows_serial(table, kin, body, sim.pp, opts, work, parts, (F, T, True))
+            blocks = (blk_start, np.array([0, nb], np.int64))
+            contacts.pair_rows_serial(
+                table, kin, body, sim.pp, opts, work, parts, (F, T, True), blocks
+            )
         else:
-            scalar_rows(table, kin, body, sim.pp, opts, work[0], parts)
-            gather_pairs_parallel(*p.by_element, table[5], F, T)
+            scalar_rows(table, kin, body, sim.pp, opts, work[0], parts, blk_start)
+            gather_pairs_parallel(*p.by_element, table[5], F, T, np.array([0, n], np.int64))
         runs.append(table + parts + (F, T))
     return runs[0], runs[1], len(served_rows(sim))
 

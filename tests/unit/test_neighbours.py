@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, N_HIST
+from cem_core.dynamics.domains import DOMAIN
 from cem_core.dynamics.neighbours import build_pairs, max_displacement_sq, pair_keys
 from cem_core.dynamics.tables import merged_rows
 
@@ -152,50 +153,77 @@ def _old_rows(keys, active, n_b):
     return keys // n_b, keys % n_b, hist
 
 
+def _one_run(k):
+    """The layout of an old table whose k rows are one domain's second run."""
+    return np.array([0, k], np.int64), np.zeros(1, np.int64)
+
+
 def test_merged_rows_keeps_active_old_drops_inactive():
     old = np.array([1, 4, 6, 9, 12], np.int64)
     act = np.array([True, False, True, False, True])
     new = np.array([2, 4, 6, 7, 20], np.int64)
-    a, b, rows, split = merged_rows(*_old_rows(old, act, 5), 0, new, 5)
+    a, b, rows, start, split = merged_rows(*_old_rows(old, act, 5), *_one_run(5), new, 5)
     np.testing.assert_array_equal(a * 5 + b, [1, 6, 12, 2, 4, 7, 20])  # the active ones first
     np.testing.assert_array_equal(rows, [0, 2, 4, -1, 1, -1, -1])
-    assert split == 3
-    a, b, rows, split = merged_rows(*_old_rows(old, ~act, 5), 0, new, 5)
+    assert start.tolist() == [0, 7] and split.tolist() == [3]
+    a, b, rows, start, split = merged_rows(*_old_rows(old, ~act, 5), *_one_run(5), new, 5)
     np.testing.assert_array_equal(a * 5 + b, [4, 9, 2, 6, 7, 20])
     np.testing.assert_array_equal(rows, [1, 3, -1, 2, -1, -1])
-    assert split == 2
+    assert start.tolist() == [0, 6] and split.tolist() == [2]
     none = _old_rows(np.zeros(0, np.int64), np.zeros(0, bool), 5)
-    a, b, rows, split = merged_rows(*none, 0, new, 5)
+    a, b, rows, start, split = merged_rows(
+        *none, np.zeros(1, np.int64), np.zeros(0, np.int64), new, 5
+    )
     np.testing.assert_array_equal(a, new // 5)
     np.testing.assert_array_equal(b, new % 5)
     np.testing.assert_array_equal(rows, np.full(5, -1))
-    assert split == 0
-    a, b, rows, split = merged_rows(*_old_rows(old, act, 5), 0, np.zeros(0, np.int64), 5)
+    assert start.tolist() == [0, 5] and split.tolist() == [0]
+    a, b, rows, start, split = merged_rows(
+        *_old_rows(old, act, 5), *_one_run(5), np.zeros(0, np.int64), 5
+    )
     np.testing.assert_array_equal(a * 5 + b, [1, 6, 12])
     np.testing.assert_array_equal(rows, [0, 2, 4])
-    assert split == 3
+    assert start.tolist() == [0, 3] and split.tolist() == [3]
 
 
 @settings(max_examples=300, deadline=None)
 @given(
-    old=st.sets(st.integers(0, 60)),
-    new=st.sets(st.integers(0, 60)),
+    old=st.sets(st.integers(0, 4 * DOMAIN * 9 - 1), max_size=80),
+    new=st.sets(st.integers(0, 4 * DOMAIN * 9 - 1), max_size=80),
     n_b=st.integers(1, 9),
     seed=st.integers(0, 2**32 - 1),
 )
 def test_merged_rows_property(old, new, n_b, seed):
-    """The old rows as a table holds them: two runs, each ascending by key."""
+    """Up to four domains of keys (a // DOMAIN), the old rows as a table holds them: domain
+    by domain, two runs in each, each ascending by key; the rebuilt rows the same way, the
+    active old rows first in each domain."""
     rng = np.random.default_rng(seed)
-    ko = np.array(sorted(old), np.int64)
-    in_first = rng.random(len(ko)) < 0.5
-    ko = np.concatenate([ko[in_first], ko[~in_first]])
+    old = {k % (4 * DOMAIN * n_b) for k in old}
+    new = {k % (4 * DOMAIN * n_b) for k in new}
+    domain = lambda k: k // n_b // DOMAIN  # noqa: E731
+    n_dom = max([domain(k) + 1 for k in old | new], default=0)
+    ko, dom_start, dom_split = [], [0], []
+    for d in range(n_dom):
+        mine = sorted(k for k in old if domain(k) == d)
+        first = rng.random(len(mine)) < 0.5
+        ko += [k for k, f in zip(mine, first, strict=True) if f]
+        dom_split.append(len(ko))
+        ko += [k for k, f in zip(mine, first, strict=True) if not f]
+        dom_start.append(len(ko))
+    ko = np.array(ko, np.int64)
     kn = np.array(sorted(new), np.int64)
     act = rng.random(len(ko)) < 0.5
-    a, b, rows, split = merged_rows(*_old_rows(ko, act, n_b), int(in_first.sum()), kn, n_b)
+    layout = (np.array(dom_start, np.int64), np.array(dom_split, np.int64))
+    a, b, rows, start, split = merged_rows(*_old_rows(ko, act, n_b), *layout, kn, n_b)
     active = set(ko[act].tolist())
-    union = sorted(active) + sorted(new - active)
+    union, want_start, want_split = [], [0], []
+    for d in range(n_dom):
+        union += sorted(k for k in active if domain(k) == d)
+        want_split.append(len(union))
+        union += sorted(k for k in new - active if domain(k) == d)
+        want_start.append(len(union))
     np.testing.assert_array_equal(a * n_b + b, union)
-    assert split == len(active)
+    assert start.tolist() == want_start and split.tolist() == want_split
     assert np.all((b >= 0) & (b < n_b))
     want = [ko.tolist().index(k) if k in old else -1 for k in union]
     np.testing.assert_array_equal(rows, want)
