@@ -10,10 +10,12 @@ pair rows, the force gather of their elements and the update of those elements
 read the elements that it moved itself, but for the contacts between two tasks' patches.
 
 Why: a line that one core has read must be taken back from it before the other core can write
-it again, and on the test machine that took tens of ns a line. With the rows shared out by
-block count, and the elements by index, 2,100 rows' force lines went to the other thread's
-gather every step at N = 1e4, and the rows took 0.69 ms after the gather against 0.61 without
-it; in the domains' order, 0.60 against 0.59 (``benchmarks/RESULTS.md``, "Two threads").
+it again, and on the test machine that took tens of ns a line at times. With the rows shared
+out by block count and the elements by index, about 2,100 rows a step at N = 1e4 wrote force
+lines that the other thread's gather read, and the threaded rows took 0.69 ms after the gather
+against 0.61 ms without it; in domain tasks, 0.62 against 0.62. Whole threaded steps between
+rebuilds took 0.85 against 0.99 ms in a spell when the machine was slow at such traffic, and
+0.81 against 0.81 when it was not (issue 6's notes).
 
 The layout is the same for any number of threads: blocks, and so the block tallies, the rows'
 order and the per-domain energy sums, do not depend on the split, and neither do the results.

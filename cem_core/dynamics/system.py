@@ -210,10 +210,11 @@ class Simulation:
     # -- stepping ----------------------------------------------------------------------
     def _tasks(self) -> tuple[np.ndarray, np.ndarray]:
         """(blk_bounds, el_bounds) of the pair table in use: its domains cut into a task per
-        thread, or one task without ``parallel`` (:func:`~cem_core.dynamics.domains.domain_tasks`);
-        made again for a new table or a new thread count."""
+        thread, each with its scratch row of ``work``, or one task without ``parallel``
+        (:func:`~cem_core.dynamics.domains.domain_tasks`); made again for a new table or a
+        new thread count."""
         p = self.pairs
-        n_tasks = numba.get_num_threads() if self.parallel else 1
+        n_tasks = min(numba.get_num_threads(), len(self.work)) if self.parallel else 1
         if self._task_table is not p or len(self._task_bounds[0]) != n_tasks + 1:
             self._task_table = p
             self._task_bounds = domain_tasks(

@@ -214,6 +214,57 @@ def element_rows(pi, pj, n):
 
 
 @kernel
+def _merge_domain(old, runs, keys_new, q, q_end, n_b, room, base):
+    """One domain of :func:`merged_rows`: its old rows, runs = (p1, end1, p2, end2) the two
+    runs [p1, end1) and [p2, end2) of old = (a_old, b_old, hist_old), and its new keys
+    [q, q_end), merged into room = (a, b, rows) from ``base``: the active old rows first, then
+    the others. Returns (rows written, active rows)."""
+    a_old, b_old, hist_old = old
+    a, b, rows = room
+    p1, end1, p2, end2 = runs
+    first_group = 0  # every active old row is kept: they are the first group
+    for p in range(p1, end2):
+        if int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
+            first_group += 1
+    lo = base  # where the next row of each group goes
+    hi = base + first_group
+    while p1 < end1 or p2 < end2 or q < q_end:
+        # the old row with the smaller key of the two runs' next rows, if any
+        key_1 = a_old[p1] * n_b + b_old[p1] if p1 < end1 else 0
+        key_2 = a_old[p2] * n_b + b_old[p2] if p2 < end2 else 0
+        first = p1 < end1 and (p2 >= end2 or key_1 < key_2)
+        has_p = first or p2 < end2
+        p = p1 if first else p2
+        key_p = key_1 if first else key_2
+        if q < q_end and not (has_p and key_p <= keys_new[q]):  # a new candidate
+            a[hi] = keys_new[q] // n_b
+            b[hi] = keys_new[q] % n_b
+            rows[hi] = -1
+            hi += 1
+            q += 1
+            continue
+        # old row p: kept when it is active (first group) or a candidate again (second)
+        again = q < q_end and key_p == keys_new[q]
+        active = (int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE) != 0
+        if active or again:
+            at = lo if active else hi
+            a[at] = a_old[p]
+            b[at] = b_old[p]
+            rows[at] = p
+            if active:
+                lo += 1
+            else:
+                hi += 1
+        if again:
+            q += 1
+        if first:
+            p1 += 1
+        else:
+            p2 += 1
+    return hi - base, first_group
+
+
+@parallel_kernel
 def merged_rows(a_old, b_old, hist_old, dom_start, dom_split, keys_new, n_b):
     """(a, b, rows, dom_start, dom_split) of a rebuilt table: the union of the keys
     ``keys_new`` (ascending) and the old rows that are active, each key as a = key // n_b and
@@ -224,73 +275,57 @@ def merged_rows(a_old, b_old, hist_old, dom_start, dom_split, keys_new, n_b):
     [dom_start[d], dom_split[d]).
 
     The old rows (a_old, b_old, hist_old) are laid out the same way (dom_start, dom_split of
-    the old table): in each domain two runs, each ascending by key. One merge pass a domain
-    writes each row into its group; a key that the old table has takes its a and b from
-    there. a and b are copied out of the merge's room (old rows + new keys), so that the table
-    they key holds only its own rows."""
+    the old table): in each domain two runs, each ascending by key. The domains merge on
+    threads, each in one pass into its room (its old rows and new keys, where they would sit
+    side by side); a, b and rows are then copied out of the rooms, so that the table they key
+    holds only its own rows."""
     na = a_old.shape[0]
     nb = keys_new.shape[0]
     n_old = dom_split.shape[0]
     n_dom = max(n_old, keys_new[nb - 1] // n_b // DOMAIN + 1) if nb > 0 else n_old
-    a = np.empty(na + nb, np.int64)
-    b = np.empty(na + nb, np.int64)
-    rows = np.empty(na + nb, np.int64)
+    q_lo = np.empty(n_dom + 1, np.int64)  # domain d's new keys: [q_lo[d], q_lo[d + 1])
+    q = 0
+    for d in range(n_dom):
+        q_lo[d] = q
+        key_end = (d + 1) * DOMAIN * n_b
+        while q < nb and keys_new[q] < key_end:
+            q += 1
+    q_lo[n_dom] = nb
+    old_lo = np.full(n_dom + 1, na, np.int64)  # domain d's old rows start there
+    old_lo[:n_old] = dom_start[:n_old]
+    room = (np.empty(na + nb, np.int64), np.empty(na + nb, np.int64), np.empty(na + nb, np.int64))
+    count = np.empty(n_dom, np.int64)
+    first = np.empty(n_dom, np.int64)
+    for d in prange(n_dom):
+        mid = dom_split[d] if d < n_old else na
+        runs = (old_lo[d], mid, mid, old_lo[d + 1])
+        count[d], first[d] = _merge_domain(
+            (a_old, b_old, hist_old),
+            runs,
+            keys_new,
+            q_lo[d],
+            q_lo[d + 1],
+            n_b,
+            room,
+            old_lo[d] + q_lo[d],
+        )
     new_start = np.empty(n_dom + 1, np.int64)
     new_split = np.empty(n_dom, np.int64)
-    out = 0  # where the domain's rows begin
-    q = 0  # the next new key
+    new_start[0] = 0
     for d in range(n_dom):
-        p1 = dom_start[d] if d < n_old else na  # the next old row of each run
-        end1 = dom_split[d] if d < n_old else na
-        p2 = end1
-        end2 = dom_start[d + 1] if d < n_old else na
-        q_end = q  # the new keys of domain d are [q, q_end)
-        while q_end < nb and keys_new[q_end] // n_b // DOMAIN == d:
-            q_end += 1
-        first_group = 0  # every active old row is kept: they are the first group
-        for p in range(p1, end2):
-            if int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE:
-                first_group += 1
-        lo = out  # where the next row of each group goes
-        hi = out + first_group
-        new_start[d] = out
-        new_split[d] = hi
-        while p1 < end1 or p2 < end2 or q < q_end:
-            # the old row with the smaller key of the two runs' next rows, if any
-            key_1 = a_old[p1] * n_b + b_old[p1] if p1 < end1 else 0
-            key_2 = a_old[p2] * n_b + b_old[p2] if p2 < end2 else 0
-            first = p1 < end1 and (p2 >= end2 or key_1 < key_2)
-            has_p = first or p2 < end2
-            p = p1 if first else p2
-            key_p = key_1 if first else key_2
-            if q < q_end and not (has_p and key_p <= keys_new[q]):  # a new candidate
-                a[hi] = keys_new[q] // n_b
-                b[hi] = keys_new[q] % n_b
-                rows[hi] = -1
-                hi += 1
-                q += 1
-                continue
-            # old row p: kept when it is active (first group) or a candidate again (second)
-            again = q < q_end and key_p == keys_new[q]
-            active = (int(hist_old[p, H_FLAGS]) & FLAG_ACTIVE) != 0
-            if active or again:
-                at = lo if active else hi
-                a[at] = a_old[p]
-                b[at] = b_old[p]
-                rows[at] = p
-                if active:
-                    lo += 1
-                else:
-                    hi += 1
-            if again:
-                q += 1
-            if first:
-                p1 += 1
-            else:
-                p2 += 1
-        out = hi
-    new_start[n_dom] = out
-    return a[:out].copy(), b[:out].copy(), rows[:out], new_start, new_split
+        new_split[d] = new_start[d] + first[d]
+        new_start[d + 1] = new_start[d] + count[d]
+    out = new_start[n_dom]
+    a = np.empty(out, np.int64)
+    b = np.empty(out, np.int64)
+    rows = np.empty(out, np.int64)
+    for d in prange(n_dom):
+        src = old_lo[d] + q_lo[d]
+        for k in range(count[d]):
+            a[new_start[d] + k] = room[0][src + k]
+            b[new_start[d] + k] = room[1][src + k]
+            rows[new_start[d] + k] = room[2][src + k]
+    return a, b, rows, new_start, new_split
 
 
 @inline_kernel

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS
-from cem_core.dynamics.contacts import ROW_BLOCK
+from cem_core.dynamics.contacts import ROW_BLOCK, ROW_WORK
 from cem_core.dynamics.domains import (
     DOMAIN,
     ELEMENT_COST,
@@ -16,6 +16,7 @@ from cem_core.dynamics.domains import (
     n_domains,
 )
 from cem_core.dynamics.system import Simulation
+from cem_core.dynamics.tables import rows_array
 
 
 def _packing(side: int, seed: int, parallel: bool = False) -> Simulation:
@@ -121,6 +122,7 @@ def test_the_results_do_not_depend_on_the_tasks() -> None:
     for n_tasks in (0, 2, 3, 7):
         sim = _packing(40, 3, parallel=n_tasks > 0)
         if n_tasks:
+            sim.work = rows_array(n_tasks, ROW_WORK, zero=False)  # a scratch row per task
             sim._tasks = lambda s=sim, k=n_tasks: domain_tasks(  # type: ignore[method-assign]
                 s.pairs.dom_start, s.pairs.dom_split, s.pairs.blocks[1], len(s.x), k
             )
