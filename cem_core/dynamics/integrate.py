@@ -168,7 +168,7 @@ def _kick_drift_chunk(lo, hi, state, fixed, g, dt, cons, F, T, e_el, half_skin_s
 
 
 @inline_kernel
-def _chunk_energies(c, e_el, e_part):
+def _domain_energies(c, e_el, e_part):
     """The energies of domain c's elements summed in element order into e_part[c, :4]
     (kinetic, rotational, -gravitational, constraint work [erg]): four sums in one pass, so
     that their chains of adds overlap."""
@@ -193,13 +193,13 @@ def _chunk_energies(c, e_el, e_part):
 def kick_drift_serial(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_sq):
     """Steps 4-6 for every element; state = (x, v, alpha, omega, x_ref), fixed = (m,
     inertia), cons = (mask, velocity), e_el (N, 4) the energies (:func:`_kick_drift_flat`),
-    e_part (domains, 8) their sums per domain of DOMAIN elements (:func:`_chunk_energies`,
+    e_part (domains, 8) their sums per domain of DOMAIN elements (:func:`_domain_energies`,
     the sums that :func:`kick_drift_parallel` makes). Returns (elements moved beyond
     skin/2, elements not finite)."""
     n = state[2].shape[0]
     counts = _kick_drift_chunk(0, n, state, fixed, g, dt, cons, F, T, e_el, half_skin_sq)
     for c in range(n_domains(n)):
-        _chunk_energies(c, e_el, e_part)
+        _domain_energies(c, e_el, e_part)
     return counts
 
 
@@ -225,7 +225,7 @@ def _kick_drift_tasks(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_s
             moved_c, bad_c = _kick_drift_chunk(
                 lo, min(n, lo + DOMAIN), state, fixed, g, dt, cons, F, T, e_el, half_skin_sq
             )
-            _chunk_energies(c, e_el, e_part)
+            _domain_energies(c, e_el, e_part)
             moved_t += moved_c
             bad_t += bad_c
         moved += moved_t
