@@ -60,7 +60,6 @@ numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this mod
 __all__ = [
     "CACHE_DIR",
     "borrow",
-    "get_thread_id",
     "inline_kernel",
     "kernel",
     "parallel_kernel",
@@ -71,7 +70,6 @@ __all__ = [
 ]
 
 prange = numba.prange
-get_thread_id = numba.get_thread_id
 
 _OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
 
