@@ -418,8 +418,8 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     """Pair rows of block b (rows [blk_start[b], blk_start[b + 1]), at most ROW_BLOCK) with one
     scratch row ``work``, and the block's tallies: parts = (sums (B, 5), status bits (B,),
     event counts (B,), event rows (B, ROW_BLOCK)): the rows of block b that break or start
-    to slip this step are
-    parts[3][b, :parts[2][b]], in row order, so that the event log reads those rows alone.
+    to slip this step are parts[3][b, :parts[2][b]], in row order, so that the event log
+    reads those rows alone.
     The block lists them after its rows, while they are in this thread's cache (a check in
     the row loop instead made the serial rows 3-5 % slower).
 

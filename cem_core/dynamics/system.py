@@ -155,8 +155,6 @@ class Simulation:
         self._ev = np.zeros((0, N_EV))
         self._n_ev = np.zeros(1, np.int64)
         self.rebuilds = 0
-        self._task_table: ContactTable | None = None  # the table that _task_bounds cut
-        self._task_bounds = (np.zeros(1, np.int64), np.zeros(1, np.int64))
         self.rebuild()
 
     # -- bookkeeping -------------------------------------------------------------------
@@ -211,16 +209,11 @@ class Simulation:
     def _tasks(self) -> tuple[np.ndarray, np.ndarray]:
         """(blk_bounds, el_bounds) of the pair table in use: its domains cut into a task per
         thread, each with its scratch row of ``work``, or one task without ``parallel``
-        (:func:`~cem_core.dynamics.domains.domain_tasks`); made again for a new table or a
-        new thread count."""
+        (:func:`~cem_core.dynamics.domains.domain_tasks`). Cut at every chunk of steps: a
+        pass over the domains (40 at N = 1e4), for the table and thread count of the time."""
         p = self.pairs
         n_tasks = min(numba.get_num_threads(), len(self.work)) if self.parallel else 1
-        if self._task_table is not p or len(self._task_bounds[0]) != n_tasks + 1:
-            self._task_table = p
-            self._task_bounds = domain_tasks(
-                p.dom_start, p.dom_split, p.blocks[1], len(self.x), n_tasks
-            )
-        return self._task_bounds
+        return domain_tasks(p.dom_start, p.dom_split, p.blocks[1], len(self.x), n_tasks)
 
     def advance(self, n_steps: int) -> int:
         """Run n_steps; return the failure status bits (0 = all steps done and sound)."""

@@ -36,7 +36,7 @@ from cem_core.contact.layout import (
     S_III,
     S_NC0,
 )
-from cem_core.dynamics.domains import DOMAIN, domain_blocks, domain_starts
+from cem_core.dynamics.domains import DOMAIN, domain_blocks, domain_starts, n_domains
 from cem_core.dynamics.neighbours import build_pairs, pair_keys
 from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange
 
@@ -116,7 +116,7 @@ class ContactTable:
         """A table of zero rows for ``keys`` (ascending), in that order."""
         k = len(keys)
         a = keys // max(n_b, 1)
-        dom_start, dom_split = domain_starts(a, int(a[-1]) // DOMAIN + 1 if k else 0)
+        dom_start, dom_split = domain_starts(a, n_domains(int(a[-1]) + 1) if k else 0)
         return cls(
             a=a,
             b=keys % max(n_b, 1),
@@ -282,7 +282,7 @@ def merged_rows(a_old, b_old, hist_old, dom_start, dom_split, keys_new, n_b):
     na = a_old.shape[0]
     nb = keys_new.shape[0]
     n_old = dom_split.shape[0]
-    n_dom = max(n_old, keys_new[nb - 1] // n_b // DOMAIN + 1) if nb > 0 else n_old
+    n_dom = max(n_old, n_domains(keys_new[nb - 1] // n_b + 1)) if nb > 0 else n_old
     q_lo = np.empty(n_dom + 1, np.int64)  # domain d's new keys: [q_lo[d], q_lo[d + 1])
     q = 0
     for d in range(n_dom):
