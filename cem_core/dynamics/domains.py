@@ -47,6 +47,18 @@ def n_domains(n):
     return (n + DOMAIN - 1) // DOMAIN
 
 
+@inline_kernel
+def task_domains(el_bounds, t):
+    """(first, end): the domains [first, end) of task t, whose elements are [el_bounds[t],
+    el_bounds[t + 1]) (:func:`domain_tasks`); none for a task without elements, which may
+    start inside the last domain (el_bounds[t] = n)."""
+    lo = el_bounds[t]
+    hi = el_bounds[t + 1]
+    if hi <= lo:
+        return 0, 0
+    return lo // DOMAIN, n_domains(hi)
+
+
 @kernel
 def domain_starts(a, n_dom):
     """(dom_start (n_dom + 1,), dom_split (n_dom,)) of rows whose elements ``a`` ascend, none

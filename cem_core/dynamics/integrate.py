@@ -32,7 +32,7 @@ from cem_core.dynamics.contacts import (
     wall_rows_parallel,
     wall_rows_serial,
 )
-from cem_core.dynamics.domains import DOMAIN, n_domains
+from cem_core.dynamics.domains import DOMAIN, n_domains, task_domains
 from cem_core.dynamics.scatter import (
     gather_pairs_parallel,
     scatter_walls,
@@ -220,7 +220,8 @@ def _kick_drift_tasks(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_s
     for t in prange(el_bounds.shape[0] - 1):
         moved_t = 0
         bad_t = 0
-        for c in range(el_bounds[t] // DOMAIN, n_domains(el_bounds[t + 1])):
+        first, end = task_domains(el_bounds, t)
+        for c in range(first, end):
             lo = c * DOMAIN
             moved_c, bad_c = _kick_drift_chunk(
                 lo, min(n, lo + DOMAIN), state, fixed, g, dt, cons, F, T, e_el, half_skin_sq

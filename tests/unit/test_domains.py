@@ -14,6 +14,7 @@ from cem_core.dynamics.domains import (
     domain_blocks,
     domain_tasks,
     n_domains,
+    task_domains,
 )
 from cem_core.dynamics.system import Simulation
 from cem_core.dynamics.tables import rows_array
@@ -98,6 +99,19 @@ def test_tasks_are_runs_of_whole_domains_of_about_equal_cost(n_tasks: int) -> No
         end = n_domains(el_bounds[t + 1])
         task_cost = sum(cost[cut:end])
         assert abs(task_cost - sum(cost) / n_tasks) <= max(cost)  # within a domain of its share
+
+
+def test_a_task_past_a_heavy_last_domain_is_empty() -> None:
+    """Three tasks over three domains whose last holds nearly all the rows: the cut after the
+    second task falls at n, inside the last domain, and the third task has no domain at all
+    (it used to run the last domain a second time)."""
+    n = 2 * DOMAIN + 100
+    dom_start = np.array([0, 1, 2, 1000], np.int64)
+    _, dom_blk = domain_blocks(dom_start)
+    blk_bounds, el_bounds = domain_tasks(dom_start, dom_start[1:].copy(), dom_blk, n, 3)
+    assert el_bounds.tolist() == [0, 2 * DOMAIN, n, n]
+    assert blk_bounds[2] == blk_bounds[3] == dom_blk[-1]
+    assert [task_domains(el_bounds, t) for t in range(3)] == [(0, 2), (2, 3), (0, 0)]
 
 
 def test_each_task_runs_the_rows_of_its_own_elements() -> None:

@@ -249,7 +249,7 @@ def test_force_gather_equals_the_row_order_scatter_on_one_or_two_threads(seed: i
     try:
         for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
             numba.set_num_threads(threads)
-            for cuts in ([0, n], [0, 137, n], [0, 0, 256, n]):  # tasks, one of them empty
+            for cuts in ([0, n], [0, 137, n], [0, 0, 256, n], [0, 256, n, n]):  # empty tasks
                 F, T = np.full((n, 2), np.nan), np.full(n, np.nan)
                 gather_pairs_parallel(start, entries, fc, F, T, np.array(cuts, np.int64))
                 assert np.array_equal(F, F_ref) and np.array_equal(T, T_ref)
@@ -287,7 +287,8 @@ def test_kick_drift_serial_and_parallel_agree_bit_for_bit() -> None:
 
     a, ca = step(None)
     assert ca[0] > 0
-    for cuts in ([0, n], [0, DOMAIN, n], [0, 2 * DOMAIN, 2 * DOMAIN, n]):
+    # a task may be empty, the last one starting inside the last domain too
+    for cuts in ([0, n], [0, DOMAIN, n], [0, 2 * DOMAIN, 2 * DOMAIN, n], [0, DOMAIN, n, n]):
         b, cb = step(cuts)
         assert ca == cb
         for p, q in zip(a, b, strict=True):
