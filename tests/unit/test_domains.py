@@ -16,13 +16,14 @@ from cem_core.dynamics.domains import (
     n_domains,
     task_domains,
 )
-from cem_core.dynamics.system import Simulation
+from cem_core.dynamics.system import Loads, Simulation, Walls
 from cem_core.dynamics.tables import rows_array
 
 
-def _packing(side: int, seed: int, parallel: bool = False) -> Simulation:
+def _packing(side: int, seed: int, parallel: bool = False, walls: bool = False) -> Simulation:
     """A shaken square lattice of side**2 discs in Z-order, pressed together: contacts and
-    idle rows in every domain."""
+    idle rows in every domain. With ``walls``, under gravity, on a base between two side
+    walls, the right one moving in, and with loads on a few discs."""
     from cem_core.ordering import spatial_order
 
     rng = np.random.default_rng(seed)
@@ -31,16 +32,39 @@ def _packing(side: int, seed: int, parallel: bool = False) -> Simulation:
     r = np.full(side**2, 0.1)
     x = x[spatial_order(x, r)]
     n = len(x)
+    prm = np.array([1e7, 0.25e7, 0.5, 0.5, 0.3, 0.0])
+    scene: dict = {"pw": np.zeros((1, 0, 6))}
+    if walls:
+        right = 0.199 * (side - 1) + 0.098  # pressing into the last column
+        scene = {
+            "walls": Walls(
+                ["base", "left", "right"],
+                np.array([[0.0, -0.098], [-0.098, 0.0], [right, 0.0]]),
+                np.array([[0.0, 1.0], [1.0, 0.0], [-1.0, 0.0]]),
+                np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 1.0]]),
+                np.full(3, np.inf),
+                np.array([[0.0, 0.0], [0.0, 0.0], [-20.0, 0.0]]),
+                np.ones(3, np.int64),
+            ),
+            "pw": np.tile(prm, (1, 3, 1)),
+            "gravity": (0.0, -980.0),
+            "loads": Loads(
+                np.array([n - 1, 5, n // 2, 5]),
+                rng.normal(0.0, 1e4, (4, 3)),
+                np.array([0.0, 0.0, 1e-4, 0.0]),
+                np.array([0.0, 1e-4, 0.0, 0.0]),
+            ),
+        }
     return Simulation(
         x=x,
         radius=r,
         density=np.full(n, 2.5),
         species=np.zeros(n, np.int64),
-        pp=np.array([1e7, 0.25e7, 0.5, 0.5, 0.3, 0.0]).reshape(1, 1, 6),
-        pw=np.zeros((1, 0, 6)),
+        pp=prm.reshape(1, 1, 6),
         dt=2e-6,
         v=rng.normal(0.0, 30.0, (n, 2)),
         parallel=parallel,
+        **scene,
     )
 
 
@@ -131,18 +155,21 @@ def test_each_task_runs_the_rows_of_its_own_elements() -> None:
 
 
 def test_the_results_do_not_depend_on_the_tasks() -> None:
-    """One task (serial), and the threaded step cut into 2, 3 and 7 tasks: the same bits."""
+    """One task (serial), and the threaded step cut into 2, 3 and 7 tasks: the same bits, the
+    walls' loads included, in a scene with walls, one of them moving, gravity and loads."""
     runs = []
     for n_tasks in (0, 2, 3, 7):
-        sim = _packing(40, 3, parallel=n_tasks > 0)
+        sim = _packing(40, 3, parallel=n_tasks > 0, walls=True)
         if n_tasks:
             sim.work = rows_array(n_tasks, ROW_WORK, zero=False)  # a scratch row per task
             sim._tasks = lambda s=sim, k=n_tasks: domain_tasks(  # type: ignore[method-assign]
                 s.pairs.dom_start, s.pairs.dom_split, s.pairs.blocks[1], len(s.x), k
             )
         assert sim.advance(120) == 0
-        runs.append((sim.x.copy(), sim.v.copy(), sim.omega.copy(), sim.energy.copy()))
-        assert sim.rebuilds > 1
+        runs.append(
+            (sim.x.copy(), sim.v.copy(), sim.omega.copy(), sim.energy.copy(), sim.walls.load.copy())
+        )
+        assert sim.rebuilds > 1 and np.all(sim.walls.load > 0.0)
     for other in runs[1:]:
         for p, q in zip(runs[0], other, strict=True):
             assert np.array_equal(p, q)
