@@ -94,6 +94,17 @@ class Deposition(Strict):
     seed: int = 0
 
 
+class Scatter(Strict):
+    """A loose random packing in a box: discs placed at random without overlap, largest
+    first (random sequential addition), to be compacted by ``preparation``."""
+
+    generator: Literal["random"]
+    box: tuple[Finite, Finite, Finite, Finite] = Field(description="x0, y0, x1, y1 [cm]")
+    sizes: list[SizeClass] = Field(min_length=1)
+    count: int = Field(gt=0, le=200_000)
+    seed: int = 0
+
+
 class Slope(Strict):
     """A loose packing in a trapezoid: base [x0, x1] at y0, crest at height h, face angle."""
 
@@ -118,11 +129,11 @@ class Chain(Strict):
     material: str = "default"
 
 
-Generator = Annotated[Deposition | Slope | Chain, Field(discriminator="generator")]
+Generator = Annotated[Deposition | Scatter | Slope | Chain, Field(discriminator="generator")]
 
 
 def _elements_kind(v: Any) -> str:
-    return "generator" if isinstance(v, dict | Deposition | Slope | Chain) else "list"
+    return "generator" if isinstance(v, dict | Deposition | Scatter | Slope | Chain) else "list"
 
 
 Elements = Annotated[
@@ -186,6 +197,16 @@ class Stop(Strict):
         0.0, description="load_drop applies once the P-H wall has travelled this far [cm]"
     )
     kinetic_below: Positive | None = Field(None, description="stop when E_kin < this [erg]")
+    kinetic_ratio: Annotated[float, Field(gt=0, lt=1)] | None = Field(
+        None,
+        description="stop when the kinetic energy (translation and rotation) falls below "
+        "this fraction of the elastic energy held by the contacts [-] (at rest)",
+    )
+    area_fraction: Annotated[float, Field(gt=0, lt=1)] | None = Field(
+        None,
+        description="stop when the elements' area fills this fraction of the box of "
+        "preparation.box [-] (needs a preparation)",
+    )
 
 
 class Stage(Strict):
@@ -196,8 +217,57 @@ class Stage(Strict):
     cohesion: bool = Field(True, description="false = c is 0 during this stage")
     contacts: Contacts | None = Field(None, description="constants during this stage only")
     freeze_bonds: bool = Field(False, description="record C0 at the start (Type 3)")
+    bond: bool = Field(
+        False,
+        description="the bonding instant: at the start every contact record starts afresh "
+        "from the present geometry (region = today's compressive width, no stored shear), "
+        "so bonds form at the overlaps of now",
+    )
     lock_rotation: bool = Field(False, description="hold every element's rotation fixed")
     stop: Stop | None = None
+
+    @model_validator(mode="after")
+    def _one_instant(self) -> Stage:
+        if self.bond and self.freeze_bonds:
+            raise ValueError(
+                "bond: a stage cannot both restart the records and freeze them (C0 would be "
+                "empty); bond in one stage, freeze_bonds in a later one"
+            )
+        return self
+
+
+class Compaction(Strict):
+    """Isotropic compaction before the stages: cohesion and friction off, no gravity; the
+    box's left, right and top walls move in until the elements fill ``area_fraction`` of it,
+    then stand still until the packing is at rest (docs/MODEL.md, specimen preparation), and
+    the bonds form there."""
+
+    method: Literal["isotropic-compaction"] = "isotropic-compaction"
+    box: tuple[str, str, str, str] = Field(
+        ("left", "right", "base", "top"),
+        description="names of the walls (left, right, base, top) of an axis-aligned box "
+        "around the elements; the base stays put",
+    )
+    area_fraction: Annotated[float, Field(gt=0.5, le=0.9)] = Field(
+        0.84, description="target fraction of the box filled by the elements [-]"
+    )
+    strain_rate: Positive = Field(
+        1.0, description="rate at which the box's width and height shrink [1/s]"
+    )
+    rest: Annotated[float, Field(gt=0, lt=1)] = Field(
+        1e-4, description="at rest when kinetic < rest x elastic energy [-]"
+    )
+    settle: bool = Field(
+        True,
+        description="come to rest under the case's gravity (walls still, no cohesion or "
+        "friction), so the bonds form at the overlaps of the self-weight; false = at rest "
+        "without gravity",
+    )
+    duration: Positive = Field(
+        1.0,
+        description="the most time compaction and rest may take [s]; not at rest by "
+        "then = the run fails",
+    )
 
 
 class PHProbe(Strict):
@@ -251,6 +321,9 @@ class Case(Strict):
     contacts: Contacts
     loads: list[Load] = Field(default_factory=list)
     constraints: list[Constraint] = Field(default_factory=list)
+    preparation: Compaction | None = Field(
+        None, description="compact the elements into a dense packing before the stages"
+    )
     stages: list[Stage] = Field(default_factory=list)
     stop: Stop | None = None
     ph: PHProbe | None = None
@@ -275,23 +348,64 @@ class Case(Strict):
 
     @model_validator(mode="after")
     def _references(self) -> Case:
+        """Names that must exist and stop rules that must be able to fire. Each message
+        starts with the field's path (``stages[2].walls.top: ...``), which the loader
+        reports as the field."""
         for k, mp in enumerate(self.contacts.pairs):
             for m in mp.materials:
                 if m not in self.materials:
-                    raise ValueError(f"contacts.pairs[{k}] names unknown material {m!r}")
+                    raise ValueError(f"contacts.pairs[{k}].materials: unknown material {m!r}")
         names = [w.name for w in self.walls]
         if len(set(names)) != len(names):
-            raise ValueError("wall names must be unique")
+            raise ValueError("walls: wall names must be unique")
         known = set(names)
-        for st in self.stages:
+        for k, st in enumerate(self.stages):
             for w in st.walls:
                 if w not in known:
-                    raise ValueError(f"stage {st.name!r} changes unknown wall {w!r}")
-        if self.ph is not None and not {self.ph.wall, self.ph.base} <= known:
-            raise ValueError("ph probe names a wall that does not exist")
+                    raise ValueError(f"stages[{k}].walls.{w}: no wall is named {w!r}")
+        if self.ph is not None:
+            for part in ("wall", "base"):
+                if getattr(self.ph, part) not in known:
+                    raise ValueError(f"ph.{part}: no wall is named {getattr(self.ph, part)!r}")
         for w in self.contacts.walls:
             if w not in known:
-                raise ValueError(f"contacts.walls names unknown wall {w!r}")
+                raise ValueError(f"contacts.walls.{w}: no wall is named {w!r}")
         if self.walls and self.contacts.element_wall is None and set(self.contacts.walls) != known:
-            raise ValueError("walls are present: give contacts.element_wall")
+            raise ValueError("contacts.element_wall: walls are present: give its constants")
+        if self.preparation is not None:
+            box = self.preparation.box
+            if len(set(box)) != 4 or not set(box) <= known:
+                raise ValueError(
+                    f"preparation.box: needs four distinct walls of {sorted(known)}, got {box}"
+                )
+        for k, st in enumerate(self.stages):
+            self._check_stop(st.stop, f"stages[{k}].stop", [st])
+        self._check_stop(self.stop, "stop", self.stages)
         return self
+
+    def _check_stop(self, stop: Stop | None, where: str, stages: list[Stage]) -> None:
+        """A stop rule that can never fire is an error before the run."""
+        if stop is None:
+            return
+        if stop.wall_travel is not None:
+            name = stop.wall_travel[0]
+            wall = next((w for w in self.walls if w.name == name), None)
+            if wall is None:
+                raise ValueError(f"{where}.wall_travel: no wall is named {name!r}")
+            moves = any(v != 0.0 for v in wall.velocity) or any(
+                ch.velocity is not None and any(v != 0.0 for v in ch.velocity)
+                for st in stages
+                for n, ch in st.walls.items()
+                if n == name
+            )
+            if not moves:
+                raise ValueError(
+                    f"{where}.wall_travel: wall {name!r} never moves there (give it a "
+                    "velocity), so the rule can never fire"
+                )
+        if stop.load_drop is not None and self.ph is None:
+            raise ValueError(
+                f"{where}.load_drop: needs a ph probe (the load P), so it can never fire"
+            )
+        if stop.area_fraction is not None and self.preparation is None:
+            raise ValueError(f"{where}.area_fraction: needs a preparation box")

@@ -11,7 +11,8 @@ bits into the exceptions below, each carrying the cause, the numbers and a remed
         ├── EnergyBlowUp        kinetic energy grew beyond any physical source
         ├── HistoryOverflow     region III needed more intervals than stored
         ├── OverlapTooLarge     an overlap beyond half a radius (the law assumes small ones)
-        └── RotationTooLarge    |θ| in a contact approached π/2 (CEM_MODEL.md A28)
+        ├── RotationTooLarge    |θ| in a contact approached π/2 (CEM_MODEL.md A28)
+        └── PreparationIncomplete  the specimen did not come to rest in its time
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ __all__ = [
     "NonFiniteState",
     "NumericalError",
     "OverlapTooLarge",
+    "PreparationIncomplete",
     "RotationTooLarge",
     "RunCancelled",
     "UnstableTimeStep",
@@ -86,6 +88,10 @@ class OverlapTooLarge(NumericalError):
 
 class RotationTooLarge(NumericalError):
     cause = "rotation_too_large"
+
+
+class PreparationIncomplete(NumericalError):
+    cause = "preparation_incomplete"
 
 
 class RunCancelled(CemError):

@@ -75,59 +75,62 @@ def bar_sudden() -> dict[str, Any]:
     return {**_bar(0.0), "name": "bar-sudden"}
 
 
-def uniaxial(kind: int, width: float = 2.4, count: int = 160) -> dict[str, Any]:
+def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) -> dict[str, Any]:
     """Sec. 3.2 / Fig. 8-9: a bonded self-standing specimen of Type ``kind`` (1, 2 or 3)
-    compressed at 1 cm/s; ``width`` [cm] and ``count`` size the specimen.
+    of ``count`` discs, ``aspect`` times as tall as wide, compressed at 1 cm/s to failure.
 
-    Preparation is not in the paper (A24). Here: deposit with the Table 1 constants
-    throughout (changing mu or c mid-run releases the slip stored in u_s, A6) between side
-    walls with rotations locked (so that falling discs do not roll through contact
-    rotations beyond the formulas' range, A28); settle with rotations free ("bond"); remove
-    the side walls (self-standing); then, at the Type 3
-    bonding instant, place the platen on top and move it down at 1 cm/s until P falls below
-    30% of its peak (after 0.05 cm of travel) or the platen has travelled 0.2 cm. Wall
-    constants: Table 2's wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
+    Preparation is not in the paper (A24; docs/MODEL.md, "Specimen preparation"): discs
+    placed at random in a loose box (area fraction 0.42) are compacted isotropically without
+    cohesion, friction or gravity to an area fraction of 0.84 and left to come to rest; the
+    bonds form there (the bonding instant). Then, with gravity, the specimen settles in its
+    box ("bond"), stands alone once the side walls and the lid are removed
+    ("self-standing"), and at the Type 3 instant the platen is placed on top and moved down
+    at 1 cm/s until P has fallen to half its peak ("compress"). Wall constants: Table 2's
+    wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
     """
     cohesion = 0.5e5 if kind == 2 else 1.0e5
     policy = "frozen-initial" if kind == 3 else "history"
-    name = f"uniaxial-type{kind}"
-    height = 1.6 * count * 0.23**2 / width
+    area = count * sum(math.pi * (0.5 * d) ** 2 for d in (0.30, 0.16)) / 2.0
+    width = math.sqrt(area / 0.84 / aspect)
+    loose = math.sqrt(0.84 / 0.42)
+    w0, h0 = loose * width, loose * aspect * width
+    removed = {"left": {"active": False}, "right": {"active": False}}
     return {
-        "name": name,
+        "name": f"uniaxial-type{kind}",
         "dt": 2.5e-5,
-        "duration": 1.0,
+        "duration": 2.0,
         "gravity": list(GRAVITY),
         "region_policy": policy,
         "elements": {
-            "generator": "deposition",
-            "box": [0.0, 0.0, width, 3.0 * height],
+            "generator": "random",
+            "box": [0.0, 0.0, w0, h0],
             "count": count,
-            "seed": 7,
+            "seed": seed,
             "sizes": [{"diameter": 0.30, "fraction": 0.5}, {"diameter": 0.16, "fraction": 0.5}],
         },
         "walls": [
-            {"name": "base", "point": [-1.0, 0.0], "normal": [0.0, 1.0]},
+            {"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
             {"name": "left", "point": [0.0, 0.0], "normal": [1.0, 0.0]},
-            {"name": "right", "point": [width, 0.0], "normal": [-1.0, 0.0]},
-            {"name": "top", "point": [0.0, 3.0 * height + 1.0], "normal": [0.0, -1.0]},
+            {"name": "right", "point": [w0, 0.0], "normal": [-1.0, 0.0]},
+            {"name": "top", "point": [0.0, h0], "normal": [0.0, -1.0]},
         ],
         "contacts": {
             "element_element": {**TABLE1, "cohesion": cohesion},
             "element_wall": {**TABLE2_EW, "cohesion": 0.0},
         },
+        "preparation": {"area_fraction": 0.84, "strain_rate": 2.0, "rest": 1e-4},
         "stages": [
-            {"name": "deposit", "duration": 0.12, "lock_rotation": True},
-            {"name": "bond", "duration": 0.05},
             {
                 "name": "self-standing",
-                "duration": 0.04,
-                "walls": {"left": {"active": False}, "right": {"active": False}},
+                "duration": 0.3,
+                "walls": {**removed, "top": {"active": False}},
+                "stop": {"kinetic_ratio": 1e-4},
             },
             {
                 "name": "compress",
                 "freeze_bonds": True,
-                "walls": {"top": {"touch": True, "velocity": [0.0, -1.0]}},
-                "stop": {"wall_travel": ["top", 0.2], "load_drop": 0.3, "load_drop_after": 0.05},
+                "walls": {**removed, "top": {"touch": True, "velocity": [0.0, -1.0]}},
+                "stop": {"wall_travel": ["top", 1.0], "load_drop": 0.5, "load_drop_after": 0.02},
             },
         ],
         "ph": {"wall": "top", "base": "base"},

@@ -1,8 +1,8 @@
-"""Seeded generators of element sets: deposition boxes, slopes and chains.
+"""Seeded generators of element sets: deposition boxes, random boxes, slopes and chains.
 
-A generator lays discs without overlap in rows from the bottom up; a stage of the case then
-settles them under gravity. The same case
-and seed always give the same elements.
+A generator lays discs without overlap: in rows from the bottom up (deposition, slope), to
+be settled by a stage, or at random (random), to be compacted by the case's preparation.
+The same case and seed always give the same elements.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cem_core.case import Case, Chain, Deposition, Element, SizeClass, Slope
+from cem_core.case import Case, Chain, Deposition, Element, Scatter, SizeClass, Slope
 from cem_core.errors import CaseError
 
 
@@ -75,6 +75,50 @@ def deposition(g: Deposition) -> list[Element]:
     return out
 
 
+def scatter(g: Scatter) -> list[Element]:
+    """``count`` discs at uniformly random places in the box, none overlapping another or
+    the box's edges: random sequential addition, largest first (a loose packing, area
+    fraction at most about 0.5, for a preparation to compact)."""
+    x0, y0, x1, y1 = g.box
+    rng = np.random.default_rng(g.seed)
+    picked = sorted(_sizes(g.sizes, g.count, rng), key=lambda s: -s.diameter)
+    radii = [0.5 * s.diameter for s in picked]
+    materials = [s.material for s in picked]
+    cell = 2.0 * radii[0]
+    grid: dict[tuple[int, int], list[int]] = {}
+    pos = np.zeros((g.count, 2))
+    for k, r in enumerate(radii):
+        if x1 - x0 < 2.0 * r or y1 - y0 < 2.0 * r:
+            break
+        for _ in range(2000):
+            p = rng.uniform((x0 + r, y0 + r), (x1 - r, y1 - r))
+            cx, cy = int((p[0] - x0) // cell), int((p[1] - y0) // cell)
+            near = [
+                q
+                for ix in (cx - 1, cx, cx + 1)
+                for iy in (cy - 1, cy, cy + 1)
+                for q in grid.get((ix, iy), ())
+            ]
+            if all(np.hypot(*(pos[q] - p)) >= radii[q] + r for q in near):
+                pos[k] = p
+                grid.setdefault((cx, cy), []).append(k)
+                break
+        else:
+            raise CaseError(
+                [
+                    {
+                        "field": "elements.count",
+                        "message": f"placed {k} of {g.count} discs at random in the box "
+                        "without overlap (2000 tries for the next): enlarge elements.box",
+                    }
+                ]
+            )
+    return [
+        Element(x=float(p[0]), y=float(p[1]), r=float(r), material=m)
+        for p, r, m in zip(pos, radii, materials, strict=True)
+    ]
+
+
 def slope(g: Slope) -> list[Element]:
     """Discs inside the trapezoid: base [x0, x1] at y0, right face rising at angle_deg."""
     cot = 1.0 / math.tan(math.radians(g.angle_deg))
@@ -107,7 +151,7 @@ def element_count(case: Case) -> int:
     g = case.elements
     if isinstance(g, list):
         return len(g)
-    if isinstance(g, Deposition):
+    if isinstance(g, Deposition | Scatter):
         return g.count
     if isinstance(g, Chain):
         return g.n
@@ -135,8 +179,9 @@ def size_classes(case: Case) -> tuple[np.ndarray, np.ndarray]:
     return radius, species
 
 
-def expand(elements: list[Element] | Deposition | Slope | Chain) -> list[Element]:
+def expand(elements: list[Element] | Deposition | Scatter | Slope | Chain) -> list[Element]:
     """The explicit element list of a case."""
     if isinstance(elements, list):
         return elements
-    return {"deposition": deposition, "slope": slope, "chain": chain}[elements.generator](elements)
+    make = {"deposition": deposition, "random": scatter, "slope": slope, "chain": chain}
+    return make[elements.generator](elements)

@@ -17,7 +17,7 @@ from cem_core.case import Case
 from cem_core.errors import CaseError
 from cem_core.units import si_to_cgs
 
-_TAGS = {"list", "generator", "deposition", "slope", "chain"}
+_TAGS = {"list", "generator", "deposition", "random", "slope", "chain"}
 
 
 def field_path(loc: tuple[Any, ...]) -> str:
@@ -99,6 +99,16 @@ def _as_dict(obj: Any) -> dict[str, Any]:
     raise CaseError([{"field": "case", "message": f"cannot read a case from {type(obj).__name__}"}])
 
 
+def _entry(e: Any) -> dict[str, str]:
+    """A pydantic error as {"field", "message"}; a model's own check names the field it
+    concerns as the start of its message (``stages[2].walls.top: ...``, :class:`Case`)."""
+    field, msg = field_path(e["loc"]), e["msg"]
+    path, sep, rest = msg.removeprefix("Value error, ").partition(": ")
+    if msg.startswith("Value error, ") and sep and " " not in path:
+        return {"field": path if field == "case" else f"{field}.{path}", "message": rest}
+    return {"field": field, "message": msg}
+
+
 def load_case(obj: Any, overrides: list[str] | None = None) -> Case:
     """A validated Case (CGS) from any accepted input; raises CaseError."""
     doc = _as_dict(obj)
@@ -110,9 +120,7 @@ def load_case(obj: Any, overrides: list[str] | None = None) -> Case:
     try:
         case = Case.model_validate(doc)
     except ValidationError as exc:
-        raise CaseError(
-            [{"field": field_path(e["loc"]), "message": e["msg"]} for e in exc.errors()]
-        ) from None
+        raise CaseError([_entry(e) for e in exc.errors()]) from None
     if case.dt != "auto" and not math.isfinite(case.dt):
         raise CaseError([{"field": "dt", "message": "must be finite"}])
     return case

@@ -4,8 +4,10 @@ The loop, in order::
 
     validate the case, build the scene, choose dt (auto = safety x critical_dt) and check it
     open the HDF5 file (status "running"), write frame 0
+    with a preparation: compact, rest, then the bonding instant (cem_core.preparation)
     for each stage:
-        apply its changes (gravity, walls, cohesion, freeze bonds = the Type 3 instant)
+        start from the case's settings and apply the stage's (gravity, walls, constants,
+        cohesion, rotation lock; bond = restart the records; freeze bonds = the Type 3 instant)
         while the stage has steps left:
             advance one chunk (output.every steps) in nopython code
             write samples: frame, walls, P-H, energy, contacts, events
@@ -31,11 +33,18 @@ from typing import Any
 import numba
 import numpy as np
 
-from cem_core import __version__, status
+from cem_core import __version__, preparation, status
 from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
 from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK, FIX_ROT
 from cem_core.dynamics.system import Simulation
-from cem_core.errors import CaseError, EnergyBlowUp, NumericalError, RunCancelled, UnstableTimeStep
+from cem_core.errors import (
+    CaseError,
+    EnergyBlowUp,
+    NumericalError,
+    PreparationIncomplete,
+    RunCancelled,
+    UnstableTimeStep,
+)
 from cem_core.generators import element_count
 from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
@@ -69,6 +78,10 @@ class RunSummary:
     peak_load: float | None
     peak_height: float | None
     out_path: str
+    peak_travel: float | None = None
+    peak_reached: bool | None = None
+    final_load_ratio: float | None = None
+    preparation: dict[str, float] | None = None
     stages: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
@@ -88,6 +101,11 @@ def impact_speed(case: Case, scene: Scene) -> float:
         for w in st.walls.values()
         if w.velocity is not None
     ]
+    if case.preparation is not None:
+        box = preparation.box_of(case, scene.walls, scene.x, scene.radius)
+        speeds += [
+            float(np.hypot(*v)) for v in preparation.wall_speeds(case, scene.walls, box).values()
+        ]
     return max(speeds)
 
 
@@ -194,17 +212,36 @@ class _Recorder:
         self.case, self.sim, self.w = case, sim, writer
         self.order, self.rank = numbering
         self.e0: float | None = None
-        self.peak = (0.0, math.nan, math.nan)  # (P, H, t)
+        self.peak = (0.0, math.nan, math.nan, math.nan)  # (P, H, t, travel)
+        self.last_load = math.nan
+        self.log_events = True  # off in the preparation, where every point slips (c = mu = 0)
         self.ph_idx = None
+        self.ph_origin: np.ndarray | None = None  # the loading wall when loading started
         if case.ph is not None:
             names = sim.walls.names
             self.ph_idx = (names.index(case.ph.wall), names.index(case.ph.base))
+
+    def loading(self, stage: Stage) -> None:
+        """P-H samples start with the first of the case's stages that moves the loading
+        wall (or with the run, if the case moves it); travel is measured from there."""
+        if self.ph_idx is None or self.ph_origin is not None:
+            return
+        top = self.ph_idx[0]
+        change = stage.walls.get(self.case.ph.wall)  # type: ignore[union-attr]
+        moved = change is not None and (change.touch or change.velocity is not None)
+        if moved or np.any(self.sim.walls.velocity[top] != 0.0):
+            self.ph_origin = self.sim.walls.a[top].copy()
 
     def ph(self) -> tuple[float, float]:
         top, base = self.ph_idx  # type: ignore[misc]
         walls = self.sim.walls
         height = float((walls.a[top] - walls.a[base]) @ walls.normal[base])
         return height, float(walls.load[top])
+
+    def travel(self) -> float:
+        """Distance [cm] the loading wall has moved since loading started."""
+        a = self.sim.walls.a[self.ph_idx[0]]  # type: ignore[index]
+        return float(np.hypot(*(a - self.ph_origin)))
 
     def balance(self) -> tuple[float, float]:
         """(balance error [erg], energy scale [erg]); the first call fixes E(0)."""
@@ -240,13 +277,19 @@ class _Recorder:
                 },
                 {"position": "cm", "force": "dyn"},
             )
-        if self.ph_idx is not None:
+        if self.ph_idx is not None and self.ph_origin is not None:
             height, load = self.ph()
+            travel = self.travel()
             w.append_observables(
-                "ph", step, t, {"height": height, "load": load}, {"height": "cm", "load": "dyn"}
+                "ph",
+                step,
+                t,
+                {"height": height, "load": load, "travel": travel},
+                {"height": "cm", "load": "dyn", "travel": "cm"},
             )
+            self.last_load = load
             if load > self.peak[0]:
-                self.peak = (load, height, t)
+                self.peak = (load, height, t, travel)
         if out.energy:
             e = sim.energy
             err, _ = self.balance()
@@ -294,7 +337,7 @@ class _Recorder:
 
     def events(self) -> None:
         ev = self.sim.take_events()
-        if self.case.output.events and len(ev):
+        if self.case.output.events and self.log_events and len(ev):
             a = self.order[ev[:, 2].astype(np.int64)]
             b = ev[:, 3].astype(np.int64)  # -1 - w for a wall
             pair = b >= 0
@@ -319,9 +362,26 @@ def _stages(case: Case) -> list[Stage]:
     return case.stages or [Stage(name="main", duration=None, stop=None)]
 
 
-def _apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation) -> None:
-    if stage.gravity is not None:
-        sim.gravity[:] = stage.gravity
+@dataclass
+class _Settings:
+    """What a stage may change, as the case sets it: every stage starts from these, so a
+    stage's changes end with it."""
+
+    gravity: np.ndarray
+    wall_velocity: np.ndarray
+    wall_active: np.ndarray
+    cons_mask: np.ndarray
+
+    @classmethod
+    def of(cls, sim: Simulation) -> _Settings:
+        w = sim.walls
+        return cls(sim.gravity.copy(), w.velocity.copy(), w.active.copy(), sim.cons_mask.copy())
+
+
+def _apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation, base: _Settings) -> None:
+    sim.gravity[:] = base.gravity if stage.gravity is None else stage.gravity
+    sim.walls.velocity[:] = base.wall_velocity
+    sim.walls.active[:] = base.wall_active
     for name, change in stage.walls.items():
         k = sim.walls.names.index(name)
         if change.velocity is not None:
@@ -334,9 +394,11 @@ def _apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation) -> Non
         case if stage.contacts is None else case.model_copy(update={"contacts": stage.contacts})
     )
     sim.pp, sim.pw = param_tables(source, scene.materials, cohesion=stage.cohesion)
-    sim.cons_mask[:] = scene.cons_mask | (FIX_ROT if stage.lock_rotation else 0)
+    sim.cons_mask[:] = base.cons_mask | (FIX_ROT if stage.lock_rotation else 0)
     if stage.lock_rotation:
         sim.omega[:] = 0.0
+    if stage.bond:
+        sim.restart_records()
     if stage.freeze_bonds:
         sim.freeze_bonds()
         sim.use_c0 = case.region_policy == "frozen-initial"
@@ -379,26 +441,6 @@ def _touch(sim: Simulation, k: int) -> None:
         sim.rebuild()
 
 
-def _stopped(
-    stop: Stop | None, sim: Simulation, rec: _Recorder, origin: dict[str, np.ndarray]
-) -> str:
-    if stop is None:
-        return ""
-    if stop.wall_travel is not None:
-        name, dist = stop.wall_travel
-        k = sim.walls.names.index(name)
-        if float(np.hypot(*(sim.walls.a[k] - origin[name]))) >= dist:
-            return f"wall {name} travelled {dist} cm"
-    if stop.load_drop is not None and rec.ph_idx is not None and rec.peak[0] > 0.0:
-        top = sim.walls.names[rec.ph_idx[0]]
-        travel = float(np.hypot(*(sim.walls.a[rec.ph_idx[0]] - origin[top])))
-        if travel >= stop.load_drop_after and rec.ph()[1] < stop.load_drop * rec.peak[0]:
-            return f"load fell below {stop.load_drop} of its peak"
-    if stop.kinetic_below is not None and sim.energy[E_KIN] < stop.kinetic_below:
-        return f"kinetic energy below {stop.kinetic_below} erg"
-    return ""
-
-
 def _provenance(case: Case, sim: Simulation, dt: float, crit: float, wall: float) -> dict[str, Any]:
     return {
         "cem_version": __version__,
@@ -435,12 +477,15 @@ def run(
     scene = build_scene(case)
     order = spatial_order(scene.x, scene.radius)
     scene = scene.reordered(order)
+    box = (
+        None
+        if case.preparation is None
+        else preparation.box_of(case, scene.walls, scene.x, scene.radius)
+    )
     dt, crit = choose_dt(case, scene)
     threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     sim = build_simulation(case, scene, dt, parallel=threads > 1)
-    stages = _stages(case)
-    total = round(case.duration / dt)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     rank = inverse(order)  # the case's element u is the simulation's rank[u]
@@ -462,13 +507,13 @@ def run(
             "the results may be inaccurate or unstable"
         )
         writer.set_warnings("; ".join(warnings))
+    loop = _Loop(case, scene, sim, rec, box, progress, should_stop)
     started = _time.perf_counter()
-    done_stages: list[str] = []
     state, message = "complete", "finished"
     try:
         if case.output.frames:
             rec.frame()
-        message = _loop(case, scene, sim, rec, stages, total, progress, should_stop, done_stages)
+        message = loop.run()
     except NumericalError as exc:
         state, message = "failed", str(exc)
         raise
@@ -499,41 +544,106 @@ def run(
         n_elements=len(sim.radius),
         peak_load=peak[0] if peak else None,
         peak_height=peak[1] if peak else None,
+        peak_travel=peak[3] if peak else None,
+        peak_reached=rec.last_load <= PEAK_DROP * peak[0] if peak else None,
+        final_load_ratio=rec.last_load / peak[0] if peak else None,
+        preparation=loop.figures,
         out_path=str(out_path),
-        stages=done_stages,
+        stages=loop.done,
         warnings=warnings,
     )
 
 
-def _loop(
-    case: Case,
-    scene: Scene,
-    sim: Simulation,
-    rec: _Recorder,
-    stages: list[Stage],
-    total: int,
-    progress: Progress | None,
-    should_stop: Callable[[], bool] | None,
-    done_stages: list[str],
-) -> str:
-    """The stage and chunk loop of :func:`run`; returns why it ended."""
-    every = case.output.every
-    check_every = case.guards.check_every
-    next_check = 0
-    reasons: list[str] = []
-    for stage in stages:
-        _apply_stage(stage, case, scene, sim)
-        done_stages.append(stage.name)
+PREP_RESTART = 10
+"""Steps between restarts of every contact record during the preparation [-]. With c = 0
+and mu = 0 a record holds only its reference angles, and the paper's theta = -(phi - phi0)
+of a contact whose line of centres turns as the discs rearrange (without friction, without
+rolling) takes d(1 - cos theta) of overlap out of the springs (docs/MODEL.md): restarted,
+the compaction's contacts push with their overlap, as frictionless discs do."""
+
+PEAK_DROP = 0.95
+"""A P-H peak counts as reached once P has fallen to this fraction of it [-]; a peak at the
+last samples, with P still at its maximum, is "not reached"."""
+
+
+class _Loop:
+    """The stage and chunk loop of :func:`run`."""
+
+    def __init__(
+        self,
+        case: Case,
+        scene: Scene,
+        sim: Simulation,
+        rec: _Recorder,
+        box: preparation.Box | None,
+        progress: Progress | None,
+        should_stop: Callable[[], bool] | None,
+    ) -> None:
+        self.case, self.scene, self.sim, self.rec, self.box = case, scene, sim, rec, box
+        self.progress, self.should_stop = progress, should_stop
+        self.base = _Settings.of(sim)
+        self.total = round(case.duration / sim.dt)
+        self.next_check = 0
+        self.done: list[str] = []
+        self.figures: dict[str, float] | None = None
+
+    def run(self) -> str:
+        """Every stage in turn; returns why the run ended."""
+        case, sim = self.case, self.sim
+        prep = [] if self.box is None else preparation.stages(case, sim.walls, self.box)
+        reasons: list[str] = []
+        for k, stage in enumerate([*prep, *_stages(case)]):
+            if k == len(prep) and prep:
+                self._bonding_instant()
+            _apply_stage(stage, case, self.scene, sim, self.base)
+            self.rec.log_events = k >= len(prep)
+            if k >= len(prep):
+                self.rec.loading(stage)
+            self.done.append(stage.name)
+            why, whole = self._stage(stage, PREP_RESTART if k < len(prep) else 0)
+            if k < len(prep) and not why:
+                raise PreparationIncomplete(
+                    f"stage {stage.name} ran its {stage.duration} s without reaching "
+                    f"{_target(stage.stop)}",
+                    "raise preparation.duration or preparation.strain_rate, or lower "
+                    "preparation.area_fraction",
+                    step=sim.step,
+                    time=sim.time,
+                )
+            if whole:
+                return why
+            if why:
+                reasons.append(f"stage {stage.name}: {why}")
+            if sim.step >= self.total:
+                break
+        return "; ".join(reasons) if reasons else "finished"
+
+    def _bonding_instant(self) -> None:
+        """The end of the preparation: measure the packing, then restart every record."""
+        assert self.box is not None
+        self.figures = preparation.figures(self.sim, self.box)
+        self.rec.w.set_preparation(**self.figures)
+        self.sim.restart_records()
+
+    def _stage(self, stage: Stage, restart: int) -> tuple[str, bool]:
+        """Run one stage: (why it stopped early or "", whether the case's own stop fired).
+        ``restart`` > 0: the records restart every ``restart`` steps (the preparation)."""
+        case, sim, rec = self.case, self.sim, self.rec
+        every = case.output.every
         origin = {n: sim.walls.a[k].copy() for k, n in enumerate(sim.walls.names)}
         end = (
-            total
+            self.total
             if stage.duration is None
-            else min(total, sim.step + round(stage.duration / sim.dt))
+            else min(self.total, sim.step + round(stage.duration / sim.dt))
         )
         while sim.step < end:
             first = sim.step == 0
             n = 1 if first else min(every - sim.step % every, end - sim.step)
+            if restart:
+                n = min(n, restart - sim.step % restart)
             bad = sim.advance(n)
+            if restart and sim.step % restart == 0:
+                sim.restart_records()
             if first:
                 rec.balance()
             if bad:
@@ -547,22 +657,59 @@ def _loop(
                 raise_for_status(bad, sim.step, sim.time, detail)
             if sim.step % every == 0 or sim.step == end:
                 rec.sample()
-            if sim.step >= next_check:
-                next_check = sim.step + check_every
+            if sim.step >= self.next_check:
+                self.next_check = sim.step + case.guards.check_every
                 _guard(case, sim, rec)
-            if progress is not None:
-                progress(sim.step, total)
-            if should_stop is not None and should_stop():
+            if self.progress is not None:
+                self.progress(sim.step, self.total)
+            if self.should_stop is not None and self.should_stop():
                 raise RunCancelled(f"cancelled at step {sim.step} (t = {sim.time:.6g} s)")
-            why = _stopped(stage.stop, sim, rec, origin) or _stopped(case.stop, sim, rec, origin)
+            whole = self._stopped(case.stop, origin)
+            why = whole or self._stopped(stage.stop, origin)
             if why:
-                if _stopped(case.stop, sim, rec, origin):
-                    return why
-                reasons.append(f"stage {stage.name}: {why}")
-                break
-        if sim.step >= total:
-            break
-    return "; ".join(reasons) if reasons else "finished"
+                return why, bool(whole)
+        return "", False
+
+    def _stopped(self, stop: Stop | None, origin: dict[str, np.ndarray]) -> str:
+        if stop is None:
+            return ""
+        sim, rec = self.sim, self.rec
+        if stop.wall_travel is not None:
+            name, dist = stop.wall_travel
+            k = sim.walls.names.index(name)
+            if float(np.hypot(*(sim.walls.a[k] - origin[name]))) >= dist:
+                return f"wall {name} travelled {dist} cm"
+        dropped = (
+            stop.load_drop is not None
+            and rec.ph_origin is not None
+            and rec.peak[0] > 0.0
+            and rec.travel() >= stop.load_drop_after
+            and rec.ph()[1] < stop.load_drop * rec.peak[0]
+        )
+        if dropped:
+            return f"load fell below {stop.load_drop} of its peak"
+        e = sim.energy
+        if stop.kinetic_below is not None and e[E_KIN] < stop.kinetic_below:
+            return f"kinetic energy below {stop.kinetic_below} erg"
+        if (
+            stop.kinetic_ratio is not None
+            and e[E_KIN] + e[E_ROT] < stop.kinetic_ratio * e[E_ELASTIC]
+        ):
+            return f"kinetic energy below {stop.kinetic_ratio} of the elastic energy"
+        if stop.area_fraction is not None and self.box is not None:
+            fill = self.box.area_fraction(sim.walls, sim.radius)
+            if fill >= stop.area_fraction:
+                return f"the elements fill {fill:.4g} of the box"
+        return ""
+
+
+def _target(stop: Stop | None) -> str:
+    """What a preparation stage's stop rule waits for, in words."""
+    if stop is not None and stop.area_fraction is not None:
+        return f"area fraction {stop.area_fraction}"
+    if stop is not None and stop.kinetic_ratio is not None:
+        return f"rest (kinetic below {stop.kinetic_ratio} of the elastic energy)"
+    return "its target"
 
 
 def _guard(case: Case, sim: Simulation, rec: _Recorder) -> None:

@@ -25,6 +25,7 @@ from cem_core.dynamics.tables import (
     RowStore,
     freeze_regions,
     pair_candidates,
+    restart_records,
     rows_array,
     wall_candidates,
 )
@@ -122,8 +123,8 @@ class Simulation:
         assert self.pp.shape[-1] == N_PARAMS and self.pw.shape[-1] == N_PARAMS
         self.walls = Walls.none() if walls is None else walls
         self.loads = Loads.none() if loads is None else loads
-        self.cons_mask = (
-            np.zeros(n, np.int64) if cons_mask is None else np.asarray(cons_mask, np.int64)
+        self.cons_mask = (  # a copy: stages change it (a rotation lock) and restore it
+            np.zeros(n, np.int64) if cons_mask is None else np.array(cons_mask, np.int64)
         )
         self.cons_vel = (
             np.zeros((n, 3)) if cons_vel is None else np.ascontiguousarray(cons_vel, np.float64)
@@ -204,6 +205,11 @@ class Simulation:
     def freeze_bonds(self) -> int:
         """Record C0 (the Type 3 bonding instant) for every active contact."""
         return freeze_regions(self.pairs) + freeze_regions(self.wall_rows)
+
+    def restart_records(self) -> int:
+        """:func:`~cem_core.dynamics.tables.restart_records` for every pair and wall contact
+        (the bonding instant); returns the records that were active."""
+        return restart_records(self.pairs) + restart_records(self.wall_rows)
 
     # -- stepping ----------------------------------------------------------------------
     def _tasks(self) -> tuple[np.ndarray, np.ndarray]:

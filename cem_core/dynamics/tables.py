@@ -404,3 +404,13 @@ def freeze_regions(table: ContactTable) -> int:
     table.spill[:, S_C0 : S_C0 + 2 * MAX_INTERVALS] = np.where(active[:, None], iii, 0.0)
     table.hist[:, H_FLAGS] = np.where(active, flags | FLAG_HAS_C0, flags & ~FLAG_HAS_C0)
     return int(active.sum())
+
+
+def restart_records(table: ContactTable) -> int:
+    """The bonding instant: every record is cleared, so that each pair in contact starts a
+    fresh one at the next step from the geometry of then (region = its compressive width,
+    reference angles = today's, no stored shear). Returns the records that were active."""
+    active = int(np.count_nonzero(table.hist[:, H_FLAGS].astype(np.int64) & FLAG_ACTIVE))
+    table.hist[:] = 0.0
+    table.spill[:] = 0.0
+    return active

@@ -347,6 +347,15 @@ class H5MDWriter:
             target[key] = val
         self._f.flush()
 
+    def set_preparation(self, **figures: float) -> None:
+        """The packing at the bonding instant (:func:`cem_core.preparation.figures`), as
+        attributes of ``/parameters/preparation``."""
+        self._check_open()
+        group = self._f.require_group("parameters/preparation")
+        for key, val in figures.items():
+            group.attrs[key] = float(val)
+        self._f.flush()
+
     def set_warnings(self, text: str) -> None:
         """Root attribute ``warnings``: what a reader must know about the results' trust."""
         self._check_open()
