@@ -1,7 +1,8 @@
 """The case: one JSON document that describes a run (pydantic v2, unknown fields forbidden).
 
 Units are CGS (cm, g, s, dyn) unless ``units`` is ``"si"``, in which case every dimensional
-value is converted to CGS on load (:mod:`cem_core.units`). Forces are per unit depth.
+value is converted to CGS on load. Forces are per unit depth. Every float field declares its
+unit in its annotation, ``Annotated[Positive, LENGTH]``; the rule is in :mod:`cem_core.units`.
 
 A scene declares only what it needs. Walls, gravity, loads, constraints, probes and stages
 are optional, and whatever is absent costs nothing at run time.
@@ -20,6 +21,23 @@ from pydantic import (
     Tag,
     field_validator,
     model_validator,
+)
+
+from cem_core.units import (
+    ACCELERATION,
+    ANGLE,
+    ANGULAR_VELOCITY,
+    DEGREE,
+    DENSITY,
+    DIMENSIONLESS,
+    ENERGY,
+    FORCE,
+    LENGTH,
+    STIFFNESS,
+    STRESS,
+    TIME,
+    TORQUE,
+    VELOCITY,
 )
 
 SCHEMA_VERSION = "1"
@@ -44,12 +62,24 @@ class Strict(BaseModel):
 class ContactConstants(Strict):
     """Constants of one pair class (CEM_MODEL.md §1.7)."""
 
-    kn: Positive = Field(description="normal spring constant per unit area [dyn/cm^3]")
-    ks: NonNeg = Field(description="shear spring constant per unit area [dyn/cm^3]")
-    zeta_n: NonNeg = Field(1.0, description="normal damping level, eq. (5) [-]")
-    zeta_s: NonNeg = Field(1.0, description="shear damping level, eq. (5) [-]")
-    mu: NonNeg = Field(0.0, description="friction coefficient, eq. (6) [-]")
-    cohesion: NonNeg = Field(0.0, description="cohesion c, tensile limit [dyn/cm^2]")
+    kn: Annotated[Positive, STIFFNESS] = Field(
+        description="normal spring constant per unit area [dyn/cm^3]"
+    )
+    ks: Annotated[NonNeg, STIFFNESS] = Field(
+        description="shear spring constant per unit area [dyn/cm^3]"
+    )
+    zeta_n: Annotated[NonNeg, DIMENSIONLESS] = Field(
+        1.0, description="normal damping level, eq. (5) [-]"
+    )
+    zeta_s: Annotated[NonNeg, DIMENSIONLESS] = Field(
+        1.0, description="shear damping level, eq. (5) [-]"
+    )
+    mu: Annotated[NonNeg, DIMENSIONLESS] = Field(
+        0.0, description="friction coefficient, eq. (6) [-]"
+    )
+    cohesion: Annotated[NonNeg, STRESS] = Field(
+        0.0, description="cohesion c, tensile limit [dyn/cm^2]"
+    )
 
 
 class MaterialPair(ContactConstants):
@@ -64,23 +94,23 @@ class Contacts(Strict):
 
 
 class Material(Strict):
-    density: Positive = Field(2.5, description="rho [g/cm^3]")
+    density: Annotated[Positive, DENSITY] = Field(2.5, description="rho [g/cm^3]")
 
 
 class Element(Strict):
-    x: Finite
-    y: Finite
-    r: Positive = Field(description="radius [cm]")
+    x: Annotated[Finite, LENGTH]
+    y: Annotated[Finite, LENGTH]
+    r: Annotated[Positive, LENGTH] = Field(description="radius [cm]")
     material: str = "default"
-    vx: Finite = 0.0
-    vy: Finite = 0.0
-    omega: Finite = Field(0.0, description="angular velocity [rad/s]")
-    alpha: Finite = Field(0.0, description="rotation angle [rad]")
+    vx: Annotated[Finite, VELOCITY] = 0.0
+    vy: Annotated[Finite, VELOCITY] = 0.0
+    omega: Annotated[Finite, ANGULAR_VELOCITY] = Field(0.0, description="angular velocity [rad/s]")
+    alpha: Annotated[Finite, ANGLE] = Field(0.0, description="rotation angle [rad]")
 
 
 class SizeClass(Strict):
-    diameter: Positive = Field(description="[cm]")
-    fraction: Positive = Field(description="number fraction (normalised)")
+    diameter: Annotated[Positive, LENGTH] = Field(description="[cm]")
+    fraction: Annotated[Positive, DIMENSIONLESS] = Field(description="number fraction (normalised)")
     material: str = "default"
 
 
@@ -88,7 +118,9 @@ class Deposition(Strict):
     """A loose, non-overlapping polydisperse packing in a box, to be settled by a stage."""
 
     generator: Literal["deposition"]
-    box: tuple[Finite, Finite, Finite, Finite] = Field(description="x0, y0, x1, y1 [cm]")
+    box: Annotated[tuple[Finite, Finite, Finite, Finite], LENGTH] = Field(
+        description="x0, y0, x1, y1 [cm]"
+    )
     sizes: list[SizeClass] = Field(min_length=1)
     count: int = Field(gt=0, le=2_000_000)
     seed: int = 0
@@ -98,11 +130,11 @@ class Slope(Strict):
     """A loose packing in a trapezoid: base [x0, x1] at y0, crest at height h, face angle."""
 
     generator: Literal["slope"]
-    x0: Finite
-    x1: Finite
-    y0: Finite = 0.0
-    height: Positive
-    angle_deg: Annotated[float, Field(gt=5, lt=90)] = 60.0
+    x0: Annotated[Finite, LENGTH]
+    x1: Annotated[Finite, LENGTH]
+    y0: Annotated[Finite, LENGTH] = 0.0
+    height: Annotated[Positive, LENGTH]
+    angle_deg: Annotated[float, Field(gt=5, lt=90), DEGREE] = 60.0
     sizes: list[SizeClass] = Field(min_length=1)
     seed: int = 0
 
@@ -112,9 +144,11 @@ class Chain(Strict):
 
     generator: Literal["chain"]
     n: int = Field(ge=1, le=100_000)
-    radius: Positive
-    start: Vec2 = (0.0, 0.0)
-    overlap: NonNeg = Field(0.0, description="initial overlap of neighbours [cm]")
+    radius: Annotated[Positive, LENGTH]
+    start: Annotated[Vec2, LENGTH] = (0.0, 0.0)
+    overlap: Annotated[NonNeg, LENGTH] = Field(
+        0.0, description="initial overlap of neighbours [cm]"
+    )
     material: str = "default"
 
 
@@ -136,10 +170,10 @@ class Wall(Strict):
     ``point`` to ``end`` (elements on its left when walking from point to end)."""
 
     name: str
-    point: Vec2
-    normal: Vec2 | None = None
-    end: Vec2 | None = None
-    velocity: Vec2 = (0.0, 0.0)
+    point: Annotated[Vec2, LENGTH]
+    normal: Annotated[Vec2, DIMENSIONLESS] | None = None  # a direction
+    end: Annotated[Vec2, LENGTH] | None = None
+    velocity: Annotated[Vec2, VELOCITY] = (0.0, 0.0)
     active: bool = True
 
     @model_validator(mode="after")
@@ -155,22 +189,29 @@ class Wall(Strict):
 
 class Load(Strict):
     element: int = Field(ge=0)
-    force: Vec2 = Field((0.0, 0.0), description="[dyn]")
-    torque: Finite = Field(0.0, description="[dyn cm]")
-    start: NonNeg = Field(0.0, description="[s]")
-    ramp: NonNeg = Field(0.0, description="linear ramp time [s]; 0 = sudden")
+    force: Annotated[Vec2, FORCE] = Field((0.0, 0.0), description="[dyn]")
+    torque: Annotated[Finite, TORQUE] = Field(0.0, description="[dyn cm]")
+    start: Annotated[NonNeg, TIME] = Field(0.0, description="[s]")
+    ramp: Annotated[NonNeg, TIME] = Field(0.0, description="linear ramp time [s]; 0 = sudden")
 
 
 class Constraint(Strict):
     elements: list[int] = Field(min_length=1)
     fix: list[Literal["x", "y", "rotation"]] = Field(min_length=1)
-    velocity: tuple[Finite, Finite, Finite] | None = Field(
+    velocity: (
+        tuple[
+            Annotated[Finite, VELOCITY],
+            Annotated[Finite, VELOCITY],
+            Annotated[Finite, ANGULAR_VELOCITY],
+        ]
+        | None
+    ) = Field(
         None, description="prescribed (vx [cm/s], vy [cm/s], omega [rad/s]) on fixed components"
     )
 
 
 class WallChange(Strict):
-    velocity: Vec2 | None = None
+    velocity: Annotated[Vec2, VELOCITY] | None = None
     active: bool | None = None
     touch: bool = Field(
         False, description="move the wall along its normal onto the nearest element"
@@ -178,20 +219,26 @@ class WallChange(Strict):
 
 
 class Stop(Strict):
-    wall_travel: tuple[str, Positive] | None = Field(None, description="(wall, distance [cm])")
-    load_drop: Annotated[float, Field(gt=0, lt=1)] | None = Field(
+    wall_travel: tuple[str, Annotated[Positive, LENGTH]] | None = Field(
+        None, description="(wall, distance [cm])"
+    )
+    load_drop: Annotated[float, Field(gt=0, lt=1), DIMENSIONLESS] | None = Field(
         None, description="stop when P falls below this fraction of its peak"
     )
-    load_drop_after: NonNeg = Field(
+    load_drop_after: Annotated[NonNeg, LENGTH] = Field(
         0.0, description="load_drop applies once the P-H wall has travelled this far [cm]"
     )
-    kinetic_below: Positive | None = Field(None, description="stop when E_kin < this [erg]")
+    kinetic_below: Annotated[Positive, ENERGY] | None = Field(
+        None, description="stop when E_kin < this [erg]"
+    )
 
 
 class Stage(Strict):
     name: str
-    duration: Positive | None = Field(None, description="[s]; None = until the case ends")
-    gravity: Vec2 | None = None
+    duration: Annotated[Positive, TIME] | None = Field(
+        None, description="[s]; None = until the case ends"
+    )
+    gravity: Annotated[Vec2, ACCELERATION] | None = None
     walls: dict[str, WallChange] = Field(default_factory=dict)
     cohesion: bool = Field(True, description="false = c is 0 during this stage")
     contacts: Contacts | None = Field(None, description="constants during this stage only")
@@ -214,37 +261,39 @@ class Output(Strict):
 
 
 class Guards(Strict):
-    theta_max: Annotated[float, Field(gt=0, lt=math.pi / 2)] = 1.45
-    energy_growth: Positive = Field(
+    theta_max: Annotated[float, Field(gt=0, lt=math.pi / 2), ANGLE] = 1.45
+    energy_growth: Annotated[Positive, DIMENSIONLESS] = Field(
         10.0, description="blow-up when the kinetic energy exceeds this x all energy put in"
     )
     check_every: int = Field(1000, ge=1, description="steps between stability checks")
-    impact_speed: Positive | None = Field(None, description="[cm/s] for critical_dt")
+    impact_speed: Annotated[Positive, VELOCITY] | None = Field(
+        None, description="[cm/s] for critical_dt"
+    )
 
 
 class Case(Strict):
     schema_version: Literal["1"] = SCHEMA_VERSION
     name: str = "case"
     units: Literal["cgs", "si"] = "cgs"
-    dt: Positive | Literal["auto"] = Field(description="time step [s], or 'auto'")
+    dt: Annotated[Positive, TIME] | Literal["auto"] = Field(description="time step [s], or 'auto'")
     preset: Literal["fast", "accurate"] | None = Field(
         None,
         description="fast: dt_safety 1.0 (every measured reference error under 5 %); "
         "accurate: dt_safety 0.05 (under 0.1 %); both exact integration. Explicit dt_safety "
         "or integration fields win over the preset (benchmarks/RESULTS.md, tradeoff)",
     )
-    dt_safety: Annotated[float, Field(gt=0, le=1)] = Field(
+    dt_safety: Annotated[float, Field(gt=0, le=1), DIMENSIONLESS] = Field(
         0.2,
         description="dt: auto = dt_safety x critical_dt; 0.2 keeps every measured "
         "reference error under 1 % (benchmarks/RESULTS.md, tradeoff)",
     )
-    duration: Positive = Field(description="run length [s]")
+    duration: Annotated[Positive, TIME] = Field(description="run length [s]")
     allow_unstable: bool = False
     integration: Literal["exact", "sampled"] = "exact"
     integration_points: int = Field(16, ge=1, le=100_000)
     law: Literal["paper", "energy-consistent"] = "paper"
     region_policy: Literal["history", "frozen-initial"] = "history"
-    gravity: Vec2 = (0.0, 0.0)
+    gravity: Annotated[Vec2, ACCELERATION] = (0.0, 0.0)
     materials: dict[str, Material] = Field(default_factory=lambda: {"default": Material()})
     elements: Elements
     walls: list[Wall] = Field(default_factory=list)

@@ -66,7 +66,8 @@ def apply_overrides(doc: dict[str, Any], overrides: list[str]) -> dict[str, Any]
 
 def _as_dict(obj: Any) -> dict[str, Any]:
     if isinstance(obj, Case):
-        return obj.model_dump(mode="json")
+        # an SI Case's defaults are CGS quantities: only what it set is in SI
+        return obj.model_dump(mode="json", exclude_unset=obj.units == "si")
     if isinstance(obj, dict):
         return json.loads(json.dumps(obj))  # a deep copy the overrides may change
     if isinstance(obj, Path) or (isinstance(obj, str) and not obj.lstrip().startswith("{")):
@@ -105,10 +106,10 @@ def load_case(obj: Any, overrides: list[str] | None = None) -> Case:
     if not isinstance(doc, dict):
         raise CaseError([{"field": "case", "message": "a case is a JSON object"}])
     doc = apply_overrides(doc, overrides or [])
-    if doc.get("units") == "si":
-        doc = si_to_cgs(doc)
     try:
         case = Case.model_validate(doc)
+        if case.units == "si":  # validated as written, so errors read the same in SI and CGS
+            case = Case.model_validate(si_to_cgs(case))
     except ValidationError as exc:
         raise CaseError(
             [{"field": field_path(e["loc"]), "message": e["msg"]} for e in exc.errors()]

@@ -1,88 +1,119 @@
-"""SI -> CGS conversion of a case document (forces and masses per unit depth).
+"""Units of a case: each field of :mod:`cem_core.case` declares its own, and one walk over
+the validated model converts every declared float between SI and CGS.
 
-The case is converted as a plain dict before validation, by field name, so a user writing
-SI gets exactly the same run as one writing CGS. Factors: length m -> cm 1e2, density
-kg/m^3 -> g/cm^3 1e-3, kn/ks N/m^3 -> dyn/cm^3 1e-1, cohesion Pa -> dyn/cm^2 1e1, force
-N/m (per metre of depth) -> dyn/cm 1e3, torque N m/m -> dyn cm/cm 1e5, energy J/m -> erg/cm 1e5.
+The declaration sits beside the field because converting by field name cannot tell a load's
+``start`` (a time) from a chain's ``start`` (a point). The rule: a :class:`Unit` in a field's
+annotation applies to every float beneath it, a nearer one winning (``(vx, vy, omega)``);
+every float field carries one, :data:`DIMENSIONLESS` included, and ``tests/unit/test_units.py``
+fails on any that does not; an int is a count, index or seed and carries none.
+
+Forces, torques, masses and energies are per unit depth (1 cm in CGS, 1 m in SI). A value is
+scaled by a power of ten on its shortest decimal (its repr), so an SI document gives the same
+bits as the CGS document that writes the same quantity, and CGS -> SI -> CGS returns the same
+bits for every float of at most 15 significant digits (DBL_DIG: any value written by hand).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import types
+from dataclasses import dataclass
+from decimal import Decimal
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
-LENGTH = 1e2
-_SCALE: dict[str, float] = {
-    "x": LENGTH,
-    "y": LENGTH,
-    "r": LENGTH,
-    "vx": LENGTH,
-    "vy": LENGTH,
-    "diameter": LENGTH,
-    "box": LENGTH,
-    "x0": LENGTH,
-    "x1": LENGTH,
-    "y0": LENGTH,
-    "height": LENGTH,
-    "radius": LENGTH,
-    "start": LENGTH,
-    "overlap": LENGTH,
-    "point": LENGTH,
-    "end": LENGTH,
-    "velocity": LENGTH,
-    "gravity": LENGTH,
-    "impact_speed": LENGTH,
-    "density": 1e-3,
-    "kn": 1e-1,
-    "ks": 1e-1,
-    "cohesion": 1e1,
-    "force": 1e3,
-    "torque": 1e5,
-    "kinetic_below": 1e5,
-}
-_NO_SCALE = {"normal"}
+from pydantic import BaseModel, GetJsonSchemaHandler
+from pydantic.json_schema import JsonSchemaValue
+from pydantic_core import CoreSchema
 
 
-def _scale(value: Any, factor: float) -> Any:
-    if isinstance(value, bool) or value is None:
+@dataclass(frozen=True)
+class Unit:
+    """A field's CGS unit; an SI value x 10**exponent is the CGS value."""
+
+    cgs: str
+    si: str
+    exponent: int
+
+    def __get_pydantic_json_schema__(
+        self, schema: CoreSchema, handler: GetJsonSchemaHandler
+    ) -> JsonSchemaValue:
+        return {**handler(schema), "unit": self.cgs}  # the published case schema shows it
+
+
+DIMENSIONLESS = Unit("1", "1", 0)
+ANGLE = Unit("rad", "rad", 0)
+DEGREE = Unit("deg", "deg", 0)
+TIME = Unit("s", "s", 0)
+ANGULAR_VELOCITY = Unit("rad/s", "rad/s", 0)
+LENGTH = Unit("cm", "m", 2)
+VELOCITY = Unit("cm/s", "m/s", 2)
+ACCELERATION = Unit("cm/s^2", "m/s^2", 2)
+DENSITY = Unit("g/cm^3", "kg/m^3", -3)
+STIFFNESS = Unit("dyn/cm^3", "N/m^3", -1)  # kn, ks: force per area per length
+STRESS = Unit("dyn/cm^2", "Pa", 1)
+FORCE = Unit("dyn/cm", "N/m", 3)
+TORQUE = Unit("dyn cm/cm", "N m/m", 5)
+ENERGY = Unit("erg/cm", "J/m", 5)
+
+
+def scale(value: float, exponent: int) -> float:
+    """``value`` x 10**exponent, rounded once from the shortest decimal of ``value``."""
+    if exponent == 0:
         return value
-    if isinstance(value, int | float):
-        return value * factor
-    if isinstance(value, list | tuple):
-        return [_scale(v, factor) for v in value]
-    return value
+    return float(Decimal(repr(value)).scaleb(exponent))
 
 
-def _walk(obj: Any, parent: str = "") -> Any:
-    if isinstance(obj, dict):
-        out = {}
-        for k, v in obj.items():
-            if k in _SCALE and not isinstance(v, dict):
-                out[k] = _scale(v, _SCALE[k])
-            elif k == "wall_travel" and isinstance(v, list | tuple) and len(v) == 2:
-                out[k] = [v[0], _scale(v[1], LENGTH)]
-            elif k == "constraints" and isinstance(v, list):
-                out[k] = [_constraint(c) for c in v]
-            else:
-                out[k] = _walk(v, k)
-        return out
-    if isinstance(obj, list):
-        return [_walk(v, parent) for v in obj]
-    return obj
+def si_to_cgs(case: BaseModel) -> dict[str, Any]:
+    """The fields set in ``case`` (validated, values in SI) as a case dict in CGS."""
+    return {**_model(case, 1), "units": "cgs"}
 
 
-def _constraint(c: Any) -> Any:
-    if (
-        isinstance(c, dict)
-        and isinstance(c.get("velocity"), list | tuple)
-        and len(c["velocity"]) == 3
-    ):
-        vx, vy, w = c["velocity"]
-        return {**c, "velocity": [_scale(vx, LENGTH), _scale(vy, LENGTH), w]}
-    return c
+def cgs_to_si(case: BaseModel) -> dict[str, Any]:
+    """The fields set in ``case`` (validated, values in CGS) as a case dict in SI."""
+    return {**_model(case, -1), "units": "si"}
 
 
-def si_to_cgs(doc: dict[str, Any]) -> dict[str, Any]:
-    """A copy of the case dict ``doc`` (units "si") with every value in CGS."""
-    out = _walk({k: v for k, v in doc.items()})
-    out["units"] = "cgs"
-    return out
+def unit_of(metadata: Any) -> Unit | None:
+    """The Unit among a field's or an ``Annotated``'s metadata, if any."""
+    return next((m for m in metadata if isinstance(m, Unit)), None)
+
+
+def _model(m: BaseModel, sign: int) -> dict[str, Any]:
+    # Only the fields the document set: a default is a CGS quantity whatever the document's units.
+    fields = type(m).model_fields
+    return {
+        name: _value(getattr(m, name), info.annotation, unit_of(info.metadata), sign)
+        for name, info in fields.items()
+        if name in m.model_fields_set
+    }
+
+
+def _value(v: Any, tp: Any, unit: Unit | None, sign: int) -> Any:
+    if isinstance(v, BaseModel):
+        return _model(v, sign)
+    origin, args = get_origin(tp), get_args(tp)
+    if origin is Annotated:
+        return _value(v, args[0], unit_of(tp.__metadata__) or unit, sign)
+    if origin in (Union, types.UnionType):
+        return _value(v, next(a for a in args if _holds(a, v)), unit, sign)
+    if isinstance(v, tuple):
+        each = [args[0]] * len(v) if args[-1] is Ellipsis else args
+        return [_value(x, t, unit, sign) for x, t in zip(v, each, strict=True)]
+    if isinstance(v, list):
+        return [_value(x, args[0], unit, sign) for x in v]
+    if isinstance(v, dict):
+        return {k: _value(x, args[1], unit, sign) for k, x in v.items()}
+    if isinstance(v, float) and unit is not None:
+        return scale(v, sign * unit.exponent)
+    return v
+
+
+def _holds(tp: Any, v: Any) -> bool:
+    """Whether the validated value ``v`` is of the union member ``tp``."""
+    origin, args = get_origin(tp), get_args(tp)
+    if origin is Annotated:
+        return _holds(args[0], v)
+    if origin is Literal:
+        return v in args
+    if origin in (Union, types.UnionType):
+        return any(_holds(a, v) for a in args)
+    return isinstance(v, origin or tp)
