@@ -7,10 +7,11 @@ annotation applies to every float beneath it, a nearer one winning (``(vx, vy, o
 every float field carries one, :data:`DIMENSIONLESS` included, and ``tests/unit/test_units.py``
 fails on any that does not; an int is a count, index or seed and carries none.
 
-Forces, torques, masses and energies are per unit depth (1 cm in CGS, 1 m in SI). A value is
-scaled by a power of ten on its shortest decimal (its repr), so an SI document gives the same
-bits as the CGS document that writes the same quantity, and CGS -> SI -> CGS returns the same
-bits for every float of at most 15 significant digits (DBL_DIG: any value written by hand).
+Forces, torques and energies are per unit depth (1 cm in CGS, 1 m in SI). A value is scaled
+by a power of ten on its shortest decimal (its repr), so an SI document gives the same bits
+as the CGS document that writes the same quantity, and CGS -> SI -> CGS returns the same bits
+for every float of at most 15 significant digits (DBL_DIG: any value written by hand). A
+float of 16-17 digits comes back within 2 ulp: one SI float may stand for two CGS floats.
 """
 
 from __future__ import annotations

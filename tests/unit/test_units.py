@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Iterator
 from typing import Annotated, Any, get_args, get_origin
@@ -118,6 +119,16 @@ def test_si_text_gives_the_bits_of_the_cgs_text(digits: int, exp: int, exponent:
     )
 
 
+@settings(max_examples=3000, deadline=None)
+@given(
+    st.floats(min_value=1e-290, max_value=1e290) | st.floats(min_value=-1e290, max_value=-1e-290),
+    st.sampled_from(EXPONENTS),
+)
+def test_any_normal_float_comes_back_within_two_ulp(v: float, exponent: int) -> None:
+    # a CGS float of 16-17 digits may have no SI float that maps back to it (7.348000000000001)
+    assert abs(scale(scale(v, -exponent), exponent) - v) <= 2 * math.ulp(v)
+
+
 def test_scale_keeps_the_sign_of_zero() -> None:
     assert bits(scale(-0.0, 2)) == bits(-0.0)
 
@@ -128,6 +139,8 @@ def test_every_example_in_si_loads_to_the_cgs_case(name: str) -> None:
     si_doc = cgs_to_si(cgs)
     assert si_doc["units"] == "si"
     si = load_case(si_doc)
+    # a computed CGS float of 16-17 digits may not survive SI and back (cem_core/units.py):
+    # an example should write such a value to 15 digits
     assert bits(si.model_dump()) == bits(cgs.model_dump())
     kn = cgs.contacts.element_element.kn
     assert si_doc["contacts"]["element_element"]["kn"] == scale(kn, 1)  # N/m^3, not dyn/cm^3
