@@ -36,6 +36,7 @@ from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.runner import RunSummary, choose_dt, critical_dt, impact_speed, run
 from cem_core.scene import build_scene
+from cem_core.units import cgs_to_si
 
 __all__ = ["EXIT_INTERRUPTED", "register"]
 
@@ -216,6 +217,7 @@ def run_command(
 def example_command(
     name: Annotated[str | None, typer.Argument(help="the example to print")] = None,
     list_: Annotated[bool, typer.Option("--list", "-l", help="list the examples")] = False,
+    si: Annotated[bool, typer.Option("--si", help='in SI units ("units": "si")')] = False,
 ) -> None:
     """Print an example case (the paper's experiments) as JSON, or list them."""
     if list_ or name is None:
@@ -228,7 +230,8 @@ def example_command(
                 [{"field": "example", "message": f"unknown example {name!r}; known: {known}"}]
             )
         )
-    typer.echo(json.dumps(example_case(name), indent=2))
+    doc = cgs_to_si(load_case(example_case(name))) if si else example_case(name)
+    typer.echo(json.dumps(doc, indent=2))
 
 
 # -- cem info ---------------------------------------------------------------------------

@@ -127,6 +127,16 @@ def test_each_example_prints_a_valid_case(name: str) -> None:
     assert cem_core.load_case(doc).name == name
 
 
+def test_an_example_prints_in_si_and_loads_to_the_same_case() -> None:
+    result = cem("example", "bar-slow", "--si")
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout)
+    assert doc["units"] == "si" and doc["elements"]["radius"] == 0.0008  # m
+    assert doc["loads"][0]["start"] == 0.01  # s
+    cgs = cem_core.load_case(cem_core.example_case("bar-slow"))
+    assert cem_core.load_case(doc).model_dump_json() == cgs.model_dump_json()
+
+
 def test_unknown_example_is_invalid() -> None:
     result = cem("example", "no-such-example")
     assert result.exit_code == EXIT_INVALID
