@@ -16,6 +16,7 @@ float of 16-17 digits comes back within 2 ulp: one SI float may stand for two CG
 
 from __future__ import annotations
 
+import functools
 import types
 from dataclasses import dataclass
 from decimal import Decimal
@@ -80,12 +81,19 @@ def unit_of(metadata: Any) -> Unit | None:
 
 def _model(m: BaseModel, sign: int) -> dict[str, Any]:
     # Only the fields the document set: a default is a CGS quantity whatever the document's units.
-    fields = type(m).model_fields
     return {
-        name: _value(getattr(m, name), info.annotation, unit_of(info.metadata), sign)
-        for name, info in fields.items()
+        name: _value(getattr(m, name), tp, unit, sign)
+        for name, tp, unit in _fields(type(m))
         if name in m.model_fields_set
     }
+
+
+@functools.cache
+def _fields(model: type[BaseModel]) -> tuple[tuple[str, Any, Unit | None], ...]:
+    """(name, annotation, unit) of each field, once per model (a case may list 1e5 elements)."""
+    return tuple(
+        (name, info.annotation, unit_of(info.metadata)) for name, info in model.model_fields.items()
+    )
 
 
 def _value(v: Any, tp: Any, unit: Unit | None, sign: int) -> Any:
