@@ -601,7 +601,7 @@ class _Loop:
                 self.rec.loading(stage)
             self.done.append(stage.name)
             why, whole = self._stage(stage, PREP_RESTART if k < len(prep) else 0)
-            if k < len(prep) and not why:
+            if k < len(prep) and not why and sim.step < self.total:
                 raise PreparationIncomplete(
                     f"stage {stage.name} ran its {stage.duration} s without reaching "
                     f"{_target(stage.stop)}",
