@@ -313,10 +313,10 @@ class Compaction(Strict):
         "friction), so the bonds form at the overlaps of the self-weight; false = at rest "
         "without gravity",
     )
-    duration: Positive = Field(
+    duration: Annotated[Positive, TIME] = Field(
         1.0,
-        description="the most time compaction and rest may take [s]; not at rest by "
-        "then = the run fails",
+        description="the most time compaction, and then rest, may each take [s]; a target "
+        "not reached by then fails the run",
     )
 
 

@@ -93,7 +93,7 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
     area = count * sum(math.pi * (0.5 * d) ** 2 for d in (0.30, 0.16)) / 2.0
     width = math.sqrt(area / 0.84 / aspect)
     loose = math.sqrt(0.84 / 0.42)
-    w0, h0 = loose * width, loose * aspect * width
+    w0, h0 = round(loose * width, 3), round(loose * aspect * width, 3)  # as a user writes it
     removed = {"left": {"active": False}, "right": {"active": False}}
     return {
         "name": f"uniaxial-type{kind}",

@@ -32,7 +32,7 @@ def written(obj: Any) -> Any:
 CASES: dict[str, Any] = {
     "rebound": example_case("rebound"),
     "bar-slow": {**example_case("bar-slow"), "duration": 0.045},
-    "uniaxial-small": written({**uniaxial(1, count=24), "duration": 0.6}),
+    "uniaxial-small": written({**uniaxial(1, count=24), "duration": 0.4}),
 }
 # Differs between any two runs: the wall-clock time the run took.
 VOLATILE = {"parameters/provenance": {"wall_time_s"}}
