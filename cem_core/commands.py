@@ -158,8 +158,22 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
         f"  energy      balance error {s.energy_balance_error:.4g} erg "
         f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale)",
     ]
-    if s.peak_load is not None:
-        lines.append(f"  peak P      {s.peak_load:.5g} dyn at H = {s.peak_height:.5g} cm")
+    if s.preparation is not None:
+        p = s.preparation
+        lines.append(
+            f"  specimen    coordination {p['coordination']:.3g}, area fraction "
+            f"{p['area_fraction']:.3g}, kinetic/elastic {p['kinetic_ratio']:.2g} at bonding"
+        )
+    if s.peak_load is not None and s.peak_reached:
+        lines.append(
+            f"  peak P      {s.peak_load:.5g} dyn at H = {s.peak_height:.5g} cm, after "
+            f"{s.peak_travel:.4g} cm of travel; P then fell to {s.final_load_ratio:.2f} of it"
+        )
+    elif s.peak_load is not None:
+        lines.append(
+            f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn at the end, "
+            f"after {s.peak_travel:.4g} cm of travel)"
+        )
     out = Path(s.out_path)
     lines.append(f"  output      {out} (+ {out.with_suffix('.xmf').name})")
     return lines

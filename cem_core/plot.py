@@ -5,13 +5,14 @@
   base (``/observables/ph``); samples before the load first rises are left out, so a
   preparation stage (deposit, settle) does not stretch the H axis.
 * :func:`snapshot`: the discs of the frame nearest a time, coloured by speed, each with a
-  tick from its centre showing its rotation angle, and the walls at that time.
+  tick from its centre showing its rotation angle, the contacts broken in tension by then
+  (red, centre to centre) and the walls at that time.
 * :func:`trajectories`: element-centre paths (Fig. 10) coloured by total displacement, over
   the initial discs.
 
 Walls are drawn from the case stored in ``/parameters/case`` (shape) and
-``/observables/walls/<name>/position`` (where it was). Whether a wall is active at a time
-follows the stage schedule (stage durations); a wall switched off is drawn dashed.
+``/observables/walls/<name>/position`` and ``active`` (where it was, whether it was in use);
+a wall switched off is drawn dashed.
 Figures are built with :class:`matplotlib.figure.Figure`, never pyplot, so no GUI backend or
 global state is involved.
 """
@@ -27,6 +28,8 @@ import h5py
 import numpy as np
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
+
+from cem_core.case import PEAK_DROP
 
 __all__ = ["PlotInputError", "ph_curves", "snapshot", "trajectories"]
 
@@ -93,40 +96,47 @@ def ph_curves(paths: list[Path], out: Path) -> Path:
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
     for (height, load), label in zip(curves, _labels(paths, names), strict=True):
-        (line,) = ax.plot(height, load, label=label, lw=1.5)
-        if len(load):
-            k = int(np.argmax(load))
-            ax.plot(height[k], load[k], "o", color=line.get_color(), ms=4)
+        if not len(load):
+            ax.plot([], [], label=f"{label}: no load")
+            continue
+        k = int(np.argmax(load))
+        reached = load[-1] <= PEAK_DROP * load[k]
+        what = (
+            f"peak {load[k]:.4g} {units[1]} at {height[0] - height[k]:.3g} {units[0]} travel"
+            if reached
+            else "peak not reached"
+        )
+        (line,) = ax.plot(height[: k + 1], load[: k + 1], label=f"{label}: {what}", lw=1.5)
+        ax.plot(height[k:], load[k:], color=line.get_color(), lw=1.0, ls="--")
+        ax.plot(height[k], load[k], "o", color=line.get_color(), ms=5)
     ax.set_xlabel(f"H [{units[0]}] (loading proceeds to the right)")
     ax.set_ylabel(f"P [{units[1]}]")
     ax.invert_xaxis()
     ax.grid(alpha=0.3)
     ax.legend()
-    ax.set_title("P–H")
+    ax.set_title("P–H (dashed: after the peak)")
     fig.savefig(out, dpi=120)
     return out
 
 
 # -- walls -------------------------------------------------------------------------------
-def _wall_active(case: dict[str, Any], t: float) -> dict[str, bool]:
-    """Active flag of each wall at time t, following the stage schedule."""
-    active = {w["name"]: bool(w.get("active", True)) for w in case.get("walls", [])}
-    start = 0.0
-    for stage in case.get("stages", []):
-        if start > t:
-            break
-        for name, change in stage.get("walls", {}).items():
-            if change.get("active") is not None and name in active:
-                active[name] = bool(change["active"])
-        if stage.get("duration") is None:
-            break
-        start += float(stage["duration"])
+def _wall_active(f: h5py.File, case: dict[str, Any], t: float) -> dict[str, bool]:
+    """Active flag of each wall at time t, as recorded (``observables/walls/<name>/active``);
+    the case's flag where nothing was recorded."""
+    active = {}
+    for w in case.get("walls", []):
+        key = f"observables/walls/{w['name']}/active"
+        if f"{key}/value" in f and len(f[f"{key}/time"]):
+            k = int(np.argmin(np.abs(f[f"{key}/time"][()] - t)))
+            active[w["name"]] = bool(f[f"{key}/value"][k])
+        else:
+            active[w["name"]] = bool(w.get("active", True))
     return active
 
 
 def _walls_at(f: h5py.File, case: dict[str, Any], t: float) -> list[dict[str, Any]]:
     """Each wall's shape at time t: point a, direction, length (inf for a line), active."""
-    active = _wall_active(case, t)
+    active = _wall_active(f, case, t)
     walls = []
     for w in case.get("walls", []):
         a = np.asarray(w["point"], dtype=float)
@@ -217,6 +227,31 @@ def _frames(f: h5py.File) -> tuple[h5py.Dataset, np.ndarray]:
     return f[f"{_EL}/position/value"], f[f"{_EL}/position/time"][()]
 
 
+def broken_pairs(f: h5py.File, t: float) -> np.ndarray:
+    """(K, 2) element pairs (i, j) with a point that failed in tension up to time t [s]."""
+    ev = f.get("events/breaks")
+    if ev is None or "mode" not in ev or not len(ev["mode"]):
+        return np.zeros((0, 2), np.int64)
+    tension = (ev["mode"][()] == 0) & (ev["time"][()] <= t) & (ev["j"][()] >= 0)
+    pairs = np.stack([ev["i"][()][tension], ev["j"][()][tension]], axis=1)
+    return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
+
+
+def _cracks(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """A segment across each broken contact whose discs are still near (centres within
+    1.25 (r_i + r_j)): at the contact plane, normal to the line of centres, as long as the
+    smaller radius. Pairs that have flown apart have no place to draw it."""
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = x[j] - x[i]
+    dist = np.hypot(*d.T)
+    near = (dist > 0.0) & (dist < 1.25 * (r[i] + r[j]))
+    i, j, d, dist = i[near], j[near], d[near], dist[near]
+    n = d / dist[:, None]
+    at = x[i] + (r[i] / (r[i] + r[j]))[:, None] * d
+    half = 0.5 * np.minimum(r[i], r[j])[:, None] * np.stack([-n[:, 1], n[:, 0]], axis=1)
+    return np.stack([at - half, at + half], axis=1)
+
+
 # -- snapshot and trajectories -----------------------------------------------------------
 def snapshot(path: Path, t: float, out: Path) -> Path:
     """Discs at the frame nearest ``t`` [s] coloured by speed [cm/s], with the walls."""
@@ -228,6 +263,7 @@ def snapshot(path: Path, t: float, out: Path) -> Path:
         r = f[f"{_EL}/radius"][()]
         case = _case(f)
         walls = _walls_at(f, case, float(times[k]))
+        broken = broken_pairs(f, float(times[k]))
     box = _limits(x, r, walls)
     fig, ax = _scene_figure(box)
     speed = np.hypot(v[:, 0], v[:, 1])
@@ -235,13 +271,16 @@ def snapshot(path: Path, t: float, out: Path) -> Path:
     if alpha is not None:
         tips = x + r[:, None] * np.stack([np.cos(alpha), np.sin(alpha)], axis=1)
         ax.add_collection(LineCollection(np.stack([x, tips], axis=1), colors="white", lw=0.6))
+    ax.add_collection(LineCollection(_cracks(x, r, broken), colors="red", lw=1.5))
     _draw_walls(ax, walls, box)
     fig.colorbar(coll, ax=ax, label="speed [cm/s]")
     ax.set_aspect("equal")
     ax.set_xlabel("x [cm]")
     ax.set_ylabel("y [cm]")
     ax.set_title(
-        f"{case.get('name', path.stem)}: t = {times[k]:.6g} s (frame {k})", fontsize="medium"
+        f"{case.get('name', path.stem)}: t = {times[k]:.6g} s (frame {k}), "
+        f"{len(broken)} contacts broken in tension (red: those still near)",
+        fontsize="medium",
     )
     fig.savefig(out, dpi=120)
     return out

@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from cem_core import __version__, preparation, status
-from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
+from cem_core.case import PEAK_DROP, SCHEMA_VERSION, Case, Stage, Stop
 from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK, FIX_ROT
 from cem_core.dynamics.system import Simulation
 from cem_core.errors import (
@@ -560,10 +560,6 @@ and mu = 0 a record holds only its reference angles, and the paper's theta = -(p
 of a contact whose line of centres turns as the discs rearrange (without friction, without
 rolling) takes d(1 - cos theta) of overlap out of the springs (docs/MODEL.md): restarted,
 the compaction's contacts push with their overlap, as frictionless discs do."""
-
-PEAK_DROP = 0.95
-"""A P-H peak counts as reached once P has fallen to this fraction of it [-]; a peak at the
-last samples, with P still at its maximum, is "not reached"."""
 
 
 class _Loop:
