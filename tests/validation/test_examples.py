@@ -1,4 +1,5 @@
-"""Every example of the paper runs (reduced where needed), and the uniaxial Types order."""
+"""Every example of the paper runs (reduced where needed); the uniaxial Types are in
+test_uniaxial.py."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import numpy as np
 import pytest
 
 from cem_core import example_case, list_examples, run
-from cem_core.examples import uniaxial
 from cem_core.io.h5md import check_h5md
 
 # Reductions keep each example's physics and shorten or shrink it for the suite.
@@ -55,36 +55,3 @@ def test_bar_sudden_breaks_more_than_slow(tmp_path: Path) -> None:
             mid = f["particles/elements/position/value"][-1, 2, 1]
         assert mid < -0.01  # the bar bends under the load on element 2
     assert counts["bar-sudden"] > counts["bar-slow"] > 0
-
-
-@pytest.fixture(scope="module")
-def reduced_types(tmp_path_factory: pytest.TempPathFactory) -> dict[int, dict]:
-    out = {}
-    for kind in (1, 2, 3):
-        path = tmp_path_factory.mktemp("uni") / f"type{kind}.h5"
-        summary = run(uniaxial(kind, width=1.5, count=60), path)
-        with h5py.File(path, "r") as f:
-            out[kind] = {
-                "summary": summary,
-                "H": f["observables/ph/height/value"][:],
-                "P": f["observables/ph/load/value"][:],
-            }
-    return out
-
-
-def test_uniaxial_p_h_curves(reduced_types: dict[int, dict]) -> None:
-    for kind, res in reduced_types.items():
-        assert res["summary"].status == "complete", kind
-        loaded = res["P"] > 0
-        assert loaded.sum() > 20  # a curve, not a point
-        assert res["P"].max() == pytest.approx(res["summary"].peak_load)
-
-
-def test_type2_carries_smaller_load_than_type1(reduced_types: dict[int, dict]) -> None:
-    # the paper: with half the cohesion, P is smaller (sec. 3.2, Fig. 8)
-    assert reduced_types[2]["summary"].peak_load < reduced_types[1]["summary"].peak_load
-
-
-def test_type3_peak_below_type1(reduced_types: dict[int, dict]) -> None:
-    # the paper: tension only inside the pre-compression region gives a lower peak
-    assert reduced_types[3]["summary"].peak_load < reduced_types[1]["summary"].peak_load
