@@ -156,15 +156,21 @@ def uniaxial_type3() -> dict[str, Any]:
 def slope() -> dict[str, Any]:
     """Sec. 3.3 / Fig. 10: a ~60 degree slope of four sizes, a plate pushed onto the shoulder.
 
-    The plate speed is not in the paper: 2 cm/s. c (element-element) = 1e8 as printed (A16);
-    try ``--set contacts.element_element.cohesion=1e4`` to see the slip band form.
+    Not in the paper: rotations are locked while the rows settle (0.2 s; the row generator
+    leaves gaps of up to d_max - d_min, and free spinning in that collapse ends in
+    overlap_too_large at c = 1e4), then the slope rests with rotations free (0.2 s), and the
+    plate moves down at 2 cm/s for 0.3 s. c (element-element) = 1e8 as printed (A16): the
+    slope barely deforms. c = 1e4 cannot hold the face (a bond of the self-weight width holds
+    ~830 dyn, less than a d = 1 cm disc weighs): it slumps with or without the plate.
+    ``--set contacts.element_element.cohesion=3e4`` stands and the plate cuts a diagonal slip
+    (tests/validation/test_slope.py).
     """
     x1, h = 24.0, 12.0
     crest = x1 - h / math.tan(math.radians(60.0))
     return {
         "name": "slope",
         "dt": 4.0e-5,
-        "duration": 0.5,
+        "duration": 0.7,
         "gravity": list(GRAVITY),
         "elements": {
             "generator": "slope",
@@ -182,7 +188,8 @@ def slope() -> dict[str, Any]:
         ],
         "contacts": {"element_element": TABLE2_EE, "element_wall": TABLE2_EW},
         "stages": [
-            {"name": "settle", "duration": 0.2},
+            {"name": "settle", "duration": 0.2, "lock_rotation": True},
+            {"name": "rest", "duration": 0.2},
             {"name": "load", "walls": {"plate": {"touch": True, "velocity": [0.0, -2.0]}}},
         ],
         "ph": {"wall": "plate", "base": "base"},

@@ -27,6 +27,7 @@ pytest.importorskip("cem_core.examples")
 import cem_client
 from cem_client import AsyncCemClient, CemClient
 from cem_core import example_case
+from cem_core.examples import uniaxial
 
 HERE = Path(__file__).resolve().parent
 CEM = Path(sys.executable).with_name("cem")
@@ -70,10 +71,10 @@ def cem(server: Any) -> Iterator[CemClient]:
         yield c
 
 
-def short_case(name: str = "uniaxial-type1", duration: float = 0.02) -> dict[str, Any]:
-    case = example_case(name)
-    case["duration"] = duration  # 800 steps of Type 1: P-H samples and some bond breaks
-    return case
+def short_case(name: str = "uniaxial-type1", duration: float = 0.35) -> dict[str, Any]:
+    if name.startswith("uniaxial-type"):  # 24 discs: prepared, compressed from t = 0.23 s on
+        return {**uniaxial(int(name[-1]), count=24), "duration": duration}
+    return {**example_case(name), "duration": duration}
 
 
 def long_case() -> dict[str, Any]:
@@ -256,7 +257,9 @@ def cli(*args: str, server: Any, timeout: float = JOB_TIMEOUT) -> subprocess.Com
 
 def test_remote_cli_end_to_end(server: Any, tmp_path: Path) -> None:
     out = tmp_path / "type1.h5"
-    done = cli("submit", "uniaxial-type1", "--set", "duration=0.02", "-o", str(out), server=server)
+    case = tmp_path / "type1.json"
+    case.write_text(json.dumps(short_case()))
+    done = cli("submit", str(case), "-o", str(out), server=server)
     assert done.returncode == 0, done.stderr
     job_id = done.stdout.strip()
     height, _load = observables(out)
@@ -279,7 +282,7 @@ def test_remote_uniaxial_example(server: Any, tmp_path: Path) -> None:
     script = HERE.parents[1] / "examples" / "remote_uniaxial.py"
     png = tmp_path / "uniaxial.png"
     done = subprocess.run(
-        [sys.executable, str(script), server.url, "-o", str(png), "--duration", "0.02"],
+        [sys.executable, str(script), server.url, "-o", str(png), "--duration", "0.7"],
         capture_output=True,
         text=True,
         timeout=3 * JOB_TIMEOUT,

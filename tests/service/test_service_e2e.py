@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from cem_core import example_case
+from cem_core.examples import uniaxial
 from svc_harness import (
     Server,
     attempts,
@@ -50,9 +51,8 @@ def client(server: Server) -> Iterator[httpx.Client]:
 
 
 def ph_case() -> dict[str, Any]:
-    case = example_case("uniaxial-type1")
-    case["duration"] = 0.02  # 800 steps: P-H samples and a few hundred bond breaks
-    return case
+    # Type 1 on 24 discs: prepared, self-standing and compressed for 0.12 s in 14,000 steps
+    return {**uniaxial(1, count=24), "duration": 0.35}
 
 
 def long_case(seconds_of_flight: float = 1.0) -> dict[str, Any]:
