@@ -8,17 +8,24 @@ dimension Otsu's split is the exact optimum of 2-means, so it needs no seed or c
 The boundary is the straight line that puts the most discs on their side (an exhaustive scan
 of orientations, 0.25 degree steps, and offsets; ties go to the widest empty gap).
 
-Measured (this file's case, seed 3, 148 discs): threshold 0.035 cm, 81 fast discs, 95.9 % on
-their side, the line falls toward the free face at 48.0 degrees from horizontal and meets the
-plate's height 7.1 cm behind (left of) the plate's inner edge. The dip must lie between the
-Rankine planes 45 -/+ phi/2 = 24.1 .. 65.9 degrees (phi = atan 0.89): flatter is the settling
-of the upper rows over the bonded bottom row (c = 1e6-1e7), steeper a block punched down
-(c = 1e5: 80-87 degrees). Controls (marked slow): with the plate still, and with c = 1e8, fewer
-than 85 % of discs fall on their side of any line and the fast set moves < 0.05 cm.
+Measured (this file's case, seed 3, 148 discs, `python docs/slope_figure.py`): threshold
+0.0347 cm, 81 fast discs (median 0.29 cm) and 67 slow (median 0.0065 cm), 95.9 % on their side;
+the line falls toward the free face at 48.0 degrees from horizontal and meets the plate's height
+7.1 cm behind (left of) the plate's inner edge; P peaks at 5.6e4 dyn after 0.37 cm of travel and
+falls to 9 % of it. The dip must lie between the Rankine planes 45 -/+ phi/2 = 24.2 .. 65.8
+degrees (phi = atan 0.89), the flattest and the steepest slip plane of a Coulomb material under
+a load. In this example, flatter is the upper rows settling over the bonded bottom row (c = 2e4,
+5e4: 6 and 1 degrees, 90 and 88 % on their side), steeper a block pushed along the base (c = 1e5,
+3e5: 87 and 80 degrees). Other seeds at c = 3e4: 52 degrees (seeds 2 and 4, measured up to
+where they stop with rotation_too_large, a disc rolling down the face, 0.08 s into the stage),
+23.5 degrees (seed 5, complete); seeds 1 and 6 stop that way before the load starts.
+Controls (marked slow): the plate still, 83.8 % on their side and a fast median of 0.026 cm;
+c = 1e8, 78.4 % and 0.044 cm.
 
 c = 1e4 is not used: a bond of the self-weight width (b = 0.083 cm for two d = 1 cm discs)
-holds c b = 830 dyn, less than a d = 1 cm disc weighs (1.9e3 dyn), and the face slumps by
-itself; the same boundary forms with the plate never touching.
+holds c b = 830 dyn, less than a d = 1 cm disc weighs (1.9e3 dyn), so the face slumps by
+itself: the same 27 degree boundary forms with the plate never touching, and the run stops
+with rotation_too_large 0.1 s into the loading stage.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ from cem_core import example_case, run
 COHESION = 3.0e4  # element-element c [dyn/cm^2] of the measured case
 FLOOR = 1.0e-3  # [cm] displacements below this are "not moved" (log of exact zeros)
 PHI = math.degrees(math.atan(0.89))  # Table 2 friction angle
-DIP_RANGE = (45.0 - PHI / 2.0, 45.0 + PHI / 2.0)  # the Rankine planes, 24.1 .. 65.9 degrees
+DIP_RANGE = (45.0 - PHI / 2.0, 45.0 + PHI / 2.0)  # the Rankine planes, 24.2 .. 65.8 degrees
 MIN_SEPARATED = 0.9  # fraction of discs on their side of the line
 TRAVEL = 0.6  # plate travel of the example's loading stage (2 cm/s for 0.3 s) [cm]
 MIN_FAST_MOVE = 0.25 * TRAVEL  # median displacement of the fast set [cm]
