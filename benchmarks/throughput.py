@@ -340,7 +340,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             step = best(lambda: sim.advance(1))  # noqa: B023
             p = sim.pairs
             hist, spill, res = (aligned_copy(a) for a in (p.hist, p.spill, p.res))
-            opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
+            opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, sim.anchor_bound)
             try:
                 blk_start = p.blocks[0]
                 parts = contacts.block_parts(len(blk_start) - 1)

@@ -222,6 +222,14 @@ class Guards(Strict):
     impact_speed: Positive | None = Field(None, description="[cm/s] for critical_dt")
 
 
+class RotationAnchor(Strict):
+    bound: Annotated[float, Field(gt=0, lt=math.pi / 2)] = Field(
+        0.05,
+        description="[rad] the part of theta common to a pair's two discs beyond which the "
+        "record is re-anchored (default 0.05)",
+    )
+
+
 class Case(Strict):
     schema_version: Literal["1"] = SCHEMA_VERSION
     name: str = "case"
@@ -244,6 +252,14 @@ class Case(Strict):
     integration_points: int = Field(16, ge=1, le=100_000)
     law: Literal["paper", "energy-consistent"] = "paper"
     region_policy: Literal["history", "frozen-initial"] = "history"
+    rotation_anchor: RotationAnchor | None = Field(
+        None,
+        description="not the paper's (docs/AMBIGUITIES.md C16): null (default) = the paper's "
+        "theta_i = (alpha_i - alpha_i0) - (phi - phi0) as printed; {bound [rad]} re-anchors a "
+        "pair record when the turn of its line of centres against both discs passes the "
+        "bound, keeping delta, the shear stretch u_s, the bending and region III, so that "
+        "u_n no longer loses r'(1 - cos theta) of overlap; element-wall rows are unchanged",
+    )
     gravity: Vec2 = (0.0, 0.0)
     materials: dict[str, Material] = Field(default_factory=lambda: {"default": Material()})
     elements: Elements

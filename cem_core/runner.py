@@ -360,6 +360,7 @@ def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False
         n_sample=0 if case.integration == "exact" else case.integration_points,
         variant=scene.variant,
         theta_max=case.guards.theta_max,
+        anchor_bound=math.inf if case.rotation_anchor is None else case.rotation_anchor.bound,
         loads=scene.loads,
         cons_mask=scene.cons_mask,
         cons_vel=scene.cons_vel,

@@ -27,7 +27,9 @@ History row (per contact, survives neighbour rebuilds)::
     H_N0X, H_N0Y  the anchor: the unit n-axis at contact start, or when last re-anchored [-]
     H_PHI         phi - phi0 at the anchor [rad]: the rotation of the n-axis from its start
                   direction to the anchor (unwrapped: it adds the turns between re-anchors)
-    H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3)
+    H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3); of
+                  a pair, the rotation anchor's shear offset, taken from B0 (0 when off:
+                  dynamics.records.fold_rotation)
     H_FLAGS       bit field, FLAG_*
     H_NIII, H_III region III: count of its (lo, hi) label intervals [cm] (at most
                   MAX_INTERVALS), and the first of them

@@ -9,7 +9,8 @@ serial and parallel builds give identical results bit for bit. Within a block, t
 common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the same bits as
 :func:`pair_row`, four rows at a time).
 
-``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad]). A table is the tuple
+``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad]: the rotation
+anchor's bound, inf when off, :func:`.records.fold_due`). A table is the tuple
 (a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
 """
 
@@ -93,7 +94,15 @@ from cem_core.dynamics.lanes import (
     one_class,
     run_lanes,
 )
-from cem_core.dynamics.records import APART, pair_axis, restart_width, start_pair
+from cem_core.dynamics.records import (
+    APART,
+    fold_due,
+    fold_rotation,
+    pair_axis,
+    restart_width,
+    shear_offset,
+    start_pair,
+)
 from cem_core.jit import (
     borrow,
     inline_kernel,
@@ -231,7 +240,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
     pi, pj, hist, spill, res, fc = table
     x, _, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max = opts
+    dt, n_sample, variant, use_c0, theta_max, anchor = opts
     i = unsigned(pi[k])
     j = unsigned(pj[k])
     h = hist[k]
@@ -251,6 +260,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
             _idle_pair(h, out, fc[k])
             return True
         start_pair(h, i, j, dx, dy, R, delta, (enx, eny), kin, r, dt)
+    fold = fold_due(h, alpha[i], alpha[j], r[i], r[j], dx, dy, anchor)  # the record as found
     # phi - phi0: the rotation of the n-axis since contact start, the anchor's plus the turn
     # from the anchor direction (re-anchored here when that turn is no longer small)
     turned, far = axis_turn(h[H_N0X], h[H_N0Y], enx, eny)
@@ -261,7 +271,10 @@ def pair_row(k, table, kin, body, pp, opts, work):
         h[H_N0Y] = eny
     theta_i = (alpha[i] - h[H_ALPHA_I0]) - phi
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
+    if fold:
+        theta_i, theta_j = fold_rotation(h, theta_i, theta_j, delta, r[i], r[j])
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
+    cur = shear_offset(cur, h)
     coef = _with_prev(cur, h)
     mm = min(m[i], m[j])
     reg = _law(h, spill[k], coef, pp[species[i], species[j]], mm, dt, n_sample, use_c0, out, work)
@@ -303,7 +316,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     ei, wi, hist, spill, res, fc = table
     x, v, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max = opts
+    dt, n_sample, variant, use_c0, theta_max, _ = opts
     w_a, w_n, w_t, w_len, w_v, w_on = walls
     i = ei[k]
     w = wi[k]
@@ -436,7 +449,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     _, _, hist, _, res, _ = table
     F, T, add = forces
     event_rows = parts[3]
-    dt, n_sample, variant, use_c0, theta_max = opts
+    dt, n_sample, variant, use_c0, theta_max, anchor = opts
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
@@ -449,7 +462,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if use_lanes:
-            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt)
+            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor)
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):

@@ -251,7 +251,8 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
            gather), its blocks (``ContactTable.blocks``) and the tasks' blocks and elements
            (:func:`cem_core.dynamics.domains.domain_tasks`; one task without ``parallel``)
     ew     (ei, wi, hist, spill, res, fc, pw): element-wall table and parameters [S,W,6]
-    consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], skin [cm])
+    consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad]
+           (the rotation anchor's bound, inf when off), skin [cm])
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
     cons   (mask (N,), velocity (N,3))
     ev     (events (E,8), count (1,))
@@ -282,10 +283,10 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         el_bounds,
     ) = ee
     ei, wi, w_hist, w_spill, w_res, w_fc, pw = ew
-    g, dt, n_sample, variant, use_c0, theta_max, skin = consts
+    g, dt, n_sample, variant, use_c0, theta_max, anchor, skin = consts
     events, n_events = ev
     F, T, tally, energy, work, e_el = acc
-    opts = (dt, n_sample, variant, use_c0, theta_max)
+    opts = (dt, n_sample, variant, use_c0, theta_max, anchor)
     wall_geo = (w_a, w_n, w_t, w_len, w_v, w_on)
     kin = (x, v, alpha)
     body = (r, m, species)

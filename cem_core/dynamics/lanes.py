@@ -69,6 +69,7 @@ from cem_core.contact.layout import (
     H_N0Y,
     H_NIII,
     H_PHI,
+    H_SW,
     P_C,
     P_KN,
     P_KS,
@@ -87,11 +88,11 @@ from cem_core.contact.pair import (
     sin_series,
 )
 from cem_core.contact.roots import quadratic_roots
-from cem_core.dynamics.records import starts_now
+from cem_core.dynamics.records import fold_due, starts_now
 from cem_core.jit import inline_kernel, kernel, prefetch_write, unsigned
 
 LANES = 64
-"""Rows per pass [-]: the lanes' N_FIELDS fields fill 24.6 kB, inside the L1 cache."""
+"""Rows per pass [-]: the lanes' N_FIELDS fields fill 25.1 kB, inside the L1 cache."""
 
 # inputs, written by gather_lanes
 L_ROW = 0  # the row's index in its table
@@ -106,16 +107,17 @@ L_PRM = 17  # 4 fields: kn, ks, zeta_n, zeta_s
 L_C = 21  # cohesion c [dyn/cm^2] (bonded lanes)
 L_E0, L_E1 = 22, 23  # region III, one interval [cm] (bonded lanes)
 L_MU = 24  # friction coefficient mu [-] (frictional lanes)
+L_SOFF = 25  # the rotation anchor's shear offset [cm] (H_SW, records.fold_rotation)
 # outputs, written by the lane law
-L_CUR = 25  # 5 fields: A0..B1 now
-L_SUMS = 30  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
-L_FX, L_FY, L_TI, L_TJ = 36, 37, 38, 39  # force on i [dyn], torques [dyn cm]
-L_WI, L_WT, L_WSLIP = 40, 41, 42  # |I|, |II ∩ III| and the capped width [cm]
-L_NREG = 43  # intervals in the new region: 0 or 1
-L_LO, L_HI = 44, 45  # the new region [cm]
-L_STATUS = 46  # status bits of the row
-L_OK = 47  # 1 where the lane's result is the row's, 0 where the scalar row must run
-N_FIELDS = 48
+L_CUR = 26  # 5 fields: A0..B1 now
+L_SUMS = 31  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
+L_FX, L_FY, L_TI, L_TJ = 37, 38, 39, 40  # force on i [dyn], torques [dyn cm]
+L_WI, L_WT, L_WSLIP = 41, 42, 43  # |I|, |II ∩ III| and the capped width [cm]
+L_NREG = 44  # intervals in the new region: 0 or 1
+L_LO, L_HI = 45, 46  # the new region [cm]
+L_STATUS = 47  # status bits of the row
+L_OK = 48  # 1 where the lane's result is the row's, 0 where the scalar row must run
+N_FIELDS = 49
 LANE_WORK = N_FIELDS * LANES
 """Floats in a lanes buffer."""
 
@@ -184,11 +186,12 @@ def fill_params(buf, prm, window):
 
 
 @inline_kernel
-def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
+def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor):
     """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
-    many. The result and force rows of all rows k0..k1 are prefetched for writing. With
-    ``same_params`` (a table of one pair class, :func:`one_class`) the parameter fields are
-    left as :func:`fill_params` wrote them.
+    many. A record that the rotation anchor folds this step (bound ``anchor`` [rad],
+    :func:`.records.fold_due`) is left to the scalar row. The result and force rows of all
+    rows k0..k1 are prefetched for writing. With ``same_params`` (a table of one pair class,
+    :func:`one_class`) the parameter fields are left as :func:`fill_params` wrote them.
 
     An idle record whose pair overlaps now is started here (:func:`.records.starts_now`, as
     pair_row starts it), so that the lanes serve its first step too: on a settled heap about
@@ -216,6 +219,8 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
         prm = pp[0, 0] if same_params else pp[species[i], species[j]]
         if not _served(h, prm, window):
             continue
+        if fold_due(h, alpha[i], alpha[j], r[i], r[j], dx, dy, anchor):  # pair_row folds it
+            continue
         buf[_slot(L_ROW, n)] = k
         buf[_slot(L_DX, n)] = dx
         buf[_slot(L_DY, n)] = dy
@@ -230,6 +235,7 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
         for q in range(5):
             buf[_slot(L_PREV + q, n)] = h[H_A0P + q]
         buf[_slot(L_BPREV, n)] = h[H_BPREV]
+        buf[_slot(L_SOFF, n)] = h[H_SW]
         if not same_params:
             _put_params(buf, n, prm, window)
         if window == BONDED:
@@ -293,6 +299,7 @@ def _lane_head(buf, q, dt):
     theta_i = lane(buf, L_AI, q) - phi
     theta_j = lane(buf, L_AJ, q) - phi
     cur, ri_p, rj_p = pair_polynomials(delta, sin_series(theta_i), sin_series(theta_j), r_i, r_j)
+    cur = (cur[0], cur[1], cur[2], cur[3] - lane(buf, L_SOFF, q), cur[4])  # records.shear_offset
     coef = cur + lane5(buf, L_PREV, q)
     kn = lane(buf, L_PRM, q)
     ks = lane(buf, L_PRM + 1, q)

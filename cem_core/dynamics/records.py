@@ -4,6 +4,10 @@ Two kernels start pair records, the same way: :func:`cem_core.dynamics.contacts.
 and the lanes' gather (:func:`cem_core.dynamics.lanes.gather_lanes`), which starts them so
 that the SIMD lanes serve a record's first step as well. The element-wall row starts its
 records itself, with the b(t - dt) rule of :func:`restart_width`.
+
+The rotation anchor (``rotation_anchor``, ours, not the paper's: docs/AMBIGUITIES.md C16)
+re-anchors a pair record whose two discs have turned together against the line of centres:
+:func:`fold_due` and :func:`fold_rotation`.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from cem_core.contact.layout import (
     H_N0Y,
     H_NIII,
     H_PHI,
+    H_SW,
 )
 from cem_core.contact.pair import pair_coefficients
 from cem_core.jit import inline_kernel
@@ -61,6 +66,7 @@ def start_pair(h, i, j, dx, dy, R, delta, en, kin, r, dt):
     h[H_N0X] = en[0]
     h[H_N0Y] = en[1]
     h[H_PHI] = 0.0
+    h[H_SW] = 0.0
     h[H_NIII] = 0.0
     dxp = dx - dt * (v[j, 0] - v[i, 0])
     dyp = dy - dt * (v[j, 1] - v[i, 1])
@@ -96,3 +102,65 @@ def starts_now(h, i, j, dx, dy, kin, r, dt):
         return False
     start_pair(h, i, j, dx, dy, R, delta, pair_axis(dx, dy, d), kin, r, dt)
     return True
+
+
+@inline_kernel
+def fold_due(h, alpha_i, alpha_j, r_i, r_j, dx, dy, bound):
+    """Whether the active pair record ``h`` is folded at this step (:func:`fold_rotation`):
+    the rotation anchor is on (bound [rad] finite) and the part of theta_i, theta_j common to
+    both discs, their r-weighted mean, exceeds it.
+
+    The mean is estimated without a square root or a division, (r_i + r_j) mean ~ the
+    record's share minus n0 x (dx, dy), which is d sin(turn from the anchor axis); the lanes'
+    gather and :func:`cem_core.dynamics.contacts.pair_row` evaluate it on the same inputs
+    and so take the same decision. alpha_i, alpha_j [rad]; r_i, r_j and dx, dy = x_j - x_i
+    [cm].
+    """
+    if not bound < math.inf:
+        return False
+    R = r_i + r_j
+    share = r_i * (alpha_i - h[H_ALPHA_I0]) + r_j * (alpha_j - h[H_ALPHA_J0]) - R * h[H_PHI]
+    turn = h[H_N0X] * dy - h[H_N0Y] * dx
+    return abs(share - turn) > bound * R
+
+
+@inline_kernel
+def fold_rotation(h, theta_i, theta_j, delta, r_i, r_j):
+    """Re-anchor the pair record ``h`` (ours, not the paper's: docs/AMBIGUITIES.md C16): take
+    the part of theta_i, theta_j [rad] common to both discs, their r-weighted mean c, out of
+    the rotations, and return the new (theta_i - c, theta_j - c).
+
+    c is the turn of the line of centres against both discs (a sliding pair has
+    theta_i = theta_j = -(phi - phi0)); in eqs. (2)-(3) it costs u_n r'(1 - cos theta) on
+    each side, an overlap the springs lose although the discs still overlap by delta [cm].
+    What the springs hold is kept: u_s(x = 0) = B0 through the shear offset H_SW (u_s is the
+    tangential spring stretch, no slip is released), theta_j - theta_i (the bending), and the
+    region III labels (x is measured along the current contact plane, which does not move).
+    u(t - dt) is shifted by the change, so that the dashpots see none. Only u_n regains the
+    r'(1 - cos) terms, a jump of about (r_i + r_j) c^2 / 2 in A0, and B1, A1 change at second
+    order.
+    """
+    c = (r_i * theta_i + r_j * theta_j) / (r_i + r_j)
+    before, _, _ = pair_coefficients(delta, theta_i, theta_j, r_i, r_j)
+    ti = theta_i - c
+    tj = theta_j - c
+    after, _, _ = pair_coefficients(delta, ti, tj, r_i, r_j)
+    offset = h[H_SW]
+    new_offset = after[3] - (before[3] - offset)
+    h[H_SW] = new_offset
+    h[H_ALPHA_I0] += c
+    h[H_ALPHA_J0] += c
+    for q in range(5):
+        jump = after[q] - before[q]
+        if q == 3:  # B0 minus the offset is what the law sees: unchanged up to round-off
+            jump = (after[3] - new_offset) - (before[3] - offset)
+        h[H_A0P + q] += jump
+    return ti, tj
+
+
+@inline_kernel
+def shear_offset(cur, h):
+    """The pair's u coefficients ``cur`` (A0..B1 of :func:`pair_coefficients`) with the shear
+    offset of :func:`fold_rotation` taken from B0: the same bits when it is 0 (x - 0 = x,
+    also for x = -0)."""
+    return cur[0], cur[1], cur[2], cur[3] - h[H_SW], cur[4]

@@ -102,6 +102,7 @@ class Simulation:
         variant: int = 0,
         use_c0: bool = False,
         theta_max: float = 1.45,
+        anchor_bound: float = math.inf,
         skin: float | None = None,
         loads: Loads | None = None,
         cons_mask: np.ndarray | None = None,
@@ -134,6 +135,8 @@ class Simulation:
         self.variant = int(variant)
         self.use_c0 = bool(use_c0)
         self.theta_max = float(theta_max)
+        # the rotation anchor's bound [rad] (inf: off, the paper's law; records.fold_due)
+        self.anchor_bound = float(anchor_bound)
         self.skin = (
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
@@ -252,6 +255,7 @@ class Simulation:
                     self.variant,
                     self.use_c0,
                     self.theta_max,
+                    self.anchor_bound,
                     self.skin,
                 ),
                 (self.loads.element, self.loads.force, self.loads.t0, self.loads.ramp),

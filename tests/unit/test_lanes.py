@@ -97,7 +97,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     forces added row by row) and by scalar_rows (forces gathered from its rows), from the
     same state; and how many rows the lanes served."""
     p = sim.pairs
-    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max)
+    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, sim.anchor_bound)
     kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)
     n = len(sim.radius)
@@ -139,7 +139,9 @@ def served_rows(sim: Simulation) -> np.ndarray:
     rows = []
     for k0 in range(0, len(p.a), lanes.LANES):
         k1 = min(k0 + lanes.LANES, len(p.a))
-        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window, False, sim.dt)
+        n = lanes.gather_lanes(
+            k0, k1, table, kin, body, sim.pp, buf, window, False, sim.dt, sim.anchor_bound
+        )
         lanes.run_lanes(buf, n, sim.dt, sim.theta_max, window)
         ok = buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n] != 0.0
         rows.append(buf[lanes.L_ROW * lanes.LANES : lanes.L_ROW * lanes.LANES + n][ok])
