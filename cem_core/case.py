@@ -224,9 +224,10 @@ class Guards(Strict):
 
 class RotationAnchor(Strict):
     bound: Annotated[float, Field(gt=0, lt=math.pi / 2)] = Field(
-        0.05,
-        description="[rad] the part of theta common to a pair's two discs beyond which the "
-        "record is re-anchored (default 0.05)",
+        0.01,
+        description="[rad] the part of theta common to a pair's two discs (the r-weighted "
+        "mean) beyond which the record is re-anchored (default 0.01); each re-anchor gives "
+        "u_n back about (r_i + r_j) bound^2 / 2 [cm] of overlap at once",
     )
 
 
