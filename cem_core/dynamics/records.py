@@ -28,7 +28,7 @@ from cem_core.contact.layout import (
     H_SW,
 )
 from cem_core.contact.pair import pair_coefficients
-from cem_core.jit import inline_kernel
+from cem_core.jit import inline_kernel, kernel
 
 APART = 1.0 + 1e-10
 """Squared distance over (r_i + r_j)^2 [-] beyond which d > r_i + r_j holds whatever the
@@ -124,7 +124,7 @@ def fold_due(h, alpha_i, alpha_j, r_i, r_j, dx, dy, bound):
     return abs(share - turn) > bound * R
 
 
-@inline_kernel
+@kernel  # a call, not inlined: the rare path stays out of the scalar row's code
 def fold_rotation(h, theta_i, theta_j, delta, r_i, r_j):
     """Re-anchor the pair record ``h`` (ours, not the paper's: docs/AMBIGUITIES.md C16): take
     the part of theta_i, theta_j [rad] common to both discs, their r-weighted mean c, out of
