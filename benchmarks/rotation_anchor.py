@@ -59,7 +59,8 @@ def report(name: str, rec: dict[str, np.ndarray]) -> None:
     print(f"  |phi - phi0| per {EDGES} rad: {np.histogram(abs(rec['phi']), EDGES)[0]}")
     print(f"  |theta|      per {EDGES} rad: {np.histogram(theta, EDGES)[0]}")
     print(f"  delta/r_min  per {DEPTHS}: {np.histogram(rec['depth'], DEPTHS)[0]}")
-    for k in list(np.argsort(-rec["depth"])[:4]) + list(np.flatnonzero(rec["guard"])):
+    deepest = np.argsort(-rec["depth"])[:4]
+    for k in dict.fromkeys([*deepest, *np.flatnonzero(rec["guard"])]):
         print(
             f"  {'GUARD ' if rec['guard'][k] else ''}pair {rec['i'][k]}-{rec['j'][k]}: "
             f"delta/r_min {rec['depth'][k]:.3f}, phi - phi0 {rec['phi'][k]:+.3f}, theta_i "
