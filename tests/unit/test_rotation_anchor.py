@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from cem_core import runner
-from cem_core.contact.layout import H_SW, R_B, R_FN, R_FS
+from cem_core.contact.layout import H_SW, P_MU, R_B, R_FN, R_FS
 from cem_core.dynamics.system import Simulation
 from cem_core.examples import _EXAMPLES
 from cem_core.loader import load_case
@@ -89,20 +89,22 @@ def test_anchor_keeps_the_normal_force(bound: float) -> None:
     np.testing.assert_allclose(fs[late], KS * b[0] * D * phis[late], rtol=5e-3)
 
 
-def folded_heap(bonded: bool) -> Simulation:
-    """The lanes' test heap (bonded or frictionless) with the anchor at 0.004 rad, after 40
-    steps: its discs spin at 200 rad/s, so records fold and carry shear offsets."""
-    sim = bonded_heap(5, 2, 1e6) if bonded else heap(5, 2)
+def folded_heap(window: str) -> Simulation:
+    """The lanes' test heap (frictionless, frictional or bonded) with the anchor at 0.004 rad,
+    after 40 steps: its discs spin at 200 rad/s, so records fold and carry shear offsets."""
+    sim = bonded_heap(5, 2, 1e6) if window == "bonded" else heap(5, 2)
+    if window == "frictional":
+        sim.pp[..., P_MU] = 0.5
     sim.anchor_bound = 0.004
     sim.advance(40)
     return sim
 
 
-@pytest.mark.parametrize("bonded", [False, True])
-def test_lanes_give_the_scalar_rows_bits_with_the_anchor(bonded: bool) -> None:
+@pytest.mark.parametrize("window", ["frictionless", "frictional", "bonded"])
+def test_lanes_give_the_scalar_rows_bits_with_the_anchor(window: str) -> None:
     """The rotation anchor on: rows that fold this step go to the scalar row, rows that carry
     an offset from an earlier fold are served by the lanes; the same bits either way."""
-    sim = folded_heap(bonded)
+    sim = folded_heap(window)
     h = sim.pairs.hist
     active = active_rows(h)
     assert np.count_nonzero(h[active, H_SW]) > 0.1 * len(active)  # folded records
