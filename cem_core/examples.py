@@ -81,12 +81,16 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
 
     Preparation is not in the paper (A24; docs/MODEL.md, "Specimen preparation"): discs
     placed at random in a loose box (area fraction 0.42) are compacted isotropically without
-    cohesion, friction or gravity to an area fraction of 0.84 and left to come to rest; the
-    bonds form there (the bonding instant). Then, with gravity, the specimen settles in its
-    box ("bond"), stands alone once the side walls and the lid are removed
-    ("self-standing"), and at the Type 3 instant the platen is placed on top and moved down
-    at 1 cm/s until P has fallen to half its peak ("compress"). Wall constants: Table 2's
+    cohesion, friction or gravity to an area fraction of 0.84, then left to come to rest
+    under gravity in the box; the bonds form there (the bonding instant). The side walls and
+    the lid are removed and the specimen stands alone until it is at rest
+    ("self-standing"); at the Type 3 instant the platen is placed on top and moved down
+    at 1 cm/s until P has fallen to 0.8 of its peak ("compress"). Wall constants: Table 2's
     wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
+
+    Not the paper's: ``rotation_anchor`` (AMBIGUITIES C16). Past the peak, discs slide
+    around each other (mu = 0, Table 1) and the literal theta = -(phi - phi0) took the
+    overlap out of the springs until the overlap guard stopped every run.
     """
     cohesion = 0.5e5 if kind == 2 else 1.0e5
     policy = "frozen-initial" if kind == 3 else "history"
@@ -101,6 +105,7 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
         "duration": 2.0,
         "gravity": list(GRAVITY),
         "region_policy": policy,
+        "rotation_anchor": {"bound": 0.01},
         "elements": {
             "generator": "random",
             "box": [0.0, 0.0, w0, h0],
@@ -130,7 +135,7 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
                 "name": "compress",
                 "freeze_bonds": True,
                 "walls": {**removed, "top": {"touch": True, "velocity": [0.0, -1.0]}},
-                "stop": {"wall_travel": ["top", 1.0], "load_drop": 0.5, "load_drop_after": 0.02},
+                "stop": {"wall_travel": ["top", 1.0], "load_drop": 0.8, "load_drop_after": 0.02},
             },
         ],
         "ph": {"wall": "top", "base": "base"},
