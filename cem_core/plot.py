@@ -278,7 +278,7 @@ def snapshot(path: Path, t: float, out: Path) -> Path:
     ax.set_xlabel("x [cm]")
     ax.set_ylabel("y [cm]")
     ax.set_title(
-        f"{case.get('name', path.stem)}: t = {times[k]:.6g} s (frame {k}), "
+        f"{case.get('name', path.stem)}: t = {times[k]:.6g} s (frame {k})\n"
         f"{len(broken)} contacts broken in tension (red: those still near)",
         fontsize="medium",
     )
