@@ -44,7 +44,7 @@ from cem_core.dynamics.system import Loads, Simulation
 from cem_core.errors import NumericalError
 from cem_core.examples import uniaxial
 from cem_core.loader import load_case
-from cem_core.runner import _apply_stage, _stages, build_simulation, critical_dt
+from cem_core.runner import build_simulation, critical_dt, prepare
 from cem_core.scene import build_scene
 from cem_core.stability import running_limit
 from cem_core.status import raise_for_status
@@ -508,38 +508,40 @@ def chain_point(dt: float, n_sample: int, law: str, crit: float) -> Point:
 
 
 # --------------------------------------------------------------------------------------------
-# uniaxial Type 1, reduced specimen (the `uniaxial-type1` example, width 1.5, 60 discs)
+# uniaxial Type 1, reduced specimen (the `uniaxial-type1` example, 60 discs)
 # --------------------------------------------------------------------------------------------
-UNIAXIAL = {"kind": 1, "width": 1.5, "count": 60}
+UNIAXIAL = {"kind": 1, "count": 60}
 PH_SAMPLE = 1e-4  # s between P-H samples (1e-4 cm of platen travel)
 
 
 @dataclass
 class Specimen:
-    """The prepared specimen: the Simulation at the end of the self-standing stage."""
+    """The prepared specimen: the state at the start of the compress stage."""
 
-    case: Any
-    scene: Any
-    sim: Simulation
+    paused: Any
     critical_dt: float
     prep_cpu_s: float
 
+    @property
+    def case(self) -> Any:
+        return self.paused.case
+
+    @property
+    def sim(self) -> Simulation:
+        return self.paused.sim
+
 
 def prepare_specimen() -> Specimen:
-    """Deposit, bond and self-standing stages of ``uniaxial(1, width=1.5, count=60)`` at the
-    paper's dt with exact integration and the paper's law, as ``cem_core.run`` does them
-    (``runner._apply_stage``). Every grid point starts its compression from this one state:
-    the deposition is chaotic, so a per-point preparation would compare different packings."""
+    """Preparation and self-standing stage of ``uniaxial(1, count=60)`` at the paper's dt with
+    exact integration and the paper's law, by ``cem_core.runner.prepare`` (as ``run`` does
+    them). Every grid point starts its compression from this one state: the packing is
+    chaotic, so a per-point preparation would compare different packings."""
     case = load_case(uniaxial(**UNIAXIAL))
-    scene = build_scene(case)
-    sim = sim_from_scene(case, scene, PAPER_DT)
     c0, _ = _clock()
-    for stage in _stages(case)[:3]:
-        _apply_stage(stage, case, scene, sim)
-        bad = sim.advance(round(stage.duration / PAPER_DT))
-        if bad:
-            raise_for_status(bad, sim.step, sim.time)
-    return Specimen(case, scene, sim, float(critical_dt(case, scene)), _clock()[0] - c0)
+    with tempfile.TemporaryDirectory() as tmp:
+        paused = prepare(case, "compress", Path(tmp) / "prepared.h5")
+    crit = float(critical_dt(case, build_scene(case)))
+    return Specimen(paused, crit, _clock()[0] - c0)
 
 
 def uniaxial_point(spec: Specimen, dt: float, n_sample: int, law: str) -> Point:
@@ -553,9 +555,7 @@ def uniaxial_point(spec: Specimen, dt: float, n_sample: int, law: str) -> Point:
     sim.dt = dt
     sim.n_sample = n_sample
     sim.variant = variant_of(law)
-    stage = _stages(spec.case)[3]
-    case = spec.case.model_copy(update={"law": law})
-    _apply_stage(stage, case, spec.scene, sim)
+    stage = spec.paused.start("compress", sim, spec.case.model_copy(update={"law": law}))
     top, base = sim.walls.names.index("top"), sim.walls.names.index("base")
     a0 = sim.walls.a[top].copy()
     h0 = float((sim.walls.a[top] - sim.walls.a[base]) @ sim.walls.normal[base])

@@ -466,14 +466,14 @@ def _provenance(case: Case, sim: Simulation, dt: float, crit: float, wall: float
     }
 
 
-def run(
+def _setup(
     case: Any,
     out_path: str | Path,
-    *,
     progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
-) -> RunSummary:
-    """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc."""
+) -> tuple[_Loop, list[str], float, float]:
+    """Everything before the first step: the case checked, the scene and Simulation built,
+    dt chosen, the file opened. Returns (loop, warnings, dt, critical_dt)."""
     case = load_case(case)
     scene = build_scene(case)
     order = spatial_order(scene.x, scene.radius)
@@ -509,6 +509,71 @@ def run(
         )
         writer.set_warnings("; ".join(warnings))
     loop = _Loop(case, scene, sim, rec, box, progress, should_stop)
+    return loop, warnings, dt, crit
+
+
+@dataclass
+class Paused:
+    """A case run up to the start of one of its stages (:func:`prepare`)."""
+
+    loop: _Loop
+
+    @property
+    def sim(self) -> Simulation:
+        return self.loop.sim
+
+    @property
+    def case(self) -> Case:
+        return self.loop.case
+
+    def stage(self, name: str) -> Stage:
+        """The case's stage ``name``."""
+        return next(st for st in _stages(self.case) if st.name == name)
+
+    def start(self, name: str, sim: Simulation, case: Case | None = None) -> Stage:
+        """Start stage ``name`` on ``sim`` (this state or a copy of it) as a run would, with
+        the settings of ``case`` (default: the paused case); returns the stage."""
+        stage = self.stage(name)
+        self.loop.start(stage, case or self.case, sim)
+        return stage
+
+
+def prepare(case: Any, until: str, out_path: str | Path) -> Paused:
+    """Run ``case`` (its preparation and its stages) up to the start of its stage ``until``,
+    writing ``out_path`` as :func:`run` does, and return the state there."""
+    case = load_case(case)
+    if until not in [st.name for st in _stages(case)]:
+        raise CaseError([{"field": "stages", "message": f"the case has no stage {until!r}"}])
+    loop, _, dt, crit = _setup(case, out_path)
+    started = _time.perf_counter()
+    state, message = "failed", "interrupted"
+    try:
+        if loop.case.output.frames:
+            loop.rec.frame()
+        message = loop.run(until)
+        state = "complete"
+    except BaseException as exc:
+        message = str(exc) or type(exc).__name__
+        raise
+    finally:
+        loop.rec.events()
+        wall = _time.perf_counter() - started
+        loop.rec.w.set_provenance(**_provenance(loop.case, loop.sim, dt, crit, wall))
+        loop.rec.w.close(state, message)
+    return Paused(loop)
+
+
+def run(
+    case: Any,
+    out_path: str | Path,
+    *,
+    progress: Progress | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> RunSummary:
+    """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc."""
+    loop, warnings, dt, crit = _setup(case, out_path, progress, should_stop)
+    case, sim, rec, writer = loop.case, loop.sim, loop.rec, loop.rec.w
+    out_path = Path(out_path)
     started = _time.perf_counter()
     state, message = "complete", "finished"
     try:
@@ -584,18 +649,21 @@ class _Loop:
         self.done: list[str] = []
         self.figures: dict[str, float] | None = None
 
-    def run(self) -> str:
-        """Every stage in turn; returns why the run ended."""
+    def run(self, until: str | None = None) -> str:
+        """Every stage in turn, or those before the case's stage ``until``; returns why the
+        run ended."""
         case, sim = self.case, self.sim
         prep = [] if self.box is None else preparation.stages(case, sim.walls, self.box)
         reasons: list[str] = []
         for k, stage in enumerate([*prep, *_stages(case)]):
             if k == len(prep) and prep:
                 self._bonding_instant()
-            _apply_stage(stage, case, self.scene, sim, self.base)
-            self.rec.log_events = k >= len(prep)
+            if k >= len(prep) and stage.name == until:
+                return f"paused before stage {until}"
+            self.start(stage, case, sim)
             if k >= len(prep):
                 self.rec.loading(stage)
+            self.rec.log_events = k >= len(prep)
             self.done.append(stage.name)
             why, whole = self._stage(stage, PREP_RESTART if k < len(prep) else 0)
             if k < len(prep) and not why and sim.step < self.total:
@@ -614,6 +682,10 @@ class _Loop:
             if sim.step >= self.total:
                 break
         return "; ".join(reasons) if reasons else "finished"
+
+    def start(self, stage: Stage, case: Case, sim: Simulation) -> None:
+        """Apply ``stage`` of ``case`` to ``sim``, from the case's settings."""
+        _apply_stage(stage, case, self.scene, sim, self.base)
 
     def _bonding_instant(self) -> None:
         """The end of the preparation: measure the packing, then restart every record."""
