@@ -344,7 +344,7 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             try:
                 blk_start = p.blocks[0]
                 parts = contacts.block_parts(len(blk_start) - 1)
-                F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(6)
+                F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(scatter.N_TALLY)
                 args = (
                     (p.a, p.b, hist, spill, res, p.fc.copy()),
                     (sim.x, sim.v, sim.alpha),

@@ -155,8 +155,12 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
         f"  energy      balance error {s.energy_balance_error:.4g} erg "
-        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale)",
+        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
+        f"(tolerance {100.0 * s.energy_tolerance:.3g} %)",
     ]
+    if s.energy_terms:
+        booked = ", ".join(f"{k} {v:.4g}" for k, v in s.energy_terms.items())
+        lines.append(f"  booked      {booked} erg")
     if s.peak_load is not None:
         lines.append(f"  peak P      {s.peak_load:.5g} dyn at H = {s.peak_height:.5g} cm")
     out = Path(s.out_path)

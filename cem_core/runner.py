@@ -33,7 +33,19 @@ import numpy as np
 
 from cem_core import __version__, status
 from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
-from cem_core.dynamics.integrate import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK, FIX_ROT
+from cem_core.dynamics.integrate import (
+    E_DASHPOT,
+    E_DISS,
+    E_ELASTIC,
+    E_GRAV,
+    E_KIN,
+    E_REGION,
+    E_ROT,
+    E_SLIP,
+    E_TENSION,
+    E_WORK,
+    FIX_ROT,
+)
 from cem_core.dynamics.system import Simulation
 from cem_core.errors import CaseError, EnergyBlowUp, NumericalError, RunCancelled, UnstableTimeStep
 from cem_core.generators import element_count
@@ -51,6 +63,21 @@ from cem_core.stability import (
 from cem_core.status import raise_for_status
 
 Progress = Callable[[int, int], None]
+
+ENERGY_TOLERANCE = 0.01
+"""|balance error| / energy scale [-] below which a run's energy balance is "closed"."""
+
+BOOKED = {
+    "dashpot": E_DASHPOT,
+    "tension": E_TENSION,
+    "slip": E_SLIP,
+    "region": E_REGION,
+}
+"""The booked energy terms [erg] (docs/AMBIGUITIES.md C7), each summed over the run from its
+own forces and displacements: the dashpots' work, the elastic energy of points that failed
+in tension, the work of capped shear forces on their slip, and the energy that left with
+points leaving a contact region (less what entered with points joining one). Their sum is
+``dissipated``."""
 
 
 @dataclass
@@ -71,6 +98,11 @@ class RunSummary:
     out_path: str
     stages: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    # the booked terms (BOOKED) and the external work [erg]; the balance error is what none
+    # of them explains
+    energy_terms: dict[str, float] = field(default_factory=dict)
+    energy_balance: str = "closed"  # "closed" when energy_balance_relative < energy_tolerance
+    energy_tolerance: float = ENERGY_TOLERANCE
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -215,7 +247,15 @@ class _Recorder:
             self.pe0 = float(e[E_GRAV])
             self.scale0 = float(e[E_KIN] + e[E_ROT] + e[E_ELASTIC])
         err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
-        return err, self.energy_in() + float(e[E_DISS])
+        # a region's term is negative where points joined it with energy: that entered too
+        return err, self.energy_in() + sum(abs(float(e[c])) for c in BOOKED.values())
+
+    def terms(self) -> dict[str, float]:
+        """The booked energies and the external work so far [erg]."""
+        e = self.sim.energy
+        out = {name: float(e[c]) for name, c in BOOKED.items()}
+        out["external_work"] = float(e[E_WORK])
+        return out
 
     def energy_in(self) -> float:
         """Every energy that entered the system [erg]: initial kinetic and elastic energy,
@@ -250,32 +290,17 @@ class _Recorder:
         if out.energy:
             e = sim.energy
             err, _ = self.balance()
-            w.append_observables(
-                "energy",
-                step,
-                t,
-                {
-                    "kinetic": float(e[E_KIN]),
-                    "rotational": float(e[E_ROT]),
-                    "gravitational": float(e[E_GRAV]),
-                    "elastic": float(e[E_ELASTIC]),
-                    "dissipated": float(e[E_DISS]),
-                    "external_work": float(e[E_WORK]),
-                    "balance_error": err,
-                },
-                dict.fromkeys(
-                    (
-                        "kinetic",
-                        "rotational",
-                        "gravitational",
-                        "elastic",
-                        "dissipated",
-                        "external_work",
-                        "balance_error",
-                    ),
-                    "erg",
-                ),
-            )
+            values = {
+                "kinetic": float(e[E_KIN]),
+                "rotational": float(e[E_ROT]),
+                "gravitational": float(e[E_GRAV]),
+                "elastic": float(e[E_ELASTIC]),
+                "dissipated": float(e[E_DISS]),
+                "external_work": float(e[E_WORK]),
+                "balance_error": err,
+                **{name: float(e[c]) for name, c in BOOKED.items()},
+            }
+            w.append_observables("energy", step, t, values, dict.fromkeys(values, "erg"))
         if out.contacts:
             tl = sim.tally
             w.append_observables(
@@ -481,9 +506,15 @@ def run(
     finally:
         wall = _time.perf_counter() - started
         rec.events()
-        writer.set_provenance(**_provenance(case, sim, dt, crit, wall))
+        err, scale = rec.balance() if rec.e0 is not None else (0.0, 1.0)
+        relative = abs(err) / scale if scale > 0 else 0.0
+        verdict = "closed" if relative < ENERGY_TOLERANCE else "open"
+        writer.set_provenance(
+            **_provenance(case, sim, dt, crit, wall),
+            energy_balance=verdict,
+            energy_balance_relative=relative,
+        )
         writer.close(state, message)
-    err, scale = rec.balance() if rec.e0 is not None else (0.0, 1.0)
     peak = rec.peak if rec.ph_idx is not None and rec.peak[0] > 0 else None
     return RunSummary(
         status=state,
@@ -495,13 +526,15 @@ def run(
         critical_dt=crit,
         dt_margin=crit / dt,
         energy_balance_error=err,
-        energy_balance_relative=abs(err) / scale if scale > 0 else 0.0,
+        energy_balance_relative=relative,
         n_elements=len(sim.radius),
         peak_load=peak[0] if peak else None,
         peak_height=peak[1] if peak else None,
         out_path=str(out_path),
         stages=done_stages,
         warnings=warnings,
+        energy_terms=rec.terms(),
+        energy_balance=verdict,
     )
 
 

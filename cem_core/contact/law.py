@@ -46,7 +46,14 @@ from cem_core.contact.layout import (
     R_MS,
     R_NREG,
     R_ONSET,
+    R_QN,
+    R_QNX,
+    R_QS,
+    R_QSX,
+    R_REGION,
+    R_SLIP,
     R_STATUS,
+    R_TENSION,
     R_U,
     R_WBREAK,
     R_WI,
@@ -158,32 +165,53 @@ def classify(fn, fs, c, mu, in_iii):
 def _point(sums, x, w, code, sgn, coef, kmc, eta_dt, half_inv_ks):
     """``sums`` plus the integrands at label x [cm] with weight w [cm] (region ``code``).
 
-    sums = (int f_n, int f_n x, int f_s, int f_s x, U, dashpot work), as in R_FN, R_M, R_FS,
-    R_MS, R_U, R_DISS; kmc = (kn, ks, mu, c). On a capped point (code 2)
+    sums as NO_SUMS; kmc = (kn, ks, mu, c). On a capped point (code 2)
     f_s = sgn (c + mu f_n), and the shear spring holds only the energy of the force it can
-    carry, f_s^2 / (2 ks) = f_s^2 half_inv_ks (:func:`_half_inv`; docs/AMBIGUITIES.md C7).
+    carry, f_s^2 / (2 ks) = f_s^2 half_inv_ks (:func:`_half_inv`; docs/AMBIGUITIES.md C7);
+    its shear dashpot does no work of its own (the cap sets f_s), and the work f_s D_s that
+    the spring does not store is the slip's. The dashpot stresses q = eta D / dt enter as
+    their moments int q dx and int q x dx (for :func:`dashpot_work`). The energy the point
+    held at t - dt (for the region's balance, R_REGION) is its springs' at u(t - dt); a
+    capped point's shear spring then held the cap's force less the elastic part of the
+    step's change, sgn mu kn D_n.
     """
     A0, A1, A2, B0, B1, P0, P1, P2, Q0, Q1 = coef
     eta_dt_n, eta_dt_s = eta_dt
     kn, ks, mu, c = kmc
     un = A0 + x * (A1 + x * A2)
     us = B0 + x * B1
-    dn = un - (P0 + x * (P1 + x * P2))
-    ds = us - (Q0 + x * Q1)
+    un_p = P0 + x * (P1 + x * P2)
+    us_p = Q0 + x * Q1
+    dn = un - un_p
+    ds = us - us_p
     fn = kn * un + eta_dt_n * dn
     fs = ks * us + eta_dt_s * ds
     shear_energy = 0.5 * ks * us * us
+    shear_prev = 0.5 * ks * us_p * us_p
+    qn = w * (eta_dt_n * dn)
+    qs = w * (eta_dt_s * ds)
+    slip = 0.0
     if code == 2:
         fs = sgn * (c + mu * fn)
         shear_energy = fs * fs * half_inv_ks
-    s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
+        fs_p = fs - sgn * mu * kn * dn
+        shear_prev = fs_p * fs_p * half_inv_ks
+        qs = 0.0
+        slip = fs * ds - (shear_energy - shear_prev)
+    s_fn, s_m, s_fs, s_ms, s_u, s_qn, s_qnx, s_qs, s_qsx, s_slip, s_prev, s_t = sums
     return (
         s_fn + w * fn,
         s_m + w * fn * x,
         s_fs + w * fs,
         s_ms + w * fs * x,
         s_u + w * (0.5 * kn * un * un + shear_energy),
-        s_d + w * (eta_dt_n * dn * dn + eta_dt_s * ds * ds),
+        s_qn + qn,
+        s_qnx + qn * x,
+        s_qs + qs,
+        s_qsx + qs * x,
+        s_slip + w * slip,
+        s_prev + w * (0.5 * kn * un_p * un_p + shear_prev),
+        s_t,
     )
 
 
@@ -215,8 +243,8 @@ def _spring_energy(x, coef, kmc):
 
 @inline_kernel
 def _released(sums, a, b, coef, kmc):
-    """``sums`` with the elastic energy of the springs on [a, b] [erg] added to the
-    dissipation: the piece failed in tension this step (eq. 7), and what its springs held
+    """``sums`` with the elastic energy of the springs on [a, b] [erg] added to the tension
+    failures': the piece failed in tension this step (eq. 7), and what its springs held
     leaves the elastic energy for good. 3-point Gauss-Legendre, exact for the quartic."""
     half = 0.5 * (b - a)
     mid = 0.5 * (a + b)
@@ -225,14 +253,13 @@ def _released(sums, a, b, coef, kmc):
         + _GL_W1 * _spring_energy(mid - _GL_X * half, coef, kmc)
         + _GL_W1 * _spring_energy(mid + _GL_X * half, coef, kmc)
     )
-    return _dissipated(sums, energy)
+    return _failed(sums, energy)
 
 
 @inline_kernel
-def _dissipated(sums, energy):
-    """``sums`` with ``energy`` [erg] added to the dissipation."""
-    s_fn, s_m, s_fs, s_ms, s_u, s_d = sums
-    return s_fn, s_m, s_fs, s_ms, s_u, s_d + energy
+def _failed(sums, energy):
+    """``sums`` with ``energy`` [erg] added to the energy of the points failed in tension."""
+    return (*sums[:11], sums[11] + energy)
 
 
 @inline_kernel
@@ -248,18 +275,50 @@ def add_run(sums, a, b, kind, coef, kmc, eta_dt):
     return ended if kind != 0.0 else sums
 
 
-NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-"""The integrals of an empty window, in :func:`_point`'s order."""
+NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+"""The integrals of an empty window, in :func:`_point`'s order: int f_n, int f_n x, int f_s,
+int f_s x, U, the dashpot stresses' moments int q_n, int q_n x, int q_s, int q_s x, the slip
+work, the energy the region's springs held at t - dt, and the energy of the points that
+failed in tension [dyn, dyn cm, erg]."""
+
+
+@inline_kernel
+def dashpot_work(res, sums, coef):
+    """The dashpot work [erg] booked at this step: the work of this step's and the last
+    step's dashpot stresses over this step's increment D = u(t) - u(t - dt), half each,
+    int (q(t) + q(t - dt)) D dx / 2. Summed over the steps, each stress works over the
+    central increment (D(t) + D(t + dt)) / 2, as leapfrog's energy at time t counts it (the
+    backward int q D dx alone is off by O(dt): 6 % of the rebound's energy at dt = 2.5e-5).
+    D is linear in the label (A2 does not change), so the moments of q suffice; res still
+    holds the last step's moments on entry."""
+    dn0 = coef[0] - coef[5]
+    dn1 = coef[1] - coef[6]
+    ds0 = coef[3] - coef[8]
+    ds1 = coef[4] - coef[9]
+    now = sums[5] * dn0 + sums[6] * dn1 + sums[7] * ds0 + sums[8] * ds1
+    last = res[R_QN] * dn0 + res[R_QNX] * dn1 + res[R_QS] * ds0 + res[R_QSX] * ds1
+    return 0.5 * (now + last)
+
+
 NO_WIDTHS = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0)
 """Widths of an empty window: (|I|, |II ∩ III|, broken, slipping [cm], sum of broken label x
 width [cm^2], new-region count, its last end [cm], status bits), as :func:`_record` keeps them."""
 
 
 @inline_kernel
-def store_result(res, sums, widths):
-    """The integrals, the widths and the new region's count into the result row (sums as
-    NO_SUMS, widths as NO_WIDTHS)."""
-    res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U], res[R_DISS] = sums
+def store_result(res, sums, widths, coef):
+    """The integrals, the energies, the widths and the new region's count into the result
+    row (sums as NO_SUMS, widths as NO_WIDTHS, coef as :func:`evaluate` takes it). res still
+    holds the last step's results on entry: what the region held then (R_U) and does not
+    hold now at u(t - dt), less what failed in tension, left with the points that left the
+    region (R_REGION)."""
+    u_prev = res[R_U]
+    res[R_DISS] = dashpot_work(res, sums, coef)
+    res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U] = sums[:5]
+    res[R_QN], res[R_QNX], res[R_QS], res[R_QSX] = sums[5:9]
+    res[R_SLIP] = sums[9]
+    res[R_TENSION] = sums[11]
+    res[R_REGION] = u_prev - sums[10] - sums[11]
     w_i, w_t, w_break, w_slip, x_break, n_reg, _, st = widths
     res[R_WI] = w_i
     res[R_WT] = w_t
@@ -339,7 +398,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
             n_eff = n_iii
     has_i, x1, x2 = quadratic_roots(a0, a1, a2) if a2 != 0.0 else (False, 0.0, 0.0)
     if not has_i and n_eff == 0:
-        store_result(res, NO_SUMS, NO_WIDTHS)
+        store_result(res, NO_SUMS, NO_WIDTHS, coef)
         return
     lo = x1 if has_i else eff[0]
     hi = x2 if has_i else eff[2 * n_eff - 1]
@@ -347,7 +406,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         lo = min(lo, eff[0])
         hi = max(hi, eff[2 * n_eff - 1])
     if hi <= lo:
-        store_result(res, NO_SUMS, NO_WIDTHS)
+        store_result(res, NO_SUMS, NO_WIDTHS, coef)
         return
     kmc = (prm[P_KN], prm[P_KS], prm[P_MU], c)
     if n_sample > 0:
@@ -400,7 +459,7 @@ def _add_piece(run, a, b, code, fs, tol, reg, coef, kmc, eta_dt):
 def _store_run(res, run, coef, kmc, eta_dt):
     """The last run integrated, and everything into the result row."""
     sums, run_a, run_b, run_kind, widths = run
-    store_result(res, add_run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths)
+    store_result(res, add_run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths, coef)
 
 
 @inline_kernel
@@ -454,7 +513,7 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
         # Mohr-Coulomb lines in _split); the split would find no break-point inside it
         sums, code = one_piece(lo, hi, coef, kmc, eta_dt, fp)
-        store_result(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS))
+        store_result(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS), coef)
         return
     if n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
         # cohesionless with friction: region I split only at the Mohr-Coulomb lines
@@ -468,7 +527,8 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             widths = _record(reg, e0, x1, 3, 2.0 * tiny, NO_WIDTHS)
             widths = _record(reg, x1, x2, 1, 2.0 * tiny, widths)
             widths = _record(reg, x2, e1, 3, 2.0 * tiny, widths)
-            store_result(res, accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt), widths)
+            sums = accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt)
+            store_result(res, sums, widths, coef)
             return
     _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
 
@@ -628,6 +688,6 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         if code == 1 or code == 2 or code == 3:
             sums = _point(sums, x, h, code, 1.0 if fs >= 0.0 else -1.0, coef, kmc, eta_dt, e)
         elif code == 4:  # the cell's springs failed (see _released)
-            sums = _dissipated(sums, h * _spring_energy(x, coef, kmc))
+            sums = _failed(sums, h * _spring_energy(x, coef, kmc))
         widths = _record(reg, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
-    store_result(res, sums, widths)
+    store_result(res, sums, widths, coef)

@@ -7,7 +7,7 @@ one row of a ``spill`` array), and everything a step produces for it lives in on
 
 The rows are as short as the step's work allows, because at N = 1e5 a step streams every row
 through the cache: ``hist`` (16 floats) holds all that a step reads and writes for a contact
-whose region is one interval, ``res`` (16) what it writes; ``spill`` is read only for the
+whose region is one interval, ``res`` (24) what it writes; ``spill`` is read only for the
 rarer regions.
 
 Parameter rows (one per pair class; CEM_MODEL.md §1.7)::
@@ -43,8 +43,9 @@ Result row (per contact, rewritten every step)::
     R_FN, R_FS, R_M   F_n [dyn], F_s [dyn], M = M_theta [dyn cm], eq. (10)
     R_MS              M_s = int f_s x dx [dyn cm] (energy-consistent variant)
     R_U               elastic energy int 1/2 kn u_n^2 + 1/2 ks u_s^2 dx [erg]
-    R_DISS            energy dissipated over the step [erg]: the dashpot work, and the elastic
-                      energy of the points that failed in tension this step (eq. 7)
+    R_DISS            the dashpot work booked at this step [erg], over the points whose
+                      dashpots act (a capped point's shear dashpot does not: the cap sets f_s)
+                      (law.dashpot_work)
     R_WI, R_WT        compressive width |I| and bonded tensile width |II ∩ III| [cm]
     R_WBREAK          width that failed in tension this step, eq. (7) [cm]
     R_WSLIP           width capped by Mohr-Coulomb this step, eq. (6) [cm]
@@ -54,6 +55,16 @@ Result row (per contact, rewritten every step)::
     R_ONSET           1 on the step the contact starts to slip (set by the tally), else 0
     R_NREG            intervals in the new contact region (eq. 9); the law writes the
                       intervals to its scratch row, and the caller stores them as region III
+    R_TENSION         elastic energy of the points that failed in tension this step (eq. 7)
+                      [erg]
+    R_SLIP            work of the capped points' shear forces on their slip this step, eq. (6)
+                      [erg]
+    R_REGION          elastic energy that left the contact this step with the points that left
+                      its region (regions on f, A10), less the energy of the points that
+                      entered; all of it when the record ends [erg] (docs/AMBIGUITIES.md C7)
+    R_QN, R_QNX       int q_n dx [dyn], int q_n x dx [dyn cm] of the dashpot stress
+                      q_n = eta_n D_n / dt, for the next step's R_DISS
+    R_QS, R_QSX       the same for the shear dashpot stress q_s = eta_s D_s / dt
 """
 
 MAX_INTERVALS = 8
@@ -85,7 +96,9 @@ R_WI, R_WT, R_WBREAK, R_WSLIP, R_XBREAK, R_B = 6, 7, 8, 9, 10, 11
 R_STATUS = 12
 R_ONSET = 13
 R_NREG = 14
-N_RES = 16  # two cache lines per row
+R_TENSION, R_SLIP, R_REGION = 15, 16, 17
+R_QN, R_QNX, R_QS, R_QSX = 18, 19, 20, 21
+N_RES = 24  # three cache lines per row
 
 # Force/torque row of a contact in the global frame, gathered onto its two elements.
 C_FX, C_FY, C_TI, C_TJ = 0, 1, 2, 3

@@ -49,7 +49,10 @@ from cem_core.contact.layout import (
     R_MS,
     R_NREG,
     R_ONSET,
+    R_REGION,
+    R_SLIP,
     R_STATUS,
+    R_TENSION,
     R_U,
     R_WBREAK,
     R_WSLIP,
@@ -157,14 +160,21 @@ def _store_lane(k, q, table, buf):
     row stores them: a new region of one interval at most, no failure."""
     _, _, hist, spill, res, fc = table
     out = res[k]
-    sums = (*lane5(buf, L_SUMS, q), lane(buf, L_SUMS + 5, q))
+    sums = (
+        *lane5(buf, L_SUMS, q),
+        *lane5(buf, L_SUMS + 5, q),
+        lane(buf, L_SUMS + 10, q),
+        0.0,
+    )
     hi = lane(buf, L_HI, q)
     n_reg = int(lane(buf, L_NREG, q))
     st = int(lane(buf, L_STATUS, q))
     w_i = lane(buf, L_WI, q)
     w_t = lane(buf, L_WT, q)
-    store_result(out, sums, (w_i, w_t, 0.0, lane(buf, L_WSLIP, q), 0.0, n_reg, hi, st))
-    _store_history(hist[k], spill[k], lane5(buf, L_CUR, q), out, (lane(buf, L_LO, q), hi))
+    cur = lane5(buf, L_CUR, q)
+    widths = (w_i, w_t, 0.0, lane(buf, L_WSLIP, q), 0.0, n_reg, hi, st)
+    store_result(out, sums, widths, _with_prev(cur, hist[k]))
+    _store_history(hist[k], spill[k], cur, out, (lane(buf, L_LO, q), hi))
     fc[k, C_FX] = lane(buf, L_FX, q)
     fc[k, C_FY] = lane(buf, L_FY, q)
     fc[k, C_TI] = lane(buf, L_TI, q)
@@ -336,7 +346,9 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
             h[H_A0P + q] = prev[q]
     elif not inside:  # slid off the end of a segment, or the wall was removed
         h[H_FLAGS] = 0.0
+        held = out[R_U]
         _idle(out, fc[k])
+        out[R_REGION] = held  # what the springs held leaves with the record
         return
     else:
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
@@ -375,16 +387,25 @@ def slip_onset(h, out):
     return onset
 
 
+N_PART = 8
+"""Sums per block of pair rows (:func:`_tally_row`): U, dashpot work, contacts, bonded
+contacts, broken contacts, tension failures', slip and region energies."""
+
+
 @inline_kernel
 def _tally_row(h, out, sums):
-    """Add row ``out`` to sums = (U, diss, count, bonded, broken, status bits, events);
-    keep the slip flag in ``h`` and mark the step a slip starts in R_ONSET."""
-    u, diss, count, bonded, broken, st, n_ev = sums
+    """Add row ``out`` to sums = (U, dashpot, count, bonded, broken, tension, slip, region,
+    status bits, events); keep the slip flag in ``h`` and mark the step a slip starts in
+    R_ONSET. A row whose region emptied this step adds the energy that left with it."""
+    u, diss, count, bonded, broken, tension, slip, region, st, n_ev = sums
     st |= int(out[R_STATUS])
+    region += out[R_REGION]
     if out[R_B] == 0.0 and out[R_WBREAK] == 0.0:
-        return u, diss, count, bonded, broken, st, n_ev
+        return u, diss, count, bonded, broken, tension, slip, region, st, n_ev
     u += out[R_U]
     diss += out[R_DISS]
+    tension += out[R_TENSION]
+    slip += out[R_SLIP]
     if out[R_B] > 0.0:
         count += 1.0
     if out[R_WT] > 0.0:
@@ -395,7 +416,7 @@ def _tally_row(h, out, sums):
         broken += 1.0
     if out[R_WBREAK] > 0.0 or onset:
         n_ev += 1
-    return u, diss, count, bonded, broken, st, n_ev
+    return u, diss, count, bonded, broken, tension, slip, region, st, n_ev
 
 
 @inline_kernel
@@ -416,7 +437,7 @@ def _add_forces(k, table, F, T):
 @kernel
 def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     """Pair rows of block b (rows [blk_start[b], blk_start[b + 1]), at most ROW_BLOCK) with one
-    scratch row ``work``, and the block's tallies: parts = (sums (B, 5), status bits (B,),
+    scratch row ``work``, and the block's tallies: parts = (sums (B, N_PART), status bits (B,),
     event counts (B,), event rows (B, ROW_BLOCK)): the rows of block b that break or start
     to slip this step are parts[3][b, :parts[2][b]], in row order, so that the event log
     reads those rows alone.
@@ -442,7 +463,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
     same_params = one_class(pp)
     buf = work[_W_LANES:ROW_WORK]
-    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
     k_start = blk_start[b]
     k_end = blk_start[b + 1]
     for k0 in range(k_start, k_end, LANES):
@@ -465,7 +486,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
             sums = _tally_row(hist[row], res[row], sums)
             if add:
                 _add_forces(row, table, F, T)
-    if sums[6] > 0:  # list the block's event rows: the rows the tally counted as events
+    if sums[9] > 0:  # list the block's event rows: the rows the tally counted as events
         q = 0
         for k in range(k_start, k_end):
             out = res[unsigned(k)]
@@ -474,7 +495,10 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
                 event_rows[b, q] = k
                 q += 1
     part, part_st, part_ev, _ = parts
-    part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4], part_st[b], part_ev[b] = sums
+    part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
+    part[b, 5], part[b, 6], part[b, 7] = sums[5:8]
+    part_st[b] = sums[8]
+    part_ev[b] = sums[9]
 
 
 @kernel
@@ -510,10 +534,10 @@ def _pair_rows(table, kin, body, pp, opts, work, parts, forces, blocks):
 
 @kernel
 def block_parts(n_blocks):
-    """The ``parts`` of :func:`pair_block` for n_blocks blocks, unwritten: sums (B, 5), status
-    bits (B,), event counts (B,) and event rows (B, ROW_BLOCK)."""
+    """The ``parts`` of :func:`pair_block` for n_blocks blocks, unwritten: sums (B, N_PART),
+    status bits (B,), event counts (B,) and event rows (B, ROW_BLOCK)."""
     return (
-        np.empty((n_blocks, 5)),
+        np.empty((n_blocks, N_PART)),
         np.empty(n_blocks, np.int64),
         np.empty(n_blocks, np.int64),
         np.empty((n_blocks, ROW_BLOCK), np.int64),

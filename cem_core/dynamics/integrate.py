@@ -34,6 +34,12 @@ from cem_core.dynamics.contacts import (
 )
 from cem_core.dynamics.domains import DOMAIN, n_domains, task_domains
 from cem_core.dynamics.scatter import (
+    T_DASHPOT,
+    T_REGION,
+    T_SLIP,
+    T_TENSION,
+    T_U,
+    T_WORK,
     gather_pairs_parallel,
     scatter_walls,
     tally_pairs,
@@ -42,9 +48,11 @@ from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
 
 FIX_X, FIX_Y, FIX_ROT, PRESCRIBED = 1, 2, 4, 8
 
-# energy snapshot columns
+# energy snapshot columns; E_DISS is the sum of the four booked terms after E_TIME, each
+# accumulated over the run (docs/AMBIGUITIES.md C7)
 E_KIN, E_ROT, E_GRAV, E_ELASTIC, E_DISS, E_WORK, E_TIME = range(7)
-N_ENERGY = 7
+E_DASHPOT, E_TENSION, E_SLIP, E_REGION = range(7, 11)
+N_ENERGY = 11
 
 
 @inline_kernel
@@ -255,10 +263,11 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
     cons   (mask (N,), velocity (N,3))
     ev     (events (E,8), count (1,))
-    acc    (F (N,2), T (N,), tally (6,), energy (7,), work (B, contacts.ROW_WORK), e_el (N,4)):
-           scratch and running sums; energy[E_DISS] and energy[E_WORK] accumulate over the
-           whole run; each task of pair rows has its own scratch row of ``work``, and so
-           does each of the B blocks of wall rows; e_el holds each element's energies of
+    acc    (F (N,2), T (N,), tally (N_TALLY,), energy (N_ENERGY,), work (B,
+           contacts.ROW_WORK), e_el (N,4)): scratch and running sums; energy[E_DISS], its
+           terms (E_DASHPOT..E_REGION) and energy[E_WORK] accumulate over the whole run;
+           each task of pair rows has its own scratch row of ``work``, and so does each of
+           the B blocks of wall rows; e_el holds each element's energies of
            the step (``_kick_drift_flat``).
     """
     state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
@@ -373,14 +382,18 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             pe -= e_part[c, 2]
             w_cons += e_part[c, 3]
         w_loads = _loads(loads, F, T, t, v, dt, True) * dt if has_loads else 0.0
-        if not (math.isfinite(ke) and math.isfinite(re) and math.isfinite(tally[0])):
+        if not (math.isfinite(ke) and math.isfinite(re) and math.isfinite(tally[T_U])):
             st |= status.NON_FINITE
         energy[E_KIN] = ke
         energy[E_ROT] = re
         energy[E_GRAV] = pe
-        energy[E_ELASTIC] = tally[0]
-        energy[E_DISS] += tally[1]
-        energy[E_WORK] += tally[5] + w_loads + w_cons
+        energy[E_ELASTIC] = tally[T_U]
+        energy[E_DISS] += tally[T_DASHPOT] + tally[T_TENSION] + tally[T_SLIP] + tally[T_REGION]
+        energy[E_DASHPOT] += tally[T_DASHPOT]
+        energy[E_TENSION] += tally[T_TENSION]
+        energy[E_SLIP] += tally[T_SLIP]
+        energy[E_REGION] += tally[T_REGION]
+        energy[E_WORK] += tally[T_WORK] + w_loads + w_cons
         energy[E_TIME] = t
         for w in range(w_a.shape[0]):
             w_a[w, 0] += dt * w_v[w, 0]

@@ -91,7 +91,7 @@ from cem_core.dynamics.records import starts_now
 from cem_core.jit import inline_kernel, kernel, prefetch_write, unsigned
 
 LANES = 64
-"""Rows per pass [-]: the lanes' N_FIELDS fields fill 24.6 kB, inside the L1 cache."""
+"""Rows per pass [-]: the lanes' N_FIELDS fields fill 27.1 kB, inside the L1 cache."""
 
 # inputs, written by gather_lanes
 L_ROW = 0  # the row's index in its table
@@ -108,14 +108,14 @@ L_E0, L_E1 = 22, 23  # region III, one interval [cm] (bonded lanes)
 L_MU = 24  # friction coefficient mu [-] (frictional lanes)
 # outputs, written by the lane law
 L_CUR = 25  # 5 fields: A0..B1 now
-L_SUMS = 30  # 6 fields: int f_n, int f_n x, int f_s, int f_s x, U, dissipation (law.NO_SUMS)
-L_FX, L_FY, L_TI, L_TJ = 36, 37, 38, 39  # force on i [dyn], torques [dyn cm]
-L_WI, L_WT, L_WSLIP = 40, 41, 42  # |I|, |II ∩ III| and the capped width [cm]
-L_NREG = 43  # intervals in the new region: 0 or 1
-L_LO, L_HI = 44, 45  # the new region [cm]
-L_STATUS = 46  # status bits of the row
-L_OK = 47  # 1 where the lane's result is the row's, 0 where the scalar row must run
-N_FIELDS = 48
+L_SUMS = 30  # 11 fields: law.NO_SUMS but the last (no point of a lane fails in tension)
+L_FX, L_FY, L_TI, L_TJ = 41, 42, 43, 44  # force on i [dyn], torques [dyn cm]
+L_WI, L_WT, L_WSLIP = 45, 46, 47  # |I|, |II ∩ III| and the capped width [cm]
+L_NREG = 48  # intervals in the new region: 0 or 1
+L_LO, L_HI = 49, 50  # the new region [cm]
+L_STATUS = 51  # status bits of the row
+L_OK = 52  # 1 where the lane's result is the row's, 0 where the scalar row must run
+N_FIELDS = 53
 LANE_WORK = N_FIELDS * LANES
 """Floats in a lanes buffer."""
 
@@ -389,6 +389,11 @@ def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok):
     buf[_slot(L_SUMS + 3, q)] = sums[3]
     buf[_slot(L_SUMS + 4, q)] = sums[4]
     buf[_slot(L_SUMS + 5, q)] = sums[5]
+    buf[_slot(L_SUMS + 6, q)] = sums[6]
+    buf[_slot(L_SUMS + 7, q)] = sums[7]
+    buf[_slot(L_SUMS + 8, q)] = sums[8]
+    buf[_slot(L_SUMS + 9, q)] = sums[9]
+    buf[_slot(L_SUMS + 10, q)] = sums[10]
     buf[_slot(L_FX, q)] = fx
     buf[_slot(L_FY, q)] = fy
     buf[_slot(L_TI, q)] = t_i

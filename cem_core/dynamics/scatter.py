@@ -20,7 +20,10 @@ from cem_core.contact.layout import (
     R_B,
     R_DISS,
     R_ONSET,
+    R_REGION,
+    R_SLIP,
     R_STATUS,
+    R_TENSION,
     R_U,
     R_WBREAK,
     R_WSLIP,
@@ -31,6 +34,10 @@ from cem_core.dynamics.contacts import slip_onset
 from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange, unsigned
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
+# the step's tally: U, dashpot work, contacts, bonded, broken, walls' work, and the energies
+# that left with the points that failed in tension, slipped, or left a region [erg]
+T_U, T_DASHPOT, T_COUNT, T_BONDED, T_BROKEN, T_WORK, T_TENSION, T_SLIP, T_REGION = range(9)
+N_TALLY = 9
 N_EV = 8
 MODE_TENSION = 0
 MODE_SLIP = 1
@@ -89,9 +96,9 @@ gather_pairs_parallel = parallel_kernel(_gather_pairs)
 @kernel
 def tally_pairs(pi, pj, res, x, r, parts, tally, events, n_events, step, time):
     """Sum the block tallies of the pair rows (parts = (sums, status bits, event counts,
-    event rows) of :func:`cem_core.dynamics.contacts.pair_block`) into tally = [U, diss,
-    count, bonded, broken] and log the blocks' break and slip events in row order. Returns
-    the OR of the rows' status bits.
+    event rows) of :func:`cem_core.dynamics.contacts.pair_block`) into the tally (T_*) and
+    log the blocks' break and slip events in row order. Returns the OR of the rows' status
+    bits.
 
     Only the event rows are read. Scanning every result row of a block with an event read
     1,500-1,760 rows a step on the settled N = 1e4 heap without cohesion (8-11 slip onsets
@@ -104,6 +111,9 @@ def tally_pairs(pi, pj, res, x, r, parts, tally, events, n_events, step, time):
     for b in range(part.shape[0]):
         for q in range(5):
             tally[q] += part[b, q]
+        tally[T_TENSION] += part[b, 5]
+        tally[T_SLIP] += part[b, 6]
+        tally[T_REGION] += part[b, 7]
         st |= part_st[b]
         for q in range(part_ev[b]):
             k = part_rows[b, q]
@@ -164,7 +174,8 @@ def scatter_walls(
 ):
     """Add wall forces to elements, their reactions to w_force, the normal load to w_load.
 
-    tally = [U, diss, count, bonded, broken, external work of moving walls [erg]].
+    tally as T_*, the walls' work that of moving walls [erg]. A row whose region emptied
+    this step, or whose record ended, adds the energy that left with it (R_REGION).
     """
     hist, res, fc = borrow((hist, res, fc))
     st = 0
@@ -172,6 +183,7 @@ def scatter_walls(
         out = res[k]
         if out[R_B] == 0.0 and out[R_WBREAK] == 0.0:
             st |= int(out[R_STATUS])
+            tally[T_REGION] += out[R_REGION]
             continue
         i = ei[k]
         w = wi[k]
@@ -183,13 +195,16 @@ def scatter_walls(
         w_force[w, 0] -= fx
         w_force[w, 1] -= fy
         w_load[w] += fx * w_n[w, 0] + fy * w_n[w, 1]
-        tally[0] += out[R_U]
-        tally[1] += out[R_DISS]
-        tally[5] += dt * (fx * w_v[w, 0] + fy * w_v[w, 1])
+        tally[T_U] += out[R_U]
+        tally[T_DASHPOT] += out[R_DISS]
+        tally[T_TENSION] += out[R_TENSION]
+        tally[T_SLIP] += out[R_SLIP]
+        tally[T_REGION] += out[R_REGION]
+        tally[T_WORK] += dt * (fx * w_v[w, 0] + fy * w_v[w, 1])
         if out[R_B] > 0.0:
-            tally[2] += 1.0
+            tally[T_COUNT] += 1.0
         if out[R_WT] > 0.0:
-            tally[3] += 1.0
+            tally[T_BONDED] += 1.0
         st |= int(out[R_STATUS])
         onset = slip_onset(hist[k], out)
         if out[R_WBREAK] > 0.0 or onset:
@@ -197,7 +212,7 @@ def scatter_walls(
             cx = x[i, 0] - nx * r[i]
             cy = x[i, 1] - ny * r[i]
             if out[R_WBREAK] > 0.0:
-                tally[4] += 1.0
+                tally[T_BROKEN] += 1.0
                 xb = out[R_XBREAK]
                 _log(
                     events,

@@ -19,7 +19,7 @@ from cem_core.contact.layout import N_PARAMS
 from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.domains import domain_tasks
 from cem_core.dynamics.integrate import N_ENERGY, advance
-from cem_core.dynamics.scatter import N_EV
+from cem_core.dynamics.scatter import N_EV, N_TALLY
 from cem_core.dynamics.tables import (
     ContactTable,
     RowStore,
@@ -145,7 +145,7 @@ class Simulation:
         self.clock = np.zeros(2)  # (t [s], step)
         self.F = np.zeros((n, 2))
         self.T = np.zeros(n)
-        self.tally = np.zeros(6)
+        self.tally = np.zeros(N_TALLY)
         self.energy = np.zeros(N_ENERGY)
         self.e_el = np.zeros((n, 4))  # per-element energies of a step, summed in order
         self.pairs = ContactTable.empty(n)

@@ -47,15 +47,16 @@ def scalar_rows(table, kin, body, pp, opts, work, parts, blk_start):
     hist, res = table[2], table[4]
     part, part_st, part_ev, part_rows = parts
     for b in range(part.shape[0]):
-        sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+        sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
         for k in range(blk_start[b], blk_start[b + 1]):
             contacts.pair_row(k, table, kin, body, pp, opts, work)
-            n_ev = sums[6]
+            n_ev = sums[9]
             sums = contacts._tally_row(hist[k], res[k], sums)
-            if sums[6] > n_ev:  # a break or the onset of slip
+            if sums[9] > n_ev:  # a break or the onset of slip
                 part_rows[b, n_ev] = k
         part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
-        part_st[b], part_ev[b] = sums[5], sums[6]
+        part[b, 5], part[b, 6], part[b, 7] = sums[5:8]
+        part_st[b], part_ev[b] = sums[8], sums[9]
 
 
 def active_rows(hist: np.ndarray) -> np.ndarray:
@@ -108,7 +109,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         blk_start = p.blocks[0]
         nb = len(blk_start) - 1
         parts = (
-            np.empty((nb, 5)),
+            np.empty((nb, contacts.N_PART)),
             np.empty(nb, np.int64),
             np.zeros(nb, np.int64),
             np.full((nb, contacts.ROW_BLOCK), -1, np.int64),

@@ -775,12 +775,13 @@ def test_simulation_rows_match_reference_step_by_step(kind):
 
 
 @pytest.mark.parametrize("n_sample", [0, 64])
-def test_points_that_fail_in_tension_book_their_energy_as_dissipated(n_sample):
+def test_points_that_fail_in_tension_book_their_energy(n_sample):
     """A pulled bond without damping: region III = [-a0, a0] from a compression to d0, now
     at delta = -0.002 cm, c = 1e5. f_n = kn (delta - x^2 / 2r*) < 0 everywhere, and
     |f_n| > c beyond |x| = xb = sqrt(2 r* (c/kn + delta)): the edges fail (eq. 7). Their
     springs' energy, int 1/2 kn u_n^2 dx over the failed width (u_s = 0), must be the
-    step's dissipation; the middle stays bonded and elastic. Exact integration to
+    step's tension failures' energy, and no dashpot works; the middle stays bonded and
+    elastic. Exact integration to
     round-off; N sampled cells misplace each edge by up to a cell."""
     r, d0, delta, kn, c = 0.08, 0.01, -0.002, 1e7, 1e5
     rs = r / 2
@@ -807,6 +808,7 @@ def test_points_that_fail_in_tension_book_their_energy_as_dissipated(n_sample):
         h = 2 * a0 / n_sample
         tol_w, tol_e, tol_u = 2 * h, 2 * h * density(a0), 2 * h * density(xb)
     assert abs(res[lay.R_WBREAK] - 2 * (a0 - xb)) <= tol_w
-    assert abs(res[lay.R_DISS] - released) <= tol_e
+    assert abs(res[lay.R_TENSION] - released) <= tol_e
+    assert res[lay.R_DISS] == 0.0
     assert abs(res[lay.R_U] - kept) <= tol_u
     assert released > 0.1 * kept  # the check is not lost in the tolerance
