@@ -96,7 +96,13 @@ from cem_core.dynamics.lanes import (
     one_class,
     run_lanes,
 )
-from cem_core.dynamics.records import APART, pair_axis, restart_width, start_pair
+from cem_core.dynamics.records import (
+    APART,
+    continue_overlapping,
+    pair_axis,
+    restart_width,
+    start_pair,
+)
 from cem_core.jit import (
     borrow,
     inline_kernel,
@@ -290,6 +296,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
         variant,
     )
     _store_history(h, spill[k], coef, out, reg)
+    continue_overlapping(h, delta, variant)
     fx = -f_n * enx - f_s * eny
     fy = -f_n * eny + f_s * enx
     fc[k, C_FX] = fx
@@ -360,6 +367,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
     )
     _store_history(h, spill[k], coef, out, reg)
+    continue_overlapping(h, delta, variant)
     fx = -f_n * enx + f_s * etx
     fy = -f_n * eny + f_s * ety
     fc[k, C_FX] = fx

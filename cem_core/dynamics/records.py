@@ -21,6 +21,7 @@ from cem_core.contact.layout import (
     H_N0Y,
     H_NIII,
     H_PHI,
+    VARIANT_CONSISTENT,
 )
 from cem_core.contact.pair import pair_coefficients
 from cem_core.jit import inline_kernel
@@ -96,3 +97,15 @@ def starts_now(h, i, j, dx, dy, kin, r, dt):
         return False
     start_pair(h, i, j, dx, dy, R, delta, pair_axis(dx, dy, d), kin, r, dt)
     return True
+
+
+@inline_kernel
+def continue_overlapping(h, delta, variant):
+    """Under the energy-consistent variant, a record whose region emptied while the pair
+    still overlaps (delta > 0 [cm]) stays active with an empty region III: its reference
+    angles and anchor go on, so that when the region comes back it holds the energy of the
+    rotations it kept. Restarted instead (A15), it would start at theta = 0 with the springs
+    of the plain overlap, energy from nowhere (docs/AMBIGUITIES.md C2). The paper's law
+    keeps the fresh record of A15."""
+    if variant == VARIANT_CONSISTENT and delta > 0.0 and not int(h[H_FLAGS]) & FLAG_ACTIVE:
+        h[H_FLAGS] = float(FLAG_ACTIVE)
