@@ -45,6 +45,7 @@ from cem_core.contact.layout import (
     R_M,
     R_MS,
     R_NREG,
+    R_OLD,
     R_ONSET,
     R_QN,
     R_QNX,
@@ -55,6 +56,7 @@ from cem_core.contact.layout import (
     R_STATUS,
     R_TENSION,
     R_U,
+    R_UN,
     R_WBREAK,
     R_WI,
     R_WSLIP,
@@ -198,19 +200,22 @@ def _point(sums, x, w, code, sgn, coef, kmc, eta_dt, half_inv_ks):
         shear_prev = fs_p * fs_p * half_inv_ks
         qs = 0.0
         slip = fs * ds - (shear_energy - shear_prev)
-    s_fn, s_m, s_fs, s_ms, s_u, s_qn, s_qnx, s_qs, s_qsx, s_slip, s_prev, s_t = sums
+    normal_energy = 0.5 * kn * un * un
+    s_fn, s_m, s_fs, s_ms, s_u, s_qn, s_qnx, s_qs, s_qsx, s_slip, s_pn, s_ps, s_un, s_t = sums
     return (
         s_fn + w * fn,
         s_m + w * fn * x,
         s_fs + w * fs,
         s_ms + w * fs * x,
-        s_u + w * (0.5 * kn * un * un + shear_energy),
+        s_u + w * (normal_energy + shear_energy),
         s_qn + qn,
         s_qnx + qn * x,
         s_qs + qs,
         s_qsx + qs * x,
         s_slip + w * slip,
-        s_prev + w * (0.5 * kn * un_p * un_p + shear_prev),
+        s_pn + w * (0.5 * kn * un_p * un_p),
+        s_ps + w * shear_prev,
+        s_un + w * normal_energy,
         s_t,
     )
 
@@ -259,7 +264,7 @@ def _released(sums, a, b, coef, kmc):
 @inline_kernel
 def _failed(sums, energy):
     """``sums`` with ``energy`` [erg] added to the energy of the points failed in tension."""
-    return (*sums[:11], sums[11] + energy)
+    return (*sums[:13], sums[13] + energy)
 
 
 @inline_kernel
@@ -275,11 +280,24 @@ def add_run(sums, a, b, kind, coef, kmc, eta_dt):
     return ended if kind != 0.0 else sums
 
 
-NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+NO_SUMS = (0.0,) * 14
 """The integrals of an empty window, in :func:`_point`'s order: int f_n, int f_n x, int f_s,
 int f_s x, U, the dashpot stresses' moments int q_n, int q_n x, int q_s, int q_s x, the slip
-work, the energy the region's springs held at t - dt, and the energy of the points that
-failed in tension [dyn, dyn cm, erg]."""
+work, the energy the region's normal and shear springs held at t - dt, U's normal part, and
+the energy of the points that failed in tension [dyn, dyn cm, erg]."""
+
+
+@inline_kernel
+def normal_energy_on(lo, hi, coef, kn):
+    """int 1/2 kn u_n(x)^2 dx over [lo, hi] [erg], u_n = A0 + A1 x + A2 x^2 now (exact)."""
+    A0, A1, A2 = coef[0], coef[1], coef[2]
+    c1 = A0 * A1
+    c2 = (A1 * A1 + 2.0 * A0 * A2) * (1.0 / 3.0)
+    c3 = 0.5 * A1 * A2
+    c4 = 0.2 * A2 * A2
+    p_hi = hi * (A0 * A0 + hi * (c1 + hi * (c2 + hi * (c3 + hi * c4))))
+    p_lo = lo * (A0 * A0 + lo * (c1 + lo * (c2 + lo * (c3 + lo * c4))))
+    return 0.5 * kn * (p_hi - p_lo)
 
 
 @inline_kernel
@@ -308,17 +326,25 @@ width [cm^2], new-region count, its last end [cm], status bits), as :func:`_reco
 @inline_kernel
 def store_result(res, sums, widths, coef):
     """The integrals, the energies, the widths and the new region's count into the result
-    row (sums as NO_SUMS, widths as NO_WIDTHS, coef as :func:`evaluate` takes it). res still
-    holds the last step's results on entry: what the region held then (R_U) and does not
-    hold now at u(t - dt), less what failed in tension, left with the points that left the
-    region (R_REGION)."""
+    row (sums as NO_SUMS, widths as NO_WIDTHS, coef as :func:`evaluate` takes it).
+
+    res still holds the last step's results on entry, and R_OLD this step's normal energy
+    over the last step's region. What the last region held and the new one does not, less
+    what failed in tension, left with the points that left it (R_REGION): the normal
+    springs' energy at the mean of its values at u(t - dt) on the new region and at u(t) on
+    the old one, as leapfrog's energy at t sees a region change between t - dt and t (either
+    alone is off by O(dt): 11 % of the zeta = 1 rebound's energy at dt = 2.5e-5, as the
+    dashpot widens region I over stretched springs, C1); the shear springs' at u(t - dt)."""
     u_prev = res[R_U]
+    un_prev = res[R_UN]
+    normal_left = 0.5 * ((un_prev - sums[10]) + (res[R_OLD] - sums[12]))
     res[R_DISS] = dashpot_work(res, sums, coef)
     res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U] = sums[:5]
     res[R_QN], res[R_QNX], res[R_QS], res[R_QSX] = sums[5:9]
     res[R_SLIP] = sums[9]
-    res[R_TENSION] = sums[11]
-    res[R_REGION] = u_prev - sums[10] - sums[11]
+    res[R_UN] = sums[12]
+    res[R_TENSION] = sums[13]
+    res[R_REGION] = normal_left + ((u_prev - un_prev) - sums[11]) - sums[13]
     w_i, w_t, w_break, w_slip, x_break, n_reg, _, st = widths
     res[R_WI] = w_i
     res[R_WT] = w_t
@@ -380,6 +406,10 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     """
     A0, A1, A2 = coef[0], coef[1], coef[2]
     c = abs(prm[P_C])
+    old = 0.0  # this step's normal energy over the last step's region, for R_REGION
+    for k in range(n_iii):
+        old += normal_energy_on(iii[2 * k], iii[2 * k + 1], coef, prm[P_KN])
+    res[R_OLD] = old
     # first step (A8): the elastic width, with the overlap floored at half this step's
     # approach, so that a touch at delta -> 0+ does not give eta -> infinity (C1)
     b_eta = b_prev if b_prev > 0.0 else elastic_width(max(A0, 0.5 * abs(A0 - coef[5])), A1, A2)

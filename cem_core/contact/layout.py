@@ -61,10 +61,15 @@ Result row (per contact, rewritten every step)::
                       [erg]
     R_REGION          elastic energy that left the contact this step with the points that left
                       its region (regions on f, A10), less the energy of the points that
-                      entered; all of it when the record ends [erg] (docs/AMBIGUITIES.md C7)
+                      entered; all of it when the record ends [erg] (docs/AMBIGUITIES.md C7):
+                      the normal springs' at the mean of u(t - dt) and u(t), the shear
+                      springs' at u(t - dt) (law.store_result)
     R_QN, R_QNX       int q_n dx [dyn], int q_n x dx [dyn cm] of the dashpot stress
                       q_n = eta_n D_n / dt, for the next step's R_DISS
     R_QS, R_QSX       the same for the shear dashpot stress q_s = eta_s D_s / dt
+    R_UN              the normal springs' part of R_U [erg], for the next step's R_REGION
+    R_OLD             int 1/2 kn u_n(t)^2 dx over the last step's region (region III) [erg]:
+                      written before the law integrates, for this step's R_REGION
 """
 
 MAX_INTERVALS = 8
@@ -98,6 +103,7 @@ R_ONSET = 13
 R_NREG = 14
 R_TENSION, R_SLIP, R_REGION = 15, 16, 17
 R_QN, R_QNX, R_QS, R_QSX = 18, 19, 20, 21
+R_UN, R_OLD = 22, 23
 N_RES = 24  # three cache lines per row
 
 # Force/torque row of a contact in the global frame, gathered onto its two elements.

@@ -48,6 +48,7 @@ from cem_core.contact.layout import (
     R_M,
     R_MS,
     R_NREG,
+    R_OLD,
     R_ONSET,
     R_REGION,
     R_SLIP,
@@ -77,6 +78,7 @@ from cem_core.dynamics.lanes import (
     L_LO,
     L_NREG,
     L_OK,
+    L_OLD,
     L_ROW,
     L_STATUS,
     L_SUMS,
@@ -170,8 +172,11 @@ def _store_lane(k, q, table, buf):
         *lane5(buf, L_SUMS, q),
         *lane5(buf, L_SUMS + 5, q),
         lane(buf, L_SUMS + 10, q),
+        lane(buf, L_SUMS + 11, q),
+        lane(buf, L_SUMS + 12, q),
         0.0,
     )
+    out[R_OLD] = lane(buf, L_OLD, q)
     hi = lane(buf, L_HI, q)
     n_reg = int(lane(buf, L_NREG, q))
     st = int(lane(buf, L_STATUS, q))

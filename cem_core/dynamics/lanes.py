@@ -52,6 +52,7 @@ from cem_core.contact.law import (
     classify,
     coulomb_roots,
     distributed,
+    normal_energy_on,
     one_elastic_run,
     one_piece,
     sorted4,
@@ -91,7 +92,7 @@ from cem_core.dynamics.records import starts_now
 from cem_core.jit import inline_kernel, kernel, prefetch_write, unsigned
 
 LANES = 64
-"""Rows per pass [-]: the lanes' N_FIELDS fields fill 27.1 kB, inside the L1 cache."""
+"""Rows per pass [-]: the lanes' N_FIELDS fields fill 28.7 kB, inside the L1 cache."""
 
 # inputs, written by gather_lanes
 L_ROW = 0  # the row's index in its table
@@ -104,18 +105,19 @@ L_PREV = 11  # 5 fields: u at t - dt (H_A0P..H_B1P)
 L_BPREV = 16  # b(t - dt) [cm]
 L_PRM = 17  # 4 fields: kn, ks, zeta_n, zeta_s
 L_C = 21  # cohesion c [dyn/cm^2] (bonded lanes)
-L_E0, L_E1 = 22, 23  # region III, one interval [cm] (bonded lanes)
+L_E0, L_E1 = 22, 23  # region III, one interval [cm]; 0, 0 for none (cohesionless lanes)
 L_MU = 24  # friction coefficient mu [-] (frictional lanes)
 # outputs, written by the lane law
 L_CUR = 25  # 5 fields: A0..B1 now
-L_SUMS = 30  # 11 fields: law.NO_SUMS but the last (no point of a lane fails in tension)
-L_FX, L_FY, L_TI, L_TJ = 41, 42, 43, 44  # force on i [dyn], torques [dyn cm]
-L_WI, L_WT, L_WSLIP = 45, 46, 47  # |I|, |II ∩ III| and the capped width [cm]
-L_NREG = 48  # intervals in the new region: 0 or 1
-L_LO, L_HI = 49, 50  # the new region [cm]
-L_STATUS = 51  # status bits of the row
-L_OK = 52  # 1 where the lane's result is the row's, 0 where the scalar row must run
-N_FIELDS = 53
+L_SUMS = 30  # 13 fields: law.NO_SUMS but the last (no point of a lane fails in tension)
+L_OLD = 43  # this step's normal energy over the last step's region (R_OLD) [erg]
+L_FX, L_FY, L_TI, L_TJ = 44, 45, 46, 47  # force on i [dyn], torques [dyn cm]
+L_WI, L_WT, L_WSLIP = 48, 49, 50  # |I|, |II ∩ III| and the capped width [cm]
+L_NREG = 51  # intervals in the new region: 0 or 1
+L_LO, L_HI = 52, 53  # the new region [cm]
+L_STATUS = 54  # status bits of the row
+L_OK = 55  # 1 where the lane's result is the row's, 0 where the scalar row must run
+N_FIELDS = 56
 LANE_WORK = N_FIELDS * LANES
 """Floats in a lanes buffer."""
 
@@ -232,9 +234,10 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt):
         buf[_slot(L_BPREV, n)] = h[H_BPREV]
         if not same_params:
             _put_params(buf, n, prm, window)
-        if window == BONDED:
-            buf[_slot(L_E0, n)] = h[H_III]
-            buf[_slot(L_E1, n)] = h[H_III + 1]
+        # a cohesionless row's region III is one interval or none (region I is one)
+        some = h[H_NIII] > 0.0
+        buf[_slot(L_E0, n)] = h[H_III] if some else 0.0
+        buf[_slot(L_E1, n)] = h[H_III + 1] if some else 0.0
         n += 1
     return n
 
@@ -365,11 +368,11 @@ def _lane_forces(buf, q, theta_max, head, sums):
 
 
 @inline_kernel
-def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok):
+def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok, old):
     """Lane q's results into ``buf``: u now (A0..B1), the sums (as law.NO_SUMS), forces =
     (fx, fy [dyn], t_i, t_j [dyn cm], status bits), widths = (|I|, |II ∩ III|, capped width
-    [cm], intervals in the new region), the new region = (lo, hi) [cm], and whether the lane's
-    result is the row's.
+    [cm], intervals in the new region), the new region = (lo, hi) [cm], whether the lane's
+    result is the row's, and R_OLD.
 
     Written out field by field: a tuple indexed by a loop variable goes through memory, and
     LLVM then gives up on vectorizing the loop. (With the resultants in the same inlined
@@ -394,6 +397,9 @@ def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok):
     buf[_slot(L_SUMS + 8, q)] = sums[8]
     buf[_slot(L_SUMS + 9, q)] = sums[9]
     buf[_slot(L_SUMS + 10, q)] = sums[10]
+    buf[_slot(L_SUMS + 11, q)] = sums[11]
+    buf[_slot(L_SUMS + 12, q)] = sums[12]
+    buf[_slot(L_OLD, q)] = old
     buf[_slot(L_FX, q)] = fx
     buf[_slot(L_FY, q)] = fy
     buf[_slot(L_TI, q)] = t_i
@@ -453,7 +459,8 @@ def _lane_law(buf, n, dt, theta_max, window):
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
         forces = (fx, fy, t_i, t_j, st)
         widths = (w_i, w_t, w_slip, n_reg)
-        _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok)
+        old = 0.0 + normal_energy_on(lane(buf, L_E0, q), lane(buf, L_E1, q), head[6], kn)
+        _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok, old)
 
 
 RUN_SLOTS = 3
@@ -557,7 +564,8 @@ def frictional_lane_law(buf, n, dt, theta_max):
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
         forces = (fx, fy, t_i, t_j, st)
         widths = (w_i, w_t, w_slip, n_reg)
-        _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok)
+        old = 0.0 + normal_energy_on(lane(buf, L_E0, q), lane(buf, L_E1, q), head[6], kn)
+        _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok, old)
 
 
 @kernel

@@ -37,9 +37,11 @@ from cem_core.dynamics.system import Simulation, Walls
 R = 0.08
 
 
-def _total_energy(sim):
+def _total_energy(sim, booked=True):
+    """E + the booked terms - external work; without ``booked``, E - external work alone."""
     e = sim.energy
-    return e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC] + e[E_DISS] - e[E_WORK]
+    total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC] - e[E_WORK]
+    return total + e[E_DISS] if booked else total
 
 
 def _angular_momentum(sim):
@@ -56,7 +58,7 @@ def _angular_momentum(sim):
 # --------------------------------------------------------------------------------------------
 # energy, normal motion
 # --------------------------------------------------------------------------------------------
-def _wall_impact_energy_error(dt):
+def _wall_impact_energy_error(dt, booked=False):
     walls = Walls(["base"], a=np.array([[-1.0, 0.0]]), normal=np.array([[0.0, 1.0]]),
                   tangent=np.array([[1.0, 0.0]]), length=np.array([np.inf]),
                   velocity=np.zeros((1, 2)), active=np.array([1]))  # fmt: skip
@@ -65,11 +67,11 @@ def _wall_impact_energy_error(dt):
                      radius=np.array([R]), density=np.array([2.5]), species=np.array([0]),
                      pp=np.zeros((1, 1, 6)), pw=pw, dt=dt, walls=walls)  # fmt: skip
     assert sim.advance(1) == 0
-    e0 = _total_energy(sim)
+    e0 = _total_energy(sim, booked)
     worst = 0.0
     for _ in range(int(2e-3 / dt)):  # the whole contact (t_c = 1.5e-3) and beyond
         assert sim.advance(1) == 0
-        worst = max(worst, abs(_total_energy(sim) - e0))
+        worst = max(worst, abs(_total_energy(sim, booked) - e0))
     assert sim.v[0, 1] > 0.0
     return worst / e0
 
@@ -80,6 +82,11 @@ def test_energy_error_is_second_order_for_normal_motion():
     ratios = [errs[0] / errs[1], errs[1] / errs[2]]
     # O(dt^2): 4 when dt halves (doc 4.009); the contact onset is the only non-smooth event
     assert all(3.8 < q < 4.2 for q in ratios), ratios
+    # the booked region term (points joining and leaving region I, at u(t - dt) and u(t))
+    # is itself O(dt^2) here: the balance with it stays second order
+    booked = [_wall_impact_energy_error(dt, booked=True) for dt in (4e-6, 2e-6, 1e-6)]
+    assert booked[-1] < 3e-6
+    assert all(3.8 < booked[k] / booked[k + 1] < 4.2 for k in range(2)), booked
 
 
 # --------------------------------------------------------------------------------------------
