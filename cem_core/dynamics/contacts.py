@@ -61,6 +61,7 @@ from cem_core.contact.layout import (
     S_C0,
     S_III,
     S_NC0,
+    VARIANT_CONSISTENT,
 )
 from cem_core.contact.pair import (
     axis_turn,
@@ -102,6 +103,7 @@ from cem_core.dynamics.records import (
     APART,
     continue_overlapping,
     pair_axis,
+    rereference_empty,
     restart_width,
     start_pair,
 )
@@ -301,7 +303,9 @@ def pair_row(k, table, kin, body, pp, opts, work):
         variant,
     )
     _store_history(h, spill[k], coef, out, reg)
-    continue_overlapping(h, delta, variant)
+    if variant == VARIANT_CONSISTENT:
+        mean = 0.5 * (theta_i + theta_j)
+        rereference_empty(h, i, j, delta, (enx, eny), alpha, r, mean)
     fx = -f_n * enx - f_s * eny
     fy = -f_n * eny + f_s * enx
     fc[k, C_FX] = fx
@@ -372,7 +376,9 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
     )
     _store_history(h, spill[k], coef, out, reg)
-    continue_overlapping(h, delta, variant)
+    if variant == VARIANT_CONSISTENT:
+        approach = (v[i, 0] - w_v[w, 0]) * enx + (v[i, 1] - w_v[w, 1]) * eny
+        continue_overlapping(h, delta, approach)
     fx = -f_n * enx + f_s * etx
     fy = -f_n * eny + f_s * ety
     fc[k, C_FX] = fx

@@ -21,7 +21,6 @@ from cem_core.contact.layout import (
     H_N0Y,
     H_NIII,
     H_PHI,
-    VARIANT_CONSISTENT,
 )
 from cem_core.contact.pair import pair_coefficients
 from cem_core.jit import inline_kernel
@@ -100,12 +99,39 @@ def starts_now(h, i, j, dx, dy, kin, r, dt):
 
 
 @inline_kernel
-def continue_overlapping(h, delta, variant):
-    """Under the energy-consistent variant, a record whose region emptied while the pair
-    still overlaps (delta > 0 [cm]) stays active with an empty region III: its reference
-    angles and anchor go on, so that when the region comes back it holds the energy of the
-    rotations it kept. Restarted instead (A15), it would start at theta = 0 with the springs
-    of the plain overlap, energy from nowhere (docs/AMBIGUITIES.md C2). The paper's law
-    keeps the fresh record of A15."""
-    if variant == VARIANT_CONSISTENT and delta > 0.0 and not int(h[H_FLAGS]) & FLAG_ACTIVE:
+def continue_overlapping(h, delta, approach):
+    """For the energy-consistent variant: an element-wall record whose region emptied while
+    the element still overlaps the wall (delta > 0 [cm]) and keeps leaving it (approach =
+    d delta / dt < 0 [cm/s]) stays active with an empty region III, its reference angle kept,
+    so that the energy it holds stays continuous (docs/AMBIGUITIES.md C2); one that
+    approaches again restarts (A15)."""
+    if delta > 0.0 and approach < 0.0 and not int(h[H_FLAGS]) & FLAG_ACTIVE:
         h[H_FLAGS] = float(FLAG_ACTIVE)
+
+
+@inline_kernel
+def rereference_empty(h, i, j, delta, en, alpha, r, mean):
+    """For the energy-consistent variant: a pair record whose region emptied while the pair
+    still overlaps (delta > 0 [cm]) stays active with an empty region III, re-referenced to
+    the smallest rotations that keep it empty, theta_i = theta_j = +-acos(1 - delta / d)
+    about the current axis en (then u_n <= 0, its maximum 0 at x = 0), of the sign opposite
+    to ``mean`` [rad], the mean rotation that emptied it, so that the rotation that goes on
+    (a frictionless pair's spin) takes the new one back towards 0. Its energy stays
+    continuous (U = 0), and a pair that approaches again is seen at once. Restarted at
+    theta = 0 (A15) it took the energy of the plain overlap from nowhere at every restart;
+    kept at its own rotations it could miss a growing overlap (docs/AMBIGUITIES.md C2).
+    u(t - dt) of the next step is u now in the new frame."""
+    if not delta > 0.0 or int(h[H_FLAGS]) & FLAG_ACTIVE:
+        return
+    d = r[i] + r[j] - delta
+    theta = math.acos(max(-1.0, 1.0 - delta / d))
+    theta = theta if mean < 0.0 else -theta
+    h[H_FLAGS] = float(FLAG_ACTIVE)
+    h[H_ALPHA_I0] = alpha[i] - theta
+    h[H_ALPHA_J0] = alpha[j] - theta
+    h[H_N0X] = en[0]
+    h[H_N0Y] = en[1]
+    h[H_PHI] = 0.0
+    now, _, _ = pair_coefficients(delta, theta, theta, r[i], r[j])
+    for q in range(5):
+        h[H_A0P + q] = now[q]
