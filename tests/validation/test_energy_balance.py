@@ -57,14 +57,15 @@ def _rebound(zeta: float) -> dict:
 
 def _gas(law: str, dt: float, duration: float = 0.2, n: int = 30, seed: int = 1) -> dict:
     """n discs (r 0.08-0.12 cm) on a grid in a 2 cm box of walls, random velocities (10 cm/s
-    rms per component), zeta = mu = c = 0."""
+    rms per component), zeta = mu = c = 0 (docs/ENERGY.md: n = 40 for 1 s as well)."""
     rng = np.random.default_rng(seed)
     side, g = 2.0, math.ceil(math.sqrt(n))
     elements = []
     for k in range(n):
+        r = rng.uniform(0.08, 0.12)
         vx, vy = rng.normal(0.0, 10.0, 2)
         x, y = (k // g + 0.5) * side / g, (k % g + 0.5) * side / g
-        elements.append({"x": x, "y": y, "r": rng.uniform(0.08, 0.12), "vx": vx, "vy": vy})
+        elements.append({"x": x, "y": y, "r": r, "vx": vx, "vy": vy})
     walls = [
         {"name": "s", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
         {"name": "n", "point": [0.0, side], "normal": [0.0, -1.0]},
@@ -80,6 +81,24 @@ def _gas(law: str, dt: float, duration: float = 0.2, n: int = 30, seed: int = 1)
         "walls": walls,
         "contacts": {"element_element": FREE, "element_wall": WALL},
         "output": {"every": 200, "frames": False},
+    }
+
+
+def _oblique(law: str, dt: float, b: float) -> dict:
+    """A d = 0.16 cm disc at 10 cm/s onto an equal one at rest, impact parameter b (in units
+    of r_i + r_j), zeta = mu = c = 0."""
+    return {
+        "name": f"oblique-{law}-{b:g}",
+        "law": law,
+        "dt": dt,
+        "duration": 0.05,
+        "elements": [
+            {"x": -3 * R, "y": 2 * R * b, "r": R, "vx": 10.0},
+            {"x": 0.0, "y": 0.0, "r": R},
+        ],
+        "contacts": {"element_element": FREE, "element_wall": WALL},
+        "guards": {"impact_speed": 10.0},
+        "output": {"every": 100, "frames": False},
     }
 
 
@@ -254,6 +273,25 @@ def test_elastic_gas_paper_law_loses_energy(tmp_path):
     fine = _drift("paper", 1e-5, tmp_path)
     assert coarse > 0.05
     assert fine > 0.8 * coarse
+
+
+@pytest.mark.parametrize("b", [0.3, 0.6, 0.9])
+def test_oblique_collision(tmp_path, b):
+    """One oblique collision: the paper's law loses energy (the line of centres turns,
+    CEM_MODEL.md section 2.5; 0.6 %, 2.0 %, 2.2 % at b = 0.3, 0.6, 0.9), the same at a quarter
+    of the step; the energy-consistent variant keeps it."""
+    loss = []
+    for dt in (1e-5, 2.5e-6):
+        case = _oblique("paper", dt, b)
+        _run(case, tmp_path)
+        total = _total(tmp_path / f"{case['name']}.h5")
+        loss.append(1.0 - total[-1] / total[0])
+    assert loss[0] > 0.003
+    assert loss[1] == pytest.approx(loss[0], rel=0.05)
+    case = _oblique("energy-consistent", 1e-5, b)
+    _run(case, tmp_path)
+    total = _total(tmp_path / f"{case['name']}.h5")
+    assert abs(total[-1] / total[0] - 1.0) < 1e-4
 
 
 def test_platen_work_is_its_force_times_its_velocity():
