@@ -161,6 +161,8 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
     if s.energy_terms:
         booked = ", ".join(f"{k} {v:.4g}" for k, v in s.energy_terms.items())
         lines.append(f"  booked      {booked} erg")
+    if s.energy_note:
+        lines.append(f"  remainder   {s.energy_note}")
     if s.peak_load is not None:
         lines.append(f"  peak P      {s.peak_load:.5g} dyn at H = {s.peak_height:.5g} cm")
     out = Path(s.out_path)

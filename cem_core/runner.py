@@ -80,6 +80,12 @@ points leaving a contact region (less what entered with points joining one). The
 ``dissipated``."""
 
 
+PAPER_REMAINDER = (
+    "the paper's law does work of its own when contacts rotate (CEM_MODEL.md 2.5), which is "
+    "not booked; law: energy-consistent books the same terms without it (docs/ENERGY.md)"
+)
+
+
 @dataclass
 class RunSummary:
     status: str
@@ -103,6 +109,7 @@ class RunSummary:
     energy_terms: dict[str, float] = field(default_factory=dict)
     energy_balance: str = "closed"  # "closed" when energy_balance_relative < energy_tolerance
     energy_tolerance: float = ENERGY_TOLERANCE
+    energy_note: str = ""  # what an open balance's remainder is known to contain
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -535,6 +542,7 @@ def run(
         warnings=warnings,
         energy_terms=rec.terms(),
         energy_balance=verdict,
+        energy_note=PAPER_REMAINDER if verdict == "open" and case.law == "paper" else "",
     )
 
 

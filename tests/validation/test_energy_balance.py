@@ -322,3 +322,22 @@ def test_platen_work_is_its_force_times_its_velocity():
     assert sim.energy[E_WORK] > 0.0
     assert sim.energy[E_WORK] == pytest.approx(work, rel=1e-12)
     assert abs(_balance(sim.energy)) < ENERGY_TOLERANCE * sim.energy[E_WORK]
+
+
+def test_summary_and_file_say_what_was_booked(tmp_path):
+    """The summary carries the booked terms and the verdict, an open paper-law balance says
+    what its remainder contains, and the file holds each term beside the old datasets."""
+    paper = _run(example_case("bar-sudden"), tmp_path)
+    assert set(paper.energy_terms) == {"dashpot", "tension", "slip", "region", "external_work"}
+    assert paper.energy_balance == "open"  # the law's own work: 3.4 % (docs/ENERGY.md)
+    assert "CEM_MODEL.md" in paper.energy_note
+    case = example_case("bar-sudden")
+    case["name"] = "bar-sudden-consistent"
+    consistent = _run(case, tmp_path, law="energy-consistent")
+    assert consistent.energy_balance == "closed" and consistent.energy_note == ""
+    with h5py.File(tmp_path / "bar-sudden-consistent.h5") as f:
+        e = f["observables/energy"]
+        parts = sum(e[k]["value"][-1] for k in ("dashpot", "tension", "slip", "region"))
+        assert parts == pytest.approx(e["dissipated"]["value"][-1], rel=1e-12)
+        assert e["dashpot"]["value"][-1] == pytest.approx(consistent.energy_terms["dashpot"])
+        assert f["parameters/provenance"].attrs["energy_balance"] == "closed"
