@@ -156,8 +156,14 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
         f"  energy      balance error {s.energy_balance_error:.4g} erg "
-        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale)",
+        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
+        f"(tolerance {100.0 * s.energy_tolerance:.3g} %)",
     ]
+    if s.energy_terms:
+        booked = ", ".join(f"{k} {v:.4g}" for k, v in s.energy_terms.items())
+        lines.append(f"  booked      {booked} erg")
+    if s.energy_note:
+        lines.append(f"  remainder   {s.energy_note}")
     if s.preparation is not None:
         p = s.preparation
         lines.append(
