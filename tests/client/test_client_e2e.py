@@ -282,7 +282,7 @@ def test_remote_uniaxial_example(server: Any, tmp_path: Path) -> None:
     script = HERE.parents[1] / "examples" / "remote_uniaxial.py"
     png = tmp_path / "uniaxial.png"
     done = subprocess.run(
-        [sys.executable, str(script), server.url, "-o", str(png), "--duration", "0.7"],
+        [sys.executable, str(script), server.url, "-o", str(png), "--duration", "0.9"],
         capture_output=True,
         text=True,
         timeout=3 * JOB_TIMEOUT,

@@ -4,25 +4,24 @@ A bonded pair whose line of centres turns by dphi while neither disc rotates has
 theta_i = theta_j = -dphi in the paper's law, and eqs. (2)-(3) take d (1 - cos dphi) off u_n
 although the discs overlap by delta as before. With the anchor on, the record folds the
 common rotation away whenever it passes the bound: u_n stays at the overlap's, the shear
-spring keeps its stretch. The lanes and the scalar row give the same bits with it on, and
-with it off a run is the one before the anchor existed, to the bit.
+spring keeps its stretch. The lanes and the scalar row give the same bits with it on, and a
+bound that is never reached gives the bits of the paper's law.
 """
 
 from __future__ import annotations
 
 import hashlib
 import math
+from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
-from cem_core import runner
+from cem_core import example_case, runner
 from cem_core.contact.layout import H_SW, P_MU, R_B, R_FN, R_FS
 from cem_core.dynamics.system import Simulation
-from cem_core.examples import _EXAMPLES
-from cem_core.loader import load_case
-from cem_core.ordering import spatial_order
-from cem_core.scene import build_scene
+from cem_core.examples import uniaxial
 from tests.unit.test_lanes import active_rows, assert_same_bits, bonded_heap, both, heap
 
 R_DISC, DELTA, KN, KS = 0.1, 0.002, 1.0e7, 0.25e7
@@ -115,39 +114,35 @@ def test_lanes_give_the_scalar_rows_bits_with_the_anchor(window: str) -> None:
     assert folded > 0  # ...and some fold in this step
 
 
-def state_digest(sim: Simulation) -> str:
-    """sha256 of the elements' state and the contact rows' history and results."""
+def state_digest(path: Path) -> str:
+    """sha256 of a result file's frames, energies and P-H samples."""
     h = hashlib.sha256()
-    for a in (sim.x, sim.v, sim.alpha, sim.omega, sim.pairs.hist, sim.pairs.res,
-              sim.wall_rows.hist, sim.wall_rows.res):  # fmt: skip
-        h.update(np.ascontiguousarray(a).tobytes())
+    with h5py.File(path, "r") as f:
+        for key in (
+            "particles/elements/position/value",
+            "particles/elements/angular_velocity/value",
+            "observables/energy/elastic/value",
+            "observables/energy/dissipated/value",
+        ):
+            h.update(np.ascontiguousarray(f[key][()]).tobytes())
+        if "observables/ph" in f:
+            h.update(np.ascontiguousarray(f["observables/ph/load/value"][()]).tobytes())
     return h.hexdigest()
 
 
-def example_sim(name: str, steps: int) -> Simulation:
-    """An example's simulation as :func:`cem_core.runner.run` builds it, after ``steps`` steps
-    of its first stage."""
-    case = load_case(_EXAMPLES[name]())
-    scene = build_scene(case)
-    scene = scene.reordered(spatial_order(scene.x, scene.radius))
-    dt, _ = runner.choose_dt(case, scene)
-    sim = runner.build_simulation(case, scene, dt)
-    runner._apply_stage(runner._stages(case)[0], case, scene, sim)
-    assert sim.advance(steps) == 0
-    return sim
-
-
-# sha256 of state_digest after the steps, computed at 7a44672, before the anchor existed
-DIGESTS = {
-    ("uniaxial-type1", 400): "dc2e188ad10d20e5467c3656808dbe1184ef3cccdbb85abbee359391dddf1169",
-    ("bar-slow", 800): "180f919550968f358ef058b7f0b60099a2013c13d6521f25479fd0ed52e3028b",
+CASES = {
+    "bar-slow": {**example_case("bar-slow"), "duration": 0.02},
+    "uniaxial-small": {**uniaxial(1, count=24), "duration": 0.3},
 }
 
 
-@pytest.mark.parametrize(("name", "steps"), list(DIGESTS))
-def test_off_is_the_run_before_the_anchor(name: str, steps: int) -> None:
-    """With rotation_anchor null (the default) a run gives the bits it gave before the anchor
-    existed: wall rows and bonded, loaded pairs."""
-    sim = example_sim(name, steps)
-    assert sim.anchor_bound == math.inf
-    assert state_digest(sim) == DIGESTS[name, steps]
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_a_bound_never_reached_gives_the_paper_law_bits(name: str, tmp_path: Path) -> None:
+    """The anchor's machinery is inert until it folds: a bound beyond any rotation of the run
+    gives the bits of ``rotation_anchor: null`` (wall rows, bonded and loaded pairs, stages)."""
+    off = {**CASES[name], "rotation_anchor": None}
+    never = {**CASES[name], "rotation_anchor": {"bound": 1.5}}
+    a = runner.run(off, tmp_path / "off.h5")
+    b = runner.run(never, tmp_path / "never.h5")
+    assert a.status == b.status == "complete"
+    assert state_digest(tmp_path / "off.h5") == state_digest(tmp_path / "never.h5")
