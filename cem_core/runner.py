@@ -90,8 +90,8 @@ points leaving a contact region (less what entered with points joining one). The
 
 
 PAPER_REMAINDER = (
-    "the paper's law does work of its own when contacts rotate (CEM_MODEL.md 2.5), which is "
-    "not booked; law: energy-consistent books the same terms without it (docs/ENERGY.md)"
+    "the paper's law does work of its own when contacts rotate, which is not booked "
+    "(docs/ENERGY.md); under law: energy-consistent there is no such work"
 )
 
 
@@ -293,6 +293,14 @@ class _Recorder:
         err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
         # a region's term is negative where points joined it with energy: that entered too
         return err, self.energy_in() + sum(abs(float(e[c])) for c in BOOKED.values())
+
+    def restart_balance(self) -> None:
+        """The balance starts again now (the bonding instant): the preparation's record
+        restarts change the springs' energy outside the law, and nothing books them."""
+        e = self.sim.energy
+        for c in (E_DISS, E_WORK, *BOOKED.values()):
+            e[c] = 0.0
+        self.e0 = None
 
     def terms(self) -> dict[str, float]:
         """The booked energies and the external work so far [erg]."""
@@ -734,6 +742,7 @@ class _Loop:
         self.figures = preparation.figures(self.sim, self.box)
         self.rec.w.set_preparation(**self.figures)
         self.sim.restart_records()
+        self.rec.restart_balance()
 
     def _stage(self, stage: Stage, restart: int) -> tuple[str, bool]:
         """Run one stage: (why it stopped early or "", whether the case's own stop fired).
