@@ -330,7 +330,7 @@ def test_summary_and_file_say_what_was_booked(tmp_path):
     paper = _run(example_case("bar-sudden"), tmp_path)
     assert set(paper.energy_terms) == {"dashpot", "tension", "slip", "region", "external_work"}
     assert paper.energy_balance == "open"  # the law's own work: 3.4 % (docs/ENERGY.md)
-    assert "CEM_MODEL.md" in paper.energy_note
+    assert "rotate" in paper.energy_note and "docs/ENERGY.md" in paper.energy_note
     case = example_case("bar-sudden")
     case["name"] = "bar-sudden-consistent"
     consistent = _run(case, tmp_path, law="energy-consistent")
