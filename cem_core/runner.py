@@ -633,7 +633,8 @@ def run(
         wall = _time.perf_counter() - started
         rec.events()
         err, scale = rec.balance() if rec.e0 is not None else (0.0, 1.0)
-        relative = abs(err) / scale if scale > 0 else 0.0
+        # an error with nothing else to measure it by is all unexplained: relative 1
+        relative = abs(err) / max(scale, abs(err)) if err else 0.0
         verdict = "closed" if relative < ENERGY_TOLERANCE else "open"
         writer.set_provenance(
             **_provenance(case, sim, dt, crit, wall),
@@ -733,8 +734,15 @@ class _Loop:
         return "; ".join(reasons) if reasons else "finished"
 
     def start(self, stage: Stage, case: Case, sim: Simulation) -> None:
-        """Apply ``stage`` of ``case`` to ``sim``, from the case's settings."""
+        """Apply ``stage`` of ``case`` to ``sim``, from the case's settings. Gravity switched
+        at fixed positions changes the potential -sum m g.x at once: the balance and the
+        released potential count from the new field on."""
+        g0 = sim.gravity.copy()
         _apply_stage(stage, case, self.scene, sim, self.base)
+        switch = -float(np.sum(sim.mass * (sim.x @ (sim.gravity - g0))))
+        if switch and self.rec.e0 is not None:
+            self.rec.e0 += switch
+            self.rec.pe0 += switch
 
     def _bonding_instant(self) -> None:
         """The end of the preparation: measure the packing, then restart every record."""

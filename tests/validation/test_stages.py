@@ -76,6 +76,9 @@ def test_gravity_and_wall_changes_end_with_their_stage(tmp_path: Path) -> None:
         {"name": "after"},
     ]
     summary = run(falling_disc(stages, walls), tmp_path / "g.h5")
+    # switching gravity on is work done on the disc: the balance books it and closes
+    assert summary.energy_balance == "closed", summary.energy_balance_error
+    assert summary.energy_balance_relative < 1e-3
     with h5py.File(summary.out_path, "r") as f:
         t = f["particles/elements/velocity/time"][()]
         vy = f["particles/elements/velocity/value"][:, 0, 1]
