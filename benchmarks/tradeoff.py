@@ -7,7 +7,7 @@ against a reference that says where it comes from:
 * ``rebound`` (the example: a d = 0.16 disc onto a wall at 1 cm/s), through ``cem_core.run``:
   zeta_n = 1: V'/V against the converged plateau, the Richardson extrapolation dt -> 0 of
   runs at the paper's dt / 64, / 128, / 256 (exact); zeta_n = 0: V'/V against the analytic 1,
-  and the contact time against 2.9433 delta_max / v (CEM_MODEL.md §4a).
+  and the contact time against 2.9433 delta_max / v (docs/MODEL.md
 * Bonded pull-off (§4c, set-up of tests/validation/test_bond.py): the peak tension against
   the closed form, for a ductile (delta0 = 0.01, 2666.7 dyn) and a brittle (delta0 = 0.001,
   1669.6 dyn) bond.
@@ -62,7 +62,7 @@ TOL = 0.01  # the 1% rule of the issue
 FAST_TOL = 0.05  # the "fast" preset: every reference error under 5%
 ACCURATE_TOL = 0.001  # the "accurate" preset: every reference error under 0.1%
 ZETA1 = "rebound zeta=1"
-# The zeta = 1 restitution converges like dt^0.6-0.9 (CEM_MODEL.md §4b) and is above 1% at
+# The zeta = 1 restitution converges like dt^0.6-0.9 (docs/MODEL.md and is above 1% at
 # every grid dt: it is reported, and the dt it would need is estimated, but it cannot set a
 # default (its only other criterion, stability, would admit V'/V = 0.8 for a plateau of 0.09).
 EXCLUDED_CASES = {ZETA1}
@@ -670,7 +670,7 @@ def choice_text(ch: dict[str, Any], pts: list[tc.Point]) -> str:
                 f"{pct(fine.max_error)}% even at the finest grid Δt ({g(fine.dt)} s, exact), "
                 "and its only other criterion, stability, would admit V'/V = 0.8 against a "
                 "plateau of 0.095 (V'/V climbs through the plateau on its way to instability "
-                "near 4× the paper's Δt, CEM_MODEL.md §4b)."
+                "near 4× the paper's Δt, docs/MODEL.md"
             )
     costs = ch["default"]["costs"]
     lines.append(
@@ -815,7 +815,7 @@ def main(argv: list[str] | None = None) -> int:
         f"rules; from the fit it reaches 1% at Δt ≈ {need:.2g} s = {need / crit1:.2g} "
         "critical_dt.",
         f"* rebound ζ=0: analytic V'/V = 1 and t_c = 2.9433 δ_max/v = {rb_ref['t_c'] * 1e3:.5g} "
-        f"ms (δ_max = {rb_ref['delta_max']:.5g} cm), CEM_MODEL.md §4a.",
+        f"ms (δ_max = {rb_ref['delta_max']:.5g} cm), docs/MODEL.md",
         "* pull-off: the closed form of §4c at the δ0 the build reached (within s/2 of the "
         "nominal 0.01 / 0.001; relative pull speed 0.9 cm/s, every degree of freedom "
         "prescribed, so Δt only sets the overlap step s = 0.9 Δt).",

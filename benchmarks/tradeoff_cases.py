@@ -139,7 +139,7 @@ def _integration(case: dict[str, Any], n_sample: int) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# rebound: the `rebound` example through cem_core.run (CEM_MODEL.md §4a, §4b)
+# rebound: the `rebound` example through cem_core.run (docs/MODEL.md, §4b)
 # --------------------------------------------------------------------------------------------
 def rebound_case(zeta: float, dt: float, n_sample: int, law: str, every: int = 1) -> dict[str, Any]:
     """The ``rebound`` example (d = 0.16 disc at 1 cm/s onto a wall, kn = 2e7, c = mu = g = 0)
@@ -170,7 +170,7 @@ def contact_time(deltas: np.ndarray, dt: float) -> float:
 
 
 def closed_form_impact(kn: float = 2e7, m_eff: float = M_EL, r_star: float = R, v: float = 1.0):
-    """(delta_max [cm], t_c [s]) of an elastic normal impact (CEM_MODEL.md §4a)."""
+    """(delta_max [cm], t_c [s]) of an elastic normal impact (docs/MODEL.md"""
     delta_max = (15.0 * m_eff * v * v / (16.0 * kn * math.sqrt(2.0 * r_star))) ** 0.4
     return delta_max, TC_FACTOR * delta_max / v
 
@@ -237,7 +237,7 @@ def rebound_point(
 
 
 # --------------------------------------------------------------------------------------------
-# bonded pull-off (CEM_MODEL.md §4c), set-up of tests/validation/test_bond.py
+# bonded pull-off (docs/MODEL.md, set-up of tests/validation/test_bond.py
 # --------------------------------------------------------------------------------------------
 KN, KS, C = 1e7, 0.25e7, 1e5
 RS = R / 2
@@ -369,7 +369,7 @@ def pull_off_point(d0: float, dt: float, n_sample: int, law: str, crit: float) -
 
 
 # --------------------------------------------------------------------------------------------
-# 5-disc chain (CEM_MODEL.md §4d), set-up of tests/validation/test_bar.py
+# 5-disc chain (docs/MODEL.md, set-up of tests/validation/test_bar.py
 # --------------------------------------------------------------------------------------------
 D0 = 0.005
 B = 2 * math.sqrt(2 * (R / 2) * D0)  # 0.04 cm

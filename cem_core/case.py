@@ -61,7 +61,7 @@ class Strict(BaseModel):
 
 
 class ContactConstants(Strict):
-    """Constants of one pair class (CEM_MODEL.md §1.7)."""
+    """Constants of one pair class (docs/MODEL.md"""
 
     kn: Annotated[Positive, STIFFNESS] = Field(
         description="normal spring constant per unit area [dyn/cm^3]"

@@ -11,7 +11,7 @@ bits into the exceptions below, each carrying the cause, the numbers and a remed
         ├── EnergyBlowUp        kinetic energy grew beyond any physical source
         ├── HistoryOverflow     region III needed more intervals than stored
         ├── OverlapTooLarge     an overlap beyond half a radius (the law assumes small ones)
-        ├── RotationTooLarge    |θ| in a contact approached π/2 (CEM_MODEL.md A28)
+        ├── RotationTooLarge    |θ| in a contact approached π/2 (docs/AMBIGUITIES.md A28)
         └── PreparationIncomplete  the specimen did not come to rest in its time
 """
 

@@ -1,4 +1,4 @@
-"""The paper's experiments as cases (Hisatake, Murakami & Mori, sec. 3; CEM_MODEL.md §1.6).
+"""The paper's experiments as cases (Hisatake, Murakami & Mori, sec. 3; docs/MODEL.md
 
 Every example is a plain case dict, printed by ``cem example NAME`` and run by
 ``cem run NAME -o OUT.h5``. Where the paper is silent, the choice is written next to it.
@@ -50,7 +50,7 @@ def _bar(ramp: float) -> dict[str, Any]:
     """Fig. 5: five bonded d = 0.16 cm elements, both ends pinned, a load on the middle one.
 
     The paper gives no constants or load (A23): Table 1 constants, initial overlap 0.005 cm
-    (bond width 0.04 cm, CEM_MODEL.md §4d), g = 0, P = 150 dyn downward on element 2.
+    (bond width 0.04 cm, docs/MODEL.md, g = 0, P = 150 dyn downward on element 2.
     Bending failure of the mid bonds starts near 110 dyn (K_theta = k_n b^3/12): both loads
     bend the bar and open its bonds at the tensile edges; the sudden one, which overshoots,
     breaks about twice as many points.
@@ -203,7 +203,7 @@ def slope() -> dict[str, Any]:
 
 
 def tape_ball() -> dict[str, Any]:
-    """Sec. 1.1: a ball rolled on adhesive tape slows and stops (CEM_MODEL.md §4e).
+    """Sec. 1.1: a ball rolled on adhesive tape slows and stops (docs/MODEL.md
 
     d = 0.16 cm resting at its static overlap, rolling at 1 cm/s; wall c = 1e5 (the tape),
     zeta = 0; ``--set contacts.element_wall.cohesion=0`` is the control.

@@ -149,7 +149,7 @@ def impact_speed(case: Case, scene: Scene) -> float:
 
 
 def critical_dt(case: Case, scene: Scene | None = None) -> float:
-    """The stable-step estimate [s] of a case before it runs (CEM_MODEL.md §4b)."""
+    """The stable-step estimate [s] of a case before it runs (docs/MODEL.md"""
     scene = scene or build_scene(case)
     start = initial_limit(
         scene.x, scene.radius, scene.mass, scene.species, scene.pp, scene.pw, scene.walls
@@ -180,7 +180,7 @@ def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
                 {
                     "field": "contacts",
                     "message": f"an impact at {v:.4g} cm/s ({where}) would overlap "
-                    f"{ratio:.3g} radii (CEM_MODEL.md §4a), but the law holds for overlaps "
+                    f"{ratio:.3g} radii (docs/MODEL.md, but the law holds for overlaps "
                     "below half a radius: raise kn or lower the speeds (guards.impact_speed)",
                 }
             ]

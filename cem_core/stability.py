@@ -1,4 +1,4 @@
-"""critical_dt: the largest stable time step, from the contact stiffnesses (CEM_MODEL.md §4b).
+"""critical_dt: the largest stable time step, from the contact stiffnesses (docs/MODEL.md
 
 Two limits, and the smaller one counts:
 
@@ -27,7 +27,7 @@ def omega_c(zeta: float) -> float:
 
 
 def impact_overlap(kn: float, r_star: float, m_eff: float, v: float) -> float:
-    """delta_max [cm] of a normal impact at speed v [cm/s] (CEM_MODEL.md §4a)."""
+    """delta_max [cm] of a normal impact at speed v [cm/s] (docs/MODEL.md"""
     return (15.0 * m_eff * v * v / (16.0 * kn * math.sqrt(2.0 * r_star))) ** 0.4
 
 
@@ -69,9 +69,9 @@ def pair_class_limit(
 
     The smallest of: the linear bound with the peak tangent stiffness k b_max of an impact
     on the reduced mass m_eff, the first-step limit, and the contact time
-    t_c = 2.9433 delta_max / v (CEM_MODEL.md §4a) over STEPS_PER_CONTACT. The last one
+    t_c = 2.9433 delta_max / v (docs/MODEL.md over STEPS_PER_CONTACT. The last one
     matters without damping: the linear bound 7.5e-4 s of the rebound case at zeta = 0 is
-    unstable in practice from about 4e-4 s (CEM_MODEL.md §4b), near t_c / 4.
+    unstable in practice from about 4e-4 s (docs/MODEL.md, near t_c / 4.
     """
     delta_max = impact_overlap(kn, r_star, m_eff, v)
     b_max = 2.0 * math.sqrt(2.0 * r_star * delta_max)

@@ -37,7 +37,7 @@ _MESSAGES: dict[int, tuple[type[errors.NumericalError], str, str]] = {
     ),
     ROTATION_LIMIT: (
         errors.RotationTooLarge,
-        "a contact rotation |theta| exceeded the limit of the contact formulas (CEM_MODEL.md "
+        "a contact rotation |theta| exceeded the limit of the contact formulas (docs/MODEL.md "
         "A28: sin(theta) is periodic, the law is meaningful only for |theta| < pi/2)",
         "this is a rolling contact; use law 'energy-consistent' with small rotations, add "
         "friction or cohesion, or raise guards.theta_max if you accept the error",

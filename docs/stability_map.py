@@ -40,7 +40,7 @@ def load_matrix() -> ModuleType:
 FORMULAS = r"""
 ## How `critical_dt` is computed
 
-From the docstring of `cem_core/stability.py` and CEM_MODEL.md §4b. Four limits; the
+From the docstring of `cem_core/stability.py` and docs/MODEL.md Four limits; the
 smallest counts (docs/AMBIGUITIES.md C12), for every class of contact (element–element per
 material pair, element–wall per wall), at the approach speed `v` = `guards.impact_speed`,
 else the fastest initial element or wall speed, and at least 1 cm/s.
@@ -65,7 +65,7 @@ step is unstable when its impulse exceeds the momentum:
     K δ_eff^{3/2} Δt  >  m_eff v        (η with the smaller mass, eq. 5; solved by bisection)
 
 This is what sets the paper's ≈ 1e−4 s for the rebound case (k_n = 2e7, ζ = 1: 8.8e−5 s;
-CEM_MODEL.md §4b table: 2.2e−4, 8.8e−5, 3.5e−5 s for k_n = 2e6, 2e7, 2e8 at ζ = 1).
+docs/MODEL.md table: 2.2e−4, 8.8e−5, 3.5e−5 s for k_n = 2e6, 2e7, 2e8 at ζ = 1).
 
 **Contact time.** Without damping the linear bound is unstable in practice from about a
 quarter of the contact time (§4b: ≈ 4e−4 s for ζ = 0, against the bound's 7.5e−4 s), so
@@ -100,7 +100,7 @@ segment ends (8). `allow_unstable` runs that complete inaccurate are marked in t
    the stored energy and throws a k_n = 1e12 bonded pair apart in three steps
    (`overlap*`, `auto-bonded-pair-*`).
 3. **At ζ = 0 the first-step limit sits at the edge of accuracy**: 0.9 × critical_dt gives
-   a rebound with 27 % more energy than the impact (`dt0.9-zeta0`); CEM_MODEL.md §4b puts the
+   a rebound with 27 % more energy than the impact (`dt0.9-zeta0`); docs/MODEL.md puts the
    simulated limit at ≈ 4e−4 s, 0.56 × critical_dt.
 4. **running_limit under-estimates ω** (Σ k b / m_i per element instead of a bound over the
    coupled contacts, ω² ≤ max_i Σ_c k_c (1/m_i + 1/m_j)) and reads b from the result rows,

@@ -1,12 +1,12 @@
 """Independent, slow, plain-NumPy reference for ONE evaluation of the CEM contact law.
 
-Written only from the model description (docs ``CEM_MODEL.md`` §1.3-1.5, 2.1-2.5, 3, 5 and the
+Written only from the model description (docs ``docs/MODEL.md`` §1.3-1.5, 2.1-2.5, 3, 5 and the
 Hisatake-Murakami-Mori paper).  It is deliberately naive: the contact line is sampled on a dense
 uniform grid of labels ``x`` (cell midpoints) and everything -- displacement fields, distributed
 forces, region membership, caps and integrals -- is evaluated point by point.  Its only purpose is
 to check the fast kernel on random states; it is not meant to be used in a simulation.
 
-Conventions (CEM_MODEL.md §2.1-2.4)
+Conventions (docs/MODEL.md-2.4)
 -----------------------------------
 * ``e_n`` points from i to j (for a wall: ``e_n = -N_w``), ``e_t = z x e_n``; the label ``x`` is
   measured along ``e_t`` from the crossing of the n-axis with the contact plane.
@@ -37,7 +37,7 @@ are baked into these coefficients, §5.5(2)).  ``field_coefficients`` builds it 
 * ``prev=None`` means "no previous field is known": the reference then takes
   ``u(t - dt, x) := u(t, x)``, i.e. ``D = u - u_prev = 0`` and the dashpot term of eq. (4) vanishes
   for this evaluation (whatever b is).  It does NOT use ``u_prev = 0``.
-* To reproduce CEM_MODEL.md's first contact step (§4b: "f_n = k_n(delta - x^2/2r) + eta delta_dot",
+* To reproduce docs/MODEL.md's first contact step (§4b: "f_n = k_n(delta - x^2/2r) + eta delta_dot",
   delta_1 ~ v dt/2, A8, A12), pass ``prev = field_coefficients(...)`` of the *previous step's
   geometry* (pre-contact, so its delta is negative: ``delta_prev = r_i + r_j - d(t - dt)``, and
   theta = 0 because the reference angles are set at contact start) together with ``b_prev = 0``.

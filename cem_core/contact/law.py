@@ -1,7 +1,7 @@
 """The CEM contact law for one contact and one step: eqs. (4)-(10) of the paper.
 
 Input is the displacement field of the contact as polynomials in the contact-plane label x
-[cm] (CEM_MODEL.md §2.2):
+[cm] (docs/MODEL.md:
 
     u_n(x) = A0 + A1 x + A2 x^2      u_s(x) = B0 + B1 x          (now, t)
     u_n_prev, u_s_prev               the same at t - dt, evaluated at the same labels

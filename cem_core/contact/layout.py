@@ -10,7 +10,7 @@ through the cache: ``hist`` (16 floats) holds all that a step reads and writes f
 whose region is one interval, ``res`` (24) what it writes; ``spill`` is read only for the
 rarer regions.
 
-Parameter rows (one per pair class; CEM_MODEL.md §1.7)::
+Parameter rows (one per pair class; docs/MODEL.md::
 
     P_KN      kn      [dyn/cm^3]   normal spring constant per unit area
     P_KS      ks      [dyn/cm^3]   shear spring constant per unit area
@@ -27,7 +27,7 @@ History row (per contact, survives neighbour rebuilds)::
     H_N0X, H_N0Y  the anchor: the unit n-axis at contact start, or when last re-anchored [-]
     H_PHI         phi - phi0 at the anchor [rad]: the rotation of the n-axis from its start
                   direction to the anchor (unwrapped: it adds the turns between re-anchors)
-    H_SW          s_w [cm]: sliding integral of an element-wall contact (CEM_MODEL.md §3); of
+    H_SW          s_w [cm]: sliding integral of an element-wall contact (docs/MODEL.md; of
                   a pair, the rotation anchor's shear offset, taken from B0 (0 when off:
                   dynamics.records.fold_rotation)
     H_FLAGS       bit field, FLAG_*

@@ -1,14 +1,14 @@
 """Contact geometry and resultants: from element states to u(x) polynomials and back to forces.
 
-Element-element (CEM_MODEL.md §2): n points from i to j, x runs along e_t = z × e_n.
+Element-element (docs/MODEL.md: n points from i to j, x runs along e_t = z × e_n.
     delta   = r_i + r_j - d                              [cm]  geometric overlap (A1)
     r_i'    = r_i - delta r_j/(r_i + r_j)                [cm]  eq. (1); r_j' likewise
     theta_i = (alpha_i - alpha_i0) - (phi - phi0)        [rad] relative rotation of i
-Element-wall (CEM_MODEL.md §3): the wall is an element of infinite radius; r_i' = h, and
+Element-wall (docs/MODEL.md: the wall is an element of infinite radius; r_i' = h, and
 the tangential field carries the sliding integral s_w [cm].
 
 1 - cos(theta) is never computed as 1 minus cos(theta): that form loses every digit of u_n
-when theta ~ 1e-8 (CEM_MODEL.md §5.5(8)). :func:`sin_one_minus_cos` gives both functions of
+when theta ~ 1e-8 (docs/MODEL.md :func:`sin_one_minus_cos` gives both functions of
 a rotation at once, from their Taylor series for the small angles of a contact (cheaper than
 the libm calls, which took a tenth of a contact row), and from libm's sin and
 2 sin^2(theta/2) beyond.
@@ -89,7 +89,7 @@ def pair_coefficients(delta, theta_i, theta_j, r_i, r_j):
 
 @inline_kernel
 def wall_coefficients(delta, theta_i, r_i, s_w):
-    """(A0, A1, A2, B0, B1) and r_i' for an element-wall contact (CEM_MODEL.md §3)."""
+    """(A0, A1, A2, B0, B1) and r_i' for an element-wall contact (docs/MODEL.md"""
     ri_p = r_i - delta
     si, ci = sin_one_minus_cos(theta_i)
     return (delta - ri_p * ci, -si, -0.5 / r_i, -ri_p * si + s_w, ci), ri_p
@@ -99,8 +99,8 @@ def wall_coefficients(delta, theta_i, r_i, s_w):
 def resultants(F_n, F_s, M, M_s, theta_i, theta_j, ri_p, rj_p, wi, wj, d, variant):
     """Normal force, shear force and torques on i and j from the integrals of eq. (10).
 
-    Paper law (default): T_i = M + r_i' F_s, T_j = -M + r_j' F_s (CEM_MODEL.md §2.4, A3).
-    Energy-consistent variant (ours, not the paper's; CEM_MODEL.md §2.5 item 3): the
+    Paper law (default): T_i = M + r_i' F_s, T_j = -M + r_j' F_s (docs/MODEL.md, A3).
+    Energy-consistent variant (ours, not the paper's; docs/MODEL.md item 3): the
     forces are the exact gradients of U, with F_s = (T_i + T_j)/d for a pair.
     wi = r_j/(r_i + r_j) and wj = r_i/(r_i + r_j) (1 and 0 for a wall, where d is unused
     and F_s stays the sliding resultant).

@@ -143,7 +143,7 @@ def real_roots(c, deg, lo, hi, out, work):
     ``work`` is scratch of at least WORK floats (kernels pass a per-thread row, so the hot
     loop allocates nothing). Returns how many roots were written. Double roots that do not
     change sign are missed; they change the contact integrals only on a set of measure zero
-    (CEM_MODEL.md §5.2).
+    (docs/MODEL.md
     """
     d = _effective_degree(c, deg)
     if d <= 3:

@@ -328,7 +328,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
 
 @inline_kernel
 def wall_row(k, table, kin, body, pw, walls, opts, work):
-    """Process element-wall contact row k (element ei[k], wall wi[k]); CEM_MODEL.md §3.
+    """Process element-wall contact row k (element ei[k], wall wi[k]); docs/MODEL.md
 
     walls = (a [cm], normal N_w, tangent, length [cm], velocity [cm/s], active): a wall is
     the segment a + s*tangent, 0 <= s <= length (length = inf: a line, any s), whose unit normal

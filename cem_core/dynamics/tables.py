@@ -3,7 +3,7 @@
 A table is keyed canonically: (i, j) with i < j for pairs, (i, w) for element-wall rows.
 A rebuild takes the new candidates of the neighbour search, adds every row that is still
 active (a bond can stretch beyond the candidate range), and carries each surviving row's
-history over by key (CEM_MODEL.md §5.5(3)).
+history over by key (docs/MODEL.md
 
 A rebuilt table lists its rows domain by domain (a // DOMAIN, :mod:`cem_core.dynamics.domains`:
 the unit of the threads' split), and in each domain the rows that are active first and the

@@ -3,7 +3,7 @@
 * the dense-grid plain-NumPy reference (``tests/reference_law.py``) on random states, to the
   reference's own grid accuracy;
 * sampled(N) integration converging to the exact one;
-* the closed forms of CEM_MODEL.md §4a and §2.5 (static normal law, c -> 0, the gradient of U);
+* the closed forms of docs/MODEL.md and §2.5 (static normal law, c -> 0, the gradient of U);
 * pair-order mirror symmetry (§5.5(3));
 * the 1 - cos(theta) cancellation (§5.5(8)) and the polynomial root helper.
 
@@ -275,7 +275,7 @@ def test_sampled_static_error_is_the_midpoint_rule_error():
         f_closed = 4.0 / 3.0 * kn * math.sqrt(2 * r_star) * delta**1.5
         for n in (40001, 400001):
             rel = _kernel(st, n_sample=n)["F_n"] / f_closed - 1.0
-            assert rel < 1e-9  # CEM_MODEL.md §6: static F_n to 1e-9 (sampled)
+            assert rel < 1e-9  # docs/MODEL.md: static F_n to 1e-9 (sampled)
             assert rel == pytest.approx(1.0 / (2 * n * n), rel=2e-2, abs=0.0)
 
 
@@ -305,7 +305,7 @@ def test_static_normal_force_exact(delta, wall, r_j, kn):
     out = _kernel(st)
     r_star = R if wall else R * r_j / (R + r_j)
     a = math.sqrt(2 * r_star * delta)
-    # Gauss-Legendre is exact for the quadratic: only round-off remains (CEM_MODEL: 1e-16)
+    # Gauss-Legendre is exact for the quadratic: only round-off remains (docs/MODEL.md: 1e-16)
     f_closed = 4.0 / 3.0 * kn * math.sqrt(2 * r_star) * delta**1.5
     assert out["F_n"] == pytest.approx(f_closed, rel=1e-13, abs=0.0)
     assert out["U"] == pytest.approx(8.0 / 15.0 * kn * a * delta**2, rel=1e-13, abs=0.0)
@@ -341,7 +341,7 @@ def test_c_to_zero_is_compressive_only(seed):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_c_zero_closed_forms(seed):
-    """zeta = 0, c = 0, no cap: region I = {u_n >= 0} and (CEM_MODEL.md §2.5(2))
+    """zeta = 0, c = 0, no cap: region I = {u_n >= 0} and (docs/MODEL.md
     F_n = kn w^3/(12 r*), M = -F_n r*(sin th_i - sin th_j), F_s = ks u_s(x_c) w."""
     rng = np.random.default_rng(4000 + seed)
     st = _random_state(rng, wall=bool(seed % 2))
@@ -567,7 +567,7 @@ def test_consistent_variant_is_gradient_of_u(wall, th_i, th_j):
 
 
 # --------------------------------------------------------------------------------------------
-# 1 - cos(theta) without cancellation (CEM_MODEL.md §2.2, §5.5(8))
+# 1 - cos(theta) without cancellation (docs/MODEL.md, §5.5(8))
 # --------------------------------------------------------------------------------------------
 def _dec_series(theta, kind):
     """1 - cos(theta) or sin(theta) by the Taylor series in 60-digit decimal arithmetic."""
@@ -712,7 +712,7 @@ def test_simulation_rows_match_reference_step_by_step(kind):
     (prev field, b, region). A new record (A15) takes prev from the previous geometry, theta0
     reset, III empty, and b(t-dt) = 0 (elastic width, A8) - except while a still-overlapping
     pair keeps separating after its region emptied (0 < delta < delta_prev), where it keeps
-    the last nonzero b: the rule that reproduces CEM_MODEL.md §4b's plateau.
+    the last nonzero b: the rule that reproduces docs/MODEL.md's plateau.
     Tolerance: the doc's worst dense-sampling error at 20001 points, 5.4e-4 of the force scale
     (§5.3), which also covers the O(h) drift of the reference's own b and region (measured:
     <= 2e-5)."""

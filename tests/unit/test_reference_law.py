@@ -1,4 +1,4 @@
-"""Tests of the plain-NumPy reference contact law against closed forms (CEM_MODEL.md §4)."""
+"""Tests of the plain-NumPy reference contact law against closed forms (docs/MODEL.md"""
 
 from __future__ import annotations
 

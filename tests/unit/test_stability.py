@@ -1,4 +1,4 @@
-"""critical_dt against CEM_MODEL.md §4b, and the typed errors of the guards."""
+"""critical_dt against docs/MODEL.md, and the typed errors of the guards."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ M = 2.5 * math.pi * 0.08**2  # d = 0.16 cm disc [g]
 
 
 def test_jury_bounds() -> None:
-    # Omega_c = 2 (sqrt(1 + zeta^2) - zeta): 2, 1.236, 0.828 (CEM_MODEL.md §4b)
+    # Omega_c = 2 (sqrt(1 + zeta^2) - zeta): 2, 1.236, 0.828 (docs/MODEL.md
     assert omega_c(0.0) == pytest.approx(2.0, abs=1e-12)
     assert omega_c(0.5) == pytest.approx(1.2361, abs=1e-4)
     assert omega_c(1.0) == pytest.approx(0.8284, abs=1e-4)
@@ -36,7 +36,7 @@ def test_impact_overlap_matches_4a() -> None:
     [(2e6, 1.0, 2.2e-4), (2e7, 1.0, 8.8e-5), (2e8, 1.0, 3.5e-5), (2e7, 0.5, 2.8e-4)],
 )
 def test_first_step_limit_table(kn: float, zeta: float, expected: float) -> None:
-    # the "first-step dt_lim" column of the table in CEM_MODEL.md §4b (2 digits)
+    # the "first-step dt_lim" column of the table in docs/MODEL.md (2 digits)
     assert first_step_limit(kn, zeta, M, 0.08, 1.0) == pytest.approx(expected, rel=0.05)
 
 

@@ -1,4 +1,4 @@
-"""Bending and shear of bonded contacts and the 5-element bar (CEM_MODEL.md §4d, paper §3.1).
+"""Bending and shear of bonded contacts and the 5-element bar (docs/MODEL.md, paper §3.1).
 
 Bonds are built the physical way: discs are pushed together with prescribed velocities to
 delta0 = 0.005 (region I there becomes region III, b = 2 sqrt(2 r* delta0) = 0.04 cm), then

@@ -1,4 +1,4 @@
-"""A bonded pair pulled apart quasi-statically (CEM_MODEL.md §4c) and Type 1 vs Type 3 (§1.6).
+"""A bonded pair pulled apart quasi-statically (docs/MODEL.md and Type 1 vs Type 3 (§1.6).
 
 Two d = 0.16 cm discs (r* = 0.04), kn = 1e7, ks = 0.25e7, c = 1e5 (c/kn = 0.01 cm), zeta = 0,
 mu = 0. Both discs move with prescribed velocities (PRESCRIBED on x, y and rotation), so the

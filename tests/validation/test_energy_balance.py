@@ -120,7 +120,7 @@ def test_rebound_closes(tmp_path, zeta):
 
 def test_pinned_chain_closes(tmp_path):
     """The pinned 5-disc bar under its slowly ramped load, the paper's law: its bonds bend
-    little, and the law's own work (CEM_MODEL.md section 2.5) stays below the tolerance. (The
+    little, and the law's own work (docs/MODEL.md section 2.5) stays below the tolerance. (The
     sudden load's remainder under the paper's law is 3.4 %: docs/ENERGY.md.)"""
     s = _run(example_case("bar-slow"), tmp_path)
     assert s.energy_balance == "closed"
@@ -267,7 +267,7 @@ def test_elastic_gas_energy_consistent_is_second_order(tmp_path):
 
 
 def test_elastic_gas_paper_law_loses_energy(tmp_path):
-    """The paper's law is not conservative when contacts rotate (CEM_MODEL.md section 2.5):
+    """The paper's law is not conservative when contacts rotate (docs/MODEL.md section 2.5):
     the same gas loses energy, and the loss does not shrink with dt."""
     coarse = _drift("paper", 2e-5, tmp_path)
     fine = _drift("paper", 1e-5, tmp_path)
@@ -278,7 +278,7 @@ def test_elastic_gas_paper_law_loses_energy(tmp_path):
 @pytest.mark.parametrize("b", [0.3, 0.6, 0.9])
 def test_oblique_collision(tmp_path, b):
     """One oblique collision: the paper's law loses energy (the line of centres turns,
-    CEM_MODEL.md section 2.5; 0.6 %, 2.0 %, 2.2 % at b = 0.3, 0.6, 0.9), the same at a quarter
+    docs/MODEL.md section 2.5; 0.6 %, 2.0 %, 2.2 % at b = 0.3, 0.6, 0.9), the same at a quarter
     of the step; the energy-consistent variant keeps it."""
     loss = []
     for dt in (1e-5, 2.5e-6):

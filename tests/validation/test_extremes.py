@@ -4,7 +4,7 @@ Every cell runs a real case through :func:`cem_core.run` and asserts exactly one
 outcomes:
 
 * **stable**: the run completes and is accurate to the cell's stated tolerance against a
-  reference, analytic wherever one exists (CEM_MODEL.md §4a impact closed forms, V'/V = 1 at
+  reference, analytic wherever one exists (docs/MODEL.md impact closed forms, V'/V = 1 at
   zeta = 0, §4c pull-off, §4e mu g, energy conservation, linear oscillator periods);
 * **stopped**: it raises a typed :mod:`cem_core.errors` exception (``CaseError`` for input)
   whose message names the cause and a remedy (and, for the runtime guards, the numbers).
@@ -24,7 +24,7 @@ Tolerances, stated once:
 
 * energies: within TOL_E = 0.05 of the energy put in. Rebounds (dt, zeta, k_n, speed axes):
   |e^2 - e_ref^2| <= TOL_E, e = V'/V, with e_ref = 1 at zeta = 0 (analytic, §4a), 0.094 at
-  zeta = 1 on a wall (CEM_MODEL.md §4b plateau), otherwise the same impact at dt = 0.002
+  zeta = 1 on a wall (docs/MODEL.md plateau), otherwise the same impact at dt = 0.002
   critical_dt (an equal pair has its own plateau: eq. 5 takes the smaller mass, A9);
   released overlaps: |E_kin / U(delta0) - 1| <= TOL_E;
 * §4a peak overlap delta_max: 3 % (the peak is sampled at steps: with >= 8 steps per contact
@@ -68,12 +68,12 @@ PERIOD_TOL = 0.02
 TC_FACTOR = 2.0 * math.sqrt(math.pi) * math.gamma(1.4) / math.gamma(0.9)
 RATIOS = (0.01, 0.1, 0.5, 0.9, 1.1, 2.0, 10.0)
 ZETAS = (0.0, 0.1, 1.0, 2.0)
-E_PLATEAU_DOC = {0.0: 1.0, 1.0: 0.094}  # CEM_MODEL.md §4b: e(0) = 1, e(1.0) ~ 0.094
+E_PLATEAU_DOC = {0.0: 1.0, 1.0: 0.094}  # docs/MODEL.md: e(0) = 1, e(1.0) ~ 0.094
 REMEDY_WORDS = ("use ", "reduce", "increase", "move", "set ", "enlarge", "lower", "raise", "try")
 
 
 # --------------------------------------------------------------------------------------------
-# closed forms (CEM_MODEL.md §4a, §4c)
+# closed forms (docs/MODEL.md, §4c)
 # --------------------------------------------------------------------------------------------
 def delta_max(kn: float, m_eff: float, r_star: float, v: float) -> float:
     """Peak overlap of an elastic normal impact [cm]."""

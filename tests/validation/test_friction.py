@@ -1,4 +1,4 @@
-"""Friction, spinning and rolling on a wall (CEM_MODEL.md §4e).
+"""Friction, spinning and rolling on a wall (docs/MODEL.md
 
 Element-wall constants kn = 2e7, ks = 0.5e7 (Table 2), g = 980, d = 0.16 cm. The disc starts
 at the static overlap delta_s = (3 m g / (4 kn sqrt(2 r)))^{2/3} = 2.7732e-4 cm, where the first

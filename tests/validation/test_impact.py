@@ -1,4 +1,4 @@
-"""Normal impacts (CEM_MODEL.md §4a) and the time-step study of the paper (§4b, Figs. 6-7).
+"""Normal impacts (docs/MODEL.md and the time-step study of the paper (§4b, Figs. 6-7).
 
 All impacts start with the first contact step at delta_1 = v dt / 2 (the phase used for the
 §4b numbers). Element: d = 0.16 cm, rho = 2.5; wall constants kn = 2e7, ks = 0.5e7, c = mu = 0,
@@ -135,7 +135,7 @@ def test_4a_two_equal_discs(kn, d_doc, tc_doc):
 @pytest.mark.parametrize(("dt", "doc"), [(1e-4, 0.0915), (1.5e-4, 0.457), (2e-4, 0.811),
                                          (3e-4, 1.525)])  # fmt: skip
 def test_4b_rebound_at_large_dt(dt, doc):
-    """V'/V above the first-step limit: 0.09, 0.46, 0.81, 1.52 in CEM_MODEL.md §4b.
+    """V'/V above the first-step limit: 0.09, 0.46, 0.81, 1.52 in docs/MODEL.md
     Two significant digits: |V'/V - doc| <= half a unit of the doc's second digit."""
     out = wall_impact(wall_sim(zeta=1.0, dt=dt))
     half_unit = 0.5 * 10 ** (math.floor(math.log10(doc)) - 1)
@@ -158,7 +158,7 @@ def test_4b_unstable_at_3e_4():
     ],
 )
 def test_4b_plateau_at_first_separation(zeta, dt, doc, rel):
-    """The plateau numbers of CEM_MODEL.md are the velocity at the step where the contact
+    """The plateau numbers of docs/MODEL.md are the velocity at the step where the contact
     region (on f, damping included, A10) first empties - while the disc still overlaps."""
     out = wall_impact(wall_sim(zeta=zeta, dt=dt))
     assert out["v_first_sep"] == pytest.approx(doc, rel=rel, abs=0.0)

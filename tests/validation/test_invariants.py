@@ -1,4 +1,4 @@
-"""Conservation properties of the integrated model (CEM_MODEL.md §4f, §2.4, §2.5).
+"""Conservation properties of the integrated model (docs/MODEL.md, §2.4, §2.5).
 
 * energy: leapfrog conserves E = kinetic + rotational + elastic U to O(dt^2) when the law is
   the gradient of U - normal-only motion, and the energy-consistent variant (variant = 1);
