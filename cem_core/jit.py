@@ -6,8 +6,8 @@ machine code from ``NUMBA_CACHE_DIR`` instead of compiling. ``fastmath`` stays o
 contact law is checked against closed forms to 1e-9 and we do not trade that for speed.
 
 The threading layer is pinned to OpenMP (``omp``) unless the user set one: a ``prange``
-launch costs about 2 µs with ``omp`` against 130 µs (``workqueue``) or 510 µs (``tbb``) on
-a 2-core machine, and our step loop enters a parallel region every step.
+launch costs far less with it (docs/PERFORMANCE.md), and our step loop enters a parallel
+region every step.
 """
 
 from __future__ import annotations
@@ -172,8 +172,8 @@ def borrow(typingctx: Any, value: nbtypes.Type) -> Any:
     """The arrays in ``value`` (an array or a nested tuple of them) as borrowed views.
 
     Numba counts references to every array view it makes or passes, with an atomic
-    increment and decrement each time; in the contact-row loops that was 70 % of the run
-    time (about 50 atomic operations per row, measured with perf). A borrowed view has no
+    increment and decrement each time, which dominated the contact-row loops
+    (docs/PERFORMANCE.md). A borrowed view has no
     owner to count, so those operations vanish. It is valid while the caller's own
     reference keeps the memory alive, so kernels borrow their arguments on entry and never
     return or store a borrowed array. Serial kernels only: inside a ``parallel=True``

@@ -468,8 +468,8 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     event counts (B,), event rows (B, ROW_BLOCK)): the rows of block b that break or start
     to slip this step are parts[3][b, :parts[2][b]], in row order, so that the event log
     reads those rows alone.
-    The block lists them after its rows, while they are in this thread's cache (a check in
-    the row loop instead made the serial rows 3-5 % slower).
+    The block lists them after its rows, while they are in this thread's cache, rather than
+    checking in the row loop (docs/PERFORMANCE.md).
 
     The rows go LANES at a time: the rows that the SIMD lanes serve (the table's window,
     :func:`~cem_core.dynamics.lanes.lane_window`) take their results from the lane law,

@@ -10,12 +10,8 @@ pair rows, the force gather of their elements and the update of those elements
 read the elements that it moved itself, but for the contacts between two tasks' patches.
 
 Why: a line that one core has read must be taken back from it before the other core can write
-it again, and on the test machine that took tens of ns a line at times. With the rows shared
-out by block count and the elements by index, about 2,100 rows a step at N = 1e4 wrote force
-lines that the other thread's gather read, and the threaded rows took 0.69 ms after the gather
-against 0.61 ms without it; in domain tasks, 0.62 against 0.62. Whole threaded steps between
-rebuilds took 0.85 against 0.99 ms in a spell when the machine was slow at such traffic, and
-0.81 against 0.81 when it was not (issue 6's notes).
+it again, which can take tens of ns a line; domain tasks keep most lines on one core
+(docs/PERFORMANCE.md).
 
 The layout is the same for any number of threads: blocks, and so the block tallies, the rows'
 order and the per-domain energy sums, do not depend on the split, and neither do the results.
@@ -33,8 +29,7 @@ DOMAIN = 256
 chunks and energy sums (:mod:`cem_core.dynamics.integrate`)."""
 
 IDLE_COST = 0.4
-"""An idle row's time relative to a row in contact [-]: a block of idle rows took 12.4-12.9 µs
-against 30.3-33.4 for a block of contacts (N = 1e4, one thread)."""
+"""An idle row's time relative to a row in contact [-], as measured (docs/PERFORMANCE.md)."""
 
 ELEMENT_COST = 0.15
 """An element's gather and update relative to a row in contact [-] (about 25 against 160 cycles

@@ -93,8 +93,8 @@ def _kick_drift_flat(state, fixed, g, dt, cons, f, T, e, half_skin_sq):
     skin/2 since the rebuild, elements not finite).
 
     The body has no branch either (the constraints are selects, the counts non-short-circuit
-    ``&``): with the constraint branch and the short-circuit tests LLVM kept the loop scalar,
-    0.127 ms against 0.073 ms at N = 1e4."""
+    ``&``): with the constraint branch and the short-circuit tests LLVM kept the loop scalar
+    (docs/PERFORMANCE.md)."""
     x, v, alpha, omega, x_ref = state
     m, inertia = fixed
     c_mask, c_vel = cons
@@ -218,7 +218,7 @@ def _kick_drift_tasks(state, fixed, g, dt, cons, F, T, e_el, e_part, half_skin_s
     energies.
 
     Each domain runs the serial kernel: the element loop as a prange body did not vectorize
-    (0.118 ms on one thread, 0.066 on two at N = 1e4, against 0.066 for the serial kernel).
+    (docs/PERFORMANCE.md).
     The step then adds a few sums per domain instead of reading every element's energies:
     after the threaded update half of those rows were in the other thread's cache, and each
     went back there at its next write."""

@@ -198,8 +198,8 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anc
     An idle record whose pair overlaps now is started here (:func:`.records.starts_now`, as
     pair_row starts it), so that the lanes serve its first step too: on a settled heap about
     1,500 of 23,000 rows per step are pairs that separate while they overlap, whose region
-    empties and whose record starts again at the next step, and their scalar rows took
-    90 ns each. At most LANES rows: k1 - k0 <= LANES.
+    empties and whose record starts again at the next step, each a slow scalar row
+    otherwise. At most LANES rows: k1 - k0 <= LANES.
     """
     pi, pj, hist, _, res, fc = table
     x, _, alpha = kin

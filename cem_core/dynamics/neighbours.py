@@ -107,7 +107,7 @@ def _scan(i, x, r, gap, cx, cy, nx, ny, start, binned, out, pos, room):
     With ``room`` (out[pos:] has a slot for every element scanned, :func:`_reach`) the loop
     has no branch on the pair test: each element scanned is written at out[pos + k], and k
     advances only on a hit. A quarter of the scanned elements are pairs, in no order that a
-    predictor learns, and at N = 1e4 those branches cost 0.6 of the search's 2.0 ms. Without
+    predictor learns, so the branch mispredicts (docs/PERFORMANCE.md). Without
     ``room`` only the pairs are written.
     """
     items, cells = binned

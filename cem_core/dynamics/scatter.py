@@ -68,8 +68,7 @@ def _gather_pairs(start, entries, fc, F, T, el_bounds):
     result rows.
 
     No branch on the side, two selects: e is the i of half its rows and the j of the
-    others, in no order a predictor learns, and the branch took 0.233 ms on one thread
-    against 0.156 at N = 1e4 (0.116 against 0.073 on two). The j side adds -1 times the
+    others, in no order a predictor learns (docs/PERFORMANCE.md). The j side adds -1 times the
     force: f + (-1 x) is f - x to the bit.
     """
     for t in prange(el_bounds.shape[0] - 1):

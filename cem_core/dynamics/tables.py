@@ -8,10 +8,8 @@ history over by key (docs/MODEL.md
 A rebuilt table lists its rows domain by domain (a // DOMAIN, :mod:`cem_core.dynamics.domains`:
 the unit of the threads' split), and in each domain the rows that are active first and the
 others after them, each group in ascending key order (:func:`merged_rows`): the step's row
-loop then meets long runs of rows that take the same path. In key order, the idle rows of a
-heap (a fifth of its rows) sat between the contacts, and at N = 1e4 the row kernel took
-71.2-72.7 ns a row against 63.6-64.3 with the same rows active first (the branches that tell
-the two apart, and fuller SIMD lanes).
+loop then meets long runs of rows that take the same path, where in key order the idle rows
+of a heap sat between the contacts (docs/PERFORMANCE.md).
 """
 
 from __future__ import annotations
@@ -61,8 +59,7 @@ class RowStore:
 
     A rebuild writes its rows into a store that has room for them (:meth:`with_room`), the
     one its simulation used before the last rebuild: memory whose pages were touched before.
-    A fresh array's pages each fault on their first touch, and at N = 1e4 (22k rows) that
-    cost 6-8 ms for the rows of a rebuild against 1.7-1.9 ms to fill them again.
+    A fresh array's pages each fault on their first touch (docs/PERFORMANCE.md).
     """
 
     hist: np.ndarray  # (capacity, N_HIST)
@@ -344,8 +341,7 @@ def carry(rows, src, dst):
 
     A spill row not in use is left as it is: its content is not defined, and the row kernels
     read a spill row only where the history row says it is in use (layout: H_NIII > 1 or
-    FLAG_HAS_C0). Zeroing those rows took half the pass (1.2 against 0.6 ms a rebuild at
-    N = 1e4, 22k rows)."""
+    FLAG_HAS_C0). Zeroing those rows would double the pass (docs/PERFORMANCE.md)."""
     s_hist, s_spill, s_res = src
     d_hist, d_spill, d_res, d_fc = dst
     for k in prange(rows.shape[0]):
