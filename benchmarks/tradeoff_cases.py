@@ -44,10 +44,11 @@ from cem_core.dynamics.system import Loads, Simulation
 from cem_core.errors import NumericalError
 from cem_core.examples import uniaxial
 from cem_core.loader import load_case
-from cem_core.runner import build_simulation, critical_dt, prepare
+from cem_core.runner import build_simulation, prepare
 from cem_core.scene import build_scene
 from cem_core.stability import running_limit
 from cem_core.status import raise_for_status
+from cem_core.timestep import critical_dt
 
 PAPER_DT = 2.5e-5  # s, the paper's step for the Table 1 constants
 R = 0.08  # cm, d = 0.16 discs in the rebound, pull-off and chain cases
@@ -98,7 +99,7 @@ def _clock() -> tuple[float, float]:
 
 
 class Balance:
-    """The energy balance of ``cem_core.runner._Recorder.balance`` (copied), from the state at
+    """The energy balance of ``cem_core.recorder.Recorder.balance`` (copied), from the state at
     construction: error = (E_kin + E_rot + E_grav + E_el + E_diss - W) - (the same at start),
     relative to the runner's energy scale."""
 

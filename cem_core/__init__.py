@@ -13,7 +13,8 @@ from cem_core.case import Case
 from cem_core.errors import CaseError, NumericalError, RunCancelled
 from cem_core.examples import example_case, list_examples
 from cem_core.loader import load_case
-from cem_core.runner import RunSummary, critical_dt, estimate_cost, run
+from cem_core.runner import RunSummary, run
+from cem_core.timestep import critical_dt, estimate_cost
 
 __all__ = [
     "Case",

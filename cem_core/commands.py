@@ -34,8 +34,9 @@ from cem_core.errors import CaseError, NumericalError, RunCancelled
 from cem_core.examples import example_case, list_examples
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
-from cem_core.runner import RunSummary, choose_dt, critical_dt, impact_speed, run
+from cem_core.runner import RunSummary, run
 from cem_core.scene import build_scene
+from cem_core.timestep import choose_dt, critical_dt, impact_speed
 from cem_core.units import cgs_to_si
 
 __all__ = ["EXIT_INTERRUPTED", "register"]

@@ -36,17 +36,9 @@ import numpy as np
 from cem_core import __version__, preparation, status
 from cem_core.case import PEAK_DROP, SCHEMA_VERSION, Case, Stage, Stop
 from cem_core.dynamics.integrate import (
-    E_DASHPOT,
-    E_DISS,
     E_ELASTIC,
-    E_GRAV,
     E_KIN,
-    E_REGION,
     E_ROT,
-    E_SLIP,
-    E_TENSION,
-    E_WORK,
-    FIX_ROT,
 )
 from cem_core.dynamics.system import Simulation
 from cem_core.errors import (
@@ -57,37 +49,23 @@ from cem_core.errors import (
     RunCancelled,
     UnstableTimeStep,
 )
-from cem_core.generators import element_count
 from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.ordering import inverse, spatial_order
-from cem_core.scene import Scene, build_scene, param_tables
+from cem_core.recorder import Recorder
+from cem_core.scene import Scene, build_scene
 from cem_core.stability import (
-    impact_overlap_ratio,
-    initial_limit,
     running_limit,
-    static_limit,
 )
+from cem_core.stages import Settings, apply_stage, case_stages
 from cem_core.status import raise_for_status
+from cem_core.timestep import choose_dt
 
 Progress = Callable[[int, int], None]
 
 ENERGY_TOLERANCE = 0.01
 """|balance error| / energy scale [-] below which a run's energy balance is "closed"."""
-
-BOOKED = {
-    "dashpot": E_DASHPOT,
-    "tension": E_TENSION,
-    "slip": E_SLIP,
-    "region": E_REGION,
-}
-"""The booked energy terms [erg] (docs/AMBIGUITIES.md C7), each summed over the run from its
-own forces and displacements: the dashpots' work, the elastic energy of points that failed
-in tension, the work of capped shear forces on their slip, and the energy that left with
-points leaving a contact region (less what entered with points joining one). Their sum is
-``dissipated``."""
-
 
 PAPER_REMAINDER = (
     "the paper's law does work of its own when contacts rotate, which is not booked "
@@ -128,322 +106,6 @@ class RunSummary:
         return asdict(self)
 
 
-def impact_speed(case: Case, scene: Scene) -> float:
-    """Approach speed [cm/s] behind critical_dt: the guard's value, else the fastest motion."""
-    if case.guards.impact_speed is not None:
-        return case.guards.impact_speed
-    speeds = [1.0, float(np.hypot(*scene.v.T).max()) if len(scene.v) else 0.0]
-    speeds += [float(np.hypot(*w.velocity)) for w in case.walls]
-    speeds += [
-        float(np.hypot(*w.velocity))
-        for st in case.stages
-        for w in st.walls.values()
-        if w.velocity is not None
-    ]
-    if case.preparation is not None:
-        box = preparation.box_of(case, scene.walls, scene.x, scene.radius)
-        speeds += [
-            float(np.hypot(*v)) for v in preparation.wall_speeds(case, scene.walls, box).values()
-        ]
-    return max(speeds)
-
-
-def critical_dt(case: Case, scene: Scene | None = None) -> float:
-    """The stable-step estimate [s] of a case before it runs (docs/MODEL.md"""
-    scene = scene or build_scene(case)
-    start = initial_limit(
-        scene.x, scene.radius, scene.mass, scene.species, scene.pp, scene.pw, scene.walls
-    )
-    return min(
-        start,
-        static_limit(
-            scene.radius,
-            scene.mass,
-            scene.species,
-            scene.pp,
-            scene.pw,
-            len(scene.walls),
-            impact_speed(case, scene),
-        ),
-    )
-
-
-def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
-    """(dt, critical_dt); raises CaseError when a fixed dt is above the limit."""
-    v = impact_speed(case, scene)
-    ratio, where = impact_overlap_ratio(
-        scene.radius, scene.mass, scene.species, scene.pp, scene.pw, len(scene.walls), v
-    )
-    if ratio > 0.5:
-        raise CaseError(
-            [
-                {
-                    "field": "contacts",
-                    "message": f"an impact at {v:.4g} cm/s ({where}) would overlap "
-                    f"{ratio:.3g} radii (docs/MODEL.md, but the law holds for overlaps "
-                    "below half a radius: raise kn or lower the speeds (guards.impact_speed)",
-                }
-            ]
-        )
-    crit = critical_dt(case, scene)
-    if case.dt == "auto":
-        return case.dt_safety * crit, crit
-    if case.dt > crit and not case.allow_unstable:
-        raise CaseError(
-            [
-                {
-                    "field": "dt",
-                    "message": f"{case.dt:.4g} s is above the stable limit "
-                    f"critical_dt = {crit:.4g} s "
-                    f"(margin {crit / case.dt:.3g}); use dt <= {crit:.4g}, dt: 'auto', "
-                    "or allow_unstable: true",
-                }
-            ]
-        )
-    return float(case.dt), crit
-
-
-def estimate_cost(case: Case) -> dict[str, int]:
-    """elements, steps and output bytes of a case, for quotas; raises CaseError.
-
-    Nothing is generated or compiled: the element count comes from the list or the
-    generator's own size, and dt: auto is priced with the impact limit of the size classes
-    (the overlaps present at the start, which can only lower dt further, are not built).
-    """
-    try:
-        n = element_count(case)
-        dt = case.dt_safety * _class_limit(case) if case.dt == "auto" else float(case.dt)
-    except (ValueError, ArithmeticError) as exc:
-        if isinstance(exc, CaseError):
-            raise
-        raise CaseError([{"field": "case", "message": f"cannot price the case: {exc}"}]) from None
-    if not dt > 0.0 or not math.isfinite(case.duration / dt):
-        raise CaseError([{"field": "dt", "message": f"the time step would be {dt:.4g} s"}])
-    steps = math.ceil(case.duration / dt)
-    frames = steps // case.output.every + 1 if case.output.frames else 1
-    return {"elements": n, "steps": steps, "output_bytes": int(frames * n * 6 * 8)}
-
-
-def _class_limit(case: Case) -> float:
-    """critical_dt [s] of the case's size classes at its approach speed, without a scene."""
-    from cem_core.generators import size_classes
-
-    radius, species = size_classes(case)
-    materials = list(case.materials)
-    density = np.array([case.materials[m].density for m in materials])[species]
-    pp, pw = param_tables(case, materials)
-    speeds = [1.0] + [float(np.hypot(*w.velocity)) for w in case.walls]
-    if isinstance(case.elements, list):
-        speeds += [float(np.hypot(e.vx, e.vy)) for e in case.elements]
-    v = case.guards.impact_speed or max(speeds)
-    return static_limit(radius, density * math.pi * radius**2, species, pp, pw, len(case.walls), v)
-
-
-class _Recorder:
-    """Writes the samples a case asked for; absent outputs are never computed."""
-
-    def __init__(
-        self, case: Case, sim: Simulation, writer: H5MDWriter, numbering: tuple[np.ndarray, ...]
-    ) -> None:
-        """numbering = (order, rank): the simulation's element k is the case's element
-        order[k], and the case's element u is the simulation's rank[u]. The results are
-        written in the case's numbering."""
-        self.case, self.sim, self.w = case, sim, writer
-        self.order, self.rank = numbering
-        self.e0: float | None = None
-        self.peak = (0.0, math.nan, math.nan, math.nan)  # (P, H, t, travel)
-        self.last_load = math.nan
-        self.log_events = True  # off in the preparation, where every point slips (c = mu = 0)
-        self.ph_idx = None
-        self.ph_origin: np.ndarray | None = None  # the loading wall when loading started
-        if case.ph is not None:
-            names = sim.walls.names
-            self.ph_idx = (names.index(case.ph.wall), names.index(case.ph.base))
-
-    def loading(self, stage: Stage) -> None:
-        """P-H samples start with the first of the case's stages that moves the loading
-        wall (or with the run, if the case moves it); travel is measured from there."""
-        if self.ph_idx is None or self.ph_origin is not None:
-            return
-        top = self.ph_idx[0]
-        change = stage.walls.get(self.case.ph.wall)  # type: ignore[union-attr]
-        moved = change is not None and (change.touch or change.velocity is not None)
-        if moved or np.any(self.sim.walls.velocity[top] != 0.0):
-            self.ph_origin = self.sim.walls.a[top].copy()
-
-    def ph(self) -> tuple[float, float]:
-        top, base = self.ph_idx  # type: ignore[misc]
-        walls = self.sim.walls
-        height = float((walls.a[top] - walls.a[base]) @ walls.normal[base])
-        return height, float(walls.load[top])
-
-    def travel(self) -> float:
-        """Distance [cm] the loading wall has moved since loading started."""
-        a = self.sim.walls.a[self.ph_idx[0]]  # type: ignore[index]
-        return float(np.hypot(*(a - self.ph_origin)))
-
-    def balance(self) -> tuple[float, float]:
-        """(balance error [erg], energy scale [erg]); the first call fixes E(0)."""
-        e = self.sim.energy
-        total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
-        if self.e0 is None:
-            self.e0 = float(total + e[E_DISS] - e[E_WORK])
-            self.pe0 = float(e[E_GRAV])
-            self.scale0 = float(e[E_KIN] + e[E_ROT] + e[E_ELASTIC])
-        err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
-        # a region's term is negative where points joined it with energy: that entered too
-        return err, self.energy_in() + sum(abs(float(e[c])) for c in BOOKED.values())
-
-    def restart_balance(self) -> None:
-        """The balance starts again now (the bonding instant): the preparation's record
-        restarts change the springs' energy outside the law, and nothing books them."""
-        e = self.sim.energy
-        for c in (E_DISS, E_WORK, *BOOKED.values()):
-            e[c] = 0.0
-        self.e0 = None
-
-    def terms(self) -> dict[str, float]:
-        """The booked energies and the external work so far [erg]."""
-        e = self.sim.energy
-        out = {name: float(e[c]) for name, c in BOOKED.items()}
-        out["external_work"] = float(e[E_WORK])
-        return out
-
-    def energy_in(self) -> float:
-        """Every energy that entered the system [erg]: initial kinetic and elastic energy,
-        gravitational energy released, and the work of walls, loads and constraints."""
-        e = self.sim.energy
-        return self.scale0 + max(0.0, self.pe0 - float(e[E_GRAV])) + max(0.0, float(e[E_WORK]))
-
-    def sample(self) -> None:
-        sim, out, w = self.sim, self.case.output, self.w
-        step, t = sim.step, sim.time
-        if out.frames:
-            self.frame()
-        for k, name in enumerate(sim.walls.names):
-            w.append_observables(
-                f"walls/{name}",
-                step,
-                t,
-                {
-                    "position": sim.walls.a[k].copy(),
-                    "force": sim.walls.force[k].copy(),
-                    "active": int(sim.walls.active[k]),
-                },
-                {"position": "cm", "force": "dyn"},
-            )
-        if self.ph_idx is not None and self.ph_origin is not None:
-            height, load = self.ph()
-            travel = self.travel()
-            w.append_observables(
-                "ph",
-                step,
-                t,
-                {"height": height, "load": load, "travel": travel},
-                {"height": "cm", "load": "dyn", "travel": "cm"},
-            )
-            self.last_load = load
-            if load > self.peak[0]:
-                self.peak = (load, height, t, travel)
-        if out.energy:
-            e = sim.energy
-            err, _ = self.balance()
-            values = {
-                "kinetic": float(e[E_KIN]),
-                "rotational": float(e[E_ROT]),
-                "gravitational": float(e[E_GRAV]),
-                "elastic": float(e[E_ELASTIC]),
-                "dissipated": float(e[E_DISS]),
-                "external_work": float(e[E_WORK]),
-                "balance_error": err,
-                **{name: float(e[c]) for name, c in BOOKED.items()},
-            }
-            w.append_observables("energy", step, t, values, dict.fromkeys(values, "erg"))
-        if out.contacts:
-            tl = sim.tally
-            w.append_observables(
-                "contacts",
-                step,
-                t,
-                {"count": int(tl[2]), "bonded": int(tl[3]), "broken_points": int(tl[4])},
-                {},
-            )
-        self.events()
-
-    def frame(self) -> None:
-        """Positions, velocities and rotations now, in the case's numbering."""
-        sim, k = self.sim, self.rank
-        self.w.append_frame(sim.step, sim.time, sim.x[k], sim.v[k], sim.alpha[k], sim.omega[k])
-
-    def events(self) -> None:
-        ev = self.sim.take_events()
-        if self.case.output.events and self.log_events and len(ev):
-            a = self.order[ev[:, 2].astype(np.int64)]
-            b = ev[:, 3].astype(np.int64)  # -1 - w for a wall
-            pair = b >= 0
-            b = np.where(pair, self.order[np.maximum(b, 0)], b)
-            i = np.where(pair, np.minimum(a, b), a)  # a pair as (i, j), i < j, again
-            j = np.where(pair, np.maximum(a, b), b)
-            self.w.append_breaks(
-                {
-                    "step": ev[:, 0].astype(np.int64),
-                    "time": ev[:, 1],
-                    "i": i,
-                    "j": j,
-                    "x": ev[:, 4],
-                    "y": ev[:, 5],
-                    "mode": ev[:, 6].astype(np.int8),
-                    "width": ev[:, 7],
-                }
-            )
-
-
-def _stages(case: Case) -> list[Stage]:
-    return case.stages or [Stage(name="main", duration=None, stop=None)]
-
-
-@dataclass
-class _Settings:
-    """What a stage may change, as the case sets it: every stage starts from these, so a
-    stage's changes end with it."""
-
-    gravity: np.ndarray
-    wall_velocity: np.ndarray
-    wall_active: np.ndarray
-    cons_mask: np.ndarray
-
-    @classmethod
-    def of(cls, sim: Simulation) -> _Settings:
-        w = sim.walls
-        return cls(sim.gravity.copy(), w.velocity.copy(), w.active.copy(), sim.cons_mask.copy())
-
-
-def _apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation, base: _Settings) -> None:
-    sim.gravity[:] = base.gravity if stage.gravity is None else stage.gravity
-    sim.walls.velocity[:] = base.wall_velocity
-    sim.walls.active[:] = base.wall_active
-    for name, change in stage.walls.items():
-        k = sim.walls.names.index(name)
-        if change.velocity is not None:
-            sim.walls.velocity[k] = change.velocity
-        if change.active is not None:
-            sim.walls.active[k] = int(change.active)
-        if change.touch:
-            _touch(sim, k)
-    source = (
-        case if stage.contacts is None else case.model_copy(update={"contacts": stage.contacts})
-    )
-    sim.pp, sim.pw = param_tables(source, scene.materials, cohesion=stage.cohesion)
-    sim.cons_mask[:] = base.cons_mask | (FIX_ROT if stage.lock_rotation else 0)
-    if stage.lock_rotation:
-        sim.omega[:] = 0.0
-    if stage.bond:
-        sim.restart_records()
-    if stage.freeze_bonds:
-        sim.freeze_bonds()
-        sim.use_c0 = case.region_policy == "frozen-initial"
-
-
 def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False) -> Simulation:
     """The Simulation of a case's scene at step dt [s] (what :func:`run` advances)."""
     return Simulation(
@@ -468,18 +130,6 @@ def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False
         cons_vel=scene.cons_vel,
         parallel=parallel,
     )
-
-
-def _touch(sim: Simulation, k: int) -> None:
-    """Translate wall k along its normal until it just touches the nearest element."""
-    w = sim.walls
-    rel = sim.x - w.a[k]
-    s = rel @ w.tangent[k]
-    on = np.isinf(w.length[k]) | ((s >= 0.0) & (s <= w.length[k]))
-    if on.any():
-        gap = float(((rel @ w.normal[k]) - sim.radius)[on].min())
-        w.a[k] += gap * w.normal[k]
-        sim.rebuild()
 
 
 def _provenance(case: Case, sim: Simulation, dt: float, crit: float, wall: float) -> dict[str, Any]:
@@ -540,7 +190,7 @@ def _setup(
         schema_version=SCHEMA_VERSION,
         creator_version=__version__,
     )
-    rec = _Recorder(case, sim, writer, (order, rank))
+    rec = Recorder(case, sim, writer, (order, rank))
     warnings = []
     if dt > crit:
         warnings.append(
@@ -568,7 +218,7 @@ class Paused:
 
     def stage(self, name: str) -> Stage:
         """The case's stage ``name``."""
-        return next(st for st in _stages(self.case) if st.name == name)
+        return next(st for st in case_stages(self.case) if st.name == name)
 
     def start(self, name: str, sim: Simulation, case: Case | None = None) -> Stage:
         """Start stage ``name`` on ``sim`` (this state or a copy of it) as a run would, with
@@ -582,7 +232,7 @@ def prepare(case: Any, until: str, out_path: str | Path) -> Paused:
     """Run ``case`` (its preparation and its stages) up to the start of its stage ``until``,
     writing ``out_path`` as :func:`run` does, and return the state there."""
     case = load_case(case)
-    if until not in [st.name for st in _stages(case)]:
+    if until not in [st.name for st in case_stages(case)]:
         raise CaseError([{"field": "stages", "message": f"the case has no stage {until!r}"}])
     loop, _, dt, crit = _setup(case, out_path)
     started = _time.perf_counter()
@@ -686,14 +336,14 @@ class _Loop:
         case: Case,
         scene: Scene,
         sim: Simulation,
-        rec: _Recorder,
+        rec: Recorder,
         box: preparation.Box | None,
         progress: Progress | None,
         should_stop: Callable[[], bool] | None,
     ) -> None:
         self.case, self.scene, self.sim, self.rec, self.box = case, scene, sim, rec, box
         self.progress, self.should_stop = progress, should_stop
-        self.base = _Settings.of(sim)
+        self.base = Settings.of(sim)
         self.total = round(case.duration / sim.dt)
         self.next_check = 0
         self.done: list[str] = []
@@ -705,7 +355,7 @@ class _Loop:
         case, sim = self.case, self.sim
         prep = [] if self.box is None else preparation.stages(case, sim.walls, self.box)
         reasons: list[str] = []
-        for k, stage in enumerate([*prep, *_stages(case)]):
+        for k, stage in enumerate([*prep, *case_stages(case)]):
             if k == len(prep) and prep:
                 self._bonding_instant()
             if k >= len(prep) and stage.name == until:
@@ -738,7 +388,7 @@ class _Loop:
         at fixed positions changes the potential -sum m g.x at once: the balance and the
         released potential count from the new field on."""
         g0 = sim.gravity.copy()
-        _apply_stage(stage, case, self.scene, sim, self.base)
+        apply_stage(stage, case, self.scene, sim, self.base)
         switch = -float(np.sum(sim.mass * (sim.x @ (sim.gravity - g0))))
         if switch and self.rec.e0 is not None:
             self.rec.e0 += switch
@@ -839,7 +489,7 @@ def _target(stop: Stop | None) -> str:
     return "its target"
 
 
-def _guard(case: Case, sim: Simulation, rec: _Recorder) -> None:
+def _guard(case: Case, sim: Simulation, rec: Recorder) -> None:
     """Stability checks between chunks: dt as contacts stiffen, and energy blow-up."""
     limit = running_limit(sim)
     if sim.dt > limit and not case.allow_unstable:

@@ -1,0 +1,195 @@
+"""What a run writes as it goes: frames, walls, P-H, energies and the balance, contacts and
+events, in the case's numbering (absent outputs are never computed)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cem_core.case import Case, Stage
+from cem_core.dynamics.integrate import (
+    E_DASHPOT,
+    E_DISS,
+    E_ELASTIC,
+    E_GRAV,
+    E_KIN,
+    E_REGION,
+    E_ROT,
+    E_SLIP,
+    E_TENSION,
+    E_WORK,
+)
+from cem_core.dynamics.system import Simulation
+from cem_core.io.h5md import H5MDWriter
+
+BOOKED = {
+    "dashpot": E_DASHPOT,
+    "tension": E_TENSION,
+    "slip": E_SLIP,
+    "region": E_REGION,
+}
+"""The booked energy terms [erg] (docs/AMBIGUITIES.md C7), each summed over the run from its
+own forces and displacements: the dashpots' work, the elastic energy of points that failed
+in tension, the work of capped shear forces on their slip, and the energy that left with
+points leaving a contact region (less what entered with points joining one). Their sum is
+``dissipated``."""
+
+
+class Recorder:
+    """Writes the samples a case asked for; absent outputs are never computed."""
+
+    def __init__(
+        self, case: Case, sim: Simulation, writer: H5MDWriter, numbering: tuple[np.ndarray, ...]
+    ) -> None:
+        """numbering = (order, rank): the simulation's element k is the case's element
+        order[k], and the case's element u is the simulation's rank[u]. The results are
+        written in the case's numbering."""
+        self.case, self.sim, self.w = case, sim, writer
+        self.order, self.rank = numbering
+        self.e0: float | None = None
+        self.peak = (0.0, math.nan, math.nan, math.nan)  # (P, H, t, travel)
+        self.last_load = math.nan
+        self.log_events = True  # off in the preparation, where every point slips (c = mu = 0)
+        self.ph_idx = None
+        self.ph_origin: np.ndarray | None = None  # the loading wall when loading started
+        if case.ph is not None:
+            names = sim.walls.names
+            self.ph_idx = (names.index(case.ph.wall), names.index(case.ph.base))
+
+    def loading(self, stage: Stage) -> None:
+        """P-H samples start with the first of the case's stages that moves the loading
+        wall (or with the run, if the case moves it); travel is measured from there."""
+        if self.ph_idx is None or self.ph_origin is not None:
+            return
+        top = self.ph_idx[0]
+        change = stage.walls.get(self.case.ph.wall)  # type: ignore[union-attr]
+        moved = change is not None and (change.touch or change.velocity is not None)
+        if moved or np.any(self.sim.walls.velocity[top] != 0.0):
+            self.ph_origin = self.sim.walls.a[top].copy()
+
+    def ph(self) -> tuple[float, float]:
+        top, base = self.ph_idx  # type: ignore[misc]
+        walls = self.sim.walls
+        height = float((walls.a[top] - walls.a[base]) @ walls.normal[base])
+        return height, float(walls.load[top])
+
+    def travel(self) -> float:
+        """Distance [cm] the loading wall has moved since loading started."""
+        a = self.sim.walls.a[self.ph_idx[0]]  # type: ignore[index]
+        return float(np.hypot(*(a - self.ph_origin)))
+
+    def balance(self) -> tuple[float, float]:
+        """(balance error [erg], energy scale [erg]); the first call fixes E(0)."""
+        e = self.sim.energy
+        total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
+        if self.e0 is None:
+            self.e0 = float(total + e[E_DISS] - e[E_WORK])
+            self.pe0 = float(e[E_GRAV])
+            self.scale0 = float(e[E_KIN] + e[E_ROT] + e[E_ELASTIC])
+        err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
+        # a region's term is negative where points joined it with energy: that entered too
+        return err, self.energy_in() + sum(abs(float(e[c])) for c in BOOKED.values())
+
+    def restart_balance(self) -> None:
+        """The balance starts again now (the bonding instant): the preparation's record
+        restarts change the springs' energy outside the law, and nothing books them."""
+        e = self.sim.energy
+        for c in (E_DISS, E_WORK, *BOOKED.values()):
+            e[c] = 0.0
+        self.e0 = None
+
+    def terms(self) -> dict[str, float]:
+        """The booked energies and the external work so far [erg]."""
+        e = self.sim.energy
+        out = {name: float(e[c]) for name, c in BOOKED.items()}
+        out["external_work"] = float(e[E_WORK])
+        return out
+
+    def energy_in(self) -> float:
+        """Every energy that entered the system [erg]: initial kinetic and elastic energy,
+        gravitational energy released, and the work of walls, loads and constraints."""
+        e = self.sim.energy
+        return self.scale0 + max(0.0, self.pe0 - float(e[E_GRAV])) + max(0.0, float(e[E_WORK]))
+
+    def sample(self) -> None:
+        sim, out, w = self.sim, self.case.output, self.w
+        step, t = sim.step, sim.time
+        if out.frames:
+            self.frame()
+        for k, name in enumerate(sim.walls.names):
+            w.append_observables(
+                f"walls/{name}",
+                step,
+                t,
+                {
+                    "position": sim.walls.a[k].copy(),
+                    "force": sim.walls.force[k].copy(),
+                    "active": int(sim.walls.active[k]),
+                },
+                {"position": "cm", "force": "dyn"},
+            )
+        if self.ph_idx is not None and self.ph_origin is not None:
+            height, load = self.ph()
+            travel = self.travel()
+            w.append_observables(
+                "ph",
+                step,
+                t,
+                {"height": height, "load": load, "travel": travel},
+                {"height": "cm", "load": "dyn", "travel": "cm"},
+            )
+            self.last_load = load
+            if load > self.peak[0]:
+                self.peak = (load, height, t, travel)
+        if out.energy:
+            e = sim.energy
+            err, _ = self.balance()
+            values = {
+                "kinetic": float(e[E_KIN]),
+                "rotational": float(e[E_ROT]),
+                "gravitational": float(e[E_GRAV]),
+                "elastic": float(e[E_ELASTIC]),
+                "dissipated": float(e[E_DISS]),
+                "external_work": float(e[E_WORK]),
+                "balance_error": err,
+                **{name: float(e[c]) for name, c in BOOKED.items()},
+            }
+            w.append_observables("energy", step, t, values, dict.fromkeys(values, "erg"))
+        if out.contacts:
+            tl = sim.tally
+            w.append_observables(
+                "contacts",
+                step,
+                t,
+                {"count": int(tl[2]), "bonded": int(tl[3]), "broken_points": int(tl[4])},
+                {},
+            )
+        self.events()
+
+    def frame(self) -> None:
+        """Positions, velocities and rotations now, in the case's numbering."""
+        sim, k = self.sim, self.rank
+        self.w.append_frame(sim.step, sim.time, sim.x[k], sim.v[k], sim.alpha[k], sim.omega[k])
+
+    def events(self) -> None:
+        ev = self.sim.take_events()
+        if self.case.output.events and self.log_events and len(ev):
+            a = self.order[ev[:, 2].astype(np.int64)]
+            b = ev[:, 3].astype(np.int64)  # -1 - w for a wall
+            pair = b >= 0
+            b = np.where(pair, self.order[np.maximum(b, 0)], b)
+            i = np.where(pair, np.minimum(a, b), a)  # a pair as (i, j), i < j, again
+            j = np.where(pair, np.maximum(a, b), b)
+            self.w.append_breaks(
+                {
+                    "step": ev[:, 0].astype(np.int64),
+                    "time": ev[:, 1],
+                    "i": i,
+                    "j": j,
+                    "x": ev[:, 4],
+                    "y": ev[:, 5],
+                    "mode": ev[:, 6].astype(np.int8),
+                    "width": ev[:, 7],
+                }
+            )

@@ -1,0 +1,132 @@
+"""The time step of a case before it runs: the approach speed, critical_dt, the chosen dt,
+and the cost estimate for quotas (docs/STABILITY.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cem_core import preparation
+from cem_core.case import Case
+from cem_core.errors import (
+    CaseError,
+)
+from cem_core.generators import element_count
+from cem_core.scene import Scene, build_scene, param_tables
+from cem_core.stability import (
+    impact_overlap_ratio,
+    initial_limit,
+    static_limit,
+)
+
+
+def impact_speed(case: Case, scene: Scene) -> float:
+    """Approach speed [cm/s] behind critical_dt: the guard's value, else the fastest motion."""
+    if case.guards.impact_speed is not None:
+        return case.guards.impact_speed
+    speeds = [1.0, float(np.hypot(*scene.v.T).max()) if len(scene.v) else 0.0]
+    speeds += [float(np.hypot(*w.velocity)) for w in case.walls]
+    speeds += [
+        float(np.hypot(*w.velocity))
+        for st in case.stages
+        for w in st.walls.values()
+        if w.velocity is not None
+    ]
+    if case.preparation is not None:
+        box = preparation.box_of(case, scene.walls, scene.x, scene.radius)
+        speeds += [
+            float(np.hypot(*v)) for v in preparation.wall_speeds(case, scene.walls, box).values()
+        ]
+    return max(speeds)
+
+
+def critical_dt(case: Case, scene: Scene | None = None) -> float:
+    """The stable-step estimate [s] of a case before it runs (docs/MODEL.md"""
+    scene = scene or build_scene(case)
+    start = initial_limit(
+        scene.x, scene.radius, scene.mass, scene.species, scene.pp, scene.pw, scene.walls
+    )
+    return min(
+        start,
+        static_limit(
+            scene.radius,
+            scene.mass,
+            scene.species,
+            scene.pp,
+            scene.pw,
+            len(scene.walls),
+            impact_speed(case, scene),
+        ),
+    )
+
+
+def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
+    """(dt, critical_dt); raises CaseError when a fixed dt is above the limit."""
+    v = impact_speed(case, scene)
+    ratio, where = impact_overlap_ratio(
+        scene.radius, scene.mass, scene.species, scene.pp, scene.pw, len(scene.walls), v
+    )
+    if ratio > 0.5:
+        raise CaseError(
+            [
+                {
+                    "field": "contacts",
+                    "message": f"an impact at {v:.4g} cm/s ({where}) would overlap "
+                    f"{ratio:.3g} radii (docs/MODEL.md, but the law holds for overlaps "
+                    "below half a radius: raise kn or lower the speeds (guards.impact_speed)",
+                }
+            ]
+        )
+    crit = critical_dt(case, scene)
+    if case.dt == "auto":
+        return case.dt_safety * crit, crit
+    if case.dt > crit and not case.allow_unstable:
+        raise CaseError(
+            [
+                {
+                    "field": "dt",
+                    "message": f"{case.dt:.4g} s is above the stable limit "
+                    f"critical_dt = {crit:.4g} s "
+                    f"(margin {crit / case.dt:.3g}); use dt <= {crit:.4g}, dt: 'auto', "
+                    "or allow_unstable: true",
+                }
+            ]
+        )
+    return float(case.dt), crit
+
+
+def estimate_cost(case: Case) -> dict[str, int]:
+    """elements, steps and output bytes of a case, for quotas; raises CaseError.
+
+    Nothing is generated or compiled: the element count comes from the list or the
+    generator's own size, and dt: auto is priced with the impact limit of the size classes
+    (the overlaps present at the start, which can only lower dt further, are not built).
+    """
+    try:
+        n = element_count(case)
+        dt = case.dt_safety * _class_limit(case) if case.dt == "auto" else float(case.dt)
+    except (ValueError, ArithmeticError) as exc:
+        if isinstance(exc, CaseError):
+            raise
+        raise CaseError([{"field": "case", "message": f"cannot price the case: {exc}"}]) from None
+    if not dt > 0.0 or not math.isfinite(case.duration / dt):
+        raise CaseError([{"field": "dt", "message": f"the time step would be {dt:.4g} s"}])
+    steps = math.ceil(case.duration / dt)
+    frames = steps // case.output.every + 1 if case.output.frames else 1
+    return {"elements": n, "steps": steps, "output_bytes": int(frames * n * 6 * 8)}
+
+
+def _class_limit(case: Case) -> float:
+    """critical_dt [s] of the case's size classes at its approach speed, without a scene."""
+    from cem_core.generators import size_classes
+
+    radius, species = size_classes(case)
+    materials = list(case.materials)
+    density = np.array([case.materials[m].density for m in materials])[species]
+    pp, pw = param_tables(case, materials)
+    speeds = [1.0] + [float(np.hypot(*w.velocity)) for w in case.walls]
+    if isinstance(case.elements, list):
+        speeds += [float(np.hypot(e.vx, e.vy)) for e in case.elements]
+    v = case.guards.impact_speed or max(speeds)
+    return static_limit(radius, density * math.pi * radius**2, species, pp, pw, len(case.walls), v)
