@@ -21,6 +21,7 @@ from cem_core.dynamics.integrate import (
     E_WORK,
 )
 from cem_core.dynamics.system import Simulation
+from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
 
 BOOKED = {
@@ -119,25 +120,25 @@ class Recorder:
             self.frame()
         for k, name in enumerate(sim.walls.names):
             w.append_observables(
-                f"walls/{name}",
+                paths.wall(name),
                 step,
                 t,
                 {
-                    "position": sim.walls.a[k].copy(),
-                    "force": sim.walls.force[k].copy(),
-                    "active": int(sim.walls.active[k]),
+                    paths.WALL_POSITION: sim.walls.a[k].copy(),
+                    paths.WALL_FORCE: sim.walls.force[k].copy(),
+                    paths.WALL_ACTIVE: int(sim.walls.active[k]),
                 },
-                {"position": "cm", "force": "dyn"},
+                {paths.WALL_POSITION: "cm", paths.WALL_FORCE: "dyn"},
             )
         if self.ph_idx is not None and self.ph_origin is not None:
             height, load = self.ph()
             travel = self.travel()
             w.append_observables(
-                "ph",
+                paths.PH,
                 step,
                 t,
-                {"height": height, "load": load, "travel": travel},
-                {"height": "cm", "load": "dyn", "travel": "cm"},
+                {paths.PH_HEIGHT: height, paths.PH_LOAD: load, paths.PH_TRAVEL: travel},
+                {paths.PH_HEIGHT: "cm", paths.PH_LOAD: "dyn", paths.PH_TRAVEL: "cm"},
             )
             self.last_load = load
             if load > self.peak[0]:
@@ -155,11 +156,11 @@ class Recorder:
                 "balance_error": err,
                 **{name: float(e[c]) for name, c in BOOKED.items()},
             }
-            w.append_observables("energy", step, t, values, dict.fromkeys(values, "erg"))
+            w.append_observables(paths.ENERGY, step, t, values, dict.fromkeys(values, "erg"))
         if out.contacts:
             tl = sim.tally
             w.append_observables(
-                "contacts",
+                paths.CONTACTS,
                 step,
                 t,
                 {"count": int(tl[2]), "bonded": int(tl[3]), "broken_points": int(tl[4])},

@@ -14,6 +14,8 @@ Layout (the contract the job service, the client and users' scripts rely on)::
     /events/breaks          step, time, i, j, x, y, mode, width: equal-length 1-D datasets
     /parameters/case        case JSON (+schema_version); /parameters/provenance (+attrs)
 
+The names are declared in :mod:`cem_core.io.paths`, which the reader
+(:mod:`cem_core.io.results`) shares.
 Elements sampled together hard-link one ``step`` (int64) and one ``time`` (float64, s).
 Appended rows are buffered in memory and reach the file in blocks of about one chunk, only
 inside :meth:`H5MDWriter.flush` (which also runs when a buffer fills, when a row is appended
@@ -34,22 +36,14 @@ import h5py
 import numpy as np
 
 from cem_core.errors import RunCancelled
+from cem_core.io import paths
+from cem_core.io.paths import BREAK_COLUMNS
 from cem_core.io.xdmf import write_xdmf
 
 __all__ = ["FINAL_STATUSES", "STATUSES", "H5MDWriter", "check_h5md", "chunk_shape"]
 
 STATUSES = ("running", "complete", "failed", "cancelled")
 FINAL_STATUSES = STATUSES[1:]
-BREAK_COLUMNS: dict[str, tuple[type, str | None]] = {
-    "step": (np.int64, None),
-    "time": (np.float64, "s"),
-    "i": (np.int64, None),
-    "j": (np.int64, None),
-    "x": (np.float64, "cm"),
-    "y": (np.float64, "cm"),
-    "mode": (np.int8, None),
-    "width": (np.float64, "cm"),
-}
 _CHUNK_TARGET = 128 * 1024  # bytes per chunk aimed at (the contract wants 10 KiB - 1 MiB)
 _UNIT = h5py.string_dtype("ascii")
 
@@ -89,7 +83,7 @@ def _appendable(
         shuffle=True,
     )
     if unit:
-        ds.attrs.create("unit", unit, dtype=_UNIT)
+        ds.attrs.create(paths.UNIT, unit, dtype=_UNIT)
     return ds
 
 
@@ -137,11 +131,11 @@ def _time_element_group(
     ):
         grp = parent.create_group(name)
         if k == 0:
-            datasets["step"] = _appendable(grp, "step", (), np.int64, None)
-            datasets["time"] = _appendable(grp, "time", (), np.float64, "s")
+            datasets["step"] = _appendable(grp, paths.STEP, (), np.int64, None)
+            datasets["time"] = _appendable(grp, paths.TIME, (), np.float64, "s")
         else:
-            grp["step"], grp["time"] = datasets["step"], datasets["time"]
-        datasets[name] = _appendable(grp, "value", shape, dtype, unit)
+            grp[paths.STEP], grp[paths.TIME] = datasets["step"], datasets["time"]
+        datasets[name] = _appendable(grp, paths.VALUE, shape, dtype, unit)
     return _Series(datasets)
 
 
@@ -167,12 +161,8 @@ class H5MDWriter:
         author: str = "cem",
         flush_interval: float = 30.0,
     ) -> None:
-        fixed = {
-            "radius": (radius, np.float64, "cm"),
-            "mass": (mass, np.float64, "g"),
-            "id": (ids, np.int64, None),
-            "species": (species, np.int32, None),
-        }
+        stored = (radius, np.float64, "cm"), (mass, np.float64, "g"), (ids, np.int64, None)
+        fixed = dict(zip(paths.FIXED, (*stored, (species, np.int32, None)), strict=True))
         arrays = {k: np.asarray(v, dtype=t) for k, (v, t, _) in fixed.items()}
         self.n = len(arrays["radius"])
         if self.n < 1 or any(a.shape != (self.n,) for a in arrays.values()):
@@ -182,7 +172,7 @@ class H5MDWriter:
         self._closed = False
         self._f = h5py.File(self.path, "w")
         f = self._f
-        f.attrs["status"], f.attrs["message"] = "running", ""
+        f.attrs[paths.STATUS], f.attrs[paths.MESSAGE] = "running", ""
         h5md = f.create_group("h5md")
         h5md.attrs["version"] = np.array([1, 1], dtype=np.int32)
         h5md.create_group("author").attrs["name"] = _fixed(author)
@@ -191,31 +181,31 @@ class H5MDWriter:
         units = h5md.create_group("modules/units")
         units.attrs["version"] = np.array([1, 0], dtype=np.int32)
         units.attrs["system"] = "cgs"
-        elements = f.create_group("particles/elements")
+        elements = f.create_group(paths.ELEMENTS)
         box = elements.create_group("box")
         box.attrs["dimension"] = np.int32(2)
         box.attrs["boundary"] = np.array([b"none", b"none"], dtype="S4")
         for name, (_, _, unit) in fixed.items():
             ds = elements.create_dataset(name, data=arrays[name])
             if unit:
-                ds.attrs.create("unit", unit, dtype=_UNIT)
+                ds.attrs.create(paths.UNIT, unit, dtype=_UNIT)
         self._frames = _time_element_group(
             elements,
-            ["position", "velocity", "orientation", "angular_velocity"],
+            list(paths.FRAME),
             [(self.n, 2), (self.n, 2), (self.n,), (self.n,)],
             [np.float64] * 4,
             ["cm", "cm s-1", "rad", "rad s-1"],
         )
         self._observables: dict[tuple[str, tuple[str, ...]], _Series] = {}
         self._observable_owner: dict[str, tuple[str, tuple[str, ...]]] = {}
-        breaks = f.create_group("events/breaks")
-        breaks.attrs["mode_names"] = np.array([b"tension", b"slip"], dtype="S7")
+        breaks = f.create_group(paths.BREAKS)
+        breaks.attrs[paths.MODE_NAMES] = np.array([m.encode() for m in paths.BREAK_MODES])
         self._breaks = _Series(
             {k: _appendable(breaks, k, (), t, u) for k, (t, u) in BREAK_COLUMNS.items()}
         )
-        case = f.create_dataset("parameters/case", data=case_json, dtype=h5py.string_dtype("utf-8"))
-        case.attrs["schema_version"] = schema_version
-        f.create_group("parameters/provenance")
+        case = f.create_dataset(paths.CASE, data=case_json, dtype=h5py.string_dtype("utf-8"))
+        case.attrs[paths.SCHEMA_VERSION] = schema_version
+        f.create_group(paths.PROVENANCE)
         self._last_flush = _time.monotonic()
         self.flush()
 
@@ -231,12 +221,9 @@ class H5MDWriter:
     ) -> None:
         """Queue one frame: position [cm] and velocity [cm/s] (N, 2), orientation [rad] and
         angular_velocity [rad/s] (N,), at integer ``step`` and ``time`` [s]."""
-        rows = {
-            "position": position,
-            "velocity": velocity,
-            "orientation": orientation,
-            "angular_velocity": angular_velocity,
-        }
+        rows = dict(
+            zip(paths.FRAME, (position, velocity, orientation, angular_velocity), strict=True)
+        )
         self._check_open()
         out = {}
         for name, arr in rows.items():
@@ -279,7 +266,9 @@ class H5MDWriter:
                     f"observables {taken} of group {group!r} are already sampled "
                     "together with a different set of names"
                 )
-            parent = self._f.require_group(f"observables/{group}" if group else "observables")
+            parent = self._f.require_group(
+                f"{paths.OBSERVABLES}/{group}" if group else paths.OBSERVABLES
+            )
             dtypes = [np.int64 if arrays[n].dtype.kind in "biu" else np.float64 for n in names]
             series = _time_element_group(
                 parent,
@@ -340,7 +329,7 @@ class H5MDWriter:
         """Store scalar provenance (code version, host, seed, ...) as attributes of
         ``/parameters/provenance``; ``set_provenance(**flat_dict)`` works for any keys."""
         self._check_open()
-        target = self._f["parameters/provenance"].attrs
+        target = self._f[paths.PROVENANCE].attrs
         for key, val in attrs.items():
             if not isinstance(val, str | int | float | bool | np.number | np.bool_):
                 raise TypeError(f"provenance {key!r} must be a str or a number, got {type(val)}")
@@ -351,7 +340,7 @@ class H5MDWriter:
         """The packing at the bonding instant (:func:`cem_core.preparation.figures`), as
         attributes of ``/parameters/preparation``."""
         self._check_open()
-        group = self._f.require_group("parameters/preparation")
+        group = self._f.require_group(paths.PREPARATION)
         for key, val in figures.items():
             group.attrs[key] = float(val)
         self._f.flush()
@@ -359,7 +348,7 @@ class H5MDWriter:
     def set_warnings(self, text: str) -> None:
         """Root attribute ``warnings``: what a reader must know about the results' trust."""
         self._check_open()
-        self._f.attrs["warnings"] = text
+        self._f.attrs[paths.WARNINGS] = text
         self._f.flush()
 
     def flush(self) -> None:
@@ -379,7 +368,7 @@ class H5MDWriter:
             raise ValueError(f"status must be one of {FINAL_STATUSES}, got {status!r}")
         try:
             self.flush()
-            self._f.attrs["status"], self._f.attrs["message"] = status, message
+            self._f.attrs[paths.STATUS], self._f.attrs[paths.MESSAGE] = status, message
         finally:
             self._closed = True
             self._f.close()
@@ -440,21 +429,21 @@ def _check_meta(f: h5py.File) -> list[str]:
         ]
     if "modules/units" in h5md and "system" not in h5md["modules/units"].attrs:
         p.append("/h5md/modules/units lacks attribute 'system'")
-    if _text(f.attrs.get("status", "")) not in STATUSES:
-        p.append(f"root attribute status must be one of {STATUSES}")
-    if "message" not in f.attrs:
-        p.append("root attribute 'message' missing")
-    if "parameters/case" not in f or "schema_version" not in f["parameters/case"].attrs:
-        p.append("/parameters/case with attribute schema_version missing")
+    if _text(f.attrs.get(paths.STATUS, "")) not in STATUSES:
+        p.append(f"root attribute {paths.STATUS} must be one of {STATUSES}")
+    if paths.MESSAGE not in f.attrs:
+        p.append(f"root attribute {paths.MESSAGE!r} missing")
+    if paths.CASE not in f or paths.SCHEMA_VERSION not in f[paths.CASE].attrs:
+        p.append(f"/{paths.CASE} with attribute {paths.SCHEMA_VERSION} missing")
     return p
 
 
 def _check_particles(f: h5py.File) -> list[str]:
     p: list[str] = []
-    for name, grp in f.get("particles", {}).items():
+    for name, grp in f.get(paths.PARTICLES, {}).items():
         if not isinstance(grp, h5py.Group):
             continue
-        where = f"/particles/{name}"
+        where = f"/{paths.PARTICLES}/{name}"
         box = grp.get("box")
         if not isinstance(box, h5py.Group) or not {"dimension", "boundary"} <= set(box.attrs):
             p.append(f"{where}/box with attributes dimension and boundary missing")
@@ -463,12 +452,12 @@ def _check_particles(f: h5py.File) -> list[str]:
             if len(bnd) != dim or not set(bnd) <= {"none", "periodic"}:
                 p.append(f"{where}/box boundary {bnd} does not fit dimension {dim}")
         n = None
-        for elem in ("position", "velocity"):
-            ds = grp.get(f"{elem}/value") if isinstance(grp.get(elem), h5py.Group) else None
+        for elem in paths.FRAME[:2]:  # position and velocity, which H5MD requires
+            ds = grp.get(f"{elem}/{paths.VALUE}") if isinstance(grp.get(elem), h5py.Group) else None
             if ds is None:
                 p.append(f"{where}/{elem} is not a time element")
-            elif "unit" not in ds.attrs:
-                p.append(f"{where}/{elem}/value lacks a unit attribute")
+            elif paths.UNIT not in ds.attrs:
+                p.append(f"{where}/{elem}/{paths.VALUE} lacks a unit attribute")
             elif ds.ndim >= 2:
                 n = ds.shape[1]
         for key, ds in grp.items():
@@ -478,13 +467,13 @@ def _check_particles(f: h5py.File) -> list[str]:
 
 
 def _check_time_element(where: str, grp: h5py.Group) -> list[str]:
-    value, step, time = grp["value"], grp.get("step"), grp.get("time")
+    value, step, time = grp[paths.VALUE], grp.get(paths.STEP), grp.get(paths.TIME)
     if not isinstance(step, h5py.Dataset) or step.dtype.kind not in "iu":
         return [f"{where}: time element needs an integer step dataset"]
     if step.ndim == 0:  # fixed step and time storage
         return []
     p = []
-    for label, ds in (("step", step), ("time", time)):
+    for label, ds in ((paths.STEP, step), (paths.TIME, time)):
         if ds is None:
             continue
         if ds.shape != value.shape[:1]:
@@ -507,16 +496,18 @@ def check_h5md(path: str | Path) -> list[str]:
         return [f"cannot open {path}: {exc}"]
     with f:
         problems = _check_meta(f) + _check_particles(f)
-        for root in ("particles", "observables"):
+        for root in (paths.PARTICLES, paths.OBSERVABLES):
 
             def visit(name: str, obj: object, root: str = root) -> None:
-                if isinstance(obj, h5py.Group) and isinstance(obj.get("value"), h5py.Dataset):
+                if isinstance(obj, h5py.Group) and isinstance(obj.get(paths.VALUE), h5py.Dataset):
                     problems.extend(_check_time_element(f"/{root}/{name}", obj))
 
             if isinstance(f.get(root), h5py.Group):
                 f[root].visititems(visit)
-        for name, grp in f.get("events", {}).items():
+        for name, grp in f.get(paths.EVENTS, {}).items():
             cols = {k: d.shape for k, d in grp.items()} if isinstance(grp, h5py.Group) else {}
             if any(len(s) != 1 for s in cols.values()) or len(set(cols.values())) > 1:
-                problems.append(f"/events/{name} columns must be 1-D of equal length: {cols}")
+                problems.append(
+                    f"/{paths.EVENTS}/{name} columns must be 1-D of equal length: {cols}"
+                )
     return problems

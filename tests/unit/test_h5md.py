@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from cem_core.errors import RunCancelled
-from cem_core.io.h5md import BREAK_COLUMNS, H5MDWriter, check_h5md, chunk_shape
+from cem_core.io.h5md import H5MDWriter, check_h5md, chunk_shape
+from cem_core.io.paths import BREAK_COLUMNS
 from cem_core.io.xdmf import write_xdmf
 
 REPO = Path(__file__).resolve().parents[2]
