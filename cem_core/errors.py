@@ -5,14 +5,15 @@ bits into the exceptions below, each carrying the cause, the numbers and a remed
 
     CemError
     ├── CaseError          invalid input; names the field and the limit (CLI exit 2, HTTP 422)
-    └── NumericalError     the run became untrustworthy (CLI exit 3, job status ``failed``)
-        ├── UnstableTimeStep    Δt above the stable limit
-        ├── NonFiniteState      NaN or inf in positions, velocities or forces
-        ├── EnergyBlowUp        kinetic energy grew beyond any physical source
-        ├── HistoryOverflow     region III needed more intervals than stored
-        ├── OverlapTooLarge     an overlap beyond half a radius (the law assumes small ones)
-        ├── RotationTooLarge    |θ| in a contact approached π/2 (docs/AMBIGUITIES.md A28)
-        └── PreparationIncomplete  the specimen did not come to rest in its time
+    ├── NumericalError     the run became untrustworthy (CLI exit 3, job status ``failed``)
+    │   ├── UnstableTimeStep    Δt above the stable limit
+    │   ├── NonFiniteState      NaN or inf in positions, velocities or forces
+    │   ├── EnergyBlowUp        kinetic energy grew beyond any physical source
+    │   ├── HistoryOverflow     region III needed more intervals than stored
+    │   ├── OverlapTooLarge     an overlap beyond half a radius (the law assumes small ones)
+    │   ├── RotationTooLarge    |θ| in a contact approached π/2 (docs/AMBIGUITIES.md A28)
+    │   └── PreparationIncomplete  the specimen did not come to rest in its time
+    └── ResultFileError    a result file is missing, damaged or not one cem wrote
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ __all__ = [
     "NumericalError",
     "OverlapTooLarge",
     "PreparationIncomplete",
+    "ResultFileError",
     "RotationTooLarge",
     "RunCancelled",
     "UnstableTimeStep",
@@ -96,3 +98,12 @@ class PreparationIncomplete(NumericalError):
 
 class RunCancelled(CemError):
     """Raised inside the runner when ``should_stop()`` answered True between chunks."""
+
+
+class ResultFileError(CemError, OSError):
+    """A result file could not be read as one (:mod:`cem_core.io.results`).
+
+    The message names the file and what was wrong, so that a command line can print it as it
+    is; h5py's own exception is left out of the chain, being about HDF5's internals rather
+    than the file. It is an OSError, so that handlers of unreadable files catch it too.
+    """

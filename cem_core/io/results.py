@@ -1,0 +1,365 @@
+"""Reading a result file: the one reader of the layout that :mod:`cem_core.io.h5md` writes.
+
+Plots, ``cem info``, the job service's outputs, benchmarks and scripts read results through
+:class:`Results`, which takes every path from :mod:`cem_core.io.paths`, so no caller spells
+an HDF5 path. What a run may leave out (a case without a P-H probe, frames switched off,
+files from before an output existed) reads as ``None`` or as empty, never as an error; a
+file that is missing, damaged or not a cem result raises
+:class:`~cem_core.errors.ResultFileError`, whose message names the file.
+
+Files are opened without HDF5 file locking, so a file that a running writer holds open can
+be read as of that writer's last flush.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, ClassVar
+
+import h5py
+import numpy as np
+
+from cem_core.errors import ResultFileError
+from cem_core.io import paths
+
+__all__ = ["Breaks", "Frame", "PHCurve", "Results", "Series", "StoredArray", "WallRecord"]
+
+FrameIndex = slice | Sequence[int] | np.ndarray
+"""Frames to read: a slice, or increasing frame indices."""
+
+
+def _native(value: Any) -> Any:
+    """An attribute value as plain Python (str, int, float, bool, list)."""
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    if isinstance(value, np.ndarray):
+        return [_native(v) for v in value.tolist()]
+    return value.item() if isinstance(value, np.generic) else value
+
+
+@dataclass(frozen=True, eq=False)
+class Series:
+    """One recorded quantity: ``value[k]`` was sampled at ``step[k]`` and ``time[k]`` [s]."""
+
+    step: np.ndarray
+    time: np.ndarray
+    value: np.ndarray
+    unit: str | None
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def at(self, t: float) -> np.ndarray:
+        """The sample nearest time ``t`` [s] (the series must not be empty)."""
+        return self.value[int(np.argmin(np.abs(self.time - t)))]
+
+
+@dataclass(frozen=True, eq=False)
+class PHCurve:
+    """The P-H probe: the loading wall's gap to the base (``height``) and its normal load,
+    from the start of loading. ``travel`` [cm] is how far the wall has moved by then; files
+    written before it was recorded have None."""
+
+    step: np.ndarray
+    time: np.ndarray
+    height: np.ndarray
+    load: np.ndarray
+    travel: np.ndarray | None
+    height_unit: str
+    load_unit: str
+
+
+@dataclass(frozen=True, eq=False)
+class WallRecord:
+    """What was recorded of one wall; a quantity the file lacks is None (``active`` was
+    recorded only from a later version on)."""
+
+    position: Series | None
+    force: Series | None
+    active: Series | None
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """The elements at one frame, in the case's numbering. Orientation and angular velocity
+    are None in files that lack them."""
+
+    index: int
+    step: int
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
+    orientation: np.ndarray | None
+    angular_velocity: np.ndarray | None
+
+
+@dataclass(frozen=True, eq=False)
+class Breaks:
+    """The bond-failure events, one row per failed point: where (``x``, ``y`` [cm]), between
+    elements ``i`` and ``j`` (``j = -1 - w`` for wall ``w``), in which mode (an index into
+    ``mode_names``) and over what ``width`` [cm]."""
+
+    COLUMNS: ClassVar[tuple[str, ...]] = tuple(paths.BREAK_COLUMNS)
+
+    step: np.ndarray
+    time: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    mode: np.ndarray
+    width: np.ndarray
+    mode_names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.step)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The table's columns in the file's order (COLUMNS)."""
+        return {c: getattr(self, c) for c in self.COLUMNS}
+
+
+@dataclass(frozen=True)
+class StoredArray:
+    """Where a per-element array lives in the file, for writers that refer to the data
+    instead of copying it (the XDMF sidecar): absolute HDF5 path, shape and dtype."""
+
+    path: str
+    shape: tuple[int, ...]
+    dtype: np.dtype
+
+
+class Results:
+    """An open result file; use it as a context manager, or call :meth:`close`.
+
+    Raises ResultFileError when ``path`` does not exist, is not HDF5 (or is damaged), or has
+    no elements group, which every file cem writes has from its first flush.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            self._f = h5py.File(self.path, "r", locking=False)
+        except FileNotFoundError:
+            raise ResultFileError(f"{self.path}: no such file") from None
+        except OSError as exc:
+            raise ResultFileError(
+                f"{self.path}: not an HDF5 file, or a damaged one ({exc})"
+            ) from None
+        if not isinstance(self._f.get(paths.ELEMENTS), h5py.Group):
+            self._f.close()
+            raise ResultFileError(f"{self.path}: not a cem result file (no /{paths.ELEMENTS})")
+
+    # -- lifetime --------------------------------------------------------------------------
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> Results:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- access, with h5py's errors turned into ours -------------------------------------
+    @contextmanager
+    def _reading(self, where: str) -> Iterator[None]:
+        try:
+            yield
+        except (OSError, KeyError) as exc:  # what h5py raises for damaged or missing data
+            raise ResultFileError(f"{self.path}: cannot read /{where} ({exc})") from None
+
+    def _has(self, where: str) -> bool:
+        with self._reading(where):
+            return where in self._f
+
+    def _read(self, where: str, selection: Any = ()) -> np.ndarray:
+        with self._reading(where):
+            return self._f[where][selection]
+
+    def _attrs(self, where: str) -> dict[str, Any]:
+        """The attributes of ``where`` as plain Python, in the file's order ({} if absent)."""
+        if not self._has(where):
+            return {}
+        with self._reading(where):
+            return {k: _native(v) for k, v in self._f[where].attrs.items()}
+
+    def _series(self, element: str) -> Series | None:
+        """The time element ``element`` (a group path), or None when the file lacks it."""
+        value = f"{element}/{paths.VALUE}"
+        if not self._has(value):
+            return None
+        with self._reading(value):
+            unit = self._f[value].attrs.get(paths.UNIT)
+        return Series(
+            step=self._read(f"{element}/{paths.STEP}"),
+            time=self._read(f"{element}/{paths.TIME}"),
+            value=self._read(value),
+            unit=None if unit is None else _native(unit),
+        )
+
+    def _observables(self, group: str) -> dict[str, Series]:
+        """Every time element of an observable group, by name ({} if not recorded)."""
+        where = f"{paths.OBSERVABLES}/{group}"
+        if not self._has(where):
+            return {}
+        with self._reading(where):
+            names = list(self._f[where])
+        found = {n: self._series(paths.observable(group, n)) for n in names}
+        return {n: s for n, s in found.items() if s is not None}
+
+    # -- the run -------------------------------------------------------------------------
+    @property
+    def status(self) -> str:
+        """The run's state: running, complete, failed or cancelled ("" if it has none)."""
+        return str(self._attrs("/").get(paths.STATUS, ""))
+
+    @property
+    def message(self) -> str:
+        """Why the run ended as it did (the stop reason, or the error)."""
+        return str(self._attrs("/").get(paths.MESSAGE, ""))
+
+    @property
+    def warnings(self) -> str | None:
+        """What a reader must know about the results' trust, if anything (allow_unstable)."""
+        text = self._attrs("/").get(paths.WARNINGS)
+        return None if text is None else str(text)
+
+    def case(self) -> dict[str, Any]:
+        """The case document the run was given ({} if the file holds none that parses)."""
+        if not self._has(paths.CASE):
+            return {}
+        try:
+            doc = json.loads(self._read(paths.CASE))
+        except ValueError:
+            return {}
+        return doc if isinstance(doc, dict) else {}
+
+    def provenance(self) -> dict[str, Any]:
+        """Versions, host, seed, dt and its margin, wall time..., as plain Python values."""
+        return self._attrs(paths.PROVENANCE)
+
+    def preparation(self) -> dict[str, float]:
+        """The packing at the bonding instant ({} for a case without a preparation)."""
+        return self._attrs(paths.PREPARATION)
+
+    # -- elements and frames -------------------------------------------------------------
+    @property
+    def n_elements(self) -> int:
+        with self._reading(paths.element("radius")):
+            return int(self._f[paths.element("radius")].shape[0])
+
+    def radius(self) -> np.ndarray:
+        """Element radii [cm], in the case's numbering."""
+        return self._read(paths.element("radius"))
+
+    def frame_times(self) -> np.ndarray:
+        """The time [s] of every frame (empty when the run wrote none)."""
+        where = f"{paths.element('position')}/{paths.TIME}"
+        return self._read(where) if self._has(where) else np.zeros(0)
+
+    @property
+    def n_frames(self) -> int:
+        where = f"{paths.element('position')}/{paths.TIME}"
+        if not self._has(where):
+            return 0
+        with self._reading(where):
+            return int(self._f[where].shape[0])
+
+    def frame(self, k: int) -> Frame:
+        """Frame ``k`` (negative counts from the end); IndexError if there is no such frame."""
+        n = self.n_frames
+        try:
+            index = range(n)[k]
+        except IndexError:
+            raise IndexError(f"{self.path} has {n} frames, not frame {k}") from None
+
+        def value(name: str) -> np.ndarray:
+            return self._read(f"{paths.element(name)}/{paths.VALUE}", index)
+
+        def optional(name: str) -> np.ndarray | None:
+            return value(name) if self._has(f"{paths.element(name)}/{paths.VALUE}") else None
+
+        return Frame(
+            index=index,
+            step=int(self._read(f"{paths.element('position')}/{paths.STEP}", index)),
+            time=float(self._read(f"{paths.element('position')}/{paths.TIME}", index)),
+            position=value("position"),
+            velocity=value("velocity"),
+            orientation=optional("orientation"),
+            angular_velocity=optional("angular_velocity"),
+        )
+
+    def positions(self, frames: FrameIndex = slice(None)) -> np.ndarray:
+        """Element centres [cm] at ``frames``: [T'][N][2]."""
+        return self._read(f"{paths.element('position')}/{paths.VALUE}", frames)
+
+    def velocities(self, frames: FrameIndex = slice(None)) -> np.ndarray:
+        """Element velocities [cm/s] at ``frames``: [T'][N][2]."""
+        return self._read(f"{paths.element('velocity')}/{paths.VALUE}", frames)
+
+    def element_arrays(self) -> dict[str, StoredArray]:
+        """The fixed per-element datasets and the frame values the file holds, by name
+        (paths.FIXED and paths.FRAME, in that order)."""
+        wanted = [(name, paths.element(name)) for name in paths.FIXED]
+        wanted += [(name, f"{paths.element(name)}/{paths.VALUE}") for name in paths.FRAME]
+        arrays = {}
+        for name, where in wanted:
+            if self._has(where):
+                with self._reading(where):
+                    ds = self._f[where]
+                    arrays[name] = StoredArray(f"/{where}", ds.shape, ds.dtype)
+        return arrays
+
+    # -- observables and events ----------------------------------------------------------
+    def ph(self) -> PHCurve | None:
+        """The P-H curve, or None when the case had no P-H probe."""
+        height = self._series(paths.observable(paths.PH, paths.PH_HEIGHT))
+        load = self._series(paths.observable(paths.PH, paths.PH_LOAD))
+        if height is None or load is None:
+            return None
+        travel = self._series(paths.observable(paths.PH, paths.PH_TRAVEL))
+        return PHCurve(
+            step=load.step,
+            time=load.time,
+            height=height.value,
+            load=load.value,
+            travel=None if travel is None else travel.value,
+            height_unit=height.unit or "cm",
+            load_unit=load.unit or "dyn",
+        )
+
+    def energy(self) -> dict[str, Series]:
+        """Every energy term the run recorded [erg] ({} if output.energy was off)."""
+        return self._observables(paths.ENERGY)
+
+    def contacts(self) -> dict[str, Series]:
+        """The contact tallies: count, bonded, broken_points ({} if not recorded)."""
+        return self._observables(paths.CONTACTS)
+
+    def wall(self, name: str) -> WallRecord:
+        """What was recorded of wall ``name`` (every field None for a wall it does not know)."""
+        group = paths.wall(name)
+        return WallRecord(
+            position=self._series(paths.observable(group, paths.WALL_POSITION)),
+            force=self._series(paths.observable(group, paths.WALL_FORCE)),
+            active=self._series(paths.observable(group, paths.WALL_ACTIVE)),
+        )
+
+    def breaks(self) -> Breaks | None:
+        """The bond-failure table, or None for a file without one (an empty table is a run
+        in which nothing broke)."""
+        if not self._has(paths.BREAKS):
+            return None
+        names = self._attrs(paths.BREAKS).get(paths.MODE_NAMES, list(paths.BREAK_MODES))
+        columns = {c: self._read(f"{paths.BREAKS}/{c}") for c in Breaks.COLUMNS}
+        return Breaks(**columns, mode_names=tuple(names))
