@@ -19,13 +19,14 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import h5py
 import numpy as np
+
+from cem_core.io import paths
+from cem_core.io.results import Results
 
 __all__ = ["write_xdmf"]
 
-_GROUP = "/particles/elements"
-_FIXED = {"radius": "radius", "mass": "mass", "id": "id", "species": "species"}
+# the frame values drawn as attributes (position is the geometry), by XDMF attribute type
 _FRAME = {"velocity": "Vector", "orientation": "Scalar", "angular_velocity": "Scalar"}
 
 
@@ -69,24 +70,19 @@ def _frame_slab(
 def write_xdmf(h5_path: Path) -> Path:
     """Write ``<stem>.xmf`` next to the H5MD file ``h5_path`` and return its path.
 
-    T and N are read from ``/particles/elements/position/value``; the frame times from
-    ``position/time`` [s]. A file with no frames gets an empty temporal collection.
+    T and N are the shape of the positions; the frame times [s] are those of the frames. A
+    file with no frames gets an empty temporal collection.
     """
     h5_path = Path(h5_path)
     xmf_path = h5_path.with_suffix(".xmf")
     name = h5_path.name
-    with h5py.File(h5_path, "r") as f:
-        elements = f[_GROUP]
-        pos = elements["position/value"]
-        T, N = pos.shape[0], pos.shape[1]
-        times = elements["position/time"][()]
-        fixed = {k: (elements[k].shape, elements[k].dtype) for k in _FIXED if k in elements}
-        frame = {
-            k: (elements[f"{k}/value"].shape, elements[f"{k}/value"].dtype)
-            for k in _FRAME
-            if f"{k}/value" in elements
-        }
-        pos_shape, pos_dtype = pos.shape, pos.dtype
+    with Results(h5_path) as res:
+        arrays = res.element_arrays()
+        times = res.frame_times()
+    pos = arrays["position"]
+    T, N = pos.shape[0], pos.shape[1]
+    fixed = {k: arrays[k] for k in paths.FIXED if k in arrays}
+    frame = {k: arrays[k] for k in _FRAME if k in arrays}
     root = ET.Element("Xdmf", Version="3.0")
     collection = ET.SubElement(
         ET.SubElement(root, "Domain"),
@@ -106,17 +102,15 @@ def write_xdmf(h5_path: Path) -> Path:
             NodesPerElement="1",
         )
         geometry = ET.SubElement(grid, "Geometry", GeometryType="XY")
-        _frame_slab(geometry, name, f"{_GROUP}/position/value", pos_shape, pos_dtype, t)
-        for key, (shape, dtype) in fixed.items():
-            attr = ET.SubElement(
-                grid, "Attribute", Name=_FIXED[key], AttributeType="Scalar", Center="Node"
-            )
-            _heavy(attr, name, f"{_GROUP}/{key}", shape, dtype)
-        for key, (shape, dtype) in frame.items():
+        _frame_slab(geometry, name, pos.path, pos.shape, pos.dtype, t)
+        for key, stored in fixed.items():
+            attr = ET.SubElement(grid, "Attribute", Name=key, AttributeType="Scalar", Center="Node")
+            _heavy(attr, name, stored.path, stored.shape, stored.dtype)
+        for key, stored in frame.items():
             attr = ET.SubElement(
                 grid, "Attribute", Name=key, AttributeType=_FRAME[key], Center="Node"
             )
-            _frame_slab(attr, name, f"{_GROUP}/{key}/value", shape, dtype, t)
+            _frame_slab(attr, name, stored.path, stored.shape, stored.dtype, t)
     ET.indent(root)
     tmp = xmf_path.with_suffix(".xmf.tmp")
     tmp.write_text('<?xml version="1.0" ?>\n' + ET.tostring(root, encoding="unicode") + "\n")
