@@ -23,15 +23,15 @@ from pathlib import Path
 from types import FrameType
 from typing import Annotated, Any
 
-import h5py
 import numpy as np
 import typer
 from tqdm import tqdm
 
 from cem_core.case import Case
 from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, EXIT_OTHER
-from cem_core.errors import CaseError, NumericalError, RunCancelled
+from cem_core.errors import CaseError, NumericalError, ResultFileError, RunCancelled
 from cem_core.examples import example_case, list_examples
+from cem_core.io.results import Breaks, PHCurve, Results
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.runner import RunSummary, run
@@ -256,60 +256,38 @@ def example_command(
 
 
 # -- cem info ---------------------------------------------------------------------------
-def _text(value: Any) -> Any:
-    if isinstance(value, bytes):
-        return value.decode()
-    return value.item() if isinstance(value, np.generic) else value
-
-
-def _peak(f: h5py.File) -> dict[str, float] | None:
-    if "observables/ph/load/value" not in f or "observables/ph/height/value" not in f:
+def _peak(ph: PHCurve | None) -> dict[str, float] | None:
+    if ph is None or not len(ph.load):
         return None
-    load = f["observables/ph/load/value"][()]
-    if not len(load):
-        return None
-    k = int(np.argmax(load))
-    return {
-        "load": float(load[k]),
-        "height": float(f["observables/ph/height/value"][k]),
-        "time": float(f["observables/ph/load/time"][k]),
-    }
+    k = int(np.argmax(ph.load))
+    return {"load": float(ph.load[k]), "height": float(ph.height[k]), "time": float(ph.time[k])}
 
 
-def _events(f: h5py.File) -> dict[str, int]:
-    grp = f.get("events/breaks")
-    if grp is None or "mode" not in grp:
+def _events(breaks: Breaks | None) -> dict[str, int]:
+    if breaks is None:
         return {}
-    names = [_text(n) for n in grp.attrs.get("mode_names", [b"tension", b"slip"])]
-    mode = grp["mode"][()]
+    names, mode = breaks.mode_names, breaks.mode
     counts = {names[m]: int(np.sum(mode == m)) for m in range(len(names))}
-    pairs = np.stack([grp["i"][()], grp["j"][()]], axis=1) if len(mode) else np.zeros((0, 2))
+    pairs = np.stack([breaks.i, breaks.j], axis=1) if len(mode) else np.zeros((0, 2))
     counts["contacts"] = len(np.unique(pairs, axis=0)) if len(pairs) else 0
     return counts
 
 
 def read_info(path: Path) -> dict[str, Any]:
     """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
-    with h5py.File(path, "r", locking=False) as f:
-        el = f["particles/elements"]
-        times = el["position/time"][()] if "position/time" in el else np.zeros(0)
-        try:
-            name = json.loads(f["parameters/case"][()]).get("name", "")
-        except (KeyError, ValueError, AttributeError):
-            name = ""
+    with Results(path) as res:
+        times = res.frame_times()
         return {
             "file": str(path),
-            "case": name,
-            "status": _text(f.attrs.get("status", "")),
-            "message": _text(f.attrs.get("message", "")),
-            "elements": int(el["radius"].shape[0]),
+            "case": res.case().get("name", ""),
+            "status": res.status,
+            "message": res.message,
+            "elements": res.n_elements,
             "frames": len(times),
             "time_span": [float(times[0]), float(times[-1])] if len(times) else None,
-            "provenance": {k: _text(v) for k, v in sorted(f["parameters/provenance"].attrs.items())}
-            if "parameters/provenance" in f
-            else {},
-            "ph_peak": _peak(f),
-            "events": _events(f),
+            "provenance": dict(sorted(res.provenance().items())),
+            "ph_peak": _peak(res.ph()),
+            "events": _events(res.breaks()),
         }
 
 
@@ -346,8 +324,8 @@ def info_command(
     """Summarise a result file: status, size, time span, provenance, P-H peak, breaks."""
     try:
         info = read_info(path)
-    except (OSError, KeyError) as exc:
-        _err(f"{path} is not a cem result file: {exc}")
+    except ResultFileError as exc:
+        _err(str(exc))
         raise typer.Exit(EXIT_INVALID) from None
     typer.echo(json.dumps(info, indent=2) if as_json else "\n".join(info_lines(info)))
 
@@ -428,7 +406,7 @@ def plot_command(
             plot.snapshot(files[0], snapshot, out)
         else:
             plot.trajectories(files[0], out, since=since)
-    except plot.PlotInputError as exc:
+    except (plot.PlotInputError, ResultFileError) as exc:
         _err(f"cannot plot: {exc}")
         raise typer.Exit(EXIT_INVALID) from None
     typer.echo(f"wrote {out}")

@@ -2,7 +2,7 @@
 
 * :func:`ph_curves`: the P-H curves of one or more files on one axes (Fig. 9); the legend is
   each file's case name. P is the normal resultant on the loading wall, H its gap to the
-  base (``/observables/ph``); samples before the load first rises are left out, so a
+  base (the file's P-H probe); samples before the load first rises are left out, so a
   preparation stage (deposit, settle) does not stretch the H axis.
 * :func:`snapshot`: the discs of the frame nearest a time, coloured by speed, each with a
   tick from its centre showing its rotation angle, the contacts broken in tension by then
@@ -10,54 +10,34 @@
 * :func:`trajectories`: element-centre paths (Fig. 10) coloured by total displacement, over
   the initial discs.
 
-Walls are drawn from the case stored in ``/parameters/case`` (shape) and
-``/observables/walls/<name>/position`` and ``active`` (where it was, whether it was in use);
-a wall switched off is drawn dashed.
+Walls are drawn from the case stored in the file (shape) and each wall's recorded position
+and active flag (where it was, whether it was in use); a wall switched off is drawn dashed.
+Files are read through :class:`cem_core.io.results.Results`.
 Figures are built with :class:`matplotlib.figure.Figure`, never pyplot, so no GUI backend or
 global state is involved.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 
 from cem_core.case import PEAK_DROP
+from cem_core.io.results import Breaks, Results
 
 __all__ = ["PlotInputError", "ph_curves", "snapshot", "trajectories"]
 
-_EL = "particles/elements"
 _MAX_PATH_POINTS = 2000
 
 
 class PlotInputError(ValueError):
-    """A file lacks what the requested figure needs (the message says what)."""
-
-
-def _open(path: Path) -> h5py.File:
-    try:
-        return h5py.File(path, "r", locking=False)
-    except OSError as exc:
-        raise PlotInputError(f"{path}: not an HDF5 file ({exc})") from None
-
-
-def _case(f: h5py.File) -> dict[str, Any]:
-    try:
-        return json.loads(f["parameters/case"][()])
-    except (KeyError, ValueError):
-        return {}
-
-
-def _unit(ds: h5py.Dataset, default: str) -> str:
-    unit = ds.attrs.get("unit", default)
-    return unit.decode() if isinstance(unit, bytes) else str(unit)
+    """A file lacks what the requested figure needs (the message says what). A file that
+    cannot be read at all raises :class:`~cem_core.errors.ResultFileError`."""
 
 
 # -- P-H ---------------------------------------------------------------------------------
@@ -84,13 +64,13 @@ def ph_curves(paths: list[Path], out: Path) -> Path:
     """Overlay the P-H curves of ``paths``; write ``out`` and return it."""
     curves, names = [], []
     for path in paths:
-        with _open(path) as f:
-            if "observables/ph/load/value" not in f or "observables/ph/height/value" not in f:
-                raise PlotInputError(f"{path} has no /observables/ph (its case has no ph probe)")
-            h_ds, p_ds = f["observables/ph/height/value"], f["observables/ph/load/value"]
-            height, load = h_ds[()], p_ds[()]
-            units = (_unit(h_ds, "cm"), _unit(p_ds, "dyn"))
-            names.append(str(_case(f).get("name", "")))
+        with Results(path) as res:
+            ph = res.ph()
+            if ph is None:
+                raise PlotInputError(f"{path} has no P-H curve (its case has no ph probe)")
+            height, load = ph.height, ph.load
+            units = (ph.height_unit, ph.load_unit)
+            names.append(str(res.case().get("name", "")))
         part = _loading_part(height, load)
         curves.append((height[part], load[part]))
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
@@ -120,30 +100,18 @@ def ph_curves(paths: list[Path], out: Path) -> Path:
 
 
 # -- walls -------------------------------------------------------------------------------
-def _wall_active(f: h5py.File, case: dict[str, Any], t: float) -> dict[str, bool]:
-    """Active flag of each wall at time t, as recorded (``observables/walls/<name>/active``);
-    the case's flag where nothing was recorded."""
-    active = {}
-    for w in case.get("walls", []):
-        key = f"observables/walls/{w['name']}/active"
-        if f"{key}/value" in f and len(f[f"{key}/time"]):
-            k = int(np.argmin(np.abs(f[f"{key}/time"][()] - t)))
-            active[w["name"]] = bool(f[f"{key}/value"][k])
-        else:
-            active[w["name"]] = bool(w.get("active", True))
-    return active
-
-
-def _walls_at(f: h5py.File, case: dict[str, Any], t: float) -> list[dict[str, Any]]:
-    """Each wall's shape at time t: point a, direction, length (inf for a line), active."""
-    active = _wall_active(f, case, t)
+def _walls_at(res: Results, case: dict[str, Any], t: float) -> list[dict[str, Any]]:
+    """Each wall's shape at time t: point a, direction, length (inf for a line), active.
+    Where the file recorded nothing of a wall, the case's point and active flag."""
     walls = []
     for w in case.get("walls", []):
+        record = res.wall(w["name"])
         a = np.asarray(w["point"], dtype=float)
-        key = f"observables/walls/{w['name']}/position"
-        if f"{key}/value" in f and len(f[f"{key}/time"]):
-            times = f[f"{key}/time"][()]
-            a = f[f"{key}/value"][int(np.argmin(np.abs(times - t)))]
+        if record.position is not None and len(record.position):
+            a = record.position.at(t)
+        active = bool(w.get("active", True))
+        if record.active is not None and len(record.active):
+            active = bool(record.active.at(t))
         if w.get("end") is not None:
             d = np.subtract(w["end"], w["point"])
             length = float(np.hypot(*d))
@@ -157,7 +125,7 @@ def _walls_at(f: h5py.File, case: dict[str, Any], t: float) -> list[dict[str, An
                 "a": a,
                 "tangent": tangent,
                 "length": length,
-                "active": active.get(w["name"], True),
+                "active": active,
             }
         )
     return walls
@@ -221,19 +189,19 @@ def _discs(ax: Any, x: np.ndarray, r: np.ndarray, **kw: Any) -> EllipseCollectio
     return coll
 
 
-def _frames(f: h5py.File) -> tuple[h5py.Dataset, np.ndarray]:
-    if f"{_EL}/position/value" not in f or not len(f[f"{_EL}/position/time"]):
-        raise PlotInputError(f"{f.filename} has no frames (output.frames was false?)")
-    return f[f"{_EL}/position/value"], f[f"{_EL}/position/time"][()]
+def _frame_times(res: Results) -> np.ndarray:
+    times = res.frame_times()
+    if not len(times):
+        raise PlotInputError(f"{res.path} has no frames (output.frames was false?)")
+    return times
 
 
-def broken_pairs(f: h5py.File, t: float) -> np.ndarray:
+def broken_pairs(breaks: Breaks | None, t: float) -> np.ndarray:
     """(K, 2) element pairs (i, j) with a point that failed in tension up to time t [s]."""
-    ev = f.get("events/breaks")
-    if ev is None or "mode" not in ev or not len(ev["mode"]):
+    if breaks is None or not len(breaks):
         return np.zeros((0, 2), np.int64)
-    tension = (ev["mode"][()] == 0) & (ev["time"][()] <= t) & (ev["j"][()] >= 0)
-    pairs = np.stack([ev["i"][()][tension], ev["j"][()][tension]], axis=1)
+    tension = (breaks.mode == 0) & (breaks.time <= t) & (breaks.j >= 0)
+    pairs = np.stack([breaks.i[tension], breaks.j[tension]], axis=1)
     return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
 
 
@@ -255,15 +223,15 @@ def _cracks(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> np.ndarray:
 # -- snapshot and trajectories -----------------------------------------------------------
 def snapshot(path: Path, t: float, out: Path) -> Path:
     """Discs at the frame nearest ``t`` [s] coloured by speed [cm/s], with the walls."""
-    with _open(path) as f:
-        pos, times = _frames(f)
+    with Results(path) as res:
+        times = _frame_times(res)
         k = int(np.argmin(np.abs(times - t)))
-        x, v = pos[k], f[f"{_EL}/velocity/value"][k]
-        alpha = f[f"{_EL}/orientation/value"][k] if f"{_EL}/orientation/value" in f else None
-        r = f[f"{_EL}/radius"][()]
-        case = _case(f)
-        walls = _walls_at(f, case, float(times[k]))
-        broken = broken_pairs(f, float(times[k]))
+        frame = res.frame(k)
+        x, v, alpha = frame.position, frame.velocity, frame.orientation
+        r = res.radius()
+        case = res.case()
+        walls = _walls_at(res, case, float(times[k]))
+        broken = broken_pairs(res.breaks(), float(times[k]))
     box = _limits(x, r, walls)
     fig, ax = _scene_figure(box)
     speed = np.hypot(v[:, 0], v[:, 1])
@@ -289,15 +257,15 @@ def snapshot(path: Path, t: float, out: Path) -> Path:
 def trajectories(path: Path, out: Path, since: float = 0.0) -> Path:
     """Element-centre paths from the frame nearest ``since`` [s] to the last, coloured by
     the total displacement [cm], over the discs at the start."""
-    with _open(path) as f:
-        pos, times = _frames(f)
+    with Results(path) as res:
+        times = _frame_times(res)
         k0 = int(np.argmin(np.abs(times - since)))
         stride = max(1, math.ceil((len(times) - k0) / _MAX_PATH_POINTS))
         idx = np.unique(np.r_[np.arange(k0, len(times), stride), len(times) - 1])
-        x = pos[idx]  # [T'][N][2]
-        r = f[f"{_EL}/radius"][()]
-        case = _case(f)
-        walls = _walls_at(f, case, float(times[-1]))
+        x = res.positions(idx)  # [T'][N][2]
+        r = res.radius()
+        case = res.case()
+        walls = _walls_at(res, case, float(times[-1]))
     disp = np.hypot(*(x[-1] - x[0]).T)
     box = _limits(np.concatenate([x[0], x[-1]]), np.concatenate([r, r]), walls)
     fig, ax = _scene_figure(box)

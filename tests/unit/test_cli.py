@@ -398,7 +398,7 @@ def test_plot_argument_errors(stack_runs: list[Path], tmp_path: Path) -> None:
     rebound = tmp_path / "rebound.h5"
     assert cem("run", "rebound", "-o", rebound, "--set", "duration=0.0005", "-q").exit_code == 0
     no_probe = cem("plot", rebound, "--ph", "-o", png)
-    assert no_probe.exit_code == EXIT_INVALID and "no /observables/ph" in no_probe.stderr
+    assert no_probe.exit_code == EXIT_INVALID and "has no P-H curve" in no_probe.stderr
     assert not png.exists()
 
 
