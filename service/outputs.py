@@ -28,14 +28,22 @@ __all__ = ["OUTPUTS", "derive", "manifest", "ph_curve", "sha256_file"]
 # output id -> (title, [(file name, media type), ...]); the first representation is the default
 OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
     "trajectory": ("H5MD 1.1 trajectory (HDF5)", [("trajectory.h5", "application/x-hdf5")]),
-    "trajectory-xdmf": ("XDMF sidecar for ParaView (refers to the trajectory by relative name)",
-                        [("trajectory.xmf", "application/xml")]),
-    "ph-curve": ("Load-height (P-H) curve, cm and dyn",
-                 [("ph-curve.json", "application/json"), ("ph-curve.csv", "text/csv")]),
-    "events": ("Bond breaks: step, time, i, j, x, y, mode, width",
-               [("events.json", "application/json"), ("events.csv", "text/csv")]),
-    "summary": ("Run summary: provenance, energy balance, time-step margin, wall time",
-                [("summary.json", "application/json")]),
+    "trajectory-xdmf": (
+        "XDMF sidecar for ParaView (refers to the trajectory by relative name)",
+        [("trajectory.xmf", "application/xml")],
+    ),
+    "ph-curve": (
+        "Load-height (P-H) curve, cm and dyn",
+        [("ph-curve.json", "application/json"), ("ph-curve.csv", "text/csv")],
+    ),
+    "events": (
+        "Bond breaks: step, time, i, j, x, y, mode, width",
+        [("events.json", "application/json"), ("events.csv", "text/csv")],
+    ),
+    "summary": (
+        "Run summary: provenance, energy balance, time-step margin, wall time",
+        [("summary.json", "application/json")],
+    ),
 }
 
 
@@ -95,8 +103,13 @@ def _events(f: h5py.File) -> dict[str, Any]:
         row["mode"] = names[m] if 0 <= m < len(names) else str(m)
         rows.append(row)
     counts = {name: sum(1 for r in rows if r["mode"] == name) for name in names}
-    return {"count": n, "mode_names": names, "counts_by_mode": counts, "breaks": rows,
-            "units": {"time": "s", "x": "cm", "y": "cm", "width": "cm"}}
+    return {
+        "count": n,
+        "mode_names": names,
+        "counts_by_mode": counts,
+        "breaks": rows,
+        "units": {"time": "s", "x": "cm", "y": "cm", "width": "cm"},
+    }
 
 
 def _csv(header: list[str], rows: list[list[Any]]) -> str:
@@ -116,9 +129,13 @@ def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -
         provenance = {k: _text(v) for k, v in prov.attrs.items()} if prov is not None else {}
         root = {k: _text(f.attrs[k]) for k in ("status", "message") if k in f.attrs}
     _write(out_dir / "ph-curve.json", json.dumps(ph))
-    _write(out_dir / "ph-curve.csv", _csv(
-        ["time_s", "height_cm", "load_dyn"], [list(r) for r in zip(ph["time"], ph["height"],
-                                                                   ph["load"], strict=False)]))
+    _write(
+        out_dir / "ph-curve.csv",
+        _csv(
+            ["time_s", "height_cm", "load_dyn"],
+            [list(r) for r in zip(ph["time"], ph["height"], ph["load"], strict=False)],
+        ),
+    )
     _write(out_dir / "events.json", json.dumps(ev))
     cols = ["step", "time", "i", "j", "x", "y", "mode", "width"]
     _write(out_dir / "events.csv", _csv(cols, [[r[c] for c in cols] for r in ev["breaks"]]))
@@ -150,7 +167,8 @@ def manifest(out_dir: Path) -> dict[str, Any]:
         entries = []
         for file, media in reps:
             p = out_dir / file
-            entries.append({"file": file, "type": media, "size": p.stat().st_size,
-                            "sha256": sha256_file(p)})
+            entries.append(
+                {"file": file, "type": media, "size": p.stat().st_size, "sha256": sha256_file(p)}
+            )
         result[name] = {**entries[0], "alternates": entries[1:]}
     return result
