@@ -20,8 +20,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
+
+from cem_core.io.results import Breaks, PHCurve, Results
 
 __all__ = ["OUTPUTS", "derive", "manifest", "ph_curve", "sha256_file"]
 
@@ -71,12 +72,12 @@ def _text(value: Any) -> Any:
     return value
 
 
-def ph_curve(f: h5py.File) -> dict[str, Any]:
-    """The P–H curve of an open trajectory (empty arrays and ``peak: None`` without a probe)."""
-    grp = f.get("observables/ph")
-    height = np.asarray(grp["height/value"][()], dtype=float) if grp is not None else np.empty(0)
-    load = np.asarray(grp["load/value"][()], dtype=float) if grp is not None else np.empty(0)
-    time = np.asarray(grp["load/time"][()], dtype=float) if grp is not None else np.empty(0)
+def ph_curve(ph: PHCurve | None) -> dict[str, Any]:
+    """The ph-curve output of a trajectory's P–H curve (empty arrays and ``peak: None``
+    without a probe)."""
+    height = np.asarray(ph.height, dtype=float) if ph is not None else np.empty(0)
+    load = np.asarray(ph.load, dtype=float) if ph is not None else np.empty(0)
+    time = np.asarray(ph.time, dtype=float) if ph is not None else np.empty(0)
     peak = None
     if load.size:
         k = int(np.nanargmax(np.abs(load)))
@@ -90,11 +91,10 @@ def ph_curve(f: h5py.File) -> dict[str, Any]:
     }
 
 
-def _events(f: h5py.File) -> dict[str, Any]:
-    grp = f.get("events/breaks")
-    names = [_text(n) for n in grp.attrs.get("mode_names", [b"tension", b"slip"])] if grp else []
-    cols = ("step", "time", "i", "j", "x", "y", "mode", "width")
-    data = {c: grp[c][()].tolist() for c in cols} if grp is not None and "step" in grp else {}
+def _events(breaks: Breaks | None) -> dict[str, Any]:
+    names = list(breaks.mode_names) if breaks is not None else []
+    cols = Breaks.COLUMNS
+    data = {c: v.tolist() for c, v in breaks.columns().items()} if breaks is not None else {}
     n = len(data.get("step", []))
     rows = []
     for k in range(n):
@@ -122,12 +122,11 @@ def _csv(header: list[str], rows: list[list[Any]]) -> str:
 
 def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -> None:
     """Write ph-curve, events and summary (JSON and CSV) next to ``trajectory.h5``."""
-    with h5py.File(out_dir / "trajectory.h5", "r") as f:
-        ph = ph_curve(f)
-        ev = _events(f)
-        prov = f.get("parameters/provenance")
-        provenance = {k: _text(v) for k, v in prov.attrs.items()} if prov is not None else {}
-        root = {k: _text(f.attrs[k]) for k in ("status", "message") if k in f.attrs}
+    with Results(out_dir / "trajectory.h5") as res:
+        ph = ph_curve(res.ph())
+        ev = _events(res.breaks())
+        provenance = {k: _text(v) for k, v in res.provenance().items()}
+        root = {"status": res.status, "message": res.message}
     _write(out_dir / "ph-curve.json", json.dumps(ph))
     _write(
         out_dir / "ph-curve.csv",
@@ -137,7 +136,7 @@ def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -
         ),
     )
     _write(out_dir / "events.json", json.dumps(ev))
-    cols = ["step", "time", "i", "j", "x", "y", "mode", "width"]
+    cols = list(Breaks.COLUMNS)
     _write(out_dir / "events.csv", _csv(cols, [[r[c] for c in cols] for r in ev["breaks"]]))
     run_info = {k: _text(v) for k, v in run_summary.items()}
     run_info["out_path"] = "trajectory.h5"  # the worker's temporary path means nothing here
