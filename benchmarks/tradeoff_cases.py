@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
 from cem_core import example_case, run
@@ -43,6 +42,7 @@ from cem_core.dynamics.integrate import (
 from cem_core.dynamics.system import Loads, Simulation
 from cem_core.errors import NumericalError
 from cem_core.examples import uniaxial
+from cem_core.io import Results
 from cem_core.loader import load_case
 from cem_core.runner import build_simulation, prepare
 from cem_core.scene import build_scene
@@ -194,11 +194,11 @@ def rebound_point(
         summary = run(case, out)
     except NumericalError as exc:
         stable, note = False, f"{type(exc).__name__}"
-    with h5py.File(out, "r") as f:
-        y = f["particles/elements/position/value"][:, 0, 1]
-        vy = f["particles/elements/velocity/value"][:, 0, 1]
-        count = f["observables/contacts/count/value"][:]
-        bal = f["observables/energy/balance_error/value"][:]
+    with Results(out) as res:
+        y = res.positions()[:, 0, 1]
+        vy = res.velocities()[:, 0, 1]
+        count = res.contacts()["count"].value
+        bal = res.energy()["balance_error"].value
     deltas = R - y
     v_ratio = float(vy[-1])
     t_c = contact_time(deltas, dt) if every == 1 else math.nan

@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 from types import ModuleType
 
-import h5py
 import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.colors import LogNorm
@@ -41,14 +40,15 @@ def load_measure() -> ModuleType:
 
 def draw(path: Path, out: Path, mod: ModuleType) -> None:
     from cem_core import plot
+    from cem_core.io import Results
 
     b = mod.measure(path)
-    with h5py.File(path, "r", locking=False) as f:
-        times = f["particles/elements/position/time"][()]
+    with Results(path) as res:
+        times = res.frame_times()
         k0 = int(np.argmin(np.abs(times - b.t0)))
-        paths = f["particles/elements/position/value"][k0:]  # [T][N][2]
-        case = plot._case(f)
-        walls = plot._walls_at(f, case, b.t1)
+        paths = res.positions(slice(k0, None))  # [T][N][2]
+        case = res.case()
+        walls = plot._walls_at(res, case, b.t1)
     box = plot._limits(np.concatenate([b.x0, b.x1]), np.concatenate([b.r, b.r]), walls)
     fig, ax = plot._scene_figure(box)
     plot._discs(ax, b.x0[~b.fast], b.r[~b.fast], facecolors="none", edgecolors="0.7", lw=0.4)

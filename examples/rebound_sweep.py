@@ -14,10 +14,10 @@ import argparse
 import tempfile
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from cem_core import critical_dt, example_case, load_case, run
+from cem_core.io import Results
 
 DTS = np.geomspace(2e-6, 4e-4, 14)
 
@@ -32,8 +32,8 @@ def rebound_ratio(dt: float, zeta: float, kn: float, workdir: Path) -> float:
     doc["output"] = {"every": 10**9, "frames": True, "energy": False, "contacts": False}
     out = workdir / f"r-{dt:.3e}-{zeta}-{kn:.0e}.h5"
     run(doc, out)
-    with h5py.File(out, "r") as f:
-        return float(f["particles/elements/velocity/value"][-1, 0, 1])
+    with Results(out) as res:
+        return float(res.frame(-1).velocity[0, 1])
 
 
 def sweep(workdir: Path) -> dict[str, tuple[np.ndarray, float]]:
