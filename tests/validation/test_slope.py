@@ -30,17 +30,16 @@ with rotation_too_large 0.1 s into the loading stage.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import pytest
 
 from cem_core import example_case, run
+from cem_core.io import Results
 
 COHESION = 3.0e4  # element-element c [dyn/cm^2] of the measured case
 FLOOR = 1.0e-3  # [cm] displacements below this are "not moved" (log of exact zeros)
@@ -129,21 +128,21 @@ def load_start(case: dict[str, Any]) -> float:
 
 def measure(path: Path) -> Boundary:
     """Fast/slow split and boundary line of the loading stage of a slope result file."""
-    with h5py.File(path, "r", locking=False) as f:
-        case = json.loads(f["parameters/case"][()])
+    with Results(path) as res:
+        case = res.case()
         t0 = load_start(case)
-        times = f["particles/elements/position/time"][()]
+        times = res.frame_times()
         k0 = int(np.argmin(np.abs(times - t0)))
-        pos = f["particles/elements/position/value"]
-        x0, x1 = pos[k0], pos[-1]
-        r = f["particles/elements/radius"][()]
-        wt = f["observables/walls/plate/position/time"][()]
-        wy = f["observables/walls/plate/position/value"][:, 1]
-        after = wt > t0 + 1e-9  # the plate has touched (the stage moves it onto the slope)
-        y_touch, y_end = float(wy[after][0]), float(wy[-1])
-        plate = next(w for w in case["walls"] if w["name"] == "plate")
-        xs = sorted((plate["point"][0], plate["end"][0]))
-        t1 = float(times[-1])
+        x0, x1 = res.frame(k0).position, res.frame(-1).position
+        r = res.radius()
+        track = res.wall("plate").position
+    assert track is not None, f"{path} has no track of the plate"
+    wy = track.value[:, 1]
+    after = track.time > t0 + 1e-9  # the plate has touched (the stage moves it onto the slope)
+    y_touch, y_end = float(wy[after][0]), float(wy[-1])
+    plate = next(w for w in case["walls"] if w["name"] == "plate")
+    xs = sorted((plate["point"][0], plate["end"][0]))
+    t1 = float(times[-1])
     disp = np.hypot(*(x1 - x0).T)
     z = np.log10(np.maximum(disp, FLOOR))
     threshold = otsu(z)
