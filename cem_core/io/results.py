@@ -14,6 +14,7 @@ be read as of that writer's last flush.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -31,6 +32,13 @@ __all__ = ["Breaks", "Frame", "PHCurve", "Results", "Series", "StoredArray", "Wa
 
 FrameIndex = slice | Sequence[int] | np.ndarray
 """Frames to read: a slice, or increasing frame indices."""
+
+_POSITION = paths.element("position")  # the frames' step and time are the positions'
+
+
+def _member(element: str, name: str) -> str:
+    """``value``, ``step`` or ``time`` of a time element."""
+    return f"{element}/{name}"
 
 
 def _native(value: Any) -> Any:
@@ -145,12 +153,12 @@ class Results:
         self.path = Path(path)
         try:
             self._f = h5py.File(self.path, "r", locking=False)
-        except FileNotFoundError:
-            raise ResultFileError(f"{self.path}: no such file") from None
         except OSError as exc:
-            raise ResultFileError(
-                f"{self.path}: not an HDF5 file, or a damaged one ({exc})"
-            ) from None
+            if exc.errno:  # the system refused the file: missing, a directory, no permission
+                why = os.strerror(exc.errno)
+            else:  # HDF5 did: not its format, or cut short
+                why = f"not an HDF5 file, or a damaged one ({exc})"
+            raise ResultFileError(f"{self.path}: {why}") from None
         if not isinstance(self._f.get(paths.ELEMENTS), h5py.Group):
             self._f.close()
             raise ResultFileError(f"{self.path}: not a cem result file (no /{paths.ELEMENTS})")
@@ -172,37 +180,43 @@ class Results:
 
     # -- access, with h5py's errors turned into ours -------------------------------------
     @contextmanager
-    def _reading(self, where: str) -> Iterator[None]:
+    def _reading(self, what: str) -> Iterator[None]:
         try:
             yield
         except (OSError, KeyError) as exc:  # what h5py raises for damaged or missing data
-            raise ResultFileError(f"{self.path}: cannot read /{where} ({exc})") from None
+            raise ResultFileError(f"{self.path}: cannot read {what} ({exc})") from None
 
     def _has(self, where: str) -> bool:
-        with self._reading(where):
+        with self._reading(f"/{where}"):
             return where in self._f
 
     def _read(self, where: str, selection: Any = ()) -> np.ndarray:
-        with self._reading(where):
+        with self._reading(f"/{where}"):
             return self._f[where][selection]
 
     def _attrs(self, where: str) -> dict[str, Any]:
         """The attributes of ``where`` as plain Python, in the file's order ({} if absent)."""
         if not self._has(where):
             return {}
-        with self._reading(where):
+        with self._reading(f"the attributes of /{where}"):
             return {k: _native(v) for k, v in self._f[where].attrs.items()}
+
+    def _root(self, name: str) -> Any:
+        """Root attribute ``name`` as plain Python (None if absent)."""
+        with self._reading(f"the root attribute {name!r}"):
+            value = self._f.attrs.get(name)
+        return None if value is None else _native(value)
 
     def _series(self, element: str) -> Series | None:
         """The time element ``element`` (a group path), or None when the file lacks it."""
-        value = f"{element}/{paths.VALUE}"
+        value = _member(element, paths.VALUE)
         if not self._has(value):
             return None
-        with self._reading(value):
+        with self._reading(f"the unit of /{value}"):
             unit = self._f[value].attrs.get(paths.UNIT)
         return Series(
-            step=self._read(f"{element}/{paths.STEP}"),
-            time=self._read(f"{element}/{paths.TIME}"),
+            step=self._read(_member(element, paths.STEP)),
+            time=self._read(_member(element, paths.TIME)),
             value=self._read(value),
             unit=None if unit is None else _native(unit),
         )
@@ -212,7 +226,7 @@ class Results:
         where = f"{paths.OBSERVABLES}/{group}"
         if not self._has(where):
             return {}
-        with self._reading(where):
+        with self._reading(f"/{where}"):
             names = list(self._f[where])
         found = {n: self._series(paths.observable(group, n)) for n in names}
         return {n: s for n, s in found.items() if s is not None}
@@ -221,17 +235,17 @@ class Results:
     @property
     def status(self) -> str:
         """The run's state: running, complete, failed or cancelled ("" if it has none)."""
-        return str(self._attrs("/").get(paths.STATUS, ""))
+        return str(self._root(paths.STATUS) or "")
 
     @property
     def message(self) -> str:
         """Why the run ended as it did (the stop reason, or the error)."""
-        return str(self._attrs("/").get(paths.MESSAGE, ""))
+        return str(self._root(paths.MESSAGE) or "")
 
     @property
     def warnings(self) -> str | None:
         """What a reader must know about the results' trust, if anything (allow_unstable)."""
-        text = self._attrs("/").get(paths.WARNINGS)
+        text = self._root(paths.WARNINGS)
         return None if text is None else str(text)
 
     def case(self) -> dict[str, Any]:
@@ -245,7 +259,7 @@ class Results:
         return doc if isinstance(doc, dict) else {}
 
     def provenance(self) -> dict[str, Any]:
-        """Versions, host, seed, dt and its margin, wall time..., as plain Python values."""
+        """Versions, seed, threads, dt and its margin, steps, wall time..., as plain Python."""
         return self._attrs(paths.PROVENANCE)
 
     def preparation(self) -> dict[str, float]:
@@ -255,7 +269,7 @@ class Results:
     # -- elements and frames -------------------------------------------------------------
     @property
     def n_elements(self) -> int:
-        with self._reading(paths.element("radius")):
+        with self._reading(f"/{paths.element('radius')}"):
             return int(self._f[paths.element("radius")].shape[0])
 
     def radius(self) -> np.ndarray:
@@ -264,15 +278,15 @@ class Results:
 
     def frame_times(self) -> np.ndarray:
         """The time [s] of every frame (empty when the run wrote none)."""
-        where = f"{paths.element('position')}/{paths.TIME}"
+        where = _member(_POSITION, paths.TIME)
         return self._read(where) if self._has(where) else np.zeros(0)
 
     @property
     def n_frames(self) -> int:
-        where = f"{paths.element('position')}/{paths.TIME}"
+        where = _member(_POSITION, paths.TIME)
         if not self._has(where):
             return 0
-        with self._reading(where):
+        with self._reading(f"/{where}"):
             return int(self._f[where].shape[0])
 
     def frame(self, k: int) -> Frame:
@@ -284,15 +298,15 @@ class Results:
             raise IndexError(f"{self.path} has {n} frames, not frame {k}") from None
 
         def value(name: str) -> np.ndarray:
-            return self._read(f"{paths.element(name)}/{paths.VALUE}", index)
+            return self._read(_member(paths.element(name), paths.VALUE), index)
 
         def optional(name: str) -> np.ndarray | None:
-            return value(name) if self._has(f"{paths.element(name)}/{paths.VALUE}") else None
+            return value(name) if self._has(_member(paths.element(name), paths.VALUE)) else None
 
         return Frame(
             index=index,
-            step=int(self._read(f"{paths.element('position')}/{paths.STEP}", index)),
-            time=float(self._read(f"{paths.element('position')}/{paths.TIME}", index)),
+            step=int(self._read(_member(_POSITION, paths.STEP), index)),
+            time=float(self._read(_member(_POSITION, paths.TIME), index)),
             position=value("position"),
             velocity=value("velocity"),
             orientation=optional("orientation"),
@@ -301,21 +315,21 @@ class Results:
 
     def positions(self, frames: FrameIndex = slice(None)) -> np.ndarray:
         """Element centres [cm] at ``frames``: [T'][N][2]."""
-        return self._read(f"{paths.element('position')}/{paths.VALUE}", frames)
+        return self._read(_member(_POSITION, paths.VALUE), frames)
 
     def velocities(self, frames: FrameIndex = slice(None)) -> np.ndarray:
         """Element velocities [cm/s] at ``frames``: [T'][N][2]."""
-        return self._read(f"{paths.element('velocity')}/{paths.VALUE}", frames)
+        return self._read(_member(paths.element("velocity"), paths.VALUE), frames)
 
     def element_arrays(self) -> dict[str, StoredArray]:
         """The fixed per-element datasets and the frame values the file holds, by name
         (paths.FIXED and paths.FRAME, in that order)."""
         wanted = [(name, paths.element(name)) for name in paths.FIXED]
-        wanted += [(name, f"{paths.element(name)}/{paths.VALUE}") for name in paths.FRAME]
+        wanted += [(name, _member(paths.element(name), paths.VALUE)) for name in paths.FRAME]
         arrays = {}
         for name, where in wanted:
             if self._has(where):
-                with self._reading(where):
+                with self._reading(f"/{where}"):
                     ds = self._f[where]
                     arrays[name] = StoredArray(f"/{where}", ds.shape, ds.dtype)
         return arrays

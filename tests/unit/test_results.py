@@ -192,7 +192,7 @@ def assert_names_the_file(exc: pytest.ExceptionInfo[ResultFileError], path: Path
 
 
 def test_a_missing_file(tmp_path: Path) -> None:
-    with pytest.raises(ResultFileError, match="no such file") as exc:
+    with pytest.raises(ResultFileError, match="No such file") as exc:
         Results(tmp_path / "missing.h5")
     assert_names_the_file(exc, tmp_path / "missing.h5")
 
