@@ -16,6 +16,7 @@ Layout (the contract the job service, the client and users' scripts rely on)::
 
 The names are declared in :mod:`cem_core.io.paths`, which the reader
 (:mod:`cem_core.io.results`) shares.
+
 Elements sampled together hard-link one ``step`` (int64) and one ``time`` (float64, s).
 Appended rows are buffered in memory and reach the file in blocks of about one chunk, only
 inside :meth:`H5MDWriter.flush` (which also runs when a buffer fills, when a row is appended
@@ -161,8 +162,9 @@ class H5MDWriter:
         author: str = "cem",
         flush_interval: float = 30.0,
     ) -> None:
-        stored = (radius, np.float64, "cm"), (mass, np.float64, "g"), (ids, np.int64, None)
-        fixed = dict(zip(paths.FIXED, (*stored, (species, np.int32, None)), strict=True))
+        values = (radius, mass, ids, species)  # in the order of paths.FIXED
+        types = ((np.float64, "cm"), (np.float64, "g"), (np.int64, None), (np.int32, None))
+        fixed = {n: (v, *t) for n, v, t in zip(paths.FIXED, values, types, strict=True)}
         arrays = {k: np.asarray(v, dtype=t) for k, (v, t, _) in fixed.items()}
         self.n = len(arrays["radius"])
         if self.n < 1 or any(a.shape != (self.n,) for a in arrays.values()):
