@@ -2,7 +2,8 @@
 
 Public surface: :class:`Case` and :func:`load_case` (the case document), :func:`run` (one run
 to an H5MD file), :func:`critical_dt`, :func:`estimate_cost`, and the paper's experiments as
-examples (:func:`list_examples`, :func:`example_case`).
+examples (:func:`list_examples`, :func:`example_case`), and :func:`warmup` (compile ahead of
+a first run).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from cem_core.examples import example_case, list_examples
 from cem_core.loader import load_case
 from cem_core.runner import RunSummary, run
 from cem_core.timestep import critical_dt, estimate_cost
+from cem_core.warmup import warmup
 
 __all__ = [
     "Case",
@@ -29,4 +31,5 @@ __all__ = [
     "list_examples",
     "load_case",
     "run",
+    "warmup",
 ]

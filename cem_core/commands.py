@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 from types import FrameType
@@ -29,6 +28,7 @@ from tqdm import tqdm
 
 from cem_core.case import Case
 from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, EXIT_OTHER
+from cem_core.compiling import compile_notice
 from cem_core.errors import CaseError, NumericalError, ResultFileError, RunCancelled
 from cem_core.examples import example_case, list_examples
 from cem_core.io.results import Breaks, PHCurve, Results
@@ -38,6 +38,7 @@ from cem_core.runner import RunSummary, run
 from cem_core.scene import build_scene
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
 from cem_core.units import cgs_to_si
+from cem_core.warmup import warmup
 
 __all__ = ["EXIT_INTERRUPTED", "register"]
 
@@ -211,7 +212,7 @@ def run_command(
     overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
-    with _Interrupt() as stop:
+    with _Interrupt() as stop, compile_notice(_err, bar=not quiet):
         try:
             summary = run(parsed, out, progress=progress, should_stop=stop)
         except CaseError as exc:  # e.g. dt above the stable limit
@@ -413,73 +414,35 @@ def plot_command(
 
 
 # -- cem warmup -------------------------------------------------------------------------
-_WARM_CONSTANTS = {
-    "kn": 2.0e7,
-    "ks": 0.5e7,
-    "zeta_n": 1.0,
-    "zeta_s": 1.0,
-    "mu": 0.5,
-    "cohesion": 1.0e5,
-}
-
-
-def warmup_cases(threads: int) -> list[dict[str, Any]]:
-    """Tiny cases that between them reach every kernel: a disc on a wall and a bonded pair,
-    exact and sampled integration, serial and (``threads`` > 1) parallel."""
-    base = {
-        "dt": 1.0e-5,
-        "duration": 2.0e-4,
-        "gravity": [0.0, -980.0],
-        "contacts": {"element_element": _WARM_CONSTANTS, "element_wall": _WARM_CONSTANTS},
-        "integration_points": 8,
-        "output": {"every": 5},
-    }
-    disc = {
-        "elements": [{"x": 0.0, "y": 0.0795, "r": 0.08, "vx": 1.0, "vy": -1.0}],
-        "walls": [{"name": "wall", "point": [-1.0, 0.0], "normal": [0.0, 1.0]}],
-    }
-    pair = {
-        "elements": {"generator": "chain", "n": 2, "radius": 0.08, "overlap": 0.005},
-        "constraints": [{"elements": [0], "fix": ["x", "y"]}],
-        "loads": [{"element": 1, "force": [0.0, -500.0], "ramp": 1.0e-4}],
-        "stages": [{"name": "bond", "duration": 1.0e-4}, {"name": "frozen", "freeze_bonds": True}],
-        "region_policy": "frozen-initial",
-    }
-    cases = []
-    for n_threads in sorted({1, threads}):
-        for kind, scene in (("disc-on-wall", disc), ("bonded-pair", pair)):
-            for integration in ("exact", "sampled"):
-                cases.append(
-                    {
-                        **base,
-                        **scene,
-                        "integration": integration,
-                        "threads": n_threads,
-                        "name": f"warmup-{kind}-{integration}-{n_threads}t",
-                    }
-                )
-    return cases
-
-
 def warmup_command(
-    threads: Annotated[int, typer.Option(min=1, help="threads of the parallel runs")] = 2,
+    cases: Annotated[
+        list[str] | None,
+        typer.Argument(help="example names or case files (default: every example)"),
+    ] = None,
+    threads: Annotated[
+        int, typer.Option(min=1, help="also compile the builds of runs with this many threads")
+    ] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
 ) -> None:
-    """Compile (or load from the cache) every kernel by running tiny cases once."""
+    """Compile (or load from the cache) what the stages of the examples, or of CASES, use, so
+    that their first run starts at once."""
     started = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="cem-warmup-") as tmp:
-        for k, doc in enumerate(warmup_cases(threads)):
-            t0 = time.perf_counter()
-            try:
-                run(doc, Path(tmp) / f"{k}.h5")
-            except (CaseError, NumericalError) as exc:  # a bug in the warm-up cases
-                _err(f"warmup case {doc['name']} failed: {exc}")
-                raise typer.Exit(EXIT_OTHER) from None
-            if not quiet:
-                _err(f"  {doc['name']:<34} {time.perf_counter() - t0:7.2f} s")
-    elapsed = time.perf_counter() - started
+    docs = None if not cases else [_load(c, []) for c in cases]
+    if docs is not None and threads > 1:
+        docs += [d.model_copy(update={"threads": threads}) for d in docs]
+
+    def report(name: str, seconds: float) -> None:
+        if not quiet:
+            _err(f"  {name:<28} {seconds:7.2f} s")
+
+    with compile_notice(_err, bar=not quiet):
+        try:
+            builds = warmup(threads, docs, report)
+        except (CaseError, NumericalError) as exc:
+            _err(f"warmup failed: {exc}")
+            raise typer.Exit(EXIT_OTHER) from None
     typer.echo(
-        f"warmup: {len(warmup_cases(threads))} runs in {elapsed:.2f} s; "
+        f"warmup: {builds} step builds ready in {time.perf_counter() - started:.2f} s; "
         f"numba threading layer {threading_layer()}"
     )
 

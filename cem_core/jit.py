@@ -59,12 +59,14 @@ numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this mod
 
 __all__ = [
     "CACHE_DIR",
+    "PARTS",
     "borrow",
     "inline_kernel",
     "kernel",
     "parallel_kernel",
     "prange",
     "prefetch_write",
+    "specialize",
     "threading_layer",
     "unsigned",
 ]
@@ -73,10 +75,19 @@ prange = numba.prange
 
 _OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
 
+_BUILT: dict[Any, dict[str, Any]] = {}
+"""Each kernel's compile options beyond _OPTIONS ({}, inline, parallel), for its twins."""
+
+
+def _compile(fn: Callable[..., Any], **extra: Any) -> Any:
+    dispatcher = numba.njit(**_OPTIONS, **extra)(fn)
+    _BUILT[dispatcher] = extra
+    return dispatcher
+
 
 def kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Compile ``fn`` as a serial nopython kernel with the project's options."""
-    return numba.njit(**_OPTIONS)(fn)
+    return _compile(fn)
 
 
 def inline_kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -85,7 +96,7 @@ def inline_kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
     A call between compiled functions passes each array as a reference-counted struct, which
     costs tens of nanoseconds; the contact law's helpers run millions of times per second.
     """
-    return numba.njit(inline="always", **_OPTIONS)(fn)
+    return _compile(fn, inline="always")
 
 
 def parallel_kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -100,7 +111,100 @@ def parallel_kernel(fn: Callable[..., Any]) -> Callable[..., Any]:
     twin.__qualname__ = fn.__qualname__ + "_parallel"
     twin.__doc__ = fn.__doc__
     twin.__module__ = fn.__module__
-    return numba.njit(parallel=True, **_OPTIONS)(twin)
+    return _compile(twin, parallel=True)
+
+
+PARTS: dict[str, str] = {
+    "WITH_THREADS": "t",  # prange kernels (a run with threads)
+    "WITH_PAIRS": "p",  # element-element contact rows
+    "WITH_WALLS": "w",  # element-wall contact rows
+    "WITH_LOADS": "l",  # external loads
+    "WITH_COHESION": "c",  # a contact class with c != 0: region III, tension, the split
+    "WITH_FRICTION": "f",  # a class with mu != 0 and c = 0: the Mohr-Coulomb split
+    "WITH_SAMPLED": "s",  # sampled integration (n_sample > 0)
+    "WITH_LANES": "q",  # rows served four at a time (cem_core.dynamics.lanes)
+    "WITH_LANES_FRICTIONLESS": "0",  # the lanes' three windows
+    "WITH_LANES_BONDED": "1",
+    "WITH_LANES_FRICTIONAL": "2",
+}
+"""The parts of a step that a scene may not use, each with a letter for the names of its
+builds. Kernels read a part as a global flag that guards its branch (``if WITH_WALLS and
+...``); the flags below are all True, a build that runs any scene. :func:`specialize`
+compiles a twin that sees some of them False, and Numba prunes the branches they guard
+before typing: a part a scene does not use is never compiled (docs/PERFORMANCE.md)."""
+
+WITH_THREADS = WITH_PAIRS = WITH_WALLS = WITH_LOADS = True
+WITH_COHESION = WITH_FRICTION = WITH_SAMPLED = True
+WITH_LANES = WITH_LANES_FRICTIONLESS = WITH_LANES_BONDED = WITH_LANES_FRICTIONAL = True
+
+_USES: dict[Any, frozenset[str]] = {}
+_TWINS: dict[tuple[Any, tuple[tuple[str, bool], ...]], Any] = {}
+
+
+def _names(code: types.CodeType) -> set[str]:
+    """The global names that ``code`` and the code nested in it read."""
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _names(const)
+    return names
+
+
+def _callees(dispatcher: Any) -> dict[str, Any]:
+    """The kernels that ``dispatcher``'s function reads as globals, by name."""
+    glob = dispatcher.py_func.__globals__
+    found = {}
+    for name in _names(dispatcher.py_func.__code__):
+        obj = glob.get(name)
+        if isinstance(obj, numba.core.dispatcher.Dispatcher) and obj in _BUILT:
+            found[name] = obj
+    return found
+
+
+def parts_used(dispatcher: Any) -> frozenset[str]:
+    """The parts (:data:`PARTS`) that ``dispatcher`` or a kernel it calls reads; a parallel
+    kernel uses WITH_THREADS (without it, its twin compiles serially)."""
+    if dispatcher not in _USES:
+        _USES[dispatcher] = frozenset()  # a recursion guard; kernels do not recurse
+        used = set(_names(dispatcher.py_func.__code__)) & PARTS.keys()
+        if _BUILT[dispatcher].get("parallel"):
+            used.add("WITH_THREADS")
+        for callee in _callees(dispatcher).values():
+            used |= parts_used(callee)
+        _USES[dispatcher] = frozenset(used)
+    return _USES[dispatcher]
+
+
+def specialize(dispatcher: Any, parts: dict[str, bool]) -> Any:
+    """``dispatcher`` compiled for a scene that uses only the ``parts`` that are True.
+
+    The twin runs the same source (so the same results to the bit) with each part flag it
+    or its callees read set from ``parts`` (missing ones stay True); every callee that reads
+    one is twinned the same way, and a parallel kernel without WITH_THREADS compiles
+    serially. Each twin's qualified name carries its flags, so its on-disk cache entry is
+    its own. Twins are made once per process."""
+    used = parts_used(dispatcher)
+    flags = tuple(sorted((name, bool(parts.get(name, True))) for name in used))
+    if all(on for _, on in flags):
+        return dispatcher
+    key = (dispatcher, flags)
+    if key not in _TWINS:
+        fn = dispatcher.py_func
+        overlay: dict[str, Any] = dict(flags)
+        for name, callee in _callees(dispatcher).items():
+            overlay[name] = specialize(callee, parts)
+        glob = {**fn.__globals__, **overlay}
+        twin = types.FunctionType(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__)
+        twin.__qualname__ = (
+            fn.__qualname__ + "__" + "".join(PARTS[name] + str(int(on)) for name, on in flags)
+        )
+        twin.__doc__ = fn.__doc__
+        twin.__module__ = fn.__module__
+        extra = dict(_BUILT[dispatcher])
+        if not dict(flags).get("WITH_THREADS", True):
+            extra.pop("parallel", None)
+        _TWINS[key] = _compile(twin, **extra)
+    return _TWINS[key]
 
 
 def threading_layer() -> str:

@@ -58,7 +58,7 @@ from cem_core.scene import Scene, build_scene
 from cem_core.stability import (
     running_limit,
 )
-from cem_core.stages import Settings, apply_stage, case_stages
+from cem_core.stages import Settings, apply_stage, case_stages, stages_parts
 from cem_core.status import raise_for_status
 from cem_core.timestep import choose_dt
 
@@ -177,6 +177,7 @@ def _setup(
     threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     sim = build_simulation(case, scene, dt, parallel=threads > 1)
+    sim.build = stages_parts(_all_stages(case, sim, box), case, scene, sim)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     rank = inverse(order)  # the case's element u is the simulation's rank[u]
@@ -251,6 +252,31 @@ def prepare(case: Any, until: str, out_path: str | Path) -> Paused:
         loop.rec.w.set_provenance(**_provenance(loop.case, loop.sim, dt, crit, wall))
         loop.rec.w.close(state, message)
     return Paused(loop)
+
+
+def _all_stages(case: Case, sim: Simulation, box: preparation.Box | None) -> list[Stage]:
+    """The stages a run of ``case`` goes through: its preparation's, then its own."""
+    prep = [] if box is None else preparation.stages(case, sim.walls, box)
+    return [*prep, *case_stages(case)]
+
+
+def compile_case(case: Any) -> dict[str, bool]:
+    """Compile (or load from the cache) the step build that a run of ``case`` uses, for
+    every stage of it and of its preparation, without running it: what ``cem warmup`` does,
+    so that a later run starts at once. Returns the build's parts (cem_core.jit.PARTS)."""
+    case = load_case(case)
+    scene = build_scene(case)
+    box = (
+        None
+        if case.preparation is None
+        else preparation.box_of(case, scene.walls, scene.x, scene.radius)
+    )
+    dt, _ = choose_dt(case, scene)
+    threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(threads)
+    sim = build_simulation(case, scene, dt, parallel=threads > 1)
+    sim.build = stages_parts(_all_stages(case, sim, box), case, scene, sim)
+    return dict(sim.compile())
 
 
 def run(
@@ -353,9 +379,10 @@ class _Loop:
         """Every stage in turn, or those before the case's stage ``until``; returns why the
         run ended."""
         case, sim = self.case, self.sim
-        prep = [] if self.box is None else preparation.stages(case, sim.walls, self.box)
+        stages = _all_stages(case, sim, self.box)
+        prep = stages[: len(stages) - len(case_stages(case))]
         reasons: list[str] = []
-        for k, stage in enumerate([*prep, *case_stages(case)]):
+        for k, stage in enumerate(stages):
             if k == len(prep) and prep:
                 self._bonding_instant()
             if k >= len(prep) and stage.name == until:

@@ -15,7 +15,7 @@ import numpy as np
 from cem_core.case import Case, ContactConstants
 from cem_core.contact.layout import N_PARAMS, VARIANT_CONSISTENT, VARIANT_PAPER
 from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
-from cem_core.dynamics.neighbours import build_pairs
+from cem_core.dynamics.neighbours import touching_pairs
 from cem_core.dynamics.system import Loads, Walls
 from cem_core.errors import CaseError
 from cem_core.generators import expand
@@ -110,7 +110,7 @@ def build_walls(case: Case) -> Walls:
 
 
 def _check_overlaps(x: np.ndarray, r: np.ndarray) -> None:
-    pi, pj = build_pairs(x, r, 0.0)
+    pi, pj = touching_pairs(x, r)
     if not len(pi):
         return
     d = np.hypot(*(x[pj] - x[pi]).T)

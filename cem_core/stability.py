@@ -173,10 +173,10 @@ def initial_limit(
     walls: object,
 ) -> float:
     """Linear limit [s] of the overlaps present at the start (b0 = 2 sqrt(2 r* delta0))."""
-    from cem_core.dynamics.neighbours import build_pairs
+    from cem_core.dynamics.neighbours import touching_pairs
 
     best = math.inf
-    pi, pj = build_pairs(x, radius, 0.0)
+    pi, pj = touching_pairs(x, radius)
     if len(pi):
         d = np.hypot(*(x[pj] - x[pi]).T)
         delta = radius[pi] + radius[pj] - d

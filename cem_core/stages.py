@@ -35,6 +35,32 @@ class Settings:
         return cls(sim.gravity.copy(), w.velocity.copy(), w.active.copy(), sim.cons_mask.copy())
 
 
+def stage_tables(stage: Stage, case: Case, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The parameter tables (pp, pw) of ``stage``: the case's constants or the stage's own,
+    without cohesion where the stage turns it off."""
+    source = (
+        case if stage.contacts is None else case.model_copy(update={"contacts": stage.contacts})
+    )
+    return param_tables(source, scene.materials, cohesion=stage.cohesion)
+
+
+def stages_parts(stages: list[Stage], case: Case, scene: Scene, sim: Simulation) -> dict[str, bool]:
+    """The parts of a step (:meth:`Simulation.parts`) that any of ``stages`` uses, in order:
+    a run compiles one build with all of them (``Simulation.build``), not one per stage."""
+    saved = (sim.pp, sim.pw, sim.use_c0)
+    union: dict[str, bool] = {}
+    try:
+        for stage in stages:
+            sim.pp, sim.pw = stage_tables(stage, case, scene)
+            if stage.freeze_bonds:
+                sim.use_c0 = case.region_policy == "frozen-initial"
+            for name, used in sim.parts().items():
+                union[name] = union.get(name, False) or used
+    finally:
+        sim.pp, sim.pw, sim.use_c0 = saved
+    return union
+
+
 def apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation, base: Settings) -> None:
     sim.gravity[:] = base.gravity if stage.gravity is None else stage.gravity
     sim.walls.velocity[:] = base.wall_velocity
@@ -47,10 +73,7 @@ def apply_stage(stage: Stage, case: Case, scene: Scene, sim: Simulation, base: S
             sim.walls.active[k] = int(change.active)
         if change.touch:
             touch_wall(sim, k)
-    source = (
-        case if stage.contacts is None else case.model_copy(update={"contacts": stage.contacts})
-    )
-    sim.pp, sim.pw = param_tables(source, scene.materials, cohesion=stage.cohesion)
+    sim.pp, sim.pw = stage_tables(stage, case, scene)
     sim.cons_mask[:] = base.cons_mask | (FIX_ROT if stage.lock_rotation else 0)
     if stage.lock_rotation:
         sim.omega[:] = 0.0

@@ -171,8 +171,8 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
 
 
 def _warm_up(run_kernels: bool = False) -> None:
-    """Import everything a run needs; with ``run_kernels``, also load every compiled kernel
-    by running the core's tiny warm-up cases (about 0.4 s), off the next job's critical path."""
+    """Import everything a run needs; with ``run_kernels``, also load the examples' step
+    builds from the cache (cem_core.warmup), off the next job's critical path."""
     import h5py  # noqa: F401
 
     import cem_core
@@ -180,40 +180,17 @@ def _warm_up(run_kernels: bool = False) -> None:
 
     if not run_kernels:
         return
-    warm = getattr(cem_core, "warmup", None)
     try:
-        if callable(warm):
-            warm()
-            return
-        import tempfile
-
-        from cem_core.commands import warmup_cases
-
-        threads = int(os.environ.get("NUMBA_NUM_THREADS", "1"))
-        with tempfile.TemporaryDirectory(prefix="cem-spare-") as tmp:
-            for k, case in enumerate(warmup_cases(threads)):
-                cem_core.run(case, Path(tmp) / f"{k}.h5")
+        cem_core.warmup(int(os.environ.get("NUMBA_NUM_THREADS", "1")))
     except Exception:  # the job will load (or compile) its kernels itself
         traceback.print_exc()
 
 
 def prime(marker: Path, threads: int) -> None:
-    """Compile every kernel into ``NUMBA_CACHE_DIR`` once, with the core's warm-up cases."""
-    import tempfile
+    """Compile the examples' step builds into ``NUMBA_CACHE_DIR`` once (cem_core.warmup)."""
+    from cem_core import warmup
 
-    from cem_core import example_case, run
-
-    try:
-        from cem_core.commands import warmup_cases
-
-        cases = warmup_cases(threads)
-    except ImportError:  # an older core: two tiny examples reach the common kernels
-        cases = [example_case(n) for n in ("rebound", "uniaxial-type1")]
-        for c in cases:
-            c["duration"] = min(float(c["duration"]), 20 * float(c["dt"]))
-    with tempfile.TemporaryDirectory() as tmp:
-        for k, case in enumerate(cases):
-            run(case, Path(tmp) / f"{k}.h5")
+    warmup(threads)
     marker.write_text(time.strftime("%Y-%m-%dT%H:%M:%S"))
 
 

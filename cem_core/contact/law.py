@@ -65,7 +65,7 @@ from cem_core.contact.layout import (
 )
 from cem_core.contact.roots import WORK as ROOTS_WORK
 from cem_core.contact.roots import quadratic_roots, real_roots, roots_le2
-from cem_core.jit import inline_kernel, kernel
+from cem_core.jit import WITH_COHESION, WITH_FRICTION, WITH_SAMPLED, inline_kernel, kernel
 
 _GL_X = math.sqrt(3.0 / 5.0)
 _GL_W0 = 8.0 / 9.0
@@ -419,7 +419,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     eff = work[_W_EFF:_W_BR]
     reg = work[W_REGION:WORK]
     n_eff = 0
-    if c > 0.0:  # with c = 0 region II has measure zero: no tension path at all (§5.5(7))
+    if WITH_COHESION and c > 0.0:  # c = 0: region II has measure zero, no tension (§5.5(7))
         if use_c0:
             n_eff = _intersect(iii, n_iii, c0, n_c0, eff)
         else:
@@ -439,7 +439,7 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
         store_result(res, NO_SUMS, NO_WIDTHS, coef)
         return
     kmc = (prm[P_KN], prm[P_KS], prm[P_MU], c)
-    if n_sample > 0:
+    if WITH_SAMPLED and n_sample > 0:
         _sampled(res, reg, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
     else:
         _exact(res, reg, lo, hi, (has_i, x1, x2), coef, kmc, eta_dt, fp, eff, n_eff, work)
@@ -545,11 +545,11 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         sums, code = one_piece(lo, hi, coef, kmc, eta_dt, fp)
         store_result(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS), coef)
         return
-    if n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
+    if WITH_FRICTION and n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
         # cohesionless with friction: region I split only at the Mohr-Coulomb lines
         _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp)
         return
-    if n_eff == 1 and has_i:
+    if WITH_COHESION and n_eff == 1 and has_i:
         # the common bonded window III - I - III (see one_elastic_run)
         e0 = eff[0]
         e1 = eff[1]
@@ -560,7 +560,8 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             sums = accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt)
             store_result(res, sums, widths, coef)
             return
-    _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+    if WITH_COHESION or WITH_FRICTION:  # without both, the first window is every window
+        _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
 
 
 @inline_kernel

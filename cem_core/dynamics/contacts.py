@@ -112,6 +112,7 @@ from cem_core.dynamics.records import (
     start_pair,
 )
 from cem_core.jit import (
+    WITH_LANES,
     borrow,
     inline_kernel,
     kernel,
@@ -215,9 +216,12 @@ def _with_prev(cur, h):
     )
 
 
-@inline_kernel
-def _law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
-    """The law on this row's history; returns the new region's intervals (in ``work``)."""
+@kernel
+def _row_law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
+    """The law on this row's history, the new region's intervals left in
+    work[W_REGION:WORK]. Out of line: the scalar pair rows and the wall rows share one
+    compiled law per build (inlined into each row kernel, a cold start took minutes); most
+    pair rows of a step are served by the lanes, which keep theirs inline."""
     flags = int(h[H_FLAGS])
     n_c0 = int(spill[S_NC0]) if flags & FLAG_HAS_C0 else 0
     n_iii = int(h[H_NIII])
@@ -243,7 +247,6 @@ def _law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
         out,
         work,
     )
-    return work[W_REGION:WORK]
 
 
 @inline_kernel
@@ -295,7 +298,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     cur = shear_offset(cur, h)
     coef = _with_prev(cur, h)
     mm = min(m[i], m[j])
-    reg = _law(h, spill[k], coef, pp[species[i], species[j]], mm, dt, n_sample, use_c0, out, work)
+    _row_law(h, spill[k], coef, pp[species[i], species[j]], mm, dt, n_sample, use_c0, out, work)
+    reg = work[W_REGION:WORK]
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
         out[R_FS],
@@ -379,7 +383,8 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     theta_i = alpha[i] - h[H_ALPHA_I0]
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
     coef = _with_prev(cur, h)
-    reg = _law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
+    _row_law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
+    reg = work[W_REGION:WORK]
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
     )
@@ -496,7 +501,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     for k0 in range(k_start, k_end, LANES):
         k1 = min(k0 + LANES, k_end)
         n = 0
-        if use_lanes:
+        if WITH_LANES and use_lanes:
             n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor)
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
@@ -506,7 +511,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
             if q < n and int(lane(buf, L_ROW, q)) == k:
                 served = lane(buf, L_OK, q) != 0.0
                 q += 1
-            if served:
+            if WITH_LANES and served:
                 _store_lane(row, q - 1, table, buf)
             elif pair_row(row, table, kin, body, pp, opts, work):
                 continue  # an idle row (a seventh of a settled heap's): nothing to tally or add
@@ -550,7 +555,7 @@ def _pair_rows(table, kin, body, pp, opts, work, parts, forces, blocks):
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
     """
     blk_start, blk_bounds = blocks
-    if one_class(pp):  # the parameter lanes of every task's scratch row, once a step
+    if WITH_LANES and one_class(pp):  # every task's parameter lanes, once a step
         window = lane_window(pp)
         for t in range(blk_bounds.shape[0] - 1):
             fill_params(work[t, _W_LANES:ROW_WORK], pp[0, 0], window)

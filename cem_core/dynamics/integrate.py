@@ -44,7 +44,17 @@ from cem_core.dynamics.scatter import (
     scatter_walls,
     tally_pairs,
 )
-from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange
+from cem_core.jit import (
+    WITH_LOADS,
+    WITH_PAIRS,
+    WITH_THREADS,
+    WITH_WALLS,
+    borrow,
+    inline_kernel,
+    kernel,
+    parallel_kernel,
+    prange,
+)
 
 FIX_X, FIX_Y, FIX_ROT, PRESCRIBED = 1, 2, 4, 8
 
@@ -316,11 +326,13 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         w_force[:, :] = 0.0
         w_load[:] = 0.0
         tally[:] = 0.0
-        if pi.shape[0] > 0:
+        # each part's branch opens with its flag (cem_core.jit.PARTS): a scene's build
+        # without it prunes the branch, so a part the scene lacks is never compiled
+        if WITH_PAIRS and pi.shape[0] > 0:
             table = (pi, pj, p_hist, p_spill, p_res, p_fc)
             # serial: each row adds its forces as it is done; threads: gathered afterwards
             forces = (F, T, not parallel)
-            if parallel:
+            if WITH_THREADS and parallel:
                 pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces, blocks)
                 gather_pairs_parallel(p_start, p_entries, p_fc, F, T, el_bounds)
             else:
@@ -331,9 +343,9 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         else:
             F[:, :] = 0.0
             T[:] = 0.0
-        if ei.shape[0] > 0:
+        if WITH_WALLS and ei.shape[0] > 0:
             table = (ei, wi, w_hist, w_spill, w_res, w_fc)
-            if parallel:
+            if WITH_THREADS and parallel:
                 wall_rows_parallel(table, kin, body, pw, wall_geo, opts, work)
             else:
                 wall_rows_serial(table, kin, body, pw, wall_geo, opts, work[:1])
@@ -359,10 +371,10 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
                 dt,
             )
         has_loads = loads[0].shape[0] > 0
-        if has_loads:
+        if WITH_LOADS and has_loads:
             _loads(loads, F, T, t, v, dt, False)
         kd_state = (x, v, alpha, omega, x_ref)
-        if parallel:
+        if WITH_THREADS and parallel:
             n_moved, n_bad = kick_drift_parallel(
                 kd_state, (m, inertia), g, dt, cons, F, T, e_el, e_part, half_skin_sq, el_bounds
             )
@@ -382,7 +394,9 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             re += e_part[c, 1]
             pe -= e_part[c, 2]
             w_cons += e_part[c, 3]
-        w_loads = _loads(loads, F, T, t, v, dt, True) * dt if has_loads else 0.0
+        w_loads = 0.0
+        if WITH_LOADS and has_loads:
+            w_loads = _loads(loads, F, T, t, v, dt, True) * dt
         if not (math.isfinite(ke) and math.isfinite(re) and math.isfinite(tally[T_U])):
             st |= status.NON_FINITE
         energy[E_KIN] = ke

@@ -90,7 +90,15 @@ from cem_core.contact.pair import (
 )
 from cem_core.contact.roots import quadratic_roots
 from cem_core.dynamics.records import fold_due, starts_now
-from cem_core.jit import inline_kernel, kernel, prefetch_write, unsigned
+from cem_core.jit import (
+    WITH_LANES_BONDED,
+    WITH_LANES_FRICTIONAL,
+    WITH_LANES_FRICTIONLESS,
+    inline_kernel,
+    kernel,
+    prefetch_write,
+    unsigned,
+)
 
 LANES = 64
 """Rows per pass [-]: the lanes' N_FIELDS fields fill 29.2 kB, inside the L1 cache."""
@@ -600,9 +608,12 @@ def run_lanes(buf, n, dt, theta_max, window):
     LANE_ROUND: the lanes past n compute on what ``buf`` holds there, and no caller reads
     them."""
     n = min(LANES, -(-n // LANE_ROUND) * LANE_ROUND)
+    # a scene's build has the flag of its own window alone (cem_core.jit.PARTS)
     if window == BONDED:
-        bonded_lane_law(buf, n, dt, theta_max)
+        if WITH_LANES_BONDED:
+            bonded_lane_law(buf, n, dt, theta_max)
     elif window == FRICTIONAL:
-        frictional_lane_law(buf, n, dt, theta_max)
-    else:
+        if WITH_LANES_FRICTIONAL:
+            frictional_lane_law(buf, n, dt, theta_max)
+    elif WITH_LANES_FRICTIONLESS:
         lane_law(buf, n, dt, theta_max)

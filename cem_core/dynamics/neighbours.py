@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 
-from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange, unsigned
+from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange, specialize, unsigned
 
-__all__ = ["build_pairs", "max_displacement_sq", "pair_keys"]
+__all__ = ["build_pairs", "max_displacement_sq", "pair_keys", "touching_pairs"]
 
 _GROW = 1.0 + 1e-6  # cell-size margin: covers rounding in the cell index up to ~1e9 cells
 
@@ -208,6 +208,16 @@ def build_pairs(x, r, gap):
             _sort_slice(pj, cnt[i], cnt[i + 1])
         for q in range(cnt[i], cnt[i + 1]):
             pi[q] = i
+    return pi, pj
+
+
+def touching_pairs(x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pi, pj) of :func:`build_pairs` with no skin: the pairs in contact now. For one-off
+    checks of a scene, so serial (it compiles without the parallel lowering); none for
+    fewer than two elements."""
+    if len(r) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    pi, pj = specialize(build_pairs, {"WITH_THREADS": False})(x, r, 0.0)
     return pi, pj
 
 

@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numba
 import numpy as np
 
 from cem_core import status
-from cem_core.contact.layout import N_PARAMS
+from cem_core.contact.layout import N_PARAMS, P_C, P_MU
 from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.domains import domain_tasks
 from cem_core.dynamics.integrate import N_ENERGY, advance
+from cem_core.dynamics.lanes import BONDED, FRICTIONAL, FRICTIONLESS, lane_window, lanes_apply
 from cem_core.dynamics.scatter import N_EV, N_TALLY
 from cem_core.dynamics.tables import (
     ContactTable,
@@ -29,6 +31,7 @@ from cem_core.dynamics.tables import (
     rows_array,
     wall_candidates,
 )
+from cem_core.jit import specialize
 
 _NO_ROWS = (np.zeros(1, np.int64), np.zeros(0, np.int64))
 """(start, entries) for the serial step, which adds each pair row's forces as it goes and
@@ -142,6 +145,8 @@ class Simulation:
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
         self.parallel = bool(parallel)
+        # parts to compile beyond those the step uses now (:meth:`build_parts`)
+        self.build: dict[str, bool] = {}
         # scratch of the contact law: a row per task of pair rows (a task per thread,
         # cem_core.dynamics.domains) and per block of wall rows (4 blocks per thread)
         blocks = max(4 * numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
@@ -176,14 +181,17 @@ class Simulation:
         The pair rows go into the store of the table before the last rebuild, which nothing
         holds any more (a caller that keeps ``pairs`` across two rebuilds sees it reused)."""
         old = self.pairs
-        self.pairs = old.rebuilt(pair_candidates(self.x, self.radius, self.skin), self._spare)
-        self._spare = old.store
+        threads = self.parallel
+        if len(self.x) > 1:  # one element has no pair rows: nothing to build or compile
+            keys = pair_candidates(self.x, self.radius, self.skin, threads)
+            self.pairs = old.rebuilt(keys, self._spare, threads)
+            self._spare = old.store
         w = self.walls
         if len(w):
             keys = wall_candidates(
                 self.x, self.radius, w.a, w.normal, w.tangent, w.length, w.active, self.skin
             )
-            self.wall_rows = self.wall_rows.rebuilt(keys)
+            self.wall_rows = self.wall_rows.rebuilt(keys, threads=threads)
         self.x_ref = self.x.copy()
         self.wall_ref = self.walls.a.copy()
         rows = len(self.pairs.a) + len(self.wall_rows.a)
@@ -224,53 +232,103 @@ class Simulation:
         n_tasks = min(numba.get_num_threads(), len(self.work)) if self.parallel else 1
         return domain_tasks(p.dom_start, p.dom_split, p.blocks[1], len(self.x), n_tasks)
 
-    def advance(self, n_steps: int) -> int:
-        """Run n_steps; return the failure status bits (0 = all steps done and sound)."""
-        left = int(n_steps)
-        w = self.walls
-        while left > 0:
-            done, st = advance(
-                (self.x, self.v, self.alpha, self.omega, self.clock, self.x_ref, self.wall_ref),
-                (self.radius, self.mass, self.inertia, self.species),
-                (w.a, w.normal, w.tangent, w.length, w.velocity, w.active, w.force, w.load),
-                (
-                    self.pairs.a,
-                    self.pairs.b,
-                    self.pairs.hist,
-                    self.pairs.spill,
-                    self.pairs.res,
-                    self.pairs.fc,
-                    self.pp,
-                    *(self.pairs.by_element if self.parallel else _NO_ROWS),
-                    self.pairs.blocks[0],
-                    *self._tasks(),
-                ),
-                (
-                    self.wall_rows.a,
-                    self.wall_rows.b,
-                    self.wall_rows.hist,
-                    self.wall_rows.spill,
-                    self.wall_rows.res,
-                    self.wall_rows.fc,
-                    self.pw,
-                ),
-                (
-                    self.gravity,
-                    self.dt,
-                    self.n_sample,
-                    self.variant,
-                    self.use_c0,
-                    self.theta_max,
-                    self.anchor_bound,
-                    self.skin,
-                ),
-                (self.loads.element, self.loads.force, self.loads.t0, self.loads.ramp),
-                (self.cons_mask, self.cons_vel),
-                (self._ev, self._n_ev),
-                (self.F, self.T, self.tally, self.energy, self.work, self.e_el),
-                left,
-                self.parallel,
+    def parts(self) -> dict[str, bool]:
+        """The parts of a step that this scene uses now (:data:`cem_core.jit.PARTS`), from
+        the arrays the step reads; a stage that changes them selects another build."""
+        pairs = len(self.x) > 1
+        walls = len(self.walls) > 0
+        prm = np.concatenate(  # the classes that can meet
+            (
+                self.pp.reshape(-1, N_PARAMS)[: None if pairs else 0],
+                self.pw.reshape(-1, N_PARAMS)[: None if walls else 0],
             )
+        )
+        cohesion = bool(np.any(prm[:, P_C] != 0.0))
+        lanes = pairs and lanes_apply.py_func(self.n_sample, self.variant)
+        window = lane_window.py_func(self.pp)
+        if window == BONDED and self.use_c0:
+            lanes = False  # pair_block: Type 3 rows are never one interval of III alone
+        return {
+            "WITH_THREADS": self.parallel,
+            "WITH_PAIRS": pairs,
+            "WITH_WALLS": walls,
+            "WITH_LOADS": len(self.loads.element) > 0,
+            "WITH_COHESION": cohesion,
+            "WITH_FRICTION": bool(np.any(prm[:, P_MU] != 0.0)),
+            "WITH_SAMPLED": self.n_sample > 0,
+            "WITH_LANES": lanes,
+            "WITH_LANES_FRICTIONLESS": lanes and window == FRICTIONLESS,
+            "WITH_LANES_BONDED": lanes and window == BONDED,
+            "WITH_LANES_FRICTIONAL": lanes and window == FRICTIONAL,
+        }
+
+    def build_parts(self) -> dict[str, bool]:
+        """The parts of the build that steps this scene: those it uses now, and those set in
+        ``build`` (a run sets every part its stages use, so that one build serves them all;
+        a part a scene does not use costs a branch, never a wrong result)."""
+        return {name: used or self.build.get(name, False) for name, used in self.parts().items()}
+
+    def _arguments(self) -> tuple[Any, ...]:
+        """The step kernel's arguments but the step count and ``parallel``: the state and
+        tables of now (:func:`~cem_core.dynamics.integrate.advance`)."""
+        w = self.walls
+        return (
+            (self.x, self.v, self.alpha, self.omega, self.clock, self.x_ref, self.wall_ref),
+            (self.radius, self.mass, self.inertia, self.species),
+            (w.a, w.normal, w.tangent, w.length, w.velocity, w.active, w.force, w.load),
+            (
+                self.pairs.a,
+                self.pairs.b,
+                self.pairs.hist,
+                self.pairs.spill,
+                self.pairs.res,
+                self.pairs.fc,
+                self.pp,
+                *(self.pairs.by_element if self.parallel else _NO_ROWS),
+                self.pairs.blocks[0],
+                *self._tasks(),
+            ),
+            (
+                self.wall_rows.a,
+                self.wall_rows.b,
+                self.wall_rows.hist,
+                self.wall_rows.spill,
+                self.wall_rows.res,
+                self.wall_rows.fc,
+                self.pw,
+            ),
+            (
+                self.gravity,
+                self.dt,
+                self.n_sample,
+                self.variant,
+                self.use_c0,
+                self.theta_max,
+                self.anchor_bound,
+                self.skin,
+            ),
+            (self.loads.element, self.loads.force, self.loads.t0, self.loads.ramp),
+            (self.cons_mask, self.cons_vel),
+            (self._ev, self._n_ev),
+            (self.F, self.T, self.tally, self.energy, self.work, self.e_el),
+        )
+
+    def compile(self) -> tuple[tuple[str, bool], ...]:
+        """Compile (or load from the cache) the step build of :meth:`build_parts`, without
+        stepping; returns those parts as (name, used) pairs."""
+        parts = self.build_parts()
+        specialize(advance, parts)(*self._arguments(), 0, self.parallel)
+        return tuple(sorted(parts.items()))
+
+    def advance(self, n_steps: int) -> int:
+        """Run n_steps; return the failure status bits (0 = all steps done and sound).
+
+        The step is the build of :func:`~cem_core.dynamics.integrate.advance` for this
+        scene's parts (:meth:`build_parts`): a scene's first run compiles only what it uses."""
+        left = int(n_steps)
+        step = specialize(advance, self.build_parts())
+        while left > 0:
+            done, st = step(*self._arguments(), left, self.parallel)
             left -= done
             if st & status.FAILURES:
                 return st & status.FAILURES

@@ -27,6 +27,7 @@ import cem_core
 from cem_core import Case, commands
 from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, app
 from cem_core.io.h5md import check_h5md
+from cem_core.warmup import warmup_cases
 
 commands.register(app)
 runner = CliRunner()
@@ -403,14 +404,18 @@ def test_plot_argument_errors(stack_runs: list[Path], tmp_path: Path) -> None:
 
 
 # -- warmup and registration ---------------------------------------------------------------
-def test_warmup_runs_every_kind_of_case() -> None:
-    kinds = {c["name"] for c in commands.warmup_cases(2)}
-    assert len(kinds) == 8
-    for doc in commands.warmup_cases(2):
-        cem_core.load_case(doc)
-    result = cem("warmup", "-q")
+def test_warmup_compiles_the_stages_of_named_cases(tmp_path: Path) -> None:
+    names = {c["name"] for c in warmup_cases(2)}
+    assert names == set(cem_core.list_examples())
+    assert len(warmup_cases(2)) == 2 * len(names)  # each at 1 and at 2 threads
+    bonded = tmp_path / "bonded.json"
+    doc = cem_core.example_case("bar-slow")
+    bonded.write_text(json.dumps(doc))
+    result = cem("warmup", "rebound", str(bonded))
     assert result.exit_code == 0, result.output
-    assert "warmup: 8 runs in" in result.stdout and "numba threading layer" in result.stdout
+    assert "rebound" in result.stderr and "bar-slow" in result.stderr
+    assert "warmup: " in result.stdout and "step builds ready" in result.stdout
+    assert cem("warmup", str(tmp_path / "missing.json")).exit_code == EXIT_INVALID
 
 
 def test_register_is_idempotent() -> None:
