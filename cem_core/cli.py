@@ -5,8 +5,8 @@ Core commands (``run``, ``example``, ``info``, ``check-dt``, ``plot``, ``warmup`
 ``cem.cli`` entry-point group: each entry point is a ``register(app: typer.Typer) -> None``.
 This keeps :mod:`cem_core` free of any import of the service or the client.
 
-Exit codes: 0 ok, 2 invalid input (the message names the field), 3 numerical failure (the
-message names the cause and the remedy), 1 anything else.
+Exit codes (:mod:`cem_core.errors`): 0 ok, 2 invalid input (the message names the field), 3
+numerical failure (the message names the cause and the remedy), 1 anything else.
 """
 
 from __future__ import annotations
@@ -16,10 +16,9 @@ from importlib.metadata import entry_points
 
 import typer
 
-EXIT_OK = 0
-EXIT_OTHER = 1
-EXIT_INVALID = 2
-EXIT_NUMERICAL = 3
+from cem_core.errors import EXIT_INVALID, EXIT_NUMERICAL, EXIT_OK, EXIT_OTHER
+
+__all__ = ["EXIT_INVALID", "EXIT_NUMERICAL", "EXIT_OK", "EXIT_OTHER", "app", "main"]
 
 app = typer.Typer(
     name="cem",

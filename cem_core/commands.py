@@ -27,9 +27,17 @@ import typer
 from tqdm import tqdm
 
 from cem_core.case import Case
-from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, EXIT_OTHER
+from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
-from cem_core.errors import CaseError, NumericalError, ResultFileError, RunCancelled
+from cem_core.errors import (
+    EXIT_INVALID,
+    EXIT_NUMERICAL,
+    EXIT_OTHER,
+    CaseError,
+    NumericalError,
+    ResultFileError,
+    RunCancelled,
+)
 from cem_core.examples import example_case, list_examples
 from cem_core.io.results import Breaks, PHCurve, Results
 from cem_core.jit import threading_layer
@@ -337,6 +345,7 @@ def check_dt_command(case: CaseArg, set_: SetOpt = None) -> None:
     parsed = _load(case, set_)
     try:
         scene = build_scene(parsed)
+        check_overlaps(scene)
         crit = critical_dt(parsed, scene)
     except CaseError as exc:
         raise _invalid(exc) from None

@@ -14,11 +14,18 @@ bits into the exceptions below, each carrying the cause, the numbers and a remed
     │   ├── RotationTooLarge    |θ| in a contact approached π/2 (docs/AMBIGUITIES.md A28)
     │   └── PreparationIncomplete  the specimen did not come to rest in its time
     └── ResultFileError    a result file is missing, damaged or not one cem wrote
+
+The ``cem`` command's exit codes are these errors' (EXIT_*): 0 ok, 2 invalid input, 3
+numerical failure, 1 anything else.
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "EXIT_INVALID",
+    "EXIT_NUMERICAL",
+    "EXIT_OK",
+    "EXIT_OTHER",
     "CaseError",
     "CemError",
     "EnergyBlowUp",
@@ -32,6 +39,11 @@ __all__ = [
     "RunCancelled",
     "UnstableTimeStep",
 ]
+
+EXIT_OK = 0
+EXIT_OTHER = 1
+EXIT_INVALID = 2  # CaseError: the message names the field
+EXIT_NUMERICAL = 3  # NumericalError: the message names the cause and the remedy
 
 
 class CemError(Exception):

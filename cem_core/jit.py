@@ -35,6 +35,7 @@ def _kernel_cache_dir() -> str:
     sources = [
         root / "jit.py",
         root / "status.py",
+        root / "arrays.py",  # the constraint bits the step reads
         *root.glob("contact/*.py"),
         *root.glob("dynamics/*.py"),
     ]
@@ -136,6 +137,11 @@ before typing: a part a scene does not use is never compiled (docs/PERFORMANCE.m
 WITH_THREADS = WITH_PAIRS = WITH_WALLS = WITH_LOADS = True
 WITH_COHESION = WITH_FRICTION = WITH_SAMPLED = True
 WITH_LANES = WITH_LANES_FRICTIONLESS = WITH_LANES_BONDED = WITH_LANES_FRICTIONAL = True
+
+FULL_BUILD = os.environ.get("CEM_BUILD") == "all"
+"""CEM_BUILD=all: every Simulation steps with the build of all parts, which any scene can
+use: one compile serves many scenes (the test suite sets it; tests/unit/test_parts.py checks
+that a scene's own build gives the same bits)."""
 
 _USES: dict[Any, frozenset[str]] = {}
 _TWINS: dict[tuple[Any, tuple[tuple[str, bool], ...]], Any] = {}

@@ -35,6 +35,7 @@ import numpy as np
 
 from cem_core import __version__, preparation, status
 from cem_core.case import PEAK_DROP, SCHEMA_VERSION, Case, Stage, Stop
+from cem_core.checks import check_overlaps
 from cem_core.dynamics.integrate import (
     E_ELASTIC,
     E_KIN,
@@ -166,6 +167,7 @@ def _setup(
     dt chosen, the file opened. Returns (loop, warnings, dt, critical_dt)."""
     case = load_case(case)
     scene = build_scene(case)
+    check_overlaps(scene)
     order = spatial_order(scene.x, scene.radius)
     scene = scene.reordered(order)
     box = (
@@ -177,7 +179,7 @@ def _setup(
     threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     sim = build_simulation(case, scene, dt, parallel=threads > 1)
-    sim.build = stages_parts(_all_stages(case, sim, box), case, scene, sim)
+    sim.also_build(stages_parts(_all_stages(case, sim, box), case, scene, sim))
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     rank = inverse(order)  # the case's element u is the simulation's rank[u]
@@ -275,7 +277,7 @@ def compile_case(case: Any) -> dict[str, bool]:
     threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     sim = build_simulation(case, scene, dt, parallel=threads > 1)
-    sim.build = stages_parts(_all_stages(case, sim, box), case, scene, sim)
+    sim.also_build(stages_parts(_all_stages(case, sim, box), case, scene, sim))
     return dict(sim.compile())
 
 

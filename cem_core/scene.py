@@ -1,8 +1,9 @@
 """From a validated Case to the arrays of a Simulation: elements, walls, constants, loads.
 
 Checks that need the expanded scene live here and raise CaseError naming the field:
-coincident centres, elements starting deep inside each other (overlap above half the
-smaller radius) or behind a wall, and references to elements that do not exist.
+elements starting deep inside a wall, and references to elements that do not exist. The
+model never imports the engine: the check of elements deep inside each other needs the
+neighbour search and is :func:`cem_core.checks.check_overlaps`, which a run makes.
 """
 
 from __future__ import annotations
@@ -12,11 +13,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from cem_core.arrays import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED, Loads, Walls
 from cem_core.case import Case, ContactConstants
 from cem_core.contact.layout import N_PARAMS, VARIANT_CONSISTENT, VARIANT_PAPER
-from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
-from cem_core.dynamics.neighbours import touching_pairs
-from cem_core.dynamics.system import Loads, Walls
 from cem_core.errors import CaseError
 from cem_core.generators import expand
 from cem_core.ordering import inverse
@@ -109,31 +108,6 @@ def build_walls(case: Case) -> Walls:
     return Walls([w.name for w in case.walls], a, normal, tangent, length, vel, active)
 
 
-def _check_overlaps(x: np.ndarray, r: np.ndarray) -> None:
-    pi, pj = touching_pairs(x, r)
-    if not len(pi):
-        return
-    d = np.hypot(*(x[pj] - x[pi]).T)
-    deep = (r[pi] + r[pj] - d) > 0.5 * np.minimum(r[pi], r[pj])
-    if deep.any():
-        k = int(np.argmax(deep))
-        i, j = int(pi[k]), int(pj[k])
-        what = (
-            "coincident centres"
-            if d[k] == 0.0
-            else f"overlap {r[i] + r[j] - d[k]:.4g} cm > half the smaller radius"
-        )
-        raise CaseError(
-            [
-                {
-                    "field": f"elements[{j}]",
-                    "message": f"starts deep inside element {i}: {what}; move it apart to an "
-                    f"overlap below {0.5 * min(r[i], r[j]):.4g} cm",
-                }
-            ]
-        )
-
-
 def _check_walls(x: np.ndarray, r: np.ndarray, walls: Walls) -> None:
     for w in range(len(walls)):
         if not walls.active[w]:
@@ -181,7 +155,6 @@ def build_scene(case: Case) -> Scene:
     r = np.array([e.r for e in elems], dtype=float)
     species = np.array([materials.index(e.material) for e in elems], dtype=np.int64)
     density = np.array([case.materials[m].density for m in materials])[species]
-    _check_overlaps(x, r)
     walls = build_walls(case)
     _check_walls(x, r, walls)
     pp, pw = param_tables(case, materials)

@@ -15,10 +15,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cem_core.arrays import Walls
 from cem_core.contact.layout import H_BPREV, P_KN, P_KS, P_ZETA_N, R_B
+
+if TYPE_CHECKING:  # the Simulation is the engine's; this module only reads its tables
+    from cem_core.dynamics.system import Simulation
 
 
 def omega_c(zeta: float) -> float:
@@ -170,7 +175,7 @@ def initial_limit(
     species: np.ndarray,
     pp: np.ndarray,
     pw: np.ndarray,
-    walls: object,
+    walls: Walls,
 ) -> float:
     """Linear limit [s] of the overlaps present at the start (b0 = 2 sqrt(2 r* delta0))."""
     from cem_core.dynamics.neighbours import touching_pairs
@@ -186,10 +191,10 @@ def initial_limit(
         omega = _coupled_omega(pi, pj, k, mass)
         if omega > 0.0:
             best = omega_c(float(prm[:, P_ZETA_N].max())) / omega
-    for w in range(len(walls.names)):  # type: ignore[attr-defined]
-        h = (x - walls.a[w]) @ walls.normal[w]  # type: ignore[attr-defined]
+    for w in range(len(walls.names)):
+        h = (x - walls.a[w]) @ walls.normal[w]
         delta = radius - h
-        on = (delta > 0.0) & (walls.active[w] != 0)  # type: ignore[attr-defined]
+        on = (delta > 0.0) & (walls.active[w] != 0)
         if not on.any():
             continue
         prm = pw[species[on], w]
@@ -204,13 +209,13 @@ def initial_limit(
     return best
 
 
-def running_limit(sim: object) -> float:
+def running_limit(sim: Simulation) -> float:
     """critical dt [s] from the current contact widths b: the linear limit as contacts stiffen.
 
     b of a row is max(b now, b(t - dt)): a neighbour rebuild leaves fresh result rows zero.
     """
     best = math.inf
-    for table, params, pair in ((sim.pairs, sim.pp, True), (sim.wall_rows, sim.pw, False)):  # type: ignore[attr-defined]
+    for table, params, pair in ((sim.pairs, sim.pp, True), (sim.wall_rows, sim.pw, False)):
         if not len(table.a):
             continue
         b = np.maximum(table.res[:, R_B], table.hist[:, H_BPREV])
@@ -218,9 +223,9 @@ def running_limit(sim: object) -> float:
         if not on.any():
             continue
         a, bb = table.a[on], table.b[on]
-        prm = params[sim.species[a], sim.species[bb] if pair else bb]  # type: ignore[attr-defined]
+        prm = params[sim.species[a], sim.species[bb] if pair else bb]
         k = np.maximum(prm[:, P_KN], 3.0 * prm[:, P_KS]) * b[on]
-        omega = _coupled_omega(a, bb if pair else None, k, sim.mass)  # type: ignore[attr-defined]
+        omega = _coupled_omega(a, bb if pair else None, k, sim.mass)
         if omega > 0.0:
             best = min(best, omega_c(float(prm[:, P_ZETA_N].max())) / omega)
     return best

@@ -13,9 +13,7 @@ One step, in this order (written once, here):
 
 The chunk stops early when the host must act (rebuild, event buffer nearly full, a failure).
 
-Constraint bits per element (``cons_mask``): 1 fix x, 2 fix y, 4 fix rotation,
-8 prescribe the velocity ``cons_vel`` = (vx [cm/s], vy [cm/s], omega [rad/s]) on the fixed
-components instead of zero.
+Constraint bits per element (``cons_mask``): :data:`cem_core.arrays.FIX_X` and the others.
 """
 
 from __future__ import annotations
@@ -25,6 +23,7 @@ import math
 import numpy as np
 
 from cem_core import status
+from cem_core.arrays import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.contacts import (
     block_parts,
     pair_rows_parallel,
@@ -55,8 +54,6 @@ from cem_core.jit import (
     parallel_kernel,
     prange,
 )
-
-FIX_X, FIX_Y, FIX_ROT, PRESCRIBED = 1, 2, 4, 8
 
 # energy snapshot columns; E_DISS is the sum of the four booked terms after E_TIME, each
 # accumulated over the run (docs/AMBIGUITIES.md C7)

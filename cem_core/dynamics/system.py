@@ -9,13 +9,13 @@ failure bits, if any, for the caller to raise (:func:`cem_core.status.raise_for_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numba
 import numpy as np
 
 from cem_core import status
+from cem_core.arrays import Loads, Walls
 from cem_core.contact.layout import N_PARAMS, P_C, P_MU
 from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.domains import domain_tasks
@@ -31,53 +31,11 @@ from cem_core.dynamics.tables import (
     rows_array,
     wall_candidates,
 )
-from cem_core.jit import specialize
+from cem_core.jit import FULL_BUILD, PARTS, specialize
 
 _NO_ROWS = (np.zeros(1, np.int64), np.zeros(0, np.int64))
 """(start, entries) for the serial step, which adds each pair row's forces as it goes and
 needs no per-element rows (:attr:`ContactTable.by_element`, for the threaded gather)."""
-
-
-@dataclass
-class Walls:
-    """Straight walls: segment a + s t, 0 <= s <= length, normal N_w toward the elements."""
-
-    names: list[str]
-    a: np.ndarray  # (W,2) [cm]
-    normal: np.ndarray  # (W,2) unit
-    tangent: np.ndarray  # (W,2) unit
-    length: np.ndarray  # (W,) [cm], inf for an infinite line
-    velocity: np.ndarray  # (W,2) [cm/s]
-    active: np.ndarray  # (W,) int64, 0 = removed
-    force: np.ndarray = field(init=False)  # (W,2) [dyn] resultant of the elements on the wall
-    load: np.ndarray = field(init=False)  # (W,) [dyn] normal resultant P on the wall
-
-    def __post_init__(self) -> None:
-        self.force = np.zeros((len(self.names), 2))
-        self.load = np.zeros(len(self.names))
-
-    @classmethod
-    def none(cls) -> Walls:
-        z2 = np.zeros((0, 2))
-        return cls([], z2, z2.copy(), z2.copy(), np.zeros(0), z2.copy(), np.zeros(0, np.int64))
-
-    def __len__(self) -> int:
-        return len(self.names)
-
-
-@dataclass
-class Loads:
-    """External loads: force (fx, fy [dyn], torque [dyn cm]) on ``element``, from t0 [s],
-    ramped linearly over ``ramp`` [s] (0 = applied suddenly)."""
-
-    element: np.ndarray
-    force: np.ndarray
-    t0: np.ndarray
-    ramp: np.ndarray
-
-    @classmethod
-    def none(cls) -> Loads:
-        return cls(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
 
 
 class Simulation:
@@ -146,7 +104,7 @@ class Simulation:
         )
         self.parallel = bool(parallel)
         # parts to compile beyond those the step uses now (:meth:`build_parts`)
-        self.build: dict[str, bool] = {}
+        self.build: dict[str, bool] = dict.fromkeys(PARTS, True) if FULL_BUILD else {}
         # scratch of the contact law: a row per task of pair rows (a task per thread,
         # cem_core.dynamics.domains) and per block of wall rows (4 blocks per thread)
         blocks = max(4 * numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
@@ -261,6 +219,11 @@ class Simulation:
             "WITH_LANES_BONDED": lanes and window == BONDED,
             "WITH_LANES_FRICTIONAL": lanes and window == FRICTIONAL,
         }
+
+    def also_build(self, parts: dict[str, bool]) -> None:
+        """Add the parts that are True in ``parts`` to those :meth:`build_parts` compiles."""
+        for name, used in parts.items():
+            self.build[name] = self.build.get(name, False) or used
 
     def build_parts(self) -> dict[str, bool]:
         """The parts of the build that steps this scene: those it uses now, and those set in

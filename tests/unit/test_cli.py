@@ -418,6 +418,21 @@ def test_warmup_compiles_the_stages_of_named_cases(tmp_path: Path) -> None:
     assert cem("warmup", str(tmp_path / "missing.json")).exit_code == EXIT_INVALID
 
 
+def test_elements_deep_inside_each_other_are_refused(tmp_path: Path) -> None:
+    doc = cem_core.example_case("rebound")
+    doc["elements"] = [
+        {"x": 0.0, "y": 1.0, "r": 0.08},
+        {"x": 0.05, "y": 1.0, "r": 0.08},  # an overlap of 0.11 cm > half the radius
+    ]
+    path = tmp_path / "deep.json"
+    path.write_text(json.dumps(doc))
+    for args in (("run", str(path), "-o", str(tmp_path / "deep.h5")), ("check-dt", str(path))):
+        result = cem(*args)
+        assert result.exit_code == EXIT_INVALID, result.output
+        assert "elements[1]" in result.stderr and "deep inside element 0" in result.stderr
+    assert not (tmp_path / "deep.h5").exists()
+
+
 def test_register_is_idempotent() -> None:
     fresh = typer.Typer()
     commands.register(fresh)

@@ -144,6 +144,41 @@ def test_the_law_of_a_build_gives_the_same_bits(mu: float, c: float, n_sample: i
         assert results[0] == results[1]
 
 
+def _moving(n: int, mu: float, c: float, walls: bool) -> Simulation:
+    """:func:`_sim` at dt = 2e-5 s with the discs thrown down and sideways, so that the
+    contacts load, shear and (with friction) slip."""
+    sim = _sim(n, mu, c, walls)
+    sim.dt = 2e-5
+    sim.v[:, 0] = np.linspace(-4.0, 6.0, n)
+    sim.v[:, 1] = -3.0
+    sim.omega[:] = np.linspace(20.0, -10.0, n)
+    return sim
+
+
+@pytest.mark.parametrize(
+    ("n", "mu", "c", "walls"),
+    [(4, 0.4, 1e5, True), (4, 0.0, 0.0, False)],
+    ids=["bonded-frictional-walls", "frictionless-pairs"],
+)
+def test_a_scene_s_own_build_gives_the_bits_of_the_full_build(
+    n: int, mu: float, c: float, walls: bool
+) -> None:
+    """The same steps with the build of all parts and with the scene's own (pruned) build:
+    positions, velocities, rotations, contact histories and results agree to the bit."""
+    full, own = _moving(n, mu, c, walls), _moving(n, mu, c, walls)
+    full.build = dict.fromkeys(PARTS, True)
+    own.build = {}
+    assert _off(own.build_parts()) and not _off(full.build_parts())
+    for sim in (full, own):
+        assert sim.advance(500) == 0
+    for name in ("x", "v", "alpha", "omega", "energy"):
+        assert getattr(full, name).tobytes() == getattr(own, name).tobytes(), name
+    for table in ("pairs", "wall_rows"):
+        a, b = getattr(full, table), getattr(own, table)
+        assert a.hist.tobytes() == b.hist.tobytes() and a.res.tobytes() == b.res.tobytes()
+    assert np.count_nonzero(own.pairs.res[:, lay.R_B]) > 0  # the discs are in contact
+
+
 _PROBE = """
 import json, sys
 import numpy as np
@@ -173,6 +208,7 @@ def test_a_disc_on_a_wall_compiles_no_other_part(tmp_path: Path) -> None:
     """With an empty cache, one frictionless disc on a wall compiles the wall rows and the
     step, and none of the pair rows, lanes, split, sampled law, pair search or threads."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(ROOT)}
+    env.pop("CEM_BUILD", None)  # the scene's own build, not the suite's build of all parts
     out = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(_PROBE)],
         env=env,
