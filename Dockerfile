@@ -44,9 +44,10 @@ ENV PATH=/opt/cem/bin:$PATH \
     CEM_NUMBA_CACHE_ROOT=/data/numba-cache
 USER 10001:10001
 WORKDIR /data
-# Compile every kernel into the cache the service's workers use (one per cem version, under
-# CEM_NUMBA_CACHE_ROOT: about 26 s on 2 cores), then copy it to NUMBA_CACHE_DIR for `cem run`
-# in the container; the second warmup only loads from the copy (about 2 s) and proves it.
+# Compile what the examples use into the cache the service's workers use (one per cem
+# version, under CEM_NUMBA_CACHE_ROOT; a run compiles only its scene's parts, so a case unlike
+# the examples compiles its own the first time), then copy it to NUMBA_CACHE_DIR for `cem run`
+# in the container; the second warmup only loads from the copy and proves it.
 RUN worker_cache="$(python -c 'from cem_service.executors import worker_env; from cem_service.settings import Settings; print(worker_env(Settings.from_env())["NUMBA_CACHE_DIR"])')" \
     && NUMBA_CACHE_DIR="$worker_cache" cem warmup --quiet \
     && mkdir -p "$NUMBA_CACHE_DIR" && cp -a "$worker_cache/." "$NUMBA_CACHE_DIR/" \

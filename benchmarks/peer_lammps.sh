@@ -11,10 +11,12 @@
 # 3. in 3 rounds (2 with --quick), runs LAMMPS serial and on 2 MPI ranks (OpenMP threads when
 #    the build has the OPENMP package), parsing "Loop time of T on P procs for S steps with N
 #    atoms" into particle-steps/s and counting contacts per disc at the first and last step,
-#    then ours on the same packing (throughput.py --peer N --peer-reps 1): cohesionless and
-#    bonded (c = 1e5), exact integration, serial and 2 threads;
-# 4. prints our particle-steps/s over LAMMPS's, each the best of its rounds, and both 2-thread
-#    speedups.
+#    then ours on the same packing for the same number of steps (throughput.py --peer N
+#    --peer-reps 1 --peer-steps S): cohesionless and bonded (c = 1e5), exact integration,
+#    serial and 2 threads;
+# 4. prints our particle-steps/s over LAMMPS's, each the best of its rounds, both 2-thread
+#    speedups, and contact-steps/s (particle-steps/s x contacts per disc; the two packings
+#    hold different numbers of contacts as they run) for both codes.
 # The table also goes to the peer_lammps section of benchmarks/RESULTS.md (unless --no-write).
 set -euo pipefail
 
@@ -132,7 +134,7 @@ for rep in $(seq "$REPS"); do
   else
     L2S="$L2S$(run_lmp mpi2 "$rep" mpirun -np 2 --bind-to none "$LMP");"
   fi
-  OURS="$OURS$("$PY" "$HERE/throughput.py" $QUICK --peer "$N" --peer-reps 1 | tail -1);"
+  OURS="$OURS$("$PY" "$HERE/throughput.py" $QUICK --peer "$N" --peer-reps 1 --peer-steps "$STEPS" | tail -1);"
 done
 
 BENCH_DIR="$HERE" "$PY" - "$L1S" "$L2S" "$OURS" "$INFO" "$L2KIND" "$LMP ${LMP_VERSION}" "$WRITE" "$QUICK" "$N" "$REPS" <<'EOF'
@@ -150,6 +152,7 @@ for r in runs(sys.argv[3]):  # the best of our rounds, figure by figure
             if value > ours[key]:
                 ours[key] = value
                 ours[key + "_contacts_per_disc"] = r[key + "_contacts_per_disc"]
+                ours[key + "_contact_steps"] = r[key + "_contact_steps"]
         elif key not in ours:
             ours[key] = value
 info = json.loads(sys.argv[4])
@@ -160,20 +163,28 @@ from common import machine, machine_line, table, write_section
 def cpd(x):
     return f"{x[0]:.3f} -> {x[1]:.3f}"
 
+def lmp_contact_steps(r):  # contacts per disc averaged over the first and last step
+    return r["particle_steps"] * 0.5 * (r["contacts_per_disc"][0] + r["contacts_per_disc"][1])
+
+c1_ref, c2_ref = lmp_contact_steps(l1), lmp_contact_steps(l2)
 rows = [
     ["LAMMPS gran/hooke/history", "serial", f"{l1['particle_steps']:.3g}", "1 (reference)",
-     cpd(l1["contacts_per_disc"]), ""],
+     f"{c1_ref:.3g}", "1 (reference)", cpd(l1["contacts_per_disc"]), ""],
     ["LAMMPS gran/hooke/history", l2kind, f"{l2['particle_steps']:.3g}",
-     f"{l2['particle_steps'] / l1['particle_steps']:.2f} x LAMMPS serial",
+     f"{l2['particle_steps'] / l1['particle_steps']:.2f} x LAMMPS serial", f"{c2_ref:.3g}",
+     f"{c2_ref / c1_ref:.2f} x LAMMPS serial",
      cpd(l2["contacts_per_disc"]), f"{l2['particle_steps'] / l1['particle_steps']:.2f}"],
 ]
 for kind, target in (("cohesionless", 1.0), ("bonded", 0.5)):
     s1, s2 = ours[f"{kind}_1"], ours[f"{kind}_2"]
     c = ours[f"{kind}_1_contacts_per_disc"]
+    k1, k2 = ours[f"{kind}_1_contact_steps"], ours[f"{kind}_2_contact_steps"]
     rows.append([f"cem {kind} (exact)", "serial", f"{s1:.3g}",
-                 f"**{s1 / l1['particle_steps']:.3f}** (target >= {target})", f"{c:.3f}", ""])
+                 f"**{s1 / l1['particle_steps']:.3f}** (target >= {target})", f"{k1:.3g}",
+                 f"{k1 / c1_ref:.3f}", f"{c:.3f}", ""])
     rows.append([f"cem {kind} (exact)", f"2 threads ({ours['layer']})", f"{s2:.3g}",
-                 f"{s2 / l2['particle_steps']:.3f} of LAMMPS {l2kind}", f"{c:.3f}",
+                 f"{s2 / l2['particle_steps']:.3f} of LAMMPS {l2kind}", f"{k2:.3g}",
+                 f"{k2 / c2_ref:.3f} of LAMMPS {l2kind}", f"{c:.3f}",
                  f"{s2 / s1:.2f} (target >= 1.7)"])
 text = "\n".join([
     "## Peer: LAMMPS (`benchmarks/peer_lammps.sh`)",
@@ -189,10 +200,13 @@ text = "\n".join([
     f"best of {reps} runs; its particle-steps/s = N steps / loop time. Ours: `Simulation.advance`, exact integration, "
     f"one serial and one 2-thread run of {ours['steps']} steps per round from the settled "
     f"state. {reps} rounds, each LAMMPS serial, LAMMPS {l2kind}, then ours; every figure is the "
-    "best of its runs. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last step).",
+    "best of its runs. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last "
+    "step; ours: at the end of the run); contact-steps/s: contacts x steps / time, the "
+    "contacts counted at the start and end of the run and averaged (LAMMPS: pair contacts; "
+    "ours: pair and wall contacts).",
     "",
-    table(["code", "threads", "particle-steps/s", "ours / LAMMPS", "contacts/disc",
-           "2-thread speedup"], rows),
+    table(["code", "threads", "particle-steps/s", "ours / LAMMPS", "contact-steps/s",
+           "ours / LAMMPS (contact-steps)", "contacts/disc", "2-thread speedup"], rows),
 ])
 print(text)
 if write:

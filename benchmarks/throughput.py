@@ -435,17 +435,19 @@ def export_lammps(n: int, path: Path, settle: int) -> dict[str, Any]:
     }
 
 
-def peer(n: int, settle: int, quick: bool, reps: int) -> dict[str, Any]:
+def peer(n: int, settle: int, quick: bool, reps: int, steps: int | None) -> dict[str, Any]:
+    """Our figures on the N packing for the peer benchmark, each run ``steps`` long (the
+    peer's own step count; default :func:`steps_for`)."""
     state = settled_state(n, settle)
-    out: dict[str, Any] = {"n": n, "steps": steps_for(n, quick)}
+    steps = steps or steps_for(n, quick)
+    out: dict[str, Any] = {"n": n, "steps": steps}
     for cohesion in (0.0, COHESION):
-        runs = serial_and_parallel(
-            state, cohesion=cohesion, n_sample=0, steps=steps_for(n, quick), reps=reps
-        )
+        runs = serial_and_parallel(state, cohesion=cohesion, n_sample=0, steps=steps, reps=reps)
         for threads, r in runs.items():
             key = f"{'bonded' if cohesion > 0 else 'cohesionless'}_{threads}"
             out[key] = r["particle_steps"]
             out[key + "_contacts_per_disc"] = r["contacts_per_disc"]
+            out[key + "_contact_steps"] = r["contact_steps"]
             out["layer"] = r["layer"] if threads > 1 else out.get("layer", "-")
     return out
 
@@ -465,6 +467,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--peer-reps", type=int, metavar="R", help="runs per figure with --peer (3; 2 with --quick)"
     )
+    ap.add_argument(
+        "--peer-steps", type=int, metavar="S", help="steps of each --peer run (the peer's count)"
+    )
     ap.add_argument("--export-lammps", nargs=2, metavar=("N", "PATH"))
     a = ap.parse_args(argv)
     settle = 100 if a.quick else 300
@@ -474,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if a.peer:
         reps = a.peer_reps or (2 if a.quick else 3)
-        print(json.dumps(peer(a.peer, settle, a.quick, reps)))
+        print(json.dumps(peer(a.peer, settle, a.quick, reps, a.peer_steps)))
         return 0
     m = machine()
     started = time.perf_counter()

@@ -68,7 +68,13 @@ def test_parts_follow_the_scene() -> None:
     one = _sim(1, 0.0, 0.0, True)
     assert _off(one.parts()) == set(PARTS) - {"WITH_WALLS"}
     # a disc alone meets no other: the pair class's cohesion and friction are not used
-    assert _off(_sim(1, 0.5, 1e5, True).parts()) == set(PARTS) - {"WITH_WALLS"}
+    assert _off(_sim(1, 0.5, 1e5, False).parts()) == set(PARTS)
+    # ... but the walls' are
+    assert _off(_sim(1, 0.5, 1e5, True).parts()) == set(PARTS) - {
+        "WITH_WALLS",
+        "WITH_COHESION",
+        "WITH_FRICTION",
+    }
     bonded = _sim(3, 0.0, 1e5, False, parallel=True)
     assert _off(bonded.parts()) == {
         "WITH_WALLS",
@@ -145,11 +151,11 @@ def test_the_law_of_a_build_gives_the_same_bits(mu: float, c: float, n_sample: i
 
 
 def _moving(n: int, mu: float, c: float, walls: bool) -> Simulation:
-    """:func:`_sim` at dt = 2e-5 s with the discs thrown down and sideways, so that the
-    contacts load, shear and (with friction) slip."""
+    """:func:`_sim` at dt = 2e-5 s with the discs thrown down and towards each other,
+    spinning, so that the contacts load, shear and (with friction) slip."""
     sim = _sim(n, mu, c, walls)
     sim.dt = 2e-5
-    sim.v[:, 0] = np.linspace(-4.0, 6.0, n)
+    sim.v[:, 0] = np.linspace(6.0, -4.0, n)
     sim.v[:, 1] = -3.0
     sim.omega[:] = np.linspace(20.0, -10.0, n)
     return sim
@@ -169,14 +175,17 @@ def test_a_scene_s_own_build_gives_the_bits_of_the_full_build(
     full.build = dict.fromkeys(PARTS, True)
     own.build = {}
     assert _off(own.build_parts()) and not _off(full.build_parts())
-    for sim in (full, own):
-        assert sim.advance(500) == 0
+    touching = 0
+    for _ in range(10):
+        for sim in (full, own):
+            assert sim.advance(50) == 0
+        touching = max(touching, int(np.count_nonzero(own.pairs.res[:, lay.R_B])))
     for name in ("x", "v", "alpha", "omega", "energy"):
         assert getattr(full, name).tobytes() == getattr(own, name).tobytes(), name
     for table in ("pairs", "wall_rows"):
         a, b = getattr(full, table), getattr(own, table)
         assert a.hist.tobytes() == b.hist.tobytes() and a.res.tobytes() == b.res.tobytes()
-    assert np.count_nonzero(own.pairs.res[:, lay.R_B]) > 0  # the discs are in contact
+    assert touching > 0  # the discs met
 
 
 _PROBE = """
