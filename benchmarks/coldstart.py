@@ -49,7 +49,7 @@ def measure(example: str, cache: Path, out: Path) -> tuple[float, float, float |
     proc.returncode = os.waitstatus_to_exitcode(code)
     if proc.returncode != 0:
         raise SystemExit(f"cem run {example} failed ({proc.returncode}):\n{err}")
-    found = re.search(r"compiled \d+ kernels in ([0-9.]+) s", err)
+    found = re.search(r"compiled \d+ kernels? in ([0-9.]+) s", err)
     return wall, usage.ru_maxrss / 1024.0, float(found.group(1)) if found else None
 
 

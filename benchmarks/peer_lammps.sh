@@ -63,8 +63,10 @@ INFO="$("$PY" "$HERE/throughput.py" $QUICK --export-lammps "$N" "$WORK/packing.d
 get() { "$PY" -c "import json,sys; print(json.loads(sys.argv[1])['$1'])" "$INFO"; }
 WIDTH="$(get width)"; KN="$(get kn)"; KT="$(get kt)"; GN="$(get gamma_n)"; SKIN="$(get skin)"
 DT="$(get dt)"
-# steps: about 3e7 particle-steps per run (a few seconds of LAMMPS); REPS rounds (below)
-STEPS="$("$PY" -c "print(max(200, int((1e7 if '$QUICK' else 3e7) / $N) // 100 * 100))")"
+# steps: throughput.py's count for N (short: a frictionless heap keeps flowing at its top, and
+# under the paper's law discs sliding round each other end a long run on the overlap guard),
+# the same for both codes; REPS rounds (below)
+STEPS="$(cd "$HERE" && "$PY" -c "from throughput import steps_for; print(steps_for($N, bool('$QUICK')))" | tail -1)"
 REPS="$([ -n "$QUICK" ] && echo 2 || echo 3)"
 GT="$("$PY" -c "print(0.5 * $GN)")"
 

@@ -31,6 +31,7 @@ class CompileNotice(event.Listener):
         self.show_bar = bar
         self.depth = 0
         self.kernels = 0
+        self.seconds = 0.0  # spent compiling, summed over the top-level compiles
         self.started: float | None = None
         self.bar: tqdm | None = None
 
@@ -38,8 +39,9 @@ class CompileNotice(event.Listener):
         self.depth += 1
         if self.depth > 1:
             return
-        if self.started is None:
-            self.started = time.perf_counter()
+        first = self.started is None
+        self.started = time.perf_counter()
+        if first:
             self.write(
                 "compiling the kernels this scene uses (its first run; later runs load them "
                 f"from {CACHE_DIR})"
@@ -53,7 +55,8 @@ class CompileNotice(event.Listener):
 
     def on_end(self, ev: event.Event) -> None:
         self.depth -= 1
-        if self.depth == 0:
+        if self.depth == 0 and self.started is not None:
+            self.seconds += time.perf_counter() - self.started
             self.kernels += 1
             if self.bar is not None:
                 self.bar.update(1)
@@ -62,8 +65,8 @@ class CompileNotice(event.Listener):
         if self.bar is not None:
             self.bar.close()
         if self.started is not None:
-            seconds = time.perf_counter() - self.started
-            self.write(f"compiled {self.kernels} kernels in {seconds:.1f} s (cached now)")
+            noun = "kernel" if self.kernels == 1 else "kernels"
+            self.write(f"compiled {self.kernels} {noun} in {self.seconds:.1f} s (cached now)")
 
 
 @contextmanager

@@ -1,0 +1,52 @@
+"""The notice a first run prints while it compiles (cem_core.compiling)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+from numba.core import event
+
+from cem_core.compiling import CompileNotice, compile_notice
+
+
+def _event(qualname: str) -> SimpleNamespace:
+    dispatcher = SimpleNamespace(py_func=SimpleNamespace(__qualname__=qualname))
+    return SimpleNamespace(data={"dispatcher": dispatcher})
+
+
+def test_the_notice_counts_top_level_kernels_and_their_time() -> None:
+    lines: list[str] = []
+    notice = CompileNotice(lines.append, bar=False)
+    outer, inner = _event("advance__c0f0"), _event("_row_law__c0f0")
+    notice.on_start(outer)
+    notice.on_start(inner)  # compiled inside the outer kernel: one kernel, not two
+    notice.on_end(inner)
+    notice.on_end(outer)
+    notice.on_start(_event("wall_candidates"))
+    notice.on_end(_event("wall_candidates"))
+    notice.close()
+    assert len(lines) == 2
+    assert lines[0].startswith("compiling the kernels this scene uses")
+    assert lines[1].startswith("compiled 2 kernels in ") and lines[1].endswith("(cached now)")
+
+
+def test_a_warm_run_says_nothing() -> None:
+    lines: list[str] = []
+    with compile_notice(lines.append, bar=False):
+        pass
+    assert lines == []
+
+
+def test_the_notice_hears_numba_compiling() -> None:
+    import numba
+
+    lines: list[str] = []
+    with compile_notice(lines.append, bar=False):
+
+        @numba.njit  # no cache: compiled here, in this test
+        def twice(x: float) -> float:
+            return 2.0 * x
+
+        assert twice(1.5) == 3.0
+    assert lines and lines[-1].startswith("compiled 1 kernel in ")
+    assert not any(isinstance(x, CompileNotice) for x in event._registered.get("numba:compile", []))
