@@ -256,27 +256,14 @@ kick_drift_parallel = parallel_kernel(_kick_drift_tasks)
 def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, parallel):
     """Run up to n_steps leapfrog steps; return (steps done, status bits).
 
-    state  (x [cm] (N,2), v [cm/s] (N,2), alpha [rad] (N,), omega [rad/s] (N,), clock (2,) =
-           (t [s], step), x_ref (N,2) positions at the last rebuild, wall_ref (W,2))
-    fixed  (r [cm], m [g], inertia [g cm^2], species)
-    walls  (a, normal, tangent, length, velocity, active, force [dyn] (W,2), load [dyn] (W,))
-    ee     (pi, pj, hist, spill, res, fc, pp, start, entries, blk_start, blk_bounds,
-           el_bounds): element-element table, parameters [S,S,6], the table's rows per element
-           (``ContactTable.by_element``; read only with ``parallel``, for the threaded
-           gather), its blocks (``ContactTable.blocks``) and the tasks' blocks and elements
-           (:func:`cem_core.dynamics.domains.domain_tasks`; one task without ``parallel``)
-    ew     (ei, wi, hist, spill, res, fc, pw): element-wall table and parameters [S,W,6]
-    consts (g [cm/s^2] (2,), dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad]
-           (the rotation anchor's bound, inf when off), skin [cm])
-    loads  (element (L,), force (L,3) = fx, fy [dyn], torque [dyn cm], t0 [s], ramp [s])
-    cons   (mask (N,), velocity (N,3))
-    ev     (events (E,8), count (1,))
-    acc    (F (N,2), T (N,), tally (N_TALLY,), energy (N_ENERGY,), work (B,
-           contacts.ROW_WORK), e_el (N,4)): scratch and running sums; energy[E_DISS], its
-           terms (E_DASHPOT..E_REGION) and energy[E_WORK] accumulate over the whole run;
-           each task of pair rows has its own scratch row of ``work``, and so does each of
-           the B blocks of wall rows; e_el holds each element's energies of
-           the step (``_kick_drift_flat``).
+    The arguments are the bundles of :mod:`cem_core.dynamics.bundles`, in this order: state
+    (Kinematics), fixed (Bodies), walls (WallState), ee (PairRows: the rows per element are
+    read only with ``parallel``, for the threaded gather; one task without it), ew
+    (WallRows), consts (StepConstants), loads (LoadArrays), cons (Constraints), ev
+    (EventLog), acc (Scratch: energy[E_DISS], its terms E_DASHPOT..E_REGION and
+    energy[E_WORK] accumulate over the whole run; each task of pair rows has its own scratch
+    row of ``work``, and so does each block of wall rows). Each is unpacked in its declared
+    order.
     """
     state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
         (state, fixed, walls, ee, ew, loads, cons, ev, acc)

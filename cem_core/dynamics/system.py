@@ -17,6 +17,18 @@ import numpy as np
 from cem_core import status
 from cem_core.arrays import Loads, Walls
 from cem_core.contact.layout import N_PARAMS, P_C, P_MU
+from cem_core.dynamics.bundles import (
+    Bodies,
+    Constraints,
+    EventLog,
+    Kinematics,
+    LoadArrays,
+    PairRows,
+    Scratch,
+    StepConstants,
+    WallRows,
+    WallState,
+)
 from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.domains import domain_tasks
 from cem_core.dynamics.integrate import N_ENERGY, advance
@@ -231,56 +243,83 @@ class Simulation:
         a part a scene does not use costs a branch, never a wrong result)."""
         return {name: used or self.build.get(name, False) for name, used in self.parts().items()}
 
-    def _arguments(self) -> tuple[Any, ...]:
-        """The step kernel's arguments but the step count and ``parallel``: the state and
-        tables of now (:func:`~cem_core.dynamics.integrate.advance`)."""
+    def step_arguments(self) -> tuple[Any, ...]:
+        """The step kernel's bundles (:mod:`cem_core.dynamics.bundles`) of the state and
+        tables of now, in :func:`~cem_core.dynamics.integrate.advance`'s order."""
         w = self.walls
+        p = self.pairs
+        q = self.wall_rows
+        start, entries = p.by_element if self.parallel else _NO_ROWS
+        blk_bounds, el_bounds = self._tasks()
         return (
-            (self.x, self.v, self.alpha, self.omega, self.clock, self.x_ref, self.wall_ref),
-            (self.radius, self.mass, self.inertia, self.species),
-            (w.a, w.normal, w.tangent, w.length, w.velocity, w.active, w.force, w.load),
-            (
-                self.pairs.a,
-                self.pairs.b,
-                self.pairs.hist,
-                self.pairs.spill,
-                self.pairs.res,
-                self.pairs.fc,
-                self.pp,
-                *(self.pairs.by_element if self.parallel else _NO_ROWS),
-                self.pairs.blocks[0],
-                *self._tasks(),
+            Kinematics(
+                x=self.x,
+                v=self.v,
+                alpha=self.alpha,
+                omega=self.omega,
+                clock=self.clock,
+                x_ref=self.x_ref,
+                wall_ref=self.wall_ref,
             ),
-            (
-                self.wall_rows.a,
-                self.wall_rows.b,
-                self.wall_rows.hist,
-                self.wall_rows.spill,
-                self.wall_rows.res,
-                self.wall_rows.fc,
-                self.pw,
+            Bodies(r=self.radius, m=self.mass, inertia=self.inertia, species=self.species),
+            WallState(
+                a=w.a,
+                normal=w.normal,
+                tangent=w.tangent,
+                length=w.length,
+                velocity=w.velocity,
+                active=w.active,
+                force=w.force,
+                load=w.load,
             ),
-            (
-                self.gravity,
-                self.dt,
-                self.n_sample,
-                self.variant,
-                self.use_c0,
-                self.theta_max,
-                self.anchor_bound,
-                self.skin,
+            PairRows(
+                pi=p.a,
+                pj=p.b,
+                hist=p.hist,
+                spill=p.spill,
+                res=p.res,
+                fc=p.fc,
+                pp=self.pp,
+                start=start,
+                entries=entries,
+                blk_start=p.blocks[0],
+                blk_bounds=blk_bounds,
+                el_bounds=el_bounds,
             ),
-            (self.loads.element, self.loads.force, self.loads.t0, self.loads.ramp),
-            (self.cons_mask, self.cons_vel),
-            (self._ev, self._n_ev),
-            (self.F, self.T, self.tally, self.energy, self.work, self.e_el),
+            WallRows(ei=q.a, wi=q.b, hist=q.hist, spill=q.spill, res=q.res, fc=q.fc, pw=self.pw),
+            StepConstants(
+                g=self.gravity,
+                dt=self.dt,
+                n_sample=self.n_sample,
+                variant=self.variant,
+                use_c0=self.use_c0,
+                theta_max=self.theta_max,
+                anchor=self.anchor_bound,
+                skin=self.skin,
+            ),
+            LoadArrays(
+                element=self.loads.element,
+                force=self.loads.force,
+                t0=self.loads.t0,
+                ramp=self.loads.ramp,
+            ),
+            Constraints(mask=self.cons_mask, velocity=self.cons_vel),
+            EventLog(events=self._ev, count=self._n_ev),
+            Scratch(
+                F=self.F,
+                T=self.T,
+                tally=self.tally,
+                energy=self.energy,
+                work=self.work,
+                e_el=self.e_el,
+            ),
         )
 
     def compile(self) -> tuple[tuple[str, bool], ...]:
         """Compile (or load from the cache) the step build of :meth:`build_parts`, without
         stepping; returns those parts as (name, used) pairs."""
         parts = self.build_parts()
-        specialize(advance, parts)(*self._arguments(), 0, self.parallel)
+        specialize(advance, parts)(*self.step_arguments(), 0, self.parallel)
         return tuple(sorted(parts.items()))
 
     def advance(self, n_steps: int) -> int:
@@ -291,7 +330,7 @@ class Simulation:
         left = int(n_steps)
         step = specialize(advance, self.build_parts())
         while left > 0:
-            done, st = step(*self._arguments(), left, self.parallel)
+            done, st = step(*self.step_arguments(), left, self.parallel)
             left -= done
             if st & status.FAILURES:
                 return st & status.FAILURES
