@@ -166,20 +166,7 @@ def _setup(
     """Everything before the first step: the case checked, the scene and Simulation built,
     dt chosen, the file opened. Returns (loop, warnings, dt, critical_dt)."""
     case = load_case(case)
-    scene = build_scene(case)
-    check_overlaps(scene)
-    order = spatial_order(scene.x, scene.radius)
-    scene = scene.reordered(order)
-    box = (
-        None
-        if case.preparation is None
-        else preparation.box_of(case, scene.walls, scene.x, scene.radius)
-    )
-    dt, crit = choose_dt(case, scene)
-    threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
-    numba.set_num_threads(threads)
-    sim = build_simulation(case, scene, dt, parallel=threads > 1)
-    sim.also_build(stages_parts(_all_stages(case, sim, box), case, scene, sim))
+    scene, order, box, dt, crit, sim = _built(case)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     rank = inverse(order)  # the case's element u is the simulation's rank[u]
@@ -262,22 +249,34 @@ def _all_stages(case: Case, sim: Simulation, box: preparation.Box | None) -> lis
     return [*prep, *case_stages(case)]
 
 
-def compile_case(case: Any) -> dict[str, bool]:
-    """Compile (or load from the cache) the step build that a run of ``case`` uses, for
-    every stage of it and of its preparation, without running it: what ``cem warmup`` does,
-    so that a later run starts at once. Returns the build's parts (cem_core.jit.PARTS)."""
-    case = load_case(case)
+def _built(
+    case: Case,
+) -> tuple[Scene, np.ndarray, preparation.Box | None, float, float, Simulation]:
+    """The checked scene of ``case`` in the run's element order, that order (run element k
+    is the case's order[k]), the preparation's box, dt, critical_dt and the Simulation, set
+    to compile one build for every stage (:func:`~cem_core.stages.stages_parts`)."""
     scene = build_scene(case)
+    check_overlaps(scene)
+    order = spatial_order(scene.x, scene.radius)
+    scene = scene.reordered(order)
     box = (
         None
         if case.preparation is None
         else preparation.box_of(case, scene.walls, scene.x, scene.radius)
     )
-    dt, _ = choose_dt(case, scene)
+    dt, crit = choose_dt(case, scene)
     threads = min(case.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     sim = build_simulation(case, scene, dt, parallel=threads > 1)
     sim.also_build(stages_parts(_all_stages(case, sim, box), case, scene, sim))
+    return scene, order, box, dt, crit, sim
+
+
+def compile_case(case: Any) -> dict[str, bool]:
+    """Compile (or load from the cache) the step build that a run of ``case`` uses, for
+    every stage of it and of its preparation, without running it: what ``cem warmup`` does,
+    so that a later run starts at once. Returns the build's parts (cem_core.jit.PARTS)."""
+    sim = _built(load_case(case))[-1]
     return dict(sim.compile())
 
 
