@@ -29,6 +29,8 @@ def _kernel_cache_dir() -> str:
     Numba checks only the timestamp of a function's own file, so a caller's cached machine
     code keeps an old copy of an inlined callee after the callee's file changes. Keying the
     directory on every kernel source makes a changed kernel set start a fresh cache.
+    (Without the check below, every subprocess of a test or of ``cem`` nested a second
+    cache inside the first and compiled everything again.)
     """
     root = Path(__file__).parent
     digest = hashlib.sha256()
@@ -42,7 +44,9 @@ def _kernel_cache_dir() -> str:
     for path in sorted(sources):
         digest.update(path.read_bytes())
     base = os.environ.get("NUMBA_CACHE_DIR") or str(Path.home() / ".cache" / "cem" / "numba")
-    return str(Path(base) / f"cem-{digest.hexdigest()[:16]}")
+    name = f"cem-{digest.hexdigest()[:16]}"
+    # a process started by one that imported this module inherits the directory itself
+    return base if Path(base).name == name else str(Path(base) / name)
 
 
 CACHE_DIR = _kernel_cache_dir()

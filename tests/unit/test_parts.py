@@ -244,3 +244,19 @@ def test_a_disc_on_a_wall_compiles_no_other_part(tmp_path: Path) -> None:
     }
     assert not names & absent, names & absent
     assert not [name for name, parallel in compiled if parallel]
+
+
+def test_a_subprocess_shares_its_parent_s_kernel_cache(tmp_path: Path) -> None:
+    """A process started with the NUMBA_CACHE_DIR that cem_core.jit set (the kernel cache
+    itself) uses that directory, not a second cache nested inside it."""
+    show = "import cem_core.jit as j; print(j.CACHE_DIR)"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    first = subprocess.run(
+        [sys.executable, "-c", show], env=env, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    assert Path(first).parent == tmp_path and Path(first).name.startswith("cem-")
+    env["NUMBA_CACHE_DIR"] = first
+    child = subprocess.run(
+        [sys.executable, "-c", show], env=env, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    assert child == first
