@@ -38,7 +38,7 @@ def serve(
     CEM_LIMIT_MEMORY_BYTES, ...: see cem_service.settings); options override it."""
     import uvicorn
 
-    from cem_service.api.app import BindRefused, check_bind, create_app
+    from cem_service.api.app import BindRefused, auth_mode, check_bind, create_app
     from cem_service.db import Database
     from cem_service.settings import Settings
     from cem_service.tokens import TokenStore
@@ -49,7 +49,9 @@ def serve(
                                  executor=executor, scheduler=scheduler)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     try:
-        check_bind(settings, TokenStore(Database(settings.db_path)))
+        tokens = TokenStore(Database(settings.db_path))
+        check_bind(settings, tokens)
+        auth_mode(settings, tokens)
     except BindRefused as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from exc

@@ -39,6 +39,10 @@ class Settings:
     port: int = 8000
     workers: int = 1  # concurrent jobs on this server (local executor)
     executor: Literal["local", "dask"] = "local"
+    # how callers are authenticated, fixed for the server's life: "tokens" (a bearer token on
+    # every request) or "none" (every caller is the anonymous owner; loopback only); unset:
+    # "tokens" when a token exists at start-up, else "none"
+    auth: Literal["tokens", "none"] | None = None
     scheduler: str | None = None  # Dask scheduler address; None starts a LocalCluster
     numba_threads: int = 0  # NUMBA_NUM_THREADS of each worker; 0: cores // workers
     numba_cache_root: Path | None = None  # default: <data_dir>/numba-cache

@@ -46,12 +46,26 @@ def check_bind(settings: Settings, tokens: TokenStore) -> None:
             "or bind to 127.0.0.1.")
 
 
+def auth_mode(settings: Settings, tokens: TokenStore) -> str:
+    """The authentication mode, decided once at start-up (:attr:`Settings.auth`): revoking
+    the last token later leaves callers unauthorized, never anonymous."""
+    mode = settings.auth or ("tokens" if tokens.any() else "none")
+    if mode not in ("tokens", "none"):
+        raise BindRefused(f"CEM_AUTH must be 'tokens' or 'none', not {mode!r}")
+    if mode == "none" and not is_loopback(settings.host):
+        raise BindRefused(
+            f"refusing to listen on {settings.host} without authentication (CEM_AUTH=none): "
+            "bind to 127.0.0.1 or use tokens")
+    return mode
+
+
 def build_state(settings: Settings) -> ServiceState:
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     db = Database(settings.db_path)
     store = JobStore(db)
     tokens = TokenStore(db)
     check_bind(settings, tokens)
+    auth = auth_mode(settings, tokens)
     if settings.executor == "dask":
         from cem_service.dask_executor import DaskExecutor
 
@@ -61,7 +75,8 @@ def build_state(settings: Settings) -> ServiceState:
 
         executor = LocalExecutor(settings)
     return ServiceState(settings=settings, store=store, tokens=tokens,
-                        supervisor=Supervisor(settings, store, executor))
+                        supervisor=Supervisor(settings, store, executor),
+                        auth_required=auth == "tokens")
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

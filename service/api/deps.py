@@ -22,6 +22,7 @@ class ServiceState:
     store: JobStore
     tokens: TokenStore
     supervisor: Supervisor
+    auth_required: bool  # fixed at start-up (cem_service.api.app.auth_mode)
 
 
 def get_state(request: Request) -> ServiceState:
@@ -33,8 +34,9 @@ State = Annotated[ServiceState, Depends(get_state)]
 
 
 def current_owner(request: Request, state: State) -> str:
-    """The owner of the bearer token; ``anonymous`` when the server has no tokens at all."""
-    if not state.tokens.any():
+    """The owner of the bearer token; ``anonymous`` on a server started without
+    authentication (the mode never changes while it runs: a revoked last token gives 401)."""
+    if not state.auth_required:
         return ANONYMOUS
     header = request.headers.get("authorization", "")
     scheme, _, token = header.partition(" ")

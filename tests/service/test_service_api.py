@@ -4,8 +4,10 @@ every job stays ``accepted`` and each answer is deterministic."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -235,6 +237,32 @@ def test_streamed_body_too_large(api: dict[str, Any]) -> None:
     problem(r, 413)
 
 
+def test_revoking_the_last_token_does_not_turn_authentication_off(
+    tmp_path: Path, case: dict[str, Any]
+) -> None:
+    """The mode is fixed when the server starts: with its only token revoked, the server
+    answers 401 to that token and to no token, and never runs a job as the anonymous owner."""
+    token = make_token(tmp_path, "dave")
+    server = Server(tmp_path, env={"CEM_WORKERS": "0"}).start()
+    try:
+        with server.client(token) as dave, server.client() as anon:
+            assert submit(dave, case).status_code == 201
+            subprocess.run(
+                [sys.executable, "-m", "cem_service", "token", "revoke", "--owner", "dave",
+                 "--data-dir", str(tmp_path)],
+                check=True, capture_output=True, text=True, timeout=60,
+            )  # fmt: skip
+            for _ in range(100):  # the token list is re-read every 2 s
+                if dave.get("/jobs").status_code == 401:
+                    break
+                time.sleep(0.1)
+            problem(dave.get("/jobs"), 401)
+            problem(submit(anon, case), 401)
+            problem(anon.get("/jobs"), 401)
+    finally:
+        server.stop()
+
+
 def test_refuses_non_loopback_bind_without_tokens(tmp_path: Path) -> None:
     out = subprocess.run(
         [
@@ -254,3 +282,19 @@ def test_refuses_non_loopback_bind_without_tokens(tmp_path: Path) -> None:
         timeout=60,
     )
     assert out.returncode == 2 and "no bearer token" in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("auth", "message"),
+    [("none", "without authentication"), ("sometimes", "CEM_AUTH must be")],
+)
+def test_the_auth_mode_is_checked_at_start_up(tmp_path: Path, auth: str, message: str) -> None:
+    """CEM_AUTH=none may not listen beyond loopback even when tokens exist; an unknown mode
+    is refused with its name."""
+    make_token(tmp_path, "erin")
+    out = subprocess.run(
+        [sys.executable, "-m", "cem_service", "serve", "--host", "0.0.0.0", "--port", "1",
+         "--data-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=60, env={**os.environ, "CEM_AUTH": auth},
+    )  # fmt: skip
+    assert out.returncode == 2 and message in out.stderr, out.stderr
