@@ -72,6 +72,7 @@ __all__ = [
     "prange",
     "prefetch_write",
     "specialize",
+    "threaded",
     "threading_layer",
     "unsigned",
 ]
@@ -215,6 +216,12 @@ def specialize(dispatcher: Any, parts: dict[str, bool]) -> Any:
             extra.pop("parallel", None)
         _TWINS[key] = _compile(twin, **extra)
     return _TWINS[key]
+
+
+def threaded(kernel: Any, threads: bool) -> Any:
+    """The parallel kernel ``kernel``, or without ``threads`` its serial build, which
+    compiles in a fraction of the time (no parallel lowering)."""
+    return kernel if threads else specialize(kernel, {"WITH_THREADS": False})
 
 
 def threading_layer() -> str:

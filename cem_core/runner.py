@@ -277,7 +277,7 @@ def compile_case(case: Any) -> dict[str, bool]:
     every stage of it and of its preparation, without running it: what ``cem warmup`` does,
     so that a later run starts at once. Returns the build's parts (cem_core.jit.PARTS)."""
     sim = _built(load_case(case))[-1]
-    return dict(sim.compile())
+    return sim.compile()
 
 
 def run(

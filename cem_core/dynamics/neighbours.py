@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange, specialize, unsigned
+from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange, threaded, unsigned
 
 __all__ = ["build_pairs", "max_displacement_sq", "pair_keys", "touching_pairs"]
 
@@ -217,7 +217,7 @@ def touching_pairs(x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray
     fewer than two elements."""
     if len(r) < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    pi, pj = specialize(build_pairs, {"WITH_THREADS": False})(x, r, 0.0)
+    pi, pj = threaded(build_pairs, False)(x, r, 0.0)
     return pi, pj
 
 

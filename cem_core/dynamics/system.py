@@ -315,12 +315,12 @@ class Simulation:
             ),
         )
 
-    def compile(self) -> tuple[tuple[str, bool], ...]:
+    def compile(self) -> dict[str, bool]:
         """Compile (or load from the cache) the step build of :meth:`build_parts`, without
-        stepping; returns those parts as (name, used) pairs."""
+        stepping; returns those parts."""
         parts = self.build_parts()
         specialize(advance, parts)(*self.step_arguments(), 0, self.parallel)
-        return tuple(sorted(parts.items()))
+        return parts
 
     def advance(self, n_steps: int) -> int:
         """Run n_steps; return the failure status bits (0 = all steps done and sound).

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 
@@ -37,7 +36,7 @@ from cem_core.contact.layout import (
 )
 from cem_core.dynamics.domains import DOMAIN, domain_blocks, domain_starts, n_domains
 from cem_core.dynamics.neighbours import build_pairs, pair_keys
-from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange, specialize
+from cem_core.jit import inline_kernel, kernel, parallel_kernel, prange, threaded
 
 _LINE = 64  # bytes in a cache line
 
@@ -153,7 +152,7 @@ class ContactTable:
         key, new rows zero (their spill rows are not in use: :func:`carry`). Its rows go into
         ``spare`` when it has room for them (:meth:`RowStore.with_room`): a store that no
         table in use holds. Without ``threads`` the kernels run (and compile) serially."""
-        a, b, rows, dom_start, dom_split = host_kernel(merged_rows, threads)(
+        a, b, rows, dom_start, dom_split = threaded(merged_rows, threads)(
             self.a, self.b, self.hist, self.dom_start, self.dom_split, new_keys, max(self.n_b, 1)
         )
         k = len(rows)
@@ -170,7 +169,7 @@ class ContactTable:
             dom_split=dom_split,
             store=store,
         )
-        host_kernel(carry, threads)(
+        threaded(carry, threads)(
             rows,
             (self.hist, self.spill, self.res),
             (table.hist, table.spill, table.res, table.fc),
@@ -388,18 +387,12 @@ def wall_candidates(x, r, w_a, w_n, w_t, w_len, w_on, gap):
     return out[:k]
 
 
-def host_kernel(parallel: Any, threads: bool) -> Any:
-    """The parallel kernel ``parallel``, or without ``threads`` its serial build, which
-    compiles in a fraction of the time (no parallel lowering)."""
-    return parallel if threads else specialize(parallel, {"WITH_THREADS": False})
-
-
 def pair_candidates(x: np.ndarray, r: np.ndarray, skin: float, threads: bool = True) -> np.ndarray:
     """Keys i*N + j of pairs with d < r_i + r_j + skin [cm] (none, and nothing compiled, for
     fewer than two elements)."""
     if len(r) < 2:
         return np.zeros(0, np.int64)
-    pi, pj = host_kernel(build_pairs, threads)(x, r, skin)
+    pi, pj = threaded(build_pairs, threads)(x, r, skin)
     return pair_keys(pi, pj, len(r))
 
 
