@@ -8,6 +8,9 @@
         cem.download(job.job_id, path="run.h5")    # resumes, verifies sha256
         curve = cem.ph_curve(job.job_id)           # numpy arrays height [cm], load [dyn]
 
+The token goes only to the origin (scheme, host, port) of the base URL: hrefs, ``next``
+links and redirects that lead elsewhere are followed without it.
+
 :class:`AsyncCemClient` has the same methods as coroutines. The errors are drawn as a tree in
 :mod:`cem_client.errors`. This package never imports the service, and needs ``cem_core``
 only to accept a ``Case`` object (any object with ``model_dump``).

@@ -212,7 +212,11 @@ class AsyncCemClient(_base.BaseClient):
     ) -> None:
         super().__init__(base_url, token, timeout, max_retries)
         self._http = httpx.AsyncClient(
-            headers=self._headers(), timeout=self.timeout, transport=transport
+            headers=self._headers(),
+            timeout=self.timeout,
+            transport=transport,
+            follow_redirects=True,
+            event_hooks={"request": [self.credentials.apply_async]},
         )
         self.jobs = AsyncJobs(self)
         self.results = AsyncResults(self)
@@ -241,6 +245,8 @@ class AsyncCemClient(_base.BaseClient):
             try:
                 request = self._http.build_request(method, url, **kw)
                 r = await self._http.send(request, stream=stream)
+            except httpx.TooManyRedirects as exc:
+                raise _base.connection_error(exc) from exc
             except _base.RETRY_EXCEPTIONS as exc:
                 if not policy.should_retry(attempt, None):
                     raise _base.connection_error(exc) from exc

@@ -30,6 +30,7 @@ PROCESS_ID = "cem-simulation"
 DEFAULT_TIMEOUT = httpx.Timeout(30.0, connect=5.0)
 RETRY_STATUSES = frozenset({408, 409, 429, 500, 502, 503, 504})
 RETRY_EXCEPTIONS = (httpx.TimeoutException, httpx.NetworkError, httpx.RemoteProtocolError)
+DEFAULT_PORTS = {"http": 80, "https": 443}
 SUFFIX_BY_TYPE = {
     "application/x-hdf5": ".h5",
     "application/x-hdf": ".h5",
@@ -169,6 +170,33 @@ def new_idempotency_key() -> str:
 def resolve(base: httpx.URL | str, href: str) -> str:
     """An href from the server, resolved against the URL it came from (RFC 3986)."""
     return urljoin(str(base), href)
+
+
+def origin(url: httpx.URL) -> tuple[str, str, int | None]:
+    """The origin of ``url`` (RFC 6454): scheme, host, port (the scheme's default if none)."""
+    return url.scheme, url.host, url.port or DEFAULT_PORTS.get(url.scheme)
+
+
+class OriginCredentials:
+    """The bearer token goes only to the origin the client was configured with.
+
+    Applied to every request the client sends, each hop of a redirect included (an httpx
+    request hook), so that no href, ``next`` link or ``Location`` a server names can carry
+    the token elsewhere: a request to another origin (another host, port or scheme; an
+    http → https upgrade too, stricter than httpx and requests) goes without it."""
+
+    def __init__(self, base_url: str, token: str | None) -> None:
+        self.origin = origin(httpx.URL(base_url))
+        self._authorization = f"Bearer {token}" if token else None
+
+    def apply(self, request: httpx.Request) -> None:
+        if self._authorization and origin(request.url) == self.origin:
+            request.headers["Authorization"] = self._authorization
+        else:
+            request.headers.pop("Authorization", None)
+
+    async def apply_async(self, request: httpx.Request) -> None:
+        self.apply(request)
 
 
 def default_output_path(job_id: str, output: str, ref: OutputRef, path: Path | None) -> Path:
@@ -432,14 +460,13 @@ class BaseClient:
         self.token = token if token is not None else os.environ.get("CEM_TOKEN") or None
         self.timeout = DEFAULT_TIMEOUT if timeout is None else httpx.Timeout(timeout)
         self.retry = RetryPolicy(max_retries=max_retries)
+        self.credentials = OriginCredentials(self.base_url, self.token)
 
-    def _headers(self) -> dict[str, str]:
+    @staticmethod
+    def _headers() -> dict[str, str]:
         from cem_client import __version__
 
-        headers = {"Accept": "application/json", "User-Agent": f"cem-client/{__version__}"}
-        if self.token:
-            headers["Authorization"] = f"Bearer {self.token}"
-        return headers
+        return {"Accept": "application/json", "User-Agent": f"cem-client/{__version__}"}
 
     def _url(self, path: str) -> str:
         return resolve(self.base_url, path.lstrip("/"))

@@ -219,7 +219,11 @@ class CemClient(_base.BaseClient):
     ) -> None:
         super().__init__(base_url, token, timeout, max_retries)
         self._http = httpx.Client(
-            headers=self._headers(), timeout=self.timeout, transport=transport
+            headers=self._headers(),
+            timeout=self.timeout,
+            transport=transport,
+            follow_redirects=True,
+            event_hooks={"request": [self.credentials.apply]},
         )
         self.jobs = Jobs(self)
         self.results = Results(self)
@@ -248,6 +252,8 @@ class CemClient(_base.BaseClient):
             try:
                 request = self._http.build_request(method, url, **kw)
                 r = self._http.send(request, stream=stream)
+            except httpx.TooManyRedirects as exc:
+                raise _base.connection_error(exc) from exc
             except _base.RETRY_EXCEPTIONS as exc:
                 if not policy.should_retry(attempt, None):
                     raise _base.connection_error(exc) from exc

@@ -5,7 +5,7 @@ into the exception keyed on its status code (and, for 404, on the problem ``type
 problem is kept whole on ``err.problem``.
 
     CemClientError
-    ├── APIConnectionError          no HTTP answer, even after the retries
+    ├── APIConnectionError          no HTTP answer after the retries, or a redirect loop
     │   └── APITimeoutError         ... because the connection or a read timed out
     ├── APIStatusError              the server answered with an error status (``.status``)
     │   ├── BadRequest              400

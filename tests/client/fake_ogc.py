@@ -103,6 +103,7 @@ class FakeOGC:
     cut_first_download: bool = False
     page_size: int = 2
     failure: str | None = None  # the ``failure`` member of failed jobs
+    link_base: str = ""  # prefix of the manifest's hrefs and the ``next`` links
     jobs: dict[str, FakeJob] = field(default_factory=dict)
     keys: dict[str, str] = field(default_factory=dict)
     requests: list[httpx.Request] = field(default_factory=list)
@@ -187,7 +188,7 @@ class FakeOGC:
             query = f"offset={offset + limit}&limit={limit}" + "".join(
                 f"&status={s}" for s in wanted
             )
-            links.append({"href": f"/jobs?{query}", "rel": "next"})
+            links.append({"href": f"{self.link_base}/jobs?{query}", "rel": "next"})
         return httpx.Response(200, json={"jobs": [j.info() for j in page], "links": links})
 
     def _events(self, _: httpx.Request, parts: list[str]) -> httpx.Response:
@@ -235,7 +236,7 @@ class FakeOGC:
             return job
         doc = {
             name: {
-                "href": f"/jobs/{job.id}/results/{name}",
+                "href": f"{self.link_base}/jobs/{job.id}/results/{name}",
                 "type": media,
                 "size": len(data),
                 "sha256": hashlib.sha256(data).hexdigest(),
