@@ -29,7 +29,7 @@ def serve(
     workers: Annotated[int | None, typer.Option(help="Concurrent jobs [default: 1].")] = None,
     executor: Annotated[str | None, typer.Option(help="local | dask [default: local]")] = None,
     scheduler: Annotated[str | None, typer.Option(
-        help="Dask scheduler address (default: start a LocalCluster).")] = None,
+        help="Dask scheduler address or scheduler file (default: a LocalCluster).")] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
     """Start the job service (OGC API - Processes) on a durable SQLite job table.

@@ -123,6 +123,8 @@ def ready(state: State) -> dict[str, Any]:
         raise Problem(503, "not-ready", "Not ready",
                       f"supervisor alive={sup.alive()}, last tick {age:.1f} s ago",
                       headers={"Retry-After": "1"})
+    # a Dask executor counts its cluster's workers; the local one runs settings.workers
+    workers = getattr(sup.executor, "workers", state.settings.workers)
     return {"status": "ready", "executor": state.settings.executor,
-            "workers": state.settings.workers, "running": len(sup.running),
+            "workers": workers, "running": len(sup.running),
             "supervisor_error": sup.last_error}
