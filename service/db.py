@@ -57,6 +57,11 @@ CREATE TABLE IF NOT EXISTS attempts (
     detail TEXT NOT NULL DEFAULT '',
     PRIMARY KEY (job_id, attempt)
 );
+-- when each owner last had a job claimed: the fair-share order of the queue
+CREATE TABLE IF NOT EXISTS owner_turns (
+    owner TEXT PRIMARY KEY,
+    last_claim REAL NOT NULL
+);
 CREATE TABLE IF NOT EXISTS tokens (
     hash TEXT PRIMARY KEY,
     owner TEXT NOT NULL,
@@ -100,15 +105,28 @@ class Database:
 
     @contextmanager
     def write(self) -> Iterator[sqlite3.Connection]:
-        """A ``BEGIN IMMEDIATE`` transaction: committed on success, rolled back on error."""
+        """A ``BEGIN IMMEDIATE`` transaction: committed on success, rolled back on error.
+
+        A failed COMMIT (a full disk, a deferred constraint) may leave the transaction open;
+        it is rolled back too, else every later ``BEGIN`` on this connection would fail."""
         conn = self.connection()
         conn.execute("BEGIN IMMEDIATE")
         try:
             yield conn
+            conn.execute("COMMIT")
         except BaseException:
-            conn.execute("ROLLBACK")
+            self._abandon(conn)
             raise
-        conn.execute("COMMIT")
+
+    def _abandon(self, conn: sqlite3.Connection) -> None:
+        """Roll back an open transaction; drop the connection if even that fails."""
+        if not conn.in_transaction:
+            return
+        try:
+            conn.execute("ROLLBACK")
+        except sqlite3.Error:
+            conn.close()
+            self._local.conn = None
 
     def read(self) -> sqlite3.Connection:
         """A connection for single-statement reads (each is its own snapshot)."""

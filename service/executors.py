@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from cem_service.settings import Settings
+from cem_service.worker import EXIT_DISK_FULL
 
 __all__ = ["Executor", "Handle", "LocalExecutor", "read_outcome", "worker_env"]
 
@@ -54,7 +55,8 @@ def _core_version() -> str:
 
 
 def read_outcome(work_dir: Path, returncode: int | None) -> dict[str, Any]:
-    """The worker's ``outcome.json``, or a ``crashed`` outcome naming the exit code/signal."""
+    """The worker's ``outcome.json``; else ``disk_full`` if the worker's exit code says so,
+    or a ``crashed`` outcome naming the exit code or signal."""
     try:
         return dict(json.loads((work_dir / "outcome.json").read_text()))
     except (OSError, ValueError):
@@ -68,6 +70,10 @@ def read_outcome(work_dir: Path, returncode: int | None) -> dict[str, Any]:
             name = f"signal {-returncode}"
         return {"status": "crashed", "failure": "signal", "signal": name,
                 "message": f"worker killed by {name}"}
+    if returncode == EXIT_DISK_FULL:
+        return {"status": "failed", "failure": "disk_full",
+                "message": "disk_full: the disk of the data directory is full; the job's "
+                "files were deleted"}
     return {"status": "crashed", "failure": "exit",
             "message": f"worker exited with code {returncode} and no outcome"}
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,10 +16,12 @@ __all__ = [
     "JobRecord",
     "TooManyActiveJobs",
     "record",
+    "strip_paths",
 ]
 
 ACTIVE = ("accepted", "running")
 TERMINAL = ("successful", "failed", "dismissed")
+_ABSOLUTE_PATH = re.compile(r"(?<![\w./~:-])/[^\s'\"`,;:()\[\]{}<>]+")
 
 
 class IdempotencyConflict(Exception):
@@ -73,3 +77,19 @@ def record(row: Any) -> JobRecord:
         result_dir=row["result_dir"], case=json.loads(row["case_json"]),
         cost=json.loads(row["cost_json"]),
     )
+
+
+def strip_paths(text: str) -> str:
+    """``text`` with each path of this host reduced to its last name ("/srv/cem/work/x.1/
+    progress" → "progress"): failure messages are shown to callers, the server's layout is
+    not. A path counts when its first name is a directory of ``/``, so the HDF5 names of a
+    result file ("/particles/all") and units ("m/s") stay as they are."""
+
+    def short(match: re.Match[str]) -> str:
+        path = match.group(0)
+        top = path[1:].split("/", 1)[0]
+        if not top or not os.path.isdir("/" + top):
+            return path
+        return path.rstrip("/").rsplit("/", 1)[-1] or path
+
+    return _ABSOLUTE_PATH.sub(short, text)

@@ -2,8 +2,10 @@
 
 A server that was SIGKILLed leaves ``running`` jobs whose lease names a process that no
 longer exists; its workers died with it (``PR_SET_PDEATHSIG``). :func:`orphans` finds those
-jobs at once on this host (and any job on any host whose lease expired), and :func:`sweep`
-removes, at start-up, every temporary or result directory that no live attempt owns.
+jobs at once on this host (and any job on any host whose lease expired); the supervisor
+requeues them without counting a crash, since the server died, not the job's worker.
+:func:`sweep` removes, at start-up, every temporary or result directory that no live
+attempt owns.
 """
 
 from __future__ import annotations
@@ -20,9 +22,11 @@ from cem_service.store import JobStore
 __all__ = ["orphans", "sweep"]
 
 
-def orphans(store: JobStore, me: str) -> list[tuple[str, int, str]]:
+def orphans(store: JobStore, me: str) -> list[tuple[str, int, str, str]]:
     """Running jobs whose lease expired, or whose lease owner is a dead process of this host
-    (a SIGKILLed server), as ``(job_id, attempt, lease_owner)``; ``me`` is our own lease."""
+    (a SIGKILLed server), as ``(job_id, attempt, lease_owner, why)``; ``me`` is our own
+    lease. Either way the server under the job is gone, not (as far as anyone can tell) the
+    job's fault: a worker that dies while its server lives is settled by that server."""
     rows = store.db.read().execute(
         "SELECT id, attempt, lease_owner, lease_expires FROM jobs WHERE status = 'running'"
     ).fetchall()
@@ -35,8 +39,10 @@ def orphans(store: JobStore, me: str) -> list[tuple[str, int, str]]:
         pid = rest.partition(":")[0]
         dead = (h == host and owner != me and pid.isdigit()
                 and not _pid_alive(int(pid)))
-        if expired or dead:
-            out.append((r["id"], r["attempt"], owner))
+        if dead:
+            out.append((r["id"], r["attempt"], owner, f"server {owner} died"))
+        elif expired:
+            out.append((r["id"], r["attempt"], owner, f"lease of server {owner} expired"))
     return out
 
 

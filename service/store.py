@@ -29,6 +29,7 @@ from cem_service.records import (
     IdempotencyConflict,
     JobRecord,
     TooManyActiveJobs,
+    strip_paths,
 )
 from cem_service.records import record as _record
 
@@ -41,6 +42,25 @@ __all__ = [
     "JobStore",
     "TooManyActiveJobs",
 ]
+
+# Each owner's oldest ready job; owners with fewer running jobs first, then the owner served
+# least recently (owner_turns), then the oldest job. A claim takes the first row.
+_NEXT_JOB = """
+WITH ready AS (
+    SELECT id, owner, attempt, case_json, created,
+           ROW_NUMBER() OVER (PARTITION BY owner ORDER BY created, id) AS nth
+    FROM jobs WHERE status = 'accepted' AND (not_before IS NULL OR not_before <= ?)
+), busy AS (
+    SELECT owner, COUNT(*) AS n FROM jobs WHERE status = 'running' GROUP BY owner
+)
+SELECT r.id, r.owner, r.attempt, r.case_json FROM ready r
+LEFT JOIN busy b ON b.owner = r.owner
+LEFT JOIN owner_turns t ON t.owner = r.owner
+WHERE r.nth = 1
+ORDER BY COALESCE(b.n, 0), COALESCE(t.last_claim, 0), r.created, r.id
+LIMIT 1
+"""
+
 
 class JobStore:
     """Keyword-only operations on the job table."""
@@ -153,14 +173,14 @@ class JobStore:
 
     # ---- supervisor side ----------------------------------------------------------------
     def claim(self, *, worker: str, lease_s: float) -> Claim | None:
-        """Take the oldest accepted job under a new lease and a new attempt number."""
+        """Take the next accepted job under a new lease and a new attempt number.
+
+        Fair share between owners: the oldest ready job of the owner with the fewest running
+        jobs, ties going to the owner served least recently, so one owner's backlog cannot
+        hold back another owner's job."""
         now = time.time()
         with self.db.write() as conn:
-            row = conn.execute(
-                "SELECT id, attempt, case_json FROM jobs WHERE status = 'accepted'"
-                " AND (not_before IS NULL OR not_before <= ?) ORDER BY created, id LIMIT 1",
-                (now,),
-            ).fetchone()
+            row = conn.execute(_NEXT_JOB, (now,)).fetchone()
             if row is None:
                 return None
             attempt = row["attempt"] + 1
@@ -174,6 +194,11 @@ class JobStore:
             conn.execute(
                 "INSERT INTO attempts (job_id, attempt, worker, started) VALUES (?, ?, ?, ?)",
                 (row["id"], attempt, worker, now),
+            )
+            conn.execute(
+                "INSERT INTO owner_turns (owner, last_claim) VALUES (?, ?)"
+                " ON CONFLICT (owner) DO UPDATE SET last_claim = excluded.last_claim",
+                (row["owner"], now),
             )
         return Claim(job_id=row["id"], attempt=attempt, case=json.loads(row["case_json"]))
 
@@ -201,6 +226,7 @@ class JobStore:
         """Fenced move to ``successful`` or ``failed``. False if this attempt no longer owns it."""
         assert status in ("successful", "failed")
         now = time.time()
+        message = strip_paths(message)
         with self.db.write() as conn:
             cur = conn.execute(
                 "UPDATE jobs SET status = ?, message = ?, failure = ?, manifest_json = ?,"
@@ -216,15 +242,19 @@ class JobStore:
 
     def lost(
         self, *, job_id: str, attempt: int, worker: str | None, detail: str, max_attempts: int,
-        count_crash: bool = True, backoff_s: float = 0.0,
+        count_crash: bool = True, backoff_s: float = 0.0, outcome: str | None = None,
     ) -> str | None:
         """Give a running job back: requeue it, or fail it with ``worker_lost``.
 
-        ``count_crash=False`` is a graceful release (shutdown) that does not use up an attempt.
+        ``count_crash=False`` gives the attempt back without using one up: a graceful release
+        (shutdown) or a server that died under the job (the worker was not at fault).
         ``worker=None`` matches any lease owner (the reaper). A requeued job is not claimed
-        again for ``backoff_s * 2**(crashes - 1)`` seconds. Returns the new status or None.
+        again for ``backoff_s * 2**(crashes - 1)`` seconds. ``outcome`` names the attempt's
+        end (default ``crashed`` or ``released``). Returns the new status or None.
         """
         now = time.time()
+        detail = strip_paths(detail)
+        outcome = outcome or ("crashed" if count_crash else "released")
         with self.db.write() as conn:
             row = conn.execute(
                 "SELECT crashes, lease_owner FROM jobs WHERE id = ? AND attempt = ?"
@@ -249,8 +279,7 @@ class JobStore:
                 (status, crashes, failure, message, now, now + min(delay, 60.0), status, now,
                  job_id),
             )
-            self._end_attempt(conn, job_id, attempt, "crashed" if count_crash else "released",
-                              detail, now)
+            self._end_attempt(conn, job_id, attempt, outcome, detail, now)
         return status
 
     def expired(self, *, now: float | None = None) -> list[tuple[str, int]]:
@@ -277,5 +306,5 @@ class JobStore:
         conn.execute(
             "UPDATE attempts SET ended = ?, outcome = ?, detail = ? WHERE job_id = ?"
             " AND attempt = ? AND ended IS NULL",
-            (now, outcome, detail[:2000], job_id, attempt),
+            (now, outcome, strip_paths(detail)[:2000], job_id, attempt),
         )

@@ -2,16 +2,19 @@
 
 Each tick, in this order:
 
-1. *reap*: running jobs whose lease expired (or whose lease owner on this host is a dead
-   process, e.g. a server that was SIGKILLed) are requeued, or failed with ``worker_lost``
-   after ``max_attempts`` crashed attempts;
-2. *watch*: for every attempt we run, renew its lease with the latest progress; if the table
-   says the job is no longer ours (dismissed, or handed to another attempt) or the wall-clock
-   limit passed, stop the worker: ``cancel`` file, then SIGTERM, then SIGKILL, each after
-   ``stop_grace_s``;
-3. *collect*: an ended attempt's outcome is written with a fenced ``finish`` (or ``lost``);
-   a result that lost the fence is deleted, so only the winning attempt's files stay;
-4. *claim*: while the executor has capacity, claim the oldest accepted job.
+1. *collect*: an ended attempt's files are deleted (all of them unless it succeeded) before
+   anything is written, so a job that filled the disk frees it for the table; then its
+   outcome is written with a fenced ``finish`` (or ``lost``), retried on the next tick if
+   the write fails; a result that lost the fence is deleted, so only the winning attempt's
+   files stay;
+2. *reap*: running jobs whose lease expired (or whose lease owner on this host is a dead
+   process, e.g. a server that was SIGKILLed) are requeued without using an attempt;
+3. *watch*: for every attempt we run, renew its lease with the latest progress (a failed
+   write is retried on the next tick); if the table says the job is no longer ours
+   (dismissed, or handed to another attempt) or the wall-clock limit passed, stop the
+   worker: ``cancel`` file, then SIGTERM, then SIGKILL, each after ``stop_grace_s``;
+4. *claim*: while the executor has capacity, claim the next accepted job (fair share
+   between owners, :meth:`JobStore.claim`).
 
 It knows nothing of HTTP: the API only calls :meth:`wake` after a submit or a dismiss.
 """
@@ -22,6 +25,7 @@ import logging
 import os
 import shutil
 import socket
+import sqlite3
 import threading
 import time
 import uuid
@@ -48,6 +52,7 @@ class _Running:
     stop_since: float | None = None  # monotonic time the stop sequence began
     stop_reason: str | None = None  # "dismissed" | "lost" | "wall_clock_limit" | "shutdown"
     stage: int = 0  # 0 none, 1 cancel file, 2 SIGTERM, 3 SIGKILL
+    outcome: dict[str, Any] | None = None  # the attempt ended; kept until it is settled
 
 
 class Supervisor:
@@ -63,6 +68,7 @@ class Supervisor:
         self.ticks = 0
         self.last_tick = 0.0
         self.last_error: str | None = None
+        self._write_errors: list[str] = []
         if hasattr(executor, "notify"):
             executor.notify = self.wake  # type: ignore[attr-defined]
 
@@ -99,7 +105,6 @@ class Supervisor:
         while not self._stop.is_set():
             try:
                 self.tick()
-                self.last_error = None
             except Exception as exc:  # keep supervising; the table is the truth
                 self.last_error = repr(exc)
                 log.exception("supervisor tick failed")
@@ -108,24 +113,33 @@ class Supervisor:
         self._shutdown()
 
     def tick(self) -> None:
+        self._write_errors = []
+        self._collect()
         self._reap()
         self._watch()
-        self._collect()
         self.executor.maintain()
         self._claim()
+        self.last_error = self._write_errors[0] if self._write_errors else None
         self.ticks += 1
         self.last_tick = time.time()
+
+    def _write_failed(self, what: str, exc: sqlite3.Error) -> None:
+        """A write that the next tick retries (a full disk, a table locked too long)."""
+        text = f"{what}: {exc}"
+        if text != self.last_error:
+            log.warning("%s; retrying", text)
+        self._write_errors.append(text)
 
     # ---- steps ---------------------------------------------------------------------------
     def _reap(self) -> None:
         mine = set(self.running)
-        for job_id, attempt, owner in orphans(self.store, self.worker_id):
+        for job_id, attempt, owner, why in orphans(self.store, self.worker_id):
             if (job_id, attempt) in mine:
                 continue
-            status = self.store.lost(job_id=job_id, attempt=attempt, worker=None,
-                                     detail=f"lease of {owner} lost",
+            # the server under the job is gone: the attempt is given back, not counted
+            status = self.store.lost(job_id=job_id, attempt=attempt, worker=None, detail=why,
                                      max_attempts=self.settings.max_attempts,
-                                     backoff_s=self.settings.retry_backoff_s)
+                                     count_crash=False, outcome="interrupted")
             log.warning("job %s attempt %s orphaned (%s): now %s", job_id, attempt, owner, status)
             self._discard_attempt(job_id, attempt)
 
@@ -144,6 +158,8 @@ class Supervisor:
         table = {r["id"]: r for r in rows}
         now = time.monotonic()
         for (job_id, attempt), r in self.running.items():
+            if r.outcome is not None:  # ended; only its settle is pending
+                continue
             row = table.get(job_id)
             ours = (row is not None and row["status"] == "running"
                     and row["attempt"] == attempt and row["lease_owner"] == self.worker_id)
@@ -159,9 +175,13 @@ class Supervisor:
     def _beat(self, r: _Running, now: float) -> None:
         changed = self._read_progress(r)
         if changed or now - r.last_beat >= self.settings.lease_s / 3:
-            ok = self.store.heartbeat(job_id=r.handle.job_id, attempt=r.handle.attempt,
-                                      worker=self.worker_id, lease_s=self.settings.lease_s,
-                                      progress=r.progress)
+            try:
+                ok = self.store.heartbeat(job_id=r.handle.job_id, attempt=r.handle.attempt,
+                                          worker=self.worker_id, lease_s=self.settings.lease_s,
+                                          progress=r.progress)
+            except sqlite3.OperationalError as exc:
+                self._write_failed(f"heartbeat of job {r.handle.job_id}", exc)
+                return
             r.last_beat = now
             if not ok:
                 self._begin_stop(r, "lost")
@@ -201,14 +221,27 @@ class Supervisor:
 
     def _collect(self) -> None:
         for key, r in list(self.running.items()):
-            outcome = r.handle.poll()
-            if outcome is None:
-                continue
-            del self.running[key]
+            if r.outcome is None:
+                r.outcome = r.handle.poll()
+                if r.outcome is None:
+                    continue
+                self._free(r, r.outcome)
             try:
-                self._settle(r, outcome)
-            finally:
-                shutil.rmtree(r.handle.work_dir, ignore_errors=True)
+                self._settle(r, r.outcome)
+            except sqlite3.OperationalError as exc:  # e.g. the disk is still full
+                self._write_failed(f"settling job {r.handle.job_id}", exc)
+                continue
+            except Exception:
+                del self.running[key]
+                raise
+            del self.running[key]
+
+    def _free(self, r: _Running, outcome: dict[str, Any]) -> None:
+        """Delete an ended attempt's files, all but a result that may yet be committed."""
+        if outcome.get("status") == "successful":
+            shutil.rmtree(r.handle.work_dir, ignore_errors=True)
+        else:
+            self._discard_attempt(r.handle.job_id, r.handle.attempt)
 
     def _settle(self, r: _Running, outcome: dict[str, Any]) -> None:
         job_id, attempt = r.handle.job_id, r.handle.attempt
@@ -252,7 +285,13 @@ class Supervisor:
                 return
             work_dir = self.settings.work_dir / f"{claim.job_id}.{claim.attempt}"
             shutil.rmtree(work_dir, ignore_errors=True)
-            work_dir.mkdir(parents=True)
+            try:
+                work_dir.mkdir(parents=True)
+            except OSError as exc:  # a full disk, not the job's fault: give it back
+                self.store.lost(job_id=claim.job_id, attempt=claim.attempt,
+                                worker=self.worker_id, detail=f"no work directory: {exc}",
+                                max_attempts=self.settings.max_attempts, count_crash=False)
+                return
             spec = {"job_id": claim.job_id, "attempt": claim.attempt, "case": claim.case,
                     "work_dir": str(work_dir.resolve()),
                     "result_dir": str((self.settings.results_dir / claim.job_id

@@ -22,6 +22,7 @@ A process without ``outcome.json`` (killed, segfault) is a crash for the supervi
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import errno
 import json
@@ -35,9 +36,11 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-__all__ = ["apply_limits", "execute", "main", "write_atomic"]
+__all__ = ["EXIT_DISK_FULL", "apply_limits", "execute", "main", "resource_cause", "write_atomic"]
 
 PR_SET_PDEATHSIG = 1
+EXIT_CRASHED = 3  # outcome.json says "crashed"
+EXIT_DISK_FULL = 4  # no outcome.json: the disk was full even after the job's files went
 
 
 def write_atomic(path: Path, text: str, durable: bool = True) -> None:
@@ -100,26 +103,52 @@ class _Reporter:
         now = time.monotonic()
         if now - self._last >= 0.2 or step >= total:
             self._last = now
-            write_atomic(self.work_dir / "progress", f"{step} {total}", durable=False)
+            # progress is advisory: a full disk must fail the job where its results are
+            # written (disk_full), not here
+            with contextlib.suppress(OSError):
+                write_atomic(self.work_dir / "progress", f"{step} {total}", durable=False)
 
     def should_stop(self) -> bool:
         return self.cancel.exists() or os.getppid() != self.parent
 
 
-def _file_too_large(exc: BaseException | None) -> bool:
-    """True if ``exc`` (or its cause/context chain) is an EFBIG from RLIMIT_FSIZE."""
+# Causes that end a job at once, found anywhere in an error's cause/context chain: h5py and
+# numpy report them as OSError or MemoryError, often with the errno only in the text.
+_RESOURCE_CAUSES: tuple[tuple[str, type[BaseException], int | None, str], ...] = (
+    ("memory_limit", MemoryError, None, ""),
+    ("disk_full", OSError, errno.ENOSPC, "No space left on device"),
+    ("output_size_limit", OSError, errno.EFBIG, "File too large"),
+)
+
+
+def resource_cause(exc: BaseException | None) -> str | None:
+    """``memory_limit``, ``disk_full`` or ``output_size_limit`` if ``exc`` (or an error in its
+    cause/context chain) is an out-of-memory (RLIMIT_AS), an ENOSPC or an EFBIG (RLIMIT_FSIZE;
+    Python ignores SIGXFSZ); else None."""
     seen = 0
     while exc is not None and seen < 10:
-        if isinstance(exc, OSError) and exc.errno == errno.EFBIG:
-            return True
-        if "File too large" in str(exc):
-            return True
+        for cause, kind, code, text in _RESOURCE_CAUSES:
+            if isinstance(exc, kind) and (code is None or exc.errno == code):
+                return cause
+            if text and text in str(exc):
+                return cause
         exc, seen = exc.__cause__ or exc.__context__, seen + 1
-    return False
+    return None
+
+
+def _resource_outcome(cause: str, limits: dict[str, Any], tail: str) -> dict[str, Any]:
+    what = {
+        "memory_limit": f"the job needed more than its memory limit of "
+        f"{limits.get('memory_bytes')} bytes",
+        "disk_full": "the disk of the data directory is full; the job's files were deleted",
+        "output_size_limit": f"a file reached the limit of {limits.get('output_bytes')} bytes",
+    }[cause]
+    return {"status": "failed", "failure": cause, "message": f"{cause}: {what} ({tail[:200]})"}
 
 
 def execute(spec: dict[str, Any]) -> dict[str, Any]:
-    """Run one attempt (limits already applied); returns the outcome (also written to disk)."""
+    """Run one attempt (limits already applied); returns the outcome (also written to disk,
+    unless the disk is full: then :func:`main` says so by its exit code)."""
     from cem_core import load_case, run
     from cem_core.errors import CaseError, NumericalError, RunCancelled
     from cem_service import outputs
@@ -127,10 +156,10 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     work_dir, result_dir = Path(spec["work_dir"]), Path(spec["result_dir"])
     out = work_dir / "out"
     shutil.rmtree(out, ignore_errors=True)
-    out.mkdir(parents=True)
     reporter = _Reporter(work_dir)
     outcome: dict[str, Any]
     try:
+        out.mkdir(parents=True)
         case = load_case(spec["case"])
         summary = run(case, out / "trajectory.h5", progress=reporter.progress,
                       should_stop=reporter.should_stop)
@@ -152,19 +181,17 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
         outcome = {"status": "failed", "failure": "invalid_case", "message": str(exc)}
     except NumericalError as exc:
         outcome = {"status": "failed", "failure": exc.cause, "message": str(exc)}
-    except MemoryError:
-        outcome = {"status": "crashed", "failure": "memory_limit",
-                   "message": f"out of memory (limit {spec['limits'].get('memory_bytes')} bytes)"}
-    except Exception as exc:
+    except Exception as exc:  # MemoryError included: see resource_cause
         tail = traceback.format_exception_only(exc)[-1].strip()
-        if _file_too_large(exc):  # Python ignores SIGXFSZ: RLIMIT_FSIZE shows up as EFBIG
-            outcome = {"status": "failed", "failure": "output_size_limit",
-                       "message": f"output_size_limit: a file reached the limit of "
-                       f"{spec['limits'].get('output_bytes')} bytes ({tail[:200]})"}
-            write_atomic(work_dir / "outcome.json", json.dumps(outcome))
-            return outcome
-        outcome = {"status": "crashed", "failure": "worker_error", "message": tail[:500]}
-        traceback.print_exc()
+        cause = resource_cause(exc)
+        if cause is not None:
+            outcome = _resource_outcome(cause, spec["limits"], tail)
+        else:
+            outcome = {"status": "crashed", "failure": "worker_error", "message": tail[:500]}
+            traceback.print_exc()
+        if cause == "disk_full":  # free the space first, or the outcome cannot be written
+            shutil.rmtree(out, ignore_errors=True)
+            shutil.rmtree(result_dir, ignore_errors=True)
     outcome["rlimit_as"] = resource.getrlimit(resource.RLIMIT_AS)[0]
     write_atomic(work_dir / "outcome.json", json.dumps(outcome))
     return outcome
@@ -211,8 +238,14 @@ def main(argv: list[str] | None = None) -> int:
     work_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(work_dir / "pid", str(os.getpid()))
     apply_limits(spec.get("limits", {}))
-    outcome = execute(spec)
-    return 0 if outcome["status"] != "crashed" else 3
+    try:
+        outcome = execute(spec)
+    except OSError as exc:  # outcome.json could not be written
+        if resource_cause(exc) == "disk_full":
+            shutil.rmtree(work_dir / "out", ignore_errors=True)
+            return EXIT_DISK_FULL
+        raise
+    return 0 if outcome["status"] != "crashed" else EXIT_CRASHED
 
 
 if __name__ == "__main__":

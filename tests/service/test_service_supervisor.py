@@ -223,7 +223,8 @@ def test_dead_lease_owner_on_this_host_is_reaped(tmp_path: Path) -> None:
     assert store.claim(worker=dead, lease_s=3600) is not None
     run_ticks(sup, 6)
     job = store.get(job_id)
-    assert job is not None and (job.status, job.attempt, job.crashes) == ("successful", 2, 1)
+    # the server died, not the worker: no attempt is used up
+    assert job is not None and (job.status, job.attempt, job.crashes) == ("successful", 2, 0)
 
 
 def test_shutdown_releases_without_using_an_attempt(tmp_path: Path) -> None:
