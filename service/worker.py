@@ -136,14 +136,14 @@ def resource_cause(exc: BaseException | None) -> str | None:
     return None
 
 
-def _resource_outcome(cause: str, limits: dict[str, Any], tail: str) -> dict[str, Any]:
+def _resource_outcome(cause: str, limits: dict[str, Any]) -> dict[str, Any]:
     what = {
         "memory_limit": f"the job needed more than its memory limit of "
         f"{limits.get('memory_bytes')} bytes",
         "disk_full": "the disk of the data directory is full; the job's files were deleted",
         "output_size_limit": f"a file reached the limit of {limits.get('output_bytes')} bytes",
     }[cause]
-    return {"status": "failed", "failure": cause, "message": f"{cause}: {what} ({tail[:200]})"}
+    return {"status": "failed", "failure": cause, "message": f"{cause}: {what}"}
 
 
 def execute(spec: dict[str, Any]) -> dict[str, Any]:
@@ -182,13 +182,13 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     except NumericalError as exc:
         outcome = {"status": "failed", "failure": exc.cause, "message": str(exc)}
     except Exception as exc:  # MemoryError included: see resource_cause
-        tail = traceback.format_exception_only(exc)[-1].strip()
+        traceback.print_exc()  # into the workers' log; the outcome keeps one clean line
         cause = resource_cause(exc)
         if cause is not None:
-            outcome = _resource_outcome(cause, spec["limits"], tail)
+            outcome = _resource_outcome(cause, spec["limits"])
         else:
+            tail = traceback.format_exception_only(exc)[-1].strip()
             outcome = {"status": "crashed", "failure": "worker_error", "message": tail[:500]}
-            traceback.print_exc()
         if cause == "disk_full":  # free the space first, or the outcome cannot be written
             shutil.rmtree(out, ignore_errors=True)
             shutil.rmtree(result_dir, ignore_errors=True)

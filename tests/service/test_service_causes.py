@@ -86,7 +86,7 @@ def full_while_files_exist(store: JobStore, work_dir: Path) -> Iterator[list[str
 
 
 def test_a_job_that_filled_the_disk_is_freed_before_any_write(tmp_path: Path) -> None:
-    sup, store, ex = make(tmp_path, [])
+    sup, store, _ = make(tmp_path, [])
     job_id = submit(store)
     sup.tick()  # claimed
     handle = DiskFull(job_id, 1, sup.settings.work_dir / f"{job_id}.1", "disk_full")

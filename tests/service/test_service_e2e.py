@@ -1,5 +1,6 @@
 """End to end on a real server and real worker processes: results equal a direct run, a
-SIGKILLed worker is retried once, cancellation, a poison case under RLIMIT_AS, SSE."""
+SIGKILLed worker is retried once, cancellation, resource limits, SSE (out of memory and a
+full disk: test_service_faults.py)."""
 
 from __future__ import annotations
 
@@ -28,10 +29,6 @@ from svc_harness import (
     wait_for,
     wait_status,
 )
-
-# Peak address space measured with one thread: ~350 MB for the small examples, ~720 MB for
-# 150 000 deposited discs. Kernels must come from the Numba cache: compiling needs more.
-MEMORY_LIMIT = 480_000_000
 
 
 @pytest.fixture(scope="module")
@@ -149,35 +146,6 @@ def test_cancel_running_job(server: Server, client: httpx.Client) -> None:
     )
     assert client.get(f"/jobs/{job_id}").json()["status"] == "dismissed"
     assert client.get(f"/jobs/{job_id}/results").status_code == 410
-
-
-def test_poison_case_fails_after_max_attempts_others_finish(
-    server: Server, server_factory: Callable[..., Server], tmp_path: Path
-) -> None:
-    limited = server_factory(
-        data_dir=tmp_path / "poison",
-        env={
-            "CEM_WORKERS": "2",
-            "CEM_MAX_ATTEMPTS": "2",
-            "CEM_RETRY_BACKOFF_S": "0.2",
-            "CEM_LIMIT_MEMORY_BYTES": str(MEMORY_LIMIT),
-        },
-    )
-    with limited.client() as client:
-        poison = chain_case(1, 5e-5)  # 150 000 deposited discs: ~720 MB of address space
-        poison["elements"] = {
-            "generator": "deposition",
-            "box": [0, 0, 200, 200],
-            "count": 150_000,
-            "sizes": [{"diameter": 0.16, "fraction": 1}],
-        }
-        bad = submit(client, poison).json()["jobID"]
-        good = submit(client, example_case("rebound")).json()["jobID"]
-        info = wait_status(client, bad, ("failed", "successful"), timeout=120)
-        assert info["status"] == "failed" and info["failure"] == "worker_lost", info
-        assert info["attempt"] == 2 and "memory" in info["message"].lower()
-        assert [a["outcome"] for a in attempts(limited, bad)] == ["crashed", "crashed"]
-        assert wait_status(client, good, ("successful", "failed"))["status"] == "successful"
 
 
 @pytest.mark.parametrize(

@@ -40,9 +40,7 @@ def test_one_slot_alternates_owners(tmp_path: Path) -> None:
     order = []
     while (claim := store.claim(worker="w", lease_s=60)) is not None:
         order.append(owner_of(store, claim.job_id))
-        store.finish(
-            job_id=claim.job_id, attempt=1, worker="w", status="successful", message="ok"
-        )
+        store.finish(job_id=claim.job_id, attempt=1, worker="w", status="successful", message="ok")
     assert order == ["a", "b", "a", "b", "a", "a"]
 
 
@@ -56,9 +54,7 @@ def test_an_owner_with_fewer_running_jobs_goes_first(tmp_path: Path) -> None:
     assert [owner_of(store, c.job_id) for c in running if c] == ["a", "b", "c"]
     # c's job ends: a is the only owner left with work, so a gets the slot
     assert running[2] is not None
-    store.finish(
-        job_id=running[2].job_id, attempt=1, worker="w", status="successful", message="ok"
-    )
+    store.finish(job_id=running[2].job_id, attempt=1, worker="w", status="successful", message="ok")
     nxt = store.claim(worker="w", lease_s=60)
     assert nxt is not None and owner_of(store, nxt.job_id) == "a"
 
