@@ -235,16 +235,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0  # the supervisor closed our stdin without a job: a spare retired
     spec = json.loads(line)
     work_dir = Path(spec["work_dir"])
-    work_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(work_dir / "pid", str(os.getpid()))
-    apply_limits(spec.get("limits", {}))
     try:
+        work_dir.mkdir(parents=True, exist_ok=True)
+        write_atomic(work_dir / "pid", str(os.getpid()))
+        apply_limits(spec.get("limits", {}))
         outcome = execute(spec)
-    except OSError as exc:  # outcome.json could not be written
-        if resource_cause(exc) == "disk_full":
-            shutil.rmtree(work_dir / "out", ignore_errors=True)
-            return EXIT_DISK_FULL
-        raise
+    except OSError as exc:  # the pid or the outcome file could not be written
+        if resource_cause(exc) != "disk_full":
+            raise
+        shutil.rmtree(work_dir / "out", ignore_errors=True)
+        return EXIT_DISK_FULL
     return 0 if outcome["status"] != "crashed" else EXIT_CRASHED
 
 

@@ -1,12 +1,16 @@
 """The service under real faults, each charged to its cause: a job that fills the disk (on a
-small tmpfs the test mounts, with the job table on it too), three SIGKILLs of the server
-under a healthy job, and a job that runs out of its memory limit."""
+small tmpfs the test mounts, with the job table on it too), a worker with no room even for
+its outcome, three SIGKILLs of the server under a healthy job, and a job that runs out of
+its memory limit."""
 
 from __future__ import annotations
 
+import errno
+import json
 import os
 import shutil
 import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -15,7 +19,9 @@ import pytest
 
 from cem_core import example_case
 from cem_service.db import Database
+from cem_service.executors import read_outcome
 from cem_service.store import JobStore
+from cem_service.worker import EXIT_DISK_FULL
 from svc_harness import Server, attempts, chain_case, submit, wait_for, wait_status
 
 PROBLEM = "application/problem+json"
@@ -84,6 +90,42 @@ def test_a_job_that_fills_the_disk_fails_as_disk_full_and_the_server_stays_ready
         done = wait_status(c, small.json()["jobID"], ("successful", "failed"), timeout=120)
         assert done["status"] == "successful", done
     assert ready(server)
+
+
+def fill(path: Path) -> None:
+    """Write ``path`` until the filesystem refuses."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT)
+    try:
+        while True:
+            os.write(fd, b"\0" * 65536)
+    except OSError as exc:
+        assert exc.errno == errno.ENOSPC, exc
+    finally:
+        os.close(fd)
+
+
+def test_a_worker_that_cannot_write_at_all_says_disk_full_by_its_exit_code(
+    small_disk: Path,
+) -> None:
+    fill(small_disk / "filler")
+    work = small_disk / "work" / "job.1"
+    spec = {
+        "job_id": "job",
+        "attempt": 1,
+        "case": example_case("rebound"),
+        "work_dir": str(work),
+        "result_dir": str(small_disk / "results" / "job" / "1"),
+        "limits": {},
+    }
+    done = subprocess.run(
+        [sys.executable, "-m", "cem_service.worker"],
+        input=json.dumps(spec).encode(),
+        capture_output=True,
+        timeout=120,
+    )
+    assert done.returncode == EXIT_DISK_FULL, done.stderr.decode()[-2000:]
+    outcome = read_outcome(work, done.returncode)
+    assert (outcome["status"], outcome["failure"]) == ("failed", "disk_full")
 
 
 def alive(pid: int) -> bool:
