@@ -34,13 +34,15 @@ def worker_env(settings: Settings) -> dict[str, str]:
     cache = settings.numba_cache_path(_core_version() + "+" + __version__)
     cache.mkdir(parents=True, exist_ok=True)
     threads = str(settings.threads_per_worker)
-    env.update({
-        "NUMBA_CACHE_DIR": str(cache.resolve()),
-        "NUMBA_NUM_THREADS": threads,
-        "OMP_NUM_THREADS": threads,
-        "PYTHONUNBUFFERED": "1",
-        "CEM_PARENT_PID": str(os.getpid()),
-    })
+    env.update(
+        {
+            "NUMBA_CACHE_DIR": str(cache.resolve()),
+            "NUMBA_NUM_THREADS": threads,
+            "OMP_NUM_THREADS": threads,
+            "PYTHONUNBUFFERED": "1",
+            "CEM_PARENT_PID": str(os.getpid()),
+        }
+    )
     env.setdefault("NUMBA_THREADING_LAYER", "omp")
     return env
 
@@ -68,14 +70,24 @@ def read_outcome(work_dir: Path, returncode: int | None) -> dict[str, Any]:
             name = signal.Signals(-returncode).name
         except ValueError:
             name = f"signal {-returncode}"
-        return {"status": "crashed", "failure": "signal", "signal": name,
-                "message": f"worker killed by {name}"}
+        return {
+            "status": "crashed",
+            "failure": "signal",
+            "signal": name,
+            "message": f"worker killed by {name}",
+        }
     if returncode == EXIT_DISK_FULL:
-        return {"status": "failed", "failure": "disk_full",
-                "message": "disk_full: the disk of the data directory is full; the job's "
-                "files were deleted"}
-    return {"status": "crashed", "failure": "exit",
-            "message": f"worker exited with code {returncode} and no outcome"}
+        return {
+            "status": "failed",
+            "failure": "disk_full",
+            "message": "disk_full: the disk of the data directory is full; the job's "
+            "files were deleted",
+        }
+    return {
+        "status": "crashed",
+        "failure": "exit",
+        "message": f"worker exited with code {returncode} and no outcome",
+    }
 
 
 class Handle(Protocol):
@@ -158,17 +170,30 @@ class LocalExecutor:
         """Fill this version's Numba cache once, in the background (``worker --prime``)."""
         marker = Path(self.env["NUMBA_CACHE_DIR"]) / ".primed"
         if not marker.exists():
-            cmd = [sys.executable, "-m", "cem_service.worker", "--prime", str(marker),
-                   self.env["NUMBA_NUM_THREADS"]]
+            cmd = [
+                sys.executable,
+                "-m",
+                "cem_service.worker",
+                "--prime",
+                str(marker),
+                self.env["NUMBA_NUM_THREADS"],
+            ]
             with open(self.log_path, "ab") as log:
-                self.primer = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
-                                               stderr=log, env=self.env, close_fds=True)
+                self.primer = subprocess.Popen(
+                    cmd,
+                    stdin=subprocess.DEVNULL,
+                    stdout=log,
+                    stderr=log,
+                    env=self.env,
+                    close_fds=True,
+                )
 
     def _spawn(self, warm: bool) -> subprocess.Popen[bytes]:
         cmd = [sys.executable, "-m", "cem_service.worker", *(["--warm"] if warm else [])]
         with open(self.log_path, "ab") as log:
-            return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=log,
-                                    env=self.env, close_fds=True)
+            return subprocess.Popen(
+                cmd, stdin=subprocess.PIPE, stdout=log, stderr=log, env=self.env, close_fds=True
+            )
 
     def capacity(self) -> int:
         self.active = {k: h for k, h in self.active.items() if h.proc.poll() is None}
@@ -205,8 +230,12 @@ class LocalExecutor:
             pass  # it died meanwhile: poll() reports a crash and the attempt is retried
         self._spawn_failures = 0
         if self.notify is not None:  # wake the supervisor the moment the worker exits
-            threading.Thread(target=_wait_then, args=(proc, self.notify), daemon=True,
-                             name=f"cem-wait-{proc.pid}").start()
+            threading.Thread(
+                target=_wait_then,
+                args=(proc, self.notify),
+                daemon=True,
+                name=f"cem-wait-{proc.pid}",
+            ).start()
         handle = LocalHandle(spec["job_id"], spec["attempt"], Path(spec["work_dir"]), proc)
         self.active[(handle.job_id, handle.attempt)] = handle
         return handle

@@ -68,13 +68,23 @@ class Claim:
 def record(row: Any) -> JobRecord:
     """A ``jobs`` row as a :class:`JobRecord`."""
     return JobRecord(
-        id=row["id"], owner=row["owner"], process_id=row["process_id"], status=row["status"],
-        created=row["created"], started=row["started"], finished=row["finished"],
-        updated=row["updated"], progress=row["progress"], message=row["message"],
-        failure=row["failure"], attempt=row["attempt"], crashes=row["crashes"],
+        id=row["id"],
+        owner=row["owner"],
+        process_id=row["process_id"],
+        status=row["status"],
+        created=row["created"],
+        started=row["started"],
+        finished=row["finished"],
+        updated=row["updated"],
+        progress=row["progress"],
+        message=row["message"],
+        failure=row["failure"],
+        attempt=row["attempt"],
+        crashes=row["crashes"],
         version=row["version"],
         manifest=json.loads(row["manifest_json"]) if row["manifest_json"] else None,
-        result_dir=row["result_dir"], case=json.loads(row["case_json"]),
+        result_dir=row["result_dir"],
+        case=json.loads(row["case_json"]),
         cost=json.loads(row["cost_json"]),
     )
 

@@ -27,9 +27,13 @@ def orphans(store: JobStore, me: str) -> list[tuple[str, int, str, str]]:
     (a SIGKILLed server), as ``(job_id, attempt, lease_owner, why)``; ``me`` is our own
     lease. Either way the server under the job is gone, not (as far as anyone can tell) the
     job's fault: a worker that dies while its server lives is settled by that server."""
-    rows = store.db.read().execute(
-        "SELECT id, attempt, lease_owner, lease_expires FROM jobs WHERE status = 'running'"
-    ).fetchall()
+    rows = (
+        store.db.read()
+        .execute(
+            "SELECT id, attempt, lease_owner, lease_expires FROM jobs WHERE status = 'running'"
+        )
+        .fetchall()
+    )
     now, host = time.time(), socket.gethostname()
     out = []
     for r in rows:
@@ -37,8 +41,7 @@ def orphans(store: JobStore, me: str) -> list[tuple[str, int, str, str]]:
         expired = r["lease_expires"] is None or r["lease_expires"] < now
         h, _, rest = owner.partition(":")
         pid = rest.partition(":")[0]
-        dead = (h == host and owner != me and pid.isdigit()
-                and not _pid_alive(int(pid)))
+        dead = h == host and owner != me and pid.isdigit() and not _pid_alive(int(pid))
         if dead:
             out.append((r["id"], r["attempt"], owner, f"server {owner} died"))
         elif expired:
@@ -48,8 +51,7 @@ def orphans(store: JobStore, me: str) -> list[tuple[str, int, str, str]]:
 
 def sweep(settings: Settings, store: JobStore) -> None:
     """At start-up: remove temporary and result directories no live attempt owns."""
-    rows = store.db.read().execute(
-        "SELECT id, status, attempt, result_dir FROM jobs").fetchall()
+    rows = store.db.read().execute("SELECT id, status, attempt, result_dir FROM jobs").fetchall()
     jobs = {r["id"]: r for r in rows}
     for entry in settings.work_dir.glob("*.*"):
         job_id, _, attempt = entry.name.rpartition(".")
@@ -60,9 +62,13 @@ def sweep(settings: Settings, store: JobStore) -> None:
         r = jobs.get(job_dir.name)
         for attempt_dir in job_dir.iterdir():
             keep = r is not None and (
-                (r["status"] == "successful" and r["result_dir"]
-                 and Path(r["result_dir"]).name == attempt_dir.name)
-                or (r["status"] == "running" and str(r["attempt"]) == attempt_dir.name))
+                (
+                    r["status"] == "successful"
+                    and r["result_dir"]
+                    and Path(r["result_dir"]).name == attempt_dir.name
+                )
+                or (r["status"] == "running" and str(r["attempt"]) == attempt_dir.name)
+            )
             if not keep:
                 shutil.rmtree(attempt_dir, ignore_errors=True)
 

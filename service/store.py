@@ -70,8 +70,15 @@ class JobStore:
 
     # ---- API side -------------------------------------------------------------------
     def submit(
-        self, *, owner: str, process_id: str, case: dict[str, Any], request_hash: str,
-        idem_key: str | None, max_active: int, cost: dict[str, Any] | None = None,
+        self,
+        *,
+        owner: str,
+        process_id: str,
+        case: dict[str, Any],
+        request_hash: str,
+        idem_key: str | None,
+        max_active: int,
+        cost: dict[str, Any] | None = None,
     ) -> tuple[JobRecord, bool]:
         """Commit a new accepted job; returns ``(job, created)``.
 
@@ -99,23 +106,39 @@ class JobStore:
                 "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
                 " idem_key, cost_json, created, updated)"
                 " VALUES (?, ?, ?, 'accepted', ?, ?, ?, ?, ?, ?)",
-                (job_id, owner, process_id, json.dumps(case), request_hash, idem_key,
-                 json.dumps(cost or {}), now, now),
+                (
+                    job_id,
+                    owner,
+                    process_id,
+                    json.dumps(case),
+                    request_hash,
+                    idem_key,
+                    json.dumps(cost or {}),
+                    now,
+                    now,
+                ),
             )
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), True
 
     def get(self, job_id: str, *, owner: str | None = None) -> JobRecord | None:
         """The job, or None if it does not exist, was removed or belongs to another owner."""
-        row = self.db.read().execute(
-            "SELECT * FROM jobs WHERE id = ? AND removed IS NULL", (job_id,)).fetchone()
+        row = (
+            self.db.read()
+            .execute("SELECT * FROM jobs WHERE id = ? AND removed IS NULL", (job_id,))
+            .fetchone()
+        )
         if row is None or (owner is not None and row["owner"] != owner):
             return None
         return _record(row)
 
     def list_jobs(
-        self, *, owner: str | None, statuses: list[str] | None = None,
-        process_ids: list[str] | None = None, limit: int = 10,
+        self,
+        *,
+        owner: str | None,
+        statuses: list[str] | None = None,
+        process_ids: list[str] | None = None,
+        limit: int = 10,
         after: tuple[float, str] | None = None,
     ) -> list[JobRecord]:
         """Jobs newest first; ``after`` is (created, id) of the last job of the previous page."""
@@ -147,8 +170,9 @@ class JobStore:
         """
         now = time.time()
         with self.db.write() as conn:
-            row = conn.execute("SELECT * FROM jobs WHERE id = ? AND removed IS NULL",
-                               (job_id,)).fetchone()
+            row = conn.execute(
+                "SELECT * FROM jobs WHERE id = ? AND removed IS NULL", (job_id,)
+            ).fetchone()
             if row is None or (owner is not None and row["owner"] != owner):
                 return None
             previous = row["status"]
@@ -156,19 +180,26 @@ class JobStore:
                 conn.execute(
                     "UPDATE jobs SET status = 'dismissed', finished = ?, updated = ?,"
                     " message = ?, version = version + 1 WHERE id = ?",
-                    (now, now, f"dismissed by request (was {previous})", job_id))
+                    (now, now, f"dismissed by request (was {previous})", job_id),
+                )
             else:
                 conn.execute(
                     "UPDATE jobs SET status = 'dismissed', removed = ?, idem_key = NULL,"
-                    " updated = ?, version = version + 1 WHERE id = ?", (now, now, job_id))
+                    " updated = ?, version = version + 1 WHERE id = ?",
+                    (now, now, job_id),
+                )
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), previous
 
     def active_count(self, *, owner: str) -> int:
-        (n,) = self.db.read().execute(
-            "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
-            (owner,),
-        ).fetchone()
+        (n,) = (
+            self.db.read()
+            .execute(
+                "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
+                (owner,),
+            )
+            .fetchone()
+        )
         return int(n)
 
     # ---- supervisor side ----------------------------------------------------------------
@@ -188,8 +219,15 @@ class JobStore:
                 "UPDATE jobs SET status = 'running', attempt = ?, lease_owner = ?,"
                 " lease_expires = ?, started = COALESCE(started, ?), updated = ?,"
                 " message = ?, version = version + 1 WHERE id = ?",
-                (attempt, worker, now + lease_s, now, now, f"running (attempt {attempt})",
-                 row["id"]),
+                (
+                    attempt,
+                    worker,
+                    now + lease_s,
+                    now,
+                    now,
+                    f"running (attempt {attempt})",
+                    row["id"],
+                ),
             )
             conn.execute(
                 "INSERT INTO attempts (job_id, attempt, worker, started) VALUES (?, ?, ?, ?)",
@@ -203,7 +241,13 @@ class JobStore:
         return Claim(job_id=row["id"], attempt=attempt, case=json.loads(row["case_json"]))
 
     def heartbeat(
-        self, *, job_id: str, attempt: int, worker: str, lease_s: float, progress: int | None,
+        self,
+        *,
+        job_id: str,
+        attempt: int,
+        worker: str,
+        lease_s: float,
+        progress: int | None,
     ) -> bool:
         """Renew the lease (and record progress). False: the lease is lost or the job ended."""
         now = time.time()
@@ -219,8 +263,15 @@ class JobStore:
         return cur.rowcount == 1
 
     def finish(
-        self, *, job_id: str, attempt: int, worker: str, status: str, message: str,
-        failure: str | None = None, manifest: dict[str, Any] | None = None,
+        self,
+        *,
+        job_id: str,
+        attempt: int,
+        worker: str,
+        status: str,
+        message: str,
+        failure: str | None = None,
+        manifest: dict[str, Any] | None = None,
         result_dir: str | None = None,
     ) -> bool:
         """Fenced move to ``successful`` or ``failed``. False if this attempt no longer owns it."""
@@ -234,15 +285,34 @@ class JobStore:
                 " lease_expires = NULL, progress = CASE WHEN ? = 'successful' THEN 100"
                 " ELSE progress END, version = version + 1"
                 " WHERE id = ? AND attempt = ? AND lease_owner = ? AND status = 'running'",
-                (status, message, failure, json.dumps(manifest) if manifest else None,
-                 result_dir, now, now, status, job_id, attempt, worker),
+                (
+                    status,
+                    message,
+                    failure,
+                    json.dumps(manifest) if manifest else None,
+                    result_dir,
+                    now,
+                    now,
+                    status,
+                    job_id,
+                    attempt,
+                    worker,
+                ),
             )
             self._end_attempt(conn, job_id, attempt, status, message, now)
         return cur.rowcount == 1
 
     def lost(
-        self, *, job_id: str, attempt: int, worker: str | None, detail: str, max_attempts: int,
-        count_crash: bool = True, backoff_s: float = 0.0, outcome: str | None = None,
+        self,
+        *,
+        job_id: str,
+        attempt: int,
+        worker: str | None,
+        detail: str,
+        max_attempts: int,
+        count_crash: bool = True,
+        backoff_s: float = 0.0,
+        outcome: str | None = None,
     ) -> str | None:
         """Give a running job back: requeue it, or fail it with ``worker_lost``.
 
@@ -258,7 +328,8 @@ class JobStore:
         with self.db.write() as conn:
             row = conn.execute(
                 "SELECT crashes, lease_owner FROM jobs WHERE id = ? AND attempt = ?"
-                " AND status = 'running'", (job_id, attempt),
+                " AND status = 'running'",
+                (job_id, attempt),
             ).fetchone()
             if row is None or (worker is not None and row["lease_owner"] != worker):
                 self._end_attempt(conn, job_id, attempt, "stale", detail, now)
@@ -276,24 +347,39 @@ class JobStore:
                 " lease_owner = NULL, lease_expires = NULL, updated = ?, not_before = ?,"
                 " finished = CASE WHEN ? = 'failed' THEN ? ELSE NULL END,"
                 " version = version + 1 WHERE id = ?",
-                (status, crashes, failure, message, now, now + min(delay, 60.0), status, now,
-                 job_id),
+                (
+                    status,
+                    crashes,
+                    failure,
+                    message,
+                    now,
+                    now + min(delay, 60.0),
+                    status,
+                    now,
+                    job_id,
+                ),
             )
             self._end_attempt(conn, job_id, attempt, outcome, detail, now)
         return status
 
     def expired(self, *, now: float | None = None) -> list[tuple[str, int]]:
         """``(job_id, attempt)`` of running jobs whose lease has run out."""
-        rows = self.db.read().execute(
-            "SELECT id, attempt FROM jobs WHERE status = 'running' AND lease_expires < ?",
-            (time.time() if now is None else now,),
-        ).fetchall()
+        rows = (
+            self.db.read()
+            .execute(
+                "SELECT id, attempt FROM jobs WHERE status = 'running' AND lease_expires < ?",
+                (time.time() if now is None else now,),
+            )
+            .fetchall()
+        )
         return [(r["id"], r["attempt"]) for r in rows]
 
     def attempts(self, job_id: str) -> list[dict[str, Any]]:
-        rows = self.db.read().execute(
-            "SELECT * FROM attempts WHERE job_id = ? ORDER BY attempt", (job_id,)
-        ).fetchall()
+        rows = (
+            self.db.read()
+            .execute("SELECT * FROM attempts WHERE job_id = ? ORDER BY attempt", (job_id,))
+            .fetchall()
+        )
         return [dict(r) for r in rows]
 
     def end_attempt(self, *, job_id: str, attempt: int, outcome: str, detail: str) -> None:
@@ -301,8 +387,9 @@ class JobStore:
             self._end_attempt(conn, job_id, attempt, outcome, detail, time.time())
 
     @staticmethod
-    def _end_attempt(conn: Any, job_id: str, attempt: int, outcome: str, detail: str,
-                     now: float) -> None:
+    def _end_attempt(
+        conn: Any, job_id: str, attempt: int, outcome: str, detail: str, now: float
+    ) -> None:
         conn.execute(
             "UPDATE attempts SET ended = ?, outcome = ?, detail = ? WHERE job_id = ?"
             " AND attempt = ? AND ended IS NULL",

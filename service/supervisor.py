@@ -137,9 +137,15 @@ class Supervisor:
             if (job_id, attempt) in mine:
                 continue
             # the server under the job is gone: the attempt is given back, not counted
-            status = self.store.lost(job_id=job_id, attempt=attempt, worker=None, detail=why,
-                                     max_attempts=self.settings.max_attempts,
-                                     count_crash=False, outcome="interrupted")
+            status = self.store.lost(
+                job_id=job_id,
+                attempt=attempt,
+                worker=None,
+                detail=why,
+                max_attempts=self.settings.max_attempts,
+                count_crash=False,
+                outcome="interrupted",
+            )
             log.warning("job %s attempt %s orphaned (%s): now %s", job_id, attempt, owner, status)
             self._discard_attempt(job_id, attempt)
 
@@ -152,17 +158,27 @@ class Supervisor:
         if not self.running:
             return
         ids = sorted({job_id for job_id, _ in self.running})
-        rows = self.store.db.read().execute(
-            f"SELECT id, status, attempt, lease_owner FROM jobs WHERE id IN "
-            f"({','.join('?' * len(ids))})", ids).fetchall()
+        rows = (
+            self.store.db.read()
+            .execute(
+                f"SELECT id, status, attempt, lease_owner FROM jobs WHERE id IN "
+                f"({','.join('?' * len(ids))})",
+                ids,
+            )
+            .fetchall()
+        )
         table = {r["id"]: r for r in rows}
         now = time.monotonic()
         for (job_id, attempt), r in self.running.items():
             if r.outcome is not None:  # ended; only its settle is pending
                 continue
             row = table.get(job_id)
-            ours = (row is not None and row["status"] == "running"
-                    and row["attempt"] == attempt and row["lease_owner"] == self.worker_id)
+            ours = (
+                row is not None
+                and row["status"] == "running"
+                and row["attempt"] == attempt
+                and row["lease_owner"] == self.worker_id
+            )
             if not ours and r.stop_reason is None:
                 dismissed = row is not None and row["status"] == "dismissed"
                 self._begin_stop(r, "dismissed" if dismissed else "lost")
@@ -176,9 +192,13 @@ class Supervisor:
         changed = self._read_progress(r)
         if changed or now - r.last_beat >= self.settings.lease_s / 3:
             try:
-                ok = self.store.heartbeat(job_id=r.handle.job_id, attempt=r.handle.attempt,
-                                          worker=self.worker_id, lease_s=self.settings.lease_s,
-                                          progress=r.progress)
+                ok = self.store.heartbeat(
+                    job_id=r.handle.job_id,
+                    attempt=r.handle.attempt,
+                    worker=self.worker_id,
+                    lease_s=self.settings.lease_s,
+                    progress=r.progress,
+                )
             except sqlite3.OperationalError as exc:
                 self._write_failed(f"heartbeat of job {r.handle.job_id}", exc)
                 return
@@ -249,30 +269,50 @@ class Supervisor:
         fence = {"job_id": job_id, "attempt": attempt, "worker": self.worker_id}
         won = False
         if r.stop_reason in ("dismissed", "lost"):
-            self.store.end_attempt(job_id=job_id, attempt=attempt,
-                                   outcome="cancelled" if r.stop_reason == "dismissed"
-                                   else "stale", detail=message)
+            self.store.end_attempt(
+                job_id=job_id,
+                attempt=attempt,
+                outcome="cancelled" if r.stop_reason == "dismissed" else "stale",
+                detail=message,
+            )
         elif status == "successful":
-            won = self.store.finish(**fence, status="successful", message=message,
-                                    manifest=outcome["manifest"],
-                                    result_dir=outcome["result_dir"])
+            won = self.store.finish(
+                **fence,
+                status="successful",
+                message=message,
+                manifest=outcome["manifest"],
+                result_dir=outcome["result_dir"],
+            )
         elif status == "failed":
-            self.store.finish(**fence, status="failed", message=message,
-                              failure=outcome.get("failure"))
+            self.store.finish(
+                **fence, status="failed", message=message, failure=outcome.get("failure")
+            )
         elif r.stop_reason == "wall_clock_limit":
-            self.store.finish(**fence, status="failed", failure="wall_clock_limit",
-                              message=f"wall_clock_limit: stopped after "
-                              f"{self.settings.limits.wall_s:g} s")
+            self.store.finish(
+                **fence,
+                status="failed",
+                failure="wall_clock_limit",
+                message=f"wall_clock_limit: stopped after {self.settings.limits.wall_s:g} s",
+            )
         elif r.stop_reason == "shutdown" or status == "cancelled":
-            self.store.lost(**fence, detail="server shut down", count_crash=False,
-                            max_attempts=self.settings.max_attempts)
+            self.store.lost(
+                **fence,
+                detail="server shut down",
+                count_crash=False,
+                max_attempts=self.settings.max_attempts,
+            )
         elif outcome.get("signal") in LIMIT_SIGNALS:
             failure = LIMIT_SIGNALS[outcome["signal"]]
-            self.store.finish(**fence, status="failed", failure=failure,
-                              message=f"{failure}: {message}")
+            self.store.finish(
+                **fence, status="failed", failure=failure, message=f"{failure}: {message}"
+            )
         else:
-            self.store.lost(**fence, detail=message, max_attempts=self.settings.max_attempts,
-                            backoff_s=self.settings.retry_backoff_s)
+            self.store.lost(
+                **fence,
+                detail=message,
+                max_attempts=self.settings.max_attempts,
+                backoff_s=self.settings.retry_backoff_s,
+            )
         if not won and outcome.get("result_dir"):
             shutil.rmtree(outcome["result_dir"], ignore_errors=True)
 
@@ -288,23 +328,37 @@ class Supervisor:
             try:
                 work_dir.mkdir(parents=True)
             except OSError as exc:  # a full disk, not the job's fault: give it back
-                self.store.lost(job_id=claim.job_id, attempt=claim.attempt,
-                                worker=self.worker_id, detail=f"no work directory: {exc}",
-                                max_attempts=self.settings.max_attempts, count_crash=False)
+                self.store.lost(
+                    job_id=claim.job_id,
+                    attempt=claim.attempt,
+                    worker=self.worker_id,
+                    detail=f"no work directory: {exc}",
+                    max_attempts=self.settings.max_attempts,
+                    count_crash=False,
+                )
                 return
-            spec = {"job_id": claim.job_id, "attempt": claim.attempt, "case": claim.case,
-                    "work_dir": str(work_dir.resolve()),
-                    "result_dir": str((self.settings.results_dir / claim.job_id
-                                       / str(claim.attempt)).resolve()),
-                    "limits": self.settings.limits.to_dict()}
+            spec = {
+                "job_id": claim.job_id,
+                "attempt": claim.attempt,
+                "case": claim.case,
+                "work_dir": str(work_dir.resolve()),
+                "result_dir": str(
+                    (self.settings.results_dir / claim.job_id / str(claim.attempt)).resolve()
+                ),
+                "limits": self.settings.limits.to_dict(),
+            }
             try:
                 handle = self.executor.start(spec)
             except Exception as exc:  # could not even start a worker: give the job back
                 log.exception("cannot start job %s", claim.job_id)
-                self.store.lost(job_id=claim.job_id, attempt=claim.attempt,
-                                worker=self.worker_id, detail=f"cannot start a worker: {exc}",
-                                max_attempts=self.settings.max_attempts,
-                                backoff_s=self.settings.retry_backoff_s)
+                self.store.lost(
+                    job_id=claim.job_id,
+                    attempt=claim.attempt,
+                    worker=self.worker_id,
+                    detail=f"cannot start a worker: {exc}",
+                    max_attempts=self.settings.max_attempts,
+                    backoff_s=self.settings.retry_backoff_s,
+                )
                 shutil.rmtree(work_dir, ignore_errors=True)
                 return
             self.running[(claim.job_id, claim.attempt)] = _Running(handle)

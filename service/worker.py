@@ -161,10 +161,17 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     try:
         out.mkdir(parents=True)
         case = load_case(spec["case"])
-        summary = run(case, out / "trajectory.h5", progress=reporter.progress,
-                      should_stop=reporter.should_stop)
-        outputs.derive(out, run_summary=summary.to_dict(),
-                       job={"id": spec["job_id"], "attempt": spec["attempt"]})
+        summary = run(
+            case,
+            out / "trajectory.h5",
+            progress=reporter.progress,
+            should_stop=reporter.should_stop,
+        )
+        outputs.derive(
+            out,
+            run_summary=summary.to_dict(),
+            job={"id": spec["job_id"], "attempt": spec["attempt"]},
+        )
         files = outputs.manifest(out)
         for p in out.iterdir():
             with open(p, "rb") as f:
@@ -173,8 +180,12 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
         result_dir.parent.mkdir(parents=True, exist_ok=True)
         os.replace(out, result_dir)
         _fsync_dir(result_dir.parent)
-        outcome = {"status": "successful", "message": str(summary.message or "complete"),
-                   "manifest": files, "result_dir": str(result_dir)}
+        outcome = {
+            "status": "successful",
+            "message": str(summary.message or "complete"),
+            "manifest": files,
+            "result_dir": str(result_dir),
+        }
     except RunCancelled as exc:
         outcome = {"status": "cancelled", "message": f"cancelled: {exc}"}
     except CaseError as exc:
