@@ -277,6 +277,7 @@ def make_sim(
     parallel: bool = False,
     n_sample: int = 0,
     dt: float = DT,
+    book_energy: bool = True,
 ):
     from cem_core.dynamics.system import Simulation
 
@@ -293,6 +294,7 @@ def make_sim(
         gravity=GRAVITY if gravity else (0.0, 0.0),
         n_sample=n_sample,
         parallel=parallel,
+        book_energy=book_energy,
     )
 
 

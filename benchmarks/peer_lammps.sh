@@ -11,9 +11,9 @@
 # 3. in 3 rounds (2 with --quick), runs LAMMPS serial and on 2 MPI ranks (OpenMP threads when
 #    the build has the OPENMP package), parsing "Loop time of T on P procs for S steps with N
 #    atoms" into particle-steps/s and counting contacts per disc at the first and last step,
-#    then ours on the same packing for the same number of steps (throughput.py --peer N
-#    --peer-reps 1 --peer-steps S): cohesionless and bonded (c = 1e5), exact integration,
-#    serial and 2 threads;
+#    then ours on the same packing for the same number of steps (peer.py --figures N
+#    --reps 1 --steps S): cohesionless and bonded (c = 1e5), exact integration,
+#    serial and 2 threads, without the energy booking (output.energy off) and with it;
 # 4. prints our particle-steps/s over LAMMPS's, each the best of its rounds, both 2-thread
 #    speedups, and contact-steps/s (particle-steps/s x contacts per disc; the two packings
 #    hold different numbers of contacts as they run) for both codes.
@@ -58,8 +58,8 @@ echo "# LAMMPS: $(command -v "$LMP") (${LMP_VERSION:-version ?}); OPENMP package
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
 
-# -- the packing, exported by throughput.py ---------------------------------------------------
-INFO="$("$PY" "$HERE/throughput.py" $QUICK --export-lammps "$N" "$WORK/packing.data" | tail -1)"
+# -- the packing, exported by peer.py ---------------------------------------------------
+INFO="$("$PY" "$HERE/peer.py" $QUICK --export-lammps "$N" "$WORK/packing.data" | tail -1)"
 get() { "$PY" -c "import json,sys; print(json.loads(sys.argv[1])['$1'])" "$INFO"; }
 WIDTH="$(get width)"; KN="$(get kn)"; KT="$(get kt)"; GN="$(get gamma_n)"; SKIN="$(get skin)"
 DT="$(get dt)"
@@ -136,7 +136,7 @@ for rep in $(seq "$REPS"); do
   else
     L2S="$L2S$(run_lmp mpi2 "$rep" mpirun -np 2 --bind-to none "$LMP");"
   fi
-  OURS="$OURS$("$PY" "$HERE/throughput.py" $QUICK --peer "$N" --peer-reps 1 --peer-steps "$STEPS" | tail -1);"
+  OURS="$OURS$("$PY" "$HERE/peer.py" $QUICK --figures "$N" --reps 1 --steps "$STEPS" | tail -1);"
 done
 
 BENCH_DIR="$HERE" "$PY" - "$L1S" "$L2S" "$OURS" "$INFO" "$L2KIND" "$LMP ${LMP_VERSION}" "$WRITE" "$QUICK" "$N" "$REPS" <<'EOF'
@@ -177,14 +177,17 @@ rows = [
      f"{c2_ref / c1_ref:.2f} x LAMMPS serial",
      cpd(l2["contacts_per_disc"]), f"{l2['particle_steps'] / l1['particle_steps']:.2f}"],
 ]
-for kind, target in (("cohesionless", 1.0), ("bonded", 0.5)):
+for kind, target in (("cohesionless", 1.0), ("bonded", 0.5), ("cohesionless_booked", None),
+                     ("bonded_booked", None)):
     s1, s2 = ours[f"{kind}_1"], ours[f"{kind}_2"]
     c = ours[f"{kind}_1_contacts_per_disc"]
     k1, k2 = ours[f"{kind}_1_contact_steps"], ours[f"{kind}_2_contact_steps"]
-    rows.append([f"cem {kind} (exact)", "serial", f"{s1:.3g}",
-                 f"**{s1 / l1['particle_steps']:.3f}** (target >= {target})", f"{k1:.3g}",
+    ratio = f"{s1 / l1['particle_steps']:.3f}"
+    name = kind.replace("_booked", "") + (", energy booked" if kind.endswith("_booked") else "")
+    rows.append([f"cem {name} (exact)", "serial", f"{s1:.3g}",
+                 f"**{ratio}** (target >= {target})" if target else ratio, f"{k1:.3g}",
                  f"{k1 / c1_ref:.3f}", f"{c:.3f}", ""])
-    rows.append([f"cem {kind} (exact)", f"2 threads ({ours['layer']})", f"{s2:.3g}",
+    rows.append([f"cem {name} (exact)", f"2 threads ({ours['layer']})", f"{s2:.3g}",
                  f"{s2 / l2['particle_steps']:.3f} of LAMMPS {l2kind}", f"{k2:.3g}",
                  f"{k2 / c2_ref:.3f} of LAMMPS {l2kind}", f"{c:.3f}",
                  f"{s2 / s1:.2f} (target >= 1.7)"])
@@ -200,6 +203,8 @@ text = "\n".join([
     f"the median overlap), kt = {info['kt']:.4g}, gamma_n = {info['gamma_n']:.4g} 1/s (zeta = 1), "
     f"gamma_t = gamma_n / 2, xmu = 0, skin {info['skin']:.3g} cm, {l1['steps']} steps, the "
     f"best of {reps} runs; its particle-steps/s = N steps / loop time. Ours: `Simulation.advance`, exact integration, "
+    "without the energy booking (output.energy off: the work LAMMPS does) and, in the rows "
+    "marked so, with it (the default: the dashpots', tension's, slip's and regions' energy), "
     f"one serial and one 2-thread run of {ours['steps']} steps per round from the settled "
     f"state. {reps} rounds, each LAMMPS serial, LAMMPS {l2kind}, then ours; every figure is the "
     "best of its runs. Contacts per disc: element pairs in contact / N (LAMMPS: first -> last "

@@ -20,15 +20,13 @@ Each table is printed and written to the throughput section of ``benchmarks/RESU
 (unless --no-write). Timings are wall-clock; every figure is the best of the repeats, as
 the machine may be shared. No number here is asserted: this is a benchmark, not a test.
 
-``--peer N`` (used by ``benchmarks/peer_lammps.sh``) prints one JSON line with our
-particle-steps/s on the N packing (serial and 2 threads, c = 0 and c = 1e5, exact), and
-``--export-lammps N PATH`` writes that packing as a LAMMPS data file.
+The peer benchmark's side of ours (the packing for LAMMPS, our figures on it) is
+``benchmarks/peer.py``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -41,11 +39,6 @@ import numba
 import numpy as np
 from common import (
     COHESION,
-    DENSITY,
-    DT,
-    KN,
-    KS,
-    ZETA,
     active_contacts,
     machine,
     machine_line,
@@ -83,6 +76,11 @@ def _counts(sim: Any) -> tuple[int, int]:
     return active_contacts(sim)
 
 
+def settle_steps(quick: bool) -> int:
+    """Steps that settle the packings before anything is timed."""
+    return 100 if quick else 300
+
+
 def steps_for(n: int, quick: bool) -> int:
     """Steps per timed run: short, so that the heap stays at its settled state (a frictionless,
     cohesionless heap keeps flowing at its rough top surface) and the same for every variant."""
@@ -92,9 +90,17 @@ def steps_for(n: int, quick: bool) -> int:
 
 
 def measure(
-    state: dict, *, cohesion: float, n_sample: int, threads: int, steps: int, reps: int = 2
+    state: dict,
+    *,
+    cohesion: float,
+    n_sample: int,
+    threads: int,
+    steps: int,
+    reps: int = 2,
+    book_energy: bool = True,
 ) -> dict[str, Any]:
-    """Best of ``reps`` timings of Simulation.advance(steps), each from the settled state."""
+    """Best of ``reps`` timings of Simulation.advance(steps), each from the settled state
+    (``book_energy``: with the energy booking, as output.energy on)."""
     _threads(threads)
     best = math.inf
     best_cpu = math.inf
@@ -102,7 +108,13 @@ def measure(
     rebuilds = 0
     bad = 0
     for _ in range(reps):
-        sim = sim_from_state(state, cohesion=cohesion, n_sample=n_sample, parallel=threads > 1)
+        sim = sim_from_state(
+            state,
+            cohesion=cohesion,
+            n_sample=n_sample,
+            parallel=threads > 1,
+            book_energy=book_energy,
+        )
         n = len(sim.radius)
         bad |= sim.advance(1)  # compiles when the cache is cold; histories move on one step
         c0 = sum(_counts(sim))
@@ -139,7 +151,7 @@ def measure(
 
 
 def serial_and_parallel(
-    state: dict, *, cohesion: float, n_sample: int, steps: int, reps: int
+    state: dict, *, cohesion: float, n_sample: int, steps: int, reps: int, book_energy: bool = True
 ) -> dict[int, dict[str, Any]]:
     """{threads: the best of ``reps`` runs} for 1 and 2 threads, the runs alternating, so
     that a slow spell of this shared machine hits both and the speedup stays fair."""
@@ -147,7 +159,13 @@ def serial_and_parallel(
     for _ in range(reps):
         for threads in (1, 2):
             r = measure(
-                state, cohesion=cohesion, n_sample=n_sample, threads=threads, steps=steps, reps=1
+                state,
+                cohesion=cohesion,
+                n_sample=n_sample,
+                threads=threads,
+                steps=steps,
+                reps=1,
+                book_energy=book_energy,
             )
             if threads not in best or r["s_per_step"] < best[threads]["s_per_step"]:
                 best[threads] = r
@@ -386,72 +404,6 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
     return out
 
 
-# -- peer helpers ----------------------------------------------------------------------------
-def export_lammps(n: int, path: Path, settle: int) -> dict[str, Any]:
-    """The settled N packing as a LAMMPS data file (atom_style sphere, 2-D, cgs)."""
-    state = settled_state(n, settle)
-    x, r, width = state["x"], state["r"], float(state["width"])
-    top = float((x[:, 1] + r).max())
-    # LAMMPS gives a sphere the mass 4/3 pi r^3 rho: pick rho so that it is our disc's pi r^2 rho
-    rho = 3.0 * DENSITY / (4.0 * r)
-    lines = [
-        f"CEM throughput packing N={n} (cgs; disc mass = {DENSITY} pi r^2)",
-        "",
-        f"{n} atoms",
-        "1 atom types",
-        "",
-        f"0.0 {width:.10g} xlo xhi",
-        f"-0.5 {top + 2.0:.10g} ylo yhi",
-        "-0.5 0.5 zlo zhi",
-        "",
-        "Atoms # sphere",
-        "",
-    ]
-    lines += [
-        f"{k + 1} 1 {2.0 * r[k]:.12g} {rho[k]:.12g} {x[k, 0]:.12g} {x[k, 1]:.12g} 0.0"
-        for k in range(n)
-    ]
-    path.write_text("\n".join(lines) + "\n")
-    # linear stiffness equal to our secant stiffness (4/3) kn sqrt(2 r*) delta^(1/2) at the
-    # median overlap of the active contacts
-    from cem_core.dynamics.neighbours import build_pairs
-
-    pi, pj = build_pairs(x, r, 0.0)
-    d = np.hypot(*(x[pj] - x[pi]).T)
-    delta = r[pi] + r[pj] - d
-    rs = r[pi] * r[pj] / (r[pi] + r[pj])
-    k_sec = float(np.median(4.0 / 3.0 * KN * np.sqrt(2.0 * rs) * np.sqrt(delta)))
-    m_eff = float(np.median(DENSITY * math.pi * r**2)) / 2.0
-    return {
-        "n": n,
-        "width": width,
-        "top": top,
-        "contacts_per_disc": len(pi) / n,
-        "kn": k_sec,
-        "kt": k_sec * KS / KN,
-        "gamma_n": 2.0 * ZETA * math.sqrt(k_sec / m_eff),
-        "skin": 0.3 * float(r.min()),
-        "dt": DT,
-    }
-
-
-def peer(n: int, settle: int, quick: bool, reps: int, steps: int | None) -> dict[str, Any]:
-    """Our figures on the N packing for the peer benchmark, each run ``steps`` long (the
-    peer's own step count; default :func:`steps_for`)."""
-    state = settled_state(n, settle)
-    steps = steps or steps_for(n, quick)
-    out: dict[str, Any] = {"n": n, "steps": steps}
-    for cohesion in (0.0, COHESION):
-        runs = serial_and_parallel(state, cohesion=cohesion, n_sample=0, steps=steps, reps=reps)
-        for threads, r in runs.items():
-            key = f"{'bonded' if cohesion > 0 else 'cohesionless'}_{threads}"
-            out[key] = r["particle_steps"]
-            out[key + "_contacts_per_disc"] = r["contacts_per_disc"]
-            out[key + "_contact_steps"] = r["contact_steps"]
-            out["layer"] = r["layer"] if threads > 1 else out.get("layer", "-")
-    return out
-
-
 # -- main ------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -463,24 +415,8 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also compile the 2-thread kernels cold (minutes on 2 busy cores)",
     )
-    ap.add_argument("--peer", type=int, metavar="N", help="JSON of our figures for the peer")
-    ap.add_argument(
-        "--peer-reps", type=int, metavar="R", help="runs per figure with --peer (3; 2 with --quick)"
-    )
-    ap.add_argument(
-        "--peer-steps", type=int, metavar="S", help="steps of each --peer run (the peer's count)"
-    )
-    ap.add_argument("--export-lammps", nargs=2, metavar=("N", "PATH"))
     a = ap.parse_args(argv)
-    settle = 100 if a.quick else 300
-    if a.export_lammps:
-        info = export_lammps(int(a.export_lammps[0]), Path(a.export_lammps[1]), settle)
-        print(json.dumps(info))
-        return 0
-    if a.peer:
-        reps = a.peer_reps or (2 if a.quick else 3)
-        print(json.dumps(peer(a.peer, settle, a.quick, reps, a.peer_steps)))
-        return 0
+    settle = settle_steps(a.quick)
     m = machine()
     started = time.perf_counter()
     cmd = "python benchmarks/throughput.py" + (" --quick" if a.quick else "")

@@ -25,14 +25,11 @@ from typing import Any
 import numpy as np
 
 from cem_core import example_case, run
+from cem_core.balance import EnergyBalance
 from cem_core.contact import layout as lay
 from cem_core.contact.layout import VARIANT_CONSISTENT, VARIANT_PAPER
 from cem_core.dynamics.integrate import (
     E_DISS,
-    E_ELASTIC,
-    E_GRAV,
-    E_KIN,
-    E_ROT,
     E_WORK,
     FIX_ROT,
     FIX_X,
@@ -98,34 +95,11 @@ def _clock() -> tuple[float, float]:
     return time.process_time(), time.perf_counter()
 
 
-class Balance:
-    """The energy balance of ``cem_core.recorder.Recorder.balance`` (copied), from the state at
-    construction: error = (E_kin + E_rot + E_grav + E_el + E_diss - W) - (the same at start),
-    relative to the runner's energy scale."""
-
-    def __init__(self, sim: Simulation) -> None:
-        self.sim = sim
-        e = sim.energy
-        total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
-        self.e0 = float(total + e[E_DISS] - e[E_WORK])
-        self.scale0 = float(e[E_KIN] + e[E_ROT] + e[E_ELASTIC])
-        self.w0, self.d0, self.g0 = float(e[E_WORK]), float(e[E_DISS]), float(e[E_GRAV])
-
-    def __call__(self) -> tuple[float, float]:
-        e = self.sim.energy
-        total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
-        err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
-        scale = (
-            self.scale0
-            + abs(e[E_WORK] - self.w0)
-            + (e[E_DISS] - self.d0)
-            + abs(e[E_GRAV] - self.g0)
-        )
-        return err, float(scale)
-
-    def relative(self) -> float:
-        err, scale = self()
-        return abs(err) / scale if scale > 0 else 0.0
+def balance_from_now(sim: Simulation) -> EnergyBalance:
+    """The runner's energy balance (:class:`cem_core.balance.EnergyBalance`), its origin now."""
+    bal = EnergyBalance(sim)
+    bal()
+    return bal
 
 
 def sim_from_scene(case: Any, scene: Any, dt: float) -> Simulation:
@@ -318,7 +292,7 @@ def pull_off_point(d0: float, dt: float, n_sample: int, law: str, crit: float) -
 
     def go(stepwise: bool) -> tuple[Simulation, float, int, float, float]:
         sim = _pair(dt, n_sample, law)
-        bal = Balance(sim)
+        bal = balance_from_now(sim)
         peak, contact_steps, bad = 0.0, 0, 0
         _drive(sim, +1.0)
         if not stepwise:
@@ -383,7 +357,7 @@ CHAIN_SETTLE = 2.0  # s, as the test (the pinned chain's slowest mode is lightly
 BUILD_DT = 5e-5  # s, of the prescribed bond build (zeta = 0: dt only labels the steps)
 
 
-def _verdict(bad: int, guard: str, sim: Simulation, bal: Balance) -> tuple[bool, str]:
+def _verdict(bad: int, guard: str, sim: Simulation, bal: EnergyBalance) -> tuple[bool, str]:
     """(stable, note) of a run: its status bits, the energy guard, then the balance error."""
     if bad:
         try:
@@ -460,7 +434,7 @@ def chain_point(dt: float, n_sample: int, law: str, crit: float) -> Point:
         ramp=np.array([0.05]),
     )
     limit = running_limit(sim)
-    bal = Balance(sim)
+    bal = balance_from_now(sim)
     steps = round(CHAIN_SETTLE / dt)
     chunks = 20
     trace, bad, guard = [], 0, ""
@@ -560,7 +534,7 @@ def uniaxial_point(spec: Specimen, dt: float, n_sample: int, law: str) -> Point:
     top, base = sim.walls.names.index("top"), sim.walls.names.index("base")
     a0 = sim.walls.a[top].copy()
     h0 = float((sim.walls.a[top] - sim.walls.a[base]) @ sim.walls.normal[base])
-    bal = Balance(sim)
+    bal = balance_from_now(sim)
     every = max(1, round(PH_SAMPLE / dt))
     stop = stage.stop
     wall_travel = stop.wall_travel[1] if stop and stop.wall_travel else math.inf

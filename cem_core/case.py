@@ -337,7 +337,12 @@ class PHProbe(Strict):
 class Output(Strict):
     every: int = Field(100, ge=1, description="steps between samples")
     frames: bool = True
-    energy: bool = True
+    energy: bool = Field(
+        True,
+        description="the energies each sample, with the booked terms (dashpots, tension, slip, "
+        "regions) that close the balance; off, the booking is not compiled (a faster step) and "
+        "the balance is 'not booked'",
+    )
     contacts: bool = True
     events: bool = True
 

@@ -156,6 +156,16 @@ class _Progress:
             self.bar = None
 
 
+def _energy_line(s: RunSummary) -> str:
+    if s.energy_balance_error is None or s.energy_balance_relative is None:
+        return f"  energy      {s.energy_balance} (output.energy is off)"
+    return (
+        f"  energy      balance error {s.energy_balance_error:.4g} erg "
+        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
+        f"(tolerance {100.0 * s.energy_tolerance:.3g} %)"
+    )
+
+
 def summary_lines(name: str, s: RunSummary) -> list[str]:
     """The short report ``cem run`` prints after a run."""
     lines = [
@@ -165,9 +175,7 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
         f"  wall time   {s.wall_time_s:.3g} s",
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
-        f"  energy      balance error {s.energy_balance_error:.4g} erg "
-        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
-        f"(tolerance {100.0 * s.energy_tolerance:.3g} %)",
+        _energy_line(s),
     ]
     if s.energy_terms:
         booked = ", ".join(f"{k} {v:.4g}" for k, v in s.energy_terms.items())

@@ -132,6 +132,7 @@ PARTS: dict[str, str] = {
     "WITH_LANES_FRICTIONLESS": "0",  # the lanes' three windows
     "WITH_LANES_BONDED": "1",
     "WITH_LANES_FRICTIONAL": "2",
+    "WITH_ENERGY": "e",  # the booked energy terms: dashpots, tension, slip, region (output.energy)
 }
 """The parts of a step that a scene may not use, each with a letter for the names of its
 builds. Kernels read a part as a global flag that guards its branch (``if WITH_WALLS and
@@ -142,6 +143,7 @@ before typing: a part a scene does not use is never compiled (docs/PERFORMANCE.m
 WITH_THREADS = WITH_PAIRS = WITH_WALLS = WITH_LOADS = True
 WITH_COHESION = WITH_FRICTION = WITH_SAMPLED = True
 WITH_LANES = WITH_LANES_FRICTIONLESS = WITH_LANES_BONDED = WITH_LANES_FRICTIONAL = True
+WITH_ENERGY = True
 
 FULL_BUILD = os.environ.get("CEM_BUILD") == "all"
 """CEM_BUILD=all: every Simulation steps with the build of all parts, which any scene can

@@ -7,34 +7,19 @@ import math
 
 import numpy as np
 
+from cem_core.balance import BOOKED, EnergyBalance
 from cem_core.case import Case, Stage
 from cem_core.dynamics.integrate import (
-    E_DASHPOT,
     E_DISS,
     E_ELASTIC,
     E_GRAV,
     E_KIN,
-    E_REGION,
     E_ROT,
-    E_SLIP,
-    E_TENSION,
     E_WORK,
 )
 from cem_core.dynamics.system import Simulation
 from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
-
-BOOKED = {
-    "dashpot": E_DASHPOT,
-    "tension": E_TENSION,
-    "slip": E_SLIP,
-    "region": E_REGION,
-}
-"""The booked energy terms [erg] (docs/AMBIGUITIES.md C7), each summed over the run from its
-own forces and displacements: the dashpots' work, the elastic energy of points that failed
-in tension, the work of capped shear forces on their slip, and the energy that left with
-points leaving a contact region (less what entered with points joining one). Their sum is
-``dissipated``."""
 
 
 class Recorder:
@@ -48,7 +33,7 @@ class Recorder:
         written in the case's numbering."""
         self.case, self.sim, self.w = case, sim, writer
         self.order, self.rank = numbering
-        self.e0: float | None = None
+        self.balance = EnergyBalance(sim)
         self.peak = (0.0, math.nan, math.nan, math.nan)  # (P, H, t, travel)
         self.last_load = math.nan
         self.log_events = True  # off in the preparation, where every point slips (c = mu = 0)
@@ -79,39 +64,6 @@ class Recorder:
         """Distance [cm] the loading wall has moved since loading started."""
         a = self.sim.walls.a[self.ph_idx[0]]  # type: ignore[index]
         return float(np.hypot(*(a - self.ph_origin)))
-
-    def balance(self) -> tuple[float, float]:
-        """(balance error [erg], energy scale [erg]); the first call fixes E(0)."""
-        e = self.sim.energy
-        total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
-        if self.e0 is None:
-            self.e0 = float(total + e[E_DISS] - e[E_WORK])
-            self.pe0 = float(e[E_GRAV])
-            self.scale0 = float(e[E_KIN] + e[E_ROT] + e[E_ELASTIC])
-        err = float(total + e[E_DISS] - e[E_WORK] - self.e0)
-        # a region's term is negative where points joined it with energy: that entered too
-        return err, self.energy_in() + sum(abs(float(e[c])) for c in BOOKED.values())
-
-    def restart_balance(self) -> None:
-        """The balance starts again now (the bonding instant): the preparation's record
-        restarts change the springs' energy outside the law, and nothing books them."""
-        e = self.sim.energy
-        for c in (E_DISS, E_WORK, *BOOKED.values()):
-            e[c] = 0.0
-        self.e0 = None
-
-    def terms(self) -> dict[str, float]:
-        """The booked energies and the external work so far [erg]."""
-        e = self.sim.energy
-        out = {name: float(e[c]) for name, c in BOOKED.items()}
-        out["external_work"] = float(e[E_WORK])
-        return out
-
-    def energy_in(self) -> float:
-        """Every energy that entered the system [erg]: initial kinetic and elastic energy,
-        gravitational energy released, and the work of walls, loads and constraints."""
-        e = self.sim.energy
-        return self.scale0 + max(0.0, self.pe0 - float(e[E_GRAV])) + max(0.0, float(e[E_WORK]))
 
     def sample(self) -> None:
         sim, out, w = self.sim, self.case.output, self.w

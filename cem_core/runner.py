@@ -68,6 +68,9 @@ Progress = Callable[[int, int], None]
 ENERGY_TOLERANCE = 0.01
 """|balance error| / energy scale [-] below which a run's energy balance is "closed"."""
 
+NOT_BOOKED = "not booked"
+"""The verdict of a run with output.energy off."""
+
 PAPER_REMAINDER = (
     "the paper's law does work of its own when contacts rotate, which is not booked "
     "(docs/ENERGY.md); under law: energy-consistent there is no such work"
@@ -84,8 +87,8 @@ class RunSummary:
     dt: float
     critical_dt: float
     dt_margin: float
-    energy_balance_error: float
-    energy_balance_relative: float
+    energy_balance_error: float | None  # None: not booked (output.energy off)
+    energy_balance_relative: float | None
     n_elements: int
     peak_load: float | None
     peak_height: float | None
@@ -99,7 +102,8 @@ class RunSummary:
     # the booked terms (BOOKED) and the external work [erg]; the balance error is what none
     # of them explains
     energy_terms: dict[str, float] = field(default_factory=dict)
-    energy_balance: str = "closed"  # "closed" when energy_balance_relative < energy_tolerance
+    # "closed" when energy_balance_relative < energy_tolerance, else "open"; or NOT_BOOKED
+    energy_balance: str = "closed"
     energy_tolerance: float = ENERGY_TOLERANCE
     energy_note: str = ""  # what an open balance's remainder is known to contain
 
@@ -130,6 +134,7 @@ def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False
         cons_mask=scene.cons_mask,
         cons_vel=scene.cons_vel,
         parallel=parallel,
+        book_energy=case.output.energy,
     )
 
 
@@ -309,14 +314,10 @@ def run(
     finally:
         wall = _time.perf_counter() - started
         rec.events()
-        err, scale = rec.balance() if rec.e0 is not None else (0.0, 1.0)
-        # an error with nothing else to measure it by is all unexplained: relative 1
-        relative = abs(err) / max(scale, abs(err)) if err else 0.0
-        verdict = "closed" if relative < ENERGY_TOLERANCE else "open"
+        err, relative, verdict = _verdict(case, rec)
+        balance = {} if relative is None else {"energy_balance_relative": relative}
         writer.set_provenance(
-            **_provenance(case, sim, dt, crit, wall),
-            energy_balance=verdict,
-            energy_balance_relative=relative,
+            **_provenance(case, sim, dt, crit, wall), energy_balance=verdict, **balance
         )
         writer.close(state, message)
     peak = rec.peak if rec.ph_idx is not None and rec.peak[0] > 0 else None
@@ -341,10 +342,23 @@ def run(
         out_path=str(out_path),
         stages=loop.done,
         warnings=warnings,
-        energy_terms=rec.terms(),
+        energy_terms=rec.balance.terms() if case.output.energy else {},
         energy_balance=verdict,
         energy_note=PAPER_REMAINDER if verdict == "open" and case.law == "paper" else "",
     )
+
+
+def _verdict(case: Case, rec: Recorder) -> tuple[float | None, float | None, str]:
+    """(balance error [erg], relative error [-], verdict) at the end of a run: "closed" or
+    "open" at ENERGY_TOLERANCE, or "not booked" (output.energy off: the terms that close the
+    balance were not computed, so there is nothing to judge)."""
+    if not case.output.energy:
+        return None, None, NOT_BOOKED
+    if not rec.balance.started:
+        return 0.0, 0.0, "closed"
+    err, _ = rec.balance()
+    relative = rec.balance.relative()
+    return err, relative, "closed" if relative < ENERGY_TOLERANCE else "open"
 
 
 PREP_RESTART = 10
@@ -418,9 +432,7 @@ class _Loop:
         g0 = sim.gravity.copy()
         apply_stage(stage, case, self.scene, sim, self.base)
         switch = -float(np.sum(sim.mass * (sim.x @ (sim.gravity - g0))))
-        if switch and self.rec.e0 is not None:
-            self.rec.e0 += switch
-            self.rec.pe0 += switch
+        self.rec.balance.shift(switch)
 
     def _bonding_instant(self) -> None:
         """The end of the preparation: measure the packing, then restart every record."""
@@ -428,7 +440,7 @@ class _Loop:
         self.figures = preparation.figures(self.sim, self.box)
         self.rec.w.set_preparation(**self.figures)
         self.sim.restart_records()
-        self.rec.restart_balance()
+        self.rec.balance.restart()
 
     def _stage(self, stage: Stage, restart: int) -> tuple[str, bool]:
         """Run one stage: (why it stopped early or "", whether the case's own stop fired).
@@ -530,7 +542,7 @@ def _guard(case: Case, sim: Simulation, rec: Recorder) -> None:
         )
     rec.balance()
     kinetic = float(sim.energy[E_KIN] + sim.energy[E_ROT])
-    source = rec.energy_in()
+    source = rec.balance.energy_in()
     if kinetic > case.guards.energy_growth * max(source, 1e-300):
         raise EnergyBlowUp(
             f"kinetic energy {kinetic:.4g} erg exceeds {case.guards.energy_growth} x all the "

@@ -47,17 +47,14 @@ def stage_tables(stage: Stage, case: Case, scene: Scene) -> tuple[np.ndarray, np
 def stages_parts(stages: list[Stage], case: Case, scene: Scene, sim: Simulation) -> dict[str, bool]:
     """The parts of a step (:meth:`Simulation.parts`) that any of ``stages`` uses, in order:
     a run compiles one build with all of them (``Simulation.build``), not one per stage."""
-    saved = (sim.pp, sim.pw, sim.use_c0)
     union: dict[str, bool] = {}
-    try:
-        for stage in stages:
-            sim.pp, sim.pw = stage_tables(stage, case, scene)
-            if stage.freeze_bonds:
-                sim.use_c0 = case.region_policy == "frozen-initial"
-            for name, used in sim.parts().items():
-                union[name] = union.get(name, False) or used
-    finally:
-        sim.pp, sim.pw, sim.use_c0 = saved
+    use_c0 = sim.use_c0
+    for stage in stages:
+        pp, pw = stage_tables(stage, case, scene)
+        if stage.freeze_bonds:  # from this stage on, as apply_stage sets it
+            use_c0 = case.region_policy == "frozen-initial"
+        for name, used in sim.parts(pp, pw, use_c0).items():
+            union[name] = union.get(name, False) or used
     return union
 
 

@@ -65,7 +65,14 @@ from cem_core.contact.layout import (
 )
 from cem_core.contact.roots import WORK as ROOTS_WORK
 from cem_core.contact.roots import quadratic_roots, real_roots, roots_le2
-from cem_core.jit import WITH_COHESION, WITH_FRICTION, WITH_SAMPLED, inline_kernel, kernel
+from cem_core.jit import (
+    WITH_COHESION,
+    WITH_ENERGY,
+    WITH_FRICTION,
+    WITH_SAMPLED,
+    inline_kernel,
+    kernel,
+)
 
 _GL_X = math.sqrt(3.0 / 5.0)
 _GL_W0 = 8.0 / 9.0
@@ -202,6 +209,23 @@ def _point(sums, x, w, code, sgn, coef, kmc, eta_dt, half_inv_ks):
         slip = fs * ds - (shear_energy - shear_prev)
     normal_energy = 0.5 * kn * un * un
     s_fn, s_m, s_fs, s_ms, s_u, s_qn, s_qnx, s_qs, s_qsx, s_slip, s_pn, s_ps, s_un, s_t = sums
+    if not WITH_ENERGY:  # without the booking, its sums stay as they came
+        return (
+            s_fn + w * fn,
+            s_m + w * fn * x,
+            s_fs + w * fs,
+            s_ms + w * fs * x,
+            s_u + w * (normal_energy + shear_energy),
+            s_qn,
+            s_qnx,
+            s_qs,
+            s_qsx,
+            s_slip,
+            s_pn,
+            s_ps,
+            s_un,
+            s_t,
+        )
     return (
         s_fn + w * fn,
         s_m + w * fn * x,
@@ -251,6 +275,8 @@ def _released(sums, a, b, coef, kmc):
     """``sums`` with the elastic energy of the springs on [a, b] [erg] added to the tension
     failures': the piece failed in tension this step (eq. 7), and what its springs held
     leaves the elastic energy for good. 3-point Gauss-Legendre, exact for the quartic."""
+    if not WITH_ENERGY:
+        return sums
     half = 0.5 * (b - a)
     mid = 0.5 * (a + b)
     energy = half * (
@@ -264,6 +290,8 @@ def _released(sums, a, b, coef, kmc):
 @inline_kernel
 def _failed(sums, energy):
     """``sums`` with ``energy`` [erg] added to the energy of the points failed in tension."""
+    if not WITH_ENERGY:
+        return sums
     return (*sums[:13], sums[13] + energy)
 
 
@@ -335,16 +363,17 @@ def store_result(res, sums, widths, coef):
     the old one, as leapfrog's energy at t sees a region change between t - dt and t (either
     alone is off by O(dt): 11 % of the zeta = 1 rebound's energy at dt = 2.5e-5, as the
     dashpot widens region I over stretched springs, C1); the shear springs' at u(t - dt)."""
-    u_prev = res[R_U]
-    un_prev = res[R_UN]
-    normal_left = 0.5 * ((un_prev - sums[10]) + (res[R_OLD] - sums[12]))
-    res[R_DISS] = dashpot_work(res, sums, coef)
+    if WITH_ENERGY:  # without the booking its columns stay 0
+        u_prev = res[R_U]
+        un_prev = res[R_UN]
+        normal_left = 0.5 * ((un_prev - sums[10]) + (res[R_OLD] - sums[12]))
+        res[R_DISS] = dashpot_work(res, sums, coef)
+        res[R_QN], res[R_QNX], res[R_QS], res[R_QSX] = sums[5:9]
+        res[R_SLIP] = sums[9]
+        res[R_UN] = sums[12]
+        res[R_TENSION] = sums[13]
+        res[R_REGION] = normal_left + ((u_prev - un_prev) - sums[11]) - sums[13]
     res[R_FN], res[R_M], res[R_FS], res[R_MS], res[R_U] = sums[:5]
-    res[R_QN], res[R_QNX], res[R_QS], res[R_QSX] = sums[5:9]
-    res[R_SLIP] = sums[9]
-    res[R_UN] = sums[12]
-    res[R_TENSION] = sums[13]
-    res[R_REGION] = normal_left + ((u_prev - un_prev) - sums[11]) - sums[13]
     w_i, w_t, w_break, w_slip, x_break, n_reg, _, st = widths
     res[R_WI] = w_i
     res[R_WT] = w_t
@@ -406,10 +435,11 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     """
     A0, A1, A2 = coef[0], coef[1], coef[2]
     c = abs(prm[P_C])
-    old = 0.0  # this step's normal energy over the last step's region, for R_REGION
-    for k in range(n_iii):
-        old += normal_energy_on(iii[2 * k], iii[2 * k + 1], coef, prm[P_KN])
-    res[R_OLD] = old
+    if WITH_ENERGY:
+        old = 0.0  # this step's normal energy over the last step's region, for R_REGION
+        for k in range(n_iii):
+            old += normal_energy_on(iii[2 * k], iii[2 * k + 1], coef, prm[P_KN])
+        res[R_OLD] = old
     # first step (A8): the elastic width, with the overlap floored at half this step's
     # approach, so that a touch at delta -> 0+ does not give eta -> infinity (C1)
     b_eta = b_prev if b_prev > 0.0 else elastic_width(max(A0, 0.5 * abs(A0 - coef[5])), A1, A2)

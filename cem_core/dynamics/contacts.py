@@ -112,6 +112,7 @@ from cem_core.dynamics.records import (
     start_pair,
 )
 from cem_core.jit import (
+    WITH_ENERGY,
     WITH_LANES,
     borrow,
     inline_kernel,
@@ -170,20 +171,31 @@ def _store_history(h, spill, coef, out, reg):
 
 
 @inline_kernel
-def _store_lane(k, q, table, buf):
-    """Lane q's results (:mod:`cem_core.dynamics.lanes`) into row k, stored as the scalar
-    row stores them: a new region of one interval at most, no failure."""
-    _, _, hist, spill, res, fc = table
-    out = res[k]
-    sums = (
-        *lane5(buf, L_SUMS, q),
+def _lane_sums(buf, q):
+    """Lane q's sums (as law.NO_SUMS; no point of a lane fails in tension), the booking's
+    left at 0 without it (cem_core.jit.PARTS)."""
+    f = lane5(buf, L_SUMS, q)
+    if not WITH_ENERGY:
+        return (f[0], f[1], f[2], f[3], f[4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return (
+        *f,
         *lane5(buf, L_SUMS + 5, q),
         lane(buf, L_SUMS + 10, q),
         lane(buf, L_SUMS + 11, q),
         lane(buf, L_SUMS + 12, q),
         0.0,
     )
-    out[R_OLD] = lane(buf, L_OLD, q)
+
+
+@inline_kernel
+def _store_lane(k, q, table, buf):
+    """Lane q's results (:mod:`cem_core.dynamics.lanes`) into row k, stored as the scalar
+    row stores them: a new region of one interval at most, no failure."""
+    _, _, hist, spill, res, fc = table
+    out = res[k]
+    sums = _lane_sums(buf, q)
+    if WITH_ENERGY:
+        out[R_OLD] = lane(buf, L_OLD, q)
     hi = lane(buf, L_HI, q)
     n_reg = int(lane(buf, L_NREG, q))
     st = int(lane(buf, L_STATUS, q))
@@ -376,7 +388,8 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         h[H_FLAGS] = 0.0
         held = out[R_U]
         _idle(out, fc[k])
-        out[R_REGION] = held  # what the springs held leaves with the record
+        if WITH_ENERGY:
+            out[R_REGION] = held  # what the springs held leaves with the record
         return
     else:
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)

@@ -91,6 +91,7 @@ from cem_core.contact.pair import (
 from cem_core.contact.roots import quadratic_roots
 from cem_core.dynamics.records import fold_due, starts_now
 from cem_core.jit import (
+    WITH_ENERGY,
     WITH_LANES_BONDED,
     WITH_LANES_FRICTIONAL,
     WITH_LANES_FRICTIONLESS,
@@ -406,15 +407,16 @@ def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok, old):
     buf[_slot(L_SUMS + 2, q)] = sums[2]
     buf[_slot(L_SUMS + 3, q)] = sums[3]
     buf[_slot(L_SUMS + 4, q)] = sums[4]
-    buf[_slot(L_SUMS + 5, q)] = sums[5]
-    buf[_slot(L_SUMS + 6, q)] = sums[6]
-    buf[_slot(L_SUMS + 7, q)] = sums[7]
-    buf[_slot(L_SUMS + 8, q)] = sums[8]
-    buf[_slot(L_SUMS + 9, q)] = sums[9]
-    buf[_slot(L_SUMS + 10, q)] = sums[10]
-    buf[_slot(L_SUMS + 11, q)] = sums[11]
-    buf[_slot(L_SUMS + 12, q)] = sums[12]
-    buf[_slot(L_OLD, q)] = old
+    if WITH_ENERGY:  # the booking's sums (cem_core.jit.PARTS)
+        buf[_slot(L_SUMS + 5, q)] = sums[5]
+        buf[_slot(L_SUMS + 6, q)] = sums[6]
+        buf[_slot(L_SUMS + 7, q)] = sums[7]
+        buf[_slot(L_SUMS + 8, q)] = sums[8]
+        buf[_slot(L_SUMS + 9, q)] = sums[9]
+        buf[_slot(L_SUMS + 10, q)] = sums[10]
+        buf[_slot(L_SUMS + 11, q)] = sums[11]
+        buf[_slot(L_SUMS + 12, q)] = sums[12]
+        buf[_slot(L_OLD, q)] = old
     buf[_slot(L_FX, q)] = fx
     buf[_slot(L_FY, q)] = fy
     buf[_slot(L_TI, q)] = t_i
@@ -427,6 +429,15 @@ def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok, old):
     buf[_slot(L_HI, q)] = hi
     buf[_slot(L_STATUS, q)] = st
     buf[_slot(L_OK, q)] = 1.0 if ok else 0.0
+
+
+@inline_kernel
+def lane_old(buf, q, cur, kn):
+    """Lane q's R_OLD [erg]: this step's normal energy over the last step's region III (0
+    without the energy booking)."""
+    if not WITH_ENERGY:
+        return 0.0
+    return 0.0 + normal_energy_on(lane(buf, L_E0, q), lane(buf, L_E1, q), cur, kn)
 
 
 @inline_kernel
@@ -474,7 +485,7 @@ def _lane_law(buf, n, dt, theta_max, window):
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
         forces = (fx, fy, t_i, t_j, st)
         widths = (w_i, w_t, w_slip, n_reg)
-        old = 0.0 + normal_energy_on(lane(buf, L_E0, q), lane(buf, L_E1, q), head[6], kn)
+        old = lane_old(buf, q, head[6], kn)
         _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok, old)
 
 
@@ -579,7 +590,7 @@ def frictional_lane_law(buf, n, dt, theta_max):
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
         forces = (fx, fy, t_i, t_j, st)
         widths = (w_i, w_t, w_slip, n_reg)
-        old = 0.0 + normal_energy_on(lane(buf, L_E0, q), lane(buf, L_E1, q), head[6], kn)
+        old = lane_old(buf, q, head[6], kn)
         _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok, old)
 
 

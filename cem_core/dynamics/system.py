@@ -82,6 +82,7 @@ class Simulation:
         cons_mask: np.ndarray | None = None,
         cons_vel: np.ndarray | None = None,
         parallel: bool = False,
+        book_energy: bool = True,
     ) -> None:
         n = len(radius)
         self.x = np.ascontiguousarray(x, dtype=np.float64).reshape(n, 2).copy()
@@ -115,6 +116,8 @@ class Simulation:
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
         self.parallel = bool(parallel)
+        # the booked energy terms (dashpots, tension, slip, region; output.energy)
+        self.book_energy = bool(book_energy)
         # parts to compile beyond those the step uses now (:meth:`build_parts`)
         self.build: dict[str, bool] = dict.fromkeys(PARTS, True) if FULL_BUILD else {}
         # scratch of the contact law: a row per task of pair rows (a task per thread,
@@ -202,21 +205,30 @@ class Simulation:
         n_tasks = min(numba.get_num_threads(), len(self.work)) if self.parallel else 1
         return domain_tasks(p.dom_start, p.dom_split, p.blocks[1], len(self.x), n_tasks)
 
-    def parts(self) -> dict[str, bool]:
+    def parts(
+        self,
+        pp: np.ndarray | None = None,
+        pw: np.ndarray | None = None,
+        use_c0: bool | None = None,
+    ) -> dict[str, bool]:
         """The parts of a step that this scene uses now (:data:`cem_core.jit.PARTS`), from
-        the arrays the step reads; a stage that changes them selects another build."""
+        the arrays the step reads; a stage that changes them selects another build. ``pp``,
+        ``pw`` and ``use_c0`` given: the parts of this scene with those instead (a stage's)."""
+        pp = self.pp if pp is None else pp
+        pw = self.pw if pw is None else pw
+        use_c0 = self.use_c0 if use_c0 is None else use_c0
         pairs = len(self.x) > 1
         walls = len(self.walls) > 0
         prm = np.concatenate(  # the classes that can meet
             (
-                self.pp.reshape(-1, N_PARAMS)[: None if pairs else 0],
-                self.pw.reshape(-1, N_PARAMS)[: None if walls else 0],
+                pp.reshape(-1, N_PARAMS)[: None if pairs else 0],
+                pw.reshape(-1, N_PARAMS)[: None if walls else 0],
             )
         )
         cohesion = bool(np.any(prm[:, P_C] != 0.0))
         lanes = pairs and lanes_apply.py_func(self.n_sample, self.variant)
-        window = lane_window.py_func(self.pp)
-        if window == BONDED and self.use_c0:
+        window = lane_window.py_func(pp)
+        if window == BONDED and use_c0:
             lanes = False  # pair_block: Type 3 rows are never one interval of III alone
         return {
             "WITH_THREADS": self.parallel,
@@ -230,6 +242,7 @@ class Simulation:
             "WITH_LANES_FRICTIONLESS": lanes and window == FRICTIONLESS,
             "WITH_LANES_BONDED": lanes and window == BONDED,
             "WITH_LANES_FRICTIONAL": lanes and window == FRICTIONAL,
+            "WITH_ENERGY": self.book_energy,
         }
 
     def also_build(self, parts: dict[str, bool]) -> None:

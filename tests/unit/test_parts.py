@@ -18,6 +18,7 @@ import pytest
 from cem_core.contact import law
 from cem_core.contact import layout as lay
 from cem_core.contact.pair import pair_coefficients
+from cem_core.dynamics.integrate import E_DISS, E_ELASTIC
 from cem_core.dynamics.system import Simulation, Walls
 from cem_core.jit import PARTS, specialize
 
@@ -66,15 +67,18 @@ def _off(parts: dict[str, bool]) -> set[str]:
 def test_parts_follow_the_scene() -> None:
     assert set(_sim(2, 0.3, 1e5, True).parts()) == set(PARTS)
     one = _sim(1, 0.0, 0.0, True)
-    assert _off(one.parts()) == set(PARTS) - {"WITH_WALLS"}
+    assert _off(one.parts()) == set(PARTS) - {"WITH_WALLS", "WITH_ENERGY"}
     # a disc alone meets no other: the pair class's cohesion and friction are not used
-    assert _off(_sim(1, 0.5, 1e5, False).parts()) == set(PARTS)
+    assert _off(_sim(1, 0.5, 1e5, False).parts()) == set(PARTS) - {"WITH_ENERGY"}
     # ... but the walls' are
     assert _off(_sim(1, 0.5, 1e5, True).parts()) == set(PARTS) - {
         "WITH_WALLS",
         "WITH_COHESION",
         "WITH_FRICTION",
+        "WITH_ENERGY",
     }
+    booked = _off(_sim(2, 0.3, 1e5, True).parts())
+    assert _off(_sim(2, 0.3, 1e5, True, book_energy=False).parts()) == booked | {"WITH_ENERGY"}
     bonded = _sim(3, 0.0, 1e5, False, parallel=True)
     assert _off(bonded.parts()) == {
         "WITH_WALLS",
@@ -150,10 +154,57 @@ def test_the_law_of_a_build_gives_the_same_bits(mu: float, c: float, n_sample: i
         assert results[0] == results[1]
 
 
-def _moving(n: int, mu: float, c: float, walls: bool) -> Simulation:
+BOOKED_COLUMNS = (
+    lay.R_DISS,
+    lay.R_TENSION,
+    lay.R_SLIP,
+    lay.R_REGION,
+    lay.R_QN,
+    lay.R_QNX,
+    lay.R_QS,
+    lay.R_QSX,
+    lay.R_UN,
+    lay.R_OLD,
+)
+"""The result columns that only the energy booking writes (WITH_ENERGY)."""
+
+
+@pytest.mark.parametrize(("mu", "c"), [(0.0, 0.0), (0.5, 0.0), (0.0, 1e5)])
+def test_the_law_without_the_booking_gives_the_same_forces(mu: float, c: float) -> None:
+    """law.evaluate without WITH_ENERGY: the forces, moments, U, widths and the new region
+    are the full law's bits; the booked columns stay 0 (and are not all 0 in the full law)."""
+    parts = {"WITH_COHESION": c != 0.0, "WITH_FRICTION": mu != 0.0, "WITH_SAMPLED": False}
+    booked = specialize(law.evaluate, parts)
+    unbooked = specialize(law.evaluate, {**parts, "WITH_ENERGY": False})
+    assert unbooked is not booked
+    prm = np.array([*PRM, mu, c])
+    kept = [k for k in range(lay.N_RES) if k not in BOOKED_COLUMNS]
+    some_booked = 0
+    for coef, b_prev in _states(np.random.default_rng(5), 300):
+        iii = np.zeros(2 * lay.MAX_INTERVALS)
+        n_iii = 0
+        if c and b_prev > 0.0:
+            iii[:2] = (-0.6 * b_prev, 0.6 * b_prev)
+            n_iii = 1
+        c0 = np.zeros(2 * lay.MAX_INTERVALS)
+        out = []
+        for fn in (booked, unbooked):
+            res = np.zeros(lay.N_RES)
+            work = np.zeros(law.WORK)
+            fn(coef, prm, 0.08, 1e-5, b_prev, iii, n_iii, c0, 0, False, 0, res, work)
+            out.append((res, work[law.W_REGION :].copy()))
+        (res_b, reg_b), (res_u, reg_u) = out
+        assert res_b[kept].tobytes() == res_u[kept].tobytes()
+        assert reg_b.tobytes() == reg_u.tobytes()
+        assert not np.any(res_u[list(BOOKED_COLUMNS)])
+        some_booked += bool(np.any(res_b[list(BOOKED_COLUMNS)]))
+    assert some_booked > 0
+
+
+def _moving(n: int, mu: float, c: float, walls: bool, **kw: object) -> Simulation:
     """:func:`_sim` at dt = 2e-5 s with the discs thrown down and towards each other,
     spinning, so that the contacts load, shear and (with friction) slip."""
-    sim = _sim(n, mu, c, walls)
+    sim = _sim(n, mu, c, walls, **kw)
     sim.dt = 2e-5
     sim.v[:, 0] = np.linspace(6.0, -4.0, n)
     sim.v[:, 1] = -3.0
@@ -186,6 +237,29 @@ def test_a_scene_s_own_build_gives_the_bits_of_the_full_build(
         a, b = getattr(full, table), getattr(own, table)
         assert a.hist.tobytes() == b.hist.tobytes() and a.res.tobytes() == b.res.tobytes()
     assert touching > 0  # the discs met
+
+
+@pytest.mark.parametrize(
+    ("n", "mu", "c", "walls"),
+    [(4, 0.4, 1e5, True), (4, 0.0, 0.0, False)],
+    ids=["bonded-frictional-walls", "frictionless-pairs"],
+)
+def test_a_scene_without_the_booking_moves_as_with_it(
+    n: int, mu: float, c: float, walls: bool
+) -> None:
+    """The same steps with and without the energy booking (output.energy off): the same
+    positions, velocities and rotations to the bit, and nothing booked without it."""
+    booked, unbooked = _moving(n, mu, c, walls), _moving(n, mu, c, walls, book_energy=False)
+    unbooked.build = {}  # its own build, not the suite's build of all parts
+    assert not unbooked.build_parts()["WITH_ENERGY"]
+    for _ in range(10):
+        for sim in (booked, unbooked):
+            assert sim.advance(50) == 0
+    for name in ("x", "v", "alpha", "omega"):
+        assert getattr(booked, name).tobytes() == getattr(unbooked, name).tobytes(), name
+    assert booked.energy[E_DISS] > 0.0
+    assert unbooked.energy[E_DISS] == 0.0
+    assert unbooked.energy[E_ELASTIC] == booked.energy[E_ELASTIC]
 
 
 _PROBE = """

@@ -33,13 +33,15 @@ from cem_core.dynamics.integrate import (
 )
 from cem_core.dynamics.system import Simulation, Walls
 from cem_core.examples import example_case
-from cem_core.runner import ENERGY_TOLERANCE, run
+from cem_core.io.results import Results
+from cem_core.runner import ENERGY_TOLERANCE, NOT_BOOKED, run
 
 FREE = {"kn": 1e7, "ks": 0.25e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}
 WALL = {"kn": 2e7, "ks": 0.5e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}
 R = 0.08
 M = 2.5 * math.pi * R * R
 ALL = FIX_X | FIX_Y | FIX_ROT | PRESCRIBED
+WALL_NAME = "wall"  # the rebound example's one wall
 
 
 def _run(case: dict, tmp_path: Path, law: str | None = None):
@@ -116,6 +118,26 @@ def test_rebound_closes(tmp_path, zeta):
     assert s.energy_balance_relative < ENERGY_TOLERANCE
     if zeta > 0.0:  # the dashpots took most of the impact's energy, and it is booked
         assert s.energy_terms["dashpot"] > 0.5 * 0.5 * M * 1.0**2
+
+
+def test_a_run_without_the_energy_output_books_nothing_and_moves_the_same(tmp_path):
+    """output.energy off: the booking is not compiled, the summary says "not booked" with no
+    error figure, no energy is written, and the discs move as in the booked run, to the bit."""
+    booked = _run(_rebound(1.0), tmp_path)
+    case = _rebound(1.0)
+    case["name"] = "unbooked"
+    case.setdefault("output", {})["energy"] = False
+    s = _run(case, tmp_path)
+    assert s.status == "complete" and booked.energy_balance == "closed"
+    assert s.energy_balance == NOT_BOOKED
+    assert s.energy_balance_error is None and s.energy_balance_relative is None
+    assert s.energy_terms == {}
+    with Results(tmp_path / "unbooked.h5") as f, Results(tmp_path / "rebound.h5") as g:
+        assert f.energy() == {} and g.energy() != {}
+        force, reference = f.wall(WALL_NAME).force, g.wall(WALL_NAME).force
+        assert force is not None and reference is not None and np.any(force.value)
+        assert force.value.tobytes() == reference.value.tobytes()
+        assert f.provenance()["energy_balance"] == NOT_BOOKED
 
 
 def test_pinned_chain_closes(tmp_path):
