@@ -96,12 +96,39 @@ def choose_dt(case: Case, scene: Scene) -> tuple[float, float]:
     return float(case.dt), crit
 
 
+# The price list of estimate_cost, in exact element-steps (the CPU of one element-step of a
+# settled bonded heap with exact integration), as benchmarks/cost_model.py measures them
+# (benchmarks/RESULTS.md, cost model), rounded up above the largest of its runs. A sampled
+# element-step is priced at three contact rows (a planar contact graph), the heap has two.
+PRICE_STEP = 5.0  # the step's own work (one disc and one wall measured)
+PRICE_SAMPLED_BASE = 5.0  # a sampled element-step before its points
+PRICE_SAMPLED_POINT = 0.25  # one integration point of an element-step
+PRICE_WALL_STEP = 0.02  # one wall in a step
+PRICE_WALL_CHECK = 0.02  # one element-wall candidate check, priced at every step
+PRICE_WALL_RUN = 60_000.0  # one wall's series in the file (created once per run)
+PRICE_SAMPLE = 3_000.0  # one sample: the chunk, energy, contacts, the XDMF frame
+PRICE_WALL_SAMPLE = 250.0  # one wall in a sample
+PRICE_ELEMENT_SAMPLE = 30.0  # one element in a sample (its frame)
+PRICE_ELEMENT_CHECK = 1.5  # one element in a stability check
+# bytes written, uncompressed: a frame's 6 float64 per element; per sample and series its
+# step and time; per wall position, force and active; energy 11 terms, contacts 3 counts,
+# P-H 3 values; the XDMF sidecar measured at 2.7 kB per frame, index digits included
+FRAME_BYTES_PER_ELEMENT = 6 * 8
+SERIES_BYTES = 16
+WALL_SAMPLE_BYTES = 5 * 8 + SERIES_BYTES
+SAMPLE_BYTES = (11 + 3 + 3) * 8 + 3 * SERIES_BYTES
+XDMF_FRAME_BYTES = 3_072
+
+
 def estimate_cost(case: Case) -> dict[str, int]:
-    """elements, steps and output bytes of a case, for quotas; raises CaseError.
+    """elements, walls, steps, samples, the work (``element_steps``, in exact element-steps)
+    and output bytes of a case, for quotas; raises CaseError.
 
     Nothing is generated or compiled: the element count comes from the list or the
     generator's own size, and dt: auto is priced with the impact limit of the size classes
     (the overlaps present at the start, which can only lower dt further, are not built).
+    The work prices what the kernels do (the constants above): sampled integration per
+    point, every wall in every step, sample and stability check, and each wall's series.
     """
     try:
         n = element_count(case)
@@ -113,8 +140,33 @@ def estimate_cost(case: Case) -> dict[str, int]:
     if not dt > 0.0 or not math.isfinite(case.duration / dt):
         raise CaseError([{"field": "dt", "message": f"the time step would be {dt:.4g} s"}])
     steps = math.ceil(case.duration / dt)
-    frames = steps // case.output.every + 1 if case.output.frames else 1
-    return {"elements": n, "steps": steps, "output_bytes": int(frames * n * 6 * 8)}
+    walls = len(case.walls)
+    out = case.output
+    samples = steps // out.every + 1
+    checks = steps // max(out.every, case.guards.check_every) + 1
+    element = (
+        1.0
+        if case.integration == "exact"
+        else PRICE_SAMPLED_BASE + PRICE_SAMPLED_POINT * case.integration_points
+    )
+    per_step = PRICE_STEP + n * element + walls * (PRICE_WALL_STEP + n * PRICE_WALL_CHECK)
+    per_sample = PRICE_SAMPLE + walls * PRICE_WALL_SAMPLE + n * PRICE_ELEMENT_SAMPLE
+    work = (
+        steps * per_step
+        + samples * per_sample
+        + checks * n * PRICE_ELEMENT_CHECK
+        + walls * PRICE_WALL_RUN
+    )
+    frame = n * FRAME_BYTES_PER_ELEMENT + SERIES_BYTES + XDMF_FRAME_BYTES if out.frames else 0
+    output_bytes = samples * (frame + walls * WALL_SAMPLE_BYTES + SAMPLE_BYTES)
+    return {
+        "elements": n,
+        "walls": walls,
+        "steps": steps,
+        "samples": samples,
+        "element_steps": math.ceil(work),
+        "output_bytes": int(output_bytes),
+    }
 
 
 def _class_limit(case: Case) -> float:

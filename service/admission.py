@@ -19,8 +19,10 @@ __all__ = ["QuotaExceeded", "admit", "request_hash"]
 class QuotaExceeded(Exception):
     def __init__(self, limit: str, allowed: int, requested: int) -> None:
         self.limit, self.allowed, self.requested = limit, allowed, requested
-        super().__init__(f"estimated {limit.removeprefix('max_')} {requested} exceeds "
-                         f"the server's {limit} = {allowed}")
+        super().__init__(
+            f"estimated {limit.removeprefix('max_')} {requested} exceeds "
+            f"the server's {limit} = {allowed}"
+        )
 
 
 def request_hash(body: Any) -> str:
@@ -40,7 +42,15 @@ def _non_finite(obj: Any, path: str = "") -> list[dict[str, str]]:
 
 
 def _num(x: Any) -> float:
-    return float(x) if isinstance(x, int | float) and math.isfinite(x) else 0.0
+    """A number of the raw case as a float: 0 for what is not a finite number (validation
+    names those), inf for an integer beyond floats."""
+    if not isinstance(x, int | float):
+        return 0.0
+    try:
+        value = float(x)
+    except OverflowError:
+        return math.inf if x > 0 else -math.inf
+    return value if math.isfinite(value) or isinstance(x, int) else 0.0
 
 
 def _generated(gen: dict[str, Any]) -> int:
@@ -56,11 +66,11 @@ def _generated(gen: dict[str, Any]) -> int:
         per_d = area / d
         return int(min(per_d / d if math.isfinite(per_d) else math.inf, 2.0**62))
     raw = gen.get("count") or gen.get("n") or 0
-    return int(min(_num(raw), 2.0**62))
+    return int(min(max(_num(raw), 0.0), 2.0**62))
 
 
 def _precheck(case: dict[str, Any], settings: Settings) -> None:
-    """Cheap bounds before ``estimate_cost`` builds the scene (which is itself O(elements))."""
+    """Cheap bounds before the case is validated and priced (``load_case`` is O(elements))."""
     elements = case.get("elements")
     if isinstance(elements, list):
         n = len(elements)
@@ -70,12 +80,13 @@ def _precheck(case: dict[str, Any], settings: Settings) -> None:
         return
     if n > settings.max_elements:
         raise QuotaExceeded("max_elements", settings.max_elements, n)
-    dt, duration = case.get("dt"), case.get("duration")
-    if isinstance(dt, int | float) and isinstance(duration, int | float) and dt > 0:
-        steps = duration / dt
+    dt, duration = _num(case.get("dt")), _num(case.get("duration"))
+    if dt > 0:
+        steps = duration / dt  # elements x steps: the least the work can be
         if n * steps > settings.max_element_steps:
-            raise QuotaExceeded("max_element_steps", settings.max_element_steps,
-                                int(min(n * steps, 2**62)))
+            raise QuotaExceeded(
+                "max_element_steps", settings.max_element_steps, int(min(n * steps, 2**62))
+            )
 
 
 def admit(case: dict[str, Any], settings: Settings) -> dict[str, Any]:
@@ -96,9 +107,8 @@ def admit(case: dict[str, Any], settings: Settings) -> dict[str, Any]:
         # the case passed validation but its scene cannot be built (e.g. an unknown material
         # in contacts.pairs, or positions that overflow): still the user's input
         raise CaseError([{"field": "case", "message": f"cannot build the scene: {exc}"}]) from exc
-    element_steps = cost.get("elements", 0) * cost.get("steps", 0)
-    if element_steps > settings.max_element_steps:
-        raise QuotaExceeded("max_element_steps", settings.max_element_steps, element_steps)
-    if cost.get("output_bytes", 0) > settings.max_output_bytes:
+    if cost["element_steps"] > settings.max_element_steps:
+        raise QuotaExceeded("max_element_steps", settings.max_element_steps, cost["element_steps"])
+    if cost["output_bytes"] > settings.max_output_bytes:
         raise QuotaExceeded("max_output_bytes", settings.max_output_bytes, cost["output_bytes"])
-    return {**cost, "element_steps": element_steps}
+    return cost

@@ -61,6 +61,13 @@ class Settings:
     max_output_bytes: int = 4 * 1024**3  # estimated output size of one case
     max_active_jobs_per_owner: int = 8  # accepted + running
     retry_after_s: int = 5
+    # request bodies, checked before they are parsed (422): nesting and number-token length
+    max_json_depth: int = 32
+    max_json_number_chars: int = 64
+    # HTTP: names a no-token server answers besides loopback ones (DNS rebinding guard), and
+    # the origins allowed cross-origin access (CORS; none by default). Comma-separated in env.
+    allowed_hosts: tuple[str, ...] = ()
+    cors_origins: tuple[str, ...] = ()
     limits: Limits = field(default_factory=Limits)
 
     @property
@@ -121,4 +128,6 @@ def _convert(cls: type, name: str, raw: str) -> Any:
         return float(raw)
     if isinstance(default, Path):
         return Path(raw)
+    if isinstance(default, tuple):
+        return tuple(part.strip() for part in raw.split(",") if part.strip())
     return raw

@@ -42,9 +42,13 @@ def current_owner(request: Request, state: State) -> str:
     scheme, _, token = header.partition(" ")
     owner = state.tokens.owner_of(token.strip()) if scheme.lower() == "bearer" else None
     if owner is None:
-        raise Problem(401, "unauthorized", "Unauthorized",
-                      "send 'Authorization: Bearer <token>' (make one with 'cem token create')",
-                      headers={"WWW-Authenticate": 'Bearer realm="cem"'})
+        raise Problem(
+            401,
+            "unauthorized",
+            "Unauthorized",
+            "send 'Authorization: Bearer <token>' (make one with 'cem token create')",
+            headers={"WWW-Authenticate": 'Bearer realm="cem"'},
+        )
     return owner
 
 

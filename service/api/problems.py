@@ -1,13 +1,14 @@
 """Errors as RFC 9457 problem objects (``application/problem+json``) with OGC type URIs.
 
 Routes raise :class:`Problem`; the handlers installed by :func:`install` turn it, Starlette's
-HTTP errors (404 route, 405, 413 body limit) and FastAPI's request validation errors into
-problem documents. Extra members (``errors``, ``limit`` ...) follow RFC 9457 §3.2.
+HTTP errors (404 route, 405) and FastAPI's request validation errors into problem documents
+(400 for a query, path or header parameter, as OGC API - Common wants; 422 for the body).
+Extra members (``errors``, ``limit`` ...) follow RFC 9457 §3.2. What answers outside the
+handlers is rewritten by :class:`cem_service.api.middleware.ProblemGuard`.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 from typing import Any
 
@@ -17,8 +18,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-__all__ = ["OGC", "PROBLEM_JSON", "BodyLimit", "Problem", "document_problems", "install",
-           "problem_responses"]
+__all__ = ["OGC", "PROBLEM_JSON", "Problem", "document_problems", "install", "problem_responses"]
 
 log = logging.getLogger("cem_service.api")
 PROBLEM_JSON = "application/problem+json"
@@ -30,7 +30,7 @@ OGC = {
     "result-not-ready": _OGC_BASE + "result-not-ready",
     "no-such-output": _OGC_BASE + "no-such-output",
     "invalid-parameter": "http://www.opengis.net/def/exceptions/ogcapi-common-1/1.0/"
-                         "invalid-parameter-value",
+    "invalid-parameter-value",
     "invalid-input": _OGC_BASE + "invalid-input",
     "quota": "urn:cem:problem:quota-exceeded",
     "too-many-jobs": "urn:cem:problem:too-many-active-jobs",
@@ -40,31 +40,54 @@ OGC = {
     "job-failed": "urn:cem:problem:job-failed",
     "results-removed": "urn:cem:problem:results-removed",
     "not-ready": "urn:cem:problem:service-not-ready",
+    "misdirected": "urn:cem:problem:host-not-served",
     "internal": "urn:cem:problem:internal-error",
 }
-_BY_STATUS = {401: "unauthorized", 404: "no-such-job", 413: "too-large",
-              422: "invalid-parameter", 400: "invalid-parameter"}
+_PARAMETERS = ("query", "path", "header", "cookie")
+_BY_STATUS = {
+    401: "unauthorized",
+    404: "no-such-job",
+    413: "too-large",
+    422: "invalid-parameter",
+    400: "invalid-parameter",
+}
 
 
 class Problem(Exception):
     """An HTTP error to send as problem+json (raised in routes only)."""
 
-    def __init__(self, status: int, kind: str, title: str, detail: str = "",
-                 headers: dict[str, str] | None = None, **extra: Any) -> None:
+    def __init__(
+        self,
+        status: int,
+        kind: str,
+        title: str,
+        detail: str = "",
+        headers: dict[str, str] | None = None,
+        **extra: Any,
+    ) -> None:
         super().__init__(detail or title)
         self.status, self.kind, self.title, self.detail = status, kind, title, detail
         self.headers = headers or {}
         self.extra = extra
 
     def body(self, instance: str) -> dict[str, Any]:
-        doc = {"type": OGC.get(self.kind, self.kind), "title": self.title,
-               "status": self.status, "detail": self.detail, "instance": instance}
+        doc = {
+            "type": OGC.get(self.kind, self.kind),
+            "title": self.title,
+            "status": self.status,
+            "detail": self.detail,
+            "instance": instance,
+        }
         return {**doc, **self.extra}
 
 
 def _respond(request: Request, problem: Problem) -> JSONResponse:
-    return JSONResponse(problem.body(request.url.path), status_code=problem.status,
-                        headers=problem.headers, media_type=PROBLEM_JSON)
+    return JSONResponse(
+        problem.body(request.url.path),
+        status_code=problem.status,
+        headers=problem.headers,
+        media_type=PROBLEM_JSON,
+    )
 
 
 def _field(loc: tuple[Any, ...]) -> str:
@@ -75,13 +98,18 @@ def _field(loc: tuple[Any, ...]) -> str:
     return out or "body"
 
 
+_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE")
+
+
 def _allowed(request: Request) -> set[str]:
-    methods: set[str] = set()
-    for route in request.app.router.routes:
-        match, _ = route.matches(request.scope)
-        if match != Match.NONE:
-            methods |= set(getattr(route, "methods", None) or ())
-    return methods
+    """The methods some route serves at the request's path (asked of the routes themselves:
+    FastAPI nests included routers, whose own ``methods`` say nothing)."""
+    routes = request.app.router.routes
+    return {
+        m
+        for m in _METHODS
+        if any(r.matches({**request.scope, "method": m})[0] == Match.FULL for r in routes)
+    }
 
 
 def install(app: FastAPI) -> None:
@@ -97,75 +125,54 @@ def install(app: FastAPI) -> None:
         if exc.status_code == 404:
             kind = "about:blank"  # an unknown path, not an unknown job
         title = {413: "Request body too large", 405: "Method not allowed"}.get(
-            exc.status_code, str(exc.detail))
+            exc.status_code, str(exc.detail)
+        )
         headers = dict(exc.headers or {})
         if exc.status_code == 405:  # every method of the path, not only the first route's
             headers["Allow"] = ", ".join(sorted(_allowed(request)))
-        return _respond(request, Problem(exc.status_code, kind, title, str(exc.detail),
-                                         headers=headers))
+        return _respond(
+            request, Problem(exc.status_code, kind, title, str(exc.detail), headers=headers)
+        )
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = [{"field": _field(tuple(e.get("loc", ()))), "message": str(e.get("msg", ""))}
-                  for e in exc.errors()]
+        errors = [
+            {"field": _field(tuple(e.get("loc", ()))), "message": str(e.get("msg", ""))}
+            for e in exc.errors()
+        ]
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors)
-        return _respond(request, Problem(422, "invalid-input", "Invalid request", detail,
-                                         errors=errors))
+        if any(e.get("loc", ("body",))[0] in _PARAMETERS for e in exc.errors()):
+            return _respond(
+                request,
+                Problem(400, "invalid-parameter", "Invalid parameter", detail, errors=errors),
+            )
+        return _respond(
+            request, Problem(422, "invalid-input", "Invalid request", detail, errors=errors)
+        )
 
     @app.exception_handler(Exception)
     async def _internal(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error on %s", request.url.path)
-        return _respond(request, Problem(500, "internal", "Internal server error",
-                                         type(exc).__name__))
-
-
-class BodyLimit:
-    """ASGI middleware: request bodies over ``limit`` bytes get 413 problem+json.
-
-    A declared ``Content-Length`` over the limit is refused before reading; a streamed body
-    is counted and stopped with an HTTP 413 error, which the handlers turn into a problem.
-    (Starlette's own limiter answers in text/plain outside the exception handlers.)
-    """
-
-    def __init__(self, app: Any, limit: int) -> None:
-        self.app, self.limit = app, limit
-
-    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        declared = dict(scope.get("headers") or []).get(b"content-length", b"")
-        if declared.isdigit() and int(declared) > self.limit:
-            body = json.dumps(self._problem().body(scope["path"])).encode()
-            await send({"type": "http.response.start", "status": 413, "headers": [
-                (b"content-type", PROBLEM_JSON.encode()),
-                (b"content-length", str(len(body)).encode()), (b"connection", b"close")]})
-            await send({"type": "http.response.body", "body": body})
-            return
-        seen = 0
-
-        async def counted() -> Any:
-            nonlocal seen
-            message = await receive()
-            seen += len(message.get("body", b""))
-            if seen > self.limit:
-                raise StarletteHTTPException(413, self._problem().detail)
-            return message
-
-        await self.app(scope, counted, send)
-
-    def _problem(self) -> Problem:
-        return Problem(413, "too-large", "Request body too large",
-                       f"the body exceeds the server's max_body_bytes = {self.limit}",
-                       limit="max_body_bytes", allowed=self.limit)
+        return _respond(
+            request, Problem(500, "internal", "Internal server error", type(exc).__name__)
+        )
 
 
 def problem_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     """OpenAPI ``responses`` entries documenting problem+json errors for ``codes``."""
-    text = {304: "Not modified", 400: "Invalid parameter", 401: "Missing or unknown bearer token",
-            404: "Not found", 409: "Conflict", 410: "Gone", 413: "Request body too large",
-            422: "Invalid input, quota exceeded or key reused", 429: "Too many active jobs",
-            500: "Job failed", 503: "Not ready"}
+    text = {
+        304: "Not modified",
+        400: "Invalid parameter",
+        401: "Missing or unknown bearer token",
+        404: "Not found",
+        409: "Conflict",
+        410: "Gone",
+        413: "Request body too large",
+        422: "Invalid input, quota exceeded or key reused",
+        429: "Too many active jobs",
+        500: "Job failed",
+        503: "Not ready",
+    }
     out: dict[int | str, dict[str, Any]] = {}
     for c in codes:
         out[c] = {"description": text.get(c, "Error")}
@@ -175,13 +182,23 @@ def problem_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 
 def document_problems(doc: dict[str, Any]) -> None:
-    """Make every 4xx/5xx of an OpenAPI document a problem+json (FastAPI writes its own 422)."""
+    """Make every 4xx/5xx of an OpenAPI document a problem+json. FastAPI's own 422 stands only
+    where a body is validated; an invalid parameter is 400; every operation may answer 421
+    (the Host allow-list of a server without authentication)."""
     from cem_service.api.schemas import ProblemDoc
 
-    doc.setdefault("components", {}).setdefault("schemas", {})["ProblemDoc"] = \
+    doc.setdefault("components", {}).setdefault("schemas", {})["ProblemDoc"] = (
         ProblemDoc.model_json_schema(ref_template="#/components/schemas/{model}")
+    )
     for ops in doc.get("paths", {}).values():
         for op in ops.values():
-            for code, resp in op.get("responses", {}).items():
+            responses = op.setdefault("responses", {})
+            fastapi_422 = responses.get("422", {}).get("description") == "Validation Error"
+            if fastapi_422 and "requestBody" not in op:
+                del responses["422"]
+            if op.get("parameters"):
+                responses.setdefault("400", {"description": "Invalid parameter"})
+            responses.setdefault("421", {"description": "Host not served"})
+            for code, resp in responses.items():
                 if code[:1] in "45":
                     resp["content"] = {PROBLEM_JSON: {"schema": {"$ref": PROBLEM_REF}}}

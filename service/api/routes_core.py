@@ -20,8 +20,9 @@ __all__ = ["CONFORMANCE", "process_description", "router"]
 router = APIRouter()
 _CONF = "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/"
 # oas30 is not claimed: FastAPI writes an OpenAPI 3.1 document.
-CONFORMANCE = [_CONF + c for c in ("core", "ogc-process-description", "json", "job-list",
-                                   "dismiss")]
+CONFORMANCE = [
+    _CONF + c for c in ("core", "ogc-process-description", "json", "job-list", "dismiss")
+]
 _REL = "http://www.opengis.net/def/rel/ogc/1.0/"
 
 
@@ -33,16 +34,27 @@ def _version() -> str:
 
 def _summary() -> dict[str, Any]:
     return {
-        "id": PROCESS_ID, "title": "CEM simulation",
+        "id": PROCESS_ID,
+        "title": "CEM simulation",
         "description": "Run a Combined Element Method case (2-D bonded discs) and return the "
-                       "H5MD trajectory, its XDMF sidecar, the P-H curve, the break log and a "
-                       "summary.",
-        "version": _version(), "jobControlOptions": ["async-execute", "dismiss"],
+        "H5MD trajectory, its XDMF sidecar, the P-H curve, the break log and a "
+        "summary.",
+        "version": _version(),
+        "jobControlOptions": ["async-execute", "dismiss"],
         "outputTransmission": ["reference"],
-        "links": [{"href": f"/processes/{PROCESS_ID}", "rel": "self",
-                   "type": "application/json", "title": "Process description"},
-                  {"href": f"/processes/{PROCESS_ID}/execution", "rel": _REL + "execute",
-                   "title": "Execute endpoint"}],
+        "links": [
+            {
+                "href": f"/processes/{PROCESS_ID}",
+                "rel": "self",
+                "type": "application/json",
+                "title": "Process description",
+            },
+            {
+                "href": f"/processes/{PROCESS_ID}/execution",
+                "rel": _REL + "execute",
+                "title": "Execute endpoint",
+            },
+        ],
     }
 
 
@@ -53,19 +65,29 @@ def process_description() -> dict[str, Any]:
 
     schema = Case.model_json_schema(ref_template="#/inputs/case/schema/$defs/{model}")
     outputs = {
-        name: {"title": title, "schema": {"type": "string", "contentMediaType": reps[0][1]},
-               "formats": [{"mediaType": media} for _file, media in reps]}
+        name: {
+            "title": title,
+            "schema": {"type": "string", "contentMediaType": reps[0][1]},
+            "formats": [{"mediaType": media} for _file, media in reps],
+        }
         for name, (title, reps) in OUTPUTS.items()
     }
-    return {**_summary(),
-            "inputs": {"case": {"title": "CEM case", "minOccurs": 1, "maxOccurs": 1,
-                                "description": "The case, as accepted by 'cem run'.",
-                                "schema": schema}},
-            "outputs": outputs}
+    return {
+        **_summary(),
+        "inputs": {
+            "case": {
+                "title": "CEM case",
+                "minOccurs": 1,
+                "maxOccurs": 1,
+                "description": "The case, as accepted by 'cem run'.",
+                "schema": schema,
+            }
+        },
+        "outputs": outputs,
+    }
 
 
-@router.get("/", response_model=LandingPage, tags=["core"],
-            response_model_exclude_none=True)
+@router.get("/", response_model=LandingPage, tags=["core"], response_model_exclude_none=True)
 def landing() -> dict[str, Any]:
     """The landing page, with links to the API definition, conformance, processes and jobs."""
     return {
@@ -73,15 +95,31 @@ def landing() -> dict[str, Any]:
         "description": "OGC API - Processes - Part 1: Core 1.0 service running CEM cases.",
         "links": [
             {"href": "/", "rel": "self", "type": "application/json", "title": "This document"},
-            {"href": "/openapi.json", "rel": "service-desc",
-             "type": "application/vnd.oai.openapi+json;version=3.1", "title": "API definition"},
+            {
+                "href": "/openapi.json",
+                "rel": "service-desc",
+                "type": "application/vnd.oai.openapi+json;version=3.1",
+                "title": "API definition",
+            },
             {"href": "/docs", "rel": "service-doc", "type": "text/html", "title": "API docs"},
-            {"href": "/conformance", "rel": "http://www.opengis.net/def/rel/ogc/1.0/conformance",
-             "type": "application/json", "title": "Conformance classes"},
-            {"href": "/processes", "rel": _REL + "processes", "type": "application/json",
-             "title": "Processes"},
-            {"href": "/jobs", "rel": _REL + "job-list", "type": "application/json",
-             "title": "Jobs"},
+            {
+                "href": "/conformance",
+                "rel": "http://www.opengis.net/def/rel/ogc/1.0/conformance",
+                "type": "application/json",
+                "title": "Conformance classes",
+            },
+            {
+                "href": "/processes",
+                "rel": _REL + "processes",
+                "type": "application/json",
+                "title": "Processes",
+            },
+            {
+                "href": "/jobs",
+                "rel": _REL + "job-list",
+                "type": "application/json",
+                "title": "Jobs",
+            },
         ],
     }
 
@@ -91,19 +129,23 @@ def conformance() -> dict[str, Any]:
     return {"conformsTo": CONFORMANCE}
 
 
-@router.get("/processes", response_model=ProcessList, tags=["processes"],
-            response_model_exclude_none=True)
+@router.get(
+    "/processes", response_model=ProcessList, tags=["processes"], response_model_exclude_none=True
+)
 def processes() -> dict[str, Any]:
-    return {"processes": [_summary()],
-            "links": [{"href": "/processes", "rel": "self", "type": "application/json"}]}
+    return {
+        "processes": [_summary()],
+        "links": [{"href": "/processes", "rel": "self", "type": "application/json"}],
+    }
 
 
 @router.get("/processes/{processID}", tags=["processes"], responses=problem_responses(404))
 def process(processID: str) -> JSONResponse:
     """The process description (inputs and outputs as JSON Schema)."""
     if processID != PROCESS_ID:
-        raise Problem(404, "no-such-process", "No such process",
-                      f"the only process is {PROCESS_ID!r}")
+        raise Problem(
+            404, "no-such-process", "No such process", f"the only process is {PROCESS_ID!r}"
+        )
     return JSONResponse(process_description())
 
 
@@ -120,9 +162,17 @@ def ready(state: State) -> dict[str, Any]:
     state.store.db.read().execute("SELECT 1").fetchone()
     age = time.time() - sup.last_tick if sup.last_tick else float("inf")
     if not sup.alive() or age > max(5.0, 20 * state.settings.poll_s):
-        raise Problem(503, "not-ready", "Not ready",
-                      f"supervisor alive={sup.alive()}, last tick {age:.1f} s ago",
-                      headers={"Retry-After": "1"})
-    return {"status": "ready", "executor": state.settings.executor,
-            "workers": state.settings.workers, "running": len(sup.running),
-            "supervisor_error": sup.last_error}
+        raise Problem(
+            503,
+            "not-ready",
+            "Not ready",
+            f"supervisor alive={sup.alive()}, last tick {age:.1f} s ago",
+            headers={"Retry-After": "1"},
+        )
+    return {
+        "status": "ready",
+        "executor": state.settings.executor,
+        "workers": state.settings.workers,
+        "running": len(sup.running),
+        "supervisor_error": sup.last_error,
+    }

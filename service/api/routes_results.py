@@ -12,35 +12,57 @@ from fastapi.responses import FileResponse, Response
 from cem_service.api.problems import Problem, problem_responses
 from cem_service.api.routes_jobs import Job
 from cem_service.api.schemas import ManifestEntry
-from cem_service.api.views import etag_matches, public_manifest
+from cem_service.api.views import etag_matches, public_manifest, public_message
 from cem_service.outputs import OUTPUTS
 from cem_service.store import JobRecord
 
 __all__ = ["router"]
 
 router = APIRouter(tags=["results"])
-_USER_ERROR_PREFIXES = ("invalid_case", "unstable", "non_finite", "energy", "history",
-                        "rotation", "numerical", "wall_clock_limit", "cpu_time_limit",
-                        "output_size_limit", "memory_limit")
+_USER_ERROR_PREFIXES = (
+    "invalid_case",
+    "unstable",
+    "non_finite",
+    "energy",
+    "history",
+    "rotation",
+    "numerical",
+    "wall_clock_limit",
+    "cpu_time_limit",
+    "output_size_limit",
+    "memory_limit",
+)
 _EXT = {"application/json": "json", "text/csv": "csv"}
 
 
 def _ensure_successful(job: JobRecord) -> None:
     if job.status in ("accepted", "running"):
-        raise Problem(404, "result-not-ready", "Result not ready",
-                      f"job {job.id} is {job.status} ({job.progress}%)")
+        raise Problem(
+            404,
+            "result-not-ready",
+            "Result not ready",
+            f"job {job.id} is {job.status} ({job.progress}%)",
+        )
     if job.status == "dismissed":
         raise Problem(410, "results-removed", "Results removed", f"job {job.id} was dismissed")
     if job.status == "failed":
         user = (job.failure or "").startswith(_USER_ERROR_PREFIXES)
-        raise Problem(422 if user else 500, "job-failed", "Job failed", job.message,
-                      failure=job.failure)
+        raise Problem(
+            422 if user else 500,
+            "job-failed",
+            "Job failed",
+            public_message(job),
+            failure=job.failure,
+        )
     if not job.manifest or not job.result_dir:
         raise Problem(500, "internal", "Results missing", f"job {job.id} has no manifest")
 
 
-@router.get("/jobs/{jobID}/results", response_model=dict[str, ManifestEntry],
-            responses=problem_responses(401, 404, 410, 422, 500))
+@router.get(
+    "/jobs/{jobID}/results",
+    response_model=dict[str, ManifestEntry],
+    responses=problem_responses(401, 404, 410, 422, 500),
+)
 def results(job: Job) -> dict[str, Any]:
     """``{output: {href, type, size, sha256, alternates}}``: verify downloads with ``sha256``."""
     _ensure_successful(job)
@@ -54,8 +76,12 @@ def _negotiate(entry: dict[str, Any], accept: str | None, f: str | None) -> dict
         for rep in reps:
             if _EXT.get(rep["type"], rep["file"].rsplit(".", 1)[-1]) == f:
                 return rep
-        raise Problem(400, "invalid-parameter", "Invalid parameter",
-                      f"f={f!r}; available: {[r['file'].rsplit('.', 1)[-1] for r in reps]}")
+        raise Problem(
+            400,
+            "invalid-parameter",
+            "Invalid parameter",
+            f"f={f!r}; available: {[r['file'].rsplit('.', 1)[-1] for r in reps]}",
+        )
     if not accept:
         return entry
     prefs: list[tuple[float, int, str]] = []
@@ -80,28 +106,37 @@ def _negotiate(entry: dict[str, Any], accept: str | None, f: str | None) -> dict
 
 
 _OUTPUT_RESPONSES: dict[int | str, dict[str, Any]] = {
-    200: {"description": "The output file", "content": {
-        "application/x-hdf5": {}, "application/xml": {}, "application/json": {},
-        "text/csv": {}}},
+    200: {
+        "description": "The output file",
+        "content": {
+            "application/x-hdf5": {},
+            "application/xml": {},
+            "application/json": {},
+            "text/csv": {},
+        },
+    },
     206: {"description": "Partial content (Range)"},
     416: {"description": "Range not satisfiable"},
     **problem_responses(304, 400, 401, 404, 410, 422, 500),
 }
 
 
-@router.head("/jobs/{jobID}/results/{outputID}", operation_id="head_output",
-             responses=_OUTPUT_RESPONSES)
-@router.get("/jobs/{jobID}/results/{outputID}", operation_id="get_output",
-            responses=_OUTPUT_RESPONSES)
-def output(job: Job, outputID: str,
-           accept: Annotated[str | None, Header()] = None,
-           if_none_match: Annotated[str | None, Header()] = None,
-           f: Annotated[str | None, Query(max_length=10, pattern="^[a-z0-9]+$")] = None,
-           ) -> Response:
+@router.head(
+    "/jobs/{jobID}/results/{outputID}", operation_id="head_output", responses=_OUTPUT_RESPONSES
+)
+@router.get(
+    "/jobs/{jobID}/results/{outputID}", operation_id="get_output", responses=_OUTPUT_RESPONSES
+)
+def output(
+    job: Job,
+    outputID: str,
+    accept: Annotated[str | None, Header()] = None,
+    if_none_match: Annotated[str | None, Header()] = None,
+    f: Annotated[str | None, Query(max_length=10, pattern="^[a-z0-9]+$")] = None,
+) -> Response:
     """One output file. ``trajectory`` supports Range; all have a strong ETag (the sha256)."""
     if outputID not in OUTPUTS:
-        raise Problem(404, "no-such-output", "No such output",
-                      f"outputs are {sorted(OUTPUTS)}")
+        raise Problem(404, "no-such-output", "No such output", f"outputs are {sorted(OUTPUTS)}")
     _ensure_successful(job)
     entry = (job.manifest or {}).get(outputID)
     if entry is None:
@@ -109,8 +144,12 @@ def output(job: Job, outputID: str,
     rep = _negotiate(entry, accept, f)
     etag = f'"{rep["sha256"]}"'
     digest = base64.b64encode(bytes.fromhex(rep["sha256"])).decode()
-    headers = {"ETag": etag, "Cache-Control": "private, max-age=0, must-revalidate",
-               "Repr-Digest": f"sha-256=:{digest}:", "Vary": "Accept"}
+    headers = {
+        "ETag": etag,
+        "Cache-Control": "private, max-age=0, must-revalidate",
+        "Repr-Digest": f"sha-256=:{digest}:",
+        "Vary": "Accept",
+    }
     if etag_matches(if_none_match, etag):
         return Response(status_code=304, headers=headers)
     path = Path(job.result_dir or "") / rep["file"]

@@ -104,7 +104,7 @@ def test_submit_status_etag_and_list(api: dict[str, Any], case: dict[str, Any]) 
     r = submit(c, case)
     assert r.status_code == 201, r.text
     info = r.json()
-    assert r.headers["location"] == f"/jobs/{info['jobID']}"
+    assert r.headers["location"] == f"{api['server'].url}/jobs/{info['jobID']}"
     assert info["status"] == "accepted" and info["type"] == "process"
     g = c.get(r.headers["location"])
     assert g.status_code == 200 and g.headers["etag"]
