@@ -112,7 +112,11 @@ PRICE_ELEMENT_SAMPLE = 30.0  # one element in a sample (its frame)
 PRICE_ELEMENT_CHECK = 1.5  # one element in a stability check
 # bytes written, uncompressed: a frame's 6 float64 per element; per sample and series its
 # step and time; per wall position, force and active; energy 11 terms, contacts 3 counts,
-# P-H 3 values; the XDMF sidecar measured at 2.7 kB per frame, index digits included
+# P-H 3 values; the XDMF sidecar measured at 2.7 kB per frame, index digits included. Once
+# per run: the case's JSON and the file's structure (measured 145 kB for the rebound
+# example, 18 kB more per wall, whose series are groups of their own)
+RUN_BYTES = 160 * 1024
+WALL_RUN_BYTES = 20 * 1024
 FRAME_BYTES_PER_ELEMENT = 6 * 8
 SERIES_BYTES = 16
 WALL_SAMPLE_BYTES = 5 * 8 + SERIES_BYTES
@@ -158,7 +162,12 @@ def estimate_cost(case: Case) -> dict[str, int]:
         + walls * PRICE_WALL_RUN
     )
     frame = n * FRAME_BYTES_PER_ELEMENT + SERIES_BYTES + XDMF_FRAME_BYTES if out.frames else 0
-    output_bytes = samples * (frame + walls * WALL_SAMPLE_BYTES + SAMPLE_BYTES)
+    output_bytes = (
+        RUN_BYTES
+        + len(case.model_dump_json())
+        + walls * WALL_RUN_BYTES
+        + samples * (frame + walls * WALL_SAMPLE_BYTES + SAMPLE_BYTES)
+    )
     return {
         "elements": n,
         "walls": walls,
