@@ -135,7 +135,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "Idempotency-Key, ETags, server-sent events, /health, /ready.",
     )
     install(app)
-    # the last added runs first: Host check, CORS, body limits; ProblemGuard sees every answer
+    # the last added is the outermost: ProblemGuard sees every answer, then the Host check,
+    # CORS and the body limits run before any route
     app.add_middleware(
         BodyGuard,
         max_bytes=settings.max_body_bytes,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from datetime import datetime
+from datetime import UTC, datetime, timedelta
 
 from cem_service.api.problems import Problem
 from cem_service.store import JobRecord, JobStore
@@ -34,18 +34,23 @@ def _bad(detail: str) -> Problem:
     )
 
 
-def _instant(text: str) -> float:
+_EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
+_MS = timedelta(milliseconds=1)
+
+
+def _instant(text: str) -> int:
+    """The RFC 3339 date-time ``text`` in whole milliseconds since the epoch (exact)."""
     try:
         t = datetime.fromisoformat(text.strip())
     except ValueError:
         raise _bad(f"{text!r} is not an RFC 3339 date-time") from None
     if t.tzinfo is None:
         raise _bad(f"{text!r} has no time zone: add Z or an offset (RFC 3339)")
-    return t.timestamp()
+    return (t - _EPOCH) // _MS
 
 
 def parse_datetime(text: str) -> tuple[float, float]:
-    """(earliest, latest) ``created`` [s since the epoch] selected by ``datetime``."""
+    """(earliest, latest) ``created`` [ms since the epoch] selected by ``datetime``."""
     if "/" not in text:
         t = _instant(text)
         return t, t
@@ -59,15 +64,20 @@ def parse_datetime(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _shown_ms(t: float) -> int:
+    """A time as statusInfo shows it (:func:`cem_service.api.views.iso`): whole
+    milliseconds since the epoch."""
+    return (datetime.fromtimestamp(t, UTC) - _EPOCH) // _MS
+
+
 @dataclass(frozen=True)
 class JobFilter:
-    created: tuple[float, float] = (-math.inf, math.inf)
+    created: tuple[float, float] = (-math.inf, math.inf)  # [ms since the epoch]
     duration: tuple[float, float] | None = None  # [s]; None: not filtered
     statuses: tuple[str, ...] = ()
 
     def matches(self, job: JobRecord, now: float) -> bool:
-        created = math.floor(job.created * 1000.0) / 1000.0  # what statusInfo shows
-        if not self.created[0] <= created <= self.created[1]:
+        if not self.created[0] <= _shown_ms(job.created) <= self.created[1]:
             return False
         if self.duration is None:
             return True
@@ -102,7 +112,7 @@ def filtered_page(
         )
         for job in batch:
             scanned += 1
-            if job.created < job_filter.created[0] - 0.001:  # older ones cannot match
+            if _shown_ms(job.created) < job_filter.created[0]:  # older ones cannot match
                 return found, None
             if job_filter.matches(job, now):
                 if len(found) == limit:  # one more exists: the page is full
