@@ -5,8 +5,10 @@ failure messages without server paths."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -195,11 +197,24 @@ def test_range_errors_are_problem_json(server_factory: Callable[..., Server]) ->
         )
 
 
-def test_failure_messages_name_no_server_path(server_factory: Callable[..., Server]) -> None:
+@pytest.fixture
+def short_dir() -> Iterator[Path]:
+    """A data directory with a short path: the worker keeps 200 characters of an error, and
+    the file's whole path must fit for its name to be shown relative to the job."""
+    path = Path(tempfile.mkdtemp(prefix="cem", dir="/tmp"))
+    yield path / "data"
+    shutil.rmtree(path, ignore_errors=True)
+
+
+def test_failure_messages_name_no_server_path(
+    short_dir: Path, server_factory: Callable[..., Server]
+) -> None:
     """A job that hits the output-size limit fails with the file's error; its message names
     the file relative to the job, never the data directory."""
     # at 3000 bytes HDF5 fails writing the file's first blocks, naming the file by its path
-    server = server_factory(env={"CEM_WORKERS": "1", "CEM_LIMIT_OUTPUT_BYTES": "3000"})
+    server = server_factory(
+        env={"CEM_WORKERS": "1", "CEM_LIMIT_OUTPUT_BYTES": "3000"}, data_dir=short_dir
+    )
     case = example_case("rebound")
     case["output"] = {"every": 1}
     case["duration"] = 0.05
@@ -217,8 +232,9 @@ def test_failure_messages_name_no_server_path(server_factory: Callable[..., Serv
 
     stored = JobStore(Database(server.data_dir / "jobs.sqlite3")).get(job_id, owner=None)
     assert stored is not None
-    if data in stored.message:  # the worker's text names the file: shown relative to the job
+    if f"{job_id}.1/out/trajectory.h5" in stored.message:  # the worker names the file's path
         assert "'out/trajectory.h5'" in info["message"], info["message"]
+        assert "'out/trajectory.h5'" in doc["detail"], doc
     else:  # or the worker already leaves the path out
         assert "/work/" not in stored.message, stored.message
 
