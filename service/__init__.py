@@ -1,16 +1,16 @@
 """cem_service: the CEM job service (OGC API – Processes 1.0 over a durable SQLite job table).
 
-    cem_service.settings     typed settings (CEM_* environment variables)
-    cem_service.db           SQLite connections (WAL, FULL sync, BEGIN IMMEDIATE)
-    cem_service.store        the job table: submit, claim, heartbeat, fenced finish, reap
-    cem_service.tokens       bearer tokens (sha256, constant-time compare)
-    cem_service.supervisor   the loop that moves jobs between the table and an executor
-    cem_service.executors    local worker subprocesses (one per attempt, warm spares)
-    cem_service.dask_executor  Dask distributed as the executor
-    cem_service.worker       the worker process: limits, cem_core.run, outputs, manifest
-    cem_service.outputs      outputs derived from the trajectory, hashed into a manifest
-    cem_service.api          the FastAPI app (thin routes)
-    cem_service.cli          `cem serve`, `cem token create`
+cem_service.settings     typed settings (CEM_* environment variables)
+cem_service.db           SQLite connections (WAL, FULL sync, BEGIN IMMEDIATE)
+cem_service.store        the job table: submit, claim, heartbeat, fenced finish, reap
+cem_service.tokens       bearer tokens (sha256, constant-time compare)
+cem_service.supervisor   the loop that moves jobs between the table and an executor
+cem_service.executors    local worker subprocesses (one per attempt, warm spares)
+cem_service.dask_executor  Dask distributed as the executor
+cem_service.worker       the worker process: limits, cem_core.run, outputs, manifest
+cem_service.outputs      outputs derived from the trajectory, hashed into a manifest
+cem_service.api          the FastAPI app (thin routes)
+cem_service.cli          `cem serve`, `cem token create`
 """
 
 from __future__ import annotations

@@ -8,8 +8,12 @@ from cem_service.cli import register
 
 
 def main() -> None:
-    app = typer.Typer(name="cem_service", no_args_is_help=True, add_completion=False,
-                      pretty_exceptions_enable=False)
+    app = typer.Typer(
+        name="cem_service",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+    )
     register(app)
     app()
 

@@ -9,10 +9,13 @@ import typer
 
 __all__ = ["register"]
 
-token_app = typer.Typer(help="Manage the bearer tokens of a data directory.",
-                        no_args_is_help=True)
-DataDir = Annotated[Path | None, typer.Option(
-    "--data-dir", help="Service data directory [default: $CEM_DATA_DIR or ./cem-data].")]
+token_app = typer.Typer(help="Manage the bearer tokens of a data directory.", no_args_is_help=True)
+DataDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--data-dir", help="Service data directory [default: $CEM_DATA_DIR or ./cem-data]."
+    ),
+]
 
 
 def _data_dir(data_dir: Path | None) -> Path:
@@ -22,14 +25,18 @@ def _data_dir(data_dir: Path | None) -> Path:
 
 
 def serve(
-    host: Annotated[str | None, typer.Option(
-        help="Address to bind; non-loopback needs a token [default: 127.0.0.1].")] = None,
+    host: Annotated[
+        str | None,
+        typer.Option(help="Address to bind; non-loopback needs a token [default: 127.0.0.1]."),
+    ] = None,
     port: Annotated[int | None, typer.Option(help="TCP port [default: 8000].")] = None,
     data_dir: DataDir = None,
     workers: Annotated[int | None, typer.Option(help="Concurrent jobs [default: 1].")] = None,
     executor: Annotated[str | None, typer.Option(help="local | dask [default: local]")] = None,
-    scheduler: Annotated[str | None, typer.Option(
-        help="Dask scheduler address or scheduler file (default: a LocalCluster).")] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Dask scheduler address or scheduler file (default: a LocalCluster)."),
+    ] = None,
     log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
 ) -> None:
     """Start the job service (OGC API - Processes) on a durable SQLite job table.
@@ -45,8 +52,14 @@ def serve(
 
     if executor not in (None, "local", "dask"):
         raise typer.BadParameter("--executor must be 'local' or 'dask'")
-    settings = Settings.from_env(host=host, port=port, data_dir=data_dir, workers=workers,
-                                 executor=executor, scheduler=scheduler)
+    settings = Settings.from_env(
+        host=host,
+        port=port,
+        data_dir=data_dir,
+        workers=workers,
+        executor=executor,
+        scheduler=scheduler,
+    )
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     try:
         tokens = TokenStore(Database(settings.db_path))
@@ -55,8 +68,13 @@ def serve(
     except BindRefused as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from exc
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
-                log_level=log_level, timeout_graceful_shutdown=10)
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=log_level,
+        timeout_graceful_shutdown=10,
+    )
 
 
 @token_app.command("create")
@@ -79,8 +97,10 @@ def token_create(
 
 
 @token_app.command("revoke")
-def token_revoke(owner: Annotated[str, typer.Option(help="Revoke every token of this owner.")],
-                 data_dir: DataDir = None) -> None:
+def token_revoke(
+    owner: Annotated[str, typer.Option(help="Revoke every token of this owner.")],
+    data_dir: DataDir = None,
+) -> None:
     """Revoke all tokens of OWNER."""
     from cem_service.db import Database
     from cem_service.tokens import TokenStore
