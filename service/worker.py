@@ -193,7 +193,10 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     except NumericalError as exc:
         outcome = {"status": "failed", "failure": exc.cause, "message": str(exc)}
     except Exception as exc:  # MemoryError included: see resource_cause
-        traceback.print_exc()  # into the workers' log; the outcome keeps one clean line
+        # into the workers' log (the outcome keeps one clean line); under a small file-size
+        # limit the log may refuse it, and the outcome must still be written
+        with contextlib.suppress(OSError):
+            traceback.print_exc()
         cause = resource_cause(exc)
         if cause is not None:
             outcome = _resource_outcome(cause, spec["limits"])
