@@ -172,6 +172,7 @@ def problem_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         429: "Too many active jobs",
         500: "Job failed",
         503: "Not ready",
+        507: "The server's disk is full (the job failed as disk_full)",
     }
     out: dict[int | str, dict[str, Any]] = {}
     for c in codes:

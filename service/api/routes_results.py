@@ -47,8 +47,10 @@ def _ensure_successful(job: JobRecord) -> None:
         raise Problem(410, "results-removed", "Results removed", f"job {job.id} was dismissed")
     if job.status == "failed":
         user = (job.failure or "").startswith(_USER_ERROR_PREFIXES)
+        # a full disk is the server's storage, not the case (RFC 4918's 507)
+        code = 507 if job.failure == "disk_full" else 422 if user else 500
         raise Problem(
-            422 if user else 500,
+            code,
             "job-failed",
             "Job failed",
             public_message(job),
@@ -61,7 +63,7 @@ def _ensure_successful(job: JobRecord) -> None:
 @router.get(
     "/jobs/{jobID}/results",
     response_model=dict[str, ManifestEntry],
-    responses=problem_responses(401, 404, 410, 422, 500),
+    responses=problem_responses(401, 404, 410, 422, 500, 507),
 )
 def results(job: Job) -> dict[str, Any]:
     """``{output: {href, type, size, sha256, alternates}}``: verify downloads with ``sha256``."""

@@ -82,6 +82,7 @@ def test_a_job_that_fills_the_disk_fails_as_disk_full_and_the_server_stays_ready
         assert shutil.disk_usage(small_disk).free > DISK_BYTES // 2
         wait_for(lambda: ready(server), 10, what="/ready 200 after the full disk")
         results = c.get(f"/jobs/{job_id}/results")
+        assert results.status_code == 507, results.text
         assert results.headers["content-type"].startswith(PROBLEM)
         assert results.json()["failure"] == "disk_full"
         # the table takes writes again: a new job is accepted and runs
