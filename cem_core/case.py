@@ -23,6 +23,7 @@ from pydantic import (
     model_validator,
 )
 
+from cem_core.field_docs import describe_fields
 from cem_core.units import (
     ACCELERATION,
     ANGLE,
@@ -57,113 +58,165 @@ Vec2 = tuple[Finite, Finite]
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, json_schema_extra=describe_fields
+    )
 
 
 class ContactConstants(Strict):
-    """Constants of one pair class (docs/MODEL.md"""
+    """The constants of one class of contacts: the normal and shear springs and dashpots
+    spread over the contact surface, and its strength (docs/MODEL.md, section 1)."""
 
     kn: Annotated[Positive, STIFFNESS] = Field(
-        description="normal spring constant per unit area [dyn/cm^3]"
+        description="k_n: normal spring constant per unit area of the contact surface (eq. 4)"
     )
     ks: Annotated[NonNeg, STIFFNESS] = Field(
-        description="shear spring constant per unit area [dyn/cm^3]"
+        description="k_s: shear spring constant per unit area of the contact surface (eq. 4)"
     )
     zeta_n: Annotated[NonNeg, DIMENSIONLESS] = Field(
-        1.0, description="normal damping level, eq. (5) [-]"
+        1.0,
+        description="ζ_n: normal damping level; the dashpot is η = ζ_n 2√(m k_n / b), m the "
+        "smaller mass and b the region's width (eq. 5); 0 = no damping",
     )
     zeta_s: Annotated[NonNeg, DIMENSIONLESS] = Field(
-        1.0, description="shear damping level, eq. (5) [-]"
+        1.0, description="ζ_s: shear damping level, as zeta_n for the shear dashpot (eq. 5)"
     )
     mu: Annotated[NonNeg, DIMENSIONLESS] = Field(
-        0.0, description="friction coefficient, eq. (6) [-]"
+        0.0,
+        description="μ: friction coefficient; where a point is in compression, |f_s| is capped "
+        "at c + μ f_n and the point slips (eq. 6)",
     )
     cohesion: Annotated[NonNeg, STRESS] = Field(
-        0.0, description="cohesion c, tensile limit [dyn/cm^2]"
+        0.0,
+        description="c: the springs' tensile strength; a point in tension fails where "
+        "√(f_n² + f_s²) > c (eq. 7), and tension is held only inside the contact region; "
+        "0 = no bonds",
     )
 
 
 class MaterialPair(ContactConstants):
-    materials: tuple[str, str]
+    """The constants of the contacts between two materials, in place of element_element."""
+
+    materials: tuple[str, str] = Field(
+        description="the two materials (names in materials), in either order"
+    )
 
 
 class Contacts(Strict):
-    element_element: ContactConstants
-    element_wall: ContactConstants | None = None
-    pairs: list[MaterialPair] = Field(default_factory=list, description="per material pair")
-    walls: dict[str, ContactConstants] = Field(default_factory=dict, description="per wall")
+    """The contact constants: one class for all element pairs and one for walls, with
+    exceptions by material pair and by wall."""
+
+    element_element: ContactConstants = Field(
+        description="every element-element contact but those of contacts.pairs"
+    )
+    element_wall: ContactConstants | None = Field(
+        None,
+        description="every element-wall contact but those of contacts.walls; needed when "
+        "contacts.walls does not name every wall",
+    )
+    pairs: list[MaterialPair] = Field(
+        default_factory=list,
+        description="the contacts between two given materials, in place of element_element",
+    )
+    walls: dict[str, ContactConstants] = Field(
+        default_factory=dict,
+        description="the contacts with one wall, by the wall's name, in place of element_wall",
+    )
 
 
 class Material(Strict):
-    density: Annotated[Positive, DENSITY] = Field(2.5, description="rho [g/cm^3]")
+    """A material the elements are made of."""
+
+    density: Annotated[Positive, DENSITY] = Field(
+        2.5, description="ρ: a disc's mass is ρπr² per unit depth, its moment of inertia m r²/2"
+    )
 
 
 class Element(Strict):
-    x: Annotated[Finite, LENGTH]
-    y: Annotated[Finite, LENGTH]
-    r: Annotated[Positive, LENGTH] = Field(description="radius [cm]")
-    material: str = "default"
-    vx: Annotated[Finite, VELOCITY] = 0.0
-    vy: Annotated[Finite, VELOCITY] = 0.0
-    omega: Annotated[Finite, ANGULAR_VELOCITY] = Field(0.0, description="angular velocity [rad/s]")
-    alpha: Annotated[Finite, ANGLE] = Field(0.0, description="rotation angle [rad]")
+    """One disc: its centre, radius and material, and its motion at the start."""
+
+    x: Annotated[Finite, LENGTH] = Field(description="x of the centre")
+    y: Annotated[Finite, LENGTH] = Field(description="y of the centre")
+    r: Annotated[Positive, LENGTH] = Field(description="radius")
+    material: str = Field("default", description="the material, a name in materials")
+    vx: Annotated[Finite, VELOCITY] = Field(0.0, description="velocity at the start, x")
+    vy: Annotated[Finite, VELOCITY] = Field(0.0, description="velocity at the start, y")
+    omega: Annotated[Finite, ANGULAR_VELOCITY] = Field(
+        0.0, description="angular velocity at the start, counter-clockwise positive"
+    )
+    alpha: Annotated[Finite, ANGLE] = Field(
+        0.0, description="rotation angle α at the start, counter-clockwise positive"
+    )
 
 
 class SizeClass(Strict):
-    diameter: Annotated[Positive, LENGTH] = Field(description="[cm]")
-    fraction: Annotated[Positive, DIMENSIONLESS] = Field(description="number fraction (normalised)")
-    material: str = "default"
+    """One class of disc sizes of a generator."""
+
+    diameter: Annotated[Positive, LENGTH] = Field(description="the discs' diameter")
+    fraction: Annotated[Positive, DIMENSIONLESS] = Field(
+        description="the share of the discs drawn from this class, by number; a generator's "
+        "shares are normalised to sum to 1"
+    )
+    material: str = Field("default", description="the discs' material, a name in materials")
 
 
 class Deposition(Strict):
     """A loose, non-overlapping polydisperse packing in a box, to be settled by a stage."""
 
-    generator: Literal["deposition"]
+    generator: Literal["deposition"] = Field(description="this generator")
     box: Annotated[tuple[Finite, Finite, Finite, Finite], LENGTH] = Field(
-        description="x0, y0, x1, y1 [cm]"
+        description="(x0, y0, x1, y1), filled in rows from y0 upwards"
     )
-    sizes: list[SizeClass] = Field(min_length=1)
-    count: int = Field(gt=0, le=2_000_000)
-    seed: int = 0
+    sizes: list[SizeClass] = Field(min_length=1, description="the size classes, drawn at random")
+    count: int = Field(
+        gt=0, le=2_000_000, description="how many discs; the box must hold them in rows"
+    )
+    seed: int = Field(0, description="seed of the draw of sizes: one seed, one packing")
 
 
 class Scatter(Strict):
     """A loose random packing in a box: discs placed at random without overlap, largest
     first (random sequential addition), to be compacted by ``preparation``."""
 
-    generator: Literal["random"]
+    generator: Literal["random"] = Field(description="this generator")
     box: Annotated[tuple[Finite, Finite, Finite, Finite], LENGTH] = Field(
-        description="x0, y0, x1, y1 [cm]"
+        description="(x0, y0, x1, y1); no disc crosses its edges"
     )
-    sizes: list[SizeClass] = Field(min_length=1)
-    count: int = Field(gt=0, le=200_000)
-    seed: int = 0
+    sizes: list[SizeClass] = Field(min_length=1, description="the size classes, drawn at random")
+    count: int = Field(
+        gt=0,
+        le=200_000,
+        description="how many discs; a disc that finds no free place in 2000 tries is an error",
+    )
+    seed: int = Field(0, description="seed of the draws of sizes and places: one seed, one packing")
 
 
 class Slope(Strict):
     """A loose packing in a trapezoid: base [x0, x1] at y0, crest at height h, face angle."""
 
-    generator: Literal["slope"]
-    x0: Annotated[Finite, LENGTH]
-    x1: Annotated[Finite, LENGTH]
-    y0: Annotated[Finite, LENGTH] = 0.0
-    height: Annotated[Positive, LENGTH]
-    angle_deg: Annotated[float, Field(gt=5, lt=90), DEGREE] = 60.0
-    sizes: list[SizeClass] = Field(min_length=1)
-    seed: int = 0
+    generator: Literal["slope"] = Field(description="this generator")
+    x0: Annotated[Finite, LENGTH] = Field(description="left end of the base")
+    x1: Annotated[Finite, LENGTH] = Field(description="right end of the base, the toe of the face")
+    y0: Annotated[Finite, LENGTH] = Field(0.0, description="height of the base")
+    height: Annotated[Positive, LENGTH] = Field(description="height of the crest over the base")
+    angle_deg: Annotated[float, Field(gt=5, lt=90), DEGREE] = Field(
+        60.0, description="the face's angle from the horizontal"
+    )
+    sizes: list[SizeClass] = Field(min_length=1, description="the size classes, drawn at random")
+    seed: int = Field(0, description="seed of the draw of sizes: one seed, one packing")
 
 
 class Chain(Strict):
     """n elements in a straight row along +x, spacing = 2r - overlap."""
 
-    generator: Literal["chain"]
-    n: int = Field(ge=1, le=100_000)
-    radius: Annotated[Positive, LENGTH]
-    start: Annotated[Vec2, LENGTH] = (0.0, 0.0)
+    generator: Literal["chain"] = Field(description="this generator")
+    n: int = Field(ge=1, le=100_000, description="how many discs")
+    radius: Annotated[Positive, LENGTH] = Field(description="every disc's radius")
+    start: Annotated[Vec2, LENGTH] = Field((0.0, 0.0), description="centre of the first disc")
     overlap: Annotated[NonNeg, LENGTH] = Field(
-        0.0, description="initial overlap of neighbours [cm]"
+        0.0, description="overlap of neighbours at the start, below 2 radius"
     )
-    material: str = "default"
+    material: str = Field("default", description="the discs' material, a name in materials")
 
 
 Generator = Annotated[Deposition | Scatter | Slope | Chain, Field(discriminator="generator")]
@@ -183,12 +236,26 @@ class Wall(Strict):
     """A line through ``point`` with unit ``normal`` toward the elements, or the segment from
     ``point`` to ``end`` (elements on its left when walking from point to end)."""
 
-    name: str
-    point: Annotated[Vec2, LENGTH]
-    normal: Annotated[Vec2, DIMENSIONLESS] | None = None  # a direction
-    end: Annotated[Vec2, LENGTH] | None = None
-    velocity: Annotated[Vec2, VELOCITY] = (0.0, 0.0)
-    active: bool = True
+    name: str = Field(
+        description="the wall's name, unique; stages, contacts.walls, ph and stop rules use it"
+    )
+    point: Annotated[Vec2, LENGTH] = Field(
+        description="a point of the line, or the start of the segment"
+    )
+    normal: Annotated[Vec2, DIMENSIONLESS] | None = Field(
+        None, description="a line's normal, toward the elements (any length but 0); or give end"
+    )
+    end: Annotated[Vec2, LENGTH] | None = Field(
+        None, description="the end of a segment; or give normal"
+    )
+    velocity: Annotated[Vec2, VELOCITY] = Field(
+        (0.0, 0.0), description="the wall's velocity: it moves rigidly, without turning"
+    )
+    active: bool = Field(
+        True,
+        description="false = removed: the wall touches no element (it still moves); a stage "
+        "may change it",
+    )
 
     @model_validator(mode="after")
     def _shape(self) -> Wall:
@@ -202,16 +269,31 @@ class Wall(Strict):
 
 
 class Load(Strict):
-    element: int = Field(ge=0)
-    force: Annotated[Vec2, FORCE] = Field((0.0, 0.0), description="[dyn]")
-    torque: Annotated[Finite, TORQUE] = Field(0.0, description="[dyn cm]")
-    start: Annotated[NonNeg, TIME] = Field(0.0, description="[s]")
-    ramp: Annotated[NonNeg, TIME] = Field(0.0, description="linear ramp time [s]; 0 = sudden")
+    """A force and a torque on one element from a start time, held to the end of the run."""
+
+    element: int = Field(
+        ge=0, description="the element's index, in the case's order (a generator's, as laid)"
+    )
+    force: Annotated[Vec2, FORCE] = Field(
+        (0.0, 0.0), description="the force (Fx, Fy), per unit depth"
+    )
+    torque: Annotated[Finite, TORQUE] = Field(
+        0.0, description="the torque, counter-clockwise positive, per unit depth"
+    )
+    start: Annotated[NonNeg, TIME] = Field(0.0, description="when the load begins")
+    ramp: Annotated[NonNeg, TIME] = Field(
+        0.0, description="the time it takes to rise linearly to its full value; 0 = at once"
+    )
 
 
 class Constraint(Strict):
-    elements: list[int] = Field(min_length=1)
-    fix: list[Literal["x", "y", "rotation"]] = Field(min_length=1)
+    """Velocity components of some elements held for the whole run; the work they do is
+    booked in the energy balance."""
+
+    elements: list[int] = Field(min_length=1, description="the elements' indices")
+    fix: list[Literal["x", "y", "rotation"]] = Field(
+        min_length=1, description="the components held"
+    )
     velocity: (
         tuple[
             Annotated[Finite, VELOCITY],
@@ -220,61 +302,93 @@ class Constraint(Strict):
         ]
         | None
     ) = Field(
-        None, description="prescribed (vx [cm/s], vy [cm/s], omega [rad/s]) on fixed components"
+        None,
+        description="the velocity (vx, vy, omega) the held components keep; null = at rest",
     )
 
 
 class WallChange(Strict):
-    velocity: Annotated[Vec2, VELOCITY] | None = None
-    active: bool | None = None
+    """What a stage changes on one wall, for that stage only."""
+
+    velocity: Annotated[Vec2, VELOCITY] | None = Field(
+        None, description="the wall's velocity in this stage; null = the case's"
+    )
+    active: bool | None = Field(
+        None, description="false = removed in this stage; null = as the case has it"
+    )
     touch: bool = Field(
-        False, description="move the wall along its normal onto the nearest element"
+        False,
+        description="at the stage's start, move the wall along its normal until it just "
+        "touches the nearest element",
     )
 
 
 class Stop(Strict):
+    """When a stage (stages[].stop) or the whole run (stop) ends early: the first of its
+    rules that holds, checked after every output.every steps."""
+
     wall_travel: tuple[str, Annotated[Positive, LENGTH]] | None = Field(
-        None, description="(wall, distance [cm])"
+        None,
+        description="(wall, distance): stop once that wall has moved this far since the "
+        "running stage began",
     )
     load_drop: Annotated[float, Field(gt=0, lt=1), DIMENSIONLESS] | None = Field(
-        None, description="stop when P falls below this fraction of its peak"
+        None, description="stop when P (the ph probe) falls below this fraction of its peak"
     )
     load_drop_after: Annotated[NonNeg, LENGTH] = Field(
-        0.0, description="load_drop applies once the P-H wall has travelled this far [cm]"
+        0.0, description="load_drop applies once the loading wall has travelled this far"
     )
     kinetic_below: Annotated[Positive, ENERGY] | None = Field(
-        None, description="stop when E_kin < this [erg]"
+        None, description="stop when the translational kinetic energy falls below this"
     )
     kinetic_ratio: Annotated[float, Field(gt=0, lt=1), DIMENSIONLESS] | None = Field(
         None,
         description="stop when the kinetic energy (translation and rotation) falls below "
-        "this fraction of the elastic energy held by the contacts [-] (at rest)",
+        "this fraction of the elastic energy held by the contacts (at rest)",
     )
     area_fraction: Annotated[float, Field(gt=0, lt=1), DIMENSIONLESS] | None = Field(
         None,
         description="stop when the elements' area fills this fraction of the box of "
-        "preparation.box [-] (needs a preparation)",
+        "preparation.box (needs a preparation)",
     )
 
 
 class Stage(Strict):
-    name: str
+    """One stage of the run. It starts from the case's own settings, changes some of them
+    while it runs, and ends when its duration has run or its stop rule holds; positions,
+    velocities and contact records carry over (docs/MODEL.md, section 3)."""
+
+    name: str = Field(description="the stage's name, in the run's summary")
     duration: Annotated[Positive, TIME] | None = Field(
-        None, description="[s]; None = until the case ends"
+        None, description="how long the stage runs; null = until the case's duration ends"
     )
-    gravity: Annotated[Vec2, ACCELERATION] | None = None
-    walls: dict[str, WallChange] = Field(default_factory=dict)
-    cohesion: bool = Field(True, description="false = c is 0 during this stage")
-    contacts: Contacts | None = Field(None, description="constants during this stage only")
-    freeze_bonds: bool = Field(False, description="record C0 at the start (Type 3)")
+    gravity: Annotated[Vec2, ACCELERATION] | None = Field(
+        None, description="gravity in this stage; null = the case's"
+    )
+    walls: dict[str, WallChange] = Field(
+        default_factory=dict, description="changes to walls in this stage, by wall name"
+    )
+    cohesion: bool = Field(True, description="false = c is 0 in every contact in this stage")
+    contacts: Contacts | None = Field(
+        None, description="contact constants for this stage only; null = the case's"
+    )
+    freeze_bonds: bool = Field(
+        False,
+        description="the Type 3 instant: record each contact's region as C₀ at the start; "
+        "under region_policy frozen-initial, tension is then held only inside it",
+    )
     bond: bool = Field(
         False,
         description="the bonding instant: at the start every contact record starts afresh "
         "from the present geometry (region = today's compressive width, no stored shear), "
         "so bonds form at the overlaps of now",
     )
-    lock_rotation: bool = Field(False, description="hold every element's rotation fixed")
-    stop: Stop | None = None
+    lock_rotation: bool = Field(
+        False, description="hold every element's rotation fixed (and at rest) in this stage"
+    )
+    stop: Stop | None = Field(
+        None, description="a rule that ends this stage early; the next stage follows"
+    )
 
     @model_validator(mode="after")
     def _one_instant(self) -> Stage:
@@ -292,20 +406,22 @@ class Compaction(Strict):
     then stand still until the packing is at rest (docs/MODEL.md, specimen preparation), and
     the bonds form there."""
 
-    method: Literal["isotropic-compaction"] = "isotropic-compaction"
+    method: Literal["isotropic-compaction"] = Field(
+        "isotropic-compaction", description="how the packing is made; this is the one method"
+    )
     box: tuple[str, str, str, str] = Field(
         ("left", "right", "base", "top"),
         description="names of the walls (left, right, base, top) of an axis-aligned box "
         "around the elements; the base stays put",
     )
     area_fraction: Annotated[float, Field(gt=0.5, le=0.9), DIMENSIONLESS] = Field(
-        0.84, description="target fraction of the box filled by the elements [-]"
+        0.84, description="target fraction of the box filled by the elements"
     )
     strain_rate: Annotated[Positive, RATE] = Field(
-        1.0, description="rate at which the box's width and height shrink [1/s]"
+        1.0, description="rate at which the box's width and height shrink"
     )
     rest: Annotated[float, Field(gt=0, lt=1), DIMENSIONLESS] = Field(
-        1e-4, description="at rest when kinetic < rest x elastic energy [-]"
+        1e-4, description="at rest when the kinetic energy is below rest x the elastic energy"
     )
     settle: bool = Field(
         True,
@@ -315,7 +431,7 @@ class Compaction(Strict):
     )
     duration: Annotated[Positive, TIME] = Field(
         1.0,
-        description="the most time compaction, and then rest, may each take [s]; a target "
+        description="the most time compaction, and then rest, may each take; a target "
         "not reached by then fails the run",
     )
 
@@ -335,38 +451,88 @@ class PHProbe(Strict):
 
 
 class Output(Strict):
-    every: int = Field(100, ge=1, description="steps between samples")
-    frames: bool = True
+    """What a run writes to its H5MD file at each sample."""
+
+    every: int = Field(
+        100,
+        ge=1,
+        description="steps between samples (walls, P-H and the outputs below); also how often "
+        "the stop rules are checked",
+    )
+    frames: bool = Field(
+        True,
+        description="each element's position, velocity, rotation and angular velocity; false "
+        "= no frames",
+    )
     energy: bool = True
-    contacts: bool = True
-    events: bool = True
+    contacts: bool = Field(
+        True,
+        description="the number of contacts in touch, of those holding tension (bonded) and "
+        "of those where points failed in tension in the step",
+    )
+    events: bool = Field(
+        True,
+        description="the break log: each tension failure and each onset of slip, with its "
+        "time, pair, place, mode and width",
+    )
 
 
 class Guards(Strict):
-    theta_max: Annotated[float, Field(gt=0, lt=math.pi / 2), ANGLE] = 1.45
-    energy_growth: Annotated[Positive, DIMENSIONLESS] = Field(
-        10.0, description="blow-up when the kinetic energy exceeds this x all energy put in"
+    """Limits that stop a run whose state leaves the law's range (docs/MODEL.md, section 2)."""
+
+    theta_max: Annotated[float, Field(gt=0, lt=math.pi / 2), ANGLE] = Field(
+        1.45,
+        description="stop the run (rotation_too_large) when a contact's |θ| exceeds this; "
+        "the law holds for θ well below π/2 (docs/AMBIGUITIES.md A28)",
     )
-    check_every: int = Field(1000, ge=1, description="steps between stability checks")
+    energy_growth: Annotated[Positive, DIMENSIONLESS] = Field(
+        10.0,
+        description="stop the run (energy_blow_up) when the kinetic energy exceeds this x all "
+        "the energy that entered it",
+    )
+    check_every: int = Field(
+        1000,
+        ge=1,
+        description="steps between stability checks: dt against the running limit, and the "
+        "energy blow-up",
+    )
     impact_speed: Annotated[Positive, VELOCITY] | None = Field(
-        None, description="[cm/s] for critical_dt"
+        None,
+        description="the approach speed that critical_dt allows for; null = the fastest "
+        "element or wall of the case, and at least 1 cm/s",
     )
 
 
 class RotationAnchor(Strict):
+    """Re-anchoring of contact records whose line of centres turns against both discs
+    (not the paper's, docs/AMBIGUITIES.md C16)."""
+
     bound: Annotated[float, Field(gt=0, lt=math.pi / 2), ANGLE] = Field(
         0.01,
-        description="[rad] the part of theta common to a pair's two discs (the r-weighted "
-        "mean) beyond which the record is re-anchored (default 0.01); each re-anchor gives "
-        "u_n back about (r_i + r_j) bound^2 / 2 [cm] of overlap at once",
+        description="the part of θ common to a pair's two discs (the r-weighted mean) beyond "
+        "which the record is re-anchored; each re-anchor gives u_n back about "
+        "(r_i + r_j) bound² / 2 of overlap at once",
     )
 
 
 class Case(Strict):
-    schema_version: Literal["1"] = SCHEMA_VERSION
-    name: str = "case"
-    units: Literal["cgs", "si"] = "cgs"
-    dt: Annotated[Positive, TIME] | Literal["auto"] = Field(description="time step [s], or 'auto'")
+    """A case: one document (JSON, YAML or TOML) that describes a run: the elements, the
+    walls and the contact constants, the stages, what to write and when to stop."""
+
+    schema_version: Literal["1"] = Field(
+        SCHEMA_VERSION, description="the version of the case format"
+    )
+    name: str = Field("case", description="the case's name, in the summary and the result file")
+    units: Literal["cgs", "si"] = Field(
+        "cgs",
+        description="the units the document is written in: cgs (cm, g, s, dyn) or si (m, kg, "
+        "s, N); forces, torques and energies per unit depth; si values are converted to CGS "
+        "when the case is loaded, and the units given here are the CGS ones",
+    )
+    dt: Annotated[Positive, TIME] | Literal["auto"] = Field(
+        description='the time step, or "auto" for dt_safety x critical_dt (cem check-dt '
+        "prints both)"
+    )
     preset: Literal["fast", "accurate"] | None = Field(
         None,
         description="fast: dt_safety 1.0 (every measured reference error under 5 %); "
@@ -375,40 +541,94 @@ class Case(Strict):
     )
     dt_safety: Annotated[float, Field(gt=0, le=1), DIMENSIONLESS] = Field(
         0.2,
-        description="dt: auto = dt_safety x critical_dt; 0.2 keeps every measured "
+        description="dt auto is dt_safety x critical_dt; 0.2 keeps every measured "
         "reference error under 1 % (benchmarks/RESULTS.md, tradeoff)",
     )
-    duration: Annotated[Positive, TIME] = Field(description="run length [s]")
-    allow_unstable: bool = False
-    integration: Literal["exact", "sampled"] = "exact"
-    integration_points: int = Field(16, ge=1, le=100_000)
-    law: Literal["paper", "energy-consistent"] = "paper"
-    region_policy: Literal["history", "frozen-initial"] = "history"
+    duration: Annotated[Positive, TIME] = Field(
+        description="the run's length in simulated time; the stages end with it"
+    )
+    allow_unstable: bool = Field(
+        False,
+        description="run even with dt above critical_dt; the file and the summary then carry "
+        "a warning, and the other guards stay on (docs/AMBIGUITIES.md C14)",
+    )
+    integration: Literal["exact", "sampled"] = Field(
+        "exact",
+        description="how the spread forces are integrated over the contact region: exact "
+        "(closed form, split at the caps' roots and the region's edges) or sampled "
+        "(integration_points points)",
+    )
+    integration_points: int = Field(
+        16, ge=1, le=100_000, description="points of sampled integration"
+    )
+    law: Literal["paper", "energy-consistent"] = Field(
+        "paper",
+        description="the contact law: paper (eqs. 2-10 as printed) or energy-consistent (not "
+        "the paper's: forces and torques are derivatives of the elastic energy, which is then "
+        "conserved to O(dt²); docs/MODEL.md, section 5)",
+    )
+    region_policy: Literal["history", "frozen-initial"] = Field(
+        "history",
+        description="where tension may be held: history (Types 1 and 2: all of region III, "
+        "which grows as a compressed contact widens) or frozen-initial (Type 3: only in "
+        "III ∩ C₀, C₀ recorded by a stage's freeze_bonds)",
+    )
     rotation_anchor: RotationAnchor | None = Field(
         None,
-        description="not the paper's (docs/AMBIGUITIES.md C16): null (default) = the paper's "
-        "theta_i = (alpha_i - alpha_i0) - (phi - phi0) as printed; {bound [rad]} re-anchors a "
+        description="not the paper's (docs/AMBIGUITIES.md C16): null = the paper's "
+        "theta_i = (alpha_i - alpha_i0) - (phi - phi0) as printed; a RotationAnchor re-anchors a "
         "pair record when the turn of its line of centres against both discs passes the "
         "bound, keeping delta, the shear stretch u_s, the bending and region III, so that "
         "u_n no longer loses r'(1 - cos theta) of overlap; element-wall rows are unchanged",
     )
-    gravity: Annotated[Vec2, ACCELERATION] = (0.0, 0.0)
-    materials: dict[str, Material] = Field(default_factory=lambda: {"default": Material()})
-    elements: Elements
-    walls: list[Wall] = Field(default_factory=list)
-    contacts: Contacts
-    loads: list[Load] = Field(default_factory=list)
-    constraints: list[Constraint] = Field(default_factory=list)
+    gravity: Annotated[Vec2, ACCELERATION] = Field(
+        (0.0, 0.0), description="gravitational acceleration (gx, gy); a stage may change it"
+    )
+    materials: dict[str, Material] = Field(
+        default_factory=lambda: {"default": Material()},
+        description="the materials by name; elements and size classes name theirs",
+    )
+    elements: Elements = Field(
+        description="the discs: a list of elements, or a generator that lays them "
+        "(deposition, random, slope or chain)"
+    )
+    walls: list[Wall] = Field(default_factory=list, description="rigid walls: lines or segments")
+    contacts: Contacts = Field(description="the contact constants")
+    loads: list[Load] = Field(
+        default_factory=list, description="external forces and torques on elements"
+    )
+    constraints: list[Constraint] = Field(
+        default_factory=list, description="velocity components of elements that are held"
+    )
     preparation: Compaction | None = Field(
         None, description="compact the elements into a dense packing before the stages"
     )
-    stages: list[Stage] = Field(default_factory=list)
-    stop: Stop | None = None
-    ph: PHProbe | None = None
-    output: Output = Field(default_factory=Output)
-    guards: Guards = Field(default_factory=Guards)
-    threads: int = Field(1, ge=1, le=256)
-    seed: int = 0
+    stages: list[Stage] = Field(
+        default_factory=list,
+        description="the stages, run in order; none = one stage, main, for the whole duration",
+    )
+    stop: Stop | None = Field(
+        None, description="a rule that ends the whole run early, checked in every stage"
+    )
+    ph: PHProbe | None = Field(
+        None,
+        description="the load-height probe: the load P on a wall against its height H over "
+        "another (Fig. 8); load_drop needs it",
+    )
+    output: Output = Field(default_factory=Output, description="what the run writes")
+    guards: Guards = Field(default_factory=Guards, description="limits that stop a run")
+    threads: int = Field(
+        1,
+        ge=1,
+        le=256,
+        description="numba threads of the run (at most NUMBA_NUM_THREADS); the results do "
+        "not depend on it",
+    )
+    seed: int = Field(
+        0,
+        description="recorded in the run's provenance; a generator draws from its own "
+        "elements.seed",
+    )
 
     @model_validator(mode="before")
     @classmethod

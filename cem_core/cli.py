@@ -1,21 +1,27 @@
 """The ``cem`` command line.
 
-Core commands (``run``, ``example``, ``info``, ``check-dt``, ``plot``, ``warmup``) live in
-:mod:`cem_core.commands`. Other parts of the distribution add their commands through the
+Core commands (``run``, ``example``, ``schema``, ``info``, ``check-dt``, ``plot``, ``warmup``)
+live in :mod:`cem_core.commands`. Other parts of the distribution add their commands through the
 ``cem.cli`` entry-point group: each entry point is a ``register(app: typer.Typer) -> None``.
 This keeps :mod:`cem_core` free of any import of the service or the client.
 
 Exit codes (:mod:`cem_core.errors`): 0 ok, 2 invalid input (the message names the field), 3
 numerical failure (the message names the cause and the remedy), 1 anything else.
+
+Help is plain text (no rich markup), so that units and defaults in brackets, ``[s]``, stay in
+it. ``cem --install-completion`` installs shell completion (bash, zsh, fish, PowerShell) and
+``cem --show-completion`` prints the script; ``python -m cem`` is ``cem``.
 """
 
 from __future__ import annotations
 
 import sys
 from importlib.metadata import entry_points
+from typing import Annotated
 
 import typer
 
+from cem_core import __version__
 from cem_core.errors import EXIT_INVALID, EXIT_NUMERICAL, EXIT_OK, EXIT_OTHER
 
 __all__ = ["EXIT_INVALID", "EXIT_NUMERICAL", "EXIT_OK", "EXIT_OTHER", "app", "main"]
@@ -24,9 +30,27 @@ app = typer.Typer(
     name="cem",
     help="Combined Element Method: run cases locally, serve them, or submit them remotely.",
     no_args_is_help=True,
-    add_completion=False,
+    rich_markup_mode=None,
     pretty_exceptions_enable=False,
 )
+
+
+def _version(show: bool) -> None:
+    if show:
+        typer.echo(f"cem {__version__}")
+        raise typer.Exit(EXIT_OK)
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", is_eager=True, callback=_version, help="Print the version and exit."
+        ),
+    ] = False,
+) -> None:
+    """The options of ``cem`` itself (the app's help describes it)."""
 
 
 def _load_plugins() -> None:

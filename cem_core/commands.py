@@ -1,4 +1,5 @@
-"""The core ``cem`` commands: ``run``, ``example``, ``info``, ``check-dt``, ``plot``, ``warmup``.
+"""The core ``cem`` commands: ``run``, ``example``, ``schema``, ``info``, ``check-dt``, ``plot``,
+``warmup``.
 
 Each command translates its arguments into calls on the public API of :mod:`cem_core` and
 the API's errors into exit codes (:mod:`cem_core.cli`)::
@@ -42,6 +43,7 @@ from cem_core.examples import example_case, list_examples
 from cem_core.io.results import Breaks, PHCurve, Results
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
+from cem_core.reference import case_reference, case_schema
 from cem_core.runner import RunSummary, run
 from cem_core.scene import build_scene
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
@@ -55,7 +57,9 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell convention
 CaseArg = Annotated[
     str,
     typer.Argument(
-        metavar="CASE", help="a case JSON file, JSON text, or an example name (cem example --list)"
+        metavar="CASE",
+        help="a case file (.json, .yaml/.yml, .toml), JSON text, or an example name "
+        "(cem example --list); the format is docs/CASE.md (cem schema)",
     ),
 ]
 SetOpt = Annotated[
@@ -264,6 +268,19 @@ def example_command(
     typer.echo(json.dumps(doc, indent=2))
 
 
+# -- cem schema -------------------------------------------------------------------------
+def schema_command(
+    markdown: Annotated[
+        bool, typer.Option("--markdown", help="the reference as Markdown (docs/CASE.md)")
+    ] = False,
+) -> None:
+    """Print the case's JSON Schema: every field with its type, limits, unit and default."""
+    if markdown:
+        typer.echo(case_reference(), nl=False)
+    else:
+        typer.echo(json.dumps(case_schema(), indent=2, ensure_ascii=False))
+
+
 # -- cem info ---------------------------------------------------------------------------
 def _peak(ph: PHCurve | None) -> dict[str, float] | None:
     if ph is None or not len(ph.load):
@@ -462,6 +479,7 @@ def register(app: typer.Typer) -> None:
         return
     app.command("run")(run_command)
     app.command("example")(example_command)
+    app.command("schema")(schema_command)
     app.command("info")(info_command)
     app.command("check-dt")(check_dt_command)
     app.command("plot")(plot_command)

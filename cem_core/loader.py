@@ -1,13 +1,17 @@
 """Loading a case from a dict, JSON text, a file, an example name or a Case, with overrides.
 
-Every problem becomes a :class:`~cem_core.errors.CaseError` whose entries name the field as a
-dotted path (``elements[3].r``) and say the limit, never a traceback.
+A case file is JSON, YAML or TOML, read by its suffix (:func:`read_document`, which ``cem
+run`` and ``cem submit`` share). Every problem becomes a :class:`~cem_core.errors.CaseError`
+whose entries name the field as a dotted path (``elements[3].r``) and say the limit or, for
+a value of the wrong type, what was expected in words, never a traceback.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -15,9 +19,12 @@ from pydantic import ValidationError
 
 from cem_core.case import Case
 from cem_core.errors import CaseError
+from cem_core.field_docs import number_text
 from cem_core.units import si_to_cgs
 
-_TAGS = {"list", "generator", "deposition", "random", "slope", "chain"}
+# the tags pydantic puts into an error's location inside a union: the case's own (Elements)
+# and those of its constrained types (dt: constrained-float | literal['auto'])
+_TAGS = {"list", "generator", "deposition", "random", "slope", "chain", "constrained-float"}
 
 
 def field_path(loc: tuple[Any, ...]) -> str:
@@ -64,64 +71,184 @@ def apply_overrides(doc: dict[str, Any], overrides: list[str]) -> dict[str, Any]
     return doc
 
 
+CASE_FORMATS = {".json": "JSON", ".yaml": "YAML", ".yml": "YAML", ".toml": "TOML"}
+"""The case file formats, by suffix; a file of any other suffix is read as JSON."""
+
+# YAML 1.1 (PyYAML) reads a float without a dot, 1e-4, as a string; YAML 1.2 and JSON read
+# a number, and case files are full of such exponents.
+_YAML_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
+
+
+def _cannot_read(path: Path, why: object) -> CaseError:
+    return CaseError([{"field": "case", "message": f"cannot read {path}: {why}"}])
+
+
+def _yaml(text: str, path: Path) -> Any:
+    try:
+        import yaml
+    except ImportError:
+        raise CaseError(
+            [
+                {
+                    "field": "case",
+                    "message": f"{path} is YAML, which needs PyYAML: pip install 'cem[yaml]' "
+                    "(or give the case as .json or .toml)",
+                }
+            ]
+        ) from None
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML_FLOAT, list("-+0123456789."))
+    try:
+        return yaml.load(text, Loader=Loader)  # a SafeLoader: plain data only
+    except yaml.YAMLError as exc:
+        raise _cannot_read(path, f"invalid YAML: {exc}") from None
+
+
+def read_case_file(path: Path) -> Any:
+    """The document in a case file, read by its suffix (:data:`CASE_FORMATS`); not
+    validated. Raises CaseError (field ``case``) naming the file and what is wrong."""
+    kind = CASE_FORMATS.get(path.suffix.lower(), "JSON")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _cannot_read(path, exc) from None
+    if kind == "YAML":
+        return _yaml(text, path)
+    try:
+        return tomllib.loads(text) if kind == "TOML" else json.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise _cannot_read(path, f"invalid {kind}: {exc}") from None
+
+
+def read_document(ref: str | Path) -> dict[str, Any]:
+    """The case document that ``ref`` names, not validated: a case file (JSON, YAML or
+    TOML), JSON text (starting with ``{``) or an example name. What ``cem run`` and
+    ``cem submit`` read; raises CaseError."""
+    if isinstance(ref, str) and ref.lstrip().startswith("{"):
+        try:
+            doc = json.loads(ref)
+        except json.JSONDecodeError as exc:
+            raise CaseError([{"field": "case", "message": f"invalid JSON: {exc}"}]) from None
+    else:
+        path = Path(ref)
+        if path.suffix.lower() in CASE_FORMATS or path.exists():
+            doc = read_case_file(path)
+        else:
+            from cem_core.examples import example_case, list_examples
+
+            if str(ref) not in list_examples():
+                raise CaseError(
+                    [
+                        {
+                            "field": "case",
+                            "message": f"{ref!s} is neither a case file "
+                            f"({', '.join(CASE_FORMATS)}) nor an example "
+                            f"({', '.join(list_examples())})",
+                        }
+                    ]
+                )
+            doc = example_case(str(ref))
+    if not isinstance(doc, dict):
+        raise CaseError(
+            [{"field": "case", "message": "a case is a mapping of fields (a JSON object)"}]
+        )
+    return doc
+
+
 def _as_dict(obj: Any) -> dict[str, Any]:
     if isinstance(obj, Case):
         # an SI Case's defaults are CGS quantities: only what it set is in SI
         return obj.model_dump(mode="json", exclude_unset=obj.units == "si")
     if isinstance(obj, dict):
         return json.loads(json.dumps(obj))  # a deep copy the overrides may change
-    if isinstance(obj, Path) or (isinstance(obj, str) and not obj.lstrip().startswith("{")):
-        path = Path(obj)
-        if path.suffix == ".json" or path.exists():
-            try:
-                return json.loads(path.read_text())
-            except (OSError, json.JSONDecodeError) as exc:
-                raise CaseError(
-                    [{"field": "case", "message": f"cannot read {path}: {exc}"}]
-                ) from None
-        from cem_core.examples import example_case, list_examples
-
-        if str(obj) in list_examples():
-            return example_case(str(obj))
-        raise CaseError(
-            [
-                {
-                    "field": "case",
-                    "message": f"{obj!s} is neither a file nor an example "
-                    f"({', '.join(list_examples())})",
-                }
-            ]
-        )
-    if isinstance(obj, str):
-        try:
-            return json.loads(obj)
-        except json.JSONDecodeError as exc:
-            raise CaseError([{"field": "case", "message": f"invalid JSON: {exc}"}]) from None
+    if isinstance(obj, str | Path):
+        return read_document(obj)
     raise CaseError([{"field": "case", "message": f"cannot read a case from {type(obj).__name__}"}])
+
+
+_EXPECTED = {
+    "float_parsing": "a number",
+    "float_type": "a number",
+    "finite_number": "a finite number",
+    "int_parsing": "a whole number",
+    "int_type": "a whole number",
+    "int_from_float": "a whole number",
+    "bool_parsing": "true or false",
+    "bool_type": "true or false",
+    "string_type": "a string",
+    "list_type": "a list",
+    "tuple_type": "a list",
+    "dict_type": "an object of named fields",
+    "model_type": "an object of named fields",
+    "literal_error": "{expected}",
+    "greater_than": "a number greater than {gt}",
+    "greater_than_equal": "a number of at least {ge}",
+    "less_than": "a number less than {lt}",
+    "less_than_equal": "a number of at most {le}",
+}
+"""What a field expects, in words, by the type of pydantic's error: a type error says what
+was expected and what came instead, whether from a file or from ``--set``."""
+
+
+def _shown(v: Any) -> str:
+    if isinstance(v, dict):
+        return "an object"
+    if isinstance(v, list | tuple):
+        return "a list"
+    text = json.dumps(v, default=str)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _expected(e: Any) -> str:
+    if e["type"] == "list_type" and e["loc"][-1:] == ("list",):
+        # Elements sends anything but an object to its list member
+        return "a list of elements, or an object naming a generator"
+    ctx = {k: number_text(v) for k, v in (e.get("ctx") or {}).items()}
+    return _EXPECTED[e["type"]].format(**ctx)
 
 
 def _entry(e: Any) -> dict[str, str]:
     """A pydantic error as {"field", "message"}; a model's own check names the field it
     concerns as the start of its message (``stages[2].walls.top: ...``, :class:`Case`)."""
     field, msg = field_path(e["loc"]), e["msg"]
-    path, sep, rest = msg.removeprefix("Value error, ").partition(": ")
-    if msg.startswith("Value error, ") and sep and " " not in path:
-        return {"field": path if field == "case" else f"{field}.{path}", "message": rest}
+    if e["type"] == "value_error":
+        msg = msg.removeprefix("Value error, ")
+        path, sep, rest = msg.partition(": ")
+        if sep and " " not in path:
+            return {"field": path if field == "case" else f"{field}.{path}", "message": rest}
     return {"field": field, "message": msg}
+
+
+def _entries(errors: list[Any]) -> list[dict[str, str]]:
+    """Every error, once per field: the members of a union that all refused the value
+    (``dt``: a number or "auto") become one "expected ..." in plain words."""
+    by_field: dict[str, list[Any]] = {}
+    for e in errors:
+        by_field.setdefault(field_path(e["loc"]), []).append(e)
+    out: list[dict[str, str]] = []
+    for field, group in by_field.items():
+        if all(e["type"] in _EXPECTED for e in group):
+            words = ", or ".join(dict.fromkeys(_expected(e) for e in group))
+            message = f"expected {words}; got {_shown(group[0]['input'])}"
+            out.append({"field": field, "message": message})
+        else:
+            out.extend(_entry(e) for e in group)
+    return out
 
 
 def load_case(obj: Any, overrides: list[str] | None = None) -> Case:
     """A validated Case (CGS) from any accepted input; raises CaseError."""
     doc = _as_dict(obj)
-    if not isinstance(doc, dict):
-        raise CaseError([{"field": "case", "message": "a case is a JSON object"}])
     doc = apply_overrides(doc, overrides or [])
     try:
         case = Case.model_validate(doc)
         if case.units == "si":  # validated as written, so errors read the same in SI and CGS
             case = Case.model_validate(si_to_cgs(case))
     except ValidationError as exc:
-        raise CaseError([_entry(e) for e in exc.errors()]) from None
+        raise CaseError(_entries(exc.errors())) from None
     if case.dt != "auto" and not math.isfinite(case.dt):
         raise CaseError([{"field": "dt", "message": "must be finite"}])
     return case

@@ -16,7 +16,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cem_client import _base, errors
+from cem_client import errors
 from cem_client._sync import CemClient
 from cem_client.models import Job
 
@@ -78,21 +78,13 @@ def _guarded(fn: Callable[..., None]) -> Callable[..., None]:
 
 
 def load_case(ref: str, overrides: list[str]) -> dict[str, Any]:
-    """The case to submit: a case file (.json/.toml) or an example name, with ``--set``
-    applied exactly as ``cem run`` applies it. ``cem_core`` is imported here, not at import
-    time: these commands run inside ``cem``, which is ``cem_core``'s own command line."""
-    from cem_core import example_case, list_examples
-    from cem_core.loader import apply_overrides
+    """The case to submit, read by ``cem run``'s own loader: a case file (JSON, YAML or
+    TOML), JSON text or an example name, with ``--set`` applied. ``cem_core`` is imported
+    here, not at import time: these commands run inside ``cem``, which is ``cem_core``'s own
+    command line. Its CaseError is a ValueError: one line and exit 2."""
+    from cem_core.loader import apply_overrides, read_document
 
-    path = Path(ref)
-    if path.is_file():
-        doc = _base.load_case_file(path)
-    elif ref in list_examples():
-        doc = example_case(ref)
-    else:
-        known = ", ".join(list_examples())
-        raise UsageError(f"{ref}: neither a case file nor an example ({known})")
-    return apply_overrides(doc, overrides)
+    return apply_overrides(read_document(ref), overrides)
 
 
 def _line(job: Job) -> str:
@@ -102,7 +94,12 @@ def _line(job: Job) -> str:
 
 
 def submit(
-    case: Annotated[str, typer.Argument(help="A case file (.json/.toml) or an example name.")],
+    case: Annotated[
+        str,
+        typer.Argument(
+            help="A case file (.json, .yaml/.yml, .toml), JSON text or an example name."
+        ),
+    ],
     url: Url,
     token: Token = None,
     set_: Annotated[

@@ -438,7 +438,7 @@ def test_register_is_idempotent() -> None:
     commands.register(fresh)
     commands.register(fresh)
     names = [c.name for c in fresh.registered_commands]
-    assert sorted(names) == ["check-dt", "example", "info", "plot", "run", "warmup"]
+    assert sorted(names) == ["check-dt", "example", "info", "plot", "run", "schema", "warmup"]
 
 
 def test_allow_unstable_flag_runs_and_marks_the_file(tmp_path: Path) -> None:
