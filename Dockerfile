@@ -18,6 +18,7 @@ FROM ${PYTHON_IMAGE} AS build
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /src
 COPY pyproject.toml README.md ./
+COPY cem ./cem
 COPY cem_core ./cem_core
 COPY service ./service
 COPY client ./client

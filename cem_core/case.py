@@ -498,8 +498,8 @@ class Guards(Strict):
     )
     impact_speed: Annotated[Positive, VELOCITY] | None = Field(
         None,
-        description="the approach speed that critical_dt allows for; null = the fastest "
-        "element or wall of the case, and at least 1 cm/s",
+        description="the approach speed that critical_dt allows for; null = the fastest motion "
+        "the case gives an element or a wall (its stages and preparation too), 1 cm/s at least",
     )
 
 

@@ -4,6 +4,7 @@ fake server, with the exit codes of ``cem run``."""
 from __future__ import annotations
 
 import json
+import sys
 
 import pytest
 import typer
@@ -121,3 +122,28 @@ def test_examples_by_name_with_set(run, fake):
     assert res.exit_code == 0, res.output
     assert fake.jobs["job0000"].case["duration"] == 0.01
     assert run("submit", "no-such-example").exit_code == 2
+
+
+CASE_TEXTS = {
+    "case.json": '{"name": "c", "dt": 2.5e-5, "loading": {"rate": 1.0}}',
+    "case.yaml": "name: c\ndt: 2.5e-5\nloading: {rate: 1.0}  # YAML, as cem run reads it\n",
+    "case.toml": 'name = "c"\ndt = 2.5e-5\n[loading]\nrate = 1.0\n',
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASE_TEXTS))
+def test_submit_reads_the_formats_cem_run_reads(run, fake, tmp_path, name):
+    path = tmp_path / name
+    path.write_text(CASE_TEXTS[name])
+    res = run("submit", str(path), "--set", "loading.rate=0.5")
+    assert res.exit_code == 0, res.output
+    assert fake.jobs["job0000"].case == {"name": "c", "dt": 2.5e-5, "loading": {"rate": 0.5}}
+
+
+def test_submit_of_yaml_without_pyyaml_says_what_to_install(run, fake, tmp_path, monkeypatch):
+    path = tmp_path / "case.yaml"
+    path.write_text(CASE_TEXTS["case.yaml"])
+    monkeypatch.setitem(sys.modules, "yaml", None)  # import yaml raises ImportError
+    res = run("submit", str(path))
+    assert res.exit_code == 2
+    assert "needs PyYAML: pip install 'cem[yaml]'" in res.output and fake.jobs == {}
