@@ -464,7 +464,12 @@ class Output(Strict):
         description="each element's position, velocity, rotation and angular velocity; false "
         "= no frames",
     )
-    energy: bool = True
+    energy: bool = Field(
+        True,
+        description="the energies each sample, with the booked terms (dashpots, tension, slip, "
+        "regions) that close the balance; off, the booking is not compiled (a faster step) and "
+        "the balance is 'not booked'",
+    )
     contacts: bool = Field(
         True,
         description="the number of contacts in touch, of those holding tension (bonded) and "
