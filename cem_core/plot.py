@@ -28,7 +28,8 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 
 from cem_core.case import PEAK_DROP
-from cem_core.io.results import Breaks, Results
+from cem_core.io.results import Results
+from cem_core.specimen import broken_pairs, cracks, scene_box, wall_segment, walls_at
 
 __all__ = ["PlotInputError", "ph_curves", "snapshot", "trajectories"]
 
@@ -99,60 +100,10 @@ def ph_curves(paths: list[Path], out: Path) -> Path:
     return out
 
 
-# -- walls -------------------------------------------------------------------------------
-def _walls_at(res: Results, case: dict[str, Any], t: float) -> list[dict[str, Any]]:
-    """Each wall's shape at time t: point a, direction, length (inf for a line), active.
-    Where the file recorded nothing of a wall, the case's point and active flag."""
-    walls = []
-    for w in case.get("walls", []):
-        record = res.wall(w["name"])
-        a = np.asarray(w["point"], dtype=float)
-        if record.position is not None and len(record.position):
-            a = record.position.at(t)
-        active = bool(w.get("active", True))
-        if record.active is not None and len(record.active):
-            active = bool(record.active.at(t))
-        if w.get("end") is not None:
-            d = np.subtract(w["end"], w["point"])
-            length = float(np.hypot(*d))
-            tangent = d / length
-        else:
-            n = np.asarray(w["normal"], dtype=float)
-            tangent, length = np.array([n[1], -n[0]]) / np.hypot(*n), math.inf
-        walls.append(
-            {
-                "name": w["name"],
-                "a": a,
-                "tangent": tangent,
-                "length": length,
-                "active": active,
-            }
-        )
-    return walls
-
-
-def _limits(x: np.ndarray, r: np.ndarray, walls: list[dict[str, Any]]) -> np.ndarray:
-    """[[xmin, ymin], [xmax, ymax]] around the discs, segment walls and active line walls."""
-    lo, hi = (x - r[:, None]).min(axis=0), (x + r[:, None]).max(axis=0)
-    centre, pts = 0.5 * (lo + hi), [lo, hi]
-    for w in walls:
-        if math.isfinite(w["length"]):
-            pts += [w["a"], w["a"] + w["length"] * w["tangent"]]
-        elif w["active"]:
-            pts.append(w["a"] + ((centre - w["a"]) @ w["tangent"]) * w["tangent"])
-    box = np.array([np.min(pts, axis=0), np.max(pts, axis=0)])
-    pad = 0.05 * max(float(np.max(box[1] - box[0])), float(r.max()))
-    return box + np.array([[-pad, -pad], [pad, pad]])
-
-
+# -- walls ---------------------------------------------------------------------------------
 def _draw_walls(ax: Any, walls: list[dict[str, Any]], box: np.ndarray) -> None:
-    centre, span = box.mean(axis=0), 2.0 * float(np.hypot(*(box[1] - box[0])))
     for w in walls:
-        if math.isfinite(w["length"]):
-            p0, p1 = w["a"], w["a"] + w["length"] * w["tangent"]
-        else:
-            foot = w["a"] + ((centre - w["a"]) @ w["tangent"]) * w["tangent"]
-            p0, p1 = foot - span * w["tangent"], foot + span * w["tangent"]
+        p0, p1 = wall_segment(w, box)
         style = (
             {"color": "black", "lw": 2.0}
             if w["active"]
@@ -196,30 +147,6 @@ def _frame_times(res: Results) -> np.ndarray:
     return times
 
 
-def broken_pairs(breaks: Breaks | None, t: float) -> np.ndarray:
-    """(K, 2) element pairs (i, j) with a point that failed in tension up to time t [s]."""
-    if breaks is None or not len(breaks):
-        return np.zeros((0, 2), np.int64)
-    tension = (breaks.mode == 0) & (breaks.time <= t) & (breaks.j >= 0)
-    pairs = np.stack([breaks.i[tension], breaks.j[tension]], axis=1)
-    return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
-
-
-def _cracks(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-    """A segment across each broken contact whose discs are still near (centres within
-    1.25 (r_i + r_j)): at the contact plane, normal to the line of centres, as long as the
-    smaller radius. Pairs that have flown apart have no place to draw it."""
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = x[j] - x[i]
-    dist = np.hypot(*d.T)
-    near = (dist > 0.0) & (dist < 1.25 * (r[i] + r[j]))
-    i, j, d, dist = i[near], j[near], d[near], dist[near]
-    n = d / dist[:, None]
-    at = x[i] + (r[i] / (r[i] + r[j]))[:, None] * d
-    half = 0.5 * np.minimum(r[i], r[j])[:, None] * np.stack([-n[:, 1], n[:, 0]], axis=1)
-    return np.stack([at - half, at + half], axis=1)
-
-
 # -- snapshot and trajectories -----------------------------------------------------------
 def snapshot(path: Path, t: float, out: Path) -> Path:
     """Discs at the frame nearest ``t`` [s] coloured by speed [cm/s], with the walls."""
@@ -230,16 +157,16 @@ def snapshot(path: Path, t: float, out: Path) -> Path:
         x, v, alpha = frame.position, frame.velocity, frame.orientation
         r = res.radius()
         case = res.case()
-        walls = _walls_at(res, case, float(times[k]))
+        walls = walls_at(res, case, float(times[k]))
         broken = broken_pairs(res.breaks(), float(times[k]))
-    box = _limits(x, r, walls)
+    box = scene_box(x, r, walls)
     fig, ax = _scene_figure(box)
     speed = np.hypot(v[:, 0], v[:, 1])
     coll = _discs(ax, x, r, array=speed, cmap="viridis", edgecolors="black", linewidths=0.3)
     if alpha is not None:
         tips = x + r[:, None] * np.stack([np.cos(alpha), np.sin(alpha)], axis=1)
         ax.add_collection(LineCollection(np.stack([x, tips], axis=1), colors="white", lw=0.6))
-    ax.add_collection(LineCollection(_cracks(x, r, broken), colors="red", lw=1.5))
+    ax.add_collection(LineCollection(cracks(x, r, broken), colors="red", lw=1.5))
     _draw_walls(ax, walls, box)
     fig.colorbar(coll, ax=ax, label="speed [cm/s]")
     ax.set_aspect("equal")
@@ -265,9 +192,9 @@ def trajectories(path: Path, out: Path, since: float = 0.0) -> Path:
         x = res.positions(idx)  # [T'][N][2]
         r = res.radius()
         case = res.case()
-        walls = _walls_at(res, case, float(times[-1]))
+        walls = walls_at(res, case, float(times[-1]))
     disp = np.hypot(*(x[-1] - x[0]).T)
-    box = _limits(np.concatenate([x[0], x[-1]]), np.concatenate([r, r]), walls)
+    box = scene_box(np.concatenate([x[0], x[-1]]), np.concatenate([r, r]), walls)
     fig, ax = _scene_figure(box)
     _discs(ax, x[0], r, facecolors="none", edgecolors="0.75", linewidths=0.4)
     paths = LineCollection(np.swapaxes(x, 0, 1), array=disp, cmap="plasma", lw=1.0)

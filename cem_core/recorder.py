@@ -4,6 +4,9 @@ events, in the case's numbering (absent outputs are never computed)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +23,23 @@ from cem_core.dynamics.integrate import (
 from cem_core.dynamics.system import Simulation
 from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
+from cem_core.specimen import specimen, walls_of
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One sample of a running case, as handed to ``run(watch=...)``: the step, the time
+    [s], the P-H point (H [cm], P [dyn/cm]) when the probe is sampling, and ``specimen()``,
+    which builds :func:`cem_core.specimen.specimen` of this instant (only during the call:
+    the simulation moves on after it)."""
+
+    step: int
+    time: float
+    ph: tuple[float, float] | None
+    specimen: Callable[[], dict[str, Any]]
+
+
+Watch = Callable[[Sample], None]
 
 
 class Recorder:
@@ -39,6 +59,9 @@ class Recorder:
         self.log_events = True  # off in the preparation, where every point slips (c = mu = 0)
         self.ph_idx = None
         self.ph_origin: np.ndarray | None = None  # the loading wall when loading started
+        self.watch: Watch | None = None  # told of every sample (run's ``watch``)
+        # pairs (i, j) logged as broken in tension, in the case's numbering (for ``watch``)
+        self.broken: set[tuple[int, int]] = set()
         if case.ph is not None:
             names = sim.walls.names
             self.ph_idx = (names.index(case.ph.wall), names.index(case.ph.base))
@@ -82,8 +105,10 @@ class Recorder:
                 },
                 {paths.WALL_POSITION: "cm", paths.WALL_FORCE: "dyn"},
             )
+        point = None
         if self.ph_idx is not None and self.ph_origin is not None:
             height, load = self.ph()
+            point = (height, load)
             travel = self.travel()
             w.append_observables(
                 paths.PH,
@@ -119,6 +144,21 @@ class Recorder:
                 {},
             )
         self.events()
+        if self.watch is not None:
+            self.watch(Sample(step, t, point, self.specimen))
+
+    def specimen(self) -> dict[str, Any]:
+        """The specimen now (:func:`cem_core.specimen.specimen`), in the case's numbering."""
+        sim, walls = self.sim, self.sim.walls
+        pairs = np.array(sorted(self.broken), dtype=np.int64).reshape(-1, 2)
+        return specimen(
+            sim.step,
+            sim.time,
+            sim.x[self.rank],
+            sim.radius[self.rank],
+            walls_of(walls.names, walls.a, walls.tangent, walls.length, walls.active),
+            pairs,
+        )
 
     def frame(self) -> None:
         """Positions, velocities and rotations now, in the case's numbering."""
@@ -134,6 +174,8 @@ class Recorder:
             b = np.where(pair, self.order[np.maximum(b, 0)], b)
             i = np.where(pair, np.minimum(a, b), a)  # a pair as (i, j), i < j, again
             j = np.where(pair, np.maximum(a, b), b)
+            tension = pair & (ev[:, 6] == 0)
+            self.broken.update(zip(i[tension].tolist(), j[tension].tolist(), strict=True))
             self.w.append_breaks(
                 {
                     "step": ev[:, 0].astype(np.int64),

@@ -54,7 +54,7 @@ from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.ordering import inverse, spatial_order
-from cem_core.recorder import Recorder
+from cem_core.recorder import Recorder, Watch
 from cem_core.scene import Scene, build_scene
 from cem_core.stability import (
     running_limit,
@@ -291,9 +291,12 @@ def run(
     *,
     progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
+    watch: Watch | None = None,
 ) -> RunSummary:
-    """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc."""
+    """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc.
+    ``watch`` is told of every sample written (:class:`cem_core.recorder.Sample`)."""
     loop, warnings, dt, crit = _setup(case, out_path, progress, should_stop)
+    loop.rec.watch = watch
     case, sim, rec, writer = loop.case, loop.sim, loop.rec, loop.rec.w
     out_path = Path(out_path)
     started = _time.perf_counter()

@@ -39,7 +39,7 @@ def load_measure() -> ModuleType:
 
 
 def draw(path: Path, out: Path, mod: ModuleType) -> None:
-    from cem_core import plot
+    from cem_core import plot, specimen
     from cem_core.io import Results
 
     b = mod.measure(path)
@@ -48,8 +48,8 @@ def draw(path: Path, out: Path, mod: ModuleType) -> None:
         k0 = int(np.argmin(np.abs(times - b.t0)))
         paths = res.positions(slice(k0, None))  # [T][N][2]
         case = res.case()
-        walls = plot._walls_at(res, case, b.t1)
-    box = plot._limits(np.concatenate([b.x0, b.x1]), np.concatenate([b.r, b.r]), walls)
+        walls = specimen.walls_at(res, case, b.t1)
+    box = specimen.scene_box(np.concatenate([b.x0, b.x1]), np.concatenate([b.r, b.r]), walls)
     fig, ax = plot._scene_figure(box)
     plot._discs(ax, b.x0[~b.fast], b.r[~b.fast], facecolors="none", edgecolors="0.7", lw=0.4)
     plot._discs(ax, b.x0[b.fast], b.r[b.fast], facecolors="none", edgecolors="black", lw=0.6)

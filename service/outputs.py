@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from cem_core.io.results import Breaks, PHCurve, Results
+from cem_core.specimen import specimen_of
 
-__all__ = ["OUTPUTS", "derive", "manifest", "ph_curve", "sha256_file"]
+__all__ = ["NO_FRAMES", "OUTPUTS", "derive", "manifest", "ph_curve", "sha256_file"]
 
 # output id -> (title, [(file name, media type), ...]); the first representation is the default
 OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
@@ -45,7 +46,12 @@ OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
         "Run summary: provenance, energy balance, time-step margin, wall time",
         [("summary.json", "application/json")],
     ),
+    "snapshot": (
+        "The specimen at the last frame: discs, walls, broken contacts (cm; JSON)",
+        [("snapshot.json", "application/json")],
+    ),
 }
+NO_FRAMES = {"discs": None, "reason": "the run wrote no frames (output.frames is false)"}
 
 
 def sha256_file(path: Path, block: int = 1 << 20) -> str:
@@ -121,8 +127,9 @@ def _csv(header: list[str], rows: list[list[Any]]) -> str:
 
 
 def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -> None:
-    """Write ph-curve, events and summary (JSON and CSV) next to ``trajectory.h5``."""
+    """Write ph-curve, events, summary and snapshot (JSON, CSV) next to ``trajectory.h5``."""
     with Results(out_dir / "trajectory.h5") as res:
+        snapshot = specimen_of(res) or NO_FRAMES
         ph = ph_curve(res.ph())
         ev = _events(res.breaks())
         provenance = {k: _text(v) for k, v in res.provenance().items()}
@@ -152,6 +159,7 @@ def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -
         "peak": ph["peak"],
     }
     _write(out_dir / "summary.json", json.dumps(summary, indent=1))
+    _write(out_dir / "snapshot.json", json.dumps(snapshot))
 
 
 def _write(path: Path, text: str) -> None:

@@ -11,6 +11,9 @@ Protocol with the supervisor, all through files in ``work_dir`` (so it also work
 worker on another machine that shares the data directory):
 
 - ``progress``: ``"<step> <total>"``, replaced atomically at most every 0.2 s;
+- ``live.json``: the P-H curve so far and the specimen at the latest sample
+  (:data:`LIVE_INTERVAL_S`, :class:`_Reporter`), replaced atomically at most every second,
+  for the web page's live view (``GET /jobs/{id}/live``);
 - ``cancel``: created by the supervisor; ``should_stop`` then answers True between chunks;
 - ``outcome.json``: written last, atomically: ``{"status": "successful" | "failed" |
   "cancelled" | "crashed", "message", "failure", "manifest", "result_dir"}``.
@@ -41,6 +44,8 @@ __all__ = ["EXIT_DISK_FULL", "apply_limits", "execute", "main", "resource_cause"
 PR_SET_PDEATHSIG = 1
 EXIT_CRASHED = 3  # outcome.json says "crashed"
 EXIT_DISK_FULL = 4  # no outcome.json: the disk was full even after the job's files went
+LIVE_INTERVAL_S = 1.0  # live.json is rewritten at most this often
+LIVE_MAX_POINTS = 4096  # the live P-H curve is thinned to at most this many points
 
 
 def write_atomic(path: Path, text: str, durable: bool = True) -> None:
@@ -91,13 +96,45 @@ def _fsync_dir(path: Path) -> None:
 
 
 class _Reporter:
-    """``progress`` and ``should_stop`` callbacks for ``cem_core.run``."""
+    """``progress``, ``should_stop`` and ``watch`` callbacks for ``cem_core.run``."""
 
     def __init__(self, work_dir: Path) -> None:
         self.work_dir = work_dir
         self.cancel = work_dir / "cancel"
         self.parent = os.getppid()
         self._last = 0.0
+        self._last_live = 0.0
+        # the live P-H curve: every ``stride``-th sample; the stride doubles when it is full
+        self._ph: list[tuple[float, float, float]] = []
+        self._stride, self._seen = 1, 0
+
+    def watch(self, sample: Any) -> None:
+        """Keep the P-H point; rewrite ``live.json`` when the last is a second old."""
+        if sample.ph is not None:
+            if self._seen % self._stride == 0:
+                self._ph.append((sample.ph[0], sample.ph[1], sample.time))
+                if len(self._ph) > LIVE_MAX_POINTS:
+                    self._ph, self._stride = self._ph[::2], 2 * self._stride
+            self._seen += 1
+        now = time.monotonic()
+        if now - self._last_live < LIVE_INTERVAL_S:
+            return
+        self._last_live = now
+        height, load, t = (list(c) for c in zip(*self._ph, strict=True)) if self._ph else ([],) * 3
+        doc = {
+            "step": sample.step,
+            "time": sample.time,
+            "ph": {
+                "height": height,
+                "load": load,
+                "time": t,
+                "units": {"height": "cm", "load": "dyn", "time": "s"},  # as ph-curve
+            },
+            "specimen": sample.specimen(),
+        }
+        # advisory, like progress: a full disk fails the job where its results are written
+        with contextlib.suppress(OSError):
+            write_atomic(self.work_dir / "live.json", json.dumps(doc), durable=False)
 
     def progress(self, step: int, total: int) -> None:
         now = time.monotonic()
@@ -166,6 +203,7 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
             out / "trajectory.h5",
             progress=reporter.progress,
             should_stop=reporter.should_stop,
+            watch=reporter.watch,
         )
         outputs.derive(
             out,

@@ -11,7 +11,7 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.utils import get_openapi
 
-from cem_service.api import routes_core, routes_jobs, routes_results
+from cem_service.api import routes_core, routes_jobs, routes_results, ui
 from cem_service.api.deps import ServiceState
 from cem_service.api.middleware import BodyGuard, HostGuard, ProblemGuard, is_loopback
 from cem_service.api.problems import document_problems, install
@@ -136,7 +136,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     install(app)
     # the last added is the outermost: ProblemGuard sees every answer, then the Host check,
-    # CORS and the body limits run before any route
+    # the web page for a browser, CORS and the body limits run before any route
     app.add_middleware(
         BodyGuard,
         max_bytes=settings.max_body_bytes,
@@ -152,11 +152,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             expose_headers=list(CORS_RESPONSE_HEADERS),
             max_age=600,
         )
+    app.add_middleware(ui.HtmlPages)
     app.add_middleware(HostGuard, allowed=settings.allowed_hosts)
     app.add_middleware(ProblemGuard)
     app.include_router(routes_core.router)
     app.include_router(routes_jobs.router)
     app.include_router(routes_results.router)
+    app.include_router(ui.router)
+    ui.mount(app)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
 

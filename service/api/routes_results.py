@@ -9,6 +9,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Header, Query
 from fastapi.responses import FileResponse, Response
 
+from cem_service.api.deps import State
 from cem_service.api.problems import Problem, problem_responses
 from cem_service.api.routes_jobs import Job
 from cem_service.api.schemas import ManifestEntry
@@ -69,6 +70,28 @@ def results(job: Job) -> dict[str, Any]:
     """``{output: {href, type, size, sha256, alternates}}``: verify downloads with ``sha256``."""
     _ensure_successful(job)
     return public_manifest(job)
+
+
+@router.get("/jobs/{jobID}/live", responses=problem_responses(401, 404))
+def live(job: Job, state: State) -> Response:
+    """A running job's P-H curve so far and its specimen at the latest sample (the worker
+    rewrites it about every second; ``{step, time, ph: {height, load, time, units},
+    specimen}``). 404 ``result-not-ready`` before the first is written and once the job has
+    ended: then read its ``ph-curve`` and ``snapshot`` outputs."""
+    path = state.settings.work_dir / f"{job.id}.{job.attempt}" / "live.json"
+    try:
+        body = path.read_bytes() if job.status == "running" else None
+    except OSError:  # not written yet, or the attempt just ended and its files went
+        body = None
+    if body is None:
+        raise Problem(
+            404,
+            "result-not-ready",
+            "No live view",
+            f"job {job.id} is {job.status}"
+            + (": nothing sampled yet" if job.status == "running" else ""),
+        )
+    return Response(body, media_type="application/json", headers={"Cache-Control": "no-store"})
 
 
 def _negotiate(entry: dict[str, Any], accept: str | None, f: str | None) -> dict[str, Any]:

@@ -93,6 +93,7 @@ def test_landing_conformance_and_process_description(api: dict[str, Any]) -> Non
         "ph-curve",
         "events",
         "summary",
+        "snapshot",
     }
     problem(c.get("/processes/nope"), 404)
     assert c.get("/health").json() == {"status": "ok"}
