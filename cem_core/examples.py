@@ -247,6 +247,11 @@ def list_examples() -> list[str]:
     return sorted(_EXAMPLES)
 
 
+def example_title(name: str) -> str:
+    """The first line of the example's description (its function's docstring)."""
+    return (_EXAMPLES[name].__doc__ or name).strip().splitlines()[0]
+
+
 def example_case(name: str) -> dict[str, Any]:
     """A fresh copy of the example case ``name``."""
     if name not in _EXAMPLES:

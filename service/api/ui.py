@@ -34,16 +34,12 @@ router = APIRouter(tags=["ui"])
 @router.get("/examples")
 def examples() -> dict[str, Any]:
     """The paper's example cases (``cem example --list``), for the page's submit form."""
-    from cem_core.examples import EXAMPLES, example_case
+    from cem_core.examples import example_case, example_title, list_examples
 
     return {
         "examples": [
-            {
-                "name": name,
-                "title": (make.__doc__ or name).strip().splitlines()[0],
-                "case": example_case(name),
-            }
-            for name, make in EXAMPLES.items()
+            {"name": name, "title": example_title(name), "case": example_case(name)}
+            for name in list_examples()
         ]
     }
 

@@ -130,7 +130,7 @@ function submitForm(examples) {
     "select",
     { id: "example", name: "example", "aria-describedby": "example-error" },
     h("option", { value: "" }, "(choose an example)"),
-    examples.map((e) => h("option", { value: e.name }, `${e.name}: ${e.title}`)),
+    examples.map((e) => h("option", { value: e.name }, e.title === e.name ? e.name : `${e.name}: ${e.title}`)),
   );
   const file = h("input", { id: "casefile", name: "casefile", type: "file", accept: ".json,application/json", "aria-describedby": described("casefile", true) });
   const text = h("textarea", { id: "case", name: "case", rows: 12, spellcheck: "false", "aria-describedby": described("case", true) });
