@@ -53,6 +53,9 @@ class Settings:
     max_attempts: int = 3  # crashed attempts before a job fails with worker_lost
     retry_backoff_s: float = 0.5  # a crashed job waits 0.5 s, 1 s, 2 s ... before its retry
     poll_s: float = 0.1  # supervisor tick
+    live_interval_s: float = (
+        1.0  # a running job's live view (GET /jobs/{id}/live) is rewritten at most this often
+    )
     stop_grace_s: float = 3.0  # cancel file -> SIGTERM -> SIGKILL, each after this long
     # quotas
     max_body_bytes: int = 2 * 1024**2

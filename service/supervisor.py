@@ -346,6 +346,7 @@ class Supervisor:
                     (self.settings.results_dir / claim.job_id / str(claim.attempt)).resolve()
                 ),
                 "limits": self.settings.limits.to_dict(),
+                "live_interval_s": self.settings.live_interval_s,
             }
             try:
                 handle = self.executor.start(spec)

@@ -5,15 +5,16 @@ second job, so a crash, an out-of-memory or a Numba abort touches only its own a
 With ``--warm`` it imports ``cem_core`` (and warms the Numba cache) *before* reading stdin,
 so a supervisor can keep one ready and hand it the next job without start-up delay.
 
-Spec: ``{"job_id", "attempt", "case", "work_dir", "result_dir", "limits": Limits.to_dict()}``.
+Spec: ``{"job_id", "attempt", "case", "work_dir", "result_dir", "limits": Limits.to_dict(),
+"live_interval_s"}``.
 
 Protocol with the supervisor, all through files in ``work_dir`` (so it also works for a Dask
 worker on another machine that shares the data directory):
 
 - ``progress``: ``"<step> <total>"``, replaced atomically at most every 0.2 s;
 - ``live.json``: the P-H curve so far and the specimen at the latest sample
-  (:data:`LIVE_INTERVAL_S`, :class:`_Reporter`), replaced atomically at most every second,
-  for the web page's live view (``GET /jobs/{id}/live``);
+  (:class:`_Reporter`), replaced atomically at most every ``live_interval_s`` seconds, for
+  the web page's live view (``GET /jobs/{id}/live``);
 - ``cancel``: created by the supervisor; ``should_stop`` then answers True between chunks;
 - ``outcome.json``: written last, atomically: ``{"status": "successful" | "failed" |
   "cancelled" | "crashed", "message", "failure", "manifest", "result_dir"}``.
@@ -44,7 +45,6 @@ __all__ = ["EXIT_DISK_FULL", "apply_limits", "execute", "main", "resource_cause"
 PR_SET_PDEATHSIG = 1
 EXIT_CRASHED = 3  # outcome.json says "crashed"
 EXIT_DISK_FULL = 4  # no outcome.json: the disk was full even after the job's files went
-LIVE_INTERVAL_S = 1.0  # live.json is rewritten at most this often
 LIVE_MAX_POINTS = 4096  # the live P-H curve is thinned to at most this many points
 
 
@@ -98,8 +98,9 @@ def _fsync_dir(path: Path) -> None:
 class _Reporter:
     """``progress``, ``should_stop`` and ``watch`` callbacks for ``cem_core.run``."""
 
-    def __init__(self, work_dir: Path) -> None:
+    def __init__(self, work_dir: Path, live_interval_s: float = 1.0) -> None:
         self.work_dir = work_dir
+        self.live_interval_s = live_interval_s
         self.cancel = work_dir / "cancel"
         self.parent = os.getppid()
         self._last = 0.0
@@ -109,7 +110,7 @@ class _Reporter:
         self._stride, self._seen = 1, 0
 
     def watch(self, sample: Any) -> None:
-        """Keep the P-H point; rewrite ``live.json`` when the last is a second old."""
+        """Keep the P-H point; rewrite ``live.json`` when the last is old enough."""
         if sample.ph is not None:
             if self._seen % self._stride == 0:
                 self._ph.append((sample.ph[0], sample.ph[1], sample.time))
@@ -117,7 +118,7 @@ class _Reporter:
                     self._ph, self._stride = self._ph[::2], 2 * self._stride
             self._seen += 1
         now = time.monotonic()
-        if now - self._last_live < LIVE_INTERVAL_S:
+        if now - self._last_live < self.live_interval_s:
             return
         self._last_live = now
         height, load, t = (list(c) for c in zip(*self._ph, strict=True)) if self._ph else ([],) * 3
@@ -193,7 +194,7 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     work_dir, result_dir = Path(spec["work_dir"]), Path(spec["result_dir"])
     out = work_dir / "out"
     shutil.rmtree(out, ignore_errors=True)
-    reporter = _Reporter(work_dir)
+    reporter = _Reporter(work_dir, float(spec.get("live_interval_s", 1.0)))
     outcome: dict[str, Any]
     try:
         out.mkdir(parents=True)

@@ -52,7 +52,8 @@ def tokens_for(data: Path, owners: tuple[str, ...]) -> dict[str, str]:
 def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     data = tmp_path_factory.mktemp("web")
     tokens = tokens_for(data, ("alice", "bob"))
-    server = Server(data, env={"CEM_WORKERS": "1"}).start()
+    # live views 20 times a second: a short job still shows its curve growing
+    server = Server(data, env={"CEM_WORKERS": "1", "CEM_LIVE_INTERVAL_S": "0.05"}).start()
     yield {"server": server, "tokens": tokens, "data": data}
     server.stop()
 
@@ -92,7 +93,9 @@ def by_id(driver: Any, element_id: str) -> Any:
 
 
 def text_of(driver: Any, element_id: str) -> str:
-    return str(driver.execute_script(f"return document.getElementById({element_id!r})?.textContent || ''"))
+    return str(
+        driver.execute_script(f"return document.getElementById({element_id!r})?.textContent || ''")
+    )
 
 
 def sign_in(driver: Any, url: str, token: str) -> None:
@@ -162,8 +165,13 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
     case_file = tmp_path / "type1.json"
     case_file.write_text(json.dumps(ph_case()))
     by_id(browser, "casefile").send_keys(str(case_file))
-    wait_for(lambda: "web-type1" in browser.execute_script(
-        "return document.getElementById('case').value"), 30, what="the file in the form")
+    wait_for(
+        lambda: (
+            "web-type1" in browser.execute_script("return document.getElementById('case').value")
+        ),
+        30,
+        what="the file in the form",
+    )
     by_id(browser, "submit-form").submit()
     job_id = job_id_from(browser)
     wait_for(lambda: text_of(browser, "progress-text") == "100 %", 180, what="100 %")
@@ -174,8 +182,14 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
         n_discs = len(c.get(f"/jobs/{job_id}/results/snapshot").json()["discs"]["r"])
     assert len(ph["load"]) > 10
     points = wait_for(
-        lambda: int(browser.execute_script(
-            "return Number(document.getElementById('ph-plot').dataset.points || 0)")) or None,
+        lambda: (
+            int(
+                browser.execute_script(
+                    "return Number(document.getElementById('ph-plot').dataset.points || 0)"
+                )
+            )
+            or None
+        ),
         30,
         what="the drawn curve",
     )
@@ -207,8 +221,13 @@ def test_a_bad_case_is_answered_next_to_its_field_by_keyboard(
     url = site["server"].url
     sign_in(browser, url, site["tokens"]["alice"])
     by_id(browser, "example").send_keys("rebound")  # typing picks the option, as a user would
-    wait_for(lambda: '"rebound"' in browser.execute_script(
-        "return document.getElementById('case').value"), 30, what="the example in the form")
+    wait_for(
+        lambda: (
+            '"rebound"' in browser.execute_script("return document.getElementById('case').value")
+        ),
+        30,
+        what="the example in the form",
+    )
     for _ in range(10):  # Tab from the example to the duration field
         if browser.execute_script("return document.activeElement.id") == "duration":
             break
@@ -228,7 +247,9 @@ def test_a_bad_case_is_answered_next_to_its_field_by_keyboard(
         json.dumps(case),
     )
     by_id(browser, "submit-form").submit()
-    wait_for(lambda: "contacts.element_element.kn" in text_of(browser, "case-error"), 30, what="422")
+    wait_for(
+        lambda: "contacts.element_element.kn" in text_of(browser, "case-error"), 30, what="422"
+    )
     assert "greater than 0" in text_of(browser, "case-error")
     assert text_of(browser, "duration-error") == ""
 
@@ -246,9 +267,7 @@ def test_another_owners_job_is_not_shown(site: dict[str, Any], browser: Any) -> 
     assert browser.execute_script("return document.querySelectorAll('#ph-plot').length") == 0
 
 
-def test_the_stream_reconnects_when_the_server_restarts(
-    site: dict[str, Any], browser: Any
-) -> None:
+def test_the_stream_reconnects_when_the_server_restarts(site: dict[str, Any], browser: Any) -> None:
     server: Server = site["server"]
     token = site["tokens"]["bob"]
     case = example_case("rebound")
@@ -258,12 +277,23 @@ def test_the_stream_reconnects_when_the_server_restarts(
         wait_status(c, job_id, ("running",))
     sign_in(browser, server.url, token)
     browser.get(f"{server.url}/jobs/{job_id}")
-    wait_for(lambda: browser.execute_script(
-        "return document.getElementById('connection')?.dataset.state") == "live", 30, what="live")
-    server.stop()
-    wait_for(lambda: browser.execute_script(
-        "return document.getElementById('connection').dataset.state") == "reconnecting",
-        30, what="the page to notice")
+    wait_for(
+        lambda: (
+            browser.execute_script("return document.getElementById('connection')?.dataset.state")
+            == "live"
+        ),
+        30,
+        what="live",
+    )
+    server.kill()  # at once: a graceful stop would let the job finish over the open stream
+    wait_for(
+        lambda: (
+            browser.execute_script("return document.getElementById('connection').dataset.state")
+            == "reconnecting"
+        ),
+        30,
+        what="the page to notice",
+    )
     assert "reconnecting" in text_of(browser, "connection").lower()
     server.start()
     wait_for(lambda: text_of(browser, "status") == "successful", 180, what="success after restart")
@@ -273,7 +303,7 @@ def test_the_stream_reconnects_when_the_server_restarts(
 
 def test_live_view_grows_while_the_job_runs(site: dict[str, Any]) -> None:
     server: Server = site["server"]
-    case = {**ph_case(), "duration": 0.6}
+    case = {**ph_case(), "output": {"every": 10}}
     with server.client(site["tokens"]["alice"]) as c:
         job_id = submit(c, case).json()["jobID"]
 
@@ -303,8 +333,10 @@ def test_a_browser_gets_html_where_clients_get_json(site: dict[str, Any]) -> Non
         r = httpx.get(url + path, headers={"Accept": html})
         assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
         assert '<script type="module" src="/ui/app.js">' in r.text
-        assert "Accept" in r.headers["vary"] and "script-src 'self'" in r.headers[
-            "content-security-policy"]
+        assert (
+            "Accept" in r.headers["vary"]
+            and "script-src 'self'" in r.headers["content-security-policy"]
+        )
         for accept in ("*/*", "application/json", "text/html;q=0.5,application/json"):
             r = httpx.get(url + path, headers={"Accept": accept})
             assert not r.headers["content-type"].startswith("text/html"), (path, accept)
