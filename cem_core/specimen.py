@@ -123,8 +123,10 @@ def cracks(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return np.stack([at - half, at + half], axis=1)
 
 
-def _rounded(values: np.ndarray) -> list[Any]:
-    return [float(f"{v:.{_DIGITS}g}") for v in np.asarray(values, dtype=float).reshape(-1)]
+def _rounded(values: np.ndarray) -> list[float | None]:
+    """Plain floats to ``_DIGITS`` digits; None for a non-finite value (JSON has no NaN)."""
+    flat = np.asarray(values, dtype=float).reshape(-1)
+    return [float(f"{v:.{_DIGITS}g}") if math.isfinite(v) else None for v in flat]
 
 
 def specimen(

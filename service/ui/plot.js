@@ -46,7 +46,8 @@ function extent(values, pad) {
 export function lineChart(svg, series, options) {
   const width = Math.max(280, Math.round(svg.parentElement.clientWidth || 640));
   const height = Math.round(Math.min(420, Math.max(220, width * 0.62)));
-  const m = { left: 74, right: 14, top: 14, bottom: 50 };
+  // the y label stands above the plot, level: readable, and it fits a phone's narrow chart
+  const m = { left: 64, right: 14, top: 30, bottom: 46 };
   svg.replaceChildren();
   svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
   svg.setAttribute("width", width);
@@ -70,9 +71,7 @@ export function lineChart(svg, series, options) {
     axes.append(el("text", { x: m.left - 6, y: py(t) + 4, class: "tick y" }, label(t)));
   }
   axes.append(el("text", { x: m.left + W / 2, y: height - 8, class: "axis-label" }, options.xLabel));
-  const yl = el("text", { class: "axis-label", transform: `translate(16 ${m.top + H / 2}) rotate(-90)` });
-  yl.textContent = options.yLabel;
-  axes.append(yl);
+  axes.append(el("text", { x: 4, y: 16, class: "axis-label y" }, options.yLabel));
   svg.append(axes);
   let drawn = 0;
   series.forEach((s, k) => {
@@ -113,7 +112,9 @@ export function drawSpecimen(svg, doc) {
   const flip = el("g", { transform: "scale(1 -1)" });
   const discs = el("g", { class: "discs" });
   const { x, y, r } = doc.discs;
-  for (let i = 0; i < r.length; i++) discs.append(el("circle", { cx: x[i], cy: y[i], r: r[i] }));
+  for (let i = 0; i < r.length; i++) {
+    if ([x[i], y[i], r[i]].every(Number.isFinite)) discs.append(el("circle", { cx: x[i], cy: y[i], r: r[i] }));
+  }
   flip.append(discs);
   for (const wall of doc.walls) {
     flip.append(

@@ -1,10 +1,10 @@
 """The web page in a real headless Chromium (Debian's ``chromium`` and ``chromium-driver``,
 driven by Selenium) against a real ``cem serve`` with two owners' tokens: sign in, the job
 list, a case file submitted through the form and watched to 100 %, the P-H curve and the
-specimen drawn, a bad case's messages next to their fields (by keyboard), another owner's
-job not shown, the stream picked up again after the server restarts, and screenshots at
-1280 x 800 and at a phone's width. The live view and the HTML negotiation are checked over
-HTTP too.
+specimen drawn (the live view growing while the job runs, over HTTP too), a bad case's
+messages next to their fields (by keyboard), another owner's job not shown, the stream
+picked up again after the server restarts, and screenshots at 1280 x 800 and at a phone's
+width. The HTML negotiation is checked over HTTP.
 
 Set ``CEM_WEB_FIGURES=docs/figures`` to write the screenshots there."""
 
@@ -32,8 +32,8 @@ PHONE = (390, 844)
 
 
 def ph_case() -> dict[str, Any]:
-    """Type 1 on 24 discs, compressed for a few thousand steps: a P-H curve in seconds."""
-    return {**uniaxial(1, count=24), "duration": 0.35, "name": "web-type1"}
+    """Type 1 on 24 discs, compressed for about 0.25 s (10,000 steps, sampled every 20)."""
+    return {**uniaxial(1, count=24), "duration": 0.5, "name": "web-type1", "output": {"every": 20}}
 
 
 def tokens_for(data: Path, owners: tuple[str, ...]) -> dict[str, str]:
@@ -174,8 +174,31 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
     )
     by_id(browser, "submit-form").submit()
     job_id = job_id_from(browser)
-    wait_for(lambda: text_of(browser, "progress-text") == "100 %", 180, what="100 %")
-    wait_for(lambda: text_of(browser, "status") == "successful", 60, what="successful")
+    # while it runs: the live view's curve grows, and the page draws it before the end
+    live_lengths: list[int] = []
+    drawn_while_running: list[int] = []
+    with site["server"].client(tokens["alice"]) as c:
+
+        def finished() -> bool:
+            r = c.get(f"/jobs/{job_id}/live")
+            if r.status_code == 200:
+                live_lengths.append(len(r.json()["ph"]["load"]))
+            else:
+                assert r.status_code == 404 and r.json()["type"].endswith("result-not-ready")
+            status, points = browser.execute_script(
+                "return [document.getElementById('status')?.textContent,"
+                " Number(document.getElementById('ph-plot')?.dataset.points || 0)]"
+            )
+            if status == "running" and points:
+                drawn_while_running.append(points)
+            return text_of(browser, "progress-text") == "100 %"
+
+        wait_for(finished, 600, interval=0.2, what="100 %")
+        wait_for(lambda: text_of(browser, "status") == "successful", 60, what="successful")
+        assert c.get(f"/jobs/{job_id}/live").status_code == 404  # ended: read the outputs
+    grown = sorted(set(n for n in live_lengths if n))
+    assert len(grown) >= 2, f"the live P-H curve did not grow: {live_lengths}"
+    assert drawn_while_running, "the page drew no curve while the job ran"
     # the curve: a polyline of the job's samples, axes labelled with units
     with site["server"].client(tokens["alice"]) as c:
         ph = c.get(f"/jobs/{job_id}/results/ph-curve").json()
@@ -200,6 +223,10 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
     assert labels == ["H, specimen height [cm]", "P, load per unit depth [dyn/cm]"]
     circles = browser.execute_script("return document.querySelectorAll('#specimen circle').length")
     assert circles == n_discs == 24
+    # the specimen drawn while it ran had the same discs
+    assert (
+        browser.execute_script("return document.getElementById('specimen').dataset.discs") == "24"
+    )
     assert text_of(browser, "peak-load").endswith("dyn/cm")
     hrefs = browser.execute_script(
         "return [...document.querySelectorAll('#downloads a')].map(a => a.getAttribute('href'))"
@@ -299,31 +326,6 @@ def test_the_stream_reconnects_when_the_server_restarts(site: dict[str, Any], br
     wait_for(lambda: text_of(browser, "status") == "successful", 180, what="success after restart")
     assert text_of(browser, "progress-text") == "100 %"
     assert text_of(browser, "connection") == ""
-
-
-def test_live_view_grows_while_the_job_runs(site: dict[str, Any]) -> None:
-    server: Server = site["server"]
-    case = {**ph_case(), "output": {"every": 10}}
-    with server.client(site["tokens"]["alice"]) as c:
-        job_id = submit(c, case).json()["jobID"]
-
-        def live_points() -> int | None:
-            r = c.get(f"/jobs/{job_id}/live")
-            if r.status_code == 200:
-                return len(r.json()["ph"]["load"]) or None
-            assert r.status_code == 404 and r.json()["type"].endswith("result-not-ready")
-            status = c.get(f"/jobs/{job_id}").json()["status"]
-            assert status in ("accepted", "running"), "the job ended before a live sample"
-            return None
-
-        first = wait_for(live_points, 120, what="a live P-H curve")
-        doc = c.get(f"/jobs/{job_id}/live").json()
-        assert len(doc["specimen"]["discs"]["r"]) == 24 and doc["specimen"]["walls"]
-        grown = wait_for(lambda: (n := live_points() or 0) > first and n, 120, what="growth")
-        assert grown > first
-        wait_status(c, job_id, ("successful",), timeout=180)
-        r = c.get(f"/jobs/{job_id}/live")
-        assert r.status_code == 404
 
 
 def test_a_browser_gets_html_where_clients_get_json(site: dict[str, Any]) -> None:
