@@ -185,12 +185,14 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
                 live_lengths.append(len(r.json()["ph"]["load"]))
             else:
                 assert r.status_code == 404 and r.json()["type"].endswith("result-not-ready")
-            status, points = browser.execute_script(
+            status, points, discs = browser.execute_script(
                 "return [document.getElementById('status')?.textContent,"
-                " Number(document.getElementById('ph-plot')?.dataset.points || 0)]"
+                " Number(document.getElementById('ph-plot')?.dataset.points || 0),"
+                " Number(document.getElementById('specimen')?.dataset.discs || 0)]"
             )
             if status == "running" and points:
                 drawn_while_running.append(points)
+                assert discs == 24  # the live specimen, drawn with the curve
             return text_of(browser, "progress-text") == "100 %"
 
         wait_for(finished, 600, interval=0.2, what="100 %")
@@ -204,17 +206,9 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
         ph = c.get(f"/jobs/{job_id}/results/ph-curve").json()
         n_discs = len(c.get(f"/jobs/{job_id}/results/snapshot").json()["discs"]["r"])
     assert len(ph["load"]) > 10
-    points = wait_for(
-        lambda: (
-            int(
-                browser.execute_script(
-                    "return Number(document.getElementById('ph-plot').dataset.points || 0)"
-                )
-            )
-            or None
-        ),
-        30,
-        what="the drawn curve",
+    wait_for(lambda: text_of(browser, "peak-load"), 30, what="the summary")  # results drawn
+    points = browser.execute_script(
+        "return Number(document.getElementById('ph-plot').dataset.points)"
     )
     assert points == sum(v is not None for v in ph["load"])
     labels = browser.execute_script(
@@ -223,10 +217,6 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
     assert labels == ["H, specimen height [cm]", "P, load per unit depth [dyn/cm]"]
     circles = browser.execute_script("return document.querySelectorAll('#specimen circle').length")
     assert circles == n_discs == 24
-    # the specimen drawn while it ran had the same discs
-    assert (
-        browser.execute_script("return document.getElementById('specimen').dataset.discs") == "24"
-    )
     assert text_of(browser, "peak-load").endswith("dyn/cm")
     hrefs = browser.execute_script(
         "return [...document.querySelectorAll('#downloads a')].map(a => a.getAttribute('href'))"
