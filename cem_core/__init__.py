@@ -10,13 +10,44 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from cem_core.case import Case
-from cem_core.errors import CaseError, NumericalError, RunCancelled
-from cem_core.examples import example_case, list_examples
-from cem_core.loader import load_case
-from cem_core.runner import RunSummary, run
-from cem_core.timestep import critical_dt, estimate_cost
-from cem_core.warmup import warmup
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+# The public names resolve on first use (PEP 562), so that a light module such as
+# cem_core.documents can be imported without loading Numba and the engine.
+_HOMES = {
+    "Case": "cem_core.case",
+    "CaseError": "cem_core.errors",
+    "NumericalError": "cem_core.errors",
+    "RunCancelled": "cem_core.errors",
+    "example_case": "cem_core.examples",
+    "list_examples": "cem_core.examples",
+    "load_case": "cem_core.loader",
+    "RunSummary": "cem_core.runner",
+    "run": "cem_core.runner",
+    "critical_dt": "cem_core.timestep",
+    "estimate_cost": "cem_core.timestep",
+    "warmup": "cem_core.warmup",
+}
+
+if TYPE_CHECKING:
+    from cem_core.case import Case
+    from cem_core.errors import CaseError, NumericalError, RunCancelled
+    from cem_core.examples import example_case, list_examples
+    from cem_core.loader import load_case
+    from cem_core.runner import RunSummary, run
+    from cem_core.timestep import critical_dt, estimate_cost
+    from cem_core.warmup import warmup
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'cem_core' has no attribute {name!r}")
+    value = getattr(import_module(home), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "Case",

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import json
 import math
-import re
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
 from cem_core.case import Case
+from cem_core.documents import CASE_FORMATS, DocumentError, read_file
 from cem_core.errors import CaseError
 from cem_core.field_docs import number_text
 from cem_core.units import si_to_cgs
@@ -71,56 +70,13 @@ def apply_overrides(doc: dict[str, Any], overrides: list[str]) -> dict[str, Any]
     return doc
 
 
-CASE_FORMATS = {".json": "JSON", ".yaml": "YAML", ".yml": "YAML", ".toml": "TOML"}
-"""The case file formats, by suffix; a file of any other suffix is read as JSON."""
-
-# YAML 1.1 (PyYAML) reads a float without a dot, 1e-4, as a string; YAML 1.2 and JSON read
-# a number, and case files are full of such exponents.
-_YAML_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
-
-
-def _cannot_read(path: Path, why: object) -> CaseError:
-    return CaseError([{"field": "case", "message": f"cannot read {path}: {why}"}])
-
-
-def _yaml(text: str, path: Path) -> Any:
-    try:
-        import yaml
-    except ImportError:
-        raise CaseError(
-            [
-                {
-                    "field": "case",
-                    "message": f"{path} is YAML, which needs PyYAML: pip install 'cem[yaml]' "
-                    "(or give the case as .json or .toml)",
-                }
-            ]
-        ) from None
-
-    class Loader(yaml.SafeLoader):
-        pass
-
-    Loader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML_FLOAT, list("-+0123456789."))
-    try:
-        return yaml.load(text, Loader=Loader)  # a SafeLoader: plain data only
-    except yaml.YAMLError as exc:
-        raise _cannot_read(path, f"invalid YAML: {exc}") from None
-
-
 def read_case_file(path: Path) -> Any:
     """The document in a case file, read by its suffix (:data:`CASE_FORMATS`); not
     validated. Raises CaseError (field ``case``) naming the file and what is wrong."""
-    kind = CASE_FORMATS.get(path.suffix.lower(), "JSON")
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _cannot_read(path, exc) from None
-    if kind == "YAML":
-        return _yaml(text, path)
-    try:
-        return tomllib.loads(text) if kind == "TOML" else json.loads(text)
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise _cannot_read(path, f"invalid {kind}: {exc}") from None
+        return read_file(path)
+    except DocumentError as exc:
+        raise CaseError([{"field": "case", "message": str(exc)}]) from None
 
 
 def read_document(ref: str | Path) -> dict[str, Any]:

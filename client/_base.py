@@ -13,7 +13,6 @@ import json
 import os
 import random
 import time
-import tomllib
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ import httpx
 
 from cem_client import errors
 from cem_client.models import Job, JobStatus, OutputRef, Problem
+from cem_core.documents import read_file
 
 PROCESS_ID = "cem-simulation"
 DEFAULT_TIMEOUT = httpx.Timeout(30.0, connect=5.0)
@@ -141,19 +141,17 @@ def raise_for_problem(response: httpx.Response) -> None:
 
 
 def load_case_file(path: Path) -> dict[str, Any]:
-    """A case from a ``.json`` or ``.toml`` file."""
-    text = path.read_text(encoding="utf-8")
-    if path.suffix.lower() == ".toml":
-        return tomllib.loads(text)
-    doc = json.loads(text)
+    """A case from a JSON, YAML or TOML file, read as ``cem run`` reads it; raises
+    ValueError naming the file."""
+    doc = read_file(path)
     if not isinstance(doc, dict):
-        raise ValueError(f"{path}: a case file holds one JSON object")
+        raise ValueError(f"{path}: a case file holds one mapping of fields (a JSON object)")
     return doc
 
 
 def case_payload(case: Any) -> dict[str, Any]:
     """The execute body for ``case``: a dict, an object with ``model_dump`` (a
-    ``cem_core.Case``), or a path to a JSON/TOML case file."""
+    ``cem_core.Case``), or a path to a JSON, YAML or TOML case file."""
     if isinstance(case, str | os.PathLike):
         case = load_case_file(Path(case))
     elif hasattr(case, "model_dump"):

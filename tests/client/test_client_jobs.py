@@ -22,21 +22,34 @@ class FakeCase:
         return CASE
 
 
-@pytest.mark.parametrize("kind", ["dict", "case", "json", "toml"])
+@pytest.mark.parametrize("kind", ["dict", "case", "json", "toml", "yaml"])
 def test_submit_accepts_dict_case_and_paths(fake, tmp_path, kind):
     (tmp_path / "c.json").write_text(json.dumps(CASE))
     (tmp_path / "c.toml").write_text('name = "t"\n[loading]\nrate = 0.5\n')
+    (tmp_path / "c.yaml").write_text("name: t\nloading:\n  rate: 5e-1\n")
     case = {
         "dict": CASE,
         "case": FakeCase(),
         "json": str(tmp_path / "c.json"),
         "toml": tmp_path / "c.toml",
+        "yaml": tmp_path / "c.yaml",
     }[kind]
     with CemClient(BASE, transport=fake.transport()) as cem:
         job = cem.submit(case)
     assert isinstance(job, Job) and job.process_id == "cem-simulation"
     assert json.loads(fake.requests[0].content) == {"inputs": {"case": CASE}}
     assert fake.requests[0].headers["content-type"] == "application/json"
+
+
+def test_submit_names_the_file_it_cannot_read(fake, tmp_path):
+    bad = tmp_path / "c.yaml"
+    bad.write_text("name: [t\n")
+    with (
+        CemClient(BASE, transport=fake.transport()) as cem,
+        pytest.raises(ValueError, match=r"c\.yaml"),
+    ):
+        cem.submit(bad)
+    assert fake.requests == []
 
 
 def test_submit_rejects_other_types(fake):
