@@ -291,7 +291,8 @@ def merged_rows(a_old, b_old, hist_old, dom_start, dom_split, keys_new, n_b):
             q += 1
     q_lo[n_dom] = nb
     old_lo = np.full(n_dom + 1, na, np.int64)  # domain d's old rows start there
-    old_lo[:n_old] = dom_start[:n_old]
+    for d in range(n_old):  # a loop: a slice copy compiles Numba's shape-error formatting
+        old_lo[d] = dom_start[d]
     room = (np.empty(na + nb, np.int64), np.empty(na + nb, np.int64), np.empty(na + nb, np.int64))
     count = np.empty(n_dom, np.int64)
     first = np.empty(n_dom, np.int64)
