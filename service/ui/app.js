@@ -2,7 +2,9 @@
 // this one page, and the path picks the view. A sweep's page joins ROUTES as one more entry.
 
 import { ApiError, getJSON, setToken, token } from "/ui/api.js";
-import { documentView, h, jobListView, jobView, signInView } from "/ui/views.js";
+import { h } from "/ui/dom.js";
+import { jobView } from "/ui/job.js";
+import { documentView, jobListView, signInView } from "/ui/views.js";
 
 const ROUTES = [
   [/^\/(ui\/?|jobs\/?)$/, (main) => jobListView(main)],
