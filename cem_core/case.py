@@ -480,6 +480,12 @@ class Output(Strict):
         description="the break log: each tension failure and each onset of slip, with its "
         "time, pair, place, mode and width",
     )
+    contact_network: bool = Field(
+        False,
+        description="each contact in touch as a line (centre to centre, or to the foot on a "
+        "wall) with its normal and shear force, moment, widths and state, for ParaView "
+        "(docs/PARAVIEW.md); false = not recorded, at no cost to the step",
+    )
 
 
 class Guards(Strict):

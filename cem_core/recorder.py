@@ -20,6 +20,7 @@ from cem_core.dynamics.integrate import (
 from cem_core.dynamics.system import Simulation
 from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
+from cem_core.network import contact_network
 
 
 class Recorder:
@@ -118,6 +119,8 @@ class Recorder:
                 {"count": int(tl[2]), "bonded": int(tl[3]), "broken_points": int(tl[4])},
                 {},
             )
+        if out.contact_network:
+            w.append_contact_network(step, t, contact_network(sim, self.order))
         self.events()
 
     def frame(self) -> None:

@@ -12,6 +12,10 @@ Layout (the contract the job service, the client and users' scripts rely on)::
         radius, mass        [N] (cm, g);  id [N] int64;  species [N] int32
     /observables/<path>     time elements; one append_observables() call shares step/time
     /events/breaks          step, time, i, j, x, y, mode, width: equal-length 1-D datasets
+    /contact_network        +state_names; rows: time element, value [T][2] (first row,
+                            count) of each sample's contacts in the table i, j, ends,
+                            normal_force, ... (paths.NETWORK_COLUMNS); only with
+                            output.contact_network
     /parameters/case        case JSON (+schema_version); /parameters/provenance (+attrs)
 
 The names are declared in :mod:`cem_core.io.paths`, which the reader
@@ -38,7 +42,7 @@ import numpy as np
 
 from cem_core.errors import RunCancelled
 from cem_core.io import paths
-from cem_core.io.paths import BREAK_COLUMNS
+from cem_core.io.paths import BREAK_COLUMNS, NETWORK_COLUMNS
 from cem_core.io.xdmf import write_xdmf
 
 __all__ = ["FINAL_STATUSES", "STATUSES", "H5MDWriter", "check_h5md", "chunk_shape"]
@@ -103,8 +107,13 @@ class _Series:
         """Queue rows (arrays with a leading sample axis); True when a block is due."""
         for key, arr in rows.items():
             self.pending[key].append(arr)
-        self.n_pending += len(rows["step"])
+        self.n_pending += len(next(iter(rows.values())))
         return self.n_pending >= self.limit
+
+    @property
+    def total(self) -> int:
+        """Rows written and queued."""
+        return next(iter(self.datasets.values())).shape[0] + self.n_pending
 
     def write(self) -> None:
         if not self.n_pending:
@@ -138,6 +147,33 @@ def _time_element_group(
             grp[paths.STEP], grp[paths.TIME] = datasets["step"], datasets["time"]
         datasets[name] = _appendable(grp, paths.VALUE, shape, dtype, unit)
     return _Series(datasets)
+
+
+def _network_series(f: h5py.File) -> tuple[_Series, _Series]:
+    """The contact network's groups (paths.NETWORK): its rows time element and its table."""
+    group = f.create_group(paths.NETWORK)
+    group.attrs[paths.STATE_NAMES] = np.array([s.encode() for s in paths.NETWORK_STATES])
+    rows = _time_element_group(group, [paths.NETWORK_ROWS], [(2,)], [np.int64], [None])
+    table = _Series(
+        {k: _appendable(group, k, shape, t, u) for k, (t, shape, u) in NETWORK_COLUMNS.items()}
+    )
+    return rows, table
+
+
+def _network_rows(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The columns of one sample of the contact network, checked and copied."""
+    if set(rows) != set(NETWORK_COLUMNS):
+        raise ValueError(f"contact network rows need exactly the keys {sorted(NETWORK_COLUMNS)}")
+    out = {k: np.array(rows[k], dtype=t, copy=True) for k, (t, _, _) in NETWORK_COLUMNS.items()}
+    count = len(out["i"])
+    for k, (_, shape, _) in NETWORK_COLUMNS.items():
+        if out[k].shape != (count, *shape):
+            raise ValueError(
+                f"contact network {k} has shape {out[k].shape}, expected {(count, *shape)}"
+            )
+    if not np.isin(out["state"], range(len(paths.NETWORK_STATES))).all():
+        raise ValueError(f"contact state must be a code of {paths.NETWORK_STATES}")
+    return out
 
 
 class H5MDWriter:
@@ -200,6 +236,7 @@ class H5MDWriter:
         )
         self._observables: dict[tuple[str, tuple[str, ...]], _Series] = {}
         self._observable_owner: dict[str, tuple[str, tuple[str, ...]]] = {}
+        self._network: tuple[_Series, _Series] | None = None  # on the first sample
         breaks = f.create_group(paths.BREAKS)
         breaks.attrs[paths.MODE_NAMES] = np.array([m.encode() for m in paths.BREAK_MODES])
         self._breaks = _Series(
@@ -312,6 +349,22 @@ class H5MDWriter:
         if len(out["step"]):
             self._queue(self._breaks, out)
 
+    def append_contact_network(self, step: int, time: float, rows: dict[str, np.ndarray]) -> None:
+        """Queue one sample of the contact network: the columns of paths.NETWORK_COLUMNS,
+        each with one row per contact (zero rows are allowed), at ``step`` and ``time`` [s].
+        The group is created by the first sample: a run that records none has none."""
+        self._check_open()
+        out = _network_rows(rows)
+        if self._network is None:
+            self._network = _network_series(self._f)
+            self._f.flush()
+        series, table = self._network
+        first = table.total
+        if len(out["i"]):
+            self._queue(table, out)
+        span = np.array([[first, len(out["i"])]], dtype=np.int64)
+        self._add(series, step, time, {paths.NETWORK_ROWS: span})
+
     def _add(self, series: _Series, step: int, time: float, rows: dict[str, np.ndarray]) -> None:
         sample = (int(step), float(time))
         if series.last is not None and (sample[0] < series.last[0] or sample[1] < series.last[1]):
@@ -356,7 +409,12 @@ class H5MDWriter:
     def flush(self) -> None:
         """Write all buffered rows and flush HDF5 to disk; the file is then consistent."""
         self._check_open()
-        for series in (self._frames, self._breaks, *self._observables.values()):
+        for series in (
+            self._frames,
+            self._breaks,
+            *self._observables.values(),
+            *(self._network or ()),
+        ):
             series.write()
         self._f.flush()
         self._last_flush = _time.monotonic()
@@ -485,13 +543,40 @@ def _check_time_element(where: str, grp: h5py.Group) -> list[str]:
     return p
 
 
+def _check_network(f: h5py.File) -> list[str]:
+    """The contact network's table columns share one length, and every sample's rows lie
+    in it, one sample after the other."""
+    group = f.get(paths.NETWORK)
+    if not isinstance(group, h5py.Group):
+        return []
+    where = f"/{paths.NETWORK}"
+    lengths = {
+        k: group[k].shape[0] for k in NETWORK_COLUMNS if isinstance(group.get(k), h5py.Dataset)
+    }
+    if len(lengths) != len(NETWORK_COLUMNS) or len(set(lengths.values())) != 1:
+        return [f"{where} needs the columns {list(NETWORK_COLUMNS)} of equal length: {lengths}"]
+    element = group.get(paths.NETWORK_ROWS)
+    if not isinstance(element, h5py.Group) or paths.VALUE not in element:
+        return [f"{where}/{paths.NETWORK_ROWS} is not a time element"]
+    problems = _check_time_element(f"{where}/{paths.NETWORK_ROWS}", element)
+    span = element[paths.VALUE][()]
+    ends = span[:, 0] + span[:, 1] if span.ndim == 2 and span.shape[1:] == (2,) else None
+    table = next(iter(lengths.values()))
+    if ends is None or np.any(span < 0) or np.any(ends > table) or np.any(span[1:, 0] < ends[:-1]):
+        problems.append(
+            f"{where}/{paths.NETWORK_ROWS} spans do not follow one another within "
+            f"the table of {table} rows"
+        )
+    return problems
+
+
 def check_h5md(path: str | Path) -> list[str]:
     """Check an H5MD file against H5MD 1.1 and the cem layout; return the problems found
     (an empty list means valid). Checks /h5md metadata, root status, particle boxes,
     units on position/velocity, every time element (step/time/value lengths, monotonic
-    step and time) and equal lengths of the columns of each /events group. Opens without
-    HDF5 file locking, so it also reads a file that a running writer holds open (as of
-    that writer's last flush)."""
+    step and time), equal lengths of the columns of each /events group, and the contact
+    network's table and spans (when recorded). Opens without HDF5 file locking, so it also
+    reads a file that a running writer holds open (as of that writer's last flush)."""
     try:
         f = h5py.File(path, "r", locking=False)
     except OSError as exc:
@@ -512,4 +597,5 @@ def check_h5md(path: str | Path) -> list[str]:
                 problems.append(
                     f"/{paths.EVENTS}/{name} columns must be 1-D of equal length: {cols}"
                 )
+        problems += _check_network(f)
     return problems

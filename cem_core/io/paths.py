@@ -27,6 +27,10 @@ __all__ = [
     "FRAME",
     "MESSAGE",
     "MODE_NAMES",
+    "NETWORK",
+    "NETWORK_COLUMNS",
+    "NETWORK_ROWS",
+    "NETWORK_STATES",
     "OBSERVABLES",
     "PARTICLES",
     "PH",
@@ -36,6 +40,7 @@ __all__ = [
     "PREPARATION",
     "PROVENANCE",
     "SCHEMA_VERSION",
+    "STATE_NAMES",
     "STATUS",
     "STEP",
     "TIME",
@@ -57,6 +62,7 @@ WARNINGS = "warnings"  # root, only when the results need a caveat (e.g. allow_u
 UNIT = "unit"  # on a dataset: its unit string
 SCHEMA_VERSION = "schema_version"  # on CASE
 MODE_NAMES = "mode_names"  # on BREAKS: the name of each break mode, by code
+STATE_NAMES = "state_names"  # on NETWORK: the name of each contact state, by code
 
 # -- members of a time element (H5MD 1.1) ------------------------------------------------
 VALUE, STEP, TIME = "value", "step", "time"
@@ -115,6 +121,33 @@ BREAK_COLUMNS: dict[str, tuple[type, str | None]] = {
 """The break table's columns under BREAKS (equal-length 1-D datasets): dtype and unit."""
 BREAK_MODES = ("tension", "slip")
 """The break modes by code (MODE_NAMES stores them): 0 tension, eq. 7; 1 slip, eq. 6."""
+
+# -- contact network (output.contact_network) ---------------------------------------------
+NETWORK = "contact_network"
+NETWORK_ROWS = "rows"
+"""Time element under NETWORK: value [T][2] int64, (first row, count) of the sample's
+contacts in the table below."""
+NETWORK_COLUMNS: dict[str, tuple[type, tuple[int, ...], str | None]] = {
+    "i": (np.int64, (), None),
+    "j": (np.int64, (), None),
+    "ends": (np.float64, (2, 2), "cm"),
+    "normal_force": (np.float64, (), "dyn"),
+    "shear_force": (np.float64, (), "dyn"),
+    "moment": (np.float64, (), "dyn cm"),
+    "width": (np.float64, (), "cm"),
+    "bonded_width": (np.float64, (), "cm"),
+    "state": (np.int8, (), None),
+}
+"""The contact table's columns under NETWORK (datasets of equal first axis, every sample's
+rows one after the other): dtype, row shape and unit. i and j are elements in the case's
+numbering, j = -1 - w for wall w, in the order the contact law takes them (e_n points from i
+to j; the force on i is -F_n e_n + F_s e_t, eq. 10). ends: the centre of i, and the centre
+of j or i's foot on the wall. normal_force F_n (compression > 0), shear_force F_s, moment
+M = int f_n x dx, width b = |contact region|, bonded_width |II ∩ III| (tension held)."""
+NETWORK_STATES = ("compressive", "bonded", "slipping", "broken")
+"""The contact states by code (STATE_NAMES stores them): 0 in compression only; 1 holding
+tension (bonded_width > 0); 2 points capped by Mohr-Coulomb in the step (eq. 6); 3 points
+failed in tension in the step (eq. 7). The later code wins when several hold."""
 
 # -- parameters --------------------------------------------------------------------------
 CASE = "parameters/case"  # the case document, JSON, verbatim

@@ -28,7 +28,16 @@ import numpy as np
 from cem_core.errors import ResultFileError
 from cem_core.io import paths
 
-__all__ = ["Breaks", "Frame", "PHCurve", "Results", "Series", "StoredArray", "WallRecord"]
+__all__ = [
+    "Breaks",
+    "ContactNetwork",
+    "Frame",
+    "PHCurve",
+    "Results",
+    "Series",
+    "StoredArray",
+    "WallRecord",
+]
 
 FrameIndex = slice | Sequence[int] | np.ndarray
 """Frames to read: a slice, or increasing frame indices."""
@@ -130,6 +139,32 @@ class Breaks:
     def columns(self) -> dict[str, np.ndarray]:
         """The table's columns in the file's order (COLUMNS)."""
         return {c: getattr(self, c) for c in self.COLUMNS}
+
+
+@dataclass(frozen=True, eq=False)
+class ContactNetwork:
+    """The contacts in touch at one sample of output.contact_network, a row each, with the
+    columns of :data:`cem_core.io.paths.NETWORK_COLUMNS` (their units and meaning are
+    there); ``state`` is an index into ``state_names``."""
+
+    COLUMNS: ClassVar[tuple[str, ...]] = tuple(paths.NETWORK_COLUMNS)
+
+    index: int
+    step: int
+    time: float
+    i: np.ndarray
+    j: np.ndarray
+    ends: np.ndarray
+    normal_force: np.ndarray
+    shear_force: np.ndarray
+    moment: np.ndarray
+    width: np.ndarray
+    bonded_width: np.ndarray
+    state: np.ndarray
+    state_names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.i)
 
 
 @dataclass(frozen=True)
@@ -326,6 +361,10 @@ class Results:
         (paths.FIXED and paths.FRAME, in that order)."""
         wanted = [(name, paths.element(name)) for name in paths.FIXED]
         wanted += [(name, _member(paths.element(name), paths.VALUE)) for name in paths.FRAME]
+        return self._stored(wanted)
+
+    def _stored(self, wanted: list[tuple[str, str]]) -> dict[str, StoredArray]:
+        """Where each (name, path) of ``wanted`` that the file holds lives, by name."""
         arrays = {}
         for name, where in wanted:
             if self._has(where):
@@ -333,6 +372,37 @@ class Results:
                     ds = self._f[where]
                     arrays[name] = StoredArray(f"/{where}", ds.shape, ds.dtype)
         return arrays
+
+    # -- the contact network -------------------------------------------------------------
+    def network_samples(self) -> Series | None:
+        """The contact network's samples: ``value[k]`` is (first row, count) of sample k's
+        contacts in the table (None when output.contact_network was off)."""
+        return self._series(f"{paths.NETWORK}/{paths.NETWORK_ROWS}")
+
+    def contact_network(self, k: int) -> ContactNetwork:
+        """Sample ``k`` of the contact network (negative counts from the end); IndexError if
+        the file has no such sample (none at all without output.contact_network)."""
+        samples = self.network_samples()
+        n = 0 if samples is None else len(samples)
+        try:
+            index = range(n)[k]
+        except IndexError:
+            raise IndexError(f"{self.path} has {n} contact network samples, not {k}") from None
+        assert samples is not None
+        first, count = (int(v) for v in samples.value[index])
+        rows = slice(first, first + count)
+        names = self._attrs(paths.NETWORK).get(paths.STATE_NAMES, list(paths.NETWORK_STATES))
+        return ContactNetwork(
+            index=index,
+            step=int(samples.step[index]),
+            time=float(samples.time[index]),
+            **{c: self._read(f"{paths.NETWORK}/{c}", rows) for c in ContactNetwork.COLUMNS},
+            state_names=tuple(names),
+        )
+
+    def network_arrays(self) -> dict[str, StoredArray]:
+        """The contact network's table columns, by name ({} when not recorded)."""
+        return self._stored([(c, f"{paths.NETWORK}/{c}") for c in paths.NETWORK_COLUMNS])
 
     # -- observables and events ----------------------------------------------------------
     def ph(self) -> PHCurve | None:
