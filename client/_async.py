@@ -168,7 +168,29 @@ class AsyncResults:
         resume: bool = True,
     ) -> Path:
         """As :meth:`cem_client.Results.download`."""
-        ref = await self._ref(job_id, output)
+        saved = await self._save(job_id, output, await self._ref(job_id, output), path, resume)
+        if output == _base.XDMF:
+            _base.name_trajectory(saved, saved.stem + ".h5")
+        return saved
+
+    async def download_trajectory(
+        self, job_id: str, path: str | Path | None = None, resume: bool = True
+    ) -> tuple[Path, Path | None]:
+        """As :meth:`cem_client.Results.download_trajectory`."""
+        manifest = await self.manifest(job_id)
+        if _base.TRAJECTORY not in manifest:
+            raise KeyError(f"job {job_id} has no output 'trajectory'; it has {sorted(manifest)}")
+        h5 = await self._save(job_id, _base.TRAJECTORY, manifest[_base.TRAJECTORY], path, resume)
+        if _base.XDMF not in manifest:
+            return h5, None
+        xmf = _base.sidecar_path(h5)
+        await self._save(job_id, _base.XDMF, manifest[_base.XDMF], xmf, resume)
+        _base.name_trajectory(xmf, h5.name)
+        return h5, xmf
+
+    async def _save(
+        self, job_id: str, output: str, ref: OutputRef, path: str | Path | None, resume: bool
+    ) -> Path:
         target = _base.default_output_path(job_id, output, ref, Path(path) if path else None)
         state = _base.DownloadState(target, ref, resume=resume)
         attempt, restarted = 0, False
@@ -298,6 +320,11 @@ class AsyncCemClient(_base.BaseClient):
         resume: bool = True,
     ) -> Path:
         return await self.results.download(job_id, output, path, resume)
+
+    async def download_trajectory(
+        self, job_id: str, path: str | Path | None = None, resume: bool = True
+    ) -> tuple[Path, Path | None]:
+        return await self.results.download_trajectory(job_id, path, resume)
 
     async def ph_curve(self, job_id: str) -> PHCurve:
         return await self.results.ph_curve(job_id)

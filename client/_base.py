@@ -15,6 +15,7 @@ import random
 import time
 import tomllib
 import uuid
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -199,13 +200,42 @@ class OriginCredentials:
         self.apply(request)
 
 
+TRAJECTORY, XDMF = "trajectory", "trajectory-xdmf"
+_STEM = {XDMF: TRAJECTORY}  # the sidecar's default name is the trajectory's, beside it
+
+
 def default_output_path(job_id: str, output: str, ref: OutputRef, path: Path | None) -> Path:
     media = (ref.type or "").split(";")[0].strip().lower()
-    name = f"{job_id}-{output}{SUFFIX_BY_TYPE.get(media, '')}"
+    name = f"{job_id}-{_STEM.get(output, output)}{SUFFIX_BY_TYPE.get(media, '')}"
     if path is None:
         return Path.cwd() / name
     path = Path(path)
     return path / name if path.is_dir() else path
+
+
+def sidecar_path(trajectory: Path) -> Path:
+    """Where the XDMF sidecar of a trajectory saved at ``trajectory`` goes: beside it, as
+    ``<stem>.xmf``."""
+    xmf = trajectory.with_suffix(".xmf")
+    if xmf == trajectory:
+        raise ValueError(f"{trajectory}: the trajectory needs another name than its sidecar's")
+    return xmf
+
+
+def name_trajectory(xmf: Path, h5_name: str) -> None:
+    """Make the XDMF file ``xmf`` refer to its HDF5 data as ``h5_name``, the name of the
+    file beside it: a server names the file as it serves it, and the client may save it
+    under another name. Raises ValueError for a file that is not XML."""
+    try:
+        tree = ET.parse(xmf)
+    except ET.ParseError as exc:
+        raise ValueError(f"{xmf}: not an XDMF file ({exc})") from None
+    for item in tree.iter("DataItem"):
+        if item.get("Format") == "HDF" and item.text and ":" in item.text:
+            item.text = f"{h5_name}:{item.text.strip().partition(':')[2]}"
+    tmp = xmf.with_name(xmf.name + ".tmp")
+    tree.write(tmp, encoding="utf-8", xml_declaration=True)
+    tmp.replace(xmf)
 
 
 @dataclass

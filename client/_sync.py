@@ -170,8 +170,34 @@ class Results:
     ) -> Path:
         """Save one output to ``path`` (a file, a folder, or None for the current folder).
         A dropped connection, or a ``.part`` file left by an earlier call, resumes with
-        Range + If-Range. The file is checked against the manifest's size and sha256."""
-        ref = self._ref(job_id, output)
+        Range + If-Range. The file is checked against the manifest's size and sha256. An
+        XDMF sidecar then names the trajectory as ``<its stem>.h5``, the name
+        :meth:`download_trajectory` gives the trajectory beside it."""
+        saved = self._save(job_id, output, self._ref(job_id, output), path, resume)
+        if output == _base.XDMF:
+            _base.name_trajectory(saved, saved.stem + ".h5")
+        return saved
+
+    def download_trajectory(
+        self, job_id: str, path: str | Path | None = None, resume: bool = True
+    ) -> tuple[Path, Path | None]:
+        """Save the trajectory to ``path`` (as :meth:`download`) and its XDMF sidecar beside
+        it as ``<stem>.xmf``, which then names the trajectory as it was saved, so the pair
+        opens in ParaView. The sidecar is None when the server has none."""
+        manifest = self.manifest(job_id)
+        if _base.TRAJECTORY not in manifest:
+            raise KeyError(f"job {job_id} has no output 'trajectory'; it has {sorted(manifest)}")
+        h5 = self._save(job_id, _base.TRAJECTORY, manifest[_base.TRAJECTORY], path, resume)
+        if _base.XDMF not in manifest:
+            return h5, None
+        xmf = _base.sidecar_path(h5)
+        self._save(job_id, _base.XDMF, manifest[_base.XDMF], xmf, resume)
+        _base.name_trajectory(xmf, h5.name)
+        return h5, xmf
+
+    def _save(
+        self, job_id: str, output: str, ref: OutputRef, path: str | Path | None, resume: bool
+    ) -> Path:
         target = _base.default_output_path(job_id, output, ref, Path(path) if path else None)
         state = _base.DownloadState(target, ref, resume=resume)
         attempt, restarted = 0, False
@@ -306,6 +332,11 @@ class CemClient(_base.BaseClient):
         resume: bool = True,
     ) -> Path:
         return self.results.download(job_id, output, path, resume)
+
+    def download_trajectory(
+        self, job_id: str, path: str | Path | None = None, resume: bool = True
+    ) -> tuple[Path, Path | None]:
+        return self.results.download_trajectory(job_id, path, resume)
 
     def ph_curve(self, job_id: str) -> PHCurve:
         return self.results.ph_curve(job_id)

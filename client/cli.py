@@ -107,7 +107,10 @@ def submit(
     ] = None,
     wait: Annotated[bool, typer.Option("--wait", help="Wait for the job, with progress.")] = False,
     out: Annotated[
-        Path | None, typer.Option("-o", "--out", help="Download the trajectory here (waits).")
+        Path | None,
+        typer.Option(
+            "-o", "--out", help="Download the trajectory here, and OUT.xmf beside it (waits)."
+        ),
     ] = None,
     timeout: Annotated[float | None, typer.Option(help="Give up waiting after [s].")] = None,
 ) -> None:
@@ -120,7 +123,14 @@ def submit(
             job = cem.wait(job.job_id, timeout=timeout, progress=True)
             typer.echo(_line(job), err=True)
         if out is not None:
-            typer.echo(str(cem.download(job.job_id, "trajectory", out)), err=True)
+            _echo_saved(cem.download_trajectory(job.job_id, out), err=True)
+
+
+def _echo_saved(paths: tuple[Path, Path | None], err: bool = False) -> None:
+    """The trajectory's path, and its sidecar's (or why there is none)."""
+    h5, xmf = paths
+    typer.echo(str(h5), err=err)
+    typer.echo(str(xmf) if xmf else "(the server has no XDMF sidecar)", err=err)
 
 
 def jobs(
@@ -167,9 +177,13 @@ def fetch(
         str, typer.Option(help="trajectory, trajectory-xdmf, ph-curve, events or summary.")
     ] = "trajectory",
 ) -> None:
-    """Download one output of a finished job (resumes, verifies sha256)."""
+    """Download one output of a finished job (resumes, verifies sha256); the trajectory
+    comes with its XDMF sidecar beside it, OUT.xmf, which names it as saved (ParaView)."""
     with make_client(url, token=token) as cem:
-        typer.echo(str(cem.download(job_id, output, out)))
+        if output == "trajectory":
+            _echo_saved(cem.download_trajectory(job_id, out))
+        else:
+            typer.echo(str(cem.download(job_id, output, out)))
 
 
 def register(app: typer.Typer) -> None:

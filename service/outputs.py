@@ -23,14 +23,15 @@ from typing import Any
 import numpy as np
 
 from cem_core.io.results import Breaks, PHCurve, Results
+from cem_core.io.xdmf import write_xdmf
 
-__all__ = ["OUTPUTS", "derive", "manifest", "ph_curve", "sha256_file"]
+__all__ = ["OUTPUTS", "derive", "manifest", "ph_curve", "served_name", "sha256_file"]
 
 # output id -> (title, [(file name, media type), ...]); the first representation is the default
 OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
     "trajectory": ("H5MD 1.1 trajectory (HDF5)", [("trajectory.h5", "application/x-hdf5")]),
     "trajectory-xdmf": (
-        "XDMF sidecar for ParaView (refers to the trajectory by relative name)",
+        "XDMF sidecar for ParaView (refers to the trajectory by the name it is served as)",
         [("trajectory.xmf", "application/xml")],
     ),
     "ph-curve": (
@@ -46,6 +47,12 @@ OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
         [("summary.json", "application/json")],
     ),
 }
+
+
+def served_name(job_id: str, file: str) -> str:
+    """The name a job's output file is served as (Content-Disposition): ``<job>-<file>``,
+    the name the cem client saves it under by default, which the XDMF sidecar refers to."""
+    return f"{job_id}-{file}"
 
 
 def sha256_file(path: Path, block: int = 1 << 20) -> str:
@@ -121,8 +128,11 @@ def _csv(header: list[str], rows: list[list[Any]]) -> str:
 
 
 def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -> None:
-    """Write ph-curve, events and summary (JSON and CSV) next to ``trajectory.h5``."""
-    with Results(out_dir / "trajectory.h5") as res:
+    """Write ph-curve, events and summary (JSON and CSV) next to ``trajectory.h5``, and the
+    XDMF sidecar again, naming the trajectory as it is served (:func:`served_name`)."""
+    trajectory = out_dir / "trajectory.h5"
+    write_xdmf(trajectory, h5_name=served_name(str(job["id"]), trajectory.name))
+    with Results(trajectory) as res:
         ph = ph_curve(res.ph())
         ev = _events(res.breaks())
         provenance = {k: _text(v) for k, v in res.provenance().items()}

@@ -13,7 +13,7 @@ from cem_service.api.problems import Problem, problem_responses
 from cem_service.api.routes_jobs import Job
 from cem_service.api.schemas import ManifestEntry
 from cem_service.api.views import etag_matches, public_manifest, public_message
-from cem_service.outputs import OUTPUTS
+from cem_service.outputs import OUTPUTS, served_name
 from cem_service.store import JobRecord
 
 __all__ = ["router"]
@@ -157,5 +157,6 @@ def output(
     path = Path(job.result_dir or "") / rep["file"]
     if not path.is_file():
         raise Problem(410, "results-removed", "Results removed", f"{rep['file']} is gone")
-    # the file's own name: the XDMF sidecar refers to "trajectory.h5" by that relative name
-    return FileResponse(path, media_type=rep["type"], headers=headers, filename=rep["file"])
+    # the XDMF sidecar refers to the trajectory by the name it is served as
+    name = served_name(job.id, rep["file"])
+    return FileResponse(path, media_type=rep["type"], headers=headers, filename=name)

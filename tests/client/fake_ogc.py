@@ -93,6 +93,14 @@ class FakeJob:
         return '"' + hashlib.sha1(repr(self.script[self.step]).encode()).hexdigest()[:12] + '"'
 
 
+XDMF = (
+    b'<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain><Grid Name="elements"><Geometry>'
+    b'<DataItem Format="HDF" Dimensions="1 2">trajectory.h5:/particles/elements/position/value'
+    b"</DataItem></Geometry></Grid></Domain></Xdmf>\n"
+)
+"""The sidecar the fake serves: it names the trajectory as the service stores it."""
+
+
 @dataclass
 class FakeOGC:
     """The fake server. ``requests`` records every request seen, ``faults`` injects errors."""
@@ -214,6 +222,7 @@ class FakeOGC:
         }
         return {
             "trajectory": ("application/x-hdf5", self.trajectory),
+            "trajectory-xdmf": ("application/xml", XDMF),
             "ph-curve": ("application/json", json.dumps(curve).encode()),
             "summary": ("application/json", json.dumps({"job": job_id, "steps": 10}).encode()),
             "events": ("application/json", json.dumps([{"kind": "bond_break"}]).encode()),

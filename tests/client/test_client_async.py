@@ -26,11 +26,15 @@ async def test_submit_wait_download_and_curve(fake, sleeps, tmp_path):
         job = await cem.submit({"n": 1})
         done = await cem.wait(job.job_id, progress=False)
         path = await cem.download(job.job_id, path=tmp_path)
+        h5, xmf = await cem.download_trajectory(job.job_id, tmp_path / "pair.h5")
+        alone = await cem.download(job.job_id, "trajectory-xdmf", tmp_path)
         curve = await cem.ph_curve(job.job_id)
         summary = await cem.summary(job.job_id)
         events = await cem.events(job.job_id)
     assert done.status == "successful"
     assert path.read_bytes() == fake.trajectory
+    assert h5.read_bytes() == fake.trajectory and b"pair.h5:/particles" in xmf.read_bytes()
+    assert alone == path.with_suffix(".xmf") and f"{path.name}:/".encode() in alone.read_bytes()
     ranged = [r for r in fake.requests if "range" in r.headers]
     assert ranged[0].headers["if-range"] == '"v1"'
     assert curve.peak.load == 5.0e6 and summary["steps"] == 10 and events

@@ -52,6 +52,7 @@ def test_submit_wait_and_download(run, fake, case_file, tmp_path):
     res = run("submit", str(case_file), "--token", "tok", "-o", str(out))
     assert res.exit_code == 0, res.output
     assert out.read_bytes() == fake.trajectory
+    assert b"out.h5:/particles" in out.with_suffix(".xmf").read_bytes()
     assert fake.requests[0].headers["authorization"] == "Bearer tok"
 
 
@@ -108,6 +109,12 @@ def test_jobs_status_cancel_fetch(run, fake, tmp_path):
     res = run("fetch", "job0001", "--output", "ph-curve", "-o", str(tmp_path))
     assert res.exit_code == 0
     assert json.loads((tmp_path / "job0001-ph-curve.json").read_text())["peak"]["load"] == 5e6
+    res = run("fetch", "job0001", "-o", str(tmp_path))
+    h5, xmf = tmp_path / "job0001-trajectory.h5", tmp_path / "job0001-trajectory.xmf"
+    assert res.exit_code == 0 and res.stdout.split() == [str(h5), str(xmf)]
+    assert h5.read_bytes() == fake.trajectory
+    assert b"job0001-trajectory.h5:/particles" in xmf.read_bytes()
+    assert run("fetch", "job0001", "-o", str(tmp_path / "t.xmf")).exit_code == 2
     assert "dismissed" in run("cancel", "job0002").stdout
 
 

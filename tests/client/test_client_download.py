@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import xml.etree.ElementTree as ET
 
 import pytest
 
@@ -119,6 +120,44 @@ def test_wrong_bytes_from_the_server_raise_and_leave_nothing(fake, tmp_path, mon
         with pytest.raises(cem_client.DownloadCorrupt, match="sha256"):
             cem.download(job.id, path=tmp_path / "run.h5")
     assert list(tmp_path.iterdir()) == []
+
+
+def _named(xmf):
+    """The HDF5 file names an XDMF file refers to."""
+    root = ET.parse(xmf).getroot()
+    return {d.text.split(":")[0] for d in root.iter("DataItem") if d.get("Format") == "HDF"}
+
+
+def test_trajectory_comes_with_a_sidecar_that_names_it(fake, tmp_path):
+    job = finished(fake)
+    with CemClient(BASE, transport=fake.transport()) as cem:
+        h5, xmf = cem.download_trajectory(job.id, tmp_path / "mine.hdf5")
+        assert (h5, xmf) == (tmp_path / "mine.hdf5", tmp_path / "mine.xmf")
+        assert h5.read_bytes() == fake.trajectory and _named(xmf) == {"mine.hdf5"}
+        default = cem.download_trajectory(job.id, tmp_path)
+        assert default == (
+            tmp_path / f"{job.id}-trajectory.h5",
+            tmp_path / f"{job.id}-trajectory.xmf",
+        )
+        assert _named(default[1]) == {f"{job.id}-trajectory.h5"}
+        alone = cem.download(job.id, "trajectory-xdmf", tmp_path / "other.xmf")
+        assert _named(alone) == {"other.h5"}
+        with pytest.raises(ValueError, match="another name than its sidecar"):
+            cem.download_trajectory(job.id, tmp_path / "run.xmf")
+    assert not list(tmp_path.glob("*.part*")) and not list(tmp_path.glob("*.tmp"))
+
+
+def test_a_server_without_sidecar_gives_the_trajectory_alone(fake, tmp_path, monkeypatch):
+    job = finished(fake)
+    real = fake.outputs
+    monkeypatch.setattr(
+        fake, "outputs", lambda job_id: {k: v for k, v in real(job_id).items() if "xdmf" not in k}
+    )
+    with CemClient(BASE, transport=fake.transport()) as cem:
+        assert cem.download_trajectory(job.id, tmp_path) == (
+            tmp_path / f"{job.id}-trajectory.h5",
+            None,
+        )
 
 
 def test_json_outputs_and_ph_curve(fake):

@@ -13,7 +13,8 @@ from cem_core.io import paths
 from cem_core.io.h5md import check_h5md
 from cem_core.io.results import Results
 from cem_core.io.xdmf import write_xdmf
-from tests.unit.test_h5md import N, _read_xdmf, frames, new_writer
+from tests.unit.test_h5md import N, frames, new_writer
+from tests.vtk_xdmf import blocks, read_xdmf
 
 
 def network(rng: np.random.Generator, count: int) -> dict[str, np.ndarray]:
@@ -102,31 +103,19 @@ def test_checker_finds_spans_outside_the_table(tmp_path: Path) -> None:
     assert any("spans" in p for p in check_h5md(path))
 
 
-def _blocks(reader: object) -> dict[str, object]:
-    """The reader's output blocks by the names of their XDMF grids."""
-    import vtk
-
-    out = reader.GetOutputDataObject(0)  # type: ignore[attr-defined]
-    name = vtk.vtkCompositeDataSet.NAME()
-    return {
-        out.GetMetaData(int(b)).Get(name): out.GetBlock(int(b))
-        for b in range(out.GetNumberOfBlocks())
-    }
-
-
 def test_xdmf_contacts_grid_reads_in_vtk(tmp_path: Path) -> None:
     from vtk.util.numpy_support import vtk_to_numpy
 
     path = tmp_path / "net.h5"
     frame_rows, samples = write_networked(path)
-    reader, times = _read_xdmf(tmp_path / "net.xmf")
+    reader, times = read_xdmf(tmp_path / "net.xmf")
     assert times == pytest.approx([fr["time"] for fr in frame_rows], abs=0)
     for k, net in enumerate(samples):
         reader.UpdateTimeStep(times[k])
-        blocks = _blocks(reader)
-        assert set(blocks) == {"elements", "contacts"}
-        assert blocks["elements"].GetNumberOfPoints() == N
-        lines = blocks["contacts"]
+        grids = blocks(reader)
+        assert set(grids) == {"elements", "contacts"}
+        assert grids["elements"].GetNumberOfPoints() == N
+        lines = grids["contacts"]
         assert lines.GetNumberOfCells() == COUNTS[k]
         if not COUNTS[k]:
             continue
@@ -149,6 +138,6 @@ def test_xdmf_names_the_hdf5_file_it_is_given(tmp_path: Path) -> None:
     assert "job7-trajectory.h5:/contact_network/ends" in text
     assert "trajectory.h5:" not in text.replace("job7-trajectory.h5:", "")
     path.rename(tmp_path / "job7-trajectory.h5")
-    reader, times = _read_xdmf(xmf)
+    reader, times = read_xdmf(xmf)
     reader.UpdateTimeStep(times[0])
-    assert _blocks(reader)["contacts"].GetNumberOfCells() == COUNTS[0]
+    assert blocks(reader)["contacts"].GetNumberOfCells() == COUNTS[0]

@@ -7,7 +7,6 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import h5py
 import numpy as np
@@ -17,6 +16,7 @@ from cem_core.errors import RunCancelled
 from cem_core.io.h5md import H5MDWriter, check_h5md, chunk_shape
 from cem_core.io.paths import BREAK_COLUMNS
 from cem_core.io.xdmf import write_xdmf
+from tests.vtk_xdmf import read_xdmf
 
 REPO = Path(__file__).resolve().parents[2]
 N, T = 5, 7
@@ -424,20 +424,6 @@ def test_compression_and_chunks(tmp_path: Path) -> None:
         assert 8 * np.prod(chunks) >= min(10 * 1024, 8 * n * 2)
 
 
-def _read_xdmf(path: Path) -> tuple[Any, list[float]]:
-    import vtk  # declared test dependency: a missing vtk must fail, not skip
-
-    errors: list[str] = []
-    reader = vtk.vtkXdmfReader()
-    reader.AddObserver("ErrorEvent", lambda obj, event: errors.append(event))
-    reader.SetFileName(str(path))
-    reader.UpdateInformation()
-    key = vtk.vtkStreamingDemandDrivenPipeline.TIME_STEPS()
-    times = list(reader.GetOutputInformation(0).Get(key) or [])
-    assert not errors
-    return reader, times
-
-
 def test_xdmf_sidecar_reads_in_vtk(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from vtk.util.numpy_support import vtk_to_numpy
 
@@ -448,7 +434,7 @@ def test_xdmf_sidecar_reads_in_vtk(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     assert "run.h5:/particles/elements/position/value" in xmf.read_text()
     assert str(tmp_path) not in xmf.read_text()  # relative file name
     monkeypatch.chdir(tmp_path.parent)  # relative names resolve against the .xmf, not cwd
-    reader, times = _read_xdmf(xmf)
+    reader, times = read_xdmf(xmf)
     assert times == pytest.approx([fr["time"] for fr in data["frames"]], abs=0)
     for t in (0, T - 1):
         reader.UpdateTimeStep(times[t])
