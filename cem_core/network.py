@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cem_core.contact.layout import R_B, R_FN, R_FS, R_M, R_WBREAK, R_WSLIP, R_WT
+from cem_core.contact.layout import C_FX, C_FY, R_B, R_FN, R_FS, R_M, R_WBREAK, R_WSLIP, R_WT
 from cem_core.dynamics.system import Simulation
 from cem_core.dynamics.tables import ContactTable
 from cem_core.io import paths
@@ -43,6 +43,7 @@ def _columns(table: ContactTable, k: np.ndarray) -> dict[str, np.ndarray]:
         "normal_force": res[:, R_FN],
         "shear_force": res[:, R_FS],
         "moment": res[:, R_M],
+        "force": table.fc[k][:, [C_FX, C_FY]],
         "width": res[:, R_B],
         "bonded_width": res[:, R_WT],
         "state": _state(res),

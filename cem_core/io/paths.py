@@ -134,6 +134,7 @@ NETWORK_COLUMNS: dict[str, tuple[type, tuple[int, ...], str | None]] = {
     "normal_force": (np.float64, (), "dyn"),
     "shear_force": (np.float64, (), "dyn"),
     "moment": (np.float64, (), "dyn cm"),
+    "force": (np.float64, (2,), "dyn"),
     "width": (np.float64, (), "cm"),
     "bonded_width": (np.float64, (), "cm"),
     "state": (np.int8, (), None),
@@ -143,7 +144,9 @@ rows one after the other): dtype, row shape and unit. i and j are elements in th
 numbering, j = -1 - w for wall w, in the order the contact law takes them (e_n points from i
 to j; the force on i is -F_n e_n + F_s e_t, eq. 10). ends: the centre of i, and the centre
 of j or i's foot on the wall. normal_force F_n (compression > 0), shear_force F_s, moment
-M = int f_n x dx, width b = |contact region|, bonded_width |II ∩ III| (tension held)."""
+M = int f_n x dx (eq. 10's integrals), force: the force on i as the step applied it (x, y;
+eq. 10's -F_n e_n + F_s e_t under the paper's law; the energy-consistent variant adds its
+rotation terms), width b = |contact region|, bonded_width |II ∩ III| (tension held)."""
 NETWORK_STATES = ("compressive", "bonded", "slipping", "broken")
 """The contact states by code (STATE_NAMES stores them): 0 in compression only; 1 holding
 tension (bonded_width > 0); 2 points capped by Mohr-Coulomb in the step (eq. 6); 3 points

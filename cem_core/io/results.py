@@ -158,6 +158,7 @@ class ContactNetwork:
     normal_force: np.ndarray
     shear_force: np.ndarray
     moment: np.ndarray
+    force: np.ndarray
     width: np.ndarray
     bonded_width: np.ndarray
     state: np.ndarray

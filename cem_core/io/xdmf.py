@@ -17,9 +17,9 @@ A file with a contact network (output.contact_network) gets a second temporal co
 ``contacts``: per sample a ``Polyline`` topology of C two-node lines whose ``XY`` geometry
 is the HyperSlab of the sample's rows of ``/contact_network/ends`` (the lines' nodes 2k and
 2k + 1, which XDMF numbers so without a connectivity array), and cell-centred attributes
-from the other columns (paths.NETWORK_COLUMNS). A sample without contacts is a grid of one
-node and no cells: VTK's reader refuses a grid of no nodes. The reader then gives a
-multiblock of two blocks, elements and contacts.
+from the other columns (paths.NETWORK_COLUMNS; ``force`` a Vector, z = 0 in VTK). A sample
+without contacts is a grid of one node and no cells: VTK's reader refuses a grid of no
+nodes. The reader then gives a multiblock of two blocks, elements and contacts.
 """
 
 from __future__ import annotations
@@ -149,8 +149,10 @@ def _network(domain: ET.Element, res: Results, name: str) -> None:
             continue
         _slab(geometry, name, ends, (first, 0, 0), (count, 2, 2), (2 * count, 2))
         for key, stored in arrays.items():
-            attr = ET.SubElement(grid, "Attribute", Name=key, AttributeType="Scalar", Center="Cell")
-            _slab(attr, name, stored, (first,), (count,), (count,))
+            rest = stored.shape[1:]  # (2,) for a vector
+            kind = "Vector" if rest else "Scalar"
+            attr = ET.SubElement(grid, "Attribute", Name=key, AttributeType=kind, Center="Cell")
+            _slab(attr, name, stored, (first, *[0] * len(rest)), (count, *rest), (count, *rest))
 
 
 def write_xdmf(h5_path: Path, xmf_path: Path | None = None, h5_name: str | None = None) -> Path:

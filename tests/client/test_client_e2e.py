@@ -28,6 +28,7 @@ import cem_client
 from cem_client import AsyncCemClient, CemClient
 from cem_core import example_case
 from cem_core.examples import uniaxial
+from tests.vtk_xdmf import assert_opens_beside
 
 HERE = Path(__file__).resolve().parent
 CEM = Path(sys.executable).with_name("cem")
@@ -136,7 +137,8 @@ def test_submit_wait_download_verify_and_ph_curve(cem: CemClient, tmp_path: Path
     assert cem.summary(job.job_id)["run"]["status"] == "complete"
     assert isinstance(cem.events(job.job_id), dict | list)
     xmf = cem.download(job.job_id, "trajectory-xdmf", tmp_path)
-    assert xmf.suffix == ".xmf" and b"Xdmf" in xmf.read_bytes()
+    assert xmf == path.with_suffix(".xmf")  # the default names make a pair
+    assert_opens_beside(xmf)
 
 
 def test_wait_follows_the_sse_stream(server: Any) -> None:
@@ -264,6 +266,11 @@ def test_remote_cli_end_to_end(server: Any, tmp_path: Path) -> None:
     job_id = done.stdout.strip()
     height, _load = observables(out)
     assert height.size > 0
+    assert_opens_beside(out.with_suffix(".xmf"))
+    fetched = cli("fetch", job_id, "-o", str(tmp_path / "again.h5"), server=server)
+    assert fetched.returncode == 0, fetched.stderr
+    assert fetched.stdout.split() == [str(tmp_path / "again.h5"), str(tmp_path / "again.xmf")]
+    assert_opens_beside(tmp_path / "again.xmf")
     status = cli("status", job_id, "--json", server=server)
     assert status.returncode == 0 and json.loads(status.stdout)["status"] == "successful"
     listed = cli("jobs", "--limit", "3", server=server)

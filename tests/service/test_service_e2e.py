@@ -91,7 +91,11 @@ def test_results_equal_a_direct_run(server: Server, client: httpx.Client, tmp_pa
         n_breaks = f["events/breaks/step"].shape[0]
     assert ph["units"] == {"height": "cm", "load": "dyn", "time": "s"}
     assert json.loads(files["events"])["count"] == n_breaks
-    assert b"trajectory.h5" in files["trajectory-xdmf"]  # relative reference to the HDF5
+    # the sidecar names the trajectory as it is served, the name the client saves it under
+    assert f">{job_id}-trajectory.h5:/particles".encode() in files["trajectory-xdmf"]
+    for output, name in (("trajectory", "trajectory.h5"), ("trajectory-xdmf", "trajectory.xmf")):
+        served = client.head(f"/jobs/{job_id}/results/{output}")
+        assert f'filename="{job_id}-{name}"' in served.headers["content-disposition"]
     summary = json.loads(files["summary"])
     assert summary["provenance"] and "dt_margin" in summary and "wall_time_s" in summary
     csv = client.get(f"/jobs/{job_id}/results/ph-curve", headers={"Accept": "text/csv"})

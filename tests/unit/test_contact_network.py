@@ -26,6 +26,7 @@ def network(rng: np.random.Generator, count: int) -> dict[str, np.ndarray]:
         "normal_force": rng.normal(size=count),
         "shear_force": rng.normal(size=count),
         "moment": rng.normal(size=count),
+        "force": rng.normal(size=(count, 2)),
         "width": rng.uniform(0.01, 0.1, count),
         "bonded_width": rng.uniform(0, 0.01, count),
         "state": rng.integers(0, len(paths.NETWORK_STATES), count),
@@ -126,8 +127,10 @@ def test_xdmf_contacts_grid_reads_in_vtk(tmp_path: Path) -> None:
             assert cell.GetNumberOfPoints() == 2
             assert [cell.GetPointId(q) for q in (0, 1)] == [2 * c, 2 * c + 1]
         cd = lines.GetCellData()
-        for name in set(paths.NETWORK_COLUMNS) - {"ends"}:
+        for name in set(paths.NETWORK_COLUMNS) - {"ends", "force"}:
             np.testing.assert_array_equal(vtk_to_numpy(cd.GetArray(name)), net[name])
+        force = vtk_to_numpy(cd.GetArray("force"))  # a vector: z = 0
+        np.testing.assert_array_equal(force, np.column_stack((net["force"], np.zeros(COUNTS[k]))))
 
 
 def test_xdmf_names_the_hdf5_file_it_is_given(tmp_path: Path) -> None:
