@@ -13,6 +13,7 @@ from cem_core.errors import (
     CaseError,
 )
 from cem_core.generators import element_count
+from cem_core.io.paths import NETWORK_COLUMNS
 from cem_core.scene import Scene, build_scene, param_tables
 from cem_core.stability import (
     impact_overlap_ratio,
@@ -122,6 +123,14 @@ SERIES_BYTES = 16
 WALL_SAMPLE_BYTES = 5 * 8 + SERIES_BYTES
 SAMPLE_BYTES = (11 + 3 + 3) * 8 + 3 * SERIES_BYTES
 XDMF_FRAME_BYTES = 3_072
+# the contact network (output.contact_network): a row per contact, at most 3 (n + walls) of
+# them (a planar contact graph whose nodes are the elements and the walls), its span and
+# step and time per sample, and its XDMF grid, measured at 4.1 kB per sample (5 kB with the
+# index digits of a long run)
+NETWORK_ROW_BYTES = sum(
+    np.dtype(dtype).itemsize * math.prod(shape) for dtype, shape, _ in NETWORK_COLUMNS.values()
+)
+NETWORK_SAMPLE_BYTES = 2 * 8 + SERIES_BYTES + 5_120
 
 
 def estimate_cost(case: Case) -> dict[str, int]:
@@ -162,6 +171,8 @@ def estimate_cost(case: Case) -> dict[str, int]:
         + walls * PRICE_WALL_RUN
     )
     frame = n * FRAME_BYTES_PER_ELEMENT + SERIES_BYTES + XDMF_FRAME_BYTES if out.frames else 0
+    if out.contact_network:
+        frame += 3 * (n + walls) * NETWORK_ROW_BYTES + NETWORK_SAMPLE_BYTES
     output_bytes = (
         RUN_BYTES
         + len(case.model_dump_json())

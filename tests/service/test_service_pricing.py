@@ -53,8 +53,9 @@ def test_each_knob_raises_the_price() -> None:
         {**example_case("rebound"), "output": {"every": 1}, "duration": 0.025},
         far_walls({**example_case("rebound"), "output": {"every": 5}, "duration": 0.025}, 20),
         {**example_case("bar-slow"), "output": {"every": 10}},
+        {**example_case("bar-slow"), "output": {"every": 10, "contact_network": True}},
     ],
-    ids=["rebound-every-1", "rebound-21-walls", "bar-slow"],
+    ids=["rebound-every-1", "rebound-21-walls", "bar-slow", "bar-slow-network"],
 )
 def test_the_estimate_bounds_the_bytes_written(case: dict[str, Any], tmp_path: Path) -> None:
     """The XDMF sidecar (one grid per frame) and every series count: the estimate is at

@@ -28,6 +28,7 @@ from cem_core import Case, commands
 from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, app
 from cem_core.io.h5md import check_h5md
 from cem_core.warmup import warmup_cases
+from tests.vtk_xdmf import assert_opens_beside
 
 commands.register(app)
 runner = CliRunner()
@@ -197,7 +198,7 @@ def test_run_rebound_completes_and_summarises(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert check_h5md(out) == []
     assert status_of(out) == "complete"
-    assert out.with_suffix(".xmf").exists()
+    assert_opens_beside(out.with_suffix(".xmf"))
     text = result.stdout
     assert "rebound: complete" in text and "steps       80" in text
     assert "critical_dt 8.804e-05 s" in text and "margin 3.52" in text
