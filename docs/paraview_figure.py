@@ -98,7 +98,7 @@ def _tubes(contacts: Any, radius: float) -> tuple[Any, Any]:
     return actor, lut
 
 
-def render(xmf: Path, png: Path, size: tuple[int, int] = (700, 1000)) -> Path:
+def render(xmf: Path, png: Path, size: tuple[int, int] = (560, 800)) -> Path:
     """Draw the last time of the sidecar ``xmf`` (elements and contact network) to ``png``."""
     import vtk
 
@@ -110,6 +110,10 @@ def render(xmf: Path, png: Path, size: tuple[int, int] = (700, 1000)) -> Path:
     grids = _blocks(reader)
     renderer = vtk.vtkRenderer()
     renderer.SetBackground(1.0, 1.0, 1.0)
+    renderer.SetViewport(0.0, 0.0, 0.78, 1.0)
+    legend = vtk.vtkRenderer()  # the colour bar beside the picture, not on it
+    legend.SetBackground(1.0, 1.0, 1.0)
+    legend.SetViewport(0.78, 0.0, 1.0, 1.0)
     for actor in _discs(grids["elements"]):
         renderer.AddActor(actor)
     radius = grids["elements"].GetPointData().GetArray("radius").GetRange()[0]
@@ -117,24 +121,29 @@ def render(xmf: Path, png: Path, size: tuple[int, int] = (700, 1000)) -> Path:
     renderer.AddActor(tubes)
     bar = vtk.vtkScalarBarActor()
     bar.SetLookupTable(lut)
-    bar.SetTitle("normal_force [dyn]")
     bar.SetNumberOfLabels(5)
     bar.SetLabelFormat("%.2g")
-    bar.SetWidth(0.12)
-    bar.SetHeight(0.5)
-    bar.SetPosition(0.86, 0.25)
-    for prop in (bar.GetTitleTextProperty(), bar.GetLabelTextProperty()):
+    bar.SetTitle("normal force\n[dyn]")
+    bar.UnconstrainedFontSizeOn()
+    bar.SetBarRatio(0.3)
+    bar.SetPosition(0.05, 0.2)
+    bar.SetWidth(0.9)
+    bar.SetHeight(0.6)
+    for prop, font in ((bar.GetTitleTextProperty(), 15), (bar.GetLabelTextProperty(), 13)):
         prop.SetColor(0.1, 0.1, 0.1)
+        prop.SetFontSize(font)
         prop.ShadowOff()
         prop.ItalicOff()
-    renderer.AddViewProp(bar)
+        prop.BoldOff()
+    legend.AddViewProp(bar)
     renderer.GetActiveCamera().ParallelProjectionOn()
     renderer.ResetCamera()
-    renderer.GetActiveCamera().Zoom(1.15)
+    renderer.GetActiveCamera().Zoom(0.98)
     window = vtk.vtkRenderWindow()
     window.SetOffScreenRendering(1)
     window.SetSize(*size)
     window.AddRenderer(renderer)
+    window.AddRenderer(legend)
     window.Render()
     shot = vtk.vtkWindowToImageFilter()
     shot.SetInput(window)
@@ -165,7 +174,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from", dest="source", type=Path, help="an .xmf to draw instead")
     ap.add_argument("--count", type=int, default=200, help="discs of the specimen")
-    ap.add_argument("--duration", type=float, default=0.6, help="[s] of the run")
+    ap.add_argument("--duration", type=float, default=1.0, help="[s] of the run")
     ap.add_argument("-o", "--out", type=Path, default=FIGURE)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:

@@ -36,15 +36,18 @@ def test_network_agrees_with_tallies_walls_and_frames(networked: Path) -> None:
     assert check_h5md(networked) == []
     with Results(networked) as res:
         samples = res.network_samples()
-        assert samples is not None and len(samples) == res.n_frames >= 2
+        assert samples is not None and len(samples) >= 2
         tallies = res.contacts()
         np.testing.assert_array_equal(samples.step, tallies["count"].step)
+        # every sample has its frame; the run's first frame (step 0, before any contact
+        # was computed) has no sample
+        frames = {res.frame(f).step: f for f in range(res.n_frames)}
+        assert sorted(frames)[1:] == samples.step.tolist()
         walls = res.case()["walls"]
         seen: set[str] = set()
         for k in range(len(samples)):
             net = res.contact_network(k)
-            frame = res.frame(k)
-            assert net.step == frame.step
+            frame = res.frame(frames[net.step])
             assert (net.width > 0).sum() == tallies["count"].value[k]
             assert (net.bonded_width > 0).sum() == tallies["bonded"].value[k]
             pair = net.j >= 0
@@ -89,6 +92,7 @@ def _figure_module() -> ModuleType:
 
 
 def _pixels(png: Path) -> np.ndarray:
+    """The picture as rows of (r, g, b) pixels, shape (height, width, 3)."""
     import vtk
     from vtk.util.numpy_support import vtk_to_numpy
 
@@ -96,19 +100,22 @@ def _pixels(png: Path) -> np.ndarray:
     reader.SetFileName(str(png))
     reader.Update()
     image: Any = reader.GetOutput()
-    return vtk_to_numpy(image.GetPointData().GetScalars())[:, :3].astype(int)
+    width, height, _ = image.GetDimensions()
+    rgb = vtk_to_numpy(image.GetPointData().GetScalars())[:, :3].astype(int)
+    return rgb.reshape(height, width, 3)
 
 
 def assert_drawn(png: Path) -> None:
-    """Not blank: discs (grey) cover a good part of the picture, and contacts in compression
-    (red) and the colour bar's range (blue) show."""
+    """Not blank: in the picture (left of the colour bar) discs in grey cover a good part,
+    and coloured tubes show, some of them red (compression)."""
     rgb = _pixels(png)
-    white = np.all(rgb > 245, axis=1)
-    grey = (np.ptp(rgb, axis=1) < 12) & ~white
-    red = (rgb[:, 0] > 150) & (rgb[:, 1] < 90) & (rgb[:, 2] < 110)
-    blue = (rgb[:, 2] > 150) & (rgb[:, 0] < 110)
-    assert grey.mean() > 0.05 and red.mean() > 0.001 and blue.mean() > 0.0005
-    assert len(np.unique(rgb, axis=0)) > 100
+    scene = rgb[:, : int(0.75 * rgb.shape[1])].reshape(-1, 3)
+    white = np.all(scene > 245, axis=1)
+    grey = (np.ptp(scene, axis=1) < 12) & ~white
+    coloured = np.ptp(scene, axis=1) > 40
+    red = (scene[:, 0] > 150) & (scene[:, 1] < 110) & (scene[:, 2] < 120)
+    assert grey.mean() > 0.2 and coloured.mean() > 0.02 and red.mean() > 0.002
+    assert len(np.unique(scene, axis=0)) > 100
 
 
 def test_the_recipe_draws_discs_and_contacts_offscreen(networked: Path, tmp_path: Path) -> None:
