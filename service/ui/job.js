@@ -144,7 +144,10 @@ export async function jobView(main, jobID) {
         ["broken points", breaks],
       ]),
     );
-    const files = { trajectory: "trajectory.h5", "trajectory-xdmf": "trajectory.xmf", "ph-curve": "ph-curve.json", events: "events.json", summary: "summary.json", snapshot: "snapshot.json" };
+    // saved under the names the server gives them (<job>-<file>): the XDMF sidecar refers to
+    // the trajectory by that name
+    const stem = { trajectory: "trajectory.h5", "trajectory-xdmf": "trajectory.xmf", "ph-curve": "ph-curve.json", events: "events.json", summary: "summary.json", snapshot: "snapshot.json" };
+    const files = Object.fromEntries(Object.entries(stem).map(([k, v]) => [k, `${job.jobID}-${v}`]));
     const item = (name, href, file, type, size) =>
       h("li", {}, h("a", { href, download: file, onclick: (ev) => { ev.preventDefault(); download(href, file).catch((e) => alert(e.message)); } }, file), ` (${type}, ${size} bytes)`);
     downloads.replaceChildren(
