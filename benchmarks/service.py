@@ -2,6 +2,10 @@
 
 Measures, against a real ``cem serve`` subprocess on 127.0.0.1 (local executor, 2 workers):
 
+0. from a fresh data directory and a fresh Numba cache (the background primer starts on the
+   examples): the first rebound job's submit-to-successful time, against the compile time
+   of its scene (the outermost compiles of its worker in the cache's ``compile.log``;
+   target: at most 30 s more), then 20 rebound jobs submitted at once (target >= 1 job/s);
 1. submit-to-running latency with a warm worker: POST, then poll the status every 2 ms until
    it reads ``running`` (target < 200 ms);
 2. p50/p95 of ``GET /jobs/{id}`` while 2 jobs run (target p95 < 20 ms);
@@ -19,6 +23,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import statistics
 import subprocess
 import sys
@@ -84,6 +89,57 @@ def wait(
             return time.perf_counter()
         time.sleep(poll)
     raise TimeoutError(job_id)
+
+
+def _compile_seconds(cache: Path) -> float:
+    """Seconds the worker that compiled the rebound's step spent in its outermost compiles."""
+    rows = [
+        re.match(r"start=\S+ pid=(\d+) depth=(\d+) seconds=(\S+) (.*)$", line)
+        for log in cache.glob("cem-*/compile.log")
+        for line in log.read_text().splitlines()
+    ]
+    entries = [(int(m[1]), int(m[2]), float(m[3]), m[4]) for m in rows if m]
+    (pid,) = {e[0] for e in entries if e[3].startswith("advance__")}
+    return sum(e[2] for e in entries if e[0] == pid and e[1] == 0)
+
+
+def bench_fresh(n_tiny: int) -> dict[str, Any]:
+    """Item 0 of the module's doc, on a server with the default warm-up settings."""
+    from cem_core import example_case
+
+    data = Path(tempfile.mkdtemp(prefix="cem-bench-fresh-"))
+    cache = Path(tempfile.mkdtemp(prefix="cem-bench-cache-"))
+    env = {
+        "CEM_WORKERS": "2",
+        "CEM_POLL_S": "0.1",
+        "CEM_NUMBA_THREADS": "1",
+        "NUMBA_CACHE_DIR": str(cache),
+        "CEM_NUMBA_CACHE_DIR": str(cache),
+    }
+    load = os.getloadavg()[0]
+    server = Server(data, env=env).start()
+    try:
+        with server.client() as c:
+            rebound = example_case("rebound")
+            t0 = time.perf_counter()
+            wait(c, submit(c, rebound), ("successful",), 0.05, timeout=3600)
+            first = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            jobs = [submit(c, rebound) for _ in range(n_tiny)]
+            done = max(wait(c, job, ("successful",), 0.02) for job in jobs)
+            rate = n_tiny / (done - t0)
+    finally:
+        server.stop()
+    compile_s = _compile_seconds(cache)
+    return {
+        "first_job_s": first,
+        "compile_s": compile_s,
+        "first_over_compile_s": first - compile_s,
+        "tiny_jobs": n_tiny,
+        "tiny_jobs_per_s": rate,
+        "load_before": load,
+        "load_after": os.getloadavg()[0],
+    }
 
 
 def bench(short_s: float, long_s: float) -> dict[str, Any]:
@@ -153,6 +209,7 @@ def bench(short_s: float, long_s: float) -> dict[str, Any]:
 def write_results(res: dict[str, Any]) -> None:
     path = ROOT / "benchmarks" / "RESULTS.md"
     lat, st, ov = res["submit_to_running_ms"], res["status_ms"], res["overhead"]
+    fr = res["fresh"]
     section = "\n".join(
         [
             BEGIN,
@@ -162,6 +219,12 @@ def write_results(res: dict[str, Any]) -> None:
             "",
             "| measure | value | target |",
             "| --- | --- | --- |",
+            f"| first rebound job on a fresh server (fresh data directory and Numba cache): "
+            f"submit → successful {fr['first_job_s']:.1f} s, of which its scene's compile "
+            f"{fr['compile_s']:.1f} s | {fr['first_over_compile_s']:+.1f} s over the compile "
+            "| ≤ 30 s over |",
+            f"| then {fr['tiny_jobs']} rebound jobs submitted at once (first submit → last "
+            f"successful) | {fr['tiny_jobs_per_s']:.2f} jobs/s | ≥ 1 job/s |",
             f"| submit → running, warm worker (median / max of {lat['n']}) | "
             f"{lat['median']:.0f} / {lat['max']:.0f} ms | < 200 ms |",
             f"| `GET /jobs/{{id}}` while 2 jobs run, p50 / p95 of {st['n']} | "
@@ -173,6 +236,9 @@ def write_results(res: dict[str, Any]) -> None:
             f" of which run {ov['direct_run_s']:.2f} s) | {100 * ov['vs_direct_process']:+.1f} % "
             "| |",
             "",
+            f"The first two rows ran with load averages {fr['load_before']:.1f} (before) and "
+            f"{fr['load_after']:.1f} (after) on this shared 2-core machine: other sessions' "
+            "work took part of the cores, so they are upper bounds of the service's times. "
             "The overhead row is the service's own share: queueing, hand-off to the warm worker, "
             "outputs, hashes, fsync and the client's view of the end (polling every 50 ms). The "
             "last row compares two moments of a shared machine: the run itself took "
@@ -195,9 +261,11 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="update benchmarks/RESULTS.md")
     ap.add_argument("--short", type=float, default=2.0, help="seconds of the latency job")
     ap.add_argument("--long", type=float, default=10.0, help="seconds of the overhead job")
+    ap.add_argument("--tiny", type=int, default=20, help="rebound jobs submitted at once")
     args = ap.parse_args()
     os.environ.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba-cache"))
-    res = bench(args.short, args.long)
+    fresh = bench_fresh(args.tiny)
+    res = {"fresh": fresh, **bench(args.short, args.long)}
     print(json.dumps(res, indent=1))
     if args.write:
         write_results(res)

@@ -23,8 +23,13 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     os.environ["NUMBA_THREADING_LAYER"] = "omp"
 
 
-def _kernel_cache_dir() -> str:
-    """NUMBA_CACHE_DIR (or ~/.cache/cem/numba) / a digest of the kernel sources.
+DEFAULT_CACHE_ROOT = Path.home() / ".cache" / "cem" / "numba"
+"""The kernel cache's root when NUMBA_CACHE_DIR is unset: shared by ``cem`` and ``cem serve``."""
+
+
+def kernel_cache_dir(base: str | None = None) -> str:
+    """``base`` (default NUMBA_CACHE_DIR, else :data:`DEFAULT_CACHE_ROOT`) / a digest of the
+    kernel sources: the cache of this version of the kernels.
 
     Numba checks only the timestamp of a function's own file, so a caller's cached machine
     code keeps an old copy of an inlined callee after the callee's file changes. Keying the
@@ -43,13 +48,13 @@ def _kernel_cache_dir() -> str:
     ]
     for path in sorted(sources):
         digest.update(path.read_bytes())
-    base = os.environ.get("NUMBA_CACHE_DIR") or str(Path.home() / ".cache" / "cem" / "numba")
+    base = base or os.environ.get("NUMBA_CACHE_DIR") or str(DEFAULT_CACHE_ROOT)
     name = f"cem-{digest.hexdigest()[:16]}"
     # a process started by one that imported this module inherits the directory itself
     return base if Path(base).name == name else str(Path(base) / name)
 
 
-CACHE_DIR = _kernel_cache_dir()
+CACHE_DIR = kernel_cache_dir()
 os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
 
 import numba  # noqa: E402
@@ -62,12 +67,18 @@ from numba.np.arrayobj import make_array, populate_array  # noqa: E402
 
 numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this module
 
+from cem_core.compile_lock import install as _install_compile_lock  # noqa: E402
+
+_install_compile_lock(CACHE_DIR)  # one compile at a time in this cache, across processes
+
 __all__ = [
     "CACHE_DIR",
+    "DEFAULT_CACHE_ROOT",
     "PARTS",
     "borrow",
     "inline_kernel",
     "kernel",
+    "kernel_cache_dir",
     "parallel_kernel",
     "prange",
     "prefetch_write",

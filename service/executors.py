@@ -2,7 +2,9 @@
 
 ``LocalExecutor`` starts one worker subprocess per attempt (a fresh interpreter, i.e. the
 ``spawn`` model: nothing is inherited from the server's threads or Numba state) and keeps
-``workers`` warm spares that have already imported ``cem_core``. The Dask executor
+``workers`` warm spares that have already imported ``cem_core``, also while every worker
+is busy, so that the next job never waits for a spare's start-up; it runs the background
+primer (:mod:`cem_service.primer`) while no job runs. The Dask executor
 (:mod:`cem_service.dask_executor`) has the same interface.
 """
 
@@ -20,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from cem_service.primer import Primer
 from cem_service.settings import Settings
 from cem_service.worker import EXIT_DISK_FULL
 
@@ -27,20 +30,24 @@ __all__ = ["Executor", "Handle", "LocalExecutor", "read_outcome", "worker_env"]
 
 
 def worker_env(settings: Settings) -> dict[str, str]:
-    """Environment of a worker: per-version Numba cache, thread count, parent pid."""
+    """Environment of a worker: the Numba cache (by default the CLI's, cem_core.jit), thread
+    count, priority, parent pid."""
+    from cem_core.jit import CACHE_DIR
     from cem_service import __version__
 
     env = dict(os.environ)
     cache = settings.numba_cache_path(_core_version() + "+" + __version__)
-    cache.mkdir(parents=True, exist_ok=True)
+    if cache is not None:
+        cache.mkdir(parents=True, exist_ok=True)
     threads = str(settings.threads_per_worker)
     env.update(
         {
-            "NUMBA_CACHE_DIR": str(cache.resolve()),
+            "NUMBA_CACHE_DIR": CACHE_DIR if cache is None else str(cache.resolve()),
             "NUMBA_NUM_THREADS": threads,
             "OMP_NUM_THREADS": threads,
             "PYTHONUNBUFFERED": "1",
             "CEM_PARENT_PID": str(os.getpid()),
+            "CEM_WORKER_NICE": str(settings.limits.nice),
         }
     )
     env.setdefault("NUMBA_THREADING_LAYER", "omp")
@@ -114,7 +121,7 @@ class Executor(Protocol):
     def start(self, spec: dict[str, Any]) -> Handle: ...
 
     def maintain(self) -> None:
-        """Periodic housekeeping (warm spares), called by the supervisor's loop."""
+        """Periodic housekeeping (warm spares, the primer), called by the supervisor's loop."""
 
     def shutdown(self) -> None: ...
 
@@ -162,31 +169,10 @@ class LocalExecutor:
         self.spares: list[subprocess.Popen[bytes]] = []
         self._spawn_failures = 0
         self._next_spawn = 0.0
-        self.primer: subprocess.Popen[bytes] | None = None
+        self.primer = Primer(
+            self.env, self.log_path, settings.data_dir / "logs" / "primer.json", settings.prime
+        )
         self.notify: Callable[[], None] | None = None  # called when a worker exits
-        self._prime()
-
-    def _prime(self) -> None:
-        """Fill this version's Numba cache once, in the background (``worker --prime``)."""
-        marker = Path(self.env["NUMBA_CACHE_DIR"]) / ".primed"
-        if not marker.exists():
-            cmd = [
-                sys.executable,
-                "-m",
-                "cem_service.worker",
-                "--prime",
-                str(marker),
-                self.env["NUMBA_NUM_THREADS"],
-            ]
-            with open(self.log_path, "ab") as log:
-                self.primer = subprocess.Popen(
-                    cmd,
-                    stdin=subprocess.DEVNULL,
-                    stdout=log,
-                    stderr=log,
-                    env=self.env,
-                    close_fds=True,
-                )
 
     def _spawn(self, warm: bool) -> subprocess.Popen[bytes]:
         cmd = [sys.executable, "-m", "cem_service.worker", *(["--warm"] if warm else [])]
@@ -200,6 +186,7 @@ class LocalExecutor:
         return max(0, self.settings.workers - len(self.active))
 
     def maintain(self) -> None:
+        self.primer.maintain(busy=self.capacity() < self.settings.workers)
         alive = []
         for proc in self.spares:
             if proc.poll() is None:
@@ -210,10 +197,15 @@ class LocalExecutor:
         self.spares = alive
         if not self.settings.warm_spares or time.monotonic() < self._next_spawn:
             return
-        while len(self.spares) < self.capacity():
+        while len(self.spares) < self.settings.workers:  # one per worker, busy ones included
             self.spares.append(self._spawn(warm=True))
 
+    def warming(self) -> dict[str, Any] | None:
+        """The primer's progress while it runs (:meth:`Primer.progress`)."""
+        return self.primer.progress()
+
     def start(self, spec: dict[str, Any]) -> LocalHandle:
+        self.primer.stop()  # the job's own compile must not wait for the examples'
         proc = None
         while self.spares:
             candidate = self.spares.pop(0)
@@ -241,8 +233,7 @@ class LocalExecutor:
         return handle
 
     def shutdown(self) -> None:
-        if self.primer is not None and self.primer.poll() is None:
-            self.primer.kill()
+        self.primer.stop()
         for proc in self.spares:
             if proc.poll() is None and proc.stdin is not None:
                 with contextlib.suppress(OSError):

@@ -21,9 +21,10 @@ class Limits:
     """Per-job resource limits enforced on the worker subprocess (0 = no limit)."""
 
     memory_bytes: int = 4 * 1024**3  # RLIMIT_AS; keep >= 512 MiB or llvmlite fails to load
-    cpu_s: int = 6 * 3600  # RLIMIT_CPU, counted from the start of the job
+    cpu_s: int = 6 * 3600  # RLIMIT_CPU, counted from the start of the run (kernels loaded)
     output_bytes: int = 8 * 1024**3  # RLIMIT_FSIZE: largest single file a job may write
-    wall_s: float = 12 * 3600.0  # killed by the supervisor after this long
+    wall_s: float = 12 * 3600.0  # the run is stopped after this long (compiling not counted)
+    warmup_s: float = 3600.0  # loading or compiling the job's kernels may take this long
     nice: int = 10  # workers yield the CPU to the API and the supervisor (os.nice increment)
 
     def to_dict(self) -> dict[str, Any]:
@@ -45,9 +46,12 @@ class Settings:
     auth: Literal["tokens", "none"] | None = None
     scheduler: str | None = None  # Dask scheduler address; None starts a LocalCluster
     numba_threads: int = 0  # NUMBA_NUM_THREADS of each worker; 0: cores // workers
-    numba_cache_root: Path | None = None  # default: <data_dir>/numba-cache
+    # Numba cache: unset, the one `cem run` uses (NUMBA_CACHE_DIR, else ~/.cache/cem/numba;
+    # a subdirectory per version of the kernels), so the CLI and the server compile once
+    numba_cache_root: Path | None = None  # a root of one subdirectory per cem version
     numba_cache_dir: Path | None = None  # one exact cache directory instead of one per version
     warm_spares: bool = True  # keep a pre-imported worker ready for the next job
+    prime: bool = True  # compile the examples' step builds in the background while no job runs
     # durability
     lease_s: float = 15.0  # a running job's lease; renewed every lease_s / 3
     max_attempts: int = 3  # crashed attempts before a job fails with worker_lost
@@ -81,11 +85,11 @@ class Settings:
     def results_dir(self) -> Path:
         return self.data_dir / "results"
 
-    def numba_cache_path(self, version: str) -> Path:
-        """One Numba cache per cem version: machine code of another version is never loaded."""
+    def numba_cache_path(self, version: str) -> Path | None:
+        """The configured Numba cache of cem ``version``, or None: the CLI's cache."""
         if self.numba_cache_dir is not None:
             return self.numba_cache_dir
-        return (self.numba_cache_root or self.data_dir / "numba-cache") / version
+        return None if self.numba_cache_root is None else self.numba_cache_root / version
 
     @classmethod
     def from_env(cls, env: dict[str, str] | None = None, **overrides: Any) -> Settings:
@@ -100,7 +104,7 @@ class Settings:
         for f in dataclasses.fields(Limits):
             raw = env.get(f"CEM_LIMIT_{f.name.upper()}")
             if raw is not None:
-                limit_values[f.name] = float(raw) if f.name == "wall_s" else int(raw)
+                limit_values[f.name] = float(raw) if isinstance(f.default, float) else int(raw)
         values.update({k: v for k, v in overrides.items() if v is not None})
         if limit_values:
             base = values.get("limits", Limits())

@@ -248,17 +248,31 @@ class JobStore:
         worker: str,
         lease_s: float,
         progress: int | None,
+        message: str | None = None,
     ) -> bool:
-        """Renew the lease (and record progress). False: the lease is lost or the job ended."""
+        """Renew the lease (and record progress and a new status message). False: the lease
+        is lost or the job ended."""
         now = time.time()
+        changed = "(COALESCE(?, progress) != progress OR COALESCE(?, message) != message)"
         with self.db.write() as conn:
             cur = conn.execute(
-                "UPDATE jobs SET lease_expires = ?,"
-                " version = version + (COALESCE(?, progress) != progress),"
-                " updated = CASE WHEN COALESCE(?, progress) != progress THEN ? ELSE updated END,"
-                " progress = COALESCE(?, progress)"
+                f"UPDATE jobs SET lease_expires = ?, version = version + {changed},"
+                f" updated = CASE WHEN {changed} THEN ? ELSE updated END,"
+                " progress = COALESCE(?, progress), message = COALESCE(?, message)"
                 " WHERE id = ? AND attempt = ? AND lease_owner = ? AND status = 'running'",
-                (now + lease_s, progress, progress, now, progress, job_id, attempt, worker),
+                (
+                    now + lease_s,
+                    progress,
+                    message,
+                    progress,
+                    message,
+                    now,
+                    progress,
+                    message,
+                    job_id,
+                    attempt,
+                    worker,
+                ),
             )
         return cur.rowcount == 1
 

@@ -9,10 +9,12 @@ Each tick, in this order:
    files stay;
 2. *reap*: running jobs whose lease expired (or whose lease owner on this host is a dead
    process, e.g. a server that was SIGKILLed) are requeued without using an attempt;
-3. *watch*: for every attempt we run, renew its lease with the latest progress (a failed
-   write is retried on the next tick); if the table says the job is no longer ours
-   (dismissed, or handed to another attempt) or the wall-clock limit passed, stop the
-   worker: ``cancel`` file, then SIGTERM, then SIGKILL, each after ``stop_grace_s``;
+3. *watch*: for every attempt we run, renew its lease with the latest progress, or while
+   its kernels load or compile with a ``warming`` message (a failed write is retried on the
+   next tick); if the table says the job is no longer ours (dismissed, or handed to another
+   attempt), or the wall-clock limit passed (its clock stops while the worker warms) or
+   the warm-up limit, stop the worker: ``cancel`` file, then SIGTERM, then SIGKILL, each
+   after ``stop_grace_s``;
 4. *claim*: while the executor has capacity, claim the next accepted job (fair share
    between owners, :meth:`JobStore.claim`).
 
@@ -36,6 +38,7 @@ from cem_service.executors import Executor, Handle
 from cem_service.recovery import orphans, sweep
 from cem_service.settings import Settings
 from cem_service.store import JobStore
+from cem_service.workfiles import read_warming, warming_message
 
 __all__ = ["Supervisor"]
 
@@ -50,9 +53,19 @@ class _Running:
     progress: int = 0
     progress_mtime: float = 0.0
     stop_since: float | None = None  # monotonic time the stop sequence began
-    stop_reason: str | None = None  # "dismissed" | "lost" | "wall_clock_limit" | "shutdown"
+    # "dismissed" | "lost" | "wall_clock_limit" | "warmup_time_limit" | "shutdown"
+    stop_reason: str | None = None
     stage: int = 0  # 0 none, 1 cancel file, 2 SIGTERM, 3 SIGKILL
     outcome: dict[str, Any] | None = None  # the attempt ended; kept until it is settled
+    warming: dict[str, Any] | None = None  # the worker's warming state, while it warms
+    warm_since: float | None = None  # monotonic time the current warm-up was first seen
+    warm_s: float = 0.0  # earlier warm-ups: time the wall clock did not count
+    message: str | None = None  # the status message we last wrote, if not the claim's
+
+    def run_time(self, now: float) -> float:
+        """Seconds the attempt ran, not counting the time its kernels took to warm."""
+        warming = 0.0 if self.warm_since is None else now - self.warm_since
+        return now - self.handle.started - self.warm_s - warming
 
 
 class Supervisor:
@@ -68,6 +81,7 @@ class Supervisor:
         self.ticks = 0
         self.last_tick = 0.0
         self.last_error: str | None = None
+        self.jobs_warming = 0  # attempts whose kernels load or compile, as of the last tick
         self._write_errors: list[str] = []
         if hasattr(executor, "notify"):
             executor.notify = self.wake  # type: ignore[attr-defined]
@@ -90,6 +104,17 @@ class Supervisor:
         """Delete the result files of a dismissed job (open downloads keep their inode)."""
         if job.status == "dismissed":
             shutil.rmtree(self.settings.results_dir / job.id, ignore_errors=True)
+
+    def warming(self) -> dict[str, Any] | None:
+        """While kernels compile for this server: ``{"jobs": attempts warming, "primer":
+        its progress}`` (the parts that apply); None when all is warm."""
+        primer = getattr(self.executor, "warming", lambda: None)()
+        out: dict[str, Any] = {}
+        if self.jobs_warming:
+            out["jobs"] = self.jobs_warming
+        if primer is not None:
+            out["primer"] = primer
+        return out or None
 
     def alive(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
@@ -119,6 +144,7 @@ class Supervisor:
         self._watch()
         self.executor.maintain()
         self._claim()
+        self.jobs_warming = sum(1 for r in self.running.values() if r.warming is not None)
         self.last_error = self._write_errors[0] if self._write_errors else None
         self.ticks += 1
         self.last_tick = time.time()
@@ -183,14 +209,34 @@ class Supervisor:
                 dismissed = row is not None and row["status"] == "dismissed"
                 self._begin_stop(r, "dismissed" if dismissed else "lost")
             elif ours and r.stop_reason is None:
-                if now - r.handle.started > self.settings.limits.wall_s > 0:
+                self._read_warming(r, now)
+                limits = self.settings.limits
+                if r.warm_since is not None and now - r.warm_since > limits.warmup_s > 0:
+                    self._begin_stop(r, "warmup_time_limit")
+                elif r.run_time(now) > limits.wall_s > 0:
                     self._begin_stop(r, "wall_clock_limit")
                 self._beat(r, now)
             self._advance_stop(r, now)
 
+    def _read_warming(self, r: _Running, now: float) -> None:
+        """The worker's warming state; the wall clock pauses while there is one."""
+        r.warming = read_warming(r.handle.work_dir)
+        if r.warming is not None and r.warm_since is None:
+            r.warm_since = now
+        elif r.warming is None and r.warm_since is not None:
+            r.warm_s += now - r.warm_since
+            r.warm_since = None
+
     def _beat(self, r: _Running, now: float) -> None:
         changed = self._read_progress(r)
-        if changed or now - r.last_beat >= self.settings.lease_s / 3:
+        message = None
+        if r.warming is not None:
+            message = warming_message(r.warming)
+        elif r.message is not None:  # warm now: back to the claim's message
+            message = f"running (attempt {r.handle.attempt})"
+        if message == r.message:
+            message = None
+        if changed or message is not None or now - r.last_beat >= self.settings.lease_s / 3:
             try:
                 ok = self.store.heartbeat(
                     job_id=r.handle.job_id,
@@ -198,11 +244,14 @@ class Supervisor:
                     worker=self.worker_id,
                     lease_s=self.settings.lease_s,
                     progress=r.progress,
+                    message=message,
                 )
             except sqlite3.OperationalError as exc:
                 self._write_failed(f"heartbeat of job {r.handle.job_id}", exc)
                 return
             r.last_beat = now
+            if message is not None:
+                r.message = None if r.warming is None else message
             if not ok:
                 self._begin_stop(r, "lost")
 
@@ -293,6 +342,14 @@ class Supervisor:
                 status="failed",
                 failure="wall_clock_limit",
                 message=f"wall_clock_limit: stopped after {self.settings.limits.wall_s:g} s",
+            )
+        elif r.stop_reason == "warmup_time_limit":
+            self.store.finish(
+                **fence,
+                status="failed",
+                failure="warmup_time_limit",
+                message=f"warmup_time_limit: the job's kernels were not ready after "
+                f"{self.settings.limits.warmup_s:g} s",
             )
         elif r.stop_reason == "shutdown" or status == "cancelled":
             self.store.lost(

@@ -2,15 +2,19 @@
 
 The process reads one JSON *spec* line from stdin, runs the case and exits; it never runs a
 second job, so a crash, an out-of-memory or a Numba abort touches only its own attempt.
-With ``--warm`` it imports ``cem_core`` (and warms the Numba cache) *before* reading stdin,
+With ``--warm`` (a spare) it imports everything *before* reading stdin, then loads the
+examples' step builds that the Numba cache holds (never compiling) until its job arrives,
 so a supervisor can keep one ready and hand it the next job without start-up delay.
 
 Spec: ``{"job_id", "attempt", "case", "work_dir", "result_dir", "limits": Limits.to_dict()}``.
+Before the run, the job loads or compiles its own step build (``warming``; compiles wait
+for one another across processes, cem_core.compile_lock); the CPU limit and the
+supervisor's wall-clock limit count from the end of that, the ``running`` file.
 
 Protocol with the supervisor, all through files in ``work_dir`` (so it also works for a Dask
-worker on another machine that shares the data directory):
+worker on another machine that shares the data directory; :mod:`cem_service.workfiles`):
 
-- ``progress``: ``"<step> <total>"``, replaced atomically at most every 0.2 s;
+- ``warming``, ``running``, ``progress``: how far the attempt is;
 - ``cancel``: created by the supervisor; ``should_stop`` then answers True between chunks;
 - ``outcome.json``: written last, atomically: ``{"status": "successful" | "failed" |
   "cancelled" | "crashed", "message", "failure", "manifest", "result_dir"}``.
@@ -28,6 +32,7 @@ import errno
 import json
 import os
 import resource
+import select
 import shutil
 import signal
 import sys
@@ -36,26 +41,25 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-__all__ = ["EXIT_DISK_FULL", "apply_limits", "execute", "main", "resource_cause", "write_atomic"]
+from cem_service.workfiles import RUNNING, Warming, write_atomic
+
+__all__ = [
+    "EXIT_DISK_FULL",
+    "apply_limits",
+    "die_with_parent",
+    "execute",
+    "limit_cpu",
+    "main",
+    "nice_to",
+    "resource_cause",
+]
 
 PR_SET_PDEATHSIG = 1
 EXIT_CRASHED = 3  # outcome.json says "crashed"
 EXIT_DISK_FULL = 4  # no outcome.json: the disk was full even after the job's files went
 
 
-def write_atomic(path: Path, text: str, durable: bool = True) -> None:
-    """Write ``text`` to a temporary name, then rename it over ``path`` (readers never see a
-    partial file); ``durable`` also fsyncs it first."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-        if durable:
-            f.flush()
-            os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Ask Linux to SIGKILL us when the supervisor dies (no orphans after a server crash)."""
     parent = int(os.environ.get("CEM_PARENT_PID", "0"))
     try:
@@ -67,19 +71,29 @@ def _die_with_parent() -> None:
         os._exit(70)
 
 
+def nice_to(level: int) -> None:
+    """Lower our CPU priority to ``level`` (a spare already did; raising it needs root)."""
+    os.nice(max(0, level - os.nice(0)))
+
+
 def apply_limits(limits: dict[str, Any]) -> None:
-    """Memory (RLIMIT_AS), CPU seconds from now (RLIMIT_CPU), file size (RLIMIT_FSIZE) and a
-    lower CPU priority (``nice``), so that the API answers quickly while jobs run."""
+    """Memory (RLIMIT_AS), file size (RLIMIT_FSIZE) and a lower CPU priority (``nice``), so
+    that the API answers quickly while jobs run; the CPU limit comes with the run
+    (:func:`limit_cpu`)."""
     if limits.get("nice"):
-        os.nice(int(limits["nice"]))
+        nice_to(int(limits["nice"]))
     if limits.get("memory_bytes"):
         resource.setrlimit(resource.RLIMIT_AS, (limits["memory_bytes"],) * 2)
+    if limits.get("output_bytes"):
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limits["output_bytes"],) * 2)
+
+
+def limit_cpu(limits: dict[str, Any]) -> None:
+    """RLIMIT_CPU: ``cpu_s`` CPU seconds from now (the start of the run)."""
     if limits.get("cpu_s"):
         used = resource.getrusage(resource.RUSAGE_SELF)
         cpu = int(used.ru_utime + used.ru_stime + limits["cpu_s"]) + 1
         resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
-    if limits.get("output_bytes"):
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limits["output_bytes"],) * 2)
 
 
 def _fsync_dir(path: Path) -> None:
@@ -161,6 +175,8 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     try:
         out.mkdir(parents=True)
         case = load_case(spec["case"])
+        _load_kernels(case, work_dir)
+        limit_cpu(spec["limits"])
         summary = run(
             case,
             out / "trajectory.h5",
@@ -208,40 +224,71 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     return outcome
 
 
-def _warm_up(run_kernels: bool = False) -> None:
-    """Import everything a run needs; with ``run_kernels``, also load the examples' step
-    builds from the cache (cem_core.warmup), off the next job's critical path."""
+def _load_kernels(case: Any, work_dir: Path) -> None:
+    """Load (or compile) the step build of ``case`` before its run, reporting it in
+    ``warming``; a compile of these kernels in another process is waited for, then loaded."""
+    from cem_core.compile_lock import load_or_compile, waiting_notice
+    from cem_core.compiling import compile_count
+    from cem_core.runner import compile_case
+
+    warming = Warming(work_dir)
+
+    def waiting(seconds: float, holder: str) -> None:
+        warming.update(phase="waiting", holder=holder)
+
+    def counted(kernels: int) -> None:
+        warming.update(phase="compiling", kernels=kernels)
+
+    with compile_count(counted), waiting_notice(waiting):
+        load_or_compile(lambda: compile_case(case))
+    (work_dir / RUNNING).touch()
+
+
+def _imports() -> None:
+    """Import everything a run needs (the limits apply to the job, not to imports)."""
     import h5py  # noqa: F401
 
-    import cem_core
+    import cem_core  # noqa: F401
     from cem_service import outputs  # noqa: F401
 
-    if not run_kernels:
-        return
-    try:
-        cem_core.warmup(int(os.environ.get("NUMBA_NUM_THREADS", "1")))
-    except Exception:  # the job will load (or compile) its kernels itself
-        traceback.print_exc()
+
+def _job_waiting() -> bool:
+    """A line (or the end) has arrived on stdin: the spare's job, or its retirement."""
+    return bool(select.select([sys.stdin], [], [], 0)[0])
 
 
-def prime(marker: Path, threads: int) -> None:
-    """Compile the examples' step builds into ``NUMBA_CACHE_DIR`` once (cem_core.warmup)."""
+def _preload(threads: int) -> None:
+    """A spare's warm-up: the examples' step builds that the cache holds, until a job comes
+    (checked between builds; one line on stderr, the workers' log, says how far it got)."""
     from cem_core import warmup
 
-    warmup(threads)
-    marker.write_text(time.strftime("%Y-%m-%dT%H:%M:%S"))
+    stopped: list[bool] = []
+
+    def stop() -> bool:
+        if _job_waiting():
+            stopped.append(True)
+        return bool(stopped)
+
+    try:
+        builds = warmup(threads, only_cached=True, stop=stop)
+    except Exception:  # the job will load (or compile) its kernels itself
+        traceback.print_exc()
+        return
+    end = "then its job came" if stopped else "every cached example build"
+    print(
+        f"spare {os.getpid()}: {builds} step builds loaded from the cache, {end}", file=sys.stderr
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    _die_with_parent()
-    if argv[:1] == ["--prime"]:
-        prime(Path(argv[1]), int(argv[2]) if len(argv) > 2 else 1)
-        return 0
+    die_with_parent()
+    if os.environ.get("CEM_WORKER_NICE"):  # a spare waits at the jobs' priority
+        nice_to(int(os.environ["CEM_WORKER_NICE"]))
+    _imports()
     if "--warm" in argv:
-        _warm_up(run_kernels=True)
+        _preload(int(os.environ.get("NUMBA_NUM_THREADS", "1")))
     line = sys.stdin.readline()
-    _warm_up()  # (again: a no-op when warm) the limits below apply to the job, not to imports
     if not line.strip():
         return 0  # the supervisor closed our stdin without a job: a spare retired
     spec = json.loads(line)

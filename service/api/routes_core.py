@@ -115,7 +115,9 @@ def health() -> dict[str, str]:
 
 @router.get("/ready", tags=["operations"], responses=problem_responses(503))
 def ready(state: State) -> dict[str, Any]:
-    """Readiness: the job table answers and the supervisor loop ticked recently."""
+    """Readiness: the job table answers and the supervisor loop ticked recently. While
+    kernels compile (the background primer, or jobs' own), ``status`` is ``warming`` and
+    ``warming`` says how far: jobs are accepted and run meanwhile."""
     sup = state.supervisor
     state.store.db.read().execute("SELECT 1").fetchone()
     age = time.time() - sup.last_tick if sup.last_tick else float("inf")
@@ -125,6 +127,8 @@ def ready(state: State) -> dict[str, Any]:
                       headers={"Retry-After": "1"})
     # a Dask executor counts its cluster's workers; the local one runs settings.workers
     workers = getattr(sup.executor, "workers", state.settings.workers)
-    return {"status": "ready", "executor": state.settings.executor,
+    warming = sup.warming()
+    body = {"status": "warming" if warming else "ready", "executor": state.settings.executor,
             "workers": workers, "running": len(sup.running),
             "supervisor_error": sup.last_error}
+    return {**body, "warming": warming} if warming else body

@@ -46,10 +46,10 @@ def prime_numba_cache() -> None:
         "NUMBA_NUM_THREADS": "1",
         "OMP_NUM_THREADS": "1",
     }
-    marker = Path(NUMBA_CACHE) / ".primed-by-tests"
     Path(NUMBA_CACHE).mkdir(parents=True, exist_ok=True)
+    # the servers below run 1 Numba thread per worker, so their own primer finds it done
     subprocess.run(
-        [sys.executable, "-m", "cem_service.worker", "--prime", str(marker), "1"],
+        [sys.executable, "-m", "cem_service.primer", "1"],
         env=env,
         check=True,
         timeout=1200,
@@ -72,6 +72,7 @@ class Server:
             "NUMBA_CACHE_DIR": NUMBA_CACHE,
             "CEM_POLL_S": "0.05",
             "CEM_NUMBA_CACHE_DIR": NUMBA_CACHE,
+            "CEM_NUMBA_THREADS": "1",
             "CEM_LEASE_S": "4",
             "CEM_STOP_GRACE_S": "1",
             **(env or {}),
