@@ -8,6 +8,9 @@
     cem_service.executors    local worker subprocesses (one per attempt, warm spares)
     cem_service.dask_executor  Dask distributed as the executor
     cem_service.worker       the worker process: limits, cem_core.run, outputs, manifest
+    cem_service.warm         a worker's warm-up: imports, a spare's preload, a job's kernels
+    cem_service.workfiles    the files a worker reports through (warming, running, progress)
+    cem_service.primer       the background primer of the examples' step builds
     cem_service.outputs      outputs derived from the trajectory, hashed into a manifest
     cem_service.api          the FastAPI app (thin routes)
     cem_service.cli          `cem serve`, `cem token create`

@@ -30,8 +30,11 @@ log = logging.getLogger("cem_service.primer")
 
 
 def primed_marker(cache_dir: str | Path, threads: int | str) -> Path:
-    """The file that says the examples' builds at ``threads`` are in ``cache_dir``."""
-    return Path(cache_dir) / f".primed-{threads}"
+    """The file that says the examples' builds at ``threads`` are in ``cache_dir`` (those
+    of all parts with CEM_BUILD=all, cem_core.jit.FULL_BUILD)."""
+    from cem_core.jit import FULL_BUILD
+
+    return Path(cache_dir) / f".primed-{threads}{'-all' if FULL_BUILD else ''}"
 
 
 class Primer:

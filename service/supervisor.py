@@ -44,6 +44,7 @@ __all__ = ["Supervisor"]
 
 log = logging.getLogger("cem_service.supervisor")
 LIMIT_SIGNALS = {"SIGXCPU": "cpu_time_limit", "SIGXFSZ": "output_size_limit"}
+SHOW_LOAD_S = 1.0  # a worker loading its kernels from the cache is "warming" after this long
 
 
 @dataclass
@@ -61,6 +62,13 @@ class _Running:
     warm_since: float | None = None  # monotonic time the current warm-up was first seen
     warm_s: float = 0.0  # earlier warm-ups: time the wall clock did not count
     message: str | None = None  # the status message we last wrote, if not the claim's
+
+    def warming_shown(self, now: float) -> bool:
+        """Whether to report the warm-up: a compile, a wait, or a load that takes a while
+        (most jobs load their kernels in well under a second)."""
+        if self.warming is None or self.warm_since is None:
+            return False
+        return self.warming.get("phase") != "loading" or now - self.warm_since >= SHOW_LOAD_S
 
     def run_time(self, now: float) -> float:
         """Seconds the attempt ran, not counting the time its kernels took to warm."""
@@ -144,7 +152,8 @@ class Supervisor:
         self._watch()
         self.executor.maintain()
         self._claim()
-        self.jobs_warming = sum(1 for r in self.running.values() if r.warming is not None)
+        now = time.monotonic()
+        self.jobs_warming = sum(1 for r in self.running.values() if r.warming_shown(now))
         self.last_error = self._write_errors[0] if self._write_errors else None
         self.ticks += 1
         self.last_tick = time.time()
@@ -230,8 +239,8 @@ class Supervisor:
     def _beat(self, r: _Running, now: float) -> None:
         changed = self._read_progress(r)
         message = None
-        if r.warming is not None:
-            message = warming_message(r.warming)
+        if r.warming_shown(now):
+            message = warming_message(r.warming or {})
         elif r.message is not None:  # warm now: back to the claim's message
             message = f"running (attempt {r.handle.attempt})"
         if message == r.message:
@@ -251,7 +260,7 @@ class Supervisor:
                 return
             r.last_beat = now
             if message is not None:
-                r.message = None if r.warming is None else message
+                r.message = message if r.warming_shown(now) else None
             if not ok:
                 self._begin_stop(r, "lost")
 

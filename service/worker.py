@@ -32,7 +32,6 @@ import errno
 import json
 import os
 import resource
-import select
 import shutil
 import signal
 import sys
@@ -41,7 +40,8 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from cem_service.workfiles import RUNNING, Warming, write_atomic
+from cem_service import warm
+from cem_service.workfiles import write_atomic
 
 __all__ = [
     "EXIT_DISK_FULL",
@@ -175,7 +175,7 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     try:
         out.mkdir(parents=True)
         case = load_case(spec["case"])
-        _load_kernels(case, work_dir)
+        warm.load_kernels(case, work_dir)
         limit_cpu(spec["limits"])
         summary = run(
             case,
@@ -224,70 +224,14 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     return outcome
 
 
-def _load_kernels(case: Any, work_dir: Path) -> None:
-    """Load (or compile) the step build of ``case`` before its run, reporting it in
-    ``warming``; a compile of these kernels in another process is waited for, then loaded."""
-    from cem_core.compile_lock import load_or_compile, waiting_notice
-    from cem_core.compiling import compile_count
-    from cem_core.runner import compile_case
-
-    warming = Warming(work_dir)
-
-    def waiting(seconds: float, holder: str) -> None:
-        warming.update(phase="waiting", holder=holder)
-
-    def counted(kernels: int) -> None:
-        warming.update(phase="compiling", kernels=kernels)
-
-    with compile_count(counted), waiting_notice(waiting):
-        load_or_compile(lambda: compile_case(case))
-    (work_dir / RUNNING).touch()
-
-
-def _imports() -> None:
-    """Import everything a run needs (the limits apply to the job, not to imports)."""
-    import h5py  # noqa: F401
-
-    import cem_core  # noqa: F401
-    from cem_service import outputs  # noqa: F401
-
-
-def _job_waiting() -> bool:
-    """A line (or the end) has arrived on stdin: the spare's job, or its retirement."""
-    return bool(select.select([sys.stdin], [], [], 0)[0])
-
-
-def _preload(threads: int) -> None:
-    """A spare's warm-up: the examples' step builds that the cache holds, until a job comes
-    (checked between builds; one line on stderr, the workers' log, says how far it got)."""
-    from cem_core import warmup
-
-    stopped: list[bool] = []
-
-    def stop() -> bool:
-        if _job_waiting():
-            stopped.append(True)
-        return bool(stopped)
-
-    try:
-        builds = warmup(threads, only_cached=True, stop=stop)
-    except Exception:  # the job will load (or compile) its kernels itself
-        traceback.print_exc()
-        return
-    end = "then its job came" if stopped else "every cached example build"
-    print(
-        f"spare {os.getpid()}: {builds} step builds loaded from the cache, {end}", file=sys.stderr
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     die_with_parent()
     if os.environ.get("CEM_WORKER_NICE"):  # a spare waits at the jobs' priority
         nice_to(int(os.environ["CEM_WORKER_NICE"]))
-    _imports()
+    warm.imports()
     if "--warm" in argv:
-        _preload(int(os.environ.get("NUMBA_NUM_THREADS", "1")))
+        warm.preload(int(os.environ.get("NUMBA_NUM_THREADS", "1")))
     line = sys.stdin.readline()
     if not line.strip():
         return 0  # the supervisor closed our stdin without a job: a spare retired

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from cem_service.primer import primed_marker
 from svc_harness import NUMBA_CACHE, Server, prime_numba_cache, submit, wait_for
 
 READY_WAIT_S = 600.0  # the primer loading every example's build on a loaded machine
@@ -95,12 +96,14 @@ def test_primer_runs_while_idle_reports_and_is_reaped(
         with server.client() as c:
             s.job_id = submit(c, _rebound()).json()["jobID"]
         s.until(lambda: s.status and s.status[-1]["status"] == "successful", 120, "the job")
+        # it starts again once the workers are idle, and ends having loaded every build
+        marker = primed_marker(cache / warm.name, 1)
+        s.until(marker.exists, READY_WAIT_S, "the primer to finish")
         s.until(
             lambda: s.ready[-1]["status"] == "ready" and "warming" not in s.ready[-1],
-            READY_WAIT_S,
-            "the primer to end",
+            60,
+            "the primer to be reaped",
         )
-        assert (cache / warm.name / ".primed-1").exists()  # it ended, done, not stopped
     # while the job ran, the primer did not
     assert any(r["running"] > 0 for r in s.ready)
     assert not [r for r in s.ready if r["running"] > 0 and "primer" in r.get("warming", {})]
@@ -120,6 +123,7 @@ def test_first_job_on_a_cold_cache_compiles_once_warming(
             "NUMBA_CACHE_DIR": str(cache),
             "CEM_NUMBA_CACHE_DIR": str(cache),
             "CEM_LIMIT_WALL_S": str(wall_s),
+            "CEM_BUILD": "",  # the scene's own build, as users run it (not the suite's all-parts)
         }
     )
     with Sampler(server) as s, server.client() as c:
