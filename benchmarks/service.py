@@ -113,6 +113,7 @@ def bench_fresh(n_tiny: int) -> dict[str, Any]:
         "CEM_WORKERS": "2",
         "CEM_POLL_S": "0.1",
         "CEM_NUMBA_THREADS": "1",
+        "CEM_MAX_ACTIVE_JOBS_PER_OWNER": str(n_tiny),  # all of them queued at once
         "NUMBA_CACHE_DIR": str(cache),
         "CEM_NUMBA_CACHE_DIR": str(cache),
     }

@@ -105,6 +105,14 @@ class _Gate(event.Listener):
             fcntl.flock(self.fd, fcntl.LOCK_UN)
         self.owner = None
 
+    def forget(self) -> None:
+        """In a forked child: the parent's lock is not ours (and unlocking the inherited
+        descriptor would free it for the parent), so drop it and open our own."""
+        if self.fd is not None:
+            os.close(self.fd)
+        self.fd, self.owner, self.pinned = None, None, 0
+        self.local = threading.local()
+
     def holder(self) -> str:
         """The pid that the process holding the lock wrote into it ('' if unknown)."""
         try:
@@ -174,6 +182,7 @@ def install(cache_dir: str) -> None:
         _GATE = _Gate(cache_dir)
         event.register("numba:compile", _GATE)
         event.register("numba:compiler_lock", _GATE)
+        os.register_at_fork(after_in_child=_GATE.forget)
 
 
 def _gate() -> _Gate:

@@ -5,7 +5,8 @@
     cem_service.store        the job table: submit, claim, heartbeat, fenced finish, reap
     cem_service.tokens       bearer tokens (sha256, constant-time compare)
     cem_service.supervisor   the loop that moves jobs between the table and an executor
-    cem_service.executors    local worker subprocesses (one per attempt, warm spares)
+    cem_service.executors    local worker processes (one per attempt: forked, or spares)
+    cem_service.forkserver   the pre-imported process that forks each job's process
     cem_service.dask_executor  Dask distributed as the executor
     cem_service.worker       the worker process: limits, cem_core.run, outputs, manifest
     cem_service.warm         a worker's warm-up: imports, a spare's preload, a job's kernels

@@ -1,17 +1,20 @@
 """Where attempts run. The supervisor only ever talks to an :class:`Executor`.
 
-``LocalExecutor`` starts one worker subprocess per attempt (a fresh interpreter, i.e. the
-``spawn`` model: nothing is inherited from the server's threads or Numba state) and keeps
-``workers`` warm spares that have already imported ``cem_core``, also while every worker
-is busy, so that the next job never waits for a spare's start-up; it runs the background
-primer (:mod:`cem_service.primer`) while no job runs. The Dask executor
-(:mod:`cem_service.dask_executor`) has the same interface.
+``LocalExecutor`` runs each attempt in a process of its own, never one the server forked
+(nothing is inherited from the server's threads or Numba state): by default forked from
+the fork server (:mod:`cem_service.forkserver`, an interpreter that imported everything
+and runs no job), else (``fork_server`` off, or while the fork server is down) a fresh
+interpreter, with ``workers`` warm spares that have already imported ``cem_core``, kept
+also while every worker is busy so that the next job never waits for a spare's start-up.
+It runs the background primer (:mod:`cem_service.primer`) while no job runs. The Dask
+executor (:mod:`cem_service.dask_executor`) has the same interface.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -22,11 +25,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from cem_service.forkserver import Child, ForkServer
 from cem_service.primer import Primer
 from cem_service.settings import Settings
 from cem_service.worker import EXIT_DISK_FULL
 
 __all__ = ["Executor", "Handle", "LocalExecutor", "read_outcome", "worker_env"]
+
+MAX_FORK_RESTARTS = 3  # fork servers that may die in a row before jobs are spawned instead
+log = logging.getLogger("cem_service.executors")
 
 
 def worker_env(settings: Settings) -> dict[str, str]:
@@ -131,7 +138,7 @@ class LocalHandle:
     job_id: str
     attempt: int
     work_dir: Path
-    proc: subprocess.Popen[bytes]
+    proc: subprocess.Popen[bytes] | Child
     started: float = field(default_factory=time.monotonic)
 
     def poll(self) -> dict[str, Any] | None:
@@ -152,7 +159,7 @@ class LocalHandle:
             self.proc.kill()
 
 
-def _wait_then(proc: subprocess.Popen[bytes], notify: Callable[[], None]) -> None:
+def _wait_then(proc: subprocess.Popen[bytes] | Child, notify: Callable[[], None]) -> None:
     proc.wait()
     notify()
 
@@ -173,6 +180,8 @@ class LocalExecutor:
             self.env, self.log_path, settings.data_dir / "logs" / "primer.json", settings.prime
         )
         self.notify: Callable[[], None] | None = None  # called when a worker exits
+        self.forks = ForkServer(self.env, self.log_path) if settings.fork_server else None
+        self._fork_restarts = 0  # fork servers that died since one last forked a job
 
     def _spawn(self, warm: bool) -> subprocess.Popen[bytes]:
         cmd = [sys.executable, "-m", "cem_service.worker", *(["--warm"] if warm else [])]
@@ -187,6 +196,14 @@ class LocalExecutor:
 
     def maintain(self) -> None:
         self.primer.maintain(busy=self.capacity() < self.settings.workers)
+        if self.forks is not None and not self.forks.alive():
+            self.forks.close()
+            self._fork_restarts += 1
+            if self._fork_restarts > MAX_FORK_RESTARTS:
+                log.warning("the fork server keeps dying (see the workers' log): spawning")
+                self.forks = None
+            else:
+                self.forks = ForkServer(self.env, self.log_path)
         alive = []
         for proc in self.spares:
             if proc.poll() is None:
@@ -195,7 +212,9 @@ class LocalExecutor:
                 self._spawn_failures += 1
                 self._next_spawn = time.monotonic() + min(30.0, 0.5 * 2**self._spawn_failures)
         self.spares = alive
-        if not self.settings.warm_spares or time.monotonic() < self._next_spawn:
+        if self.forks is not None or not self.settings.warm_spares:
+            return
+        if time.monotonic() < self._next_spawn:
             return
         while len(self.spares) < self.settings.workers:  # one per worker, busy ones included
             self.spares.append(self._spawn(warm=True))
@@ -206,6 +225,31 @@ class LocalExecutor:
 
     def start(self, spec: dict[str, Any]) -> LocalHandle:
         self.primer.stop()  # the job's own compile must not wait for the examples'
+        proc = self._fork(spec)
+        if proc is None:
+            proc = self._spawn_for(spec)
+        self._spawn_failures = 0
+        if self.notify is not None:  # wake the supervisor the moment the worker exits
+            threading.Thread(
+                target=_wait_then,
+                args=(proc, self.notify),
+                daemon=True,
+                name=f"cem-wait-{proc.pid}",
+            ).start()
+        handle = LocalHandle(spec["job_id"], spec["attempt"], Path(spec["work_dir"]), proc)
+        self.active[(handle.job_id, handle.attempt)] = handle
+        return handle
+
+    def _fork(self, spec: dict[str, Any]) -> Child | None:
+        if self.forks is None or not self.forks.alive():
+            return None
+        child = self.forks.fork(spec)
+        if child is not None:
+            self._fork_restarts = 0
+        return child
+
+    def _spawn_for(self, spec: dict[str, Any]) -> subprocess.Popen[bytes]:
+        """A warm spare, else a fresh worker, given ``spec`` on its stdin."""
         proc = None
         while self.spares:
             candidate = self.spares.pop(0)
@@ -220,20 +264,12 @@ class LocalExecutor:
             proc.stdin.close()
         except BrokenPipeError:
             pass  # it died meanwhile: poll() reports a crash and the attempt is retried
-        self._spawn_failures = 0
-        if self.notify is not None:  # wake the supervisor the moment the worker exits
-            threading.Thread(
-                target=_wait_then,
-                args=(proc, self.notify),
-                daemon=True,
-                name=f"cem-wait-{proc.pid}",
-            ).start()
-        handle = LocalHandle(spec["job_id"], spec["attempt"], Path(spec["work_dir"]), proc)
-        self.active[(handle.job_id, handle.attempt)] = handle
-        return handle
+        return proc
 
     def shutdown(self) -> None:
         self.primer.stop()
+        if self.forks is not None:
+            self.forks.close()
         for proc in self.spares:
             if proc.poll() is None and proc.stdin is not None:
                 with contextlib.suppress(OSError):

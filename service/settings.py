@@ -50,7 +50,8 @@ class Settings:
     # a subdirectory per version of the kernels), so the CLI and the server compile once
     numba_cache_root: Path | None = None  # a root of one subdirectory per cem version
     numba_cache_dir: Path | None = None  # one exact cache directory instead of one per version
-    warm_spares: bool = True  # keep a pre-imported worker ready for the next job
+    fork_server: bool = True  # fork each job's process from a pre-imported interpreter
+    warm_spares: bool = True  # without the fork server: keep a pre-imported worker ready
     prime: bool = True  # compile the examples' step builds in the background while no job runs
     # durability
     lease_s: float = 15.0  # a running job's lease; renewed every lease_s / 3

@@ -8,6 +8,7 @@ import os
 import select
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -55,18 +56,23 @@ def _job_waiting(timeout: float = 0.0) -> bool:
     return bool(select.select([sys.stdin], [], [], timeout)[0])
 
 
-def preload(threads: int) -> None:
-    """A spare's warm-up: after :data:`PRELOAD_AFTER_S` without a job, the examples' step
-    builds that the cache holds, until a job comes (checked between builds; one line on
-    stderr, the workers' log, says how far it got)."""
+def preload(
+    threads: int,
+    job_waiting: Callable[[float], bool] = _job_waiting,
+    who: str = "spare",
+    after: float = PRELOAD_AFTER_S,
+) -> bool:
+    """A spare's warm-up: after ``after`` seconds without a job, the examples' step builds
+    that the cache holds, until a job comes (``job_waiting(timeout)``, asked between builds;
+    one line on stderr, the workers' log, says how far it got). True if it got through."""
     from cem_core import warmup
 
     stopped: list[bool] = []
-    if _job_waiting(PRELOAD_AFTER_S):
+    if job_waiting(after):
         stopped.append(True)
 
     def stop() -> bool:
-        if _job_waiting():
+        if job_waiting(0.0):
             stopped.append(True)
         return bool(stopped)
 
@@ -74,8 +80,9 @@ def preload(threads: int) -> None:
         builds = warmup(threads, only_cached=True, stop=stop)
     except Exception:  # the job will load (or compile) its kernels itself
         traceback.print_exc()
-        return
+        return True
     end = "then its job came" if stopped else "every cached example build"
     print(
-        f"spare {os.getpid()}: {builds} step builds loaded from the cache, {end}", file=sys.stderr
+        f"{who} {os.getpid()}: {builds} step builds loaded from the cache, {end}", file=sys.stderr
     )
+    return not stopped

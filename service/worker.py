@@ -2,9 +2,10 @@
 
 The process reads one JSON *spec* line from stdin, runs the case and exits; it never runs a
 second job, so a crash, an out-of-memory or a Numba abort touches only its own attempt.
-With ``--warm`` (a spare) it imports everything *before* reading stdin, then loads the
-examples' step builds that the Numba cache holds (never compiling) until its job arrives,
-so a supervisor can keep one ready and hand it the next job without start-up delay.
+With ``--warm`` (a spare) it imports everything *before* reading stdin, then, after 2 s
+without a job, loads the examples' step builds that the Numba cache holds (never
+compiling) until its job arrives (:mod:`cem_service.warm`), so a supervisor can keep one
+ready and hand it the next job without start-up delay.
 
 Spec: ``{"job_id", "attempt", "case", "work_dir", "result_dir", "limits": Limits.to_dict()}``.
 Before the run, the job loads or compiles its own step build (``warming``; compiles wait
@@ -52,6 +53,7 @@ __all__ = [
     "main",
     "nice_to",
     "resource_cause",
+    "run_spec",
 ]
 
 PR_SET_PDEATHSIG = 1
@@ -59,9 +61,11 @@ EXIT_CRASHED = 3  # outcome.json says "crashed"
 EXIT_DISK_FULL = 4  # no outcome.json: the disk was full even after the job's files went
 
 
-def die_with_parent() -> None:
-    """Ask Linux to SIGKILL us when the supervisor dies (no orphans after a server crash)."""
-    parent = int(os.environ.get("CEM_PARENT_PID", "0"))
+def die_with_parent(parent: int | None = None) -> None:
+    """Ask Linux to SIGKILL us when our parent dies (no orphans after a server crash): the
+    supervisor's process (CEM_PARENT_PID) unless ``parent`` is given."""
+    if parent is None:
+        parent = int(os.environ.get("CEM_PARENT_PID", "0"))
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
@@ -235,7 +239,11 @@ def main(argv: list[str] | None = None) -> int:
     line = sys.stdin.readline()
     if not line.strip():
         return 0  # the supervisor closed our stdin without a job: a spare retired
-    spec = json.loads(line)
+    return run_spec(json.loads(line))
+
+
+def run_spec(spec: dict[str, Any]) -> int:
+    """Run the attempt of ``spec`` in this process (limits applied here); the exit code."""
     work_dir = Path(spec["work_dir"])
     try:
         work_dir.mkdir(parents=True, exist_ok=True)

@@ -10,8 +10,11 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -118,14 +121,11 @@ def test_first_job_on_a_cold_cache_compiles_once_warming(
 ) -> None:
     cache = tmp_path / "cache"
     wall_s = 5.0
-    server = server_factory(
-        env={
-            "NUMBA_CACHE_DIR": str(cache),
-            "CEM_NUMBA_CACHE_DIR": str(cache),
-            "CEM_LIMIT_WALL_S": str(wall_s),
-            "CEM_BUILD": "",  # the scene's own build, as users run it (not the suite's all-parts)
-        }
-    )
+    # the scene's own build, as users run it (not the suite's all-parts one)
+    env = {"NUMBA_CACHE_DIR": str(cache), "CEM_LIMIT_WALL_S": str(wall_s), "CEM_BUILD": ""}
+    server = server_factory(env=env, start=False)
+    del server.env["CEM_NUMBA_CACHE_DIR"]  # the default: the cache that `cem run` uses
+    server.start()
     with Sampler(server) as s, server.client() as c:
         s.job_id = submit(c, _rebound()).json()["jobID"]
         s.until(
@@ -133,6 +133,7 @@ def test_first_job_on_a_cold_cache_compiles_once_warming(
             COLD_JOB_S,
             "the first job",
         )
+    server.stop()  # and its primer, which would go on compiling the examples meanwhile
     final = s.status[-1]
     assert final["status"] == "successful", final
 
@@ -161,6 +162,22 @@ def test_first_job_on_a_cold_cache_compiles_once_warming(
     # the job's worker compiled the scene's step; that took longer than the wall-clock limit
     (job_pid,) = {e[1] for e in entries if e[4].startswith("advance__")}
     assert sum(e[3] for e in entries if e[1] == job_pid and e[2] == 0) > wall_s
+    # `cem run` of the same scene loads what the server compiled: the cache is shared
+    cli = subprocess.run(
+        [
+            str(Path(sys.executable).with_name("cem")),
+            "run",
+            "rebound",
+            "-o",
+            str(tmp_path / "r.h5"),
+        ],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert cli.returncode == 0, cli.stderr
+    assert "compiling the kernels" not in cli.stderr
     # one compile at a time: the outermost compiles of different processes never overlap
     tops = [(e[0], e[0] + e[3], e[1]) for e in entries if e[2] == 0]
     for a_start, a_end, a_pid in tops:

@@ -1,6 +1,6 @@
 """Warm workers without a server: the compile lock between processes (cem_core.compile_lock),
-a spare that never compiles and stops warming when its job arrives, and the local
-executor's spares, one per worker even while every worker is busy."""
+a spare that never compiles and stops warming when its job arrives, the local executor's
+spares (one per worker even while every worker is busy) and its fork server."""
 
 from __future__ import annotations
 
@@ -13,8 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from cem_service.executors import LocalExecutor
+from cem_service.forkserver import Child
 from cem_service.settings import Limits, Settings
-from svc_harness import NUMBA_CACHE, prime_numba_cache, wait_for
+from svc_harness import NUMBA_CACHE, chain_case, prime_numba_cache, wait_for
 
 TOY = """
 from cem_core.jit import kernel
@@ -200,6 +201,7 @@ def test_the_executor_keeps_a_spare_for_a_busy_worker(tmp_path: Path) -> None:
         numba_threads=1,
         numba_cache_dir=Path(NUMBA_CACHE),
         prime=False,
+        fork_server=False,
     )
     ex = LocalExecutor(settings)
     procs = []
@@ -217,3 +219,61 @@ def test_the_executor_keeps_a_spare_for_a_busy_worker(tmp_path: Path) -> None:
     finally:
         ex.shutdown()
     assert procs and all(proc.poll() is not None for proc in procs)  # the spare retired
+
+
+def test_the_fork_server_runs_each_job_in_a_child_and_reaps_it(tmp_path: Path) -> None:
+    from cem_core import example_case
+
+    prime_numba_cache()
+    settings = Settings(
+        data_dir=tmp_path / "data",
+        workers=2,
+        numba_threads=1,
+        numba_cache_dir=Path(NUMBA_CACHE),
+        prime=False,
+    )
+    ex = LocalExecutor(settings)
+    try:
+        assert ex.forks is not None
+        server = ex.forks.proc.pid
+        ok = ex.start({**_spec(tmp_path, example_case("rebound")), "work_dir": str(tmp_path / "a")})
+        assert isinstance(ok.proc, Child) and ok.proc.pid != server
+        long = chain_case(1000, 60.0)
+        hung = ex.start({**_spec(tmp_path, long), "job_id": "j2", "work_dir": str(tmp_path / "b")})
+        assert wait_for(ok.poll, 120, what="the first job")["status"] == "successful"
+        assert (tmp_path / "a" / "pid").read_text() == str(ok.proc.pid)  # it ran the job
+        wait_for(lambda: (tmp_path / "b" / "progress").exists(), 120, what="the second job")
+        assert _parent(hung.proc.pid) == server
+        hung.kill()
+        outcome = wait_for(hung.poll, 30, what="the killed job")
+        assert (outcome["status"], outcome.get("signal")) == ("crashed", "SIGKILL")
+        assert not [pid for pid in _children(server) if _state(pid) == "Z"]
+    finally:
+        ex.shutdown()
+    assert ex.forks is not None and ex.forks.proc.poll() is not None
+
+
+def _stat(pid: int) -> list[str]:
+    return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+
+
+def _parent(pid: int) -> int:
+    return int(_stat(pid)[1])
+
+
+def _state(pid: int) -> str:
+    try:
+        return _stat(pid)[0]
+    except OSError:
+        return "gone"
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rpartition(")")[2].split()[1]) == pid:
+                found.append(int(stat.parent.name))
+        except (OSError, ValueError):
+            continue
+    return found
