@@ -103,11 +103,20 @@ def _compile_seconds(cache: Path) -> float:
     return sum(e[2] for e in entries if e[0] == pid and e[1] == 0)
 
 
+def _tiny_rate(c: httpx.Client, case: dict[str, Any], n: int) -> float:
+    """Jobs per second of ``n`` copies of ``case`` submitted at once (to the last success)."""
+    t0 = time.perf_counter()
+    jobs = [submit(c, case) for _ in range(n)]
+    done = max(wait(c, job, ("successful",), 0.02) for job in jobs)
+    return n / (done - t0)
+
+
 def bench_fresh(n_tiny: int) -> dict[str, Any]:
-    """Item 0 of the module's doc, on a server with the default warm-up settings."""
+    """Item 0 of the module's doc, on a server with the default warm-up settings; then the
+    same small jobs on a server that spawns a fresh interpreter per job (the cache warm)."""
     from cem_core import example_case
 
-    data = Path(tempfile.mkdtemp(prefix="cem-bench-fresh-"))
+    rebound = example_case("rebound")
     cache = Path(tempfile.mkdtemp(prefix="cem-bench-cache-"))
     env = {
         "CEM_WORKERS": "2",
@@ -118,26 +127,31 @@ def bench_fresh(n_tiny: int) -> dict[str, Any]:
         "CEM_NUMBA_CACHE_DIR": str(cache),
     }
     load = os.getloadavg()[0]
-    server = Server(data, env=env).start()
+    server = Server(Path(tempfile.mkdtemp(prefix="cem-bench-fresh-")), env=env).start()
     try:
         with server.client() as c:
-            rebound = example_case("rebound")
             t0 = time.perf_counter()
             wait(c, submit(c, rebound), ("successful",), 0.05, timeout=3600)
             first = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            jobs = [submit(c, rebound) for _ in range(n_tiny)]
-            done = max(wait(c, job, ("successful",), 0.02) for job in jobs)
-            rate = n_tiny / (done - t0)
+            rate = _tiny_rate(c, rebound, n_tiny)
     finally:
         server.stop()
     compile_s = _compile_seconds(cache)
+    spawn_env = {**env, "CEM_FORK_SERVER": "false", "CEM_PRIME": "false"}
+    server = Server(Path(tempfile.mkdtemp(prefix="cem-bench-spawn-")), env=spawn_env).start()
+    try:
+        with server.client() as c:
+            time.sleep(3.0)  # let the warm spares import
+            spawn_rate = _tiny_rate(c, rebound, n_tiny)
+    finally:
+        server.stop()
     return {
         "first_job_s": first,
         "compile_s": compile_s,
         "first_over_compile_s": first - compile_s,
         "tiny_jobs": n_tiny,
         "tiny_jobs_per_s": rate,
+        "tiny_jobs_per_s_spawned": spawn_rate,
         "load_before": load,
         "load_after": os.getloadavg()[0],
     }
@@ -216,7 +230,8 @@ def write_results(res: dict[str, Any]) -> None:
             BEGIN,
             "## Job service (`python benchmarks/service.py --write`)",
             "",
-            f"Machine: {res['machine']}; local executor, 2 workers with warm spares, real uvicorn.",
+            f"Machine: {res['machine']}; local executor, 2 workers (each job's process forked "
+            "from the fork server), real uvicorn.",
             "",
             "| measure | value | target |",
             "| --- | --- | --- |",
@@ -226,6 +241,9 @@ def write_results(res: dict[str, Any]) -> None:
             "| ≤ 30 s over |",
             f"| then {fr['tiny_jobs']} rebound jobs submitted at once (first submit → last "
             f"successful) | {fr['tiny_jobs_per_s']:.2f} jobs/s | ≥ 1 job/s |",
+            f"| the same with `CEM_FORK_SERVER=false` (a fresh interpreter per job, warm "
+            f"spares; fresh data directory, the cache now warm) | "
+            f"{fr['tiny_jobs_per_s_spawned']:.2f} jobs/s | |",
             f"| submit → running, warm worker (median / max of {lat['n']}) | "
             f"{lat['median']:.0f} / {lat['max']:.0f} ms | < 200 ms |",
             f"| `GET /jobs/{{id}}` while 2 jobs run, p50 / p95 of {st['n']} | "
@@ -237,11 +255,14 @@ def write_results(res: dict[str, Any]) -> None:
             f" of which run {ov['direct_run_s']:.2f} s) | {100 * ov['vs_direct_process']:+.1f} % "
             "| |",
             "",
-            f"The first two rows ran with load averages {fr['load_before']:.1f} (before) and "
+            f"The first three rows ran with load averages {fr['load_before']:.1f} (before) and "
             f"{fr['load_after']:.1f} (after) on this shared 2-core machine: other sessions' "
             "work took part of the cores, so they are upper bounds of the service's times. "
-            "The overhead row is the service's own share: queueing, hand-off to the warm worker, "
-            "outputs, hashes, fsync and the client's view of the end (polling every 50 ms). The "
+            "A fresh interpreter spends most of a small job's CPU on its imports; a forked "
+            "process starts with them done. "
+            "The overhead row is the service's own share: queueing, hand-off to the worker, "
+            "loading the case's kernels from the cache, outputs, hashes, fsync and the client's "
+            "view of the end (polling every 50 ms). The "
             "last row compares two moments of a shared machine: the run itself took "
             f"{ov['run_in_worker_s']:.2f} s in the worker and {ov['direct_run_s']:.2f} s directly, "
             "so most of that difference is the other load, not the service. Workers run at nice "

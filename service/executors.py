@@ -180,7 +180,8 @@ class LocalExecutor:
             self.env, self.log_path, settings.data_dir / "logs" / "primer.json", settings.prime
         )
         self.notify: Callable[[], None] | None = None  # called when a worker exits
-        self.forks = ForkServer(self.env, self.log_path) if settings.fork_server else None
+        forking = settings.fork_server and settings.workers > 0
+        self.forks = ForkServer(self.env, self.log_path) if forking else None
         self._fork_restarts = 0  # fork servers that died since one last forked a job
 
     def _spawn(self, warm: bool) -> subprocess.Popen[bytes]:
