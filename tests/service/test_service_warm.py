@@ -50,7 +50,9 @@ class Sampler:
     def _run(self) -> None:
         with self.server.client() as c:
             while not self._stop.is_set():
-                self.ready.append(c.get("/ready").json())
+                r = c.get("/ready")
+                if r.status_code == 200:  # a 503 (a late supervisor tick) says nothing of warming
+                    self.ready.append(r.json())
                 if self.job_id is not None:
                     self.status.append(c.get(f"/jobs/{self.job_id}").json())
                 time.sleep(0.05)
