@@ -138,7 +138,7 @@ def _scan(i, x, r, gap, cx, cy, nx, ny, start, binned, out, pos, room):
 def _sort_slice(a, lo, hi):
     """Sort a[lo:hi] in place (insertion sort for short rows, numpy sort otherwise)."""
     if hi - lo > 32:
-        a[lo:hi] = np.sort(a[lo:hi])
+        a[lo:hi].sort()  # in place: a slice copy compiles Numba's shape-error formatting
         return
     for p in range(lo + 1, hi):
         v = a[p]
