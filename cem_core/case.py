@@ -192,7 +192,7 @@ class Scatter(Strict):
 
 
 class Slope(Strict):
-    """A loose packing in a trapezoid: base [x0, x1] at y0, crest at height h, face angle."""
+    """A packing in a trapezoid: base [x0, x1] at y0, crest at height h, face angle."""
 
     generator: Literal["slope"] = Field(description="this generator")
     x0: Annotated[Finite, LENGTH] = Field(description="left end of the base")
@@ -204,6 +204,12 @@ class Slope(Strict):
     )
     sizes: list[SizeClass] = Field(min_length=1, description="the size classes, drawn at random")
     seed: int = Field(0, description="seed of the draw of sizes: one seed, one packing")
+    packing: Literal["rows", "drop"] = Field(
+        "rows",
+        description="rows = loose rows resting on the largest discs below, to be settled by "
+        "a stage (discs fall up to d_max - d_min); drop = each disc dropped and rolled into "
+        "a pocket of the ones before (a dense packing at rest, nothing falls)",
+    )
 
 
 class Chain(Strict):

@@ -1,7 +1,8 @@
 """Seeded generators of element sets: deposition boxes, random boxes, slopes and chains.
 
 A generator lays discs without overlap: in rows from the bottom up (deposition, slope), to
-be settled by a stage, or at random (random), to be compacted by the case's preparation.
+be settled by a stage, dropped one by one into pockets (a slope's ``packing: drop``), or at
+random (random), to be compacted by the case's preparation.
 The same case and seed always give the same elements.
 """
 
@@ -13,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from cem_core.case import Case, Chain, Deposition, Element, Scatter, SizeClass, Slope
+from cem_core.drop import drop
 from cem_core.errors import CaseError
 
 
@@ -120,17 +122,17 @@ def scatter(g: Scatter) -> list[Element]:
 
 
 def slope(g: Slope) -> list[Element]:
-    """Discs inside the trapezoid: base [x0, x1] at y0, right face rising at angle_deg."""
+    """Discs inside the trapezoid: base [x0, x1] at y0, right face rising at angle_deg, in
+    rows or dropped (cem_core.drop)."""
     cot = 1.0 / math.tan(math.radians(g.angle_deg))
-    out = _rows(
-        lambda _y: g.x0,
-        lambda y: g.x1 - (y - g.y0) * cot,
-        g.y0,
-        g.y0 + g.height,
-        g.sizes,
-        None,
-        np.random.default_rng(g.seed),
-    )
+    rng = np.random.default_rng(g.seed)
+    if g.packing == "drop":
+        out = drop(g.x0, lambda y: g.x1 - (y - g.y0) * cot, g.y0, g.y0 + g.height, g.sizes, rng)
+    else:
+        out = _rows(
+            lambda _y: g.x0, lambda y: g.x1 - (y - g.y0) * cot, g.y0, g.y0 + g.height,
+            g.sizes, None, rng,
+        )  # fmt: skip
     if not out:
         raise CaseError([{"field": "elements", "message": "the slope holds no element"}])
     return out
