@@ -79,9 +79,10 @@ def otsu(values: np.ndarray) -> float:
     return float(0.5 * (z[best] + z[best + 1]))
 
 
-def _scan(x: np.ndarray, fast: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _scan(x: np.ndarray, fast: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """For every orientation of the scan: (normals (A, 2), fewest misplaced discs (A,),
-    offset of the line that has them, in the widest gap (A,))."""
+    offset of the line that has them, in the widest gap (A,), its rank (A,): the best
+    orientation has the fewest errors and then the widest gap)."""
     angles = np.radians(np.arange(0.0, 360.0, STEP_DEG))
     normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     proj = x @ normals.T  # (N, A)
@@ -98,14 +99,14 @@ def _scan(x: np.ndarray, fast: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     key = errors * 1e6 - np.minimum(hi - lo, 1e5)  # fewest errors, then the widest gap
     k = np.argmin(key, axis=0)
     a = np.arange(len(angles))
-    return normals, errors[k, a], 0.5 * (lo[k, a] + hi[k, a])
+    return normals, errors[k, a], 0.5 * (lo[k, a] + hi[k, a]), key[k, a]
 
 
 def separating_line(x: np.ndarray, fast: np.ndarray) -> tuple[np.ndarray, float, int]:
     """(unit normal toward the fast side, offset [cm], misplaced count) of the line with the
     fewest discs on the wrong side; ties go to the widest gap between projections."""
-    normals, errors, offsets = _scan(x, fast)
-    a = int(np.argmin(errors))  # the first orientation with the fewest errors
+    normals, errors, offsets, rank = _scan(x, fast)
+    a = int(np.argmin(rank))
     return normals[a], float(offsets[a]), int(errors[a])
 
 
@@ -125,8 +126,8 @@ def measure(
     z = np.log10(np.maximum(speed, FLOOR * abs(wall_speed)))
     threshold = otsu(z)
     fast = z > threshold
-    normals, errors, offsets = _scan(x0, fast)
-    a = int(np.argmin(errors))
+    normals, errors, offsets, rank = _scan(x0, fast)
+    a = int(np.argmin(rank))
     near = errors <= errors[a] + TOLERANCE * len(fast)
     # the dips of the orientations near the best, on the best one's side of the quadrant
     same = near & (np.sign(normals[:, 0]) == np.sign(normals[a, 0]))

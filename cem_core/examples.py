@@ -158,44 +158,52 @@ def uniaxial_type3() -> dict[str, Any]:
     return uniaxial(3)
 
 
-def slope() -> dict[str, Any]:
+def slope(
+    height: float = 12.0, base: float = 24.0, plate: float = 6.0, seed: int = 3
+) -> dict[str, Any]:
     """Sec. 3.3 / Fig. 10: a ~60 degree slope of four sizes, a plate pushed onto the shoulder.
 
-    Not in the paper: rotations are locked while the rows settle (0.2 s; the row generator
-    leaves gaps of up to d_max - d_min, and free spinning in that collapse ends in
-    overlap_too_large at c = 1e4), then the slope rests with rotations free (0.2 s), and the
-    plate moves down at 2 cm/s for 0.3 s. c (element-element) = 1e8 as printed (A16): the
-    slope barely deforms. c = 1e4 cannot hold the face (a bond of the self-weight width holds
-    ~830 dyn, less than a d = 1 cm disc weighs): it slumps with or without the plate.
-    ``--set contacts.element_element.cohesion=3e4`` stands and the plate cuts a diagonal slip
-    (tests/validation/test_slope.py).
+    Not in the paper (A24, its packing is unknown): the discs are dropped one by one into
+    pockets of the ones before (``packing: drop``), so the slope starts dense and at rest.
+    It is compressed by its own weight with cohesion off and rotations locked ("settle",
+    0.1 s), bonded there ("rest", 0.2 s, the bonding instant: bonds at the self-weight
+    overlaps), and the plate ([crest - plate, crest], cm) moves down at 2 cm/s until P has
+    fallen to 0.8 of its peak, or 2 cm of travel. c (element-element) = 1e8 as printed
+    (A16): nothing breaks. ``--set contacts.element_element.cohesion=1e4``: a wedge under
+    the plate and the face slips along a line about 44 degrees from horizontal (docs/MODEL.md
+    section 6, tests/validation/test_slope.py). ``height``, ``base`` [cm] and ``plate`` [cm]
+    scale the slope for the reduced validation case.
     """
-    x1, h = 24.0, 12.0
-    crest = x1 - h / math.tan(math.radians(60.0))
+    crest = base - height / math.tan(math.radians(60.0))
     return {
         "name": "slope",
         "dt": 4.0e-5,
-        "duration": 0.7,
+        "duration": 1.3,
         "gravity": list(GRAVITY),
         "elements": {
             "generator": "slope",
             "x0": 0.0,
-            "x1": x1,
-            "height": h,
+            "x1": base,
+            "height": height,
             "angle_deg": 60.0,
-            "seed": 3,
+            "seed": seed,
+            "packing": "drop",
             "sizes": [{"diameter": d, "fraction": 0.25} for d in (0.75, 0.96, 1.17, 1.39)],
         },
         "walls": [
             {"name": "base", "point": [-5.0, 0.0], "normal": [0.0, 1.0]},
             {"name": "left", "point": [0.0, 0.0], "normal": [1.0, 0.0]},
-            {"name": "plate", "point": [crest, h + 2.0], "end": [crest - 6.0, h + 2.0]},
+            {"name": "plate", "point": [crest, height + 2.0], "end": [crest - plate, height + 2.0]},
         ],
         "contacts": {"element_element": TABLE2_EE, "element_wall": TABLE2_EW},
         "stages": [
-            {"name": "settle", "duration": 0.2, "lock_rotation": True},
-            {"name": "rest", "duration": 0.2},
-            {"name": "load", "walls": {"plate": {"touch": True, "velocity": [0.0, -2.0]}}},
+            {"name": "settle", "duration": 0.1, "lock_rotation": True, "cohesion": False},
+            {"name": "rest", "duration": 0.2, "bond": True},
+            {
+                "name": "load",
+                "walls": {"plate": {"touch": True, "velocity": [0.0, -2.0]}},
+                "stop": {"wall_travel": ["plate", 2.0], "load_drop": 0.8, "load_drop_after": 0.2},
+            },
         ],
         "ph": {"wall": "plate", "base": "base"},
         "output": {"every": 100},
