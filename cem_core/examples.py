@@ -170,7 +170,7 @@ def slope(
     overlaps), and the plate ([crest - plate, crest], cm) moves down at 2 cm/s until P has
     fallen to 0.8 of its peak, or 2 cm of travel. c (element-element) = 1e8 as printed
     (A16): nothing breaks. ``--set contacts.element_element.cohesion=1e4``: a wedge under
-    the plate and the face slips along a line about 44 degrees from horizontal (docs/MODEL.md
+    the plate and the face slips along a line about 43 degrees from horizontal (docs/MODEL.md
     section 6, tests/validation/test_slope.py). ``height``, ``base`` [cm] and ``plate`` [cm]
     scale the slope for the reduced validation case.
     """

@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.colors import LogNorm
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle
+from matplotlib.patches import Arc, Circle
 
 from cem_core import boundary, example_case, plot, run
 from cem_core.io import Results
@@ -61,6 +61,24 @@ def draw(path: Path, out: Path) -> boundary.Boundary:
     top = float(np.max(b.x0[:, 1] + b.r))
     y = np.array([0.0, top])
     ax.plot([b.x_at(v) for v in y], y, "--", color="tab:red", lw=2.0)
+    # the dip drawn as an arc where the line meets the base, from the horizontal
+    xb = b.x_at(0.0)
+    ax.add_patch(
+        Arc(
+            (xb, 0.0),
+            5.0,
+            5.0,
+            theta1=180.0 - b.dip_deg,
+            theta2=180.0,
+            color="tab:red",
+            lw=2,
+            zorder=5,
+        )
+    )
+    ax.text(
+        xb - 2.9, 0.45, f"{b.dip_deg:.1f}°", color="tab:red", ha="right", fontsize="large",
+        fontweight="bold", bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8},
+    )  # fmt: skip
     lo, hi = b.dip_range
     peak = int(np.argmax(ph.load))
     handles = [
