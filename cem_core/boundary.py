@@ -102,14 +102,6 @@ def _scan(x: np.ndarray, fast: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     return normals, errors[k, a], 0.5 * (lo[k, a] + hi[k, a]), key[k, a]
 
 
-def separating_line(x: np.ndarray, fast: np.ndarray) -> tuple[np.ndarray, float, int]:
-    """(unit normal toward the fast side, offset [cm], misplaced count) of the line with the
-    fewest discs on the wrong side; ties go to the widest gap between projections."""
-    normals, errors, offsets, rank = _scan(x, fast)
-    a = int(np.argmin(rank))
-    return normals[a], float(offsets[a]), int(errors[a])
-
-
 def measure(
     x0: np.ndarray,
     x1: np.ndarray,
@@ -122,6 +114,8 @@ def measure(
     loading wall's speed [cm/s] (sets the floor of speeds at rest)."""
     if not t1 > t0:
         raise ValueError(f"the window must have t1 > t0 (got {t0} .. {t1} s)")
+    if not wall_speed > 0.0:
+        raise ValueError(f"wall_speed must be > 0 (got {wall_speed} cm/s)")
     speed = np.hypot(*(x1 - x0).T) / (t1 - t0)
     z = np.log10(np.maximum(speed, FLOOR * abs(wall_speed)))
     threshold = otsu(z)
@@ -165,8 +159,11 @@ def from_results(path: Path, wall: str, t1: float | None = None) -> Boundary:
         track = res.wall(wall).position
         x0, x1 = res.frame(k0).position, res.frame(k1).position
         r = res.radius()
-    assert track is not None, f"{path} has no track of the wall {wall!r}"
+    if track is None:
+        raise ValueError(f"{path} has no track of the wall {wall!r}")
     during = (track.time >= ph.time[0]) & (track.time <= times[k1] + 1e-12)
     tw, yw = track.time[during], track.value[during]
     speed = float(np.hypot(*(yw[-1] - yw[0])) / (tw[-1] - tw[0])) if len(tw) > 1 else 0.0
+    if not speed > 0.0:
+        raise ValueError(f"the wall {wall!r} of {path} does not move while it loads")
     return measure(x0, x1, r, float(times[k0]), float(times[k1]), speed)

@@ -7,19 +7,21 @@ import math
 import numpy as np
 import pytest
 
-from cem_core.boundary import measure, otsu, separating_line
+from cem_core.boundary import measure, otsu
 
 
 def test_line_fit_recovers_a_known_line() -> None:
+    """Fast discs beyond a line at 40 degrees with an empty band around it: the line found
+    misplaces none and, of all that misplace none, lies in the widest gap, the true one."""
     rng = np.random.default_rng(0)
     x = rng.uniform(0.0, 10.0, size=(400, 2))
     n = np.array([math.cos(math.radians(40.0)), math.sin(math.radians(40.0))])
-    x = x[np.abs(x @ n - 6.0) > 0.3]  # an empty band: the widest gap is the true line's
+    x = x[np.abs(x @ n - 6.0) > 0.3]
     fast = x @ n > 6.0
-    normal, offset, wrong = separating_line(x, fast)
-    assert wrong == 0
-    assert math.degrees(math.atan2(normal[1], normal[0])) == pytest.approx(40.0, abs=1.5)
-    assert offset == pytest.approx(6.0, abs=0.1)
+    b = measure(x, x + np.where(fast, 1.0, 1e-3)[:, None], np.full(len(x), 0.1), 0.0, 1.0, 1.0)
+    assert b.separated == 1.0
+    assert math.degrees(math.atan2(b.normal[1], b.normal[0])) == pytest.approx(40.0, abs=1.5)
+    assert b.offset == pytest.approx(6.0, abs=0.1)
 
 
 def test_otsu_splits_two_modes_midway() -> None:
