@@ -158,22 +158,21 @@ def uniaxial_type3() -> dict[str, Any]:
     return uniaxial(3)
 
 
-def slope(
-    height: float = 12.0, base: float = 24.0, plate: float = 6.0, seed: int = 3
-) -> dict[str, Any]:
+def slope() -> dict[str, Any]:
     """Sec. 3.3 / Fig. 10: a ~60 degree slope of four sizes, a plate pushed onto the shoulder.
 
-    Not in the paper (A24, its packing is unknown): the discs are dropped one by one into
-    pockets of the ones before (``packing: drop``), so the slope starts dense and at rest.
-    It is compressed by its own weight with cohesion off and rotations locked ("settle",
-    0.1 s), bonded there ("rest", 0.2 s, the bonding instant: bonds at the self-weight
-    overlaps), and the plate ([crest - plate, crest], cm) moves down at 2 cm/s until P has
-    fallen to 0.8 of its peak, or 2 cm of travel. c (element-element) = 1e8 as printed
-    (A16): nothing breaks. ``--set contacts.element_element.cohesion=1e4``: a wedge under
-    the plate and the face slips along a line about 43 degrees from horizontal (docs/MODEL.md
-    section 6, tests/validation/test_slope.py). ``height``, ``base`` [cm] and ``plate`` [cm]
-    scale the slope for the reduced validation case.
+    Not in the paper (A24, its packing is unknown; AMBIGUITIES C19): the discs are dropped
+    one by one into pockets of the ones before (``packing: drop``), so the slope starts dense
+    and at rest. It is compressed by its own weight with cohesion off and rotations locked
+    ("settle", 0.1 s), bonded there ("rest", 0.2 s, the bonding instant: bonds at the
+    self-weight overlaps), and the plate, 6 cm inward from the crest, moves down at 2 cm/s
+    until P has fallen to 0.8 of its peak, or for 2 cm. c (element-element) = 1e8 as printed
+    (A16): the slope stays bonded until loaded and the plate punches into it.
+    ``--set contacts.element_element.cohesion=1e4``: a wedge under the plate and the face
+    slips along a line about 43 degrees from horizontal (docs/MODEL.md section 6,
+    tests/validation/test_slope.py).
     """
+    height, base, plate = 12.0, 24.0, 6.0  # [cm]
     crest = base - height / math.tan(math.radians(60.0))
     return {
         "name": "slope",
@@ -186,7 +185,7 @@ def slope(
             "x1": base,
             "height": height,
             "angle_deg": 60.0,
-            "seed": seed,
+            "seed": 3,
             "packing": "drop",
             "sizes": [{"diameter": d, "fraction": 0.25} for d in (0.75, 0.96, 1.17, 1.39)],
         },

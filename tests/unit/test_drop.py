@@ -37,7 +37,7 @@ def test_inside_without_overlap_and_dense(seed: int) -> None:
     np.fill_diagonal(gap, np.inf)
     assert gap.min() >= GAP * 1.39 * (1.0 - 1e-6)  # apart by the gap, never overlapping
     area = (g.x1 - g.x0) * g.height - 0.5 * g.height**2 * cot
-    assert math.pi * np.sum(r**2) / area > 0.68  # dense: the rows give about 0.6
+    assert math.pi * np.sum(r**2) / area > 0.68  # dense: the rows give 0.52-0.53 here
 
 
 def _holds(normals: list[np.ndarray]) -> bool:
