@@ -2,16 +2,21 @@
 
 The process reads one JSON *spec* line from stdin, runs the case and exits; it never runs a
 second job, so a crash, an out-of-memory or a Numba abort touches only its own attempt.
-With ``--warm`` it imports ``cem_core`` (and warms the Numba cache) *before* reading stdin,
-so a supervisor can keep one ready and hand it the next job without start-up delay.
+With ``--warm`` (a spare) it imports everything *before* reading stdin, then, after 2 s
+without a job, loads the examples' step builds that the Numba cache holds (never
+compiling) until its job arrives (:mod:`cem_service.warm`), so a supervisor can keep one
+ready and hand it the next job without start-up delay.
 
 Spec: ``{"job_id", "attempt", "case", "work_dir", "result_dir", "limits": Limits.to_dict(),
 "live_interval_s"}``.
+Before the run, the job loads or compiles its own step build (``warming``; compiles wait
+for one another across processes, cem_core.compile_lock); the CPU limit and the
+supervisor's wall-clock limit count from the end of that, the ``running`` file.
 
 Protocol with the supervisor, all through files in ``work_dir`` (so it also works for a Dask
-worker on another machine that shares the data directory):
+worker on another machine that shares the data directory; :mod:`cem_service.workfiles`):
 
-- ``progress``: ``"<step> <total>"``, replaced atomically at most every 0.2 s;
+- ``warming``, ``running``, ``progress``: how far the attempt is;
 - ``live.json``: the P-H curve so far and the specimen at the latest sample
   (:class:`_Reporter`), replaced atomically at most every ``live_interval_s`` seconds, for
   the web page's live view (``GET /jobs/{id}/live``);
@@ -40,7 +45,20 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-__all__ = ["EXIT_DISK_FULL", "apply_limits", "execute", "main", "resource_cause", "write_atomic"]
+from cem_service import warm
+from cem_service.workfiles import write_atomic
+
+__all__ = [
+    "EXIT_DISK_FULL",
+    "apply_limits",
+    "die_with_parent",
+    "execute",
+    "limit_cpu",
+    "main",
+    "nice_to",
+    "resource_cause",
+    "run_spec",
+]
 
 PR_SET_PDEATHSIG = 1
 EXIT_CRASHED = 3  # outcome.json says "crashed"
@@ -48,21 +66,11 @@ EXIT_DISK_FULL = 4  # no outcome.json: the disk was full even after the job's fi
 LIVE_MAX_POINTS = 4096  # the live P-H curve is thinned to at most this many points
 
 
-def write_atomic(path: Path, text: str, durable: bool = True) -> None:
-    """Write ``text`` to a temporary name, then rename it over ``path`` (readers never see a
-    partial file); ``durable`` also fsyncs it first."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-        if durable:
-            f.flush()
-            os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _die_with_parent() -> None:
-    """Ask Linux to SIGKILL us when the supervisor dies (no orphans after a server crash)."""
-    parent = int(os.environ.get("CEM_PARENT_PID", "0"))
+def die_with_parent(parent: int | None = None) -> None:
+    """Ask Linux to SIGKILL us when our parent dies (no orphans after a server crash): the
+    supervisor's process (CEM_PARENT_PID) unless ``parent`` is given."""
+    if parent is None:
+        parent = int(os.environ.get("CEM_PARENT_PID", "0"))
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
@@ -72,19 +80,29 @@ def _die_with_parent() -> None:
         os._exit(70)
 
 
+def nice_to(level: int) -> None:
+    """Lower our CPU priority to ``level`` (a spare already did; raising it needs root)."""
+    os.nice(max(0, level - os.nice(0)))
+
+
 def apply_limits(limits: dict[str, Any]) -> None:
-    """Memory (RLIMIT_AS), CPU seconds from now (RLIMIT_CPU), file size (RLIMIT_FSIZE) and a
-    lower CPU priority (``nice``), so that the API answers quickly while jobs run."""
+    """Memory (RLIMIT_AS), file size (RLIMIT_FSIZE) and a lower CPU priority (``nice``), so
+    that the API answers quickly while jobs run; the CPU limit comes with the run
+    (:func:`limit_cpu`)."""
     if limits.get("nice"):
-        os.nice(int(limits["nice"]))
+        nice_to(int(limits["nice"]))
     if limits.get("memory_bytes"):
         resource.setrlimit(resource.RLIMIT_AS, (limits["memory_bytes"],) * 2)
+    if limits.get("output_bytes"):
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limits["output_bytes"],) * 2)
+
+
+def limit_cpu(limits: dict[str, Any]) -> None:
+    """RLIMIT_CPU: ``cpu_s`` CPU seconds from now (the start of the run)."""
     if limits.get("cpu_s"):
         used = resource.getrusage(resource.RUSAGE_SELF)
         cpu = int(used.ru_utime + used.ru_stime + limits["cpu_s"]) + 1
         resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
-    if limits.get("output_bytes"):
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limits["output_bytes"],) * 2)
 
 
 def _fsync_dir(path: Path) -> None:
@@ -199,6 +217,8 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     try:
         out.mkdir(parents=True)
         case = load_case(spec["case"])
+        warm.load_kernels(case, work_dir)
+        limit_cpu(spec["limits"])
         summary = run(
             case,
             out / "trajectory.h5",
@@ -250,43 +270,22 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
     return outcome
 
 
-def _warm_up(run_kernels: bool = False) -> None:
-    """Import everything a run needs; with ``run_kernels``, also load the examples' step
-    builds from the cache (cem_core.warmup), off the next job's critical path."""
-    import h5py  # noqa: F401
-
-    import cem_core
-    from cem_service import outputs  # noqa: F401
-
-    if not run_kernels:
-        return
-    try:
-        cem_core.warmup(int(os.environ.get("NUMBA_NUM_THREADS", "1")))
-    except Exception:  # the job will load (or compile) its kernels itself
-        traceback.print_exc()
-
-
-def prime(marker: Path, threads: int) -> None:
-    """Compile the examples' step builds into ``NUMBA_CACHE_DIR`` once (cem_core.warmup)."""
-    from cem_core import warmup
-
-    warmup(threads)
-    marker.write_text(time.strftime("%Y-%m-%dT%H:%M:%S"))
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    _die_with_parent()
-    if argv[:1] == ["--prime"]:
-        prime(Path(argv[1]), int(argv[2]) if len(argv) > 2 else 1)
-        return 0
+    die_with_parent()
+    if os.environ.get("CEM_WORKER_NICE"):  # a spare waits at the jobs' priority
+        nice_to(int(os.environ["CEM_WORKER_NICE"]))
+    warm.imports()
     if "--warm" in argv:
-        _warm_up(run_kernels=True)
+        warm.preload(int(os.environ.get("NUMBA_NUM_THREADS", "1")))
     line = sys.stdin.readline()
-    _warm_up()  # (again: a no-op when warm) the limits below apply to the job, not to imports
     if not line.strip():
         return 0  # the supervisor closed our stdin without a job: a spare retired
-    spec = json.loads(line)
+    return run_spec(json.loads(line))
+
+
+def run_spec(spec: dict[str, Any]) -> int:
+    """Run the attempt of ``spec`` in this process (limits applied here); the exit code."""
     work_dir = Path(spec["work_dir"])
     try:
         work_dir.mkdir(parents=True, exist_ok=True)
