@@ -1,7 +1,8 @@
 """The ``cem`` command line.
 
 Core commands (``run``, ``example``, ``schema``, ``info``, ``check-dt``, ``plot``, ``warmup``)
-live in :mod:`cem_core.commands`. Other parts of the distribution add their commands through the
+live in :mod:`cem_core.commands`, the studies (``converge``, ``sweep``) in
+:mod:`cem_core.study_commands`. Other parts of the distribution add their commands through the
 ``cem.cli`` entry-point group: each entry point is a ``register(app: typer.Typer) -> None``.
 This keeps :mod:`cem_core` free of any import of the service or the client.
 
@@ -67,8 +68,9 @@ def _load_plugins() -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    from cem_core import commands  # registers the core commands on ``app``
+    from cem_core import commands, study_commands  # the core commands of ``app``
 
     commands.register(app)
+    study_commands.register(app)
     _load_plugins()
     sys.exit(app(standalone_mode=True) or 0)

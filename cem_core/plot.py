@@ -60,8 +60,9 @@ def _labels(paths: list[Path], names: list[str]) -> list[str]:
     ]
 
 
-def ph_curves(paths: list[Path], out: Path) -> Path:
-    """Overlay the P-H curves of ``paths``; write ``out`` and return it."""
+def ph_curves(paths: list[Path], out: Path, labels: list[str] | None = None) -> Path:
+    """Overlay the P-H curves of ``paths`` (legend: ``labels``, default each file's case
+    name); write ``out`` and return it."""
     curves, names = [], []
     for path in paths:
         with Results(path) as res:
@@ -75,7 +76,7 @@ def ph_curves(paths: list[Path], out: Path) -> Path:
         curves.append((height[part], load[part]))
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
-    for (height, load), label in zip(curves, _labels(paths, names), strict=True):
+    for (height, load), label in zip(curves, labels or _labels(paths, names), strict=True):
         if not len(load):
             ax.plot([], [], label=f"{label}: no load")
             continue
