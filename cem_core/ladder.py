@@ -32,6 +32,9 @@ SAFETY = 1.25
 ROUND_OFF = 1e-12
 """Differences below this fraction of the values are round-off: the rungs agree [-]."""
 
+STAGNANT = 1e-6
+"""|q - 1| below this: successive differences equal, the values move without converging [-]."""
+
 
 @dataclass(frozen=True)
 class Analysis:
@@ -74,8 +77,10 @@ def _triple(f0: float, f1: float, f2: float, r: float) -> _Triple:
     q = d1 / d2
     if q < 0.0:
         return _Triple(None, None, "oscillating")
-    if q <= 1.0:
-        return _Triple(None, None, "diverging" if q < 1.0 else "stagnant")
+    if abs(q - 1.0) <= STAGNANT:
+        return _Triple(None, None, "stagnant")
+    if q < 1.0:
+        return _Triple(None, None, "diverging")
     return _Triple(math.log(q) / math.log(r), f2 + d2 / (q - 1.0), "")
 
 
