@@ -34,6 +34,11 @@ MIN_RUNGS, MAX_RUNGS = 3, 10
 1/512 of the coarsest, and costs 512 times as much [-]."""
 
 
+AGREE = 0.5
+"""Rungs whose differences stay within this fraction of the tolerance agree: a quantity that
+jitters there (a peak sampled between steps) is converged for the user's purpose [-]."""
+
+
 def parse_tol(text: str) -> float:
     """``1%`` or ``0.01`` as the fraction 0.01; CaseError (field ``--tol``) otherwise."""
     raw = text.strip()
@@ -150,6 +155,14 @@ def _cheapest(
     return best
 
 
+def _analyse(h: list[float], values: list[float | None], causes: list[str], tol: float) -> Analysis:
+    """The ladder's analysis; differences within AGREE x the tolerance of the finest value
+    count as agreement."""
+    finest = next((v for v in reversed(values) if v is not None), None)
+    agree = 0.0 if finest is None else AGREE * tol * relative_scale(finest, values)
+    return analyse(h, values, causes, agree)
+
+
 def _report_quantity(ladders: list[dict[str, Any]], name: str, tol: float) -> dict[str, Any]:
     """The verdict on quantity ``name``: the reference ladder's analysis (the exact one),
     every rung's error against its estimate, and the cheapest rung under ``tol``."""
@@ -216,7 +229,9 @@ def run_converge(
         rows = _rung_rows(lad, got)
         h = _steps(lad, rows)
         causes = [r["cause"] or r["status"] for r in rows]
-        analysis = {q: analyse(h, [r["values"].get(q) for r in rows], causes) for q in quantities}
+        analysis = {
+            q: _analyse(h, [r["values"].get(q) for r in rows], causes, tol) for q in quantities
+        }
         report_ladders.append(
             {
                 "integration": lad.integration,

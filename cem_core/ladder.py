@@ -14,8 +14,10 @@ F_s = 1.25, widened to the change of the estimate between the last two triples w
 ladder has four or more rungs (a pre-asymptotic ladder moves its estimate). A ladder
 converges only when the finest triple's differences keep their sign (q > 0) and shrink
 (q > 1); otherwise the report says why (oscillating, diverging or stagnant) and gives no
-estimate. A rung that failed (unstable, NumericalError) cuts the ladder: only the successful
-rungs finer than the finest failure are used.
+estimate, unless the differences are within what the caller needs (``agree``, e.g. half the
+tolerance: a peak sampled between steps jitters at a level far below it), when the finest
+value stands with the spread as its band. A rung that failed (unstable, NumericalError) cuts
+the ladder: only the successful rungs finer than the finest failure are used.
 """
 
 from __future__ import annotations
@@ -115,10 +117,15 @@ def _failed(used: list[int], reason: str, n: int) -> Analysis:
 
 
 def analyse(
-    h: Sequence[float], values: Sequence[float | None], causes: Sequence[str] | None = None
+    h: Sequence[float],
+    values: Sequence[float | None],
+    causes: Sequence[str] | None = None,
+    agree: float = 0.0,
 ) -> Analysis:
     """The convergence of ``values`` (None: the rung failed, its cause in ``causes``) at step
-    sizes ``h`` [s], coarsest first, shrinking by a constant ratio."""
+    sizes ``h`` [s], coarsest first, shrinking by a constant ratio. A finest triple that
+    oscillates, diverges or stagnates within ``agree`` (in the values' unit) is a plateau:
+    converged, the finest value with the triple's spread as its band."""
     n = len(h)
     if len(values) != n:
         raise ValueError("one value per step size")
@@ -141,17 +148,28 @@ def analyse(
     hh = [h[k] for k in used]
     triples = [_triple(*f[k : k + 3], r) for k in range(len(f) - 2)]
     last = triples[-1]
-    if last.problem:
+    note = "" if last_failed < 0 else f"rungs up to {last_failed} failed and are not used"
+    spread = max(abs(f[-1] - f[-2]), abs(f[-2] - f[-3]))
+    if last.problem and spread <= agree:
+        # no order to observe, but the finest rungs agree within what the caller needs
+        estimate, band = f[-1], spread
+        plateau = (
+            f"{_why(last.problem, len(f) - 3, f, hh).split(':')[0]} at the level of "
+            f"{spread:.3g}: the finest three rungs agree within it, so the finest value "
+            "stands, with their spread as its band"
+        )
+        note = f"{note}; {plateau}" if note else plateau
+    elif last.problem:
         return _failed(used, _why(last.problem, len(f) - 3, f, hh), n)
-    assert last.estimate is not None
-    estimate = last.estimate
-    band = SAFETY * abs(estimate - f[-1])
-    if len(triples) > 1 and triples[-2].estimate is not None:
-        band = max(band, abs(estimate - triples[-2].estimate))
+    else:
+        assert last.estimate is not None
+        estimate = last.estimate
+        band = SAFETY * abs(estimate - f[-1])
+        if len(triples) > 1 and triples[-2].estimate is not None:
+            band = max(band, abs(estimate - triples[-2].estimate))
     errors: list[float | None] = [None] * n
     for k, v in zip(used, f, strict=True):
         errors[k] = abs(v - estimate)
-    note = "" if last_failed < 0 else f"rungs up to {last_failed} failed and are not used"
     return Analysis(
         True, note, last.order, [t.order for t in triples], estimate, band, errors, used
     )
