@@ -43,7 +43,7 @@ TABLE_COLUMNS = (
     "wall_s",
     "element_steps",
     "steps",
-    "dt",
+    "run_dt",
     "peak_load",
     "peak_height",
     "peak_travel",
@@ -52,7 +52,8 @@ TABLE_COLUMNS = (
     "breaks",
     "file",
 )
-"""The columns of the table after the member number and the grid's fields."""
+"""The columns of the table after the member number and the grid's fields (``run_dt``: the
+step the run took [s], also for dt auto; cost and peak as in cem_core.members and RunSummary)."""
 
 
 @dataclass(frozen=True)
@@ -168,22 +169,17 @@ def _row(p: Plan, o: Outcome, root: Path) -> dict[str, Any]:
     for item in p.members[o.index]:
         key, _, value = item.partition("=")
         row[key] = _parsed(value)
-    row.update(
-        status=o.status,
-        cause=o.cause,
-        cpu_s=o.cpu_s,
-        wall_s=o.wall_s,
-        element_steps=o.element_steps,
-        steps=s.get("steps"),
-        dt=s.get("dt"),
-        peak_load=s.get("peak_load"),
-        peak_height=s.get("peak_height"),
-        peak_travel=s.get("peak_travel"),
-        final_load_ratio=s.get("final_load_ratio"),
-        energy_balance_relative=s.get("energy_balance_relative"),
-        breaks=o.values.get("breaks"),
-        file=os.path.relpath(o.out, root),
-    )
+    numbers = {
+        "status": o.status,
+        "cause": o.cause,
+        "cpu_s": o.cpu_s,
+        "wall_s": o.wall_s,
+        "element_steps": o.element_steps,
+        "run_dt": s.get("dt"),
+        "breaks": o.values.get("breaks"),
+        "file": os.path.relpath(o.out, root),
+    }
+    row.update({c: numbers[c] if c in numbers else s.get(c) for c in TABLE_COLUMNS})
     return row
 
 
