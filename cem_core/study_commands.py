@@ -15,8 +15,9 @@ import typer
 
 from cem_core.commands import CaseArg, SetOpt
 from cem_core.compiling import compile_notice
-from cem_core.converge import parse_tol, run_converge
+from cem_core.converge import parse_tol, plan_ladders, run_converge
 from cem_core.errors import EXIT_INVALID, CaseError
+from cem_core.loader import load_case
 from cem_core.members import Outcome
 from cem_core.sweep import MAX_MEMBERS, plan, run_sweep
 
@@ -52,7 +53,7 @@ def _progress(total: int, quiet: bool) -> Any:
         count[0] += 1
         if not quiet:
             tail = f": {o.cause}" if o.cause else ""
-            _err(f"  [{count[0]}/{total}] member {o.index} {o.status} ({o.wall_s:.2f} s){tail}")
+            _err(f"  [{count[0]}/{total}] run {o.index} {o.status} ({o.wall_s:.2f} s){tail}")
 
     return done
 
@@ -152,10 +153,13 @@ def converge_command(
         fraction = parse_tol(tol)
     except CaseError as exc:
         raise _refuse(exc) from None
+    try:
+        total = rungs * len(plan_ladders(load_case(case, list(set_ or [])), rungs, coarsest))
+    except CaseError as exc:
+        raise _refuse(exc) from None
     n_jobs = _jobs(jobs)
     with tempfile.TemporaryDirectory(prefix="cem-converge-") as scratch:
         root = out if out is not None else Path(scratch)
-        ladders = 2  # at most: the case's and the exact one
         with compile_notice(_err, bar=not quiet):
             try:
                 report = run_converge(
@@ -167,7 +171,7 @@ def converge_command(
                     coarsest=coarsest,
                     base=list(set_ or []),
                     jobs=n_jobs,
-                    done=_progress(ladders * rungs, quiet),
+                    done=_progress(total, quiet),
                 )
             except CaseError as exc:
                 raise _refuse(exc) from None
