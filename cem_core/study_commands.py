@@ -118,6 +118,7 @@ def converge_command(
         typer.Option(
             "--quantity",
             "-Q",
+            metavar="NAME",
             help="what to converge: peak_load, peak_height, peak_travel, energy_balance, "
             "breaks, restitution, element[K].x, energy.TERM, wall.NAME.force_y.max, ... "
             "(docs/STUDIES.md). Repeatable.",

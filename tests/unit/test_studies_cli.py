@@ -185,3 +185,45 @@ def test_sweep_runs_members_in_workers_and_reports_a_failure(tmp_path: Path) -> 
     assert (out / "overlay.png").read_bytes().startswith(PNG)
     assert table["overlay"] == "overlay.png"
     assert "2 complete" in result.stdout and "invalid" in result.stdout
+
+
+def test_converge_prints_the_table_and_writes_the_report(tmp_path: Path) -> None:
+    out = tmp_path / "conv"
+    args = ["converge", "rebound", "-Q", "restitution", "-Q", "element[0].y", "--rungs", "3"]
+    result = cem(*args, "--jobs", "2", "--json", "--plot", "-o", out)
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report == json.loads((out / "converge.json").read_text())
+    (lad,) = report["ladders"]  # exact integration: one ladder
+    assert lad["knob"] == "dt" and lad["integration"] == "exact"
+    assert [r["dt"] for r in lad["rows"]] == pytest.approx([2.5e-5, 1.25e-5, 6.25e-6])
+    for r in lad["rows"]:
+        assert r["status"] == "complete" and Path(r["file"]).exists()
+        assert set(r["values"]) == {"restitution", "element[0].y"}
+    for name in ("restitution", "element[0].y"):
+        v = report["quantities"][name]
+        if v["converged"]:
+            assert v["estimate"] is not None and v["band"] >= 0.0
+        else:
+            assert v["estimate"] is None and v["reason"]
+    assert (out / "rebound-converge.png").read_bytes().startswith(PNG)
+    text = cem(*args, "-q")
+    assert text.exit_code == 0, text.output
+    assert "converge rebound: restitution, element[0].y" in text.stdout
+    assert "restitution (reference: the exact ladder)" in text.stdout
+
+
+def test_converge_of_a_sampled_case_runs_the_exact_ladder_too(tmp_path: Path) -> None:
+    report = json.loads(
+        cem(
+            "converge", "rebound", "-Q", "restitution", "--rungs", "3", "--json",
+            "--set", "integration=sampled", "--set", "integration_points=4", "-o", tmp_path,
+        ).stdout
+    )  # fmt: skip
+    assert [lad["integration"] for lad in report["ladders"]] == ["sampled:4", "exact"]
+    v = report["quantities"]["restitution"]
+    assert v["reference"] == "exact"
+    if v["converged"]:  # the sampled rungs' errors are measured against the exact estimate
+        sampled = report["ladders"][0]
+        for r, err in zip(sampled["rows"], sampled["errors"]["restitution"], strict=True):
+            assert err == pytest.approx(abs(r["values"]["restitution"] - v["estimate"]))

@@ -119,7 +119,7 @@ def _hex_block(cols: int = 5, rows: int = 8, overlap: float = 0.005) -> dict[str
     return {
         "name": "hex-block",
         "dt": PAPER_DT,
-        "duration": 0.03,
+        "duration": 0.15,
         "elements": elements,
         "walls": [
             {"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
