@@ -11,7 +11,9 @@ successive rungs give the observed order and the extrapolation h -> 0::
 
 The band is Roache's grid convergence index of the finest rung, F_s |f* - f_finest| with
 F_s = 1.25, widened to the change of the estimate between the last two triples when the
-ladder has four or more rungs (a pre-asymptotic ladder moves its estimate). A ladder
+ladder has four or more rungs (a pre-asymptotic ladder moves its estimate). When the finest
+two rungs agree to round-off but the pair before did not (a peak that both find at one
+shared sample), the finest value stands and the band is that last difference. A ladder
 converges only when the finest triple's differences keep their sign (q > 0) and shrink
 (q > 1); otherwise the report says why (oscillating, diverging or stagnant) and gives no
 estimate, unless the differences are within what the caller needs (``agree``, e.g. half the
@@ -66,6 +68,7 @@ class _Triple:
     order: float | None
     estimate: float | None
     problem: str  # "" when the triple converges
+    spread: float = 0.0  # the least band the triple allows
 
 
 def _triple(f0: float, f1: float, f2: float, r: float) -> _Triple:
@@ -74,8 +77,9 @@ def _triple(f0: float, f1: float, f2: float, r: float) -> _Triple:
     if abs(d2) <= noise:
         if abs(d1) <= noise:
             return _Triple(None, f2, "")
-        # the finest two rungs agree but the coarser pair does not: converged at the finest
-        return _Triple(math.inf, f2, "")
+        # the finest two rungs agree but the coarser pair does not: converged at the finest,
+        # its band the last difference seen (the agreement may be a shared sample)
+        return _Triple(math.inf, f2, "", abs(d1))
     q = d1 / d2
     if q < 0.0:
         return _Triple(None, None, "oscillating")
@@ -164,7 +168,7 @@ def analyse(
     else:
         assert last.estimate is not None
         estimate = last.estimate
-        band = SAFETY * abs(estimate - f[-1])
+        band = max(SAFETY * abs(estimate - f[-1]), last.spread)
         if len(triples) > 1 and triples[-2].estimate is not None:
             band = max(band, abs(estimate - triples[-2].estimate))
     errors: list[float | None] = [None] * n
@@ -186,7 +190,9 @@ def relative_scale(estimate: float, values: Sequence[float | None]) -> float:
 
 def needed_step(h: float, error: float, order: float | None, target: float) -> float | None:
     """The step size [s] at which an error ``error`` at ``h``, shrinking like h^order,
-    reaches ``target``; None when the order is unknown or not finite."""
+    reaches ``target``; None when the order is unknown or not finite, or target <= 0."""
     if order is None or not math.isfinite(order) or order <= 0.0 or error <= 0.0:
+        return None
+    if target <= 0.0:  # the band alone is wider than the tolerance
         return None
     return h * (target / error) ** (1.0 / order)

@@ -67,8 +67,9 @@ def _verdict_lines(name: str, v: dict[str, Any], tol: float) -> list[str]:
     lines = [f"{name} (reference: the {v['reference']} ladder)"]
     if not v["converged"]:
         return [*lines, f"  does not converge: {v['reason']}"]
-    orders = ", ".join(_num(p, ".3g") for p in v["orders"])
-    lines.append(f"  observed order {_num(v['order'], '.3g')} (each triple of rungs: {orders})")
+    if v["order"] is not None:
+        orders = ", ".join(_num(p, ".3g") for p in v["orders"])
+        lines.append(f"  observed order {v['order']:.3g} (each triple of rungs: {orders})")
     lines.append(
         f"  Richardson estimate {v['estimate']:.6g} ± {v['band']:.3g} "
         f"({100 * v['relative_band']:.3g} %)"
@@ -77,15 +78,20 @@ def _verdict_lines(name: str, v: dict[str, Any], tol: float) -> list[str]:
         lines.append(f"  note: {v['reason']}")
     best = v["cheapest"]
     if best is not None:
-        knob = "dt_safety" if "dt_safety" in best else "dt"
+        setting = f"dt = {_num(best['dt'], '.4g')} s ({best['integration']})"
+        if "dt_safety" in best:
+            setting = f"dt_safety = {best['dt_safety']:.4g}, {setting}"
         lines.append(
-            f"  cheapest under {100 * tol:g} %: {knob} = {best[knob]:.4g} ({best['integration']}, "
-            f"dt = {_num(best['dt'], '.4g')} s), error {100 * best['relative_error']:.3g} % "
-            f"+ band, {best['cpu_s']:.3g} CPU s"
+            f"  cheapest under {100 * tol:g} %: {setting}, error "
+            f"{100 * best['relative_error']:.3g} % + band, {best['cpu_s']:.3g} CPU s"
         )
     else:
         need = v["needed_dt"]
-        tail = f"; from the observed order, dt ≈ {need:.3g} s would be" if need else ""
+        tail = (
+            f"; from the observed order, dt ≈ {need:.3g} s would be"
+            if need
+            else "; the band itself is wider than the tolerance: add finer rungs"
+        )
         lines.append(f"  no rung is under {100 * tol:g} % with its band{tail}")
     return lines
 

@@ -73,6 +73,7 @@ def test_rungs_that_agree_converge_at_the_finest() -> None:
     assert same.orders == [None]
     done = analyse(h, [6.0, 7.0, 7.0])
     assert done.converged and done.estimate == 7.0 and done.order == math.inf
+    assert done.band == 1.0  # the last difference seen: the agreement may be a shared sample
 
 
 def test_a_failed_coarse_rung_cuts_the_ladder() -> None:

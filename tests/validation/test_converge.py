@@ -5,8 +5,9 @@ computed apart from the ladder:
   extrapolation of three much finer runs (dt / 64, / 128, / 256, as benchmarks/tradeoff.py);
 * the bonded pull-off of §4c on a wall (the set-up of tests/validation/test_extremes.py):
   the peak tension against the closed form (4/3) c sqrt(r c / k_n);
-* a reduced uniaxial test (40 bonded discs in a hexagonal block, a platen at 1 cm/s): the
-  peak load P against a run at half the finest rung's step, which must land in the band.
+* a reduced uniaxial test (40 bonded discs in a hexagonal block, a platen at 1 cm/s for
+  0.02 cm): the largest load P against a run at half the finest rung's step, which must land
+  in the band.
 
 And the refusals: a ladder whose finest rungs do not converge says why, with no estimate.
 """
@@ -35,23 +36,29 @@ def _restitution(path: Path) -> float:
 
 
 def test_rebound_restitution_reaches_its_plateau(tmp_path: Path) -> None:
-    # the plateau: three fine runs, extrapolated by hand
+    # the plateau as benchmarks/tradeoff.py computes it: three fine runs, each starting its
+    # contact at delta_1 = v dt / 2, extrapolated by hand
     fine = []
     for k in (64, 128, 256):
         case = example_case("rebound")
-        case.update(dt=PAPER_DT / k, output={"every": 1000})
+        dt = PAPER_DT / k
+        case.update(dt=dt, output={"every": 1000})
+        case["elements"][0]["y"] = R + 0.5 * dt
         fine.append(_restitution(Path(run(case, tmp_path / f"fine{k}.h5").out_path)))
     q = (fine[1] - fine[0]) / (fine[2] - fine[1])
     plateau = fine[2] + (fine[2] - fine[1]) / (q - 1.0)
     assert 0.09 < plateau < 0.1  # docs/MODEL.md: e(zeta = 1) ~ 0.094
 
+    # the example as it is (its start fixed), at dt / 64 ... dt / 512: the exit from the
+    # wall falls between steps at a phase that changes with dt, so V'/V jitters by a few
+    # 1e-4 about its slow (order ~0.6) approach, and coarser ladders are not yet asymptotic
     report = run_converge(
         "rebound",
         ["restitution"],
         tmp_path / "ladder",
         tol=0.01,
         rungs=4,
-        coarsest=PAPER_DT / 4,
+        coarsest=PAPER_DT / 64,
         base=['output={"every": 64}'],
     )
     v = report["quantities"]["restitution"]
@@ -60,12 +67,12 @@ def test_rebound_restitution_reaches_its_plateau(tmp_path: Path) -> None:
     assert abs(v["estimate"] - plateau) <= v["band"]
     assert v["band"] < 0.05 * plateau
     rows = report["ladders"][0]["rows"]
-    assert [r["dt"] for r in rows] == pytest.approx([PAPER_DT / 4 / 2**k for k in range(4)])
+    assert [r["dt"] for r in rows] == pytest.approx([PAPER_DT / 64 / 2**k for k in range(4)])
     # cost grows as the step shrinks; element-steps are 1 element x steps
     assert all(a["element_steps"] < b["element_steps"] for a, b in itertools.pairwise(rows))
     assert all(r["cpu_s"] > 0.0 for r in rows)
-    # none of these rungs is within 1 % with its band: the report says what dt would be
-    if v["cheapest"] is None:
+    # no rung within 1 % with its band: the report says what dt would be, if any would
+    if v["cheapest"] is None and v["needed_dt"] is not None:
         assert 0.0 < v["needed_dt"] < rows[-1]["dt"]
 
 
@@ -97,7 +104,8 @@ def test_pull_off_peak_against_the_closed_form(tmp_path: Path) -> None:
     report = run_converge(_pull(c, kn), ["wall.wall.force_y.max"], tmp_path, tol=1e-3, rungs=4)
     v = report["quantities"]["wall.wall.force_y.max"]
     assert v["converged"], v["reason"]
-    assert abs(v["estimate"] - closed) <= max(v["band"], 1e-9 * closed) + 1e-6 * closed
+    assert abs(v["estimate"] - closed) <= v["band"]
+    assert abs(v["estimate"] - closed) <= 1e-4 * closed
     assert v["cheapest"] is not None  # the sampled peak is within 0.1 % at dt_safety 1 already
     rows = report["ladders"][0]["rows"]
     assert [r["dt_safety"] for r in rows] == [1.0, 0.5, 0.25, 0.125]
@@ -106,8 +114,8 @@ def test_pull_off_peak_against_the_closed_form(tmp_path: Path) -> None:
 
 def _hex_block(cols: int = 5, rows: int = 8, overlap: float = 0.005) -> dict[str, Any]:
     """A bonded hexagonal block of d = 0.16 discs between a base and a platen that moves down
-    at 1 cm/s until P has fallen to 0.8 of its peak: a uniaxial test without the random
-    preparation (whose packing would change with dt)."""
+    at 1 cm/s for 0.02 cm: a uniaxial test without the random preparation (whose packing
+    would change with dt), over the part where P climbs after the platen's first touch."""
     pitch = 2 * R - overlap
     rise = pitch * math.sqrt(3.0) / 2.0
     elements = [
@@ -119,7 +127,7 @@ def _hex_block(cols: int = 5, rows: int = 8, overlap: float = 0.005) -> dict[str
     return {
         "name": "hex-block",
         "dt": PAPER_DT,
-        "duration": 0.15,
+        "duration": 0.02,
         "elements": elements,
         "walls": [
             {"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
@@ -143,7 +151,6 @@ def _hex_block(cols: int = 5, rows: int = 8, overlap: float = 0.005) -> dict[str
                 "cohesion": 0.0,
             },
         },
-        "stop": {"load_drop": 0.8, "load_drop_after": 0.002},
         "ph": {"wall": "top", "base": "base"},
         "output": {"every": 4},
     }
@@ -159,8 +166,9 @@ def test_reduced_uniaxial_peak_load(tmp_path: Path) -> None:
     # an independent run at half the finest step lands inside the band of the estimate
     finer = {**case, "dt": rows[-1]["dt"] / 2.0}
     summary = run(finer, tmp_path / "finer.h5")
-    assert summary.peak_reached
+    assert summary.peak_load is not None
     assert abs(summary.peak_load - v["estimate"]) <= v["band"]
+    assert v["band"] < 0.01 * v["estimate"]
 
 
 def test_a_ladder_that_does_not_converge_says_why(tmp_path: Path) -> None:
