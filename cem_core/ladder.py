@@ -13,7 +13,9 @@ The band is Roache's grid convergence index of the finest rung, F_s |f* - f_fine
 F_s = 1.25, widened to the change of the estimate between the last two triples when the
 ladder has four or more rungs (a pre-asymptotic ladder moves its estimate). When the finest
 two rungs agree to round-off but the pair before did not (a peak that both find at one
-shared sample), the finest value stands and the band is that last difference. A ladder
+shared sample), the finest value stands and the band is that last difference. When a
+coarser triple oscillates or diverges, the finest may not be asymptotic yet: the band then
+takes in every used rung, F_s max |f_k - f*|. A ladder
 converges only when the finest triple's differences keep their sign (q > 0) and shrink
 (q > 1); otherwise the report says why (oscillating, diverging or stagnant) and gives no
 estimate, unless the differences are within what the caller needs (``agree``, e.g. half the
@@ -171,6 +173,14 @@ def analyse(
         band = max(SAFETY * abs(estimate - f[-1]), last.spread)
         if len(triples) > 1 and triples[-2].estimate is not None:
             band = max(band, abs(estimate - triples[-2].estimate))
+        unsettled = [k for k, t in enumerate(triples[:-1]) if t.problem]
+        if unsettled:
+            # a coarser triple that does not converge: the finest one may be pre-asymptotic
+            band = max(band, SAFETY * max(abs(v - estimate) for v in f))
+            k = unsettled[-1]
+            why = _why(triples[k].problem, k, f, hh).split(":")[0]
+            wide = f"the triple from dt = {hh[k]:.4g} s is {why}: the band takes in every rung used"
+            note = f"{note}; {wide}" if note else wide
     errors: list[float | None] = [None] * n
     for k, v in zip(used, f, strict=True):
         errors[k] = abs(v - estimate)

@@ -117,3 +117,15 @@ def test_jitter_within_agree_is_a_plateau() -> None:
     assert a.band == pytest.approx(3e-4) and "oscillating at the level of" in a.reason
     wide = analyse(h, [1.0, 1.2, 0.9, 1.1], agree=0.1)  # beyond agree: still refused
     assert not wide.converged and wide.reason.startswith("oscillating")
+
+
+def test_an_unsettled_coarse_triple_widens_the_band() -> None:
+    # the damped rebound's V'/V from dt / 4 of the example (jitter about a slow approach to
+    # about 0.0949): the finest triple alone would say 0.0925 +- 0.0005
+    h = ladder(4)
+    f = [0.086369, 0.085243, 0.090838, 0.092136]
+    a = analyse(h, f)
+    assert a.converged and a.estimate is not None and a.band is not None
+    assert a.orders[0] is None and a.order == pytest.approx(2.11, abs=0.01)
+    assert a.band == pytest.approx(SAFETY * max(abs(v - a.estimate) for v in f))
+    assert abs(a.estimate - 0.0949) <= a.band and "band takes in every rung" in a.reason
