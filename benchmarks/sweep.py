@@ -2,15 +2,16 @@
 ``python benchmarks/sweep.py [--count N] [--members M] [--jobs J] [--rounds R] [--no-write]``.
 
 The sweep is issue 30's use: a calibration of the ``uniaxial-type1`` example's specimen
-(``--count`` discs, default 60) over M = 8 element-element cohesions, each member a full
-run (preparation, self-standing, compression to failure) with its own result file, through
-:func:`cem_core.sweep.run_sweep`. Serial: ``jobs = 1``, every member in this process, whose
-kernels are loaded before the clock starts. Parallel: ``jobs = J`` (default 2) spawned
-workers; their start, imports and kernel loading are inside the time. The two alternate, R
-rounds of each (a slow spell of the shared machine hits both); the figure is each round's
-parallel / serial wall time, and the target is <= 0.6 on 2 cores. The load average is
-printed at the start and the end of each run, and the table goes to the ``sweep`` section
-of ``benchmarks/RESULTS.md`` (unless --no-write). No number here is asserted.
+(``--count`` discs, default 200 as in the example) over M = 8 element-element cohesions,
+each member a full run (preparation, self-standing, compression to failure) with its own
+result file, through :func:`cem_core.sweep.run_sweep`. Serial: ``jobs = 1``, every member in
+this process, whose kernels are loaded before the clock starts. Parallel: ``jobs = J``
+(default 2) spawned workers; their start, imports and kernel loading are inside the time.
+The two alternate, R rounds of each (a slow spell of the shared machine hits both); the
+figure is each round's parallel / serial wall time, and the target is <= 0.6 on 2 cores. The
+load average is printed at the start and the end of each run, and the table goes to the
+``sweep`` section of ``benchmarks/RESULTS.md`` (unless --no-write). No number here is
+asserted.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def timed(p: object, root: Path, jobs: int) -> tuple[float, str, str, int]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--count", type=int, default=60, help="discs in the specimen (60)")
+    ap.add_argument("--count", type=int, default=200, help="discs in the specimen (200)")
     ap.add_argument("--members", type=int, default=8, help="cohesions swept (8)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (2)")
     ap.add_argument("--rounds", type=int, default=2, help="runs of each (2)")
