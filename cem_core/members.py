@@ -101,7 +101,9 @@ def run_member(member: Member) -> Outcome:
 
 
 def _crashed(member: Member, exc: BaseException) -> Outcome:
-    return Outcome(member.index, "failed", f"the worker process died: {exc}", member.out)
+    outcome = Outcome(member.index, "failed", f"the worker process died: {exc}", member.out)
+    outcome.values = dict.fromkeys(member.quantities)
+    return outcome
 
 
 def run_members(
