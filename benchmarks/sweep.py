@@ -83,6 +83,12 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     cpu = sorted(r["cpu_s"] for r in member_cpu)
+    failed = "; ".join(
+        f"member {r['member']} (c = {r['contacts.element_element.cohesion']:g}): {r['status']}, "
+        f"{r['cause']}"
+        for r in member_cpu
+        if r["status"] != "complete"
+    )
     flags = f" --count {a.count} --members {a.members} --jobs {a.jobs} --rounds {a.rounds}"
     text = "\n".join(
         [
@@ -102,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
             table(["round", "sweep", "wall [s]", "complete", "load at start", "load at end"], rows),
             "",
             f"parallel / serial: {', '.join(f'{r:.3f}' for r in ratios)} (target <= {TARGET}); "
-            f"best {min(ratios):.3f}.",
+            f"best {min(ratios):.3f}."
+            + (f" Not complete (both sweeps): {failed}." if failed else ""),
         ]
     )
     print(text)

@@ -18,29 +18,12 @@ from cem_core.cli import EXIT_INVALID, app
 from cem_core.errors import CaseError
 from cem_core.quantities import check_quantity, parse_quantity
 from cem_core.sweep import parse_grid, plan
+from tests.unit.test_cli import STACK  # two bonded discs pressed by a wall: a P-H probe
 
 commands.register(app)
 study_commands.register(app)
 runner = CliRunner()
 PNG = b"\x89PNG\r\n\x1a\n"
-
-# Two bonded discs on a base, the top wall pressing down at 1 cm/s (tests/unit/test_cli.py).
-STACK: dict[str, Any] = {
-    "name": "stack",
-    "dt": 2.5e-5,
-    "duration": 0.004,
-    "elements": [{"x": 0.0, "y": 0.08, "r": 0.08}, {"x": 0.0, "y": 0.239, "r": 0.08}],
-    "walls": [
-        {"name": "base", "point": [0.0, 0.0], "normal": [0.0, 1.0]},
-        {"name": "top", "point": [0.0, 0.319], "normal": [0.0, -1.0], "velocity": [0.0, -1.0]},
-    ],
-    "contacts": {
-        "element_element": {"kn": 1e7, "ks": 2.5e6, "mu": 0.0, "cohesion": 1e5},
-        "element_wall": {"kn": 2e7, "ks": 5e6, "mu": 0.5, "cohesion": 0.0},
-    },
-    "ph": {"wall": "top", "base": "base"},
-    "output": {"every": 8},
-}
 
 
 def cem(*args: str | Path) -> Any:
