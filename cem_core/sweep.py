@@ -177,7 +177,7 @@ def _row(p: Plan, o: Outcome, root: Path) -> dict[str, Any]:
         "element_steps": o.element_steps,
         "run_dt": s.get("dt"),
         "breaks": o.values.get("breaks"),
-        "file": os.path.relpath(o.out, root),
+        "file": os.path.relpath(o.out, root) if Path(o.out).exists() else None,
     }
     row.update({c: numbers[c] if c in numbers else s.get(c) for c in TABLE_COLUMNS})
     return row

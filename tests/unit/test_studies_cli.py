@@ -158,7 +158,7 @@ def test_sweep_runs_members_in_workers_and_reports_a_failure(tmp_path: Path) -> 
     assert [r["status"] for r in good] == ["complete", "complete"]
     for r in bad:
         assert r["status"] == "invalid" and "above the stable limit" in r["cause"]
-        assert r["run_dt"] is None and r["peak_load"] is None
+        assert r["run_dt"] is None and r["peak_load"] is None and r["file"] is None
     for r in good:
         assert (out / r["file"]).exists() and r["peak_load"] > 0.0
         assert r["element_steps"] == 2 * r["steps"] and r["cpu_s"] > 0.0
