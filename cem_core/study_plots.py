@@ -1,6 +1,6 @@
 """The figure of ``cem converge --plot`` (matplotlib, imported only when a plot is asked for):
 each rung's relative error against its CPU cost, log-log, one line per quantity and ladder,
-the error band shaded about the finest rung and the tolerance drawn across."""
+dashed with the band added (what the tolerance is held against), and the tolerance across."""
 
 from __future__ import annotations
 
@@ -34,8 +34,8 @@ def converge_figure(report: dict[str, Any], out: Path) -> Path:
                 continue
             cost, err = zip(*pts, strict=True)
             (line,) = ax.loglog(cost, err, "o-", label=f"{name} ({lad['integration']})")
-            lo = [max(e - band, e * 1e-3) for e in err]
-            ax.fill_between(cost, lo, [e + band for e in err], color=line.get_color(), alpha=0.15)
+            upper = [e + band for e in err]
+            ax.loglog(cost, upper, "--", color=line.get_color(), lw=1.0, label="  + its band")
             drawn += 1
     ax.axhline(report["tol"], color="k", ls="--", lw=1.0, label=f"tol {100 * report['tol']:g} %")
     ax.set_xlabel("CPU time of the rung [s]")

@@ -198,7 +198,9 @@ def _csv(rows: list[dict[str, Any]]) -> str:
 
 
 def _label(p: Plan, index: int) -> str:
-    return ", ".join(item.rsplit(".", 1)[-1] for item in p.members[index])
+    """``cohesion=5e4, dt=2.5e-5``: each override by its field's last name."""
+    parts = (item.partition("=") for item in p.members[index])
+    return ", ".join(f"{key.rsplit('.', 1)[-1]}={value}" for key, _, value in parts)
 
 
 def overlay(p: Plan, outcomes: list[Outcome], out: Path) -> Path | None:
