@@ -31,7 +31,16 @@ from cem_core.errors import CaseError
 from cem_core.loader import load_case, read_document
 from cem_core.members import Member, Outcome, run_members
 
-__all__ = ["MAX_MEMBERS", "TABLE_COLUMNS", "Grid", "Plan", "parse_grid", "plan", "run_sweep"]
+__all__ = [
+    "MAX_MEMBERS",
+    "TABLE_COLUMNS",
+    "Grid",
+    "Plan",
+    "member_label",
+    "parse_grid",
+    "plan",
+    "run_sweep",
+]
 
 MAX_MEMBERS = 64
 """The largest sweep run without raising ``--max-members`` [-]."""
@@ -197,7 +206,7 @@ def _csv(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def _label(p: Plan, index: int) -> str:
+def member_label(p: Plan, index: int) -> str:
     """``cohesion=5e4, dt=2.5e-5``: each override by its field's last name."""
     parts = (item.partition("=") for item in p.members[index])
     return ", ".join(f"{key.rsplit('.', 1)[-1]}={value}" for key, _, value in parts)
@@ -214,7 +223,8 @@ def overlay(p: Plan, outcomes: list[Outcome], out: Path) -> Path | None:
     from cem_core import plot
 
     labels = [
-        _label(p, o.index) + ("" if o.status == "complete" else f" ({o.status})") for _, o in files
+        member_label(p, o.index) + ("" if o.status == "complete" else f" ({o.status})")
+        for _, o in files
     ]
     return plot.ph_curves([f for f, _ in files], out, labels=labels)
 

@@ -17,7 +17,7 @@ from cem_core import commands, load_case, study_commands
 from cem_core.cli import EXIT_INVALID, app
 from cem_core.errors import CaseError
 from cem_core.quantities import check_quantity, parse_quantity
-from cem_core.sweep import _label, parse_grid, plan
+from cem_core.sweep import member_label, parse_grid, plan
 from tests.unit.test_cli import STACK  # two bonded discs pressed by a wall: a P-H probe
 
 commands.register(app)
@@ -86,7 +86,7 @@ def test_grid_values_split_outside_brackets() -> None:
     assert g.field == "gravity" and g.values == ["[0, -980]", "[0.0, 0.0]", '"a,b"']
     p = plan("rebound", ["gravity=[0, -980],[0, 0]", "contacts.element_wall.zeta_n=0,1"])
     assert len(p.members) == 4
-    assert _label(p, 1) == "gravity=[0, -980], zeta_n=1"
+    assert member_label(p, 1) == "gravity=[0, -980], zeta_n=1"
     assert p.members[1] == ["gravity=[0, -980]", "contacts.element_wall.zeta_n=1"]
     with pytest.raises(CaseError, match="field=v1"):
         parse_grid("novalue")
