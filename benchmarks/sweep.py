@@ -103,7 +103,11 @@ def main(argv: list[str] | None = None) -> int:
             "Serial: one after another in one process, kernels loaded before the clock; "
             f"{a.jobs} workers: spawned processes, their start and kernel loading included. "
             "Load average (1, 5, 15 min) at the start and the end of each sweep: the machine "
-            "is shared with other work, which the figures include.",
+            "is shared with other work, which the figures include. Linux puts each login "
+            "session's processes in one scheduler group (autogroup) and shares the CPU "
+            "between groups: while other sessions keep both cores busy, the two workers "
+            "together get the CPU time that one process would, and no sweep can run faster "
+            "than serial; the target needs idle cores.",
             "",
             table(["round", "sweep", "wall [s]", "complete", "load at start", "load at end"], rows),
             "",
