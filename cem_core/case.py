@@ -192,7 +192,7 @@ class Scatter(Strict):
 
 
 class Slope(Strict):
-    """A loose packing in a trapezoid: base [x0, x1] at y0, crest at height h, face angle."""
+    """A packing in a trapezoid: base [x0, x1] at y0, crest at height h, face angle."""
 
     generator: Literal["slope"] = Field(description="this generator")
     x0: Annotated[Finite, LENGTH] = Field(description="left end of the base")
@@ -204,6 +204,12 @@ class Slope(Strict):
     )
     sizes: list[SizeClass] = Field(min_length=1, description="the size classes, drawn at random")
     seed: int = Field(0, description="seed of the draw of sizes: one seed, one packing")
+    packing: Literal["rows", "drop"] = Field(
+        "rows",
+        description="rows = loose rows resting on the largest discs below, to be settled by "
+        "a stage (discs fall up to d_max - d_min); drop = each disc dropped and rolled into "
+        "a pocket of the ones before (a dense packing at rest, nothing falls)",
+    )
 
 
 class Chain(Strict):
@@ -479,6 +485,12 @@ class Output(Strict):
         True,
         description="the break log: each tension failure and each onset of slip, with its "
         "time, pair, place, mode and width",
+    )
+    contact_network: bool = Field(
+        False,
+        description="each contact in touch as a line (centre to centre, or to the foot on a "
+        "wall) with its normal and shear force, moment, widths and state, for ParaView "
+        "(docs/PARAVIEW.md); false = not recorded, at no cost to the step",
     )
 
 
