@@ -27,6 +27,7 @@ import numpy as np
 import typer
 from tqdm import tqdm
 
+from cem_core import results
 from cem_core.case import Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
@@ -40,10 +41,10 @@ from cem_core.errors import (
     RunCancelled,
 )
 from cem_core.examples import example_case, list_examples
-from cem_core.io.results import Breaks, PHCurve, Results
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.reference import case_reference, case_schema
+from cem_core.results import Breaks, PHCurve
 from cem_core.runner import RunSummary, run
 from cem_core.scene import build_scene
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
@@ -159,6 +160,16 @@ class _Progress:
             self.bar.close()
             self.bar = None
 
+    def finish(self, why: str) -> None:
+        """End the bar of a run that ended well and keep it on screen: full, and, for a run
+        that a stop rule ended before its duration, saying so (its total was duration/dt)."""
+        if self.bar is not None:
+            if self.bar.n < self.bar.total:
+                self.bar.total = self.bar.n
+                self.bar.set_postfix_str(f"stopped by {why}", refresh=False)
+            self.bar.leave = True
+            self.close()
+
 
 def _energy_line(s: RunSummary) -> str:
     if s.energy_balance_error is None or s.energy_balance_relative is None:
@@ -168,6 +179,26 @@ def _energy_line(s: RunSummary) -> str:
         f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
         f"(tolerance {100.0 * s.energy_tolerance:.3g} %)"
     )
+
+
+def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
+    """The specimen test's lines (docs/RESULTS.md): UCS, its strain, E50 over the specimen,
+    and the broken contacts by mode; none for what ``figures`` lacks."""
+    lines = []
+    if figures.get("ucs") is not None:
+        e50 = figures["e50"]
+        lines.append(
+            f"{indent}strength    UCS {figures['ucs']:.5g} dyn/cm^2 at strain "
+            f"{figures['strain_at_peak']:.4g}, E50 "
+            + ("-" if e50 is None else f"{e50:.5g} dyn/cm^2")
+            + f" (sigma = P / {figures['specimen_width']:.4g} cm, "
+            f"strain = dH / {figures['specimen_height']:.4g} cm)"
+        )
+    broken = figures.get("broken_contacts") or {}
+    if broken:
+        modes = ", ".join(f"{k} {v}" for k, v in broken.items() if k != "contacts")
+        lines.append(f"{indent}broken      {broken['contacts']} contacts ({modes})")
+    return lines
 
 
 def summary_lines(name: str, s: RunSummary) -> list[str]:
@@ -194,14 +225,15 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
         )
     if s.peak_load is not None and s.peak_reached:
         lines.append(
-            f"  peak P      {s.peak_load:.5g} dyn at H = {s.peak_height:.5g} cm, after "
+            f"  peak P      {s.peak_load:.5g} dyn/cm at H = {s.peak_height:.5g} cm, after "
             f"{s.peak_travel:.4g} cm of travel; P then fell to {s.final_load_ratio:.2f} of it"
         )
     elif s.peak_load is not None:
         lines.append(
-            f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn at the end, "
+            f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn/cm at the end, "
             f"after {s.peak_travel:.4g} cm of travel)"
         )
+    lines += strength_lines(s.to_dict(), "  ")
     out = Path(s.out_path)
     lines.append(f"  output      {out} (+ {out.with_suffix('.xmf').name})")
     return lines
@@ -251,7 +283,7 @@ def run_command(
             progress.close()
             _err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
-        progress.close()
+        progress.finish(summary.message)
     typer.echo("\n".join(summary_lines(parsed.name, summary)))
 
 
@@ -309,7 +341,7 @@ def _events(breaks: Breaks | None) -> dict[str, int]:
 
 def read_info(path: Path) -> dict[str, Any]:
     """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
-    with Results(path) as res:
+    with results.open(path) as res:
         times = res.frame_times()
         return {
             "file": str(path),
@@ -322,6 +354,7 @@ def read_info(path: Path) -> dict[str, Any]:
             "provenance": dict(sorted(res.provenance().items())),
             "ph_peak": _peak(res.ph()),
             "events": _events(res.breaks()),
+            "strength": res.strength(),
         }
 
 
@@ -338,13 +371,14 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     peak = info["ph_peak"]
     if peak is not None:
         lines.append(
-            f"P-H peak    P = {peak['load']:.5g} dyn at H = {peak['height']:.5g} cm "
+            f"P-H peak    P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
             f"(t = {peak['time']:.6g} s)"
         )
     ev = info["events"]
     if ev:
         modes = ", ".join(f"{k} {v}" for k, v in ev.items() if k != "contacts")
         lines.append(f"breaks      {modes}  ({ev['contacts']} contacts)")
+    lines += strength_lines(info["strength"])
     if info["provenance"]:
         lines.append("provenance")
         lines += [f"  {k:<16} {v}" for k, v in info["provenance"].items()]

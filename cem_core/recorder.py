@@ -20,6 +20,7 @@ from cem_core.dynamics.integrate import (
 from cem_core.dynamics.system import Simulation
 from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
+from cem_core.strength import specimen_figures
 
 
 class Recorder:
@@ -53,6 +54,13 @@ class Recorder:
         moved = change is not None and (change.touch or change.velocity is not None)
         if moved or np.any(self.sim.walls.velocity[top] != 0.0):
             self.ph_origin = self.sim.walls.a[top].copy()
+            self._specimen()
+
+    def _specimen(self) -> None:
+        """The specimen as loading starts: its width and height H0 (cem_core.strength)."""
+        sim = self.sim
+        figures = specimen_figures(sim.x, sim.radius, sim.walls, *self.ph_idx)  # type: ignore[misc]
+        self.w.set_specimen(**figures, step=sim.step, time=sim.time)
 
     def ph(self) -> tuple[float, float]:
         top, base = self.ph_idx  # type: ignore[misc]
@@ -80,7 +88,7 @@ class Recorder:
                     paths.WALL_FORCE: sim.walls.force[k].copy(),
                     paths.WALL_ACTIVE: int(sim.walls.active[k]),
                 },
-                {paths.WALL_POSITION: "cm", paths.WALL_FORCE: "dyn"},
+                {paths.WALL_POSITION: "cm", paths.WALL_FORCE: "dyn/cm"},
             )
         if self.ph_idx is not None and self.ph_origin is not None:
             height, load = self.ph()
@@ -90,7 +98,7 @@ class Recorder:
                 step,
                 t,
                 {paths.PH_HEIGHT: height, paths.PH_LOAD: load, paths.PH_TRAVEL: travel},
-                {paths.PH_HEIGHT: "cm", paths.PH_LOAD: "dyn", paths.PH_TRAVEL: "cm"},
+                {paths.PH_HEIGHT: "cm", paths.PH_LOAD: "dyn/cm", paths.PH_TRAVEL: "cm"},
             )
             self.last_load = load
             if load > self.peak[0]:

@@ -51,6 +51,7 @@ from cem_core.errors import (
     UnstableTimeStep,
 )
 from cem_core.io.h5md import H5MDWriter
+from cem_core.io.results import Results
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.ordering import inverse, spatial_order
@@ -106,6 +107,15 @@ class RunSummary:
     energy_balance: str = "closed"
     energy_tolerance: float = ENERGY_TOLERANCE
     energy_note: str = ""  # what an open balance's remainder is known to contain
+    # a specimen test (docs/RESULTS.md, "Stress and strain"): sigma = P / specimen_width
+    # [dyn/cm^2], eps = dH / specimen_height [-]; None without a P-H probe or a rising load
+    specimen_width: float | None = None
+    specimen_height: float | None = None
+    ucs: float | None = None
+    strain_at_peak: float | None = None
+    e50: float | None = None
+    # element pairs with a failed point, by mode (tension, slip) and in all (contacts)
+    broken_contacts: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -322,6 +332,7 @@ def run(
         writer.close(state, message)
     peak = rec.peak if rec.ph_idx is not None and rec.peak[0] > 0 else None
     return RunSummary(
+        **_strength(out_path),
         status=state,
         message=message,
         steps=sim.step,
@@ -346,6 +357,13 @@ def run(
         energy_balance=verdict,
         energy_note=PAPER_REMAINDER if verdict == "open" and case.law == "paper" else "",
     )
+
+
+def _strength(path: Path) -> dict[str, Any]:
+    """The specimen-test figures of RunSummary, read back from the closed file (the numbers
+    ``cem info`` and the job service's outputs give for it)."""
+    with Results(path) as res:
+        return res.strength()
 
 
 def _verdict(case: Case, rec: Recorder) -> tuple[float | None, float | None, str]:

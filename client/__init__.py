@@ -6,7 +6,7 @@
         job = cem.submit("uniaxial.json")
         cem.wait(job.job_id)                       # progress bar; raises JobFailed/JobDismissed
         cem.download(job.job_id, path="run.h5")    # resumes, verifies sha256
-        curve = cem.ph_curve(job.job_id)           # numpy arrays height [cm], load [dyn]
+        curve = cem.ph_curve(job.job_id)           # numpy arrays height [cm], load [dyn/cm]
 
 The token goes only to the origin (scheme, host, port) of the base URL: hrefs, ``next``
 links and redirects that lead elsewhere are followed without it.

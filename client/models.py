@@ -132,23 +132,37 @@ class Problem(_Model):
 
 @dataclass(frozen=True)
 class Peak:
-    """The peak of the P–H curve: ``load`` [dyn] reached at ``height`` [cm] and ``time`` [s]."""
+    """The peak of the P–H curve: ``load`` [dyn/cm] reached at ``height`` [cm] and ``time``
+    [s]."""
 
     load: float
     height: float
     time: float | None = None
 
 
+def _array(values: list[Any] | None) -> np.ndarray | None:
+    """A JSON list as floats (null -> nan), or None for an absent list or one of nulls."""
+    if values is None or all(v is None for v in values):
+        return None
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
 @dataclass(frozen=True)
 class PHCurve:
-    """Load ``load`` [units["load"], dyn] against specimen height ``height`` [units["height"],
-    cm], sampled at ``time`` [s] when the server sends it."""
+    """Load ``load`` [units["load"], dyn/cm: per unit depth] against specimen height
+    ``height`` [units["height"], cm], sampled at ``time`` [s] when the server sends it; for
+    a specimen test also ``stress`` [dyn/cm^2] and ``strain`` [-], over ``specimen`` (width,
+    height [cm]), and ``strength`` (ucs, e50 [dyn/cm^2], strain_at_peak, peak_reached)."""
 
     height: np.ndarray
     load: np.ndarray
-    units: dict[str, str] = field(default_factory=lambda: {"height": "cm", "load": "dyn"})
+    units: dict[str, str] = field(default_factory=lambda: {"height": "cm", "load": "dyn/cm"})
     peak: Peak | None = None
     time: np.ndarray | None = None
+    strain: np.ndarray | None = None
+    stress: np.ndarray | None = None
+    specimen: dict[str, float] | None = None
+    strength: dict[str, Any] | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> PHCurve:
@@ -156,8 +170,12 @@ class PHCurve:
         return cls(
             height=np.asarray(doc["height"], dtype=float),
             load=np.asarray(doc["load"], dtype=float),
-            units=dict(doc.get("units") or {"height": "cm", "load": "dyn"}),
+            units=dict(doc.get("units") or {"height": "cm", "load": "dyn/cm"}),
             time=None if doc.get("time") is None else np.asarray(doc["time"], dtype=float),
+            strain=_array(doc.get("strain")),
+            stress=_array(doc.get("stress")),
+            specimen=doc.get("specimen"),
+            strength=doc.get("strength"),
             peak=Peak(
                 load=float(peak["load"]),
                 height=float(peak["height"]),

@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from cem_core.io.results import Breaks, PHCurve, Results
+from cem_core.results import Breaks, PHCurve, Results, StressStrain
 
-__all__ = ["OUTPUTS", "derive", "manifest", "ph_curve", "sha256_file"]
+__all__ = ["OUTPUTS", "PH_COLUMNS", "derive", "manifest", "ph_curve", "sha256_file"]
 
 # output id -> (title, [(file name, media type), ...]); the first representation is the default
 OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
@@ -34,7 +34,8 @@ OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
         [("trajectory.xmf", "application/xml")],
     ),
     "ph-curve": (
-        "Load-height (P-H) curve, cm and dyn",
+        "Load-height (P-H) curve, cm and dyn/cm (per unit depth), with stress [dyn/cm^2] and "
+        "strain over the specimen (docs/RESULTS.md)",
         [("ph-curve.json", "application/json"), ("ph-curve.csv", "text/csv")],
     ),
     "events": (
@@ -72,9 +73,10 @@ def _text(value: Any) -> Any:
     return value
 
 
-def ph_curve(ph: PHCurve | None) -> dict[str, Any]:
+def ph_curve(ph: PHCurve | None, curve: StressStrain | None = None) -> dict[str, Any]:
     """The ph-curve output of a trajectory's P–H curve (empty arrays and ``peak: None``
-    without a probe)."""
+    without a probe), with its stress-strain curve (``stress``, ``strain``, ``specimen`` and
+    ``strength``; nulls without one)."""
     height = np.asarray(ph.height, dtype=float) if ph is not None else np.empty(0)
     load = np.asarray(ph.load, dtype=float) if ph is not None else np.empty(0)
     time = np.asarray(ph.time, dtype=float) if ph is not None else np.empty(0)
@@ -82,13 +84,25 @@ def ph_curve(ph: PHCurve | None) -> dict[str, Any]:
     if load.size:
         k = int(np.nanargmax(np.abs(load)))
         peak = {"load": _finite(load[k]), "height": _finite(height[k]), "time": _finite(time[k])}
+    nothing = [None] * len(load)
+    figures = None if curve is None else {k: _text(v) for k, v in curve.figures().items()}
     return {
         "height": [_finite(v) for v in height.reshape(-1)],
         "load": [_finite(v) for v in load.reshape(-1)],
         "time": [_finite(v) for v in time.reshape(-1)],
-        "units": {"height": "cm", "load": "dyn", "time": "s"},
+        "strain": nothing if curve is None else [_finite(v) for v in curve.strain],
+        "stress": nothing if curve is None else [_finite(v) for v in curve.stress],
+        "units": {"height": "cm", "load": "dyn/cm", "time": "s"} | StressStrain.UNITS,
         "peak": peak,
+        "specimen": None if figures is None else {k: figures[k] for k in ("width", "height")},
+        "strength": None
+        if figures is None
+        else {k: figures[k] for k in ("ucs", "strain_at_peak", "e50", "peak_reached")},
     }
+
+
+PH_COLUMNS = ("time", "height", "load", "strain", "stress")
+"""The ph-curve CSV's columns; each header names its unit, ``load [dyn/cm]``."""
 
 
 def _events(breaks: Breaks | None) -> dict[str, Any]:
@@ -123,7 +137,7 @@ def _csv(header: list[str], rows: list[list[Any]]) -> str:
 def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -> None:
     """Write ph-curve, events and summary (JSON and CSV) next to ``trajectory.h5``."""
     with Results(out_dir / "trajectory.h5") as res:
-        ph = ph_curve(res.ph())
+        ph = ph_curve(res.ph(), res.stress_strain())
         ev = _events(res.breaks())
         provenance = {k: _text(v) for k, v in res.provenance().items()}
         root = {"status": res.status, "message": res.message}
@@ -131,8 +145,8 @@ def derive(out_dir: Path, *, run_summary: dict[str, Any], job: dict[str, Any]) -
     _write(
         out_dir / "ph-curve.csv",
         _csv(
-            ["time_s", "height_cm", "load_dyn"],
-            [list(r) for r in zip(ph["time"], ph["height"], ph["load"], strict=False)],
+            [f"{c} [{ph['units'][c]}]" for c in PH_COLUMNS],
+            [list(r) for r in zip(*(ph[c] for c in PH_COLUMNS), strict=True)],
         ),
     )
     _write(out_dir / "events.json", json.dumps(ev))

@@ -13,6 +13,7 @@ Layout (the contract the job service, the client and users' scripts rely on)::
     /observables/<path>     time elements; one append_observables() call shares step/time
     /events/breaks          step, time, i, j, x, y, mode, width: equal-length 1-D datasets
     /parameters/case        case JSON (+schema_version); /parameters/provenance (+attrs)
+    /parameters/preparation, /parameters/specimen   attributes, when the case has them
 
 The names are declared in :mod:`cem_core.io.paths`, which the reader
 (:mod:`cem_core.io.results`) shares.
@@ -341,10 +342,19 @@ class H5MDWriter:
     def set_preparation(self, **figures: float) -> None:
         """The packing at the bonding instant (:func:`cem_core.preparation.figures`), as
         attributes of ``/parameters/preparation``."""
+        self._attributes(paths.PREPARATION, {k: float(v) for k, v in figures.items()})
+
+    def set_specimen(self, **figures: float) -> None:
+        """The specimen when loading started (:meth:`cem_core.recorder.Recorder.loading`),
+        as attributes of ``/parameters/specimen``."""
+        self._attributes(paths.SPECIMEN, figures)
+
+    def _attributes(self, where: str, values: dict[str, float]) -> None:
+        """Set ``values`` as attributes of the group ``where`` (created if absent)."""
         self._check_open()
-        group = self._f.require_group(paths.PREPARATION)
-        for key, val in figures.items():
-            group.attrs[key] = float(val)
+        group = self._f.require_group(where)
+        for key, val in values.items():
+            group.attrs[key] = val
         self._f.flush()
 
     def set_warnings(self, text: str) -> None:

@@ -36,6 +36,7 @@ __all__ = [
     "PREPARATION",
     "PROVENANCE",
     "SCHEMA_VERSION",
+    "SPECIMEN",
     "STATUS",
     "STEP",
     "TIME",
@@ -120,3 +121,4 @@ BREAK_MODES = ("tension", "slip")
 CASE = "parameters/case"  # the case document, JSON, verbatim
 PROVENANCE = "parameters/provenance"  # scalar attributes: versions, dt, seed, wall time...
 PREPARATION = "parameters/preparation"  # attributes: the packing at the bonding instant
+SPECIMEN = "parameters/specimen"  # attributes: width, height, step, time when loading started

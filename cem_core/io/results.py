@@ -8,12 +8,15 @@ file that is missing, damaged or not a cem result raises
 :class:`~cem_core.errors.ResultFileError`, whose message names the file.
 
 Files are opened without HDF5 file locking, so a file that a running writer holds open can
-be read as of that writer's last flush.
+be read as of that writer's last flush. Every record has ``to_pandas()`` where pandas is
+installed (the ``pandas`` extra); the public entry is :func:`cem_core.results.open`, and the
+layout is docs/RESULTS.md.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -27,8 +30,24 @@ import numpy as np
 
 from cem_core.errors import ResultFileError
 from cem_core.io import paths
+from cem_core.strength import StressStrain, stress_strain
 
-__all__ = ["Breaks", "Frame", "PHCurve", "Results", "Series", "StoredArray", "WallRecord"]
+__all__ = [
+    "Breaks",
+    "Frame",
+    "Group",
+    "PHCurve",
+    "Results",
+    "Series",
+    "StoredArray",
+    "StressStrain",
+    "WallRecord",
+    "pandas",
+]
+
+LEGACY_FORCE_UNIT = "dyn"
+"""What files before the per-unit-depth labels called a force; read as FORCE_UNIT."""
+FORCE_UNIT = "dyn/cm"
 
 FrameIndex = slice | Sequence[int] | np.ndarray
 """Frames to read: a slice, or increasing frame indices."""
@@ -39,6 +58,27 @@ _POSITION = paths.element("position")  # the frames' step and time are the posit
 def _member(element: str, name: str) -> str:
     """``value``, ``step`` or ``time`` of a time element."""
     return f"{element}/{name}"
+
+
+def pandas() -> Any:
+    """The pandas module, or ImportError naming the extra that installs it."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ImportError(
+            "to_pandas() needs pandas: pip install 'cem[pandas]' (or pip install pandas)"
+        ) from None
+    return pd
+
+
+def _columns(name: str, value: np.ndarray) -> dict[str, np.ndarray]:
+    """A value array as table columns: ``name`` for a scalar per row, ``name_x``/``name_y``
+    for a 2-vector, ``name_0``... otherwise."""
+    if value.ndim == 1:
+        return {name: value}
+    flat = value.reshape(len(value), -1)
+    suffixes = ("x", "y") if flat.shape[1] == 2 else [str(k) for k in range(flat.shape[1])]
+    return {f"{name}_{s}": flat[:, k] for k, s in enumerate(suffixes)}
 
 
 def _native(value: Any) -> Any:
@@ -66,6 +106,27 @@ class Series:
         """The sample nearest time ``t`` [s] (the series must not be empty)."""
         return self.value[int(np.argmin(np.abs(self.time - t)))]
 
+    def to_pandas(self, name: str = "value") -> Any:
+        """A DataFrame: step, time [s] and the value (``name``; ``name_x``, ``name_y`` for a
+        vector)."""
+        return pandas().DataFrame(
+            {"step": self.step, "time": self.time, **_columns(name, self.value)}
+        )
+
+
+class Group(dict[str, Series]):
+    """Observables sampled together (energy, contacts), by name."""
+
+    def to_pandas(self) -> Any:
+        """One DataFrame: step, time [s] and a column for each member (empty without any)."""
+        if not self:
+            return pandas().DataFrame({"step": [], "time": []})
+        first = next(iter(self.values()))
+        columns = {"step": first.step, "time": first.time}
+        for name, series in self.items():
+            columns.update(_columns(name, series.value))
+        return pandas().DataFrame(columns)
+
 
 @dataclass(frozen=True, eq=False)
 class PHCurve:
@@ -81,6 +142,12 @@ class PHCurve:
     height_unit: str
     load_unit: str
 
+    def to_pandas(self) -> Any:
+        """A DataFrame: step, time [s], height [cm], load [dyn/cm] and travel [cm]."""
+        columns = {"step": self.step, "time": self.time, "height": self.height}
+        columns |= {"load": self.load, "travel": self.travel}
+        return pandas().DataFrame(columns)
+
 
 @dataclass(frozen=True, eq=False)
 class WallRecord:
@@ -90,6 +157,16 @@ class WallRecord:
     position: Series | None
     force: Series | None
     active: Series | None
+
+    def to_pandas(self) -> Any:
+        """A DataFrame: step, time [s], position_x/y [cm], force_x/y [dyn/cm], active."""
+        recorded = [(n, s) for n, s in vars(self).items() if s is not None]
+        if not recorded:
+            return pandas().DataFrame({"step": [], "time": []})
+        columns = {"step": recorded[0][1].step, "time": recorded[0][1].time}
+        for name, series in recorded:
+            columns.update(_columns(name, series.value))
+        return pandas().DataFrame(columns)
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +181,16 @@ class Frame:
     velocity: np.ndarray
     orientation: np.ndarray | None
     angular_velocity: np.ndarray | None
+
+    def to_pandas(self) -> Any:
+        """One row per element: position_x/y [cm], velocity_x/y [cm/s], orientation [rad],
+        angular_velocity [rad/s] (those the file holds)."""
+        columns: dict[str, np.ndarray] = {}
+        for name in paths.FRAME:
+            value = getattr(self, name)
+            if value is not None:
+                columns.update(_columns(name, value))
+        return pandas().DataFrame(columns)
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,6 +217,29 @@ class Breaks:
     def columns(self) -> dict[str, np.ndarray]:
         """The table's columns in the file's order (COLUMNS)."""
         return {c: getattr(self, c) for c in self.COLUMNS}
+
+    def pairs(self, mode: str | None = None, until: float = math.inf) -> np.ndarray:
+        """(K, 2) distinct element pairs (i, j), i < j, with a point that failed (in
+        ``mode``, if given) up to time ``until`` [s]; element-wall contacts are left out."""
+        keep = (self.j >= 0) & (self.time <= until)
+        if mode is not None:
+            keep &= self.mode == self.mode_names.index(mode)
+        pairs = np.stack([self.i[keep], self.j[keep]], axis=1)
+        return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
+
+    def broken_contacts(self, until: float = math.inf) -> dict[str, int]:
+        """The element pairs with a failed point, by mode, and in all (``contacts``; a pair
+        that failed in both modes counts in each)."""
+        counts = {m: len(self.pairs(m, until)) for m in self.mode_names}
+        return counts | {"contacts": len(self.pairs(until=until))}
+
+    def to_pandas(self) -> Any:
+        """The table as a DataFrame (COLUMNS), ``mode`` as its name (a categorical)."""
+        columns = self.columns()
+        columns["mode"] = pandas().Categorical.from_codes(
+            self.mode.astype(np.int64), categories=list(self.mode_names)
+        )
+        return pandas().DataFrame(columns)
 
 
 @dataclass(frozen=True)
@@ -221,15 +331,15 @@ class Results:
             unit=None if unit is None else _native(unit),
         )
 
-    def _observables(self, group: str) -> dict[str, Series]:
-        """Every time element of an observable group, by name ({} if not recorded)."""
+    def _observables(self, group: str) -> Group:
+        """Every time element of an observable group, by name (empty if not recorded)."""
         where = f"{paths.OBSERVABLES}/{group}"
         if not self._has(where):
-            return {}
+            return Group()
         with self._reading(f"/{where}"):
             names = list(self._f[where])
         found = {n: self._series(paths.observable(group, n)) for n in names}
-        return {n: s for n, s in found.items() if s is not None}
+        return Group({n: s for n, s in found.items() if s is not None})
 
     # -- the run -------------------------------------------------------------------------
     @property
@@ -266,6 +376,11 @@ class Results:
         """The packing at the bonding instant ({} for a case without a preparation)."""
         return self._attrs(paths.PREPARATION)
 
+    def specimen(self) -> dict[str, float]:
+        """The specimen when loading started: width and height H0 [cm], step and time [s]
+        ({} for a case without a P-H probe, or a file from before it was recorded)."""
+        return self._attrs(paths.SPECIMEN)
+
     # -- elements and frames -------------------------------------------------------------
     @property
     def n_elements(self) -> int:
@@ -275,6 +390,10 @@ class Results:
     def radius(self) -> np.ndarray:
         """Element radii [cm], in the case's numbering."""
         return self._read(paths.element("radius"))
+
+    def species(self) -> np.ndarray:
+        """Each element's material, an index into the scene's materials, in case numbering."""
+        return self._read(paths.element("species"))
 
     def frame_times(self) -> np.ndarray:
         """The time [s] of every frame (empty when the run wrote none)."""
@@ -349,16 +468,48 @@ class Results:
             load=load.value,
             travel=None if travel is None else travel.value,
             height_unit=height.unit or "cm",
-            load_unit=load.unit or "dyn",
+            load_unit=FORCE_UNIT if load.unit in (None, LEGACY_FORCE_UNIT) else load.unit,
         )
 
-    def energy(self) -> dict[str, Series]:
-        """Every energy term the run recorded [erg] ({} if output.energy was off)."""
+    def stress_strain(self) -> StressStrain | None:
+        """sigma = P / w against eps = (H0 - H) / H0 (:mod:`cem_core.strength`), or None
+        without a P-H curve or a recorded specimen of positive width and height."""
+        ph, specimen = self.ph(), self.specimen()
+        width, height = specimen.get("width", 0.0), specimen.get("height", 0.0)
+        if ph is None or width <= 0.0 or height <= 0.0:
+            return None
+        return stress_strain(ph.time, ph.height, ph.load, width, height)
+
+    def strength(self) -> dict[str, Any]:
+        """The specimen test's figures, under RunSummary's names: specimen_width and
+        specimen_height [cm], ucs [dyn/cm^2], strain_at_peak [-] and e50 [dyn/cm^2] (absent
+        without a stress-strain curve), broken_contacts (by mode; {} without a break log)."""
+        curve, breaks = self.stress_strain(), self.breaks()
+        figures: dict[str, Any] = {
+            "broken_contacts": {} if breaks is None else breaks.broken_contacts()
+        }
+        if curve is not None:
+            figures |= {"specimen_width": curve.width, "specimen_height": curve.height}
+            figures |= {"ucs": curve.ucs, "strain_at_peak": curve.strain_at_peak}
+            figures["e50"] = curve.e50
+        return figures
+
+    def energy(self) -> Group:
+        """Every energy term the run recorded [erg] (empty if output.energy was off)."""
         return self._observables(paths.ENERGY)
 
-    def contacts(self) -> dict[str, Series]:
-        """The contact tallies: count, bonded, broken_points ({} if not recorded)."""
+    def contacts(self) -> Group:
+        """The contact tallies: count, bonded, broken_points (empty if not recorded)."""
         return self._observables(paths.CONTACTS)
+
+    def walls(self) -> dict[str, WallRecord]:
+        """Every wall the file recorded, by name, in the file's order."""
+        where = f"{paths.OBSERVABLES}/{paths.wall('')}".rstrip("/")
+        if not self._has(where):
+            return {}
+        with self._reading(f"/{where}"):
+            names = list(self._f[where])
+        return {name: self.wall(name) for name in names}
 
     def wall(self, name: str) -> WallRecord:
         """What was recorded of wall ``name`` (every field None for a wall it does not know)."""

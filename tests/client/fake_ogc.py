@@ -209,7 +209,7 @@ class FakeOGC:
         curve = {
             "height": [1.0, 0.99, 0.98],
             "load": [0.0, 5.0e6, 2.0e6],
-            "units": {"height": "cm", "load": "dyn"},
+            "units": {"height": "cm", "load": "dyn/cm"},
             "peak": {"load": 5.0e6, "height": 0.99, "time": 1e-3},
         }
         return {
