@@ -40,6 +40,7 @@ from matplotlib.figure import Figure
 
 from cem_core.case import PEAK_DROP
 from cem_core.chains import normal_forces
+from cem_core.dynamics.neighbours import touching_pairs
 from cem_core.loader import load_case
 from cem_core.results import Breaks, Results
 from cem_core.scene import build_scene, build_walls, param_tables
@@ -413,8 +414,6 @@ def cracks(path: Path, t: float | None, out: Path) -> Path:
     if breaks is None:
         raise PlotInputError(f"{path} has no break log (output.events was false?)")
     tension, slip = (broken_pairs(breaks, frame.time, m) for m in ("tension", "slip"))
-    from cem_core.dynamics.neighbours import touching_pairs
-
     pi, pj = touching_pairs(x, r)
     broken = {tuple(p) for p in np.concatenate([tension, slip]).tolist()}
     intact = [(i, j) for i, j in zip(pi.tolist(), pj.tolist(), strict=True) if (i, j) not in broken]
@@ -502,7 +501,7 @@ def _wall_force(res: Results, ax: Any) -> None:
         if rec.force is not None and name in walls.names:
             n = walls.normal[walls.names.index(name)]
             ax.plot(rec.force.time, -(rec.force.value @ n), lw=1.2, label=name)
-    ax.set_ylabel("wall force against its normal [dyn/cm]")
+    ax.set_ylabel("normal load on the wall, −F·n [dyn/cm]")
 
 
 def _velocity(res: Results, ax: Any) -> None:
@@ -520,9 +519,10 @@ def _velocity(res: Results, ax: Any) -> None:
 
 
 def series(path: Path, what: str, out: Path) -> Path:
-    """``what`` (one of SERIES) against time: every energy term, each wall's force against
-    its normal (what it pushes on the elements with), or the elements' velocity (vx, vy of a
-    single element; the mean and largest speed of several)."""
+    """``what`` (one of SERIES) against time: every energy term, each wall's normal load
+    (-F.n: the elements' resultant F against the wall's normal n, which points at them), or
+    the elements' velocity (vx, vy of a single element; the mean and largest speed of
+    several)."""
     if what not in SERIES:
         raise PlotInputError(f"--series {what!r}: expected one of {', '.join(SERIES)}")
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -62,14 +61,6 @@ class StressStrain:
     strain_at_peak: float | None
     e50: float | None
     peak_reached: bool | None
-
-    UNITS: ClassVar[dict[str, str]] = {
-        "time": "s",
-        "strain": "1",
-        "stress": "dyn/cm^2",
-        "width": "cm",
-        "height": "cm",
-    }
 
     def __len__(self) -> int:
         return len(self.time)

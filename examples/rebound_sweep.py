@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+import cem_core.results
 from cem_core import critical_dt, example_case, load_case, run
-from cem_core.io import Results
 
 DTS = np.geomspace(2e-6, 4e-4, 14)
 
@@ -32,7 +32,7 @@ def rebound_ratio(dt: float, zeta: float, kn: float, workdir: Path) -> float:
     doc["output"] = {"every": 10**9, "frames": True, "energy": False, "contacts": False}
     out = workdir / f"r-{dt:.3e}-{zeta}-{kn:.0e}.h5"
     run(doc, out)
-    with Results(out) as res:
+    with cem_core.results.open(out) as res:
         return float(res.frame(-1).velocity[0, 1])
 
 

@@ -126,7 +126,7 @@ def test_json_outputs_and_ph_curve(fake):
     with CemClient(BASE, transport=fake.transport()) as cem:
         curve = cem.ph_curve(job.id)
         assert curve.height.dtype == float and curve.load.tolist() == [0.0, 5.0e6, 2.0e6]
-        assert curve.units == {"height": "cm", "load": "dyn"}
+        assert curve.units == {"height": "cm", "load": "dyn/cm"}
         assert curve.peak.load == 5.0e6 and curve.peak.time == 1e-3
         assert cem.summary(job.id)["steps"] == 10
         assert cem.events(job.id) == [{"kind": "bond_break"}]

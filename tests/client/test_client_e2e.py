@@ -131,7 +131,7 @@ def test_submit_wait_download_verify_and_ph_curve(cem: CemClient, tmp_path: Path
     curve = cem.ph_curve(job.job_id)
     np.testing.assert_array_equal(curve.height, height)
     np.testing.assert_array_equal(curve.load, load)
-    assert curve.units["height"] == "cm" and curve.units["load"] == "dyn"
+    assert curve.units["height"] == "cm" and curve.units["load"] == "dyn/cm"
     assert curve.peak is not None and curve.peak.load == pytest.approx(float(load.max()))
     assert cem.summary(job.job_id)["run"]["status"] == "complete"
     assert isinstance(cem.events(job.job_id), dict | list)
@@ -270,7 +270,7 @@ def test_remote_cli_end_to_end(server: Any, tmp_path: Path) -> None:
     assert listed.returncode == 0 and 1 <= len(listed.stdout.splitlines()) <= 3
     fetched = cli("fetch", job_id, "--output", "ph-curve", "-o", str(tmp_path), server=server)
     assert fetched.returncode == 0
-    assert json.loads(Path(fetched.stdout.strip()).read_text())["units"]["load"] == "dyn"
+    assert json.loads(Path(fetched.stdout.strip()).read_text())["units"]["load"] == "dyn/cm"
     assert "dismissed" in cli("cancel", job_id, server=server).stdout
     assert cli("status", "no-such-job", server=server).returncode == 1
     assert cli("submit", "uniaxial-type1", "--set", "dt=-1", server=server).returncode == 2

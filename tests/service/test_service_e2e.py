@@ -16,6 +16,7 @@ import httpx
 import numpy as np
 import pytest
 
+import cem_core.results
 from cem_core import example_case
 from cem_core.examples import uniaxial
 from svc_harness import (
@@ -89,14 +90,27 @@ def test_results_equal_a_direct_run(server: Server, client: httpx.Client, tmp_pa
         np.testing.assert_array_equal(ph["height"], f["observables/ph/height/value"][()])
         assert f.attrs["status"] == "complete"
         n_breaks = f["events/breaks/step"].shape[0]
-    assert ph["units"] == {"height": "cm", "load": "dyn", "time": "s"}
+    assert ph["units"] == {
+        "time": "s",
+        "height": "cm",
+        "load": "dyn/cm",
+        "strain": "1",
+        "stress": "dyn/cm^2",
+    }
+    with cem_core.results.open(tmp_path / "direct.h5") as res:
+        curve = res.stress_strain()
+    assert curve is not None and ph["specimen"] == {"width": curve.width, "height": curve.height}
+    np.testing.assert_array_equal(ph["stress"], curve.stress)
+    np.testing.assert_array_equal(ph["strain"], curve.strain)
+    assert ph["strength"]["ucs"] == curve.ucs and ph["strength"]["e50"] == curve.e50
     assert json.loads(files["events"])["count"] == n_breaks
     assert b"trajectory.h5" in files["trajectory-xdmf"]  # relative reference to the HDF5
     summary = json.loads(files["summary"])
     assert summary["provenance"] and "dt_margin" in summary and "wall_time_s" in summary
     csv = client.get(f"/jobs/{job_id}/results/ph-curve", headers={"Accept": "text/csv"})
     assert csv.headers["content-type"].startswith("text/csv")
-    assert csv.text.splitlines()[0] == "time_s,height_cm,load_dyn"
+    header = "time [s],height [cm],load [dyn/cm],strain [1],stress [dyn/cm^2]"
+    assert csv.text.splitlines()[0] == header
 
 
 def test_trajectory_range_and_etag(client: httpx.Client) -> None:

@@ -78,7 +78,7 @@ def test_ph_curve_holds_the_reported_peak_and_the_walls_gap(specimen: tuple) -> 
     path, case, summary = specimen
     with Results(path) as res:
         ph = res.ph()
-        assert ph is not None and (ph.height_unit, ph.load_unit) == ("cm", "dyn")
+        assert ph is not None and (ph.height_unit, ph.load_unit) == ("cm", "dyn/cm")
         k = int(np.argmax(ph.load))
         assert (ph.load[k], ph.height[k]) == (summary.peak_load, summary.peak_height)
         assert ph.travel is not None and ph.travel[k] == summary.peak_travel

@@ -191,8 +191,8 @@ def declared_paths() -> set[str]:
     found |= {f"/{paths.observable(g, n)}" for g, names in group.items() for n in names}
     found |= {f"/{paths.BREAKS}/{c}" for c in paths.BREAK_COLUMNS}
     found |= {f"/{paths.OBSERVABLES}/{paths.ENERGY}"}
-    return found | {f"/{p}" for p in (paths.CASE, paths.PROVENANCE, paths.PREPARATION)} | {
-        f"/{paths.SPECIMEN}"
+    return found | {
+        f"/{p}" for p in (paths.CASE, paths.PROVENANCE, paths.PREPARATION, paths.SPECIMEN)
     }
 
 

@@ -1,0 +1,222 @@
+"""``cem plot``'s pictures and its bad input, the force chains' closed form, ``cem info``'s
+and ``cem run``'s strength lines, and the progress bar of a run that a stop rule ended.
+
+Each picture is opened (Pillow) and checked for its size and that it is not blank. The runs
+are a small uniaxial specimen (24 discs to 0.4 s: a preparation, P-H, breaks, as in
+tests/unit/test_results.py) and a short rebound (one element).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from matplotlib import animation
+from PIL import Image
+from typer.testing import CliRunner
+
+import cem_core
+import cem_core.results
+from cem_core import commands
+from cem_core.arrays import Walls
+from cem_core.chains import normal_forces
+from cem_core.cli import EXIT_INVALID, app
+from cem_core.examples import uniaxial
+
+commands.register(app)
+runner = CliRunner()
+
+
+def cem(*args: str | Path) -> Any:
+    return runner.invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def specimen(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    path = tmp_path_factory.mktemp("plots") / "uniaxial.h5"
+    summary = cem_core.run({**uniaxial(1, count=24), "duration": 0.4}, path)
+    return path, summary
+
+
+@pytest.fixture(scope="module")
+def rebound(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("plots") / "rebound.h5"
+    cem_core.run(cem_core.example_case("rebound"), path)
+    return path
+
+
+def assert_picture(path: Path, frames: int = 1) -> Image.Image:
+    """An image of at least 400 x 300 pixels that is not blank: many colours, and no one
+    colour covering nearly all of it."""
+    image = Image.open(path)
+    assert image.size[0] >= 400 and image.size[1] >= 300, image.size
+    assert getattr(image, "n_frames", 1) >= frames
+    pixels = np.asarray(image.convert("RGB")).reshape(-1, 3)
+    colours, counts = np.unique(pixels, axis=0, return_counts=True)
+    assert len(colours) > 20 and counts.max() < 0.97 * len(pixels)
+    return image
+
+
+@pytest.mark.parametrize(
+    "mode",
+    [
+        ["--stress-strain"],
+        ["--cracks"],
+        ["--cracks", "--at", "0.35"],
+        ["--forces"],
+        ["--series", "energy"],
+        ["--series", "wall-force"],
+        ["--series", "velocity"],
+    ],
+)
+def test_specimen_pictures(specimen: tuple, tmp_path: Path, mode: list[str]) -> None:
+    png = tmp_path / "picture.png"
+    result = cem("plot", specimen[0], *mode, "-o", png)
+    assert result.exit_code == 0, result.output
+    assert result.stdout.strip() == f"wrote {png}"
+    assert_picture(png)
+
+
+def test_cracks_are_drawn_in_their_colours(specimen: tuple, tmp_path: Path) -> None:
+    with cem_core.results.open(specimen[0]) as res:
+        broken = res.breaks().broken_contacts()
+    assert broken["tension"] > 0  # the run cracked, so red must show
+    png = tmp_path / "cracks.png"
+    assert cem("plot", specimen[0], "--cracks", "-o", png).exit_code == 0
+    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    red = np.all(np.abs(rgb - (214, 39, 40)) < 30, axis=-1)  # tab:red
+    assert red.sum() > 20
+
+
+def test_velocity_of_one_element(rebound: Path, tmp_path: Path) -> None:
+    png = tmp_path / "v.png"
+    assert cem("plot", rebound, "--series", "velocity", "-o", png).exit_code == 0
+    assert_picture(png)
+
+
+def test_movie_gif_with_pillow(rebound: Path, tmp_path: Path) -> None:
+    gif = tmp_path / "rebound.gif"
+    result = cem("plot", rebound, "--movie", gif)
+    assert result.exit_code == 0, result.output
+    assert result.stdout.strip() == f"wrote {gif} (encoder: pillow)"
+    with cem_core.results.open(rebound) as res:
+        frames = min(res.n_frames, 200)
+    image = Image.open(gif)
+    assert image.n_frames == frames
+    image.seek(frames - 1)  # the last frame is a picture too
+    assert image.size[0] >= 200 and image.size[1] >= 150
+    assert len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 5
+
+
+def test_mp4_without_ffmpeg_says_so(
+    rebound: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(animation.writers, "is_available", lambda name: name != "ffmpeg")
+    mp4 = tmp_path / "rebound.mp4"
+    result = cem("plot", rebound, "--movie", mp4)
+    assert result.exit_code == EXIT_INVALID
+    assert "needs the ffmpeg encoder" in result.stderr and not mp4.exists()
+
+
+# -- bad input -------------------------------------------------------------------------------
+def one_line_error(result: Any, *words: str) -> None:
+    assert result.exit_code == EXIT_INVALID, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.output, result.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+def test_bad_plot_input(specimen: tuple, tmp_path: Path) -> None:
+    path = specimen[0]
+    with cem_core.results.open(path) as res:
+        end = float(res.frame_times()[-1])
+    one_line_error(cem("plot", path, "--ph", "-o", tmp_path / "x.xyz"), "'.xyz'", ".png")
+    one_line_error(cem("plot", path, "--snapshot", "99", "-o", tmp_path / "s.png"), "outside")
+    one_line_error(cem("plot", path, "--cracks", "--at", "-1", "-o", tmp_path / "c.png"), "t = -1")
+    one_line_error(cem("plot", path, "--series", "speed", "-o", tmp_path / "e.png"), "velocity")
+    one_line_error(cem("plot", path, "--ph", "-o", tmp_path / "no" / "x.png"), "does not exist")
+    one_line_error(cem("plot", path, "--movie", tmp_path / "m.avi"), "'.avi'", ".gif")
+    one_line_error(cem("plot", path, "--cracks"), "-o/--out")
+    assert not any(tmp_path.iterdir())  # nothing written, no folder made
+    exists = tmp_path / "exists.png"
+    exists.write_bytes(b"mine")
+    one_line_error(cem("plot", path, "--ph", "-o", exists), "exists", "--force")
+    assert exists.read_bytes() == b"mine"
+    assert cem("plot", path, "--ph", "-o", exists, "--force").exit_code == 0
+    assert_picture(exists)
+    snap = tmp_path / "end.png"
+    assert cem("plot", path, "--snapshot", f"{end}", "-o", snap).exit_code == 0
+
+
+# -- force chains --------------------------------------------------------------------------
+def test_normal_force_of_an_overlap_is_the_closed_form() -> None:
+    """F_n = kn * integral of (delta - x^2 / (2 r*)) over its positive part
+    = (4/3) kn delta sqrt(2 r* delta), for a pair and (r* = r) for an element on a wall."""
+    r, delta, kn, kw = 0.1, 1e-3, 1e7, 2e7
+    x = np.array([[0.0, r - delta], [0.0, 3.0 * r - 2.0 * delta]])
+    walls = Walls(
+        ["base"],
+        a=np.zeros((1, 2)),
+        normal=np.array([[0.0, 1.0]]),
+        tangent=np.array([[1.0, 0.0]]),
+        length=np.array([np.inf]),
+        velocity=np.zeros((1, 2)),
+        active=np.ones(1, np.int64),
+    )
+    pp = np.zeros((1, 1, 6))
+    pw = np.zeros((1, 1, 6))
+    pp[0, 0, 0], pw[0, 0, 0] = kn, kw
+    segments, fn = normal_forces(x, np.full(2, r), np.zeros(2, np.int64), pp, walls, pw)
+    pair = 4.0 / 3.0 * kn * delta * math.sqrt(2.0 * (r / 2.0) * delta)
+    wall = 4.0 / 3.0 * kw * delta * math.sqrt(2.0 * r * delta)
+    np.testing.assert_allclose(fn, [pair, wall], rtol=1e-9)
+    np.testing.assert_allclose(segments[1], [x[0], [0.0, 0.0]], atol=1e-15)
+
+
+# -- what cem run and cem info print -----------------------------------------------------------
+def test_summary_and_info_give_the_files_strength(specimen: tuple) -> None:
+    path, summary = specimen
+    with cem_core.results.open(path) as res:
+        curve, ph, spec = res.stress_strain(), res.ph(), res.specimen()
+        first = res.frame(int(np.searchsorted(res.frame_times(), spec["time"], "right")) - 1)
+        r = res.radius()
+    assert curve is not None and summary.ucs == curve.ucs and summary.e50 == curve.e50
+    assert summary.strain_at_peak == curve.strain_at_peak
+    assert summary.specimen_width == spec["width"] and summary.broken_contacts["tension"] > 0
+    # H0 is the gap when loading started: every sample's H plus the travel by then
+    np.testing.assert_allclose(ph.height + ph.travel, spec["height"], rtol=1e-12)
+    # the width is the specimen's extent then (the last frame before it: at rest, near)
+    extent = np.max(first.position[:, 0] + r) - np.min(first.position[:, 0] - r)
+    assert spec["width"] == pytest.approx(extent, rel=1e-3)
+    lines = commands.summary_lines("u", summary)
+    assert any(ln.startswith("  strength    UCS") for ln in lines)
+    assert any(ln.startswith("  broken      ") and "tension" in ln for ln in lines)
+    info = cem("info", path)
+    assert info.exit_code == 0 and "dyn/cm at H" in info.stdout
+    assert f"UCS {summary.ucs:.5g} dyn/cm^2" in info.stdout
+
+
+# -- the progress bar ------------------------------------------------------------------------
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_bar_stopped_by_a_rule_ends_saying_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    screen = _Terminal()
+    monkeypatch.setattr(commands.sys, "stderr", screen)
+    bar = commands._Progress(quiet=False)
+    bar(410, 1000)
+    bar.finish("load fell below 0.8 of its peak")
+    shown = screen.getvalue().split("\r")[-1]
+    assert "410/410" in shown and "100%" in shown
+    assert "stopped by load fell below 0.8 of its peak" in shown
+    full = commands._Progress(quiet=False)
+    full(1000, 1000)
+    full.finish("finished")
+    assert "stopped" not in screen.getvalue().split("\r")[-1]
