@@ -28,8 +28,8 @@ class Walls:
     length: np.ndarray  # (W,) [cm], inf for an infinite line
     velocity: np.ndarray  # (W,2) [cm/s]
     active: np.ndarray  # (W,) int64, 0 = removed
-    force: np.ndarray = field(init=False)  # (W,2) [dyn/cm] resultant of the elements on the wall
-    load: np.ndarray = field(init=False)  # (W,) [dyn/cm] normal resultant P on the wall
+    force: np.ndarray = field(init=False)  # (W,2) [dyn] resultant of the elements on the wall
+    load: np.ndarray = field(init=False)  # (W,) [dyn] normal resultant P on the wall
 
     def __post_init__(self) -> None:
         self.force = np.zeros((len(self.names), 2))

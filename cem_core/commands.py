@@ -183,19 +183,21 @@ def _energy_line(s: RunSummary) -> str:
 
 def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
     """The specimen test's lines (docs/RESULTS.md): UCS, its strain, E50 over the specimen,
-    and the broken contacts by mode; none for what ``figures`` lacks."""
+    and the broken contacts by mode (for a specimen test, or where any broke); none for what
+    ``figures`` lacks."""
     lines = []
     if figures.get("ucs") is not None:
         e50 = figures["e50"]
+        what = "UCS" if figures.get("peak_reached", True) else "peak not reached: sigma"
         lines.append(
-            f"{indent}strength    UCS {figures['ucs']:.5g} dyn/cm^2 at strain "
+            f"{indent}strength    {what} {figures['ucs']:.5g} dyn/cm^2 at strain "
             f"{figures['strain_at_peak']:.4g}, E50 "
             + ("-" if e50 is None else f"{e50:.5g} dyn/cm^2")
             + f" (sigma = P / {figures['specimen_width']:.4g} cm, "
             f"strain = dH / {figures['specimen_height']:.4g} cm)"
         )
     broken = figures.get("broken_contacts") or {}
-    if broken:
+    if broken and (broken["contacts"] or figures.get("ucs") is not None):
         modes = ", ".join(f"{k} {v}" for k, v in broken.items() if k != "contacts")
         lines.append(f"{indent}broken      {broken['contacts']} contacts ({modes})")
     return lines
@@ -233,7 +235,7 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
             f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn/cm at the end, "
             f"after {s.peak_travel:.4g} cm of travel)"
         )
-    lines += strength_lines(s.to_dict(), "  ")
+    lines += strength_lines(s.to_dict(), "  ")  # RunSummary.peak_reached: P fell past it
     out = Path(s.out_path)
     lines.append(f"  output      {out} (+ {out.with_suffix('.xmf').name})")
     return lines

@@ -363,7 +363,9 @@ def _strength(path: Path) -> dict[str, Any]:
     """The specimen-test figures of RunSummary, read back from the closed file (the numbers
     ``cem info`` and the job service's outputs give for it)."""
     with Results(path) as res:
-        return res.strength()
+        figures = res.strength()
+    figures.pop("peak_reached", None)  # RunSummary's own, from the same P-H samples
+    return figures
 
 
 def _verdict(case: Case, rec: Recorder) -> tuple[float | None, float | None, str]:

@@ -482,8 +482,9 @@ class Results:
 
     def strength(self) -> dict[str, Any]:
         """The specimen test's figures, under RunSummary's names: specimen_width and
-        specimen_height [cm], ucs [dyn/cm^2], strain_at_peak [-] and e50 [dyn/cm^2] (absent
-        without a stress-strain curve), broken_contacts (by mode; {} without a break log)."""
+        specimen_height [cm], ucs [dyn/cm^2], strain_at_peak [-], e50 [dyn/cm^2] and
+        peak_reached (absent without a stress-strain curve), broken_contacts (by mode; {}
+        without a break log)."""
         curve, breaks = self.stress_strain(), self.breaks()
         figures: dict[str, Any] = {
             "broken_contacts": {} if breaks is None else breaks.broken_contacts()
@@ -491,7 +492,7 @@ class Results:
         if curve is not None:
             figures |= {"specimen_width": curve.width, "specimen_height": curve.height}
             figures |= {"ucs": curve.ucs, "strain_at_peak": curve.strain_at_peak}
-            figures["e50"] = curve.e50
+            figures |= {"e50": curve.e50, "peak_reached": curve.peak_reached}
         return figures
 
     def energy(self) -> Group:

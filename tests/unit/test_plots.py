@@ -49,16 +49,14 @@ def rebound(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def assert_picture(path: Path, frames: int = 1) -> Image.Image:
+def assert_picture(path: Path) -> None:
     """An image of at least 400 x 300 pixels that is not blank: many colours, and no one
     colour covering nearly all of it."""
-    image = Image.open(path)
-    assert image.size[0] >= 400 and image.size[1] >= 300, image.size
-    assert getattr(image, "n_frames", 1) >= frames
-    pixels = np.asarray(image.convert("RGB")).reshape(-1, 3)
+    with Image.open(path) as image:
+        assert image.size[0] >= 400 and image.size[1] >= 300, image.size
+        pixels = np.asarray(image.convert("RGB")).reshape(-1, 3)
     colours, counts = np.unique(pixels, axis=0, return_counts=True)
     assert len(colours) > 20 and counts.max() < 0.97 * len(pixels)
-    return image
 
 
 @pytest.mark.parametrize(
@@ -87,7 +85,8 @@ def test_cracks_are_drawn_in_their_colours(specimen: tuple, tmp_path: Path) -> N
     assert broken["tension"] > 0  # the run cracked, so red must show
     png = tmp_path / "cracks.png"
     assert cem("plot", specimen[0], "--cracks", "-o", png).exit_code == 0
-    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    with Image.open(png) as image:
+        rgb = np.asarray(image.convert("RGB")).astype(int)
     red = np.all(np.abs(rgb - (214, 39, 40)) < 30, axis=-1)  # tab:red
     assert red.sum() > 20
 
@@ -105,11 +104,12 @@ def test_movie_gif_with_pillow(rebound: Path, tmp_path: Path) -> None:
     assert result.stdout.strip() == f"wrote {gif} (encoder: pillow)"
     with cem_core.results.open(rebound) as res:
         frames = min(res.n_frames, 200)
-    image = Image.open(gif)
-    assert image.n_frames == frames
-    image.seek(frames - 1)  # the last frame is a picture too
-    assert image.size[0] >= 200 and image.size[1] >= 150
-    assert len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 5
+    with Image.open(gif) as image:
+        assert image.n_frames == frames
+        image.seek(frames - 1)  # the last frame is a picture too
+        assert image.size[0] >= 200 and image.size[1] >= 150
+        last = np.asarray(image.convert("RGB")).reshape(-1, 3)
+    assert len(np.unique(last, axis=0)) > 5
 
 
 def test_mp4_without_ffmpeg_says_so(
