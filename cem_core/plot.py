@@ -406,7 +406,8 @@ def _finish_scene(ax: Any, walls: list, box: np.ndarray, title: str) -> None:
 def cracks(path: Path, t: float | None, out: Path) -> Path:
     """The specimen at the frame nearest ``t`` [s] (None: the last): the contacts broken by
     then, across the contact plane, red in tension and blue in slip, and grey centre lines
-    where discs touch without a failed point (the bonds intact)."""
+    where discs touch without a point failed in tension (the bonds intact; a bond whose
+    points slipped, eq. 6, still holds tension, so it is drawn in both)."""
     with Results(path) as res:
         k = frame_index(res, t)
         frame, x, r, walls, box = _scene_at(res, k)
@@ -415,7 +416,7 @@ def cracks(path: Path, t: float | None, out: Path) -> Path:
         raise PlotInputError(f"{path} has no break log (output.events was false?)")
     tension, slip = (broken_pairs(breaks, frame.time, m) for m in ("tension", "slip"))
     pi, pj = touching_pairs(x, r)
-    broken = {tuple(p) for p in np.concatenate([tension, slip]).tolist()}
+    broken = {tuple(p) for p in tension.tolist()}  # a slipped bond still holds tension
     intact = [(i, j) for i, j in zip(pi.tolist(), pj.tolist(), strict=True) if (i, j) not in broken]
     fig, ax = _scene_figure(box)
     _discs(ax, x, r, facecolors="0.92", edgecolors="0.55", linewidths=0.3)
@@ -426,7 +427,7 @@ def cracks(path: Path, t: float | None, out: Path) -> Path:
                 np.stack([x[ii[:, 0]], x[ii[:, 1]]], axis=1),
                 colors="0.45",
                 lw=0.6,
-                label=f"intact ({len(ii)})",
+                label=f"bonds intact ({len(ii)})",
             )
         )
     ax.add_collection(
