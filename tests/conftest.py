@@ -9,14 +9,20 @@ Every Simulation of the suite steps with the build of all parts (``CEM_BUILD=all
 the suite's many scenes, where each scene's own build would compile again.
 ``tests/unit/test_parts.py`` checks that those builds give the same bits and compile only
 their parts.
+
+:func:`ph_file` writes a result file of a given P-H curve for the tests of what is derived
+from one (stress-strain: tests/unit/test_strength.py, the service's ph-curve output).
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from pathlib import Path
 
 os.environ.setdefault("CEM_BUILD", "all")  # before any test imports cem_core
 
+import numpy as np
 import pytest
 
 
@@ -36,3 +42,45 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+WritePH = Callable[..., None]
+
+
+@pytest.fixture
+def ph_file() -> WritePH:
+    """``write(path, height, load, specimen=None, breaks=None, load_unit="dyn/cm")``: a
+    result file of two elements whose P-H probe sampled ``height`` [cm] and ``load``
+    [dyn/cm] at times 1e-3 (k + 1) s; ``specimen`` (width, height) [cm] is recorded as the
+    specimen when loading started, ``breaks`` (the writer's columns) as the break log."""
+    from cem_core.io.h5md import H5MDWriter
+
+    def write(
+        path: Path,
+        height: np.ndarray,
+        load: np.ndarray,
+        specimen: tuple[float, float] | None = None,
+        breaks: dict[str, np.ndarray] | None = None,
+        load_unit: str = "dyn/cm",
+    ) -> None:
+        with H5MDWriter(
+            path,
+            radius=np.full(2, 0.1),
+            mass=np.ones(2),
+            ids=np.arange(2),
+            species=np.zeros(2),
+            case_json='{"name": "written"}',
+            schema_version="1",
+            creator_version="0.1.0",
+        ) as w:
+            if specimen is not None:
+                w.set_specimen(width=specimen[0], height=specimen[1], step=0, time=0.0)
+            for k, (h, p) in enumerate(zip(height, load, strict=True)):
+                values = {"height": h, "load": p}
+                if specimen is not None:
+                    values["travel"] = specimen[1] - h
+                w.append_observables("ph", k + 1, 1e-3 * (k + 1), values, {"load": load_unit})
+            if breaks is not None:
+                w.append_breaks(breaks)
+
+    return write

@@ -90,13 +90,7 @@ def test_results_equal_a_direct_run(server: Server, client: httpx.Client, tmp_pa
         np.testing.assert_array_equal(ph["height"], f["observables/ph/height/value"][()])
         assert f.attrs["status"] == "complete"
         n_breaks = f["events/breaks/step"].shape[0]
-    assert ph["units"] == {
-        "time": "s",
-        "height": "cm",
-        "load": "dyn/cm",
-        "strain": "1",
-        "stress": "dyn/cm^2",
-    }
+    assert (ph["units"]["load"], ph["units"]["stress"]) == ("dyn/cm", "dyn/cm^2")
     with cem_core.results.open(tmp_path / "direct.h5") as res:
         curve = res.stress_strain()
     assert curve is not None and ph["specimen"] == {"width": curve.width, "height": curve.height}

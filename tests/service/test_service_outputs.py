@@ -1,8 +1,9 @@
 """The ph-curve output of a job (:func:`cem_service.outputs.derive`): P-H with its units, and
 the stress-strain curve of the specimen, in JSON and in CSV whose headers name the units.
 
-The trajectory is written here with the writer (a specimen of known width and height and a
-known P-H curve), so the output is checked against numbers that do not come from the reader.
+The trajectory is written with the writer (tests/conftest.py's ph_file: a specimen of known
+width and height, a known P-H curve), so the output is checked against numbers that do not
+come from the reader.
 """
 
 from __future__ import annotations
@@ -10,11 +11,11 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from cem_core.io.h5md import H5MDWriter
 from cem_service.outputs import derive
 
 W, H0 = 2.0, 4.0  # cm
@@ -22,25 +23,8 @@ LOAD = np.array([100.0, 300.0, 200.0])  # dyn/cm
 HEIGHT = np.array([3.99, 3.98, 3.97])  # cm
 
 
-def trajectory(path: Path) -> None:
-    with H5MDWriter(
-        path,
-        radius=np.ones(1),
-        mass=np.ones(1),
-        ids=np.arange(1),
-        species=np.zeros(1),
-        case_json='{"name": "specimen"}',
-        schema_version="1",
-        creator_version="0.1.0",
-    ) as w:
-        w.set_specimen(width=W, height=H0, step=0, time=0.0)
-        for k, (h, p) in enumerate(zip(HEIGHT, LOAD, strict=True)):
-            values = {"height": h, "load": p, "travel": H0 - h}
-            w.append_observables("ph", k + 1, 1e-3 * (k + 1), values, {"load": "dyn/cm"})
-
-
-def test_ph_curve_carries_stress_and_strain_with_units(tmp_path: Path) -> None:
-    trajectory(tmp_path / "trajectory.h5")
+def test_ph_curve_carries_stress_and_strain_with_units(tmp_path: Path, ph_file: Any) -> None:
+    ph_file(tmp_path / "trajectory.h5", HEIGHT, LOAD, specimen=(W, H0))
     derive(tmp_path, run_summary={}, job={"id": "j"})
     ph = json.loads((tmp_path / "ph-curve.json").read_text())
     assert ph["units"] == {

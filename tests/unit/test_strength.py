@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -17,41 +18,32 @@ import pytest
 import cem_core.results
 from cem_core.arrays import Walls
 from cem_core.io import paths
-from cem_core.io.h5md import H5MDWriter
 from cem_core.strength import specimen_figures
 
 ROOT = Path(__file__).resolve().parents[2]
 W, H0 = 2.5, 5.0  # cm: the synthetic specimen
+WritePH = Callable[..., None]  # tests/conftest.py: ph_file
 
 
-def write(path: Path, strain: np.ndarray, stress: np.ndarray, breaks: dict | None = None) -> None:
+def write(
+    ph_file: WritePH,
+    path: Path,
+    strain: np.ndarray,
+    stress: np.ndarray,
+    breaks: dict | None = None,
+) -> None:
     """A result file whose P-H curve is the given stress-strain curve of the W x H0
     specimen (P = sigma W, H = H0 (1 - eps)), with its specimen recorded."""
-    with H5MDWriter(
-        path,
-        radius=np.array([0.1, 0.1]),
-        mass=np.ones(2),
-        ids=np.arange(2),
-        species=np.zeros(2),
-        case_json='{"name": "synthetic"}',
-        schema_version="1",
-        creator_version="0.1.0",
-    ) as w:
-        w.set_specimen(width=W, height=H0, step=0, time=0.0)
-        for k, (eps, sigma) in enumerate(zip(strain, stress, strict=True)):
-            values = {"height": H0 * (1.0 - eps), "load": sigma * W, "travel": H0 * eps}
-            w.append_observables("ph", k, 1e-3 * (k + 1), values, {"load": "dyn/cm"})
-        if breaks is not None:
-            w.append_breaks(breaks)
+    ph_file(path, H0 * (1.0 - strain), stress * W, specimen=(W, H0), breaks=breaks)
 
 
-def test_a_linear_elastic_specimen_gives_its_modulus(tmp_path: Path) -> None:
+def test_a_linear_elastic_specimen_gives_its_modulus(tmp_path: Path, ph_file: WritePH) -> None:
     E, eps_peak = 3.0e6, 0.004  # dyn/cm^2, -
     up = np.linspace(0.0, eps_peak, 7)[1:]  # no sample falls on half the peak
     down = eps_peak + np.linspace(0.0, 0.002, 5)[1:]
     strain = np.r_[up, down]
     stress = np.r_[E * up, E * eps_peak * (1.0 - 60.0 * (down - eps_peak))]
-    write(tmp_path / "elastic.h5", strain, stress)
+    write(ph_file, tmp_path / "elastic.h5", strain, stress)
     with cem_core.results.open(tmp_path / "elastic.h5") as res:
         curve = res.stress_strain()
         ph = res.ph()
@@ -64,12 +56,14 @@ def test_a_linear_elastic_specimen_gives_its_modulus(tmp_path: Path) -> None:
     assert curve.peak_reached and (curve.width, curve.height) == (W, H0)
 
 
-def test_e50_is_the_secant_at_half_the_peak_of_a_curved_branch(tmp_path: Path) -> None:
+def test_e50_is_the_secant_at_half_the_peak_of_a_curved_branch(
+    tmp_path: Path, ph_file: WritePH
+) -> None:
     # sigma = s_p (2u - u^2), u = eps / eps_p: half the peak at u = 1 - sqrt(1/2)
     s_p, eps_p = 8.0e3, 0.01
     strain = np.linspace(0.0, eps_p, 2001)[1:]
     u = strain / eps_p
-    write(tmp_path / "curved.h5", strain, s_p * (2.0 * u - u * u))
+    write(ph_file, tmp_path / "curved.h5", strain, s_p * (2.0 * u - u * u))
     with cem_core.results.open(tmp_path / "curved.h5") as res:
         curve = res.stress_strain()
     assert curve is not None and curve.e50 is not None
@@ -79,19 +73,9 @@ def test_e50_is_the_secant_at_half_the_peak_of_a_curved_branch(tmp_path: Path) -
     assert curve.peak_reached is False  # the load is at its maximum at the last sample
 
 
-def test_no_specimen_no_curve(tmp_path: Path) -> None:
+def test_no_specimen_no_curve(tmp_path: Path, ph_file: WritePH) -> None:
     path = tmp_path / "old.h5"
-    with H5MDWriter(
-        path,
-        radius=np.ones(1),
-        mass=np.ones(1),
-        ids=np.arange(1),
-        species=np.zeros(1),
-        case_json="{}",
-        schema_version="1",
-        creator_version="0.1.0",
-    ) as w:
-        w.append_observables("ph", 1, 1e-3, {"height": 1.0, "load": 2.0}, {"load": "dyn"})
+    ph_file(path, np.array([1.0]), np.array([2.0]), load_unit="dyn")
     with cem_core.results.open(path) as res:
         assert res.stress_strain() is None and res.specimen() == {}
         assert res.ph().load_unit == "dyn/cm"  # the old label, read as what it always meant
@@ -135,8 +119,8 @@ def breaks_table() -> dict[str, np.ndarray]:
     }
 
 
-def test_broken_contacts_by_mode(tmp_path: Path) -> None:
-    write(tmp_path / "b.h5", np.array([0.001]), np.array([1.0]), breaks_table())
+def test_broken_contacts_by_mode(tmp_path: Path, ph_file: WritePH) -> None:
+    write(ph_file, tmp_path / "b.h5", np.array([0.001]), np.array([1.0]), breaks_table())
     with cem_core.results.open(tmp_path / "b.h5") as res:
         breaks = res.breaks()
         figures = res.strength()
@@ -147,9 +131,10 @@ def test_broken_contacts_by_mode(tmp_path: Path) -> None:
     assert figures["ucs"] == 1.0 and figures["specimen_width"] == W
 
 
-def test_to_pandas_tables(tmp_path: Path) -> None:
+def test_to_pandas_tables(tmp_path: Path, ph_file: WritePH) -> None:
     pd = pytest.importorskip("pandas")
-    write(tmp_path / "t.h5", np.array([0.001, 0.002]), np.array([1.0, 0.5]), breaks_table())
+    strain, stress = np.array([0.001, 0.002]), np.array([1.0, 0.5])
+    write(ph_file, tmp_path / "t.h5", strain, stress, breaks_table())
     with cem_core.results.open(tmp_path / "t.h5") as res:
         ph = res.ph().to_pandas()
         ss = res.stress_strain().to_pandas()
@@ -164,9 +149,9 @@ def test_to_pandas_tables(tmp_path: Path) -> None:
 
 
 def test_to_pandas_without_pandas_names_the_extra(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, ph_file: WritePH, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    write(tmp_path / "t.h5", np.array([0.001]), np.array([1.0]))
+    write(ph_file, tmp_path / "t.h5", np.array([0.001]), np.array([1.0]))
     monkeypatch.setitem(sys.modules, "pandas", None)  # import pandas now raises ImportError
     with cem_core.results.open(tmp_path / "t.h5") as res:
         ph = res.ph()
