@@ -199,7 +199,7 @@ def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
     broken = figures.get("broken_contacts") or {}
     if broken and (broken["contacts"] or figures.get("ucs") is not None):
         modes = ", ".join(f"{k} {v}" for k, v in broken.items() if k != "contacts")
-        lines.append(f"{indent}broken      {broken['contacts']} contacts ({modes})")
+        lines.append(f"{indent}broken      {broken['contacts']} element pairs ({modes})")
     return lines
 
 
