@@ -3,7 +3,7 @@
 Public surface: :class:`Case` and :func:`load_case` (the case document), :func:`run` (one run
 to an H5MD file), :func:`critical_dt`, :func:`estimate_cost`, and the paper's experiments as
 examples (:func:`list_examples`, :func:`example_case`), and :func:`warmup` (compile ahead of
-a first run).
+a first run). A run's file is read with ``cem_core.results.open`` (docs/RESULTS.md).
 """
 
 from __future__ import annotations
