@@ -194,11 +194,12 @@ def test_summary_and_info_give_the_files_strength(specimen: tuple) -> None:
     extent = np.max(first.position[:, 0] + r) - np.min(first.position[:, 0] - r)
     assert spec["width"] == pytest.approx(extent, rel=1e-3)
     lines = commands.summary_lines("u", summary)
-    assert any(ln.startswith("  strength    UCS") for ln in lines)
-    assert any(ln.startswith("  broken      ") and "tension" in ln for ln in lines)
+    what = "UCS" if summary.peak_reached else "peak not reached: sigma"
+    assert f"  strength    {what} {summary.ucs:.5g} dyn/cm^2" in lines[-3]
+    assert lines[-2].startswith("  broken      ") and "tension" in lines[-2]
     info = cem("info", path)
     assert info.exit_code == 0 and "dyn/cm at H" in info.stdout
-    assert f"UCS {summary.ucs:.5g} dyn/cm^2" in info.stdout
+    assert f"{what} {summary.ucs:.5g} dyn/cm^2" in info.stdout
 
 
 # -- the progress bar ------------------------------------------------------------------------
