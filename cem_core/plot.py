@@ -450,24 +450,44 @@ def cracks(path: Path, t: float | None, out: Path) -> Path:
     return out
 
 
+def _recorded_forces(res: Results, step: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(segments, F_n) of the contact network sampled at ``step``, if the file holds one."""
+    samples = res.network_samples()
+    hit = [] if samples is None else np.flatnonzero(samples.step == step)
+    if not len(hit):
+        return None
+    network = res.contact_network(int(hit[0]))
+    return network.ends, network.normal_force
+
+
 def forces(path: Path, t: float | None, out: Path) -> Path:
     """Force chains at the frame nearest ``t`` [s] (None: the last): a line per contact
-    whose width and colour follow its normal force (:func:`cem_core.chains.normal_forces`)."""
+    whose width and colour follow its compressive normal force: the one the run recorded
+    (output.contact_network), or else the elastic one of each overlap computed from the
+    positions (:func:`cem_core.chains.normal_forces`)."""
     with Results(path) as res:
         k = frame_index(res, t)
         frame, x, r, walls, box = _scene_at(res, k)
         species, case = res.species(), load_case(res.case())
-        active = {w["name"]: w["active"] for w in walls}
-    scene = build_scene(case)
-    pp, pw = param_tables(case, scene.materials)
-    now = build_walls(case)
-    for w, wall in enumerate(walls):
-        now.a[w], now.active[w] = wall["a"], int(active[wall["name"]])
-    segments, fn = normal_forces(x, r, species, pp, now, pw)
+        recorded = _recorded_forces(res, frame.step)
+    if recorded is None:
+        scene = build_scene(case)
+        pp, pw = param_tables(case, scene.materials)
+        now = build_walls(case)
+        for w, wall in enumerate(walls):
+            now.a[w], now.active[w] = wall["a"], int(wall["active"])
+        segments, fn = normal_forces(x, r, species, pp, now, pw)
+        how = "elastic F_n = kn ∫ u_n dx of each overlap (computed)"
+    else:
+        segments, fn = recorded
+        how = "F_n as the run recorded it (output.contact_network)"
     fig, ax = _scene_figure(box)
     _discs(ax, x, r, facecolors="none", edgecolors="0.7", linewidths=0.3)
-    top = float(fn.max()) if len(fn) and fn.max() > 0 else 1.0
-    chains = LineCollection(segments, array=fn, cmap="inferno_r", linewidths=0.3 + 4.0 * fn / top)
+    push = np.maximum(fn, 0.0)  # chains carry compression; a bond in tension draws thin
+    top = float(push.max()) if len(push) and push.max() > 0 else 1.0
+    chains = LineCollection(
+        segments, array=push, cmap="inferno_r", linewidths=0.3 + 4.0 * push / top
+    )
     chains.set_clim(0.0, top)
     ax.add_collection(chains)
     fig.colorbar(chains, ax=ax, label="normal force F_n [dyn/cm]")
@@ -475,9 +495,8 @@ def forces(path: Path, t: float | None, out: Path) -> Path:
         ax,
         walls,
         box,
-        f"{case.name}: force chains at t = {frame.time:.6g} s "
-        f"(frame {k}), {len(fn)} contacts\nelastic F_n = kn ∫ u_n dx of each "
-        "overlap, width ∝ F_n",
+        f"{case.name}: force chains at t = {frame.time:.6g} s (frame {k}), {len(fn)} contacts"
+        f"\n{how}, width ∝ F_n",
     )
     fig.savefig(out, dpi=_DPI)
     return out

@@ -38,7 +38,9 @@ def cem(*args: str | Path) -> Any:
 @pytest.fixture(scope="module")
 def specimen(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
     path = tmp_path_factory.mktemp("plots") / "uniaxial.h5"
-    summary = cem_core.run({**uniaxial(1, count=24), "duration": 0.4}, path)
+    case = uniaxial(1, count=24)
+    case |= {"duration": 0.4, "output": {**case["output"], "contact_network": True}}
+    summary = cem_core.run(case, path)
     return path, summary
 
 
@@ -91,10 +93,23 @@ def test_cracks_are_drawn_in_their_colours(specimen: tuple, tmp_path: Path) -> N
     assert red.sum() > 20
 
 
-def test_velocity_of_one_element(rebound: Path, tmp_path: Path) -> None:
-    png = tmp_path / "v.png"
-    assert cem("plot", rebound, "--series", "velocity", "-o", png).exit_code == 0
+@pytest.mark.parametrize("mode", [["--series", "velocity"], ["--forces", "--at", "0.002"]])
+def test_one_element(rebound: Path, tmp_path: Path, mode: list[str]) -> None:
+    png = tmp_path / "v.png"  # the rebound has no contact network: its forces are computed
+    assert cem("plot", rebound, *mode, "-o", png).exit_code == 0
     assert_picture(png)
+
+
+def test_force_chains_of_a_recorded_network_are_the_runs(specimen: tuple) -> None:
+    from cem_core import plot
+
+    with cem_core.results.open(specimen[0]) as res:
+        frame, network = res.frame(-1), res.contact_network(-1)
+        assert network.step == frame.step
+        segments, fn = plot._recorded_forces(res, frame.step)
+        assert plot._recorded_forces(res, -1) is None
+    np.testing.assert_array_equal(fn, network.normal_force)
+    np.testing.assert_array_equal(segments, network.ends)
 
 
 def test_movie_gif_with_pillow(rebound: Path, tmp_path: Path) -> None:

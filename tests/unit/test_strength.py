@@ -176,6 +176,7 @@ def declared_paths() -> set[str]:
     found |= {f"/{paths.observable(g, n)}" for g, names in group.items() for n in names}
     found |= {f"/{paths.BREAKS}/{c}" for c in paths.BREAK_COLUMNS}
     found |= {f"/{paths.OBSERVABLES}/{paths.ENERGY}"}
+    found |= {f"/{paths.NETWORK}/{c}" for c in (paths.NETWORK_ROWS, *paths.NETWORK_COLUMNS)}
     return found | {
         f"/{p}" for p in (paths.CASE, paths.PROVENANCE, paths.PREPARATION, paths.SPECIMEN)
     }
