@@ -27,6 +27,7 @@ import numpy as np
 import typer
 from tqdm import tqdm
 
+from cem_core import results
 from cem_core.case import Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
@@ -40,10 +41,10 @@ from cem_core.errors import (
     RunCancelled,
 )
 from cem_core.examples import example_case, list_examples
-from cem_core.io.results import Breaks, PHCurve, Results
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.reference import case_reference, case_schema
+from cem_core.results import Breaks, PHCurve
 from cem_core.runner import RunSummary, run
 from cem_core.scene import build_scene
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
@@ -159,6 +160,16 @@ class _Progress:
             self.bar.close()
             self.bar = None
 
+    def finish(self, why: str) -> None:
+        """End the bar of a run that ended well and keep it on screen: full, and, for a run
+        that a stop rule ended before its duration, saying so (its total was duration/dt)."""
+        if self.bar is not None:
+            if self.bar.n < self.bar.total:
+                self.bar.total = self.bar.n
+                self.bar.set_postfix_str(f"stopped by {why}", refresh=False)
+            self.bar.leave = True
+            self.close()
+
 
 def _energy_line(s: RunSummary) -> str:
     if s.energy_balance_error is None or s.energy_balance_relative is None:
@@ -168,6 +179,28 @@ def _energy_line(s: RunSummary) -> str:
         f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
         f"(tolerance {100.0 * s.energy_tolerance:.3g} %)"
     )
+
+
+def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
+    """The specimen test's lines (docs/RESULTS.md): UCS, its strain, E50 over the specimen,
+    and the broken contacts by mode (for a specimen test, or where any broke); none for what
+    ``figures`` lacks."""
+    lines = []
+    if figures.get("ucs") is not None:
+        e50 = figures["e50"]
+        what = "UCS" if figures.get("peak_reached", True) else "peak not reached: sigma"
+        lines.append(
+            f"{indent}strength    {what} {figures['ucs']:.5g} dyn/cm^2 at strain "
+            f"{figures['strain_at_peak']:.4g}, E50 "
+            + ("-" if e50 is None else f"{e50:.5g} dyn/cm^2")
+            + f" (sigma = P / {figures['specimen_width']:.4g} cm, "
+            f"strain = dH / {figures['specimen_height']:.4g} cm)"
+        )
+    broken = figures.get("broken_contacts") or {}
+    if broken and (broken["contacts"] or figures.get("ucs") is not None):
+        modes = ", ".join(f"{k} {v}" for k, v in broken.items() if k != "contacts")
+        lines.append(f"{indent}broken      {broken['contacts']} element pairs ({modes})")
+    return lines
 
 
 def summary_lines(name: str, s: RunSummary) -> list[str]:
@@ -194,14 +227,15 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
         )
     if s.peak_load is not None and s.peak_reached:
         lines.append(
-            f"  peak P      {s.peak_load:.5g} dyn at H = {s.peak_height:.5g} cm, after "
+            f"  peak P      {s.peak_load:.5g} dyn/cm at H = {s.peak_height:.5g} cm, after "
             f"{s.peak_travel:.4g} cm of travel; P then fell to {s.final_load_ratio:.2f} of it"
         )
     elif s.peak_load is not None:
         lines.append(
-            f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn at the end, "
+            f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn/cm at the end, "
             f"after {s.peak_travel:.4g} cm of travel)"
         )
+    lines += strength_lines(s.to_dict(), "  ")  # RunSummary.peak_reached: P fell past it
     out = Path(s.out_path)
     lines.append(f"  output      {out} (+ {out.with_suffix('.xmf').name})")
     return lines
@@ -251,7 +285,7 @@ def run_command(
             progress.close()
             _err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
-        progress.close()
+        progress.finish(summary.message)
     typer.echo("\n".join(summary_lines(parsed.name, summary)))
 
 
@@ -309,7 +343,7 @@ def _events(breaks: Breaks | None) -> dict[str, int]:
 
 def read_info(path: Path) -> dict[str, Any]:
     """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
-    with Results(path) as res:
+    with results.open(path) as res:
         times = res.frame_times()
         return {
             "file": str(path),
@@ -322,6 +356,7 @@ def read_info(path: Path) -> dict[str, Any]:
             "provenance": dict(sorted(res.provenance().items())),
             "ph_peak": _peak(res.ph()),
             "events": _events(res.breaks()),
+            "strength": res.strength(),
         }
 
 
@@ -338,13 +373,14 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     peak = info["ph_peak"]
     if peak is not None:
         lines.append(
-            f"P-H peak    P = {peak['load']:.5g} dyn at H = {peak['height']:.5g} cm "
+            f"P-H peak    P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
             f"(t = {peak['time']:.6g} s)"
         )
     ev = info["events"]
     if ev:
         modes = ", ".join(f"{k} {v}" for k, v in ev.items() if k != "contacts")
         lines.append(f"breaks      {modes}  ({ev['contacts']} contacts)")
+    lines += strength_lines(info["strength"])
     if info["provenance"]:
         lines.append("provenance")
         lines += [f"  {k:<16} {v}" for k, v in info["provenance"].items()]
@@ -388,15 +424,49 @@ def check_dt_command(case: CaseArg, set_: SetOpt = None) -> None:
 
 
 # -- cem plot ---------------------------------------------------------------------------
+def _bad_plot(field: str, message: str) -> typer.Exit:
+    """Print a one-line error about the plot's arguments; return the exit to raise."""
+    _err(f"invalid arguments: {field}: {message}")
+    return typer.Exit(EXIT_INVALID)
+
+
+def _check_output(out: Path, suffixes: list[str], option: str, force: bool) -> None:
+    """The output's format, its folder and whether it may be written (exit 2 if not)."""
+    if out.suffix.lower() not in suffixes:
+        raise _bad_plot(
+            option,
+            f"unknown format {out.suffix or '(no suffix)'!r} of {out} (known: "
+            f"{', '.join(suffixes)})",
+        )
+    if not out.parent.is_dir():
+        raise _bad_plot(option, f"folder {out.parent} does not exist")
+    if out.exists() and not force:
+        raise _bad_plot(option, f"{out} exists (--force overwrites it)")
+
+
 def plot_command(
     files: Annotated[
         list[Path],
         typer.Argument(
-            exists=True, dir_okay=False, metavar="OUT.h5...", help="result files (several for --ph)"
+            exists=True,
+            dir_okay=False,
+            metavar="OUT.h5...",
+            help="result files (several for --ph and --stress-strain)",
         ),
     ],
-    out: Annotated[Path, typer.Option("-o", "--out", dir_okay=False, help="image to write")],
+    out: Annotated[
+        Path | None,
+        typer.Option("-o", "--out", dir_okay=False, help="image to write (.png, .pdf, .svg...)"),
+    ] = None,
     ph: Annotated[bool, typer.Option("--ph", help="P-H curves, one per file")] = False,
+    stress_strain: Annotated[
+        bool,
+        typer.Option(
+            "--stress-strain",
+            help="sigma = P / w against eps = dH / H0, one per file, with UCS and E50 "
+            "(docs/RESULTS.md)",
+        ),
+    ] = False,
     snapshot: Annotated[
         float | None,
         typer.Option(
@@ -409,38 +479,94 @@ def plot_command(
             "--trajectories", help="element-centre paths coloured by displacement (Fig. 10)"
         ),
     ] = False,
+    cracks: Annotated[
+        bool,
+        typer.Option(
+            "--cracks", help="broken contacts by mode (tension, slip) and the bonds intact"
+        ),
+    ] = False,
+    forces: Annotated[
+        bool, typer.Option("--forces", help="force chains: line width by normal force")
+    ] = False,
+    series: Annotated[
+        str | None,
+        typer.Option(
+            "--series", metavar="WHAT", help="energy, wall-force or velocity against time"
+        ),
+    ] = None,
+    movie: Annotated[
+        Path | None,
+        typer.Option(
+            "--movie",
+            dir_okay=False,
+            metavar="OUT.gif|OUT.mp4",
+            help="the frames as a movie (.gif with Pillow, .mp4 with ffmpeg if installed)",
+        ),
+    ] = None,
+    at: Annotated[
+        float | None,
+        typer.Option(
+            "--at", metavar="T", help="--cracks, --forces: the frame nearest T [s] (default: last)"
+        ),
+    ] = None,
     since: Annotated[float, typer.Option(help="--trajectories: start at this time [s]")] = 0.0,
+    force: Annotated[
+        bool, typer.Option("--force", "-f", help="overwrite an output that exists")
+    ] = False,
 ) -> None:
-    """Plot result files with matplotlib: P-H curves, a snapshot, or trajectories."""
-    modes = [ph, snapshot is not None, trajectories]
-    if sum(modes) != 1:
-        raise _invalid(
-            CaseError(
-                [
-                    {
-                        "field": "plot",
-                        "message": "give exactly one of --ph, --snapshot T, --trajectories",
-                    }
-                ]
-            ),
-            "invalid arguments",
-        )
-    if not ph and len(files) != 1:
-        raise _invalid(
-            CaseError(
-                [{"field": "files", "message": "--snapshot and --trajectories take one file"}]
-            ),
-            "invalid arguments",
-        )
+    """Plot result files with matplotlib: P-H or stress-strain curves, a snapshot,
+    trajectories, cracks, force chains, quantities against time, or a movie."""
+    modes = {
+        "--ph": ph,
+        "--stress-strain": stress_strain,
+        "--snapshot": snapshot is not None,
+        "--trajectories": trajectories,
+        "--cracks": cracks,
+        "--forces": forces,
+        "--series": series is not None,
+        "--movie": movie is not None,
+    }
+    chosen = [name for name, on in modes.items() if on]
+    if len(chosen) != 1:
+        raise _bad_plot("plot", f"give exactly one of {', '.join(modes)} (got {len(chosen)})")
+    mode = chosen[0]
+    if mode not in ("--ph", "--stress-strain") and len(files) != 1:
+        raise _bad_plot("files", f"{mode} takes one file, not {len(files)}")
+    if at is not None and mode not in ("--cracks", "--forces"):
+        raise _bad_plot("--at", "applies to --cracks and --forces (--snapshot takes its T)")
     from cem_core import plot
 
+    if series is not None and series not in plot.SERIES:
+        raise _bad_plot("--series", f"unknown {series!r}; expected {', '.join(plot.SERIES)}")
+    if movie is not None:
+        if out is not None:
+            raise _bad_plot("--out", "--movie names its own output")
+        _check_output(movie, list(plot.MOVIE_SUFFIXES), "--movie", force)
+    elif out is None:
+        raise _bad_plot("--out", f"{mode} needs -o/--out, the image to write")
+    else:
+        _check_output(out, plot.image_suffixes(), "--out", force)
     try:
+        if movie is not None:
+            encoder = plot.movie(files[0], movie)
+            typer.echo(f"wrote {movie} (encoder: {encoder})")
+            return
+        assert out is not None
         if ph:
             plot.ph_curves(files, out)
+        elif stress_strain:
+            plot.stress_strain_curves(files, out)
         elif snapshot is not None:
             plot.snapshot(files[0], snapshot, out)
-        else:
+        elif trajectories:
             plot.trajectories(files[0], out, since=since)
+        elif cracks:
+            plot.cracks(files[0], at, out)
+        elif forces:
+            plot.forces(files[0], at, out)
+        else:
+            assert series is not None
+            plot.series(files[0], series, out)
     except (plot.PlotInputError, ResultFileError) as exc:
         _err(f"cannot plot: {exc}")
         raise typer.Exit(EXIT_INVALID) from None
