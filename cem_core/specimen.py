@@ -20,7 +20,7 @@ from cem_core.io.results import Breaks, Results
 
 __all__ = [
     "broken_pairs",
-    "cracks",
+    "crack_segments",
     "scene_box",
     "specimen",
     "specimen_of",
@@ -98,16 +98,14 @@ def wall_segment(w: dict[str, Any], box: np.ndarray) -> tuple[np.ndarray, np.nda
     return foot - span * w["tangent"], foot + span * w["tangent"]
 
 
-def broken_pairs(breaks: Breaks | None, t: float) -> np.ndarray:
-    """(K, 2) element pairs (i, j) with a point that failed in tension up to time t [s]."""
+def broken_pairs(breaks: Breaks | None, t: float, mode: str = "tension") -> np.ndarray:
+    """(K, 2) element pairs (i, j) with a point that failed in ``mode`` up to time t [s]."""
     if breaks is None or not len(breaks):
         return np.zeros((0, 2), np.int64)
-    tension = (breaks.mode == 0) & (breaks.time <= t) & (breaks.j >= 0)
-    pairs = np.stack([breaks.i[tension], breaks.j[tension]], axis=1)
-    return np.unique(pairs, axis=0) if len(pairs) else np.zeros((0, 2), np.int64)
+    return breaks.pairs(mode, until=t)
 
 
-def cracks(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+def crack_segments(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """(K', 2, 2) segments [cm], one across each broken contact whose discs are still near
     (centres within 1.25 (r_i + r_j)): at the contact plane, normal to the line of centres,
     as long as the smaller radius. Pairs that have flown apart have no place to draw it."""
@@ -153,7 +151,7 @@ def specimen(
             {"name": w["name"], "from": _rounded(p0), "to": _rounded(p1), "active": w["active"]}
             for w, p0, p1 in segments
         ],
-        "cracks": [[_rounded(s[0]), _rounded(s[1])] for s in cracks(x, r, pairs)],
+        "cracks": [[_rounded(s[0]), _rounded(s[1])] for s in crack_segments(x, r, pairs)],
         "broken": len(pairs),
     }
 

@@ -40,6 +40,7 @@ __all__ = [
     "PREPARATION",
     "PROVENANCE",
     "SCHEMA_VERSION",
+    "SPECIMEN",
     "STATE_NAMES",
     "STATUS",
     "STEP",
@@ -131,21 +132,21 @@ NETWORK_COLUMNS: dict[str, tuple[type, tuple[int, ...], str | None]] = {
     "i": (np.int64, (), None),
     "j": (np.int64, (), None),
     "ends": (np.float64, (2, 2), "cm"),
-    "normal_force": (np.float64, (), "dyn"),
-    "shear_force": (np.float64, (), "dyn"),
-    "moment": (np.float64, (), "dyn cm"),
-    "force": (np.float64, (2,), "dyn"),
+    "normal_force": (np.float64, (), "dyn/cm"),
+    "shear_force": (np.float64, (), "dyn/cm"),
+    "moment": (np.float64, (), "dyn cm/cm"),
+    "force": (np.float64, (2,), "dyn/cm"),
     "width": (np.float64, (), "cm"),
     "bonded_width": (np.float64, (), "cm"),
     "state": (np.int8, (), None),
 }
-"""The contact table's columns under NETWORK (datasets of equal first axis, every sample's
-rows one after the other): dtype, row shape and unit. i and j are elements in the case's
-numbering, j = -1 - w for wall w, in the order the contact law takes them (e_n points from i
-to j; the force on i is -F_n e_n + F_s e_t, eq. 10). ends: the centre of i, and the centre
-of j or i's foot on the wall. normal_force F_n (compression > 0), shear_force F_s, moment
-M = int f_n x dx (eq. 10's integrals), force: the force on i as the step applied it (x, y;
-eq. 10's -F_n e_n + F_s e_t under the paper's law; the energy-consistent variant adds its
+"""The contact table's columns under NETWORK (datasets of equal first axis, every sample's rows one
+after the other): dtype, row shape and unit (forces and moments per unit depth). i and j are
+elements in the case's numbering, j = -1 - w for wall w, in the order the contact law takes them
+(e_n points from i to j; the force on i is -F_n e_n + F_s e_t, eq. 10). ends: the centre of i,
+and the centre of j or i's foot on the wall. normal_force F_n (compression > 0), shear_force
+F_s, moment M = int f_n x dx (eq. 10's integrals), force: the force on i as the step applied it
+(x, y; eq. 10's -F_n e_n + F_s e_t under the paper's law; the energy-consistent variant adds its
 rotation terms), width b = |contact region|, bonded_width |II ∩ III| (tension held)."""
 NETWORK_STATES = ("compressive", "bonded", "slipping", "broken")
 """The contact states by code (STATE_NAMES stores them): 0 in compression only; 1 holding
@@ -156,3 +157,4 @@ failed in tension in the step (eq. 7). The later code wins when several hold."""
 CASE = "parameters/case"  # the case document, JSON, verbatim
 PROVENANCE = "parameters/provenance"  # scalar attributes: versions, dt, seed, wall time...
 PREPARATION = "parameters/preparation"  # attributes: the packing at the bonding instant
+SPECIMEN = "parameters/specimen"  # attributes: width, height, step, time when loading started

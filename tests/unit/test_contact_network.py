@@ -65,7 +65,7 @@ def test_network_round_trips_and_checks(tmp_path: Path) -> None:
         with pytest.raises(IndexError, match="4 contact network samples"):
             res.contact_network(4)
     with h5py.File(path, "r") as f:
-        assert f[f"{paths.NETWORK}/normal_force"].attrs[paths.UNIT] == "dyn"
+        assert f[f"{paths.NETWORK}/normal_force"].attrs[paths.UNIT] == "dyn/cm"
         assert f[f"{paths.NETWORK}/ends"].attrs[paths.UNIT] == "cm"
 
 

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from cem_core.specimen import cracks, scene_box, specimen, wall_segment, walls_of
+from cem_core.specimen import crack_segments, scene_box, specimen, wall_segment, walls_of
 
 
 def _two_discs_on_a_floor() -> tuple[np.ndarray, np.ndarray, list[dict]]:
@@ -37,7 +37,7 @@ def test_walls_reach_past_the_box_and_segments_keep_their_ends() -> None:
 def test_a_crack_is_drawn_across_a_near_pair_only() -> None:
     x = np.array([[0.0, 0.0], [2.0, 0.0], [10.0, 0.0]])
     r = np.ones(3)
-    segs = cracks(x, r, np.array([[0, 1], [1, 2]]))
+    segs = crack_segments(x, r, np.array([[0, 1], [1, 2]]))
     assert segs.shape == (1, 2, 2)  # (1, 2) are 8 cm apart: no place to draw it
     np.testing.assert_allclose(segs[0], [[1.0, -0.5], [1.0, 0.5]])
 
