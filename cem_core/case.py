@@ -360,6 +360,13 @@ class RotationAnchor(Strict):
         "mean) beyond which the record is re-anchored (default 0.01); each re-anchor gives "
         "u_n back about (r_i + r_j) bound^2 / 2 [cm] of overlap at once",
     )
+    roll: Annotated[float, Field(gt=0, lt=math.pi / 2), ANGLE] | None = Field(
+        None,
+        description="[rad] not the paper's (docs/AMBIGUITIES.md C17): null (default) = off; "
+        "a bound on |theta_j - theta_i| beyond which a pair whose discs have rolled on each "
+        "other restarts its labels at the material points now on the line of centres, each "
+        "spring keeping its stretch, region III and C0 moving with their labels",
+    )
 
 
 class Case(Strict):

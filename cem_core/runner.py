@@ -126,6 +126,9 @@ def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False
         variant=scene.variant,
         theta_max=case.guards.theta_max,
         anchor_bound=math.inf if case.rotation_anchor is None else case.rotation_anchor.bound,
+        anchor_roll=math.inf
+        if case.rotation_anchor is None or case.rotation_anchor.roll is None
+        else case.rotation_anchor.roll,
         loads=scene.loads,
         cons_mask=scene.cons_mask,
         cons_vel=scene.cons_vel,

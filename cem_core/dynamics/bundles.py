@@ -99,6 +99,7 @@ class StepConstants(NamedTuple):
     use_c0: bool  # Type 3: region III intersected with the frozen C0
     theta_max: float  # rotation guard [rad]
     anchor: float  # the rotation anchor's bound [rad] (inf: off)
+    roll: float  # the rotation anchor's roll bound [rad] (inf: off)
     skin: float  # neighbour-list skin [cm]
 
 

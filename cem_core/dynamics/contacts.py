@@ -9,8 +9,9 @@ serial and parallel builds give identical results bit for bit. Within a block, t
 common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the same bits as
 :func:`pair_row`, four rows at a time).
 
-``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad]: the rotation
-anchor's bound, inf when off, :func:`.records.fold_due`). A table is the tuple
+``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad], roll [rad]:
+the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`; flat
+scalars, as a prange body takes no nested tuple). A table is the tuple
 (a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
 """
 
@@ -104,7 +105,8 @@ from cem_core.dynamics.records import (
     APART,
     continue_overlapping,
     fold_due,
-    fold_rotation,
+    fold_record,
+    fold_wall_roll,
     pair_axis,
     rereference_empty,
     restart_width,
@@ -261,7 +263,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     pi, pj, hist, spill, res, fc = table
     x, _, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, anchor = opts
+    dt, n_sample, variant, use_c0, theta_max, bound, roll = opts
+    anchor = (bound, roll)
     i = unsigned(pi[k])
     j = unsigned(pj[k])
     h = hist[k]
@@ -293,7 +296,9 @@ def pair_row(k, table, kin, body, pp, opts, work):
     theta_i = (alpha[i] - h[H_ALPHA_I0]) - phi
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
     if fold:
-        theta_i, theta_j = fold_rotation(h, theta_i, theta_j, delta, r[i], r[j])
+        theta_i, theta_j = fold_record(
+            h, spill[k], fold, theta_i, theta_j, delta, r[i], r[j], anchor
+        )
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
     cur = shear_offset(cur, h)
     coef = _with_prev(cur, h)
@@ -341,7 +346,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     ei, wi, hist, spill, res, fc = table
     x, v, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, _ = opts
+    dt, n_sample, variant, use_c0, theta_max, _, roll = opts
     w_a, w_n, w_t, w_len, w_v, w_on = walls
     i = ei[k]
     w = wi[k]
@@ -381,6 +386,8 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     else:
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
     theta_i = alpha[i] - h[H_ALPHA_I0]
+    if abs(theta_i) > roll:  # rolled past the anchor's roll bound (C17)
+        theta_i = fold_wall_roll(h, spill[k], theta_i, delta, r[i], roll)
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
     coef = _with_prev(cur, h)
     _row_law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
@@ -489,7 +496,8 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     _, _, hist, _, res, _ = table
     F, T, add = forces
     event_rows = parts[3]
-    dt, n_sample, variant, use_c0, theta_max, anchor = opts
+    dt, n_sample, variant, use_c0, theta_max, bound, roll = opts
+    anchor = (bound, roll)
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)

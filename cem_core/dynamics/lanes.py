@@ -198,7 +198,7 @@ def fill_params(buf, prm, window):
 @inline_kernel
 def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor):
     """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
-    many. A record that the rotation anchor folds this step (bound ``anchor`` [rad],
+    many. A record that the rotation anchor folds this step (bounds ``anchor`` [rad],
     :func:`.records.fold_due`) is left to the scalar row. The result and force rows of all
     rows k0..k1 are prefetched for writing. With ``same_params`` (a table of one pair class,
     :func:`one_class`) the parameter fields are left as :func:`fill_params` wrote them.

@@ -6,8 +6,10 @@ that the SIMD lanes serve a record's first step as well. The element-wall row st
 records itself, with the b(t - dt) rule of :func:`restart_width`.
 
 The rotation anchor (``rotation_anchor``, ours, not the paper's: docs/AMBIGUITIES.md C16)
-re-anchors a pair record whose two discs have turned together against the line of centres:
-:func:`fold_due` and :func:`fold_rotation`.
+re-anchors a pair record whose two discs have turned together against the line of centres
+(:func:`fold_rotation`) and, with its ``roll`` bound (C17), lets the discs of one that have
+rolled on each other roll on to a new contact location (:func:`fold_roll`); :func:`fold_due`
+says which, :func:`fold_record` does it.
 """
 
 from __future__ import annotations
@@ -16,24 +18,34 @@ import math
 
 from cem_core.contact.layout import (
     FLAG_ACTIVE,
+    FLAG_HAS_C0,
     H_A0P,
     H_ALPHA_I0,
     H_ALPHA_J0,
     H_BPREV,
     H_FLAGS,
+    H_III,
     H_N0X,
     H_N0Y,
     H_NIII,
     H_PHI,
     H_SW,
+    S_C0,
+    S_III,
+    S_NC0,
 )
-from cem_core.contact.pair import pair_coefficients
+from cem_core.contact.pair import pair_coefficients, wall_coefficients
 from cem_core.jit import inline_kernel, kernel
 
 APART = 1.0 + 1e-10
 """Squared distance over (r_i + r_j)^2 [-] beyond which d > r_i + r_j holds whatever the
 rounding of d^2, (r_i + r_j)^2 and the square root (each within 2^-53): the rows that stay
 apart skip the square root and give the same result as when they take it."""
+
+FOLD_COMMON = 1
+""":func:`fold_due` bit: fold the rotation common to both discs (:func:`fold_rotation`)."""
+FOLD_ROLL = 2
+""":func:`fold_due` bit: cut back the rolling of the discs on each other (:func:`fold_roll`)."""
 
 
 @inline_kernel
@@ -105,23 +117,42 @@ def starts_now(h, i, j, dx, dy, kin, r, dt):
 
 
 @inline_kernel
-def fold_due(h, alpha_i, alpha_j, r_i, r_j, dx, dy, bound):
-    """Whether the active pair record ``h`` is folded at this step (:func:`fold_rotation`):
-    the rotation anchor is on (bound [rad] finite) and the part of theta_i, theta_j common to
-    both discs, their r-weighted mean, exceeds it.
+def fold_due(h, alpha_i, alpha_j, r_i, r_j, dx, dy, anchor):
+    """Which folds the active pair record ``h`` takes at this step, as FOLD_* bits (0: none).
+    anchor = (bound, roll) [rad], inf when off.
 
-    The mean is estimated without a square root or a division, (r_i + r_j) mean ~ the
-    record's share minus n0 x (dx, dy), which is d sin(turn from the anchor axis); the lanes'
-    gather and :func:`cem_core.dynamics.contacts.pair_row` evaluate it on the same inputs
-    and so take the same decision. alpha_i, alpha_j [rad]; r_i, r_j and dx, dy = x_j - x_i
-    [cm].
+    FOLD_COMMON: the part of theta_i, theta_j common to both discs, their r-weighted mean,
+    exceeds ``bound``. The mean is estimated without a square root or a division,
+    (r_i + r_j) mean ~ the record's share minus n0 x (dx, dy), which is d sin(turn from the
+    anchor axis). FOLD_ROLL: |theta_j - theta_i| = |(alpha_j - alpha_j0) - (alpha_i -
+    alpha_i0)|, in which phi cancels, exceeds ``roll``. The lanes' gather and
+    :func:`cem_core.dynamics.contacts.pair_row` evaluate both on the same inputs and so take
+    the same decision. alpha_i, alpha_j [rad]; r_i, r_j and dx, dy = x_j - x_i [cm].
     """
-    if not bound < math.inf:
-        return False
-    R = r_i + r_j
-    share = r_i * (alpha_i - h[H_ALPHA_I0]) + r_j * (alpha_j - h[H_ALPHA_J0]) - R * h[H_PHI]
-    turn = h[H_N0X] * dy - h[H_N0Y] * dx
-    return abs(share - turn) > bound * R
+    bound, roll = anchor
+    due = 0
+    turned_i = alpha_i - h[H_ALPHA_I0]
+    turned_j = alpha_j - h[H_ALPHA_J0]
+    if bound < math.inf:
+        R = r_i + r_j
+        share = r_i * turned_i + r_j * turned_j - R * h[H_PHI]
+        turn = h[H_N0X] * dy - h[H_N0Y] * dx
+        if abs(share - turn) > bound * R:
+            due |= FOLD_COMMON
+    if abs(turned_j - turned_i) > roll:
+        due |= FOLD_ROLL
+    return due
+
+
+@inline_kernel
+def fold_record(h, spill, due, theta_i, theta_j, delta, r_i, r_j, anchor):
+    """The folds ``due`` (:func:`fold_due`, anchor = (bound, roll) [rad]) of the pair record
+    ``h`` (spill row ``spill``), rolling first: returns the new (theta_i, theta_j) [rad]."""
+    if due & FOLD_ROLL:
+        theta_i, theta_j = fold_roll(h, spill, theta_i, theta_j, delta, r_i, r_j, anchor[1])
+    if due & FOLD_COMMON:
+        theta_i, theta_j = fold_rotation(h, theta_i, theta_j, delta, r_i, r_j)
+    return theta_i, theta_j
 
 
 @kernel  # a call, not inlined: the rare path stays out of the scalar row's code
@@ -156,6 +187,96 @@ def fold_rotation(h, theta_i, theta_j, delta, r_i, r_j):
             jump = (after[3] - new_offset) - (before[3] - offset)
         h[H_A0P + q] += jump
     return ti, tj
+
+
+@kernel  # a call, not inlined: the rare path stays out of the scalar row's code
+def fold_roll(h, spill, theta_i, theta_j, delta, r_i, r_j, roll):
+    """Let the discs of the pair record ``h`` roll on (ours, not the paper's:
+    docs/AMBIGUITIES.md C17): their rolling on each other, theta_j - theta_i [rad], is cut
+    back to +-``roll`` [rad] about the r-weighted mean c of theta_i, theta_j (the common
+    part stays for :func:`fold_rotation`), and the labels follow the material points:
+    x' = x - s. Returns the new (theta_i, theta_j).
+
+    In eqs. (2)-(3) rolling moves the vertex of u_n, the compressed zone, to x = r* (sin
+    theta_j - sin theta_i), and F_n pushes there: a rolling moment F_n r* (sin theta_j -
+    sin theta_i) that grows without bound, its lever arm past the discs' edge at large
+    theta. Cut back, the vertex sits at most at r* sin-difference of ``roll`` (the moment
+    saturates: a rolling-resistance limit), and the zone beyond is a new contact location
+    on both surfaces. s = r* (A1 - A1') shifts u by exactly what its slope loses, so every
+    spring keeps its stretch at its material point: u_n'(x') = u_n(x' + s) with A1', A2
+    exact and A0' within O(theta^4) (the parallel-axis identity of the r theta^2 terms),
+    u_s' through the shear offset H_SW (but for the second-order slope cos theta_j - cos
+    theta_i). Region III and Type 3's C0 shift with their labels; delta is kept. u(t - dt)
+    is shifted alike, so the dashpots see no change. delta, r_i, r_j [cm].
+    """
+    R = r_i + r_j
+    c = (r_i * theta_i + r_j * theta_j) / R
+    keep = roll / abs(theta_j - theta_i)
+    ti = c + keep * (theta_i - c)
+    tj = c + keep * (theta_j - c)
+    before, _, _ = pair_coefficients(delta, theta_i, theta_j, r_i, r_j)
+    after, _, _ = pair_coefficients(delta, ti, tj, r_i, r_j)
+    s = (before[1] - after[1]) * (r_i * r_j / R)
+    moved = _moved(before, s)
+    offset = h[H_SW]
+    new_offset = after[3] - (moved[3] - offset)
+    h[H_SW] = new_offset
+    _refit(h, after, moved, s, (after[3] - new_offset) - (moved[3] - offset))
+    h[H_ALPHA_I0] += theta_i - ti
+    h[H_ALPHA_J0] += theta_j - tj
+    _shift_labels(h, spill, s)
+    return ti, tj
+
+
+@kernel  # a call, not inlined: the rare path stays out of the wall row's code
+def fold_wall_roll(h, spill, theta_i, delta, r_i, roll):
+    """:func:`fold_roll` for the element-wall record ``h``: the wall is a disc of infinite
+    radius that does not turn, so theta_i [rad] is all rolling, cut back to +-``roll``
+    [rad]; the vertex of u_n moves from x = -r_i sin theta_i to -r_i sin(roll), and the
+    sliding integral s_w takes up what B0 loses, so u_s keeps its stretch. Returns the new
+    theta_i. delta, r_i [cm]."""
+    ti = math.copysign(roll, theta_i)
+    before, _ = wall_coefficients(delta, theta_i, r_i, h[H_SW])
+    after, _ = wall_coefficients(delta, ti, r_i, 0.0)
+    s = (before[1] - after[1]) * r_i  # the vertex -A1 / (2 A2) of u_n moves by s
+    moved = _moved(before, s)
+    h[H_SW] = moved[3] - after[3]
+    after = (after[0], after[1], after[2], moved[3], after[4])
+    _refit(h, after, moved, s, 0.0)
+    h[H_ALPHA_I0] += theta_i - ti
+    _shift_labels(h, spill, s)
+    return ti
+
+
+@inline_kernel
+def _moved(coef, s):
+    """The coefficients (A0, A1, A2, B0, B1) of u(x + s) [s in cm]."""
+    a0, a1, a2, b0, b1 = coef
+    return a0 + s * (a1 + s * a2), a1 + 2.0 * s * a2, a2, b0 + s * b1, b1
+
+
+@inline_kernel
+def _refit(h, after, moved, s, b0_jump):
+    """u(t - dt) of the record ``h`` at the labels moved by s [cm], plus the jump of the
+    fit this step (after - moved; ``b0_jump`` for B0), so that u(t) - u(t - dt), what the
+    dashpots see, is that of the same material points."""
+    prev = _moved((h[H_A0P], h[H_A0P + 1], h[H_A0P + 2], h[H_A0P + 3], h[H_A0P + 4]), s)
+    for q in range(5):
+        h[H_A0P + q] = prev[q] + (b0_jump if q == 3 else after[q] - moved[q])
+
+
+@inline_kernel
+def _shift_labels(h, spill, s):
+    """Region III and Type 3's C0 of the record ``h`` (spill row ``spill``) at labels x - s."""
+    n = int(h[H_NIII])
+    if n > 0:
+        h[H_III] -= s
+        h[H_III + 1] -= s
+    for q in range(2 * n - 2):
+        spill[S_III + q] -= s
+    if int(h[H_FLAGS]) & FLAG_HAS_C0:
+        for q in range(2 * int(spill[S_NC0])):
+            spill[S_C0 + q] -= s
 
 
 @inline_kernel

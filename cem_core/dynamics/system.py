@@ -77,6 +77,7 @@ class Simulation:
         use_c0: bool = False,
         theta_max: float = 1.45,
         anchor_bound: float = math.inf,
+        anchor_roll: float = math.inf,
         skin: float | None = None,
         loads: Loads | None = None,
         cons_mask: np.ndarray | None = None,
@@ -111,6 +112,8 @@ class Simulation:
         self.theta_max = float(theta_max)
         # the rotation anchor's bound [rad] (inf: off, the paper's law; records.fold_due)
         self.anchor_bound = float(anchor_bound)
+        # its roll bound on |theta_j - theta_i| [rad] (inf: off; records.fold_roll)
+        self.anchor_roll = float(anchor_roll)
         self.skin = (
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
@@ -295,6 +298,7 @@ class Simulation:
                 use_c0=self.use_c0,
                 theta_max=self.theta_max,
                 anchor=self.anchor_bound,
+                roll=self.anchor_roll,
                 skin=self.skin,
             ),
             LoadArrays(

@@ -98,7 +98,8 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     forces added row by row) and by scalar_rows (forces gathered from its rows), from the
     same state; and how many rows the lanes served."""
     p = sim.pairs
-    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, sim.anchor_bound)
+    anchor, roll = sim.anchor_bound, sim.anchor_roll
+    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, anchor, roll)
     kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)
     n = len(sim.radius)
@@ -136,13 +137,12 @@ def served_rows(sim: Simulation) -> np.ndarray:
     kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)
     buf = np.zeros(lanes.LANE_WORK)
+    anchor = (sim.anchor_bound, sim.anchor_roll)
     table = (p.a, p.b, p.hist.copy(), p.spill, p.res, p.fc)  # the gather starts records
     rows = []
     for k0 in range(0, len(p.a), lanes.LANES):
         k1 = min(k0 + lanes.LANES, len(p.a))
-        n = lanes.gather_lanes(
-            k0, k1, table, kin, body, sim.pp, buf, window, False, sim.dt, sim.anchor_bound
-        )
+        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window, False, sim.dt, anchor)
         lanes.run_lanes(buf, n, sim.dt, sim.theta_max, window)
         ok = buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n] != 0.0
         rows.append(buf[lanes.L_ROW * lanes.LANES : lanes.L_ROW * lanes.LANES + n][ok])
