@@ -399,6 +399,12 @@ class Case(Strict):
         "bound, keeping delta, the shear stretch u_s, the bending and region III, so that "
         "u_n no longer loses r'(1 - cos theta) of overlap; element-wall rows are unchanged",
     )
+    damping_refit: bool = Field(
+        False,
+        description="not the paper's (docs/AMBIGUITIES.md C18): false (default) = eta of eq. (5) "
+        "from b(t - dt); true: a contact region that more than doubles in a step is "
+        "evaluated again with eta from its own width",
+    )
     gravity: Annotated[Vec2, ACCELERATION] = (0.0, 0.0)
     materials: dict[str, Material] = Field(default_factory=lambda: {"default": Material()})
     elements: Elements

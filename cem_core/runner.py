@@ -129,6 +129,7 @@ def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False
         anchor_roll=math.inf
         if case.rotation_anchor is None or case.rotation_anchor.roll is None
         else case.rotation_anchor.roll,
+        damping_refit=case.damping_refit,
         loads=scene.loads,
         cons_mask=scene.cons_mask,
         cons_vel=scene.cons_vel,

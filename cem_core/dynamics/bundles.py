@@ -100,6 +100,7 @@ class StepConstants(NamedTuple):
     theta_max: float  # rotation guard [rad]
     anchor: float  # the rotation anchor's bound [rad] (inf: off)
     roll: float  # the rotation anchor's roll bound [rad] (inf: off)
+    refit: float  # the damping refit's region growth [-] (inf: off)
     skin: float  # neighbour-list skin [cm]
 
 

@@ -9,9 +9,10 @@ serial and parallel builds give identical results bit for bit. Within a block, t
 common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the same bits as
 :func:`pair_row`, four rows at a time).
 
-``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad], roll [rad]:
-the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`; flat
-scalars, as a prange body takes no nested tuple). A table is the tuple
+``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad], roll [rad],
+refit [-]: the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`;
+the damping refit's growth, inf when off, :func:`_refit_damping`; flat scalars, as a prange
+body takes no nested tuple). A table is the tuple
 (a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
 """
 
@@ -52,11 +53,16 @@ from cem_core.contact.layout import (
     R_NREG,
     R_OLD,
     R_ONSET,
+    R_QN,
+    R_QNX,
+    R_QS,
+    R_QSX,
     R_REGION,
     R_SLIP,
     R_STATUS,
     R_TENSION,
     R_U,
+    R_UN,
     R_WBREAK,
     R_WSLIP,
     R_WT,
@@ -74,6 +80,7 @@ from cem_core.contact.pair import (
 )
 from cem_core.dynamics.lanes import (
     BONDED,
+    L_BPREV,
     L_CUR,
     L_FX,
     L_FY,
@@ -251,6 +258,50 @@ def _row_law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
     )
 
 
+REFIT_GROWTH = 2.0
+"""With ``damping_refit`` (docs/AMBIGUITIES.md C18): the growth of the region in one step,
+b / b(t - dt), beyond which the row's damping is refitted (:func:`_refit_damping`)."""
+
+
+@inline_kernel
+def regrown(b, b_prev, refit):
+    """Whether a row's region b [cm] grew past ``refit`` (inf: off) times b(t - dt) > 0 [cm]
+    in this step: its damping is then refitted. A first step (b(t - dt) = 0) has its own
+    rule (A8, C1)."""
+    return b_prev > 0.0 and b > refit * b_prev
+
+
+_BOOKED = (R_QN, R_QNX, R_QS, R_QSX, R_U, R_UN)
+"""The result columns of the last step that the law reads for this step's booked energy
+(law.store_result)."""
+
+
+@inline_kernel
+def booked_inputs(out, refit):
+    """The last step's _BOOKED columns of the result row ``out``, kept for a refit of its
+    damping (zeros when the refit is off, refit = inf)."""
+    if refit < math.inf:
+        return out[R_QN], out[R_QNX], out[R_QS], out[R_QSX], out[R_U], out[R_UN]
+    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@kernel  # a call, not inlined: the rare path stays out of the row's code
+def _refit_damping(h, spill, coef, prm, mm, dt, sampling, out, work, last):
+    """The law again on this row (ours, not the paper's: docs/AMBIGUITIES.md C18), with eta of
+    eq. (5) from the width b of the region it found instead of b(t - dt). eta per unit length
+    is set for a region of width b(t - dt): a region that had nearly emptied (a pair that
+    rolls apart) and that the dashpots widen at once, by the tilt rate of u_n, got the
+    per-length damping of the narrow one over a region hundreds of times wider, past the
+    explicit step's limit. ``last`` are the last step's booked inputs (:func:`booked_inputs`),
+    which the first evaluation overwrote; sampling = (n_sample, use_c0)."""
+    for q in range(6):
+        out[_BOOKED[q]] = last[q]
+    held = h[H_BPREV]
+    h[H_BPREV] = out[R_B]
+    _row_law(h, spill, coef, prm, mm, dt, sampling[0], sampling[1], out, work)
+    h[H_BPREV] = held
+
+
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
@@ -263,7 +314,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
     pi, pj, hist, spill, res, fc = table
     x, _, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, bound, roll = opts
+    dt, n_sample, variant, use_c0, theta_max, bound, roll, refit = opts
     anchor = (bound, roll)
     i = unsigned(pi[k])
     j = unsigned(pj[k])
@@ -303,7 +354,11 @@ def pair_row(k, table, kin, body, pp, opts, work):
     cur = shear_offset(cur, h)
     coef = _with_prev(cur, h)
     mm = min(m[i], m[j])
-    _row_law(h, spill[k], coef, pp[species[i], species[j]], mm, dt, n_sample, use_c0, out, work)
+    prm = pp[species[i], species[j]]
+    last = booked_inputs(out, refit)
+    _row_law(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work)
+    if regrown(out[R_B], h[H_BPREV], refit):
+        _refit_damping(h, spill[k], coef, prm, mm, dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
@@ -346,7 +401,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     ei, wi, hist, spill, res, fc = table
     x, v, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, _, roll = opts
+    dt, n_sample, variant, use_c0, theta_max, _, roll, refit = opts
     w_a, w_n, w_t, w_len, w_v, w_on = walls
     i = ei[k]
     w = wi[k]
@@ -390,7 +445,11 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         theta_i = fold_wall_roll(h, spill[k], theta_i, delta, r[i], roll)
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
     coef = _with_prev(cur, h)
+    last = booked_inputs(out, refit)
     _row_law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
+    if regrown(out[R_B], h[H_BPREV], refit):
+        prm = pw[species[i], w]
+        _refit_damping(h, spill[k], coef, prm, m[i], dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
@@ -496,7 +555,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     _, _, hist, _, res, _ = table
     F, T, add = forces
     event_rows = parts[3]
-    dt, n_sample, variant, use_c0, theta_max, bound, roll = opts
+    dt, n_sample, variant, use_c0, theta_max, bound, roll, refit = opts
     anchor = (bound, roll)
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
@@ -518,6 +577,9 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
             served = False
             if q < n and int(lane(buf, L_ROW, q)) == k:
                 served = lane(buf, L_OK, q) != 0.0
+                # a lane whose region regrew: the scalar row refits its damping
+                b_lane = lane(buf, L_WI, q) + lane(buf, L_WT, q)  # law.store_result's R_B
+                served = served and not regrown(b_lane, lane(buf, L_BPREV, q), refit)
                 q += 1
             if WITH_LANES and served:
                 _store_lane(row, q - 1, table, buf)

@@ -286,10 +286,10 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         el_bounds,
     ) = ee
     ei, wi, w_hist, w_spill, w_res, w_fc, pw = ew
-    g, dt, n_sample, variant, use_c0, theta_max, anchor, roll, skin = consts
+    g, dt, n_sample, variant, use_c0, theta_max, anchor, roll, refit, skin = consts
     events, n_events = ev
     F, T, tally, energy, work, e_el = acc
-    opts = (dt, n_sample, variant, use_c0, theta_max, anchor, roll)
+    opts = (dt, n_sample, variant, use_c0, theta_max, anchor, roll, refit)
     wall_geo = (w_a, w_n, w_t, w_len, w_v, w_on)
     kin = (x, v, alpha)
     body = (r, m, species)

@@ -29,7 +29,7 @@ from cem_core.dynamics.bundles import (
     WallRows,
     WallState,
 )
-from cem_core.dynamics.contacts import ROW_WORK
+from cem_core.dynamics.contacts import REFIT_GROWTH, ROW_WORK
 from cem_core.dynamics.domains import domain_tasks
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.lanes import BONDED, FRICTIONAL, FRICTIONLESS, lane_window, lanes_apply
@@ -78,6 +78,7 @@ class Simulation:
         theta_max: float = 1.45,
         anchor_bound: float = math.inf,
         anchor_roll: float = math.inf,
+        damping_refit: bool = False,
         skin: float | None = None,
         loads: Loads | None = None,
         cons_mask: np.ndarray | None = None,
@@ -114,6 +115,8 @@ class Simulation:
         self.anchor_bound = float(anchor_bound)
         # its roll bound on |theta_j - theta_i| [rad] (inf: off; records.fold_roll)
         self.anchor_roll = float(anchor_roll)
+        # refit a regrown region's damping (contacts.REFIT_GROWTH; off: the paper's eq. 5)
+        self.damping_refit = bool(damping_refit)
         self.skin = (
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
@@ -299,6 +302,7 @@ class Simulation:
                 theta_max=self.theta_max,
                 anchor=self.anchor_bound,
                 roll=self.anchor_roll,
+                refit=REFIT_GROWTH if self.damping_refit else math.inf,
                 skin=self.skin,
             ),
             LoadArrays(

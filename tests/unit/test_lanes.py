@@ -11,6 +11,8 @@ reach, Type 3).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -99,7 +101,8 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     same state; and how many rows the lanes served."""
     p = sim.pairs
     anchor, roll = sim.anchor_bound, sim.anchor_roll
-    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, anchor, roll)
+    refit = contacts.REFIT_GROWTH if sim.damping_refit else math.inf
+    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, anchor, roll, refit)
     kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)
     n = len(sim.radius)
