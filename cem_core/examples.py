@@ -88,9 +88,12 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
     at 1 cm/s until P has fallen to 0.8 of its peak ("compress"). Wall constants: Table 2's
     wall column with c = 0 (no bonding to the platens), mu = 0.89 (A18).
 
-    Not the paper's: ``rotation_anchor`` (AMBIGUITIES C16). Past the peak, discs slide
-    around each other (mu = 0, Table 1) and the literal theta = -(phi - phi0) took the
-    overlap out of the springs until the overlap guard stopped every run.
+    Not the paper's (docs/AMBIGUITIES.md C16-C18): ``rotation_anchor`` with its ``roll``
+    bound and ``damping_refit``. Past the peak, discs slide around each other (mu = 0,
+    Table 1) and the literal theta = -(phi - phi0) took the overlap out of the springs until
+    the overlap guard stopped every run (C16); discs that roll on each other like gears
+    stopped runs on the rotation guard (C17), and pairs rolling apart on the overlap guard
+    through their dashpots (C18).
     """
     cohesion = 0.5e5 if kind == 2 else 1.0e5
     policy = "frozen-initial" if kind == 3 else "history"
@@ -105,7 +108,8 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
         "duration": 2.0,
         "gravity": list(GRAVITY),
         "region_policy": policy,
-        "rotation_anchor": {"bound": 0.01},
+        "rotation_anchor": {"bound": 0.01, "roll": 1.0},
+        "damping_refit": True,
         "elements": {
             "generator": "random",
             "box": [0.0, 0.0, w0, h0],

@@ -100,7 +100,7 @@ class StepConstants(NamedTuple):
     theta_max: float  # rotation guard [rad]
     anchor: float  # the rotation anchor's bound [rad] (inf: off)
     roll: float  # the rotation anchor's roll bound [rad] (inf: off)
-    refit: float  # the damping refit's region growth [-] (inf: off)
+    refit: bool  # refit a row's damping when its region outgrew it (contacts.regrown)
     skin: float  # neighbour-list skin [cm]
 
 

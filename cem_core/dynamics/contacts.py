@@ -10,9 +10,9 @@ common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the sam
 :func:`pair_row`, four rows at a time).
 
 ``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad], roll [rad],
-refit [-]: the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`;
-the damping refit's growth, inf when off, :func:`_refit_damping`; flat scalars, as a prange
-body takes no nested tuple). A table is the tuple
+refit: the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`;
+whether a row's damping is refitted, :func:`regrown`; flat scalars, as a prange body takes
+no nested tuple). A table is the tuple
 (a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
 """
 
@@ -44,6 +44,8 @@ from cem_core.contact.layout import (
     H_PHI,
     H_SW,
     MAX_INTERVALS,
+    P_KN,
+    P_ZETA_N,
     R_B,
     R_DISS,
     R_FN,
@@ -86,9 +88,11 @@ from cem_core.dynamics.lanes import (
     L_FY,
     L_HI,
     L_LO,
+    L_MM,
     L_NREG,
     L_OK,
     L_OLD,
+    L_PRM,
     L_ROW,
     L_STATUS,
     L_SUMS,
@@ -258,17 +262,24 @@ def _row_law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
     )
 
 
-REFIT_GROWTH = 2.0
-"""With ``damping_refit`` (docs/AMBIGUITIES.md C18): the growth of the region in one step,
-b / b(t - dt), beyond which the row's damping is refitted (:func:`_refit_damping`)."""
+REFIT_LIMIT = 4.0
+"""With ``damping_refit`` (docs/AMBIGUITIES.md C18): eta_n b dt / m [-] of a row's normal
+dashpot over its region beyond which its damping is refitted (:func:`regrown`), twice the
+explicit limit of a lone dashpot (c dt / m < 2)."""
 
 
 @inline_kernel
-def regrown(b, b_prev, refit):
-    """Whether a row's region b [cm] grew past ``refit`` (inf: off) times b(t - dt) > 0 [cm]
-    in this step: its damping is then refitted. A first step (b(t - dt) = 0) has its own
-    rule (A8, C1)."""
-    return b_prev > 0.0 and b > refit * b_prev
+def regrown(b, b_prev, kn, zeta_n, m, dt, refit):
+    """With ``refit`` (``damping_refit``, docs/AMBIGUITIES.md C18): whether the normal dashpot
+    of eq. (5), eta_n = zeta_n 2 sqrt(m kn / b(t - dt)) per unit length, over the region of
+    width b [cm] that the law found passes REFIT_LIMIT, eta_n b dt / m > REFIT_LIMIT, as
+    4 zeta_n^2 kn (b dt)^2 > REFIT_LIMIT^2 m b(t - dt), without a square root. kn
+    [dyn/cm^3], m [g] (the smaller mass, A9), dt [s]. A first step (b(t - dt) = 0) has its
+    own rule (A8, C1)."""
+    if not (refit and b_prev > 0.0):
+        return False
+    bdt = b * dt
+    return 4.0 * zeta_n * zeta_n * kn * (bdt * bdt) > REFIT_LIMIT * REFIT_LIMIT * m * b_prev
 
 
 _BOOKED = (R_QN, R_QNX, R_QS, R_QSX, R_U, R_UN)
@@ -279,8 +290,8 @@ _BOOKED = (R_QN, R_QNX, R_QS, R_QSX, R_U, R_UN)
 @inline_kernel
 def booked_inputs(out, refit):
     """The last step's _BOOKED columns of the result row ``out``, kept for a refit of its
-    damping (zeros when the refit is off, refit = inf)."""
-    if refit < math.inf:
+    damping (zeros when the refit is off)."""
+    if refit:
         return out[R_QN], out[R_QNX], out[R_QS], out[R_QSX], out[R_U], out[R_UN]
     return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
@@ -357,7 +368,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
     prm = pp[species[i], species[j]]
     last = booked_inputs(out, refit)
     _row_law(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work)
-    if regrown(out[R_B], h[H_BPREV], refit):
+    if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], mm, dt, refit):
         _refit_damping(h, spill[k], coef, prm, mm, dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, t_j = resultants(
@@ -447,8 +458,8 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     coef = _with_prev(cur, h)
     last = booked_inputs(out, refit)
     _row_law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
-    if regrown(out[R_B], h[H_BPREV], refit):
-        prm = pw[species[i], w]
+    prm = pw[species[i], w]
+    if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], m[i], dt, refit):
         _refit_damping(h, spill[k], coef, prm, m[i], dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, _ = resultants(
@@ -579,7 +590,9 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
                 served = lane(buf, L_OK, q) != 0.0
                 # a lane whose region regrew: the scalar row refits its damping
                 b_lane = lane(buf, L_WI, q) + lane(buf, L_WT, q)  # law.store_result's R_B
-                served = served and not regrown(b_lane, lane(buf, L_BPREV, q), refit)
+                kn, zeta_n = lane(buf, L_PRM, q), lane(buf, L_PRM + 2, q)
+                b_prev, mm = lane(buf, L_BPREV, q), lane(buf, L_MM, q)
+                served = served and not regrown(b_lane, b_prev, kn, zeta_n, mm, dt, refit)
                 q += 1
             if WITH_LANES and served:
                 _store_lane(row, q - 1, table, buf)

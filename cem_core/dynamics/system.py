@@ -29,7 +29,7 @@ from cem_core.dynamics.bundles import (
     WallRows,
     WallState,
 )
-from cem_core.dynamics.contacts import REFIT_GROWTH, ROW_WORK
+from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.domains import domain_tasks
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.lanes import BONDED, FRICTIONAL, FRICTIONLESS, lane_window, lanes_apply
@@ -115,7 +115,7 @@ class Simulation:
         self.anchor_bound = float(anchor_bound)
         # its roll bound on |theta_j - theta_i| [rad] (inf: off; records.fold_roll)
         self.anchor_roll = float(anchor_roll)
-        # refit a regrown region's damping (contacts.REFIT_GROWTH; off: the paper's eq. 5)
+        # refit a row's damping when its region outgrew it (contacts.regrown; off: eq. 5)
         self.damping_refit = bool(damping_refit)
         self.skin = (
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
@@ -302,7 +302,7 @@ class Simulation:
                 theta_max=self.theta_max,
                 anchor=self.anchor_bound,
                 roll=self.anchor_roll,
-                refit=REFIT_GROWTH if self.damping_refit else math.inf,
+                refit=self.damping_refit,
                 skin=self.skin,
             ),
             LoadArrays(

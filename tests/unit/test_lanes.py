@@ -11,8 +11,6 @@ reach, Type 3).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -101,7 +99,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     same state; and how many rows the lanes served."""
     p = sim.pairs
     anchor, roll = sim.anchor_bound, sim.anchor_roll
-    refit = contacts.REFIT_GROWTH if sim.damping_refit else math.inf
+    refit = sim.damping_refit
     opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, anchor, roll, refit)
     kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)

@@ -2,9 +2,9 @@
 seeds: a dense specimen bonded at rest, compressed to failure; Type 2 (half the cohesion) and
 Type 3 (tension only within the pre-compression region) carry less than Type 1; cracks form.
 
-Seeds 1, 2 and 4: of the eight seeds measured, 3 and 6 stop on rotation_too_large after the
-peak in Type 2 (and 6 in Type 1), discs rolling on each other like gears, which the rotation
-anchor (AMBIGUITIES C16) does not fold. Seed 2 has the smallest Type 3 margin of the eight.
+Seeds 1, 2 and 4. Seeds 3 and 6, which stopped on rotation_too_large before their load drop
+until the roll bound (AMBIGUITIES C17), are run in test_rolling.py (slow). Seed 2 has the
+smallest Type 3 margin of the eight.
 """
 
 from __future__ import annotations
