@@ -1,4 +1,5 @@
-"""The core ``cem`` commands: ``run``, ``example``, ``info``, ``check-dt``, ``plot``, ``warmup``.
+"""The core ``cem`` commands: ``run``, ``example``, ``schema``, ``info``, ``check-dt``, ``plot``,
+``warmup``.
 
 Each command translates its arguments into calls on the public API of :mod:`cem_core` and
 the API's errors into exit codes (:mod:`cem_core.cli`)::
@@ -42,6 +43,7 @@ from cem_core.examples import example_case, list_examples
 from cem_core.io.results import Breaks, PHCurve, Results
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
+from cem_core.reference import case_reference, case_schema
 from cem_core.runner import RunSummary, run
 from cem_core.scene import build_scene
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
@@ -55,7 +57,9 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell convention
 CaseArg = Annotated[
     str,
     typer.Argument(
-        metavar="CASE", help="a case JSON file, JSON text, or an example name (cem example --list)"
+        metavar="CASE",
+        help="a case file (.json, .yaml/.yml, .toml), JSON text, or an example name "
+        "(cem example --list); the format is docs/CASE.md (cem schema)",
     ),
 ]
 SetOpt = Annotated[
@@ -156,6 +160,16 @@ class _Progress:
             self.bar = None
 
 
+def _energy_line(s: RunSummary) -> str:
+    if s.energy_balance_error is None or s.energy_balance_relative is None:
+        return f"  energy      {s.energy_balance} (output.energy is off)"
+    return (
+        f"  energy      balance error {s.energy_balance_error:.4g} erg "
+        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
+        f"(tolerance {100.0 * s.energy_tolerance:.3g} %)"
+    )
+
+
 def summary_lines(name: str, s: RunSummary) -> list[str]:
     """The short report ``cem run`` prints after a run."""
     lines = [
@@ -165,9 +179,7 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
         f"  wall time   {s.wall_time_s:.3g} s",
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
-        f"  energy      balance error {s.energy_balance_error:.4g} erg "
-        f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
-        f"(tolerance {100.0 * s.energy_tolerance:.3g} %)",
+        _energy_line(s),
     ]
     if s.energy_terms:
         booked = ", ".join(f"{k} {v:.4g}" for k, v in s.energy_terms.items())
@@ -262,6 +274,19 @@ def example_command(
         )
     doc = cgs_to_si(load_case(example_case(name))) if si else example_case(name)
     typer.echo(json.dumps(doc, indent=2))
+
+
+# -- cem schema -------------------------------------------------------------------------
+def schema_command(
+    markdown: Annotated[
+        bool, typer.Option("--markdown", help="the reference as Markdown (docs/CASE.md)")
+    ] = False,
+) -> None:
+    """Print the case's JSON Schema: every field with its type, limits, unit and default."""
+    if markdown:
+        typer.echo(case_reference(), nl=False)
+    else:
+        typer.echo(json.dumps(case_schema(), indent=2, ensure_ascii=False))
 
 
 # -- cem info ---------------------------------------------------------------------------
@@ -462,6 +487,7 @@ def register(app: typer.Typer) -> None:
         return
     app.command("run")(run_command)
     app.command("example")(example_command)
+    app.command("schema")(schema_command)
     app.command("info")(info_command)
     app.command("check-dt")(check_dt_command)
     app.command("plot")(plot_command)

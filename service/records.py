@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,10 +16,12 @@ __all__ = [
     "JobRecord",
     "TooManyActiveJobs",
     "record",
+    "strip_paths",
 ]
 
 ACTIVE = ("accepted", "running")
 TERMINAL = ("successful", "failed", "dismissed")
+_ABSOLUTE_PATH = re.compile(r"(?<![\w./~:-])/[^\s'\"`,;:()\[\]{}<>]+")
 
 
 class IdempotencyConflict(Exception):
@@ -64,12 +68,38 @@ class Claim:
 def record(row: Any) -> JobRecord:
     """A ``jobs`` row as a :class:`JobRecord`."""
     return JobRecord(
-        id=row["id"], owner=row["owner"], process_id=row["process_id"], status=row["status"],
-        created=row["created"], started=row["started"], finished=row["finished"],
-        updated=row["updated"], progress=row["progress"], message=row["message"],
-        failure=row["failure"], attempt=row["attempt"], crashes=row["crashes"],
+        id=row["id"],
+        owner=row["owner"],
+        process_id=row["process_id"],
+        status=row["status"],
+        created=row["created"],
+        started=row["started"],
+        finished=row["finished"],
+        updated=row["updated"],
+        progress=row["progress"],
+        message=row["message"],
+        failure=row["failure"],
+        attempt=row["attempt"],
+        crashes=row["crashes"],
         version=row["version"],
         manifest=json.loads(row["manifest_json"]) if row["manifest_json"] else None,
-        result_dir=row["result_dir"], case=json.loads(row["case_json"]),
+        result_dir=row["result_dir"],
+        case=json.loads(row["case_json"]),
         cost=json.loads(row["cost_json"]),
     )
+
+
+def strip_paths(text: str) -> str:
+    """``text`` with each path of this host reduced to its last name ("/srv/cem/work/x.1/
+    progress" → "progress"): failure messages are shown to callers, the server's layout is
+    not. A path counts when its first name is a directory of ``/``, so the HDF5 names of a
+    result file ("/particles/all") and units ("m/s") stay as they are."""
+
+    def short(match: re.Match[str]) -> str:
+        path = match.group(0)
+        top = path[1:].split("/", 1)[0]
+        if not top or not os.path.isdir("/" + top):
+            return path
+        return path.rstrip("/").rsplit("/", 1)[-1] or path
+
+    return _ABSOLUTE_PATH.sub(short, text)

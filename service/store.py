@@ -29,6 +29,7 @@ from cem_service.records import (
     IdempotencyConflict,
     JobRecord,
     TooManyActiveJobs,
+    strip_paths,
 )
 from cem_service.records import record as _record
 
@@ -42,6 +43,25 @@ __all__ = [
     "TooManyActiveJobs",
 ]
 
+# Each owner's oldest ready job; owners with fewer running jobs first, then the owner served
+# least recently (owner_turns), then the oldest job. A claim takes the first row.
+_NEXT_JOB = """
+WITH ready AS (
+    SELECT id, owner, attempt, case_json, created,
+           ROW_NUMBER() OVER (PARTITION BY owner ORDER BY created, id) AS nth
+    FROM jobs WHERE status = 'accepted' AND (not_before IS NULL OR not_before <= ?)
+), busy AS (
+    SELECT owner, COUNT(*) AS n FROM jobs WHERE status = 'running' GROUP BY owner
+)
+SELECT r.id, r.owner, r.attempt, r.case_json FROM ready r
+LEFT JOIN busy b ON b.owner = r.owner
+LEFT JOIN owner_turns t ON t.owner = r.owner
+WHERE r.nth = 1
+ORDER BY COALESCE(b.n, 0), COALESCE(t.last_claim, 0), r.created, r.id
+LIMIT 1
+"""
+
+
 class JobStore:
     """Keyword-only operations on the job table."""
 
@@ -50,8 +70,15 @@ class JobStore:
 
     # ---- API side -------------------------------------------------------------------
     def submit(
-        self, *, owner: str, process_id: str, case: dict[str, Any], request_hash: str,
-        idem_key: str | None, max_active: int, cost: dict[str, Any] | None = None,
+        self,
+        *,
+        owner: str,
+        process_id: str,
+        case: dict[str, Any],
+        request_hash: str,
+        idem_key: str | None,
+        max_active: int,
+        cost: dict[str, Any] | None = None,
     ) -> tuple[JobRecord, bool]:
         """Commit a new accepted job; returns ``(job, created)``.
 
@@ -79,23 +106,39 @@ class JobStore:
                 "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
                 " idem_key, cost_json, created, updated)"
                 " VALUES (?, ?, ?, 'accepted', ?, ?, ?, ?, ?, ?)",
-                (job_id, owner, process_id, json.dumps(case), request_hash, idem_key,
-                 json.dumps(cost or {}), now, now),
+                (
+                    job_id,
+                    owner,
+                    process_id,
+                    json.dumps(case),
+                    request_hash,
+                    idem_key,
+                    json.dumps(cost or {}),
+                    now,
+                    now,
+                ),
             )
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), True
 
     def get(self, job_id: str, *, owner: str | None = None) -> JobRecord | None:
         """The job, or None if it does not exist, was removed or belongs to another owner."""
-        row = self.db.read().execute(
-            "SELECT * FROM jobs WHERE id = ? AND removed IS NULL", (job_id,)).fetchone()
+        row = (
+            self.db.read()
+            .execute("SELECT * FROM jobs WHERE id = ? AND removed IS NULL", (job_id,))
+            .fetchone()
+        )
         if row is None or (owner is not None and row["owner"] != owner):
             return None
         return _record(row)
 
     def list_jobs(
-        self, *, owner: str | None, statuses: list[str] | None = None,
-        process_ids: list[str] | None = None, limit: int = 10,
+        self,
+        *,
+        owner: str | None,
+        statuses: list[str] | None = None,
+        process_ids: list[str] | None = None,
+        limit: int = 10,
         after: tuple[float, str] | None = None,
     ) -> list[JobRecord]:
         """Jobs newest first; ``after`` is (created, id) of the last job of the previous page."""
@@ -127,8 +170,9 @@ class JobStore:
         """
         now = time.time()
         with self.db.write() as conn:
-            row = conn.execute("SELECT * FROM jobs WHERE id = ? AND removed IS NULL",
-                               (job_id,)).fetchone()
+            row = conn.execute(
+                "SELECT * FROM jobs WHERE id = ? AND removed IS NULL", (job_id,)
+            ).fetchone()
             if row is None or (owner is not None and row["owner"] != owner):
                 return None
             previous = row["status"]
@@ -136,31 +180,38 @@ class JobStore:
                 conn.execute(
                     "UPDATE jobs SET status = 'dismissed', finished = ?, updated = ?,"
                     " message = ?, version = version + 1 WHERE id = ?",
-                    (now, now, f"dismissed by request (was {previous})", job_id))
+                    (now, now, f"dismissed by request (was {previous})", job_id),
+                )
             else:
                 conn.execute(
                     "UPDATE jobs SET status = 'dismissed', removed = ?, idem_key = NULL,"
-                    " updated = ?, version = version + 1 WHERE id = ?", (now, now, job_id))
+                    " updated = ?, version = version + 1 WHERE id = ?",
+                    (now, now, job_id),
+                )
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), previous
 
     def active_count(self, *, owner: str) -> int:
-        (n,) = self.db.read().execute(
-            "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
-            (owner,),
-        ).fetchone()
+        (n,) = (
+            self.db.read()
+            .execute(
+                "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
+                (owner,),
+            )
+            .fetchone()
+        )
         return int(n)
 
     # ---- supervisor side ----------------------------------------------------------------
     def claim(self, *, worker: str, lease_s: float) -> Claim | None:
-        """Take the oldest accepted job under a new lease and a new attempt number."""
+        """Take the next accepted job under a new lease and a new attempt number.
+
+        Fair share between owners: the oldest ready job of the owner with the fewest running
+        jobs, ties going to the owner served least recently, so one owner's backlog cannot
+        hold back another owner's job."""
         now = time.time()
         with self.db.write() as conn:
-            row = conn.execute(
-                "SELECT id, attempt, case_json FROM jobs WHERE status = 'accepted'"
-                " AND (not_before IS NULL OR not_before <= ?) ORDER BY created, id LIMIT 1",
-                (now,),
-            ).fetchone()
+            row = conn.execute(_NEXT_JOB, (now,)).fetchone()
             if row is None:
                 return None
             attempt = row["attempt"] + 1
@@ -168,17 +219,35 @@ class JobStore:
                 "UPDATE jobs SET status = 'running', attempt = ?, lease_owner = ?,"
                 " lease_expires = ?, started = COALESCE(started, ?), updated = ?,"
                 " message = ?, version = version + 1 WHERE id = ?",
-                (attempt, worker, now + lease_s, now, now, f"running (attempt {attempt})",
-                 row["id"]),
+                (
+                    attempt,
+                    worker,
+                    now + lease_s,
+                    now,
+                    now,
+                    f"running (attempt {attempt})",
+                    row["id"],
+                ),
             )
             conn.execute(
                 "INSERT INTO attempts (job_id, attempt, worker, started) VALUES (?, ?, ?, ?)",
                 (row["id"], attempt, worker, now),
             )
+            conn.execute(
+                "INSERT INTO owner_turns (owner, last_claim) VALUES (?, ?)"
+                " ON CONFLICT (owner) DO UPDATE SET last_claim = excluded.last_claim",
+                (row["owner"], now),
+            )
         return Claim(job_id=row["id"], attempt=attempt, case=json.loads(row["case_json"]))
 
     def heartbeat(
-        self, *, job_id: str, attempt: int, worker: str, lease_s: float, progress: int | None,
+        self,
+        *,
+        job_id: str,
+        attempt: int,
+        worker: str,
+        lease_s: float,
+        progress: int | None,
     ) -> bool:
         """Renew the lease (and record progress). False: the lease is lost or the job ended."""
         now = time.time()
@@ -194,13 +263,21 @@ class JobStore:
         return cur.rowcount == 1
 
     def finish(
-        self, *, job_id: str, attempt: int, worker: str, status: str, message: str,
-        failure: str | None = None, manifest: dict[str, Any] | None = None,
+        self,
+        *,
+        job_id: str,
+        attempt: int,
+        worker: str,
+        status: str,
+        message: str,
+        failure: str | None = None,
+        manifest: dict[str, Any] | None = None,
         result_dir: str | None = None,
     ) -> bool:
         """Fenced move to ``successful`` or ``failed``. False if this attempt no longer owns it."""
         assert status in ("successful", "failed")
         now = time.time()
+        message = strip_paths(message)
         with self.db.write() as conn:
             cur = conn.execute(
                 "UPDATE jobs SET status = ?, message = ?, failure = ?, manifest_json = ?,"
@@ -208,27 +285,51 @@ class JobStore:
                 " lease_expires = NULL, progress = CASE WHEN ? = 'successful' THEN 100"
                 " ELSE progress END, version = version + 1"
                 " WHERE id = ? AND attempt = ? AND lease_owner = ? AND status = 'running'",
-                (status, message, failure, json.dumps(manifest) if manifest else None,
-                 result_dir, now, now, status, job_id, attempt, worker),
+                (
+                    status,
+                    message,
+                    failure,
+                    json.dumps(manifest) if manifest else None,
+                    result_dir,
+                    now,
+                    now,
+                    status,
+                    job_id,
+                    attempt,
+                    worker,
+                ),
             )
             self._end_attempt(conn, job_id, attempt, status, message, now)
         return cur.rowcount == 1
 
     def lost(
-        self, *, job_id: str, attempt: int, worker: str | None, detail: str, max_attempts: int,
-        count_crash: bool = True, backoff_s: float = 0.0,
+        self,
+        *,
+        job_id: str,
+        attempt: int,
+        worker: str | None,
+        detail: str,
+        max_attempts: int,
+        count_crash: bool = True,
+        backoff_s: float = 0.0,
+        outcome: str | None = None,
     ) -> str | None:
         """Give a running job back: requeue it, or fail it with ``worker_lost``.
 
-        ``count_crash=False`` is a graceful release (shutdown) that does not use up an attempt.
+        ``count_crash=False`` gives the attempt back without using one up: a graceful release
+        (shutdown) or a server that died under the job (the worker was not at fault).
         ``worker=None`` matches any lease owner (the reaper). A requeued job is not claimed
-        again for ``backoff_s * 2**(crashes - 1)`` seconds. Returns the new status or None.
+        again for ``backoff_s * 2**(crashes - 1)`` seconds. ``outcome`` names the attempt's
+        end (default ``crashed`` or ``released``). Returns the new status or None.
         """
         now = time.time()
+        detail = strip_paths(detail)
+        outcome = outcome or ("crashed" if count_crash else "released")
         with self.db.write() as conn:
             row = conn.execute(
                 "SELECT crashes, lease_owner FROM jobs WHERE id = ? AND attempt = ?"
-                " AND status = 'running'", (job_id, attempt),
+                " AND status = 'running'",
+                (job_id, attempt),
             ).fetchone()
             if row is None or (worker is not None and row["lease_owner"] != worker):
                 self._end_attempt(conn, job_id, attempt, "stale", detail, now)
@@ -246,25 +347,39 @@ class JobStore:
                 " lease_owner = NULL, lease_expires = NULL, updated = ?, not_before = ?,"
                 " finished = CASE WHEN ? = 'failed' THEN ? ELSE NULL END,"
                 " version = version + 1 WHERE id = ?",
-                (status, crashes, failure, message, now, now + min(delay, 60.0), status, now,
-                 job_id),
+                (
+                    status,
+                    crashes,
+                    failure,
+                    message,
+                    now,
+                    now + min(delay, 60.0),
+                    status,
+                    now,
+                    job_id,
+                ),
             )
-            self._end_attempt(conn, job_id, attempt, "crashed" if count_crash else "released",
-                              detail, now)
+            self._end_attempt(conn, job_id, attempt, outcome, detail, now)
         return status
 
     def expired(self, *, now: float | None = None) -> list[tuple[str, int]]:
         """``(job_id, attempt)`` of running jobs whose lease has run out."""
-        rows = self.db.read().execute(
-            "SELECT id, attempt FROM jobs WHERE status = 'running' AND lease_expires < ?",
-            (time.time() if now is None else now,),
-        ).fetchall()
+        rows = (
+            self.db.read()
+            .execute(
+                "SELECT id, attempt FROM jobs WHERE status = 'running' AND lease_expires < ?",
+                (time.time() if now is None else now,),
+            )
+            .fetchall()
+        )
         return [(r["id"], r["attempt"]) for r in rows]
 
     def attempts(self, job_id: str) -> list[dict[str, Any]]:
-        rows = self.db.read().execute(
-            "SELECT * FROM attempts WHERE job_id = ? ORDER BY attempt", (job_id,)
-        ).fetchall()
+        rows = (
+            self.db.read()
+            .execute("SELECT * FROM attempts WHERE job_id = ? ORDER BY attempt", (job_id,))
+            .fetchall()
+        )
         return [dict(r) for r in rows]
 
     def end_attempt(self, *, job_id: str, attempt: int, outcome: str, detail: str) -> None:
@@ -272,10 +387,11 @@ class JobStore:
             self._end_attempt(conn, job_id, attempt, outcome, detail, time.time())
 
     @staticmethod
-    def _end_attempt(conn: Any, job_id: str, attempt: int, outcome: str, detail: str,
-                     now: float) -> None:
+    def _end_attempt(
+        conn: Any, job_id: str, attempt: int, outcome: str, detail: str, now: float
+    ) -> None:
         conn.execute(
             "UPDATE attempts SET ended = ?, outcome = ?, detail = ? WHERE job_id = ?"
             " AND attempt = ? AND ended IS NULL",
-            (now, outcome, detail[:2000], job_id, attempt),
+            (now, outcome, strip_paths(detail)[:2000], job_id, attempt),
         )

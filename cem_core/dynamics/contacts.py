@@ -125,6 +125,7 @@ from cem_core.dynamics.records import (
     start_pair,
 )
 from cem_core.jit import (
+    WITH_ENERGY,
     WITH_LANES,
     borrow,
     inline_kernel,
@@ -183,20 +184,31 @@ def _store_history(h, spill, coef, out, reg):
 
 
 @inline_kernel
-def _store_lane(k, q, table, buf):
-    """Lane q's results (:mod:`cem_core.dynamics.lanes`) into row k, stored as the scalar
-    row stores them: a new region of one interval at most, no failure."""
-    _, _, hist, spill, res, fc = table
-    out = res[k]
-    sums = (
-        *lane5(buf, L_SUMS, q),
+def _lane_sums(buf, q):
+    """Lane q's sums (as law.NO_SUMS; no point of a lane fails in tension), the booking's
+    left at 0 without it (cem_core.jit.PARTS)."""
+    f = lane5(buf, L_SUMS, q)
+    if not WITH_ENERGY:
+        return (f[0], f[1], f[2], f[3], f[4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return (
+        *f,
         *lane5(buf, L_SUMS + 5, q),
         lane(buf, L_SUMS + 10, q),
         lane(buf, L_SUMS + 11, q),
         lane(buf, L_SUMS + 12, q),
         0.0,
     )
-    out[R_OLD] = lane(buf, L_OLD, q)
+
+
+@inline_kernel
+def _store_lane(k, q, table, buf):
+    """Lane q's results (:mod:`cem_core.dynamics.lanes`) into row k, stored as the scalar
+    row stores them: a new region of one interval at most, no failure."""
+    _, _, hist, spill, res, fc = table
+    out = res[k]
+    sums = _lane_sums(buf, q)
+    if WITH_ENERGY:
+        out[R_OLD] = lane(buf, L_OLD, q)
     hi = lane(buf, L_HI, q)
     n_reg = int(lane(buf, L_NREG, q))
     st = int(lane(buf, L_STATUS, q))
@@ -290,8 +302,9 @@ _BOOKED = (R_QN, R_QNX, R_QS, R_QSX, R_U, R_UN)
 @inline_kernel
 def booked_inputs(out, refit):
     """The last step's _BOOKED columns of the result row ``out``, kept for a refit of its
-    damping (zeros when the refit is off)."""
-    if refit:
+    damping (zeros when the refit or the energy booking is off: without the booking the law
+    reads none of them, cem_core.jit.PARTS)."""
+    if WITH_ENERGY and refit:
         return out[R_QN], out[R_QNX], out[R_QS], out[R_QSX], out[R_U], out[R_UN]
     return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
@@ -305,8 +318,9 @@ def _refit_damping(h, spill, coef, prm, mm, dt, sampling, out, work, last):
     per-length damping of the narrow one over a region hundreds of times wider, past the
     explicit step's limit. ``last`` are the last step's booked inputs (:func:`booked_inputs`),
     which the first evaluation overwrote; sampling = (n_sample, use_c0)."""
-    for q in range(6):
-        out[_BOOKED[q]] = last[q]
+    if WITH_ENERGY:
+        for q in range(6):
+            out[_BOOKED[q]] = last[q]
     held = h[H_BPREV]
     h[H_BPREV] = out[R_B]
     _row_law(h, spill, coef, prm, mm, dt, sampling[0], sampling[1], out, work)
@@ -447,7 +461,8 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         h[H_FLAGS] = 0.0
         held = out[R_U]
         _idle(out, fc[k])
-        out[R_REGION] = held  # what the springs held leaves with the record
+        if WITH_ENERGY:
+            out[R_REGION] = held  # what the springs held leaves with the record
         return
     else:
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
