@@ -1,5 +1,6 @@
-"""The paper's uniaxial claims seed by seed: ``python benchmarks/uniaxial_seeds.py [--seeds 1 2 4 7]
-[--jobs 2] [--no-twice] [--no-write]``.
+"""The paper's uniaxial claims seed by seed: ``python benchmarks/uniaxial_seeds.py
+[--seeds 1 2 4 7] [--kinds 1 2 3] [--set KEY=VALUE ...] [--jobs 2] [--no-twice]
+[--section NAME] [--no-write]``.
 
 Each example ``uniaxial-type1/2/3`` (cem_core/examples.py, 200 discs) with its specimen seed
 set, run as the example runs, to its load drop, then (unless --no-twice) again from the
@@ -8,8 +9,10 @@ tests/validation/test_rolling.py does. Per run: the peak P, the travel at the pe
 run ended, the broken contacts (distinct pairs with a tension break) at the peak and at the
 end, and per seed T2/T1 and T3/T1 of the peaks, against the issue's targets (Type 2's peak
 below Type 1's, Type 3's at most 0.95 of Type 1's on every seed). The table is printed and
-written to the ``uniaxial-seeds`` section of ``benchmarks/RESULTS.md`` (unless --no-write).
-Runs are serial, ``--jobs`` at a time in separate processes. No number here is asserted.
+written to the ``uniaxial-seeds`` section of ``benchmarks/RESULTS.md`` (``--section``; unless
+--no-write). ``--set`` changes every case as ``cem run --set`` does (a remedy's parameter, the
+platen's speed). Runs are serial, ``--jobs`` at a time in separate processes. No number here
+is asserted.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from common import machine, machine_line, source_state, table, write_section
 from cem_core import run
 from cem_core.errors import NumericalError
 from cem_core.examples import uniaxial
+from cem_core.loader import apply_overrides
 
 T3_TARGET = 0.95  # issue 26: Type 3's peak <= 0.95 x Type 1's on every seed
 
@@ -56,10 +60,11 @@ def _ended(case: dict[str, Any], path: Path) -> tuple[Any, str]:
     return s, s.message if s.status == "complete" else f"{s.status}: {s.message}"
 
 
-def one(seed: int, kind: int, twice: bool) -> dict[str, Any]:
-    """The example of Type ``kind`` on specimen ``seed``, and its run to twice its peak travel."""
+def one(seed: int, kind: int, twice: bool, changes: list[str]) -> dict[str, Any]:
+    """The example of Type ``kind`` on specimen ``seed`` with ``changes`` (``--set``), and its
+    run to twice its peak travel."""
     root = Path(tempfile.mkdtemp(prefix=f"uniaxial-s{seed}-t{kind}-"))
-    case = uniaxial(kind, seed=seed)
+    case = apply_overrides(uniaxial(kind, seed=seed), changes)
     path = root / "example.h5"
     s, ended = _ended(case, path)
     out: dict[str, Any] = {"seed": seed, "kind": kind, "ended": ended, "twice": "not run"}
@@ -92,33 +97,40 @@ def _row(r: dict[str, Any]) -> list[Any]:
     return [r["seed"], r["kind"], peak, travel, ended, r["twice"], r["at_peak"], r["at_end"]]
 
 
+def _ratio(results: dict[tuple[int, int], dict[str, Any]], seed: int, kind: int) -> float | None:
+    """Type ``kind``'s peak over Type 1's on ``seed`` (None: a peak is missing)."""
+    p1 = results.get((seed, 1), {}).get("peak")
+    pk = results.get((seed, kind), {}).get("peak")
+    return None if p1 is None or pk is None else pk / p1
+
+
 def _ratios(results: dict[tuple[int, int], dict[str, Any]], seeds: list[int]) -> list[list[Any]]:
     rows = []
     for seed in seeds:
-        p = {k: results[seed, k].get("peak") for k in (1, 2, 3)}
-        if None in p.values():
-            rows.append([seed, "-", "-", "-", "-"])
-            continue
-        t2, t3 = p[2] / p[1], p[3] / p[1]
-        rows.append(
-            [seed, f"{t2:.3f}", "yes" if t2 < 1.0 else "**no**", f"{t3:.3f}",
-             "yes" if t3 <= T3_TARGET else "**no**"]
-        )  # fmt: skip
+        row: list[Any] = [seed]
+        for kind, limit in ((2, 1.0), (3, T3_TARGET)):
+            r = _ratio(results, seed, kind)
+            met = r is not None and (r < limit if kind == 2 else r <= limit)
+            row += ["-", "-"] if r is None else [f"{r:.3f}", "yes" if met else "**no**"]
+        rows.append(row)
     return rows
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 4, 7])
+    ap.add_argument("--kinds", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
+    ap.add_argument("--set", dest="changes", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--jobs", type=int, default=2, help="runs at once (2)")
     ap.add_argument("--no-twice", action="store_true", help="skip the runs to twice the travel")
+    ap.add_argument("--section", default="uniaxial-seeds", help="RESULTS.md section")
     ap.add_argument("--no-write", action="store_true", help="print only; leave RESULTS.md")
     a = ap.parse_args(argv)
     m = machine()
-    tasks = [(seed, kind) for seed in a.seeds for kind in (1, 2, 3)]
+    tasks = [(seed, kind) for seed in a.seeds for kind in a.kinds]
     results: dict[tuple[int, int], dict[str, Any]] = {}
     with ProcessPoolExecutor(max_workers=a.jobs) as pool:
-        futures = {t: pool.submit(one, *t, not a.no_twice) for t in tasks}
+        futures = {t: pool.submit(one, *t, not a.no_twice, a.changes) for t in tasks}
         for t, fut in futures.items():
             results[t] = fut.result()
             print(results[t], flush=True)
@@ -131,11 +143,13 @@ def main(argv: list[str] | None = None) -> int:
         ["seed", "T2/T1", "T2 < T1", "T3/T1", f"T3 <= {T3_TARGET} T1"], _ratios(results, a.seeds)
     )
     seeds = " ".join(str(s) for s in a.seeds)
+    kinds = "" if a.kinds == [1, 2, 3] else " --kinds " + " ".join(map(str, a.kinds))
+    changes = "".join(f" --set '{c}'" for c in a.changes)
     text = "\n".join(
         [
             "## The uniaxial examples over specimen seeds (`benchmarks/uniaxial_seeds.py`)",
             "",
-            f"Command: `python benchmarks/uniaxial_seeds.py --seeds {seeds}"
+            f"Command: `python benchmarks/uniaxial_seeds.py --seeds {seeds}{kinds}{changes}"
             + (" --no-twice" if a.no_twice else "")
             + f" --jobs {a.jobs}`.",
             machine_line(m),
@@ -153,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(text)
     if not a.no_write:
-        write_section("uniaxial-seeds", text)
+        write_section(a.section, text)
     return 0
 
 
