@@ -24,10 +24,15 @@ KN, ZETA, DT = 1.0e7, 1.0, 2.5e-5
 M_SMALL = 2.5 * np.pi * 0.08**2  # the smaller disc's mass [g]
 
 
+LAST = (2.0e3, -40.0, 5.0e2, 12.0, 3.1e-2, 2.4e-2)
+"""Last step's booked inputs of the row (R_QN [dyn], R_QNX [dyn cm], R_QS, R_QSX, R_U, R_UN
+[erg]), which the law reads for this step's booking (contacts._BOOKED)."""
+
+
 def rolling_apart(refit: bool, b_prev: float = 4.242519e-4) -> Simulation:
     """A bonded pair r = 0.15/0.08 cm, 0.00108 cm apart, rolled 0.61 rad on each other, its
-    region III shrunk to 4.3e-4 cm, its u(t - dt) that of a step earlier (the state seed 1
-    Type 1 reached past its peak): after one step."""
+    region III shrunk to 4.3e-4 cm, its u(t - dt) that of a step earlier and the last step's
+    booked inputs LAST (the state seed 1 Type 1 reached past its peak): after one step."""
     r = np.array([0.15, 0.08])
     sim = Simulation(
         x=np.array([[0.0, 0.0], [r.sum() + 0.00108, 0.0]]),
@@ -50,6 +55,7 @@ def rolling_apart(refit: bool, b_prev: float = 4.242519e-4) -> Simulation:
     h[lay.H_NIII] = 1
     h[lay.H_III : lay.H_III + 2] = (-0.04658, -0.04615)
     sim.alpha[:] = (0.2171, -0.3953)
+    sim.pairs.res[0, [lay.R_QN, lay.R_QNX, lay.R_QS, lay.R_QSX, lay.R_U, lay.R_UN]] = LAST
     assert sim.advance(1) == 0
     return sim
 
@@ -61,13 +67,15 @@ def test_eq5_with_the_lagged_width_pushes_apart_discs_that_do_not_overlap() -> N
 
 def test_the_refit_is_the_law_with_eta_of_the_width_it_found() -> None:
     """On: the row is what the law gives with b(t - dt) := the first evaluation's b, to the
-    bit (result, history and the energy booked); the pair then separates."""
+    bit (result, history and the energy booked, from the last step's booked inputs that the
+    first evaluation overwrote); the pair then separates."""
     first = rolling_apart(False).pairs.res[0, lay.R_B]
     on = rolling_apart(True)
     direct = rolling_apart(False, b_prev=first)
     np.testing.assert_array_equal(on.pairs.res[0], direct.pairs.res[0])
     np.testing.assert_array_equal(on.pairs.hist[0], direct.pairs.hist[0])
     assert abs(on.pairs.res[0, lay.R_FN]) < 100.0 and on.pairs.res[0, lay.R_B] < 1e-3
+    assert on.pairs.res[0, lay.R_DISS] != rolling_apart(False).pairs.res[0, lay.R_DISS]
 
 
 @pytest.mark.parametrize(
