@@ -9,8 +9,10 @@ serial and parallel builds give identical results bit for bit. Within a block, t
 common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the same bits as
 :func:`pair_row`, four rows at a time).
 
-``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad]: the rotation
-anchor's bound, inf when off, :func:`.records.fold_due`). A table is the tuple
+``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad], roll [rad],
+refit: the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`;
+whether a row's damping is refitted, :func:`regrown`; flat scalars, as a prange body takes
+no nested tuple). A table is the tuple
 (a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
 """
 
@@ -42,6 +44,8 @@ from cem_core.contact.layout import (
     H_PHI,
     H_SW,
     MAX_INTERVALS,
+    P_KN,
+    P_ZETA_N,
     R_B,
     R_DISS,
     R_FN,
@@ -51,11 +55,16 @@ from cem_core.contact.layout import (
     R_NREG,
     R_OLD,
     R_ONSET,
+    R_QN,
+    R_QNX,
+    R_QS,
+    R_QSX,
     R_REGION,
     R_SLIP,
     R_STATUS,
     R_TENSION,
     R_U,
+    R_UN,
     R_WBREAK,
     R_WSLIP,
     R_WT,
@@ -73,14 +82,17 @@ from cem_core.contact.pair import (
 )
 from cem_core.dynamics.lanes import (
     BONDED,
+    L_BPREV,
     L_CUR,
     L_FX,
     L_FY,
     L_HI,
     L_LO,
+    L_MM,
     L_NREG,
     L_OK,
     L_OLD,
+    L_PRM,
     L_ROW,
     L_STATUS,
     L_SUMS,
@@ -104,7 +116,8 @@ from cem_core.dynamics.records import (
     APART,
     continue_overlapping,
     fold_due,
-    fold_rotation,
+    fold_record,
+    fold_wall_roll,
     pair_axis,
     rereference_empty,
     restart_width,
@@ -261,6 +274,59 @@ def _row_law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
     )
 
 
+REFIT_LIMIT = 4.0
+"""With ``damping_refit`` (docs/AMBIGUITIES.md C18): eta_n b dt / m [-] of a row's normal
+dashpot over its region beyond which its damping is refitted (:func:`regrown`), twice the
+explicit limit of a lone dashpot (c dt / m < 2)."""
+
+
+@inline_kernel
+def regrown(b, b_prev, kn, zeta_n, m, dt, refit):
+    """With ``refit`` (``damping_refit``, docs/AMBIGUITIES.md C18): whether the normal dashpot
+    of eq. (5), eta_n = zeta_n 2 sqrt(m kn / b(t - dt)) per unit length, over the region of
+    width b [cm] that the law found passes REFIT_LIMIT, eta_n b dt / m > REFIT_LIMIT, as
+    4 zeta_n^2 kn (b dt)^2 > REFIT_LIMIT^2 m b(t - dt), without a square root. kn
+    [dyn/cm^3], m [g] (the smaller mass, A9), dt [s]. A first step (b(t - dt) = 0) has its
+    own rule (A8, C1)."""
+    if not (refit and b_prev > 0.0):
+        return False
+    bdt = b * dt
+    return 4.0 * zeta_n * zeta_n * kn * (bdt * bdt) > REFIT_LIMIT * REFIT_LIMIT * m * b_prev
+
+
+_BOOKED = (R_QN, R_QNX, R_QS, R_QSX, R_U, R_UN)
+"""The result columns of the last step that the law reads for this step's booked energy
+(law.store_result)."""
+
+
+@inline_kernel
+def booked_inputs(out, refit):
+    """The last step's _BOOKED columns of the result row ``out``, kept for a refit of its
+    damping (zeros when the refit or the energy booking is off: without the booking the law
+    reads none of them, cem_core.jit.PARTS)."""
+    if WITH_ENERGY and refit:
+        return out[R_QN], out[R_QNX], out[R_QS], out[R_QSX], out[R_U], out[R_UN]
+    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@kernel  # a call, not inlined: the rare path stays out of the row's code
+def _refit_damping(h, spill, coef, prm, mm, dt, sampling, out, work, last):
+    """The law again on this row (ours, not the paper's: docs/AMBIGUITIES.md C18), with eta of
+    eq. (5) from the width b of the region it found instead of b(t - dt). eta per unit length
+    is set for a region of width b(t - dt): a region that had nearly emptied (a pair that
+    rolls apart) and that the dashpots widen at once, by the tilt rate of u_n, got the
+    per-length damping of the narrow one over a region hundreds of times wider, past the
+    explicit step's limit. ``last`` are the last step's booked inputs (:func:`booked_inputs`),
+    which the first evaluation overwrote; sampling = (n_sample, use_c0)."""
+    if WITH_ENERGY:
+        for q in range(6):
+            out[_BOOKED[q]] = last[q]
+    held = h[H_BPREV]
+    h[H_BPREV] = out[R_B]
+    _row_law(h, spill, coef, prm, mm, dt, sampling[0], sampling[1], out, work)
+    h[H_BPREV] = held
+
+
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
@@ -273,7 +339,8 @@ def pair_row(k, table, kin, body, pp, opts, work):
     pi, pj, hist, spill, res, fc = table
     x, _, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, anchor = opts
+    dt, n_sample, variant, use_c0, theta_max, bound, roll, refit = opts
+    anchor = (bound, roll)
     i = unsigned(pi[k])
     j = unsigned(pj[k])
     h = hist[k]
@@ -305,12 +372,18 @@ def pair_row(k, table, kin, body, pp, opts, work):
     theta_i = (alpha[i] - h[H_ALPHA_I0]) - phi
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
     if fold:
-        theta_i, theta_j = fold_rotation(h, theta_i, theta_j, delta, r[i], r[j])
+        theta_i, theta_j = fold_record(
+            h, spill[k], fold, theta_i, theta_j, delta, r[i], r[j], anchor
+        )
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
     cur = shear_offset(cur, h)
     coef = _with_prev(cur, h)
     mm = min(m[i], m[j])
-    _row_law(h, spill[k], coef, pp[species[i], species[j]], mm, dt, n_sample, use_c0, out, work)
+    prm = pp[species[i], species[j]]
+    last = booked_inputs(out, refit)
+    _row_law(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work)
+    if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], mm, dt, refit):
+        _refit_damping(h, spill[k], coef, prm, mm, dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
@@ -353,7 +426,7 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     ei, wi, hist, spill, res, fc = table
     x, v, alpha = kin
     r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, _ = opts
+    dt, n_sample, variant, use_c0, theta_max, _, roll, refit = opts
     w_a, w_n, w_t, w_len, w_v, w_on = walls
     i = ei[k]
     w = wi[k]
@@ -394,9 +467,15 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     else:
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
     theta_i = alpha[i] - h[H_ALPHA_I0]
+    if abs(theta_i) > roll:  # rolled past the anchor's roll bound (C17)
+        theta_i = fold_wall_roll(h, spill[k], theta_i, delta, r[i], roll)
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
     coef = _with_prev(cur, h)
+    last = booked_inputs(out, refit)
     _row_law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
+    prm = pw[species[i], w]
+    if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], m[i], dt, refit):
+        _refit_damping(h, spill[k], coef, prm, m[i], dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
@@ -502,7 +581,8 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     _, _, hist, _, res, _ = table
     F, T, add = forces
     event_rows = parts[3]
-    dt, n_sample, variant, use_c0, theta_max, anchor = opts
+    dt, n_sample, variant, use_c0, theta_max, bound, roll, refit = opts
+    anchor = (bound, roll)
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
@@ -523,6 +603,11 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
             served = False
             if q < n and int(lane(buf, L_ROW, q)) == k:
                 served = lane(buf, L_OK, q) != 0.0
+                # a lane whose region regrew: the scalar row refits its damping
+                b_lane = lane(buf, L_WI, q) + lane(buf, L_WT, q)  # law.store_result's R_B
+                kn, zeta_n = lane(buf, L_PRM, q), lane(buf, L_PRM + 2, q)
+                b_prev, mm = lane(buf, L_BPREV, q), lane(buf, L_MM, q)
+                served = served and not regrown(b_lane, b_prev, kn, zeta_n, mm, dt, refit)
                 q += 1
             if WITH_LANES and served:
                 _store_lane(row, q - 1, table, buf)
