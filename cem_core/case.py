@@ -530,6 +530,13 @@ class RotationAnchor(Strict):
         "which the record is re-anchored; each re-anchor gives u_n back about "
         "(r_i + r_j) bound² / 2 of overlap at once",
     )
+    roll: Annotated[float, Field(gt=0, lt=math.pi / 2), ANGLE] | None = Field(
+        None,
+        description="[rad] not the paper's (docs/AMBIGUITIES.md C17): null (default) = off; "
+        "a bound on |theta_j - theta_i| beyond which a pair whose discs have rolled on each "
+        "other restarts its labels at the material points now on the line of centres, each "
+        "spring keeping its stretch, region III and C0 moving with their labels",
+    )
 
 
 class Case(Strict):
@@ -597,6 +604,13 @@ class Case(Strict):
         "pair record when the turn of its line of centres against both discs passes the "
         "bound, keeping delta, the shear stretch u_s, the bending and region III, so that "
         "u_n no longer loses r'(1 - cos theta) of overlap; element-wall rows are unchanged",
+    )
+    damping_refit: bool = Field(
+        False,
+        description="not the paper's (docs/AMBIGUITIES.md C18): false (default) = eta of eq. (5) "
+        "from b(t - dt); true: a contact whose normal dashpot over the region it found passes "
+        "eta_n b dt / m > 4 (twice a lone dashpot's explicit limit) is evaluated again with "
+        "eta from that region's width",
     )
     gravity: Annotated[Vec2, ACCELERATION] = Field(
         (0.0, 0.0), description="gravitational acceleration (gx, gy); a stage may change it"

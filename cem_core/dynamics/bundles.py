@@ -99,6 +99,8 @@ class StepConstants(NamedTuple):
     use_c0: bool  # Type 3: region III intersected with the frozen C0
     theta_max: float  # rotation guard [rad]
     anchor: float  # the rotation anchor's bound [rad] (inf: off)
+    roll: float  # the rotation anchor's roll bound [rad] (inf: off)
+    refit: bool  # refit a row's damping when its region outgrew it (contacts.regrown)
     skin: float  # neighbour-list skin [cm]
 
 

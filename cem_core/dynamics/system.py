@@ -77,6 +77,8 @@ class Simulation:
         use_c0: bool = False,
         theta_max: float = 1.45,
         anchor_bound: float = math.inf,
+        anchor_roll: float = math.inf,
+        damping_refit: bool = False,
         skin: float | None = None,
         loads: Loads | None = None,
         cons_mask: np.ndarray | None = None,
@@ -112,6 +114,10 @@ class Simulation:
         self.theta_max = float(theta_max)
         # the rotation anchor's bound [rad] (inf: off, the paper's law; records.fold_due)
         self.anchor_bound = float(anchor_bound)
+        # its roll bound on |theta_j - theta_i| [rad] (inf: off; records.fold_roll)
+        self.anchor_roll = float(anchor_roll)
+        # refit a row's damping when its region outgrew it (contacts.regrown; off: eq. 5)
+        self.damping_refit = bool(damping_refit)
         self.skin = (
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)
         )
@@ -308,6 +314,8 @@ class Simulation:
                 use_c0=self.use_c0,
                 theta_max=self.theta_max,
                 anchor=self.anchor_bound,
+                roll=self.anchor_roll,
+                refit=self.damping_refit,
                 skin=self.skin,
             ),
             LoadArrays(
