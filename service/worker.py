@@ -147,7 +147,7 @@ class _Reporter:
                 "height": height,
                 "load": load,
                 "time": t,
-                "units": {"height": "cm", "load": "dyn", "time": "s"},  # as ph-curve
+                "units": {"height": "cm", "load": "dyn/cm", "time": "s"},  # as ph-curve
             },
             "specimen": sample.specimen(),
         }
