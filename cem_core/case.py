@@ -219,15 +219,41 @@ class Chain(Strict):
     material: str = Field("default", description="the discs' material, a name in materials")
 
 
+class FromFile(Strict):
+    """The elements of one frame of a result file: a prepared specimen, taken as it stands
+    (positions, radii, velocities, rotations and materials; docs/RESULTS.md, Restart). The
+    contacts start afresh at the overlaps of that frame, as at a bonding instant."""
+
+    model_config = ConfigDict(populate_by_name=True, serialize_by_alias=True)
+
+    source: str = Field(
+        alias="from",
+        description="a result file written by cem run (a path, from the working directory); "
+        "its case's materials name the elements' materials, which this case must define",
+    )
+    frame: int = Field(
+        -1, description="the frame's index; negative counts from the last (-1 = the last)"
+    )
+    time: Annotated[NonNeg, TIME] | None = Field(
+        None,
+        description="take the frame nearest this time instead of frame; it must lie within "
+        "the file's frames",
+    )
+
+
 Generator = Annotated[Deposition | Scatter | Slope | Chain, Field(discriminator="generator")]
 
 
 def _elements_kind(v: Any) -> str:
+    if isinstance(v, FromFile) or (isinstance(v, dict) and "from" in v):
+        return "file"
     return "generator" if isinstance(v, dict | Deposition | Scatter | Slope | Chain) else "list"
 
 
 Elements = Annotated[
-    Annotated[list[Element], Tag("list")] | Annotated[Generator, Tag("generator")],
+    Annotated[list[Element], Tag("list")]
+    | Annotated[Generator, Tag("generator")]
+    | Annotated[FromFile, Tag("file")],
     Discriminator(_elements_kind),
 ]
 
@@ -594,8 +620,9 @@ class Case(Strict):
         description="the materials by name; elements and size classes name theirs",
     )
     elements: Elements = Field(
-        description="the discs: a list of elements, or a generator that lays them "
-        "(deposition, random, slope or chain)"
+        description="the discs: a list of elements, a generator that lays them "
+        '(deposition, random, slope or chain), or {"from": FILE} for those of a frame of '
+        "a result file (a prepared specimen)"
     )
     walls: list[Wall] = Field(default_factory=list, description="rigid walls: lines or segments")
     contacts: Contacts = Field(description="the contact constants")
@@ -644,7 +671,9 @@ class Case(Strict):
 
     @field_validator("elements")
     @classmethod
-    def _not_empty(cls, v: list[Element] | Generator) -> list[Element] | Generator:
+    def _not_empty(
+        cls, v: list[Element] | Generator | FromFile
+    ) -> list[Element] | Generator | FromFile:
         if isinstance(v, list) and not v:
             raise ValueError("the scene is empty: give at least one element")
         return v

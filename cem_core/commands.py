@@ -226,6 +226,19 @@ def run_command(
             "file's warnings; the other guards stay on)",
         ),
     ] = False,
+    from_: Annotated[
+        Path | None,
+        typer.Option(
+            "--from",
+            exists=True,
+            dir_okay=False,
+            metavar="FILE",
+            help="continue the run of FILE (a result file) from the state it stopped in; "
+            "CASE must be its case, changed at most in duration, stop, guards, "
+            "allow_unstable, threads, name and seed (docs/RESULTS.md, Restart); OUT then "
+            "holds the run from there on",
+        ),
+    ] = None,
 ) -> None:
     """Run a case to an H5MD file with a progress bar; Ctrl-C stops it cleanly."""
     overrides = list(set_ or []) + ([f"threads={threads}"] if threads is not None else [])
@@ -234,7 +247,7 @@ def run_command(
     progress = _Progress(quiet)
     with _Interrupt() as stop, compile_notice(_err, bar=not quiet):
         try:
-            summary = run(parsed, out, progress=progress, should_stop=stop)
+            summary = run(parsed, out, progress=progress, should_stop=stop, start_from=from_)
         except CaseError as exc:  # e.g. dt above the stable limit
             progress.close()
             raise _invalid(exc) from None

@@ -41,8 +41,11 @@ def unit_text(prop: dict[str, Any]) -> str:
 
 
 def default_text(model: type[BaseModel], name: str) -> str:
-    """``required``, or ``default`` and the default as JSON."""
-    info = model.model_fields[name]
+    """``required``, or ``default`` and the default as JSON (``name`` a field's name, or
+    its alias, under which the schema lists it)."""
+    info = model.model_fields.get(name) or next(
+        f for f in model.model_fields.values() if f.alias == name
+    )
     if info.is_required():
         return "required"
     value = info.get_default(call_default_factory=True, validated_data={})

@@ -12,8 +12,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cem_core.case import Case, Chain, Deposition, Element, Scatter, SizeClass, Slope
+from cem_core.case import Case, Chain, Deposition, Element, FromFile, Scatter, SizeClass, Slope
 from cem_core.errors import CaseError
+from cem_core.specimen import read_specimen
 
 
 def _rows(
@@ -151,6 +152,8 @@ def element_count(case: Case) -> int:
     g = case.elements
     if isinstance(g, list):
         return len(g)
+    if isinstance(g, FromFile):
+        return len(read_specimen(g).radius)
     if isinstance(g, Deposition | Scatter):
         return g.count
     if isinstance(g, Chain):
@@ -167,6 +170,9 @@ def size_classes(case: Case) -> tuple[np.ndarray, np.ndarray]:
     g = case.elements
     if isinstance(g, list):
         kinds = sorted({(e.r, e.material) for e in g})
+    elif isinstance(g, FromFile):
+        spec = read_specimen(g)
+        kinds = sorted(set(zip(spec.radius.tolist(), spec.material, strict=True)))
     elif isinstance(g, Chain):
         kinds = [(g.radius, g.material)]
     else:
@@ -179,9 +185,13 @@ def size_classes(case: Case) -> tuple[np.ndarray, np.ndarray]:
     return radius, species
 
 
-def expand(elements: list[Element] | Deposition | Scatter | Slope | Chain) -> list[Element]:
+def expand(
+    elements: list[Element] | Deposition | Scatter | Slope | Chain | FromFile,
+) -> list[Element]:
     """The explicit element list of a case."""
     if isinstance(elements, list):
         return elements
+    if isinstance(elements, FromFile):
+        return read_specimen(elements).elements()
     make = {"deposition": deposition, "random": scatter, "slope": slope, "chain": chain}
     return make[elements.generator](elements)

@@ -24,7 +24,7 @@ from cem_core.units import si_to_cgs
 
 # the tags pydantic puts into an error's location inside a union: the case's own (Elements)
 # and those of its constrained types (dt: constrained-float | literal['auto'])
-_TAGS = {"list", "generator", "deposition", "random", "slope", "chain", "constrained-float"}
+_TAGS = {"list", "generator", "file", "deposition", "random", "slope", "chain", "constrained-float"}
 
 
 def field_path(loc: tuple[Any, ...]) -> str:

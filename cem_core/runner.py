@@ -33,7 +33,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from cem_core import __version__, preparation, status
+from cem_core import __version__, preparation, restart, status
 from cem_core.case import PEAK_DROP, SCHEMA_VERSION, Case, Stage, Stop
 from cem_core.checks import check_overlaps
 from cem_core.dynamics.integrate import (
@@ -50,6 +50,7 @@ from cem_core.errors import (
     RunCancelled,
     UnstableTimeStep,
 )
+from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
@@ -167,12 +168,26 @@ def _setup(
     out_path: str | Path,
     progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
+    start_from: str | Path | None = None,
 ) -> tuple[_Loop, list[str], float, float]:
     """Everything before the first step: the case checked, the scene and Simulation built,
-    dt chosen, the file opened. Returns (loop, warnings, dt, critical_dt)."""
+    dt chosen, the file opened; with ``start_from``, the state of that file's run put in
+    place (cem_core.restart), checked before the file is opened. Returns (loop, warnings,
+    dt, critical_dt)."""
     case = load_case(case)
-    scene, order, box, dt, crit, sim = _built(case)
     out_path = Path(out_path)
+    state = None
+    if start_from is not None:
+        if out_path.resolve() == Path(start_from).resolve():
+            raise CaseError(
+                [{"field": "out", "message": f"a continued run writes a new file, not {out_path}"}]
+            )
+        doc, state = restart.load(start_from)
+        restart.check_case(doc, case, start_from)
+    scene, order, box, dt, crit, sim = _built(case)
+    if state is not None:
+        names = [st.name for st in _all_stages(case, sim, box)]
+        restart.check_state(state, sim, order, names, round(case.duration / dt))
     out_path.parent.mkdir(parents=True, exist_ok=True)
     rank = inverse(order)  # the case's element u is the simulation's rank[u]
     writer = H5MDWriter(
@@ -194,6 +209,15 @@ def _setup(
         )
         writer.set_warnings("; ".join(warnings))
     loop = _Loop(case, scene, sim, rec, box, progress, should_stop)
+    if state is not None:
+        restart.restore(loop, state)
+        loop.continued = {
+            "continued_from": str(start_from),
+            "continued_at_step": sim.step,
+            "continued_at_time": sim.time,
+        }
+        if loop.figures:
+            writer.set_preparation(**loop.figures)
     return loop, warnings, dt, crit
 
 
@@ -291,9 +315,12 @@ def run(
     *,
     progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
+    start_from: str | Path | None = None,
 ) -> RunSummary:
-    """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc."""
-    loop, warnings, dt, crit = _setup(case, out_path, progress, should_stop)
+    """Run a case and write ``out_path`` (H5MD) and its ``.xmf`` sidecar; see module doc.
+    ``start_from``: continue the run whose file that is, from the state it stopped in
+    (cem_core.restart); ``out_path`` then holds the run from there on."""
+    loop, warnings, dt, crit = _setup(case, out_path, progress, should_stop, start_from)
     case, sim, rec, writer = loop.case, loop.sim, loop.rec, loop.rec.w
     out_path = Path(out_path)
     started = _time.perf_counter()
@@ -314,12 +341,19 @@ def run(
     finally:
         wall = _time.perf_counter() - started
         rec.events()
-        err, relative, verdict = _verdict(case, rec)
-        balance = {} if relative is None else {"energy_balance_relative": relative}
-        writer.set_provenance(
-            **_provenance(case, sim, dt, crit, wall), energy_balance=verdict, **balance
-        )
-        writer.close(state, message)
+        try:
+            if loop.resumable:  # a state to continue from (cem_core.restart)
+                writer.write_state(paths.CHECKPOINT, *restart.capture(loop))
+        finally:
+            err, relative, verdict = _verdict(case, rec)
+            balance = {} if relative is None else {"energy_balance_relative": relative}
+            writer.set_provenance(
+                **_provenance(case, sim, dt, crit, wall),
+                **loop.continued,
+                energy_balance=verdict,
+                **balance,
+            )
+            writer.close(state, message)
     peak = rec.peak if rec.ph_idx is not None and rec.peak[0] > 0 else None
     return RunSummary(
         status=state,
@@ -388,27 +422,41 @@ class _Loop:
         self.total = round(case.duration / sim.dt)
         self.next_check = 0
         self.done: list[str] = []
+        self.reasons: list[str] = []  # why stages before the running one ended early
         self.figures: dict[str, float] | None = None
+        self.stages = _all_stages(case, sim, box)  # from the state at the start
+        self.n_prep = len(self.stages) - len(case_stages(case))
+        # the running stage: its index in stages, the step it started at, its walls then
+        self.stage_index, self.stage_start = 0, 0
+        self.origin: dict[str, np.ndarray] = {}
+        # True where the run could stop and be continued (cem_core.restart): after a
+        # stage's chunk and its samples, before its checks; a continued run starts there
+        self.resumable = False
+        self.resumed = False
+        self.continued: dict[str, str | int | float] = {}  # provenance of a continued run
 
     def run(self, until: str | None = None) -> str:
-        """Every stage in turn, or those before the case's stage ``until``; returns why the
-        run ended."""
-        case, sim = self.case, self.sim
-        stages = _all_stages(case, sim, self.box)
-        prep = stages[: len(stages) - len(case_stages(case))]
-        reasons: list[str] = []
-        for k, stage in enumerate(stages):
-            if k == len(prep) and prep:
-                self._bonding_instant()
-            if k >= len(prep) and stage.name == until:
-                return f"paused before stage {until}"
-            self.start(stage, case, sim)
-            if k >= len(prep):
-                self.rec.loading(stage)
-            self.rec.log_events = k >= len(prep)
-            self.done.append(stage.name)
-            why, whole = self._stage(stage, PREP_RESTART if k < len(prep) else 0)
-            if k < len(prep) and not why and sim.step < self.total:
+        """Every stage in turn from the running one (the first, or the one a continued
+        run resumes), or those before the case's stage ``until``; returns why the run
+        ended."""
+        case, sim, prep = self.case, self.sim, self.n_prep
+        for k in range(self.stage_index, len(self.stages)):
+            stage = self.stages[k]
+            resumed, self.resumed = self.resumed, False
+            if not resumed:
+                if k == prep and prep:
+                    self._bonding_instant()
+                if k >= prep and stage.name == until:
+                    return f"paused before stage {until}"
+                self.start(stage, case, sim)
+                if k >= prep:
+                    self.rec.loading(stage)
+                self.done.append(stage.name)
+                self.stage_index, self.stage_start = k, sim.step
+                self.origin = {n: sim.walls.a[w].copy() for w, n in enumerate(sim.walls.names)}
+            self.rec.log_events = k >= prep
+            why, whole = self._stage(stage, PREP_RESTART if k < prep else 0, resumed)
+            if k < prep and not why and sim.step < self.total:
                 raise PreparationIncomplete(
                     f"stage {stage.name} ran its {stage.duration} s without reaching "
                     f"{_target(stage.stop)}",
@@ -420,10 +468,10 @@ class _Loop:
             if whole:
                 return why
             if why:
-                reasons.append(f"stage {stage.name}: {why}")
+                self.reasons.append(f"stage {stage.name}: {why}")
             if sim.step >= self.total:
                 break
-        return "; ".join(reasons) if reasons else "finished"
+        return "; ".join(self.reasons) if self.reasons else "finished"
 
     def start(self, stage: Stage, case: Case, sim: Simulation) -> None:
         """Apply ``stage`` of ``case`` to ``sim``, from the case's settings. Gravity switched
@@ -442,18 +490,23 @@ class _Loop:
         self.sim.restart_records()
         self.rec.balance.restart()
 
-    def _stage(self, stage: Stage, restart: int) -> tuple[str, bool]:
+    def _stage(self, stage: Stage, restart: int, resumed: bool = False) -> tuple[str, bool]:
         """Run one stage: (why it stopped early or "", whether the case's own stop fired).
-        ``restart`` > 0: the records restart every ``restart`` steps (the preparation)."""
+        ``restart`` > 0: the records restart every ``restart`` steps (the preparation).
+        ``resumed``: the stage is under way, its last chunk done (a continued run)."""
         case, sim, rec = self.case, self.sim, self.rec
         every = case.output.every
-        origin = {n: sim.walls.a[k].copy() for k, n in enumerate(sim.walls.names)}
         end = (
             self.total
             if stage.duration is None
-            else min(self.total, sim.step + round(stage.duration / sim.dt))
+            else min(self.total, self.stage_start + round(stage.duration / sim.dt))
         )
+        if resumed:
+            why, whole = self._checks(stage)
+            if why:
+                return why, whole
         while sim.step < end:
+            self.resumable = False
             first = sim.step == 0
             n = 1 if first else min(every - sim.step % every, end - sim.step)
             if restart:
@@ -474,18 +527,27 @@ class _Loop:
                 raise_for_status(bad, sim.step, sim.time, detail)
             if sim.step % every == 0 or sim.step == end:
                 rec.sample()
-            if sim.step >= self.next_check:
-                self.next_check = sim.step + case.guards.check_every
-                _guard(case, sim, rec)
-            if self.progress is not None:
-                self.progress(sim.step, self.total)
-            if self.should_stop is not None and self.should_stop():
-                raise RunCancelled(f"cancelled at step {sim.step} (t = {sim.time:.6g} s)")
-            whole = self._stopped(case.stop, origin)
-            why = whole or self._stopped(stage.stop, origin)
+            why, whole = self._checks(stage)
             if why:
-                return why, bool(whole)
+                return why, whole
         return "", False
+
+    def _checks(self, stage: Stage) -> tuple[str, bool]:
+        """After a chunk: the guards when due, progress, cancellation and the stop rules;
+        returns (why the stage stops or "", whether the case's own stop fired). A continued
+        run starts here, at the step its file's state was taken."""
+        case, sim = self.case, self.sim
+        self.resumable = True
+        if sim.step >= self.next_check:
+            _guard(case, sim, self.rec)
+            self.next_check = sim.step + case.guards.check_every
+        if self.progress is not None:
+            self.progress(sim.step, self.total)
+        if self.should_stop is not None and self.should_stop():
+            raise RunCancelled(f"cancelled at step {sim.step} (t = {sim.time:.6g} s)")
+        whole = self._stopped(case.stop, self.origin)
+        why = whole or self._stopped(stage.stop, self.origin)
+        return why, bool(whole)
 
     def _stopped(self, stop: Stop | None, origin: dict[str, np.ndarray]) -> str:
         if stop is None:

@@ -8,12 +8,13 @@ import math
 import numpy as np
 
 from cem_core import preparation
-from cem_core.case import Case
+from cem_core.case import Case, FromFile
 from cem_core.errors import (
     CaseError,
 )
 from cem_core.generators import element_count
 from cem_core.scene import Scene, build_scene, param_tables
+from cem_core.specimen import read_specimen
 from cem_core.stability import (
     impact_overlap_ratio,
     initial_limit,
@@ -189,5 +190,7 @@ def _class_limit(case: Case) -> float:
     speeds = [1.0] + [float(np.hypot(*w.velocity)) for w in case.walls]
     if isinstance(case.elements, list):
         speeds += [float(np.hypot(e.vx, e.vy)) for e in case.elements]
+    if isinstance(case.elements, FromFile):
+        speeds += [float(np.hypot(*read_specimen(case.elements).v.T).max(initial=0.0))]
     v = case.guards.impact_speed or max(speeds)
     return static_limit(radius, density * math.pi * radius**2, species, pp, pw, len(case.walls), v)

@@ -72,6 +72,18 @@ def _generated(gen: dict[str, Any]) -> int:
 def _precheck(case: dict[str, Any], settings: Settings) -> None:
     """Cheap bounds before the case is validated and priced (``load_case`` is O(elements))."""
     elements = case.get("elements")
+    if isinstance(elements, dict) and "from" in elements:
+        from cem_core.errors import CaseError
+
+        raise CaseError(
+            [
+                {
+                    "field": "elements.from",
+                    "message": "a job cannot read files on the server: send the elements as a "
+                    "list (cem_core.specimen.read_specimen(...).elements() gives it)",
+                }
+            ]
+        )
     if isinstance(elements, list):
         n = len(elements)
     elif isinstance(elements, dict):

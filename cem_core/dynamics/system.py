@@ -167,11 +167,30 @@ class Simulation:
             self.wall_rows = self.wall_rows.rebuilt(keys, threads=threads)
         self.x_ref = self.x.copy()
         self.wall_ref = self.walls.a.copy()
+        self._room_for_events()
+        self.rebuilds += 1
+
+    def restore_tables(
+        self,
+        pairs: ContactTable,
+        wall_rows: ContactTable,
+        x_ref: np.ndarray,
+        wall_ref: np.ndarray,
+    ) -> None:
+        """Take ``pairs`` and ``wall_rows``, built at element positions ``x_ref`` and wall
+        positions ``wall_ref`` [cm], as the tables of now, without a rebuild: a continued
+        run's (cem_core.restart), whose next rebuild falls where the stopped run's would."""
+        self.pairs, self.wall_rows, self._spare = pairs, wall_rows, None
+        self.x_ref = np.array(x_ref, dtype=np.float64).reshape(self.x.shape)
+        self.wall_ref = np.array(wall_ref, dtype=np.float64).reshape(self.walls.a.shape)
+        self._room_for_events()
+
+    def _room_for_events(self) -> None:
+        """Drain the event buffer and grow it to hold the rows of the tables of now."""
         rows = len(self.pairs.a) + len(self.wall_rows.a)
         self._drain()
         if self._ev.shape[0] < 4 * rows:  # the step loop writes a row before it is read
             self._ev = np.empty((2 * max(4096, 4 * rows), N_EV))
-        self.rebuilds += 1
 
     def _drain(self) -> None:
         k = int(self._n_ev[0])

@@ -353,6 +353,21 @@ class H5MDWriter:
         self._f.attrs[paths.WARNINGS] = text
         self._f.flush()
 
+    def write_state(
+        self, group: str, arrays: dict[str, np.ndarray], attrs: dict[str, str | int | float]
+    ) -> None:
+        """Replace ``group`` by ``arrays`` (datasets by path under it, written uncompressed
+        and exactly) and scalar ``attrs``: a state written once, not a time series."""
+        self._check_open()
+        if group in self._f:
+            del self._f[group]
+        grp = self._f.create_group(group)
+        for name, arr in arrays.items():
+            grp.create_dataset(name, data=np.asarray(arr))
+        for key, val in attrs.items():
+            grp.attrs[key] = val
+        self._f.flush()
+
     def flush(self) -> None:
         """Write all buffered rows and flush HDF5 to disk; the file is then consistent."""
         self._check_open()

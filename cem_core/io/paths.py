@@ -19,6 +19,7 @@ __all__ = [
     "BREAK_COLUMNS",
     "BREAK_MODES",
     "CASE",
+    "CHECKPOINT",
     "CONTACTS",
     "ELEMENTS",
     "ENERGY",
@@ -120,3 +121,8 @@ BREAK_MODES = ("tension", "slip")
 CASE = "parameters/case"  # the case document, JSON, verbatim
 PROVENANCE = "parameters/provenance"  # scalar attributes: versions, dt, seed, wall time...
 PREPARATION = "parameters/preparation"  # attributes: the packing at the bonding instant
+
+# -- restart state -----------------------------------------------------------------------
+CHECKPOINT = "checkpoint"
+"""The state a run stopped in (cem_core.restart): datasets in the simulation's element
+numbering, and attributes for the loop's clocks. Only files that can be continued have it."""

@@ -276,6 +276,11 @@ class Results:
         """Element radii [cm], in the case's numbering."""
         return self._read(paths.element("radius"))
 
+    def species(self) -> np.ndarray:
+        """Each element's material, an index into its case's materials, in the case's
+        numbering."""
+        return self._read(paths.element("species")).astype(np.int64)
+
     def frame_times(self) -> np.ndarray:
         """The time [s] of every frame (empty when the run wrote none)."""
         where = _member(_POSITION, paths.TIME)
@@ -377,3 +382,19 @@ class Results:
         names = self._attrs(paths.BREAKS).get(paths.MODE_NAMES, list(paths.BREAK_MODES))
         columns = {c: self._read(f"{paths.BREAKS}/{c}") for c in Breaks.COLUMNS}
         return Breaks(**columns, mode_names=tuple(names))
+
+    # -- restart state -------------------------------------------------------------------
+    def checkpoint(self) -> tuple[dict[str, np.ndarray], dict[str, Any]] | None:
+        """The state the run stopped in (cem_core.restart): its arrays by path under
+        /checkpoint and its attributes, or None for a file that cannot be continued."""
+        if not self._has(paths.CHECKPOINT):
+            return None
+        arrays: dict[str, np.ndarray] = {}
+
+        def take(name: str, obj: object) -> None:
+            if isinstance(obj, h5py.Dataset):
+                arrays[name] = obj[()]
+
+        with self._reading(f"/{paths.CHECKPOINT}"):
+            self._f[paths.CHECKPOINT].visititems(take)
+        return arrays, self._attrs(paths.CHECKPOINT)

@@ -1,0 +1,255 @@
+"""Restart (issue 29): a run's file holds the state it stopped in, and ``--from`` continues it
+to the same bits as the run that never stopped; ``elements: {"from": FILE}`` starts new cases
+from a prepared specimen.
+
+The run is a small Type 3 specimen (40 discs): its preparation (compaction, rest, the
+bonding instant with its record restarts), the self-standing stage and the compression with
+C₀ frozen, so that a split falls in each kind of stage, with regions, C₀ spill rows, wall
+contacts, a P-H peak and stop rules in the state that must carry over.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cem_core import commands, run
+from cem_core.cli import EXIT_INVALID, app
+from cem_core.errors import CaseError, RunCancelled
+from cem_core.examples import example_case
+from cem_core.io.results import Results
+
+commands.register(app)
+cli = CliRunner()
+
+DT = 2.5e-5
+
+
+def specimen_case(threads: int = 1) -> dict[str, Any]:
+    case = example_case("uniaxial-type3")
+    case["elements"]["count"] = 40
+    case["duration"] = 0.9
+    case["threads"] = threads
+    return case
+
+
+def series(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every sampled quantity of a file, by name: (step, value)."""
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    with Results(path) as res:
+        out["position"] = (res._read("particles/elements/position/step"), res.positions())
+        out["velocity"] = (out["position"][0], res.velocities())
+        for name, s in res.energy().items():
+            out[f"energy/{name}"] = (s.step, s.value)
+        for name, s in res.contacts().items():
+            out[f"contacts/{name}"] = (s.step, s.value)
+        for wall in res.case()["walls"]:
+            rec = res.wall(wall["name"])
+            out[f"{wall['name']}/position"] = (rec.position.step, rec.position.value)
+            out[f"{wall['name']}/force"] = (rec.force.step, rec.force.value)
+        ph = res.ph()
+        if ph is not None:
+            out["ph/load"] = (ph.step, ph.load)
+            out["ph/height"] = (ph.step, ph.height)
+        breaks = res.breaks()
+        assert breaks is not None
+        for name, column in breaks.columns().items():
+            out[f"breaks/{name}"] = (breaks.step, column)
+    return out
+
+
+def checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    with Results(path) as res:
+        state = res.checkpoint()
+    assert state is not None, f"{path} has no checkpoint"
+    return state
+
+
+def assert_same_state(a: Path, b: Path) -> None:
+    """The two files' end states are the same bits: elements, tables, books and clocks."""
+    (xa, ta), (xb, tb) = checkpoint(a), checkpoint(b)
+    assert sorted(xa) == sorted(xb)
+    for name in xa:
+        assert xa[name].dtype == xb[name].dtype, name
+        assert np.array_equal(xa[name], xb[name], equal_nan=True), name
+    for key in ta:
+        same = ta[key] == tb[key] or (ta[key] != ta[key] and tb[key] != tb[key])  # nan
+        assert same, (key, ta[key], tb[key])
+
+
+def assert_continues(whole: Path, first: Path, rest: Path, at_step: int) -> None:
+    """``first`` holds ``whole``'s samples up to at_step, ``rest`` those from there on."""
+    full, head, tail = series(whole), series(first), series(rest)
+    assert set(full) == set(tail)
+    for name, (step, value) in full.items():
+        h_step, h_value = head[name]
+        t_step, t_value = tail[name]
+        before = step <= at_step
+        assert np.array_equal(h_step, step[before]), name
+        assert np.array_equal(h_value, value[before]), name
+        # the continued file opens with the frame of its state (the first part's last)
+        after = step >= at_step if name in ("position", "velocity") else step > at_step
+        assert np.array_equal(t_step, step[after]), name
+        assert np.array_equal(t_value, value[after]), name
+
+
+@pytest.fixture(scope="module", params=[1, 2], ids=["serial", "threads2"])
+def unsplit(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Any:
+    threads = request.param
+    path = tmp_path_factory.mktemp(f"unsplit{threads}") / "whole.h5"
+    summary = run(specimen_case(threads), path)
+    with Results(path) as res:
+        frames = res._read("particles/elements/position/step")
+    return threads, path, summary, frames
+
+
+@pytest.mark.parametrize("at", [0.05, 0.3, 0.55, 0.8])
+def test_a_run_split_at_a_frame_continues_to_the_same_bits(
+    unsplit: Any, at: float, tmp_path: Path
+) -> None:
+    threads, whole, summary, frames = unsplit
+    step = int(frames[int(at * len(frames))])
+    case = specimen_case(threads)
+    head = run({**case, "duration": step * DT}, tmp_path / "head.h5")
+    assert head.steps == step
+    rest = run(case, tmp_path / "rest.h5", start_from=tmp_path / "head.h5")
+    assert_continues(whole, tmp_path / "head.h5", tmp_path / "rest.h5", step)
+    assert_same_state(whole, tmp_path / "rest.h5")
+    for field in ("status", "message", "steps", "time", "peak_load", "peak_height", "stages"):
+        assert getattr(rest, field) == getattr(summary, field), field
+    assert rest.energy_balance_error == summary.energy_balance_error
+    assert rest.energy_terms == summary.energy_terms
+    assert rest.preparation == summary.preparation
+    with Results(tmp_path / "rest.h5") as res:
+        prov = res.provenance()
+    assert prov["continued_at_step"] == step
+    assert prov["rebuilds"] == Results(whole).provenance()["rebuilds"]
+
+
+def test_a_cancelled_run_continues_from_between_its_frames(tmp_path: Path) -> None:
+    """Cancelled in the preparation, whose chunks end every 10 steps (not at frames), and
+    continued with two threads: the samples fall where the unsplit run's do."""
+    calls = {"n": 0}
+
+    def stop() -> bool:
+        calls["n"] += 1
+        return calls["n"] == 457
+
+    case = specimen_case()
+    whole = tmp_path / "whole.h5"
+    run(case, whole)
+    with pytest.raises(RunCancelled):
+        run(case, tmp_path / "head.h5", should_stop=stop)
+    with Results(tmp_path / "head.h5") as res:
+        assert res.status == "cancelled"
+        at = int(res.checkpoint()[1]["step"])
+    assert at % case["output"]["every"] != 0
+    run({**case, "threads": 2}, tmp_path / "rest.h5", start_from=tmp_path / "head.h5")
+    assert_same_state(whole, tmp_path / "rest.h5")
+    full, tail = series(whole), series(tmp_path / "rest.h5")
+    for name, (step, value) in full.items():
+        first = 1 if name in ("position", "velocity") else 0  # the frame of its state
+        assert np.array_equal(tail[name][0][first:], step[step > at]), name
+        assert np.array_equal(tail[name][1][first:], value[step > at]), name
+
+
+def test_a_continued_run_may_change_only_what_stops_it(tmp_path: Path) -> None:
+    case = specimen_case()
+    head = tmp_path / "head.h5"
+    run({**case, "duration": 0.2}, head)
+    bad = {**case, "contacts": {**case["contacts"]}}
+    bad["contacts"]["element_element"] = {**case["contacts"]["element_element"], "cohesion": 2e5}
+    with pytest.raises(CaseError) as err:
+        run(bad, tmp_path / "rest.h5", start_from=head)
+    assert [e["field"] for e in err.value.errors] == ["contacts.element_element.cohesion"]
+    assert not (tmp_path / "rest.h5").exists()  # refused before a file is opened
+    with pytest.raises(CaseError) as err:
+        run({**case, "duration": 0.2}, tmp_path / "rest.h5", start_from=head)
+    assert [e["field"] for e in err.value.errors] == ["duration"]
+    with pytest.raises(CaseError) as err:
+        run(case, head, start_from=head)
+    assert [e["field"] for e in err.value.errors] == ["out"]
+    # the CLI: exit 2, the field named, no traceback
+    out = cli.invoke(
+        app,
+        ["run", str(_write(tmp_path, bad)), "--from", str(head), "-o", str(tmp_path / "r.h5")],
+    )
+    assert out.exit_code == EXIT_INVALID, out.output
+    assert "contacts.element_element.cohesion" in out.output
+    assert "Traceback" not in out.output
+    # what may change: the duration, the stop rules and the guards
+    relaxed = {**case, "stop": None, "guards": {"check_every": 500}, "name": "longer"}
+    done = cli.invoke(
+        app,
+        ["run", str(_write(tmp_path, relaxed)), "--from", str(head), "-o", str(tmp_path / "r.h5")],
+    )
+    assert done.exit_code == 0, done.output
+    with Results(tmp_path / "r.h5") as res:
+        assert res.status == "complete"
+        assert res.frame_times()[0] == pytest.approx(0.2)
+
+
+def test_a_file_without_state_cannot_be_continued(tmp_path: Path) -> None:
+    case = specimen_case()
+    with pytest.raises(CaseError) as err:
+        run(case, tmp_path / "rest.h5", start_from=tmp_path / "missing.h5")
+    assert err.value.errors[0]["field"] == "from"
+
+
+def _write(tmp_path: Path, case: dict[str, Any]) -> Path:
+    import json
+
+    path = tmp_path / f"case{len(list(tmp_path.glob('case*.json')))}.json"
+    path.write_text(json.dumps(case))
+    return path
+
+
+def test_the_three_types_start_from_one_prepared_specimen(tmp_path: Path) -> None:
+    """A specimen prepared once (to its bonding instant) starts each Type: every Type's run
+    opens with the specimen's elements, bit for bit, and forms its bonds there."""
+    prep = specimen_case()
+    prep["stages"] = prep["stages"][:1]  # compact, rest, and the bonding instant
+    prep["stages"][0]["duration"] = 1e-3
+    prep["duration"] = 0.5
+    specimen = tmp_path / "specimen.h5"
+    made = run(prep, specimen)
+    assert made.stages[:2] == ["compact", "rest"]
+    with Results(specimen) as res:
+        last = res.frame(-1)
+    for kind in (1, 2, 3):
+        case = example_case(f"uniaxial-type{kind}")
+        case.pop("preparation")
+        case["elements"] = {"from": str(specimen)}
+        case["walls"] = [w for w in case["walls"] if w["name"] in ("base", "top")]
+        case["walls"][1]["point"] = [0.0, float(last.position[:, 1].max() + 1.0)]
+        for stage in case["stages"]:
+            stage["walls"] = {k: v for k, v in stage["walls"].items() if k == "top"}
+        case["duration"] = 0.02
+        out = tmp_path / f"type{kind}.h5"
+        summary = run(case, out)
+        assert summary.status == "complete", summary.message
+        with Results(out) as res:
+            first = res.frame(0)
+            bonded = res.contacts()["bonded"].value
+        assert np.array_equal(first.position, last.position)
+        assert np.array_equal(first.velocity, last.velocity)
+        assert bonded[0] > 0
+
+
+def test_a_specimen_frame_that_does_not_exist_names_the_field(tmp_path: Path) -> None:
+    source = tmp_path / "src.h5"
+    run({**specimen_case(), "duration": 0.01}, source)
+    case = specimen_case()
+    case.pop("preparation")
+    for elements, field in (
+        ({"from": str(source), "frame": 99}, "elements.frame"),
+        ({"from": str(source), "time": 5.0}, "elements.time"),
+        ({"from": str(tmp_path / "none.h5")}, "elements.from"),
+    ):
+        with pytest.raises(CaseError) as err:
+            run({**case, "elements": elements}, tmp_path / "out.h5")
+        assert err.value.errors[0]["field"] == field
