@@ -75,7 +75,8 @@ def test_every_object_has_a_description(model: type[BaseModel]) -> None:
 def test_each_description_gives_the_unit_and_the_default(model: type[BaseModel], name: str) -> None:
     """The unit of every float under the field, from its marker, and the default as JSON."""
     info = model.model_fields[name]
-    text = model.model_json_schema()["properties"][name]["description"]
+    # a field is listed under its alias where it has one (elements' "from")
+    text = model.model_json_schema()["properties"][info.alias or name]["description"]
     if info.is_required():
         assert text.endswith("; required")
     else:
@@ -165,7 +166,8 @@ def test_the_reference_has_a_row_for_every_field() -> None:
     )
     assert set(sections) == {m.__name__ for m in MODELS}
     for model, name in FIELDS:
-        assert re.search(rf"^\| `{name}` \| .+ \| .+ \|$", sections[model.__name__], re.M), (
+        key = model.model_fields[name].alias or name
+        assert re.search(rf"^\| `{key}` \| .+ \| .+ \|$", sections[model.__name__], re.M), (
             field_id((model, name))
         )
 
