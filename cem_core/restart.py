@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cem_core.case import Case
+from cem_core.contact.layout import FLAG_HAS_C0, H_FLAGS, H_NIII, S_C0, S_III, S_NC0
 from cem_core.dynamics.system import Simulation
 from cem_core.dynamics.tables import ContactTable, RowStore, rows_array
 from cem_core.errors import CaseError, ResultFileError
@@ -72,6 +73,7 @@ def capture(loop: _Loop) -> Checkpoint:
     for table in _TABLES:
         rows = getattr(sim, table)
         arrays.update({f"{table}/{name}": getattr(rows, name) for name in _TABLE})
+        arrays[f"{table}/spill"] = _spill_in_use(rows)
     arrays["peak"] = np.array(rec.peak, dtype=np.float64)
     if rec.ph_origin is not None:
         arrays["ph_origin"] = rec.ph_origin
@@ -97,6 +99,21 @@ def capture(loop: _Loop) -> Checkpoint:
         "figures": json.dumps(loop.figures),
     }
     return arrays, attrs
+
+
+def _spill_in_use(table: ContactTable) -> np.ndarray:
+    """The table's spill rows with what is defined (layout: the intervals of region III
+    beyond its first, where it has more than one; C₀'s count and intervals, where it has
+    one), zeros elsewhere: the rest holds whatever the memory held, which no kernel reads
+    (cem_core.dynamics.tables.carry), and the checkpoint keeps only what is defined."""
+    hist, spill = table.hist, table.spill
+    cols = np.arange(spill.shape[1])[None, :]
+    has_c0 = ((hist[:, H_FLAGS].astype(np.int64) & FLAG_HAS_C0) != 0)[:, None]
+    n_c0 = np.where(has_c0[:, 0], spill[:, S_NC0], 0.0)[:, None]
+    keep = (cols < S_III + 2.0 * (hist[:, H_NIII, None] - 1.0)) | (
+        has_c0 & ((cols == S_NC0) | ((cols >= S_C0) & (cols < S_C0 + 2.0 * n_c0)))
+    )
+    return np.where(keep, spill, 0.0)
 
 
 def load(path: str | Path) -> tuple[dict[str, Any], Checkpoint]:
