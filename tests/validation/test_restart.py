@@ -22,6 +22,7 @@ from cem_core.cli import EXIT_INVALID, app
 from cem_core.errors import CaseError, RunCancelled
 from cem_core.examples import example_case
 from cem_core.io.results import Results
+from cem_core.runner import prepare
 
 commands.register(app)
 cli = CliRunner()
@@ -86,11 +87,13 @@ def assert_continues(whole: Path, first: Path, rest: Path, at_step: int) -> None
     full, head, tail = series(whole), series(first), series(rest)
     assert set(full) == set(tail)
     for name, (step, value) in full.items():
-        h_step, h_value = head[name]
         t_step, t_value = tail[name]
         before = step <= at_step
-        assert np.array_equal(h_step, step[before]), name
-        assert np.array_equal(h_value, value[before]), name
+        if name in head:
+            assert np.array_equal(head[name][0], step[before]), name
+            assert np.array_equal(head[name][1], value[before]), name
+        else:  # not sampled yet: the P-H probe before the loading starts
+            assert not before.any(), name
         # the continued file opens with the frame of its state (the first part's last)
         after = step >= at_step if name in ("position", "velocity") else step > at_step
         assert np.array_equal(t_step, step[after]), name
@@ -133,21 +136,24 @@ def test_a_run_split_at_a_frame_continues_to_the_same_bits(
 def test_a_cancelled_run_continues_from_between_its_frames(tmp_path: Path) -> None:
     """Cancelled in the preparation, whose chunks end every 10 steps (not at frames), and
     continued with two threads: the samples fall where the unsplit run's do."""
-    calls = {"n": 0}
-
-    def stop() -> bool:
-        calls["n"] += 1
-        return calls["n"] == 457
-
     case = specimen_case()
+    every = case["output"]["every"]
+    now = {"step": 0}
+
+    def progress(step: int, total: int) -> None:
+        now["step"] = step
+
+    def stop() -> bool:  # once in the compaction, between two frames
+        return now["step"] > 3000 and now["step"] % every != 0
+
     whole = tmp_path / "whole.h5"
     run(case, whole)
     with pytest.raises(RunCancelled):
-        run(case, tmp_path / "head.h5", should_stop=stop)
+        run(case, tmp_path / "head.h5", progress=progress, should_stop=stop)
     with Results(tmp_path / "head.h5") as res:
         assert res.status == "cancelled"
         at = int(res.checkpoint()[1]["step"])
-    assert at % case["output"]["every"] != 0
+    assert at % every != 0
     run({**case, "threads": 2}, tmp_path / "rest.h5", start_from=tmp_path / "head.h5")
     assert_same_state(whole, tmp_path / "rest.h5")
     full, tail = series(whole), series(tmp_path / "rest.h5")
@@ -214,10 +220,11 @@ def test_the_three_types_start_from_one_prepared_specimen(tmp_path: Path) -> Non
     prep = specimen_case()
     prep["stages"] = prep["stages"][:1]  # compact, rest, and the bonding instant
     prep["stages"][0]["duration"] = 1e-3
-    prep["duration"] = 0.5
+    prep["duration"] = 2.0  # the run ends with its last stage
     specimen = tmp_path / "specimen.h5"
     made = run(prep, specimen)
-    assert made.stages[:2] == ["compact", "rest"]
+    assert made.stages == ["compact", "rest", "self-standing"], made.message
+    assert made.preparation is not None  # the bonding instant was reached
     with Results(specimen) as res:
         last = res.frame(-1)
     for kind in (1, 2, 3):
@@ -238,6 +245,22 @@ def test_the_three_types_start_from_one_prepared_specimen(tmp_path: Path) -> Non
         assert np.array_equal(first.position, last.position)
         assert np.array_equal(first.velocity, last.velocity)
         assert bonded[0] > 0
+
+
+def test_the_three_types_prepare_the_same_specimen(tmp_path: Path) -> None:
+    """Why the uniaxial examples keep their own preparation: it is the same bits in all
+    three (cohesion is off in it and C₀ is frozen after it), so a shared specimen would
+    save its time and change no result."""
+    states = []
+    for kind in (1, 2, 3):
+        case = example_case(f"uniaxial-type{kind}")
+        case["elements"]["count"] = 40
+        paused = prepare(case, "self-standing", tmp_path / f"type{kind}.h5")
+        states.append((paused.sim.step, paused.sim.x.copy(), paused.sim.v.copy()))
+    for step, x, v in states[1:]:
+        assert step == states[0][0]
+        assert np.array_equal(x, states[0][1])
+        assert np.array_equal(v, states[0][2])
 
 
 def test_a_specimen_frame_that_does_not_exist_names_the_field(tmp_path: Path) -> None:
