@@ -1,12 +1,12 @@
 """What the restart state costs a run: ``python benchmarks/restart.py [--n N ...] [--steps S]
 [--no-write]``.
 
-The uniaxial specimen of ``cem example uniaxial-type3`` with N discs, run for S steps of its
+The uniaxial Type 3 specimen (``cem_core.examples.uniaxial``) of N discs, S steps of its
 compaction (``output.every`` = 100): the whole run's wall time, the time it spent writing
 ``/checkpoint`` as it closed (the one write the restart adds: nothing is written while the
 run goes on), the checkpoint's size against the file's, and the time a continued run takes
 from its call to its first step (reading the checkpoint, rebuilding the scene, putting the
-state in place) against a new run's. The table is printed and written to the ``restart``
+state in place). The table is printed and written to the ``restart``
 section of ``benchmarks/RESULTS.md`` (unless --no-write). No number here is asserted.
 """
 
@@ -25,11 +25,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine, machine_line, table, write_section
 
 from cem_core import run
-from cem_core.examples import example_case
+from cem_core.examples import uniaxial
 from cem_core.io.h5md import H5MDWriter
 from cem_core.io.results import Results
 
-DT = 2.5e-5
+DT = 1.5e-5  # below the critical_dt of the larger specimens
 
 
 class _Timed:
@@ -60,8 +60,8 @@ class _Timed:
 
 
 def measure(n: int, steps: int, folder: Path) -> dict[str, float]:
-    case = example_case("uniaxial-type3")
-    case["elements"]["count"] = n
+    case = uniaxial(3, count=n)
+    case["dt"] = DT
     case["duration"] = steps * DT
     case["output"] = {"every": 100}
     head = folder / f"head{n}.h5"
@@ -69,7 +69,6 @@ def measure(n: int, steps: int, folder: Path) -> dict[str, float]:
         started = time.perf_counter()
         run(case, head, progress=t.progress)
         wall = time.perf_counter() - started
-        fresh_start = (t.first_step or started) - started
     with Results(head) as res:
         arrays, _ = res.checkpoint() or ({}, {})
         rows = len(arrays["pairs/a"]) + len(arrays["wall_rows/a"])
@@ -86,7 +85,6 @@ def measure(n: int, steps: int, folder: Path) -> dict[str, float]:
         "write": t.write,
         "state_mb": state_bytes / 1e6,
         "file_mb": os.path.getsize(head) / 1e6,
-        "fresh_start": fresh_start,
         "resumed_start": resumed_start,
     }
 
@@ -109,7 +107,6 @@ def main(argv: list[str] | None = None) -> int:
             f"{100.0 * r['write'] / r['wall']:.2f} %",
             f"{r['state_mb']:.2f}",
             f"{r['file_mb']:.2f}",
-            f"{r['fresh_start']:.2f}",
             f"{r['resumed_start']:.2f}",
         ]
         for r in results
@@ -122,7 +119,6 @@ def main(argv: list[str] | None = None) -> int:
         "share of the run",
         "checkpoint [MB]",
         "file [MB]",
-        "new run to its first step [s]",
         "continued run to its first step [s]",
     ]
     text = "\n".join(
@@ -135,9 +131,12 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"The uniaxial specimen with N discs, {a.steps} steps of its compaction, a sample "
             "every 100 steps. The checkpoint is written once, as the file closes; its size is "
-            "uncompressed. A run to its first step includes building the scene, the tables "
-            "and the compiled step (from the cache), and for a continued run reading and "
-            "checking the checkpoint.",
+            "uncompressed. The continued run (100 steps more) to its first step: reading and "
+            "checking the checkpoint, building the scene from the case (the random packing "
+            "drawn again), putting the state in place. The early compaction is a loose "
+            "packing with few contact rows; a dense one holds about three per element, "
+            "some 620 bytes each in the checkpoint. The machine was shared with other jobs "
+            "(the load average above): the times are of a busy machine.",
             "",
             table(head, rows),
         ]
