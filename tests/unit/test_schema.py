@@ -167,9 +167,8 @@ def test_the_reference_has_a_row_for_every_field() -> None:
     assert set(sections) == {m.__name__ for m in MODELS}
     for model, name in FIELDS:
         key = model.model_fields[name].alias or name
-        assert re.search(rf"^\| `{key}` \| .+ \| .+ \|$", sections[model.__name__], re.M), (
-            field_id((model, name))
-        )
+        row = rf"^\| `{key}` \| .+ \| .+ \|$"
+        assert re.search(row, sections[model.__name__], re.M), field_id((model, name))
 
 
 def test_readme_links_the_reference_and_its_case_is_the_rebound_example() -> None:
