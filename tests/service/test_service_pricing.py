@@ -102,3 +102,12 @@ def test_the_output_quota_counts_the_sidecar() -> None:
             ),
         )
     assert info.value.limit == "max_output_bytes"
+
+
+def test_a_case_that_reads_a_server_file_is_refused(tmp_path: Path) -> None:
+    """elements: {"from": FILE} names a file on the server: refused, naming the field,
+    before the file is opened (there is none here)."""
+    case = {**example_case("rebound"), "elements": {"from": str(tmp_path / "specimen.h5")}}
+    with pytest.raises(CaseError) as err:
+        admit(case, Settings())
+    assert err.value.errors[0]["field"] == "elements.from"
