@@ -74,7 +74,9 @@ def capture(loop: _Loop) -> Checkpoint:
         rows = getattr(sim, table)
         arrays.update({f"{table}/{name}": getattr(rows, name) for name in _TABLE})
         arrays[f"{table}/spill"] = _spill_in_use(rows)
-    arrays["peak"] = np.array(rec.peak, dtype=np.float64)
+    # what is not there yet is left out, not written as nan (a file holds no non-finite value)
+    if rec.peak[0] > 0.0:
+        arrays["peak"] = np.array(rec.peak, dtype=np.float64)
     if rec.ph_origin is not None:
         arrays["ph_origin"] = rec.ph_origin
     b = rec.balance
@@ -89,15 +91,16 @@ def capture(loop: _Loop) -> Checkpoint:
         "rebuilds": sim.rebuilds,
         "use_c0": sim.use_c0,
         "log_events": rec.log_events,
-        "last_load": rec.last_load,
-        "balance_started": b.started,
-        "balance_origin": math.nan if b.e0 is None else b.e0,
         "balance_pe0": b.pe0,
         "balance_scale0": b.scale0,
         "done": json.dumps(loop.done),
         "reasons": json.dumps(loop.reasons),
         "figures": json.dumps(loop.figures),
     }
+    if math.isfinite(rec.last_load):
+        attrs["last_load"] = rec.last_load
+    if b.e0 is not None:
+        attrs["balance_origin"] = b.e0
     return arrays, attrs
 
 
@@ -279,10 +282,11 @@ def restore(loop: _Loop, state: Checkpoint) -> None:
     loop.done, loop.reasons = json.loads(attrs["done"]), json.loads(attrs["reasons"])
     loop.figures = json.loads(attrs["figures"])
     loop.resumed = True
-    rec.peak = tuple(float(p) for p in arrays["peak"])  # type: ignore[assignment]
-    rec.last_load = float(attrs["last_load"])
+    if "peak" in arrays:
+        rec.peak = tuple(float(p) for p in arrays["peak"])  # type: ignore[assignment]
+    rec.last_load = float(attrs.get("last_load", math.nan))
     rec.ph_origin = arrays["ph_origin"].copy() if "ph_origin" in arrays else None
     rec.log_events = bool(attrs["log_events"])
     b = rec.balance
-    b.e0 = float(attrs["balance_origin"]) if attrs["balance_started"] else None
+    b.e0 = float(attrs["balance_origin"]) if "balance_origin" in attrs else None
     b.pe0, b.scale0 = float(attrs["balance_pe0"]), float(attrs["balance_scale0"])

@@ -76,10 +76,9 @@ def assert_same_state(a: Path, b: Path) -> None:
     assert sorted(xa) == sorted(xb)
     for name in xa:
         assert xa[name].dtype == xb[name].dtype, name
-        assert np.array_equal(xa[name], xb[name], equal_nan=True), name
-    for key in ta:
-        same = ta[key] == tb[key] or (ta[key] != ta[key] and tb[key] != tb[key])  # nan
-        assert same, (key, ta[key], tb[key])
+        assert np.array_equal(xa[name], xb[name]), name
+        assert xa[name].dtype.kind != "f" or np.isfinite(xa[name]).all(), name
+    assert ta == tb
 
 
 def assert_continues(whole: Path, first: Path, rest: Path, at_step: int) -> None:
@@ -127,10 +126,9 @@ def test_a_run_split_at_a_frame_continues_to_the_same_bits(
     assert rest.energy_balance_error == summary.energy_balance_error
     assert rest.energy_terms == summary.energy_terms
     assert rest.preparation == summary.preparation
-    with Results(tmp_path / "rest.h5") as res:
-        prov = res.provenance()
-    assert prov["continued_at_step"] == step
-    assert prov["rebuilds"] == Results(whole).provenance()["rebuilds"]
+    with Results(tmp_path / "rest.h5") as res, Results(whole) as full:
+        assert res.provenance()["continued_at_step"] == step
+        assert res.provenance()["rebuilds"] == full.provenance()["rebuilds"]
 
 
 def test_a_cancelled_run_continues_from_between_its_frames(tmp_path: Path) -> None:
