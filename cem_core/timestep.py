@@ -9,6 +9,7 @@ import numpy as np
 
 from cem_core import preparation
 from cem_core.case import Case, FromFile
+from cem_core.contact.layout import N_FC, N_HIST, N_RES, N_SPILL
 from cem_core.errors import (
     CaseError,
 )
@@ -132,6 +133,13 @@ NETWORK_ROW_BYTES = sum(
     np.dtype(dtype).itemsize * math.prod(shape) for dtype, shape, _ in NETWORK_COLUMNS.values()
 )
 NETWORK_SAMPLE_BYTES = 2 * 8 + SERIES_BYTES + 5_120
+# the restart state written as the file closes (cem_core.restart): per element its
+# kinematics, x_ref, order and constraint bits; per contact row its history, spill, result
+# and force rows and its two keys, for at most 4 (n + walls) rows (the candidates within
+# the skin); and the headers of its 40 datasets
+CHECKPOINT_ELEMENT_BYTES = 10 * 8
+CHECKPOINT_ROW_BYTES = (N_HIST + N_SPILL + N_RES + N_FC + 2) * 8
+CHECKPOINT_BYTES = 40 * 1024
 
 
 def estimate_cost(case: Case) -> dict[str, int]:
@@ -174,8 +182,12 @@ def estimate_cost(case: Case) -> dict[str, int]:
     frame = n * FRAME_BYTES_PER_ELEMENT + SERIES_BYTES + XDMF_FRAME_BYTES if out.frames else 0
     if out.contact_network:
         frame += 3 * (n + walls) * NETWORK_ROW_BYTES + NETWORK_SAMPLE_BYTES
+    checkpoint = (
+        CHECKPOINT_BYTES + n * CHECKPOINT_ELEMENT_BYTES + 4 * (n + walls) * CHECKPOINT_ROW_BYTES
+    )
     output_bytes = (
         RUN_BYTES
+        + checkpoint
         + len(case.model_dump_json())
         + walls * WALL_RUN_BYTES
         + samples * (frame + walls * WALL_SAMPLE_BYTES + SAMPLE_BYTES)
