@@ -119,12 +119,12 @@ def _spill_in_use(table: ContactTable) -> np.ndarray:
     return np.where(keep, spill, 0.0)
 
 
-def load(path: str | Path) -> tuple[dict[str, Any], Checkpoint]:
-    """(the case document, the checkpoint) of the result file ``path``; a file that does
-    not hold one is a CaseError naming ``from``."""
+def load(path: str | Path) -> tuple[dict[str, Any], Checkpoint, dict[str, float]]:
+    """(the case document, the checkpoint, the specimen as loading started) of the result
+    file ``path``; a file that does not hold a checkpoint is a CaseError naming ``from``."""
     try:
         with Results(path) as res:
-            state, doc = res.checkpoint(), res.case()
+            state, doc, specimen = res.checkpoint(), res.case(), res.specimen()
             status, message = res.status, res.message
     except ResultFileError as exc:
         raise CaseError([{"field": "from", "message": str(exc)}]) from None
@@ -140,7 +140,7 @@ def load(path: str | Path) -> tuple[dict[str, Any], Checkpoint]:
                 }
             ]
         )
-    return doc, state
+    return doc, state, specimen
 
 
 def _short(value: Any) -> str:

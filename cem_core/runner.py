@@ -52,6 +52,7 @@ from cem_core.errors import (
 )
 from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
+from cem_core.io.results import Results
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.ordering import inverse, spatial_order
@@ -107,6 +108,15 @@ class RunSummary:
     energy_balance: str = "closed"
     energy_tolerance: float = ENERGY_TOLERANCE
     energy_note: str = ""  # what an open balance's remainder is known to contain
+    # a specimen test (docs/RESULTS.md, "Stress and strain"): sigma = P / specimen_width
+    # [dyn/cm^2], eps = dH / specimen_height [-]; None without a P-H probe or a rising load
+    specimen_width: float | None = None
+    specimen_height: float | None = None
+    ucs: float | None = None
+    strain_at_peak: float | None = None
+    e50: float | None = None
+    # element pairs with a failed point, by mode (tension, slip) and in all (contacts)
+    broken_contacts: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -131,6 +141,10 @@ def build_simulation(case: Case, scene: Scene, dt: float, parallel: bool = False
         variant=scene.variant,
         theta_max=case.guards.theta_max,
         anchor_bound=math.inf if case.rotation_anchor is None else case.rotation_anchor.bound,
+        anchor_roll=math.inf
+        if case.rotation_anchor is None or case.rotation_anchor.roll is None
+        else case.rotation_anchor.roll,
+        damping_refit=case.damping_refit,
         loads=scene.loads,
         cons_mask=scene.cons_mask,
         cons_vel=scene.cons_vel,
@@ -176,13 +190,13 @@ def _setup(
     dt, critical_dt)."""
     case = load_case(case)
     out_path = Path(out_path)
-    state = None
+    state, specimen = None, {}
     if start_from is not None:
         if out_path.resolve() == Path(start_from).resolve():
             raise CaseError(
                 [{"field": "out", "message": f"a continued run writes a new file, not {out_path}"}]
             )
-        doc, state = restart.load(start_from)
+        doc, state, specimen = restart.load(start_from)
         restart.check_case(doc, case, start_from)
     scene, order, box, dt, crit, sim = _built(case)
     if state is not None:
@@ -218,6 +232,8 @@ def _setup(
         }
         if loop.figures:
             writer.set_preparation(**loop.figures)
+        if specimen:  # loading started before: the strains count from its H0
+            writer.set_specimen(**specimen)
     return loop, warnings, dt, crit
 
 
@@ -356,6 +372,7 @@ def run(
             writer.close(state, message)
     peak = rec.peak if rec.ph_idx is not None and rec.peak[0] > 0 else None
     return RunSummary(
+        **_strength(out_path),
         status=state,
         message=message,
         steps=sim.step,
@@ -380,6 +397,15 @@ def run(
         energy_balance=verdict,
         energy_note=PAPER_REMAINDER if verdict == "open" and case.law == "paper" else "",
     )
+
+
+def _strength(path: Path) -> dict[str, Any]:
+    """The specimen-test figures of RunSummary, read back from the closed file (the numbers
+    ``cem info`` and the job service's outputs give for it)."""
+    with Results(path) as res:
+        figures = res.strength()
+    figures.pop("peak_reached", None)  # RunSummary's own, from the same P-H samples
+    return figures
 
 
 def _verdict(case: Case, rec: Recorder) -> tuple[float | None, float | None, str]:

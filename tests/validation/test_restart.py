@@ -129,6 +129,7 @@ def test_a_run_split_at_a_frame_continues_to_the_same_bits(
     with Results(tmp_path / "rest.h5") as res, Results(whole) as full:
         assert res.provenance()["continued_at_step"] == step
         assert res.provenance()["rebuilds"] == full.provenance()["rebuilds"]
+        assert res.specimen() == full.specimen()  # carried over, or recorded as it was
 
 
 def test_a_cancelled_run_continues_from_between_its_frames(tmp_path: Path) -> None:
