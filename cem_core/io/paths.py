@@ -19,6 +19,7 @@ __all__ = [
     "BREAK_COLUMNS",
     "BREAK_MODES",
     "CASE",
+    "CHECKPOINT",
     "CONTACTS",
     "ELEMENTS",
     "ENERGY",
@@ -158,3 +159,8 @@ CASE = "parameters/case"  # the case document, JSON, verbatim
 PROVENANCE = "parameters/provenance"  # scalar attributes: versions, dt, seed, wall time...
 PREPARATION = "parameters/preparation"  # attributes: the packing at the bonding instant
 SPECIMEN = "parameters/specimen"  # attributes: width, height, step, time when loading started
+
+# -- restart state -----------------------------------------------------------------------
+CHECKPOINT = "checkpoint"
+"""The state a run stopped in (cem_core.restart): datasets in the simulation's element
+numbering, and attributes for the loop's clocks. Only files that can be continued have it."""

@@ -592,3 +592,19 @@ class Results:
         names = self._attrs(paths.BREAKS).get(paths.MODE_NAMES, list(paths.BREAK_MODES))
         columns = {c: self._read(f"{paths.BREAKS}/{c}") for c in Breaks.COLUMNS}
         return Breaks(**columns, mode_names=tuple(names))
+
+    # -- restart state -------------------------------------------------------------------
+    def checkpoint(self) -> tuple[dict[str, np.ndarray], dict[str, Any]] | None:
+        """The state the run stopped in (cem_core.restart): its arrays by path under
+        /checkpoint and its attributes, or None for a file that cannot be continued."""
+        if not self._has(paths.CHECKPOINT):
+            return None
+        arrays: dict[str, np.ndarray] = {}
+
+        def take(name: str, obj: object) -> None:
+            if isinstance(obj, h5py.Dataset):
+                arrays[name] = obj[()]
+
+        with self._reading(f"/{paths.CHECKPOINT}"):
+            self._f[paths.CHECKPOINT].visititems(take)
+        return arrays, self._attrs(paths.CHECKPOINT)

@@ -178,7 +178,8 @@ def declared_paths() -> set[str]:
     found |= {f"/{paths.OBSERVABLES}/{paths.ENERGY}"}
     found |= {f"/{paths.NETWORK}/{c}" for c in (paths.NETWORK_ROWS, *paths.NETWORK_COLUMNS)}
     return found | {
-        f"/{p}" for p in (paths.CASE, paths.PROVENANCE, paths.PREPARATION, paths.SPECIMEN)
+        f"/{p}"
+        for p in (paths.CASE, paths.PROVENANCE, paths.PREPARATION, paths.SPECIMEN, paths.CHECKPOINT)
     }
 
 
