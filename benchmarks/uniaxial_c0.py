@@ -10,7 +10,8 @@ started after C0 was frozen (no C0: Type 3 holds no tension there at all), the m
 the tensile width |II ∩ III| and the part of it outside C0, and the tension carried there,
 int kn max(-u_n, 0) dx over (III \\ C0) with u_n the record's last u (the dashpot part left
 out), each point capped at c as the law caps it. That is the tension Type 3's rule forbids.
-No number here is asserted.
+The table is printed and written to the ``uniaxial-c0-seed{seed}`` section of
+``benchmarks/RESULTS.md`` (unless --no-write). No number here is asserted.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import machine, machine_line, source_state, table, write_section
 
 from cem_core.contact.layout import (
     FLAG_ACTIVE,
@@ -108,13 +113,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--kind", type=int, default=1, choices=[1, 2, 3])
-    ap.add_argument("--every", type=int, default=5, help="every n-th sample of compress")
+    ap.add_argument("--every", type=int, default=10, help="every n-th sample of compress")
+    ap.add_argument("--no-write", action="store_true", help="print only; leave RESULTS.md")
     a = ap.parse_args(argv)
+    m = machine()
     case = apply_overrides(uniaxial(a.kind, seed=a.seed), [])
     out = Path(tempfile.mkdtemp(prefix="uniaxial-c0-")) / "run.h5"
     loop, _, _, _ = _setup(case, out)
     seen = [0]
     peak = [0.0]
+    rows: list[list[object]] = []
 
     def watch(sample: Sample) -> None:
         if loop.stages[loop.stage_index].name != "compress" or sample.ph is None:
@@ -125,13 +133,35 @@ def main(argv: list[str] | None = None) -> int:
         if seen[0] % a.every:
             return
         fig = contact_figures(loop.sim)
-        cols = " ".join(f"{k}={v:.4g}" for k, v in fig.items())
-        print(f"t={sample.time:.4f} P={load:.0f} peak={peak[0]:.0f} {cols}", flush=True)
+        rows.append(
+            [f"{sample.time:.3f}", f"{load:,.0f}", f"{peak[0]:,.0f}"]
+            + [f"{v:.4g}" for v in fig.values()]
+        )
+        print(rows[-1], flush=True)
+        header[:] = ["t [s]", "P [dyn/cm]", "peak so far", *fig]
 
+    header: list[str] = []
     loop.rec.watch = watch
     message = loop.run()
     loop.rec.w.close("complete", message)
-    print(f"ended: {message}; peak {peak[0]:.0f}")
+    text = "\n".join(
+        [
+            f"## Tension outside C0, uniaxial-type{a.kind} seed {a.seed} "
+            "(`benchmarks/uniaxial_c0.py`)",
+            "",
+            f"Command: `python benchmarks/uniaxial_c0.py --seed {a.seed} --kind {a.kind} "
+            f"--every {a.every}`.",
+            machine_line(m),
+            f"Source: {source_state()}.",
+            f"Ended: {message.rsplit('; ', 1)[-1]}; peak {peak[0]:,.0f} dyn/cm. Forces per unit "
+            "depth; the numbers do not depend on the machine's load.",
+            "",
+            table(header, rows),
+        ]
+    )
+    print(text)
+    if not a.no_write:
+        write_section(f"uniaxial-c0-seed{a.seed}", text)
     return 0
 
 
