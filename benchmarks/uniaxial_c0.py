@@ -104,8 +104,8 @@ def contact_figures(sim: Simulation) -> dict[str, float]:
         "rows with tension outside C0": tension_out_rows,
         "tensile width in III [cm]": wt_all,
         "of it outside C0 [cm]": wt_out,
-        "tension inside C0 [dyn]": f_in,
-        "tension outside C0 [dyn]": f_out,
+        "tension inside C0 [dyn/cm]": f_in,
+        "tension outside C0 [dyn/cm]": f_out,
     }
 
 
@@ -153,8 +153,8 @@ def main(argv: list[str] | None = None) -> int:
             f"--every {a.every}`.",
             machine_line(m),
             f"Source: {source_state()}.",
-            f"Ended: {message.rsplit('; ', 1)[-1]}; peak {peak[0]:,.0f} dyn/cm. Forces per unit "
-            "depth; the numbers do not depend on the machine's load.",
+            f"Ended: {message.rsplit('; ', 1)[-1]}; peak {peak[0]:,.0f} dyn/cm. "
+            "The numbers do not depend on the machine's load.",
             "",
             table(header, rows),
         ]
