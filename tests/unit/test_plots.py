@@ -9,7 +9,9 @@ tests/unit/test_results.py) and a short rebound (one element).
 from __future__ import annotations
 
 import io
+import json
 import math
+import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -123,6 +125,49 @@ def test_movie_gif_with_pillow(rebound: Path, tmp_path: Path) -> None:
         assert image.n_frames == frames
         image.seek(frames - 1)  # the last frame is a picture too
         assert image.size[0] >= 200 and image.size[1] >= 150
+        last = np.asarray(image.convert("RGB")).reshape(-1, 3)
+    assert len(np.unique(last, axis=0)) > 5
+
+
+@pytest.mark.skipif(
+    not animation.writers.is_available("ffmpeg"),
+    reason="no ffmpeg on this machine (apt-get install ffmpeg); .ci/run installs it where it can",
+)
+def test_movie_mp4_with_ffmpeg(rebound: Path, tmp_path: Path) -> None:
+    mp4 = tmp_path / "rebound.mp4"
+    result = cem("plot", rebound, "--movie", mp4)
+    assert result.exit_code == 0, result.output
+    assert result.stdout.strip() == f"wrote {mp4} (encoder: ffmpeg)"
+    probe = subprocess.run(
+        [
+            "ffprobe",
+            "-v",
+            "error",
+            "-select_streams",
+            "v:0",
+            "-count_frames",
+            "-show_entries",
+            "stream=width,height,nb_read_frames",
+            "-of",
+            "json",
+            str(mp4),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    stream = json.loads(probe.stdout)["streams"][0]
+    with cem_core.results.open(rebound) as res:
+        frames = min(res.n_frames, 200)
+    assert int(stream["nb_read_frames"]) == frames
+    assert stream["width"] >= 200 and stream["height"] >= 150
+    # the last frame, decoded, is a picture too
+    png = tmp_path / "last.png"
+    subprocess.run(
+        ["ffmpeg", "-v", "error", "-sseof", "-0.5", "-i", str(mp4), "-frames:v", "1", str(png)],
+        check=True,
+    )
+    with Image.open(png) as image:
         last = np.asarray(image.convert("RGB")).reshape(-1, 3)
     assert len(np.unique(last, axis=0)) > 5
 
