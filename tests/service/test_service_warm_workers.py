@@ -158,6 +158,17 @@ def test_a_spare_in_a_cold_cache_compiles_nothing(tmp_path: Path) -> None:
     assert _compile_log(cache) == []
 
 
+def _executor_settings(tmp_path: Path, **kw: Any) -> Settings:
+    """Settings of an executor on one Numba thread and the primed cache, without the primer."""
+    return Settings(
+        data_dir=tmp_path / "data",
+        numba_threads=1,
+        numba_cache_dir=Path(NUMBA_CACHE),
+        prime=False,
+        **kw,
+    )
+
+
 def _spec(tmp_path: Path, case: dict[str, Any]) -> dict[str, Any]:
     return {
         "job_id": "j1",
@@ -195,14 +206,7 @@ def test_the_executor_keeps_a_spare_for_a_busy_worker(tmp_path: Path) -> None:
     from cem_core import example_case
 
     prime_numba_cache()
-    settings = Settings(
-        data_dir=tmp_path / "data",
-        workers=1,
-        numba_threads=1,
-        numba_cache_dir=Path(NUMBA_CACHE),
-        prime=False,
-        fork_server=False,
-    )
+    settings = _executor_settings(tmp_path, workers=1, fork_server=False)
     ex = LocalExecutor(settings)
     procs = []
     try:
@@ -225,13 +229,7 @@ def test_the_fork_server_runs_each_job_in_a_child_and_reaps_it(tmp_path: Path) -
     from cem_core import example_case
 
     prime_numba_cache()
-    settings = Settings(
-        data_dir=tmp_path / "data",
-        workers=2,
-        numba_threads=1,
-        numba_cache_dir=Path(NUMBA_CACHE),
-        prime=False,
-    )
+    settings = _executor_settings(tmp_path, workers=2)
     ex = LocalExecutor(settings)
     try:
         assert ex.forks is not None

@@ -212,11 +212,16 @@ def _moving(n: int, mu: float, c: float, walls: bool, **kw: object) -> Simulatio
     return sim
 
 
-@pytest.mark.parametrize(
+MOVING_SCENES = pytest.mark.parametrize(
     ("n", "mu", "c", "walls"),
     [(4, 0.4, 1e5, True), (4, 0.0, 0.0, False)],
     ids=["bonded-frictional-walls", "frictionless-pairs"],
 )
+"""The scenes of :func:`_moving` that the build comparisons step: bonded, frictional and with
+walls, and frictionless pairs alone."""
+
+
+@MOVING_SCENES
 def test_a_scene_s_own_build_gives_the_bits_of_the_full_build(
     n: int, mu: float, c: float, walls: bool
 ) -> None:
@@ -239,11 +244,7 @@ def test_a_scene_s_own_build_gives_the_bits_of_the_full_build(
     assert touching > 0  # the discs met
 
 
-@pytest.mark.parametrize(
-    ("n", "mu", "c", "walls"),
-    [(4, 0.4, 1e5, True), (4, 0.0, 0.0, False)],
-    ids=["bonded-frictional-walls", "frictionless-pairs"],
-)
+@MOVING_SCENES
 def test_a_scene_without_the_booking_moves_as_with_it(
     n: int, mu: float, c: float, walls: bool
 ) -> None:
