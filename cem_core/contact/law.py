@@ -254,12 +254,20 @@ def _half_inv(ks):
 def accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
     """``sums`` plus the integrals over the piece [a, b] (3-point Gauss-Legendre: exact to
     degree 5)."""
+    xs, ws = _gauss_points(a, b)
+    e = _half_inv(kmc[1])
+    for g in range(3):  # a loop: one copy of _point where this is inlined, not three
+        sums = _point(sums, xs[g], ws[g], code, sgn, coef, kmc, eta_dt, e)
+    return sums
+
+
+@inline_kernel
+def _gauss_points(a, b):
+    """The labels [cm] and weights [cm] of 3-point Gauss-Legendre on [a, b]: the midpoint first."""
     half = 0.5 * (b - a)
     mid = 0.5 * (a + b)
-    e = _half_inv(kmc[1])
-    sums = _point(sums, mid, _GL_W0 * half, code, sgn, coef, kmc, eta_dt, e)
-    sums = _point(sums, mid - _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt, e)
-    return _point(sums, mid + _GL_X * half, _GL_W1 * half, code, sgn, coef, kmc, eta_dt, e)
+    xs = (mid, mid - _GL_X * half, mid + _GL_X * half)
+    return xs, (_GL_W0 * half, _GL_W1 * half, _GL_W1 * half)
 
 
 @inline_kernel
@@ -277,14 +285,12 @@ def _released(sums, a, b, coef, kmc):
     leaves the elastic energy for good. 3-point Gauss-Legendre, exact for the quartic."""
     if not WITH_ENERGY:
         return sums
-    half = 0.5 * (b - a)
-    mid = 0.5 * (a + b)
-    energy = half * (
-        _GL_W0 * _spring_energy(mid, coef, kmc)
-        + _GL_W1 * _spring_energy(mid - _GL_X * half, coef, kmc)
-        + _GL_W1 * _spring_energy(mid + _GL_X * half, coef, kmc)
-    )
-    return _failed(sums, energy)
+    xs = _gauss_points(a, b)[0]
+    energy = 0.0
+    for g in range(3):
+        term = (_GL_W0 if g == 0 else _GL_W1) * _spring_energy(xs[g], coef, kmc)
+        energy = term if g == 0 else energy + term
+    return _failed(sums, 0.5 * (b - a) * energy)
 
 
 @inline_kernel
@@ -387,18 +393,18 @@ def store_result(res, sums, widths, coef):
 
 
 @inline_kernel
-def _record(reg, a, b, code, tol, widths):
-    """``widths`` (as NO_WIDTHS) plus the classified piece [a, b]; the new region's intervals
-    go to ``reg`` (flat lo, hi pairs).
-
-    A piece starting within ``tol`` [cm] of the last interval's end extends that interval.
-    """
+def region_add(widths, a, b, code, tol):
+    """(``widths`` (as NO_WIDTHS) plus the classified piece [a, b], where it goes in the new
+    region): ``slot`` is the interval whose end becomes b (-1: none), ``fresh`` whether the
+    piece starts it at a. A piece starting within ``tol`` [cm] of the last interval's end
+    extends that interval. By value, for the lanes; :func:`_record` writes the region."""
     w_i, w_t, w_break, w_slip, x_break, n, last, st = widths
     length = b - a
     if code == 0:
-        return widths
+        return widths, -1, False
     if code == 4:
-        return w_i, w_t, w_break + length, w_slip, x_break + length * 0.5 * (a + b), n, last, st
+        broken = w_i, w_t, w_break + length, w_slip, x_break + length * 0.5 * (a + b), n, last, st
+        return broken, -1, False
     if code == 3:
         w_t += length
     else:
@@ -406,14 +412,23 @@ def _record(reg, a, b, code, tol, widths):
         if code == 2:
             w_slip += length
     if n > 0 and a <= last + tol:
-        reg[2 * n - 1] = b
-        return w_i, w_t, w_break, w_slip, x_break, n, b, st
+        return (w_i, w_t, w_break, w_slip, x_break, n, b, st), n - 1, False
     if n == MAX_INTERVALS:
-        reg[2 * n - 1] = b
-        return w_i, w_t, w_break, w_slip, x_break, n, b, st | status.HISTORY_OVERFLOW
-    reg[2 * n] = a
-    reg[2 * n + 1] = b
-    return w_i, w_t, w_break, w_slip, x_break, n + 1, b, st
+        full = st | status.HISTORY_OVERFLOW
+        return (w_i, w_t, w_break, w_slip, x_break, n, b, full), n - 1, False
+    return (w_i, w_t, w_break, w_slip, x_break, n + 1, b, st), n, True
+
+
+@inline_kernel
+def _record(reg, a, b, code, tol, widths):
+    """``widths`` (as NO_WIDTHS) plus the classified piece [a, b] (:func:`region_add`); the
+    new region's intervals go to ``reg`` (flat lo, hi pairs)."""
+    widths, slot, fresh = region_add(widths, a, b, code, tol)
+    if fresh:
+        reg[2 * slot] = a
+    if slot >= 0:
+        reg[2 * slot + 1] = b
+    return widths
 
 
 @inline_kernel  # inlined into the row kernels: as a call it cost a tenth of a row
@@ -457,22 +472,21 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
                 eff[k] = iii[k]
             n_eff = n_iii
     has_i, x1, x2 = quadratic_roots(a0, a1, a2) if a2 != 0.0 else (False, 0.0, 0.0)
-    if not has_i and n_eff == 0:
-        store_result(res, NO_SUMS, NO_WIDTHS, coef)
-        return
+    last = max(2 * n_eff - 1, 0)
     lo = x1 if has_i else eff[0]
-    hi = x2 if has_i else eff[2 * n_eff - 1]
+    hi = x2 if has_i else eff[last]
     if n_eff > 0:
         lo = min(lo, eff[0])
-        hi = max(hi, eff[2 * n_eff - 1])
-    if hi <= lo:
-        store_result(res, NO_SUMS, NO_WIDTHS, coef)
-        return
-    kmc = (prm[P_KN], prm[P_KS], prm[P_MU], c)
-    if WITH_SAMPLED and n_sample > 0:
-        _sampled(res, reg, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
-    else:
-        _exact(res, reg, lo, hi, (has_i, x1, x2), coef, kmc, eta_dt, fp, eff, n_eff, work)
+        hi = max(hi, eff[last])
+    sums, widths = NO_SUMS, NO_WIDTHS  # an empty window
+    if (has_i or n_eff > 0) and not hi <= lo:
+        kmc = (prm[P_KN], prm[P_KS], prm[P_MU], c)
+        if WITH_SAMPLED and n_sample > 0:
+            sums, widths = _sampled(reg, lo, hi, n_sample, coef, kmc, eta_dt, fp, eff, n_eff)
+        else:
+            region_i = (has_i, x1, x2)
+            sums, widths = _exact(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+    store_result(res, sums, widths, coef)
 
 
 @inline_kernel
@@ -506,20 +520,13 @@ def _add_piece(run, a, b, code, fs, tol, reg, coef, kmc, eta_dt):
         kind = 1.0
     elif code == 2:
         kind = 2.0 if fs >= 0.0 else -2.0
-    elif code == 4:
+    elif WITH_COHESION and code == 4:
         sums = _released(sums, a, b, coef, kmc)
     if kind != run_kind:
         sums = add_run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt)
         run_kind = kind
         run_a = a
     return sums, run_a, b, run_kind, _record(reg, a, b, code, tol, widths)
-
-
-@inline_kernel
-def _store_run(res, run, coef, kmc, eta_dt):
-    """The last run integrated, and everything into the result row."""
-    sums, run_a, run_b, run_kind, widths = run
-    store_result(res, add_run(sums, run_a, run_b, run_kind, coef, kmc, eta_dt), widths, coef)
 
 
 @inline_kernel
@@ -559,11 +566,14 @@ def one_elastic_run(x1, x2, e0, e1, tiny, fp, c):
 
 
 @inline_kernel
-def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
-    """Piecewise integration over [lo, hi]; region_i = (has_i, x1, x2) bounds region I.
+def _exact(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
+    """(sums, widths) of the piecewise integration over [lo, hi] (as NO_SUMS, NO_WIDTHS);
+    region_i = (has_i, x1, x2) bounds region I.
 
-    Three common windows need no split (:func:`_split`, compiled out of line) and take the
-    same operations in the same order, so the same results to the bit.
+    Two common windows need no break-point search (:func:`one_piece`, :func:`elastic_run`)
+    and take the same operations in the same order, so the same results to the bit; the
+    others are cut at their break-points (:func:`_frictional`, :func:`_split`, compiled out
+    of line) and integrated piece by piece (:func:`_pieces`).
     """
     has_i, x1, x2 = region_i
     a2 = fp[2]
@@ -573,25 +583,30 @@ def _exact(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
         # cohesionless and frictionless: region I is one piece, capped at f_s = 0 (see the
         # Mohr-Coulomb lines in _split); the split would find no break-point inside it
         sums, code = one_piece(lo, hi, coef, kmc, eta_dt, fp)
-        store_result(res, sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS), coef)
-        return
-    if WITH_FRICTION and n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
-        # cohesionless with friction: region I split only at the Mohr-Coulomb lines
-        _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp)
-        return
+        return sums, _record(reg, lo, hi, code, 2.0 * tiny, NO_WIDTHS)
     if WITH_COHESION and n_eff == 1 and has_i:
         # the common bonded window III - I - III (see one_elastic_run)
         e0 = eff[0]
         e1 = eff[1]
         if one_elastic_run(x1, x2, e0, e1, tiny, fp, c):
-            widths = _record(reg, e0, x1, 3, 2.0 * tiny, NO_WIDTHS)
-            widths = _record(reg, x1, x2, 1, 2.0 * tiny, widths)
-            widths = _record(reg, x2, e1, 3, 2.0 * tiny, widths)
+            reg[0] = e0
+            reg[1] = e1
             sums = accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt)
-            store_result(res, sums, widths, coef)
-            return
+            return sums, elastic_run(e0, x1, x2, e1)
+    if WITH_FRICTION and n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
+        # cohesionless with friction: region I split only at the Mohr-Coulomb lines
+        return _frictional(reg, lo, hi, coef, kmc, eta_dt, fp, work)
     if WITH_COHESION or WITH_FRICTION:  # without both, the first window is every window
-        _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+        return _split(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+    return NO_SUMS, NO_WIDTHS
+
+
+@inline_kernel
+def elastic_run(e0, x1, x2, e1):
+    """The widths (as NO_WIDTHS) of the bonded window III - I - III that is one elastic run
+    (:func:`one_elastic_run`): the pieces II, I, II as :func:`_record` adds them, in that
+    order, into one new region [e0, e1]."""
+    return 0.0 + (x2 - x1), (0.0 + (x1 - e0)) + (e1 - x2), 0.0, 0.0, 0.0, 1, e1, 0
 
 
 @inline_kernel
@@ -633,35 +648,50 @@ def sorted4(p, q, r, s):
     return p, q, r, s
 
 
-@kernel  # out of line, like _split: inlined it tripled the cold first step (211 s)
-def _frictional(res, reg, lo, hi, coef, kmc, eta_dt, fp):
-    """Region I = [lo, hi] of a cohesionless contact with friction (c = 0, mu > 0), split
-    where |f_s| = mu f_n (eq. 6): the pieces, classifications and runs of :func:`_split`
-    (whose break-points here are lo, hi and these roots), so the same results to the bit,
-    with the break-points in registers."""
+@kernel
+def _pieces(reg, br, nb, tiny, coef, kmc, eta_dt, fp, eff, n_eff):
+    """(sums, widths) of a window cut at the sorted break-points br[:nb] (nb >= 2): each
+    piece longer than ``tiny`` [cm] classified at its midpoint and added to its run
+    (:func:`_add_piece`), the new region's intervals to ``reg``. Out of line, and the one
+    copy of the piece loop: the split and the Mohr-Coulomb cut call it."""
     a0, a1, a2, s0, s1 = fp
-    mu = kmc[2]
-    _, p1, p2 = coulomb_roots(1.0, lo, hi, fp, mu)
-    _, q1, q2 = coulomb_roots(-1.0, lo, hi, fp, mu)
-    m1, m2, m3, m4 = sorted4(p1, p2, q1, q2)
-    breaks = (lo, m1, m2, m3, m4, hi)
-    tiny = tiny_piece(lo, hi)
+    mu, c = kmc[2], kmc[3]
     run = NO_RUN
-    for p in range(5):
-        a = breaks[p]
-        b = breaks[p + 1]
-        if b - a <= tiny:
+    for p in range(nb):
+        # after the last piece, an empty one of no region (code 0) ends the last run
+        end = p + 1 == nb
+        a = br[p]
+        b = a if end else br[p + 1]
+        if not end and b - a <= tiny:
             continue
         xm = 0.5 * (a + b)
         fs = s0 + xm * s1
-        code = classify(a0 + xm * (a1 + xm * a2), fs, 0.0, mu, False)
+        code = 0 if end else classify(a0 + xm * (a1 + xm * a2), fs, c, mu, _inside(eff, n_eff, xm))
         run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
-    _store_run(res, run, coef, kmc, eta_dt)
+    return run[0], run[4]
+
+
+@kernel  # out of line, like _split: inlined it tripled the cold first step
+def _frictional(reg, lo, hi, coef, kmc, eta_dt, fp, work):
+    """(sums, widths) of region I = [lo, hi] of a cohesionless contact with friction (c = 0,
+    mu > 0), split where |f_s| = mu f_n (eq. 6): the break-points of :func:`_split` here are
+    lo, hi and these roots (:func:`coulomb_roots`), so the same results to the bit."""
+    br = work[_W_BR:_W_TMP]
+    mu = kmc[2]
+    for k in range(2):
+        _, r1, r2 = coulomb_roots(1.0 - 2.0 * k, lo, hi, fp, mu)  # f_s = +mu f_n, then -mu f_n
+        br[2 * k + 1] = r1
+        br[2 * k + 2] = r2
+    br[0] = lo
+    br[1], br[2], br[3], br[4] = sorted4(br[1], br[2], br[3], br[4])
+    br[5] = hi
+    return _pieces(reg, br, 6, tiny_piece(lo, hi), coef, kmc, eta_dt, fp, work[_W_EFF:_W_BR], 0)
 
 
 @kernel
-def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
-    """The window split at every break-point, each piece classified and integrated."""
+def _split(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
+    """(sums, widths) of the window split at every break-point, each piece classified and
+    integrated (:func:`_pieces`)."""
     has_i, x1, x2 = region_i
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
@@ -679,7 +709,7 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             nb += 1
     tmp = work[_W_TMP:_W_POLY]
     poly = work[_W_POLY:_W_ROOTS]
-    rw = work[_W_ROOTS:WORK]
+    rw = work[_W_ROOTS:W_REGION]
     if n_eff > 0:
         for k in range(2 * n_eff):
             if lo < eff[k] < hi:
@@ -718,23 +748,12 @@ def _split(res, reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             br[q + 1] = br[q]
             q -= 1
         br[q + 1] = v
-    tiny = tiny_piece(lo, hi)
-    run = NO_RUN
-    for p in range(nb - 1):
-        a = br[p]
-        b = br[p + 1]
-        if b - a <= tiny:
-            continue
-        xm = 0.5 * (a + b)
-        fs = s0 + xm * s1
-        code = classify(a0 + xm * (a1 + xm * a2), fs, c, mu, _inside(eff, n_eff, xm))
-        run = _add_piece(run, a, b, code, fs, 2.0 * tiny, reg, coef, kmc, eta_dt)
-    _store_run(res, run, coef, kmc, eta_dt)
+    return _pieces(reg, br, nb, tiny_piece(lo, hi), coef, kmc, eta_dt, fp, eff, n_eff)
 
 
 @kernel
-def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
-    """Midpoint rule with n cells over [lo, hi]."""
+def _sampled(reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
+    """(sums, widths) of the midpoint rule with n cells over [lo, hi]."""
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
     h = (hi - lo) / n
@@ -751,4 +770,4 @@ def _sampled(res, reg, lo, hi, n, coef, kmc, eta_dt, fp, eff, n_eff):
         elif code == 4:  # the cell's springs failed (see _released)
             sums = _failed(sums, h * _spring_energy(x, coef, kmc))
         widths = _record(reg, x - 0.5 * h, x + 0.5 * h, code, 1e-9 * h, widths)
-    store_result(res, sums, widths, coef)
+    return sums, widths

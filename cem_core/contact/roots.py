@@ -115,25 +115,9 @@ def _between(c, d, lo, hi, crit, nc, out):
     return n
 
 
-@inline_kernel
-def _derivative(c, d, dc):
-    """Coefficients of p' (degree d - 1) written into dc."""
-    for k in range(1, d + 1):
-        dc[k - 1] = k * c[k]
-    return dc
-
-
-@inline_kernel
-def _roots_le3(c, deg, lo, hi, out, work):
-    d = _effective_degree(c, deg)
-    if d <= 2:
-        return roots_le2(c, d, lo, hi, out)
-    crit = work[0:2]
-    nc = roots_le2(_derivative(c, 3, work[2:5]), 2, lo, hi, crit)
-    return _between(c, 3, lo, hi, crit, nc, out)
-
-
-WORK = 12  # scratch floats real_roots needs
+WORK = 23
+"""Scratch floats real_roots needs: p and its derivatives down to degree 2 (5 each), and two
+lists of roots (4 each)."""
 
 
 @inline_kernel
@@ -144,13 +128,29 @@ def real_roots(c, deg, lo, hi, out, work):
     loop allocates nothing). Returns how many roots were written. Double roots that do not
     change sign are missed; they change the contact integrals only on a set of measure zero
     (docs/MODEL.md
+
+    The derivative cascade is a loop over its levels: the derivative of degree <= 2 in
+    closed form, then each p^(k) from the roots of p^(k+1) that bracket its own, up to p.
+    Where this is inlined, each solver is one copy (Numba types an inlined helper again
+    at every call site).
     """
     d = _effective_degree(c, deg)
-    if d <= 3:
-        return _roots_le3(c, d, lo, hi, out, work)
-    crit = work[5:8]
-    nc = _roots_le3(_derivative(c, 4, work[8:12]), 3, lo, hi, crit, work)
-    return _between(c, 4, lo, hi, crit, nc, out)
+    top = max(d - 2, 0)  # p^(top) has degree <= 2
+    for q in range(d + 1):
+        work[q] = c[q]
+    for k in range(1, top + 1):  # p^(k) at work[5 k:], its degree d - k
+        for j in range(1, d - k + 2):
+            work[5 * k + j - 1] = j * work[5 * (k - 1) + j]
+    crit = work[15:19]
+    nc = roots_le2(work[5 * top : 5 * top + 5], d - top, lo, hi, crit)
+    for k in range(top - 1, -1, -1):
+        odd = (top - k) % 2 == 1
+        src = work[15:19] if odd else work[19:23]
+        crit = work[19:23] if odd else work[15:19]
+        nc = _between(work[5 * k : 5 * k + 5], d - k, lo, hi, src, nc, crit)
+    for q in range(nc):
+        out[q] = crit[q]
+    return nc
 
 
 @inline_kernel

@@ -47,14 +47,17 @@ import math
 
 from cem_core.contact.law import (
     NO_SUMS,
+    NO_WIDTHS,
     accumulate,
     add_run,
     classify,
     coulomb_roots,
     distributed,
+    elastic_run,
     normal_energy_on,
     one_elastic_run,
     one_piece,
+    region_add,
     sorted4,
     tiny_piece,
 )
@@ -464,11 +467,7 @@ def _lane_law(buf, n, dt, theta_max, window):
             c = lane(buf, L_C, q)
             run_ok = has_i and one_elastic_run(x1, x2, e0, e1, tiny_piece(lo, hi), fp, c)
             sums = accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, (kn, ks, 0.0, c), eta_dt)
-            # the widths that law._record sums over the pieces II, I, II, in that order
-            w_t = (0.0 + (x1 - e0)) + (e1 - x2)
-            w_i = 0.0 + (x2 - x1)
-            w_slip = 0.0
-            n_reg = 1.0
+            w_i, w_t, _, w_slip, _, n_reg, _, _ = elastic_run(e0, x1, x2, e1)
         else:
             lo = x1
             hi = x2
@@ -477,14 +476,11 @@ def _lane_law(buf, n, dt, theta_max, window):
             if not (has_i and hi > lo):
                 sums = NO_SUMS
                 code = 0
-            # the widths that law._record gives the one piece
-            w_t = 0.0
-            w_i = 0.0 + (hi - lo) if code != 0 else 0.0
-            w_slip = 0.0 + (hi - lo) if code == 2 else 0.0
-            n_reg = 1.0 if code != 0 else 0.0
+            # the one piece's widths; the tolerance does not matter for a first piece
+            w_i, w_t, _, w_slip, _, n_reg, _, _ = region_add(NO_WIDTHS, lo, hi, code, 0.0)[0]
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
         forces = (fx, fy, t_i, t_j, st)
-        widths = (w_i, w_t, w_slip, n_reg)
+        widths = (w_i, w_t, w_slip, 1.0 * n_reg)
         old = lane_old(buf, q, head[6], kn)
         _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok, old)
 
@@ -497,15 +493,15 @@ handed back to the scalar row."""
 
 @inline_kernel
 def _frictional_piece(state, a, b, tiny, fp, mu):
-    """``state`` plus the piece [a, b] of a frictional window, as law._frictional adds it
-    (left out when no longer than ``tiny`` [cm]): law._add_piece's runs and law._record's
-    widths, in registers.
+    """``state`` plus the piece [a, b] of a frictional window, as law._pieces adds it
+    (left out when no longer than ``tiny`` [cm]): law._add_piece's runs in registers and
+    the widths of law.region_add.
 
-    state = (runs, the last run's slot, |I|, capped width, intervals of the new region, its
-    start, its last end); runs = RUN_SLOTS (start, end, kind) triples. A run beyond the slots
-    puts the slot at RUN_SLOTS, a second interval the count at 2: the lane is handed back.
+    state = (runs, the last run's slot, widths as law.NO_WIDTHS, the new region's start);
+    runs = RUN_SLOTS (start, end, kind) triples. A run beyond the slots puts the slot at
+    RUN_SLOTS, a second interval the count at 2: the lane is handed back.
     """
-    runs, slot, w_i, w_slip, n, reg_lo, last = state
+    runs, slot, widths, reg_lo = state
     a0, a1, a2, s0, s1 = fp
     xm = 0.5 * (a + b)
     fs = s0 + xm * s1
@@ -533,18 +529,9 @@ def _frictional_piece(state, a, b, tiny, fp, mu):
     b_0 = b if take & (slot == 0) else b_0
     b_1 = b if take & (slot == 1) else b_1
     b_2 = b if take & (slot == 2) else b_2
-    if take and code != 0:
-        length = b - a
-        w_i += length
-        if code == 2:
-            w_slip += length
-        if n == 0:
-            reg_lo = a
-            n = 1
-        elif not a <= last + 2.0 * tiny:
-            n = 2
-        last = b
-    return ((a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2)), slot, w_i, w_slip, n, reg_lo, last
+    widths, interval, fresh = region_add(widths, a, b, code if take else 0, 2.0 * tiny)
+    reg_lo = a if fresh and interval == 0 else reg_lo
+    return ((a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2)), slot, widths, reg_lo
 
 
 @kernel
@@ -566,13 +553,13 @@ def frictional_lane_law(buf, n, dt, theta_max):
         m1, m2, m3, m4 = sorted4(p1, p2, q1, q2)
         tiny = tiny_piece(x1, x2)
         empty = (0.0, 0.0, 0.0)
-        state = ((empty, empty, empty), -1, 0.0, 0.0, 0, 0.0, 0.0)
+        state = ((empty, empty, empty), -1, NO_WIDTHS, 0.0)
         state = _frictional_piece(state, x1, m1, tiny, fp, mu)
         state = _frictional_piece(state, m1, m2, tiny, fp, mu)
         state = _frictional_piece(state, m2, m3, tiny, fp, mu)
         state = _frictional_piece(state, m3, m4, tiny, fp, mu)
         state = _frictional_piece(state, m4, x2, tiny, fp, mu)
-        runs, slot, w_i, w_slip, n_piece, lo, hi = state
+        runs, slot, (w_i, _, _, w_slip, _, n_piece, hi, _), lo = state
         kmc = (kn, ks, mu, 0.0)
         (a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2) = runs
         sums = add_run(NO_SUMS, a_0, b_0, k_0, coef, kmc, eta_dt)

@@ -422,8 +422,9 @@ def _through_the_split(coef, prm, m, dt, b_prev):
     res = np.zeros(lay.N_RES)
     work = np.zeros(law.WORK)
     reg = work[law.W_REGION :]
-    law._split(res, reg, x1, x2, (has_i, x1, x2), coef, (kn, ks, mu, 0.0), (en, es), fp,
-               work[: 2 * K2], 0, work)  # fmt: skip
+    sums, widths = law._split(reg, x1, x2, (has_i, x1, x2), coef, (kn, ks, mu, 0.0), (en, es),
+                              fp, work[: 2 * K2], 0, work)  # fmt: skip
+    law.store_result(res, sums, widths, coef)
     return res, reg
 
 

@@ -313,6 +313,7 @@ def test_a_disc_on_a_wall_compiles_no_other_part(tmp_path: Path) -> None:
         "frictional_lane_law",
         "_split",
         "_frictional",
+        "_pieces",
         "_sampled",
         "build_pairs_parallel",
         "tally_pairs",
