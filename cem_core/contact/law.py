@@ -573,7 +573,7 @@ def _exact(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
     Two common windows need no break-point search (:func:`one_piece`, :func:`elastic_run`)
     and take the same operations in the same order, so the same results to the bit; the
     others are cut at their break-points (:func:`_frictional`, :func:`_split`, compiled out
-    of line) and integrated piece by piece (:func:`_pieces`).
+    of line) and integrated piece by piece (:func:`_pieces`, one call here: one compile).
     """
     has_i, x1, x2 = region_i
     a2 = fp[2]
@@ -593,11 +593,14 @@ def _exact(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             reg[1] = e1
             sums = accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, kmc, eta_dt)
             return sums, elastic_run(e0, x1, x2, e1)
-    if WITH_FRICTION and n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
-        # cohesionless with friction: region I split only at the Mohr-Coulomb lines
-        return _frictional(reg, lo, hi, coef, kmc, eta_dt, fp, work)
     if WITH_COHESION or WITH_FRICTION:  # without both, the first window is every window
-        return _split(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work)
+        if WITH_FRICTION and n_eff == 0 and c == 0.0 and has_i and mu * a2 != 0.0:
+            # cohesionless with friction: region I split only at the Mohr-Coulomb lines
+            nb = _frictional(lo, hi, fp, mu, work)
+        else:
+            nb = _split(lo, hi, region_i, fp, kmc, eff, n_eff, work)
+        br = work[_W_BR:_W_TMP]
+        return _pieces(reg, br, nb, tiny, coef, kmc, eta_dt, fp, eff, n_eff)
     return NO_SUMS, NO_WIDTHS
 
 
@@ -652,8 +655,8 @@ def sorted4(p, q, r, s):
 def _pieces(reg, br, nb, tiny, coef, kmc, eta_dt, fp, eff, n_eff):
     """(sums, widths) of a window cut at the sorted break-points br[:nb] (nb >= 2): each
     piece longer than ``tiny`` [cm] classified at its midpoint and added to its run
-    (:func:`_add_piece`), the new region's intervals to ``reg``. Out of line, and the one
-    copy of the piece loop: the split and the Mohr-Coulomb cut call it."""
+    (:func:`_add_piece`), the new region's intervals to ``reg``. Out of line: the one copy
+    of the piece loop, for the break-points of :func:`_split` and :func:`_frictional`."""
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
     run = NO_RUN
@@ -672,12 +675,12 @@ def _pieces(reg, br, nb, tiny, coef, kmc, eta_dt, fp, eff, n_eff):
 
 
 @kernel  # out of line, like _split: inlined it tripled the cold first step
-def _frictional(reg, lo, hi, coef, kmc, eta_dt, fp, work):
-    """(sums, widths) of region I = [lo, hi] of a cohesionless contact with friction (c = 0,
-    mu > 0), split where |f_s| = mu f_n (eq. 6): the break-points of :func:`_split` here are
-    lo, hi and these roots (:func:`coulomb_roots`), so the same results to the bit."""
+def _frictional(lo, hi, fp, mu, work):
+    """The break-points of region I = [lo, hi] of a cohesionless contact with friction (c = 0,
+    mu > 0) to work[_W_BR:], sorted; returns how many (6). Those of :func:`_split` here are
+    lo, hi and the roots where |f_s| = mu f_n (eq. 6, :func:`coulomb_roots`, unused ones at
+    hi), so the pieces are the same to the bit."""
     br = work[_W_BR:_W_TMP]
-    mu = kmc[2]
     for k in range(2):
         _, r1, r2 = coulomb_roots(1.0 - 2.0 * k, lo, hi, fp, mu)  # f_s = +mu f_n, then -mu f_n
         br[2 * k + 1] = r1
@@ -685,13 +688,14 @@ def _frictional(reg, lo, hi, coef, kmc, eta_dt, fp, work):
     br[0] = lo
     br[1], br[2], br[3], br[4] = sorted4(br[1], br[2], br[3], br[4])
     br[5] = hi
-    return _pieces(reg, br, 6, tiny_piece(lo, hi), coef, kmc, eta_dt, fp, work[_W_EFF:_W_BR], 0)
+    return 6
 
 
 @kernel
-def _split(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
-    """(sums, widths) of the window split at every break-point, each piece classified and
-    integrated (:func:`_pieces`)."""
+def _split(lo, hi, region_i, fp, kmc, eff, n_eff, work):
+    """The break-points of the window [lo, hi] to work[_W_BR:], sorted; returns how many:
+    its ends, the ends of region I and of the III intervals (eff[:2 n_eff]) inside it, and
+    the roots there of the tensile limit (eq. 7) and of the Mohr-Coulomb lines (eq. 6)."""
     has_i, x1, x2 = region_i
     a0, a1, a2, s0, s1 = fp
     mu, c = kmc[2], kmc[3]
@@ -748,7 +752,7 @@ def _split(reg, lo, hi, region_i, coef, kmc, eta_dt, fp, eff, n_eff, work):
             br[q + 1] = br[q]
             q -= 1
         br[q + 1] = v
-    return _pieces(reg, br, nb, tiny_piece(lo, hi), coef, kmc, eta_dt, fp, eff, n_eff)
+    return nb
 
 
 @kernel

@@ -199,7 +199,7 @@ def fill_params(buf, prm, window):
         _put_params(buf, q, prm, window)
 
 
-@inline_kernel
+@kernel  # a call per LANES rows: pair_block compiles without this code
 def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor):
     """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
     many. A record that the rotation anchor folds this step (bounds ``anchor`` [rad],
@@ -272,6 +272,12 @@ def _slot(f, q):
 def lane(buf, f, q):
     """Field f of lane q."""
     return buf[_slot(f, q)]
+
+
+@inline_kernel
+def hand_back(buf, q):
+    """Lane q's row runs the scalar row after all: its L_OK cleared."""
+    buf[_slot(L_OK, q)] = 0.0
 
 
 @inline_kernel

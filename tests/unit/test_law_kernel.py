@@ -411,8 +411,9 @@ def test_bonded_window_inside_its_limits_equals_the_split(seed):
 
 
 def _through_the_split(coef, prm, m, dt, b_prev):
-    """(res, region) of a cohesionless window (c = 0, no region III) sent through
-    ``law._split``, with the prologue of ``law.evaluate`` (eta, f_n and f_s, region I)."""
+    """(res, region) of a cohesionless window (c = 0, no region III) cut at the break-points
+    of ``law._split`` and integrated piece by piece, with the prologue of ``law.evaluate``
+    (eta, f_n and f_s, region I)."""
     A0, A1, A2, P0 = coef[0], coef[1], coef[2], coef[5]
     b_eta = b_prev if b_prev > 0.0 else law.elastic_width(max(A0, 0.5 * abs(A0 - P0)), A1, A2)
     fp, (en, es) = law.distributed(coef, prm, m, dt, b_eta)
@@ -422,8 +423,10 @@ def _through_the_split(coef, prm, m, dt, b_prev):
     res = np.zeros(lay.N_RES)
     work = np.zeros(law.WORK)
     reg = work[law.W_REGION :]
-    sums, widths = law._split(reg, x1, x2, (has_i, x1, x2), coef, (kn, ks, mu, 0.0), (en, es),
-                              fp, work[: 2 * K2], 0, work)  # fmt: skip
+    kmc, eff = (kn, ks, mu, 0.0), work[: 2 * K2]
+    nb = law._split(x1, x2, (has_i, x1, x2), fp, kmc, eff, 0, work)
+    br = work[law._W_BR :]
+    sums, widths = law._pieces(reg, br, nb, law.tiny_piece(x1, x2), coef, kmc, (en, es), fp, eff, 0)
     law.store_result(res, sums, widths, coef)
     return res, reg
 
