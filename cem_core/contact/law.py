@@ -20,6 +20,16 @@ integrals (10). Two integration modes share that order:
 * ``n_sample = N > 0``: N midpoint cells over the window; O(h^2) error where f is
   continuous and O(h) at the jumps (III edges, the eq. (7) cut-off).
 
+Each piece of the law is one function that returns its result by value, called by the
+scalar row, the lanes (:mod:`cem_core.dynamics.lanes`), the wall rows and sampled
+integration alike: the distributed field (:func:`distributed`), the classification
+(:func:`classify`), the break-points (:func:`_split`, :func:`_frictional`), the integration
+of a piece (:func:`accumulate`, one Gauss point at a time: :func:`_point`), the widths and
+region update (:func:`region_add`) and the result row (:func:`store_result`, once per
+evaluation). The fast paths choose which of them run. Numba types an ``inline="always"``
+helper again at every call site, so each is called from one site where it can be (loops
+over points and pieces, not unrolled copies), and the rare paths are out of line.
+
 Results go to ``res`` (columns R_* of :mod:`cem_core.contact.layout`). The new contact
 region's intervals go to the scratch row, ``work[W_REGION:]`` (their count to res[R_NREG]),
 and the caller stores them as region III for the next step.
@@ -538,8 +548,8 @@ def tiny_piece(lo, hi):
 @inline_kernel
 def one_piece(lo, hi, coef, kmc, eta_dt, fp):
     """(sums, region code) of a window [lo, hi] that is one piece of one region: classified
-    at its midpoint, integrated as :func:`_split` integrates a lone piece (codes 1 and 2; a
-    cohesionless window has no region II)."""
+    at its midpoint, integrated as :func:`_pieces` integrates a lone piece (codes 1 and 2;
+    a cohesionless window has no region II)."""
     a0, a1, a2, s0, s1 = fp
     xm = 0.5 * (lo + hi)
     fs = s0 + xm * s1

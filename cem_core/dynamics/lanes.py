@@ -17,7 +17,7 @@ divisions that one row at a time cannot overlap.
 
 A cohesionless row with friction has a third window: f_n falls to 0 at both ends of region I,
 so any shear there slips, and region I is nearly always cut at the Mohr-Coulomb lines into
-pieces (law._frictional) that are integrated in runs: slip, stick, slip.
+pieces (law._frictional, law._pieces) that are integrated in runs: slip, stick, slip.
 :func:`frictional_lane_law` keeps the runs in registers. It is a body of its own that shares
 with the others only the steps before region I (:func:`_lane_head`) and after the sums
 (:func:`_lane_forces`, :func:`_store_lane_results`): Numba types and lowers every branch of
@@ -544,10 +544,11 @@ def _frictional_piece(state, a, b, tiny, fp, mu):
 def frictional_lane_law(buf, n, dt, theta_max):
     """Frictional cohesionless lanes 0 <= q < n (see the module docstring), without branches.
 
-    Each lane computes what law._frictional computes for an active row: region I = [x1, x2]
-    split where |f_s| = mu f_n, its pieces classified and integrated in runs, in the same
-    order. L_OK also needs mu a2 != 0 (law._exact takes the split otherwise), a new region of
-    one interval, and runs that fit the slots; an empty region I is served (no sums).
+    Each lane computes what the scalar law computes for an active row: region I = [x1, x2]
+    cut where |f_s| = mu f_n (law._frictional's break-points), its pieces classified and
+    integrated in runs (law._pieces), in the same order. L_OK also needs mu a2 != 0
+    (law._exact takes the split otherwise), a new region of one interval, and runs that fit
+    the slots; an empty region I is served (no sums).
     """
     for q in range(n):
         head = _lane_head(buf, q, dt)
