@@ -27,7 +27,17 @@ from cem_core.loader import load_case, read_document
 from cem_core.members import Member, Outcome, run_members
 from cem_core.quantities import check_quantity
 
-__all__ = ["MAX_RUNGS", "MIN_RUNGS", "Ladder", "parse_tol", "plan_ladders", "run_converge"]
+__all__ = [
+    "MAX_RUNGS",
+    "MIN_RUNGS",
+    "ConvergePlan",
+    "Ladder",
+    "converge_report",
+    "parse_tol",
+    "plan_converge",
+    "plan_ladders",
+    "run_converge",
+]
 
 MIN_RUNGS, MAX_RUNGS = 3, 10
 """Rungs of a ladder: three give one order and one estimate; past ten the finest step is
@@ -191,20 +201,29 @@ def _report_quantity(ladders: list[dict[str, Any]], name: str, tol: float) -> di
     return out
 
 
-def run_converge(
+@dataclass(frozen=True)
+class ConvergePlan:
+    """A checked ladder study: the case's name, its quantities, its ladders and every rung
+    as a Member (index ``ladder * rungs + rung``), in the order to run them."""
+
+    name: str
+    quantities: list[str]
+    rungs: int
+    ladders: list[Ladder]
+    members: list[Member]
+
+
+def plan_converge(
     case: Any,
     quantities: list[str],
     root: Path,
     *,
-    tol: float = 0.01,
     rungs: int = 4,
     coarsest: float | None = None,
     base: list[str] | None = None,
-    jobs: int = 1,
-    done: Callable[[Outcome], None] | None = None,
-) -> dict[str, Any]:
-    """Run the ladders of ``case`` into ``root`` and analyse ``quantities``; returns the
-    report (also written to ``root``/converge.json)."""
+) -> ConvergePlan:
+    """Check a converge study before anything runs (CaseError names the field); the rungs'
+    result files go under ``root``/rungs."""
     doc = read_document(case) if isinstance(case, str | Path) else json.loads(json.dumps(case))
     base = list(base or [])
     parsed = load_case(doc, overrides=base)
@@ -222,10 +241,19 @@ def run_converge(
             members.append(Member(li * rungs + k, doc, overrides, str(out), list(quantities)))
     # the finest rungs cost most: start them first so that the workers end together
     order = sorted(members, key=lambda m: -(m.index % rungs))
-    outcomes = {o.index: o for o in run_members(order, jobs, done)}
+    return ConvergePlan(parsed.name, list(quantities), rungs, ladders, order)
+
+
+def converge_report(
+    plan: ConvergePlan, outcomes: list[Outcome], tol: float, jobs: int
+) -> dict[str, Any]:
+    """Analyse the rungs' ``outcomes`` (any order, one per member of ``plan``): the report
+    of ``cem converge``."""
+    by_index = {o.index: o for o in outcomes}
+    rungs, quantities = plan.rungs, plan.quantities
     report_ladders = []
-    for li, lad in enumerate(ladders):
-        got = [outcomes[li * rungs + k] for k in range(rungs)]
+    for li, lad in enumerate(plan.ladders):
+        got = [by_index[li * rungs + k] for k in range(rungs)]
         rows = _rung_rows(lad, got)
         h = _steps(lad, rows)
         causes = [r["cause"] or r["status"] for r in rows]
@@ -245,14 +273,32 @@ def run_converge(
     verdicts = {q: _report_quantity(report_ladders, q, tol) for q in quantities}
     for lad in report_ladders:
         lad["analysis"] = {q: a.to_dict() for q, a in lad["analysis"].items()}
-    report = {
-        "case": parsed.name,
+    return {
+        "case": plan.name,
         "tol": tol,
         "rungs": rungs,
         "jobs": jobs,
         "ladders": report_ladders,
         "quantities": verdicts,
     }
+
+
+def run_converge(
+    case: Any,
+    quantities: list[str],
+    root: Path,
+    *,
+    tol: float = 0.01,
+    rungs: int = 4,
+    coarsest: float | None = None,
+    base: list[str] | None = None,
+    jobs: int = 1,
+    done: Callable[[Outcome], None] | None = None,
+) -> dict[str, Any]:
+    """Run the ladders of ``case`` into ``root`` and analyse ``quantities``; returns the
+    report (also written to ``root``/converge.json)."""
+    plan = plan_converge(case, quantities, root, rungs=rungs, coarsest=coarsest, base=base)
+    report = converge_report(plan, run_members(plan.members, jobs, done), tol, jobs)
     root.mkdir(parents=True, exist_ok=True)
     tmp = root / "converge.json.part"
     tmp.write_text(json.dumps(report, indent=2), encoding="utf-8")

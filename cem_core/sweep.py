@@ -36,10 +36,13 @@ __all__ = [
     "TABLE_COLUMNS",
     "Grid",
     "Plan",
+    "expand",
     "member_label",
     "parse_grid",
     "plan",
     "run_sweep",
+    "sweep_members",
+    "sweep_table",
 ]
 
 MAX_MEMBERS = 64
@@ -123,35 +126,55 @@ def plan(
     """Parse and check a sweep before anything runs; CaseError names the field at fault."""
     if not grids:
         raise CaseError([{"field": "--set-grid", "message": "give at least one grid"}])
+    return expand(case, [parse_grid(g) for g in grids], base, max_members)
+
+
+def expand(
+    case: Any,
+    grids: list[Grid],
+    base: list[str] | None = None,
+    max_members: int = MAX_MEMBERS,
+    label: str = "--set-grid",
+    limit: str = "--max-members",
+) -> Plan:
+    """Check parsed grids over ``case`` and expand their product; CaseError names the field
+    at fault (``label`` names the grids in messages, ``limit`` the member limit)."""
+    if not grids:
+        raise CaseError([{"field": label, "message": "give at least one grid"}])
     doc = read_document(case) if isinstance(case, str | Path) else json.loads(json.dumps(case))
     base = list(base or [])
-    parsed = [parse_grid(g) for g in grids]
-    fields = [g.field for g in parsed]
-    for f in fields:
-        if fields.count(f) > 1:
-            raise CaseError([{"field": f, "message": "has two grids; give one with all values"}])
-    size = math.prod(len(g.values) for g in parsed)
+    fields = [g.field for g in grids]
+    for g in grids:
+        if not g.values:
+            raise CaseError(
+                [{"field": g.field, "message": "the grid is empty: give at least one value"}]
+            )
+        if fields.count(g.field) > 1:
+            raise CaseError(
+                [{"field": g.field, "message": "has two grids; give one with all values"}]
+            )
+    size = math.prod(len(g.values) for g in grids)
     if size > max_members:
         raise CaseError(
             [
                 {
-                    "field": "--set-grid",
-                    "message": f"the grid has {size} members ({_size_text(parsed)}), more "
-                    f"than the limit of {max_members} (--max-members)",
+                    "field": label,
+                    "message": f"the grid has {size} members ({_size_text(grids)}), more "
+                    f"than the limit of {max_members} ({limit})",
                 }
             ]
         )
     name = load_case(doc, overrides=base).name
-    for g in parsed:  # each value on its own first, so the message names its grid
+    for g in grids:  # each value on its own first, so the message names its grid
         for v in g.values:
-            _check(doc, [*base, f"{g.field}={v}"], g.field)
+            _check(doc, [*base, f"{g.field}={v}"], f"{label} {g.field}")
     members = [
-        [f"{g.field}={v}" for g, v in zip(parsed, combo, strict=True)]
-        for combo in itertools.product(*(g.values for g in parsed))
+        [f"{g.field}={v}" for g, v in zip(grids, combo, strict=True)]
+        for combo in itertools.product(*(g.values for g in grids))
     ]
     for m in members:
-        _check(doc, [*base, *m], ", ".join(fields))
-    return Plan(doc, base, parsed, members, name)
+        _check(doc, [*base, *m], f"{label} {', '.join(fields)}")
+    return Plan(doc, base, grids, members, name)
 
 
 def _check(doc: dict[str, Any], overrides: list[str], grid: str) -> None:
@@ -159,7 +182,7 @@ def _check(doc: dict[str, Any], overrides: list[str], grid: str) -> None:
         load_case(doc, overrides=overrides)
     except CaseError as exc:
         entries = [
-            {"field": e["field"], "message": f"{e['message']} (--set-grid {grid})"}
+            {"field": e["field"], "message": f"{e['message']} ({grid})"}
             for e in exc.errors
         ]
         raise CaseError(entries) from None
@@ -172,7 +195,7 @@ def _parsed(value: str) -> Any:
         return value
 
 
-def _row(p: Plan, o: Outcome, root: Path) -> dict[str, Any]:
+def _row(p: Plan, o: Outcome, file: str | None) -> dict[str, Any]:
     s = o.summary or {}
     row: dict[str, Any] = {"member": o.index}
     for item in p.members[o.index]:
@@ -186,7 +209,7 @@ def _row(p: Plan, o: Outcome, root: Path) -> dict[str, Any]:
         "element_steps": o.element_steps,
         "run_dt": s.get("dt"),
         "breaks": o.values.get("breaks"),
-        "file": os.path.relpath(o.out, root) if Path(o.out).exists() else None,
+        "file": file,
     }
     row.update({c: numbers[c] if c in numbers else s.get(c) for c in TABLE_COLUMNS})
     return row
@@ -229,20 +252,32 @@ def overlay(p: Plan, outcomes: list[Outcome], out: Path) -> Path | None:
     return plot.ph_curves([f for f, _ in files], out, labels=labels)
 
 
-def run_sweep(
-    p: Plan, root: Path, jobs: int, done: Callable[[Outcome], None] | None = None
-) -> dict[str, Any]:
-    """Run every member of ``p`` into ``root`` and write the table and the overlay; returns
-    the table as written to sweep.json."""
-    members_dir = root / "members"
-    members_dir.mkdir(parents=True, exist_ok=True)
+def sweep_members(p: Plan, root: Path) -> list[Member]:
+    """The runs of ``p``: each member's overrides and its result file under ``root``."""
     width = max(3, len(str(len(p.members) - 1)))
-    members = [
-        Member(k, p.doc, [*p.base, *m], str(members_dir / f"m{k:0{width}d}.h5"), ["breaks"])
+    return [
+        Member(k, p.doc, [*p.base, *m], str(root / "members" / f"m{k:0{width}d}.h5"), ["breaks"])
         for k, m in enumerate(p.members)
     ]
-    outcomes = run_members(members, jobs, done)
-    rows = [_row(p, o, root) for o in outcomes]
+
+
+def _local_file(o: Outcome, root: Path) -> str | None:
+    return os.path.relpath(o.out, root) if Path(o.out).exists() else None
+
+
+def sweep_table(
+    p: Plan,
+    outcomes: list[Outcome],
+    root: Path,
+    jobs: int,
+    file_of: Callable[[Outcome], str | None] | None = None,
+) -> dict[str, Any]:
+    """Write the table (sweep.csv, sweep.json) and the overlay of ``outcomes`` into
+    ``root``; returns the table. ``file_of`` gives a member's file column (default: its
+    result file relative to ``root``)."""
+    rows = [
+        _row(p, o, file_of(o) if file_of is not None else _local_file(o, root)) for o in outcomes
+    ]
     figure = overlay(p, outcomes, root / "overlay.png")
     table = {
         "case": p.name,
@@ -255,3 +290,13 @@ def run_sweep(
     _write_atomic(root / "sweep.csv", _csv(rows))
     _write_atomic(root / "sweep.json", json.dumps(table, indent=2))
     return table
+
+
+def run_sweep(
+    p: Plan, root: Path, jobs: int, done: Callable[[Outcome], None] | None = None
+) -> dict[str, Any]:
+    """Run every member of ``p`` into ``root`` and write the table and the overlay; returns
+    the table as written to sweep.json."""
+    (root / "members").mkdir(parents=True, exist_ok=True)
+    outcomes = run_members(sweep_members(p, root), jobs, done)
+    return sweep_table(p, outcomes, root, jobs)

@@ -13,14 +13,15 @@ from typing import Any
 
 from cem_service.settings import Settings
 
-__all__ = ["QuotaExceeded", "admit", "request_hash"]
+__all__ = ["QuotaExceeded", "admit", "precheck", "request_hash"]
 
 
 class QuotaExceeded(Exception):
-    def __init__(self, limit: str, allowed: int, requested: int) -> None:
+    def __init__(self, limit: str, allowed: int, requested: int, detail: str = "") -> None:
         self.limit, self.allowed, self.requested = limit, allowed, requested
         super().__init__(
-            f"estimated {limit.removeprefix('max_')} {requested} exceeds "
+            detail
+            or f"estimated {limit.removeprefix('max_')} {requested} exceeds "
             f"the server's {limit} = {allowed}"
         )
 
@@ -101,15 +102,23 @@ def _precheck(case: dict[str, Any], settings: Settings) -> None:
             )
 
 
-def admit(case: dict[str, Any], settings: Settings) -> dict[str, Any]:
-    """Validate ``case`` and check its cost; returns the cost estimate."""
-    from cem_core import estimate_cost, load_case
+def precheck(case: dict[str, Any], settings: Settings) -> None:
+    """What holds before a case is even validated: finite numbers, no file of the server
+    (``elements.from``), and the element and element-step bounds that need no parsing."""
     from cem_core.errors import CaseError
 
     bad = _non_finite(case)
     if bad:
         raise CaseError(bad)
     _precheck(case, settings)
+
+
+def admit(case: dict[str, Any], settings: Settings) -> dict[str, Any]:
+    """Validate ``case`` and check its cost; returns the cost estimate."""
+    from cem_core import estimate_cost, load_case
+    from cem_core.errors import CaseError
+
+    precheck(case, settings)
     parsed = load_case(case)
     try:
         cost = {k: int(v) for k, v in estimate_cost(parsed).items()}

@@ -5,7 +5,8 @@ the supervisor claims a job in the table, submits :func:`run_attempt` with the a
 under the key :func:`attempt_key` ``(job, attempt)``, and settles the outcome with the same
 fenced writes as the local executor. The task starts the same worker subprocess (with the
 same limits) on the Dask worker's host; that process writes into the shared data directory
-and the task returns only the outcome and manifest.
+and the task returns only the outcome and manifest, and the Dask worker it ran on
+(``ran_on``, kept in the attempts table).
 
 Two things Dask does behind our back are made explicit here, whatever the scheduler's
 configuration:
@@ -102,6 +103,7 @@ def run_attempt(spec: dict[str, Any], env_extra: dict[str, str]) -> dict[str, An
             "status": "crashed",
             "failure": "dask_worker_lost",
             "message": f"the Dask worker {where} running this attempt was lost",
+            "ran_on": earlier.get("worker"),
         }
     key = attempt_key(spec["job_id"], spec["attempt"])
     env = {**os.environ, **env_extra, "CEM_PARENT_PID": str(os.getpid())}
@@ -121,7 +123,7 @@ def run_attempt(spec: dict[str, Any], env_extra: dict[str, str]) -> dict[str, An
                 proc.kill()
             elif (work_dir / "terminate").exists():
                 proc.terminate()
-    return read_outcome(work_dir, rc)
+    return {**read_outcome(work_dir, rc), "ran_on": getattr(worker, "address", None)}
 
 
 @dataclass

@@ -70,8 +70,21 @@ CREATE TABLE IF NOT EXISTS tokens (
 );
 """
 
-# columns added after the first release: (name, declaration)
-MIGRATIONS: list[tuple[str, str]] = [("not_before", "REAL"), ("removed", "REAL")]
+# columns added after the first release: table -> [(name, declaration)]. A study (cem-sweep,
+# cem-converge) is a parent job with ``members`` member jobs; each member names its
+# ``parent`` and its index there (``member``). ``ran_on``: where an attempt ran (a Dask
+# worker's address).
+MIGRATIONS: dict[str, list[tuple[str, str]]] = {
+    "jobs": [
+        ("not_before", "REAL"),
+        ("removed", "REAL"),
+        ("parent", "TEXT"),
+        ("member", "INTEGER"),
+        ("members", "INTEGER"),
+    ],
+    "attempts": [("ran_on", "TEXT")],
+}
+INDEXES = "CREATE INDEX IF NOT EXISTS jobs_parent ON jobs(parent, member);"
 
 
 class Database:
@@ -84,10 +97,12 @@ class Database:
         self._local = threading.local()
         conn = self.connection()
         conn.executescript(SCHEMA)
-        columns = {r[1] for r in conn.execute("PRAGMA table_info(jobs)")}
-        for name, decl in MIGRATIONS:
-            if name not in columns:
-                conn.execute(f"ALTER TABLE jobs ADD COLUMN {name} {decl}")
+        for table, added in MIGRATIONS.items():
+            columns = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
+            for name, decl in added:
+                if name not in columns:
+                    conn.execute(f"ALTER TABLE {table} ADD COLUMN {name} {decl}")
+        conn.executescript(INDEXES)
 
     def connection(self) -> sqlite3.Connection:
         conn: sqlite3.Connection | None = getattr(self._local, "conn", None)

@@ -30,6 +30,7 @@ __all__ = [
     "NO_FRAMES",
     "OUTPUTS",
     "PH_COLUMNS",
+    "STUDY_OUTPUTS",
     "derive",
     "manifest",
     "ph_curve",
@@ -60,6 +61,27 @@ OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
     "snapshot": (
         "The specimen at the last frame: discs, walls, broken contacts (cm; JSON)",
         [("snapshot.json", "application/json")],
+    ),
+}
+# the outputs of a study (cem-sweep, cem-converge): those its files hold, in its manifest
+STUDY_OUTPUTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
+    "table": (
+        "The sweep's table, as cem sweep writes it: one row per member (its values, status, "
+        "cause, cost, peak and energy balance; file: the member's trajectory)",
+        [("sweep.json", "application/json"), ("sweep.csv", "text/csv")],
+    ),
+    "overlay": ("The members' P-H curves on one axes (PNG)", [("overlay.png", "image/png")]),
+    "report": (
+        "The converge report, as cem converge --json prints it",
+        [("converge.json", "application/json")],
+    ),
+    "plot": (
+        "Each rung's error against its CPU cost, log-log (PNG), as cem converge --plot",
+        [("converge.png", "image/png")],
+    ),
+    "members": (
+        "Each member job: its number, status, cause, attempts (where each ran) and links",
+        [("members.json", "application/json")],
     ),
 }
 NO_FRAMES = {"discs": None, "reason": "the run wrote no frames (output.frames is false)"}
@@ -206,10 +228,15 @@ def _write(path: Path, text: str) -> None:
         f.write(text)
 
 
-def manifest(out_dir: Path) -> dict[str, Any]:
-    """Hash every output file of ``out_dir`` (all must exist and be closed)."""
+def manifest(
+    out_dir: Path, outputs: dict[str, tuple[str, list[tuple[str, str]]]] = OUTPUTS
+) -> dict[str, Any]:
+    """Hash every output file of ``out_dir`` (all must exist and be closed); a study's
+    outputs (:data:`STUDY_OUTPUTS`) are those whose first file it wrote."""
     result: dict[str, Any] = {}
-    for name, (_title, reps) in OUTPUTS.items():
+    for name, (_title, reps) in outputs.items():
+        if outputs is STUDY_OUTPUTS and not (out_dir / reps[0][0]).exists():
+            continue
         entries = []
         for file, media in reps:
             p = out_dir / file

@@ -56,6 +56,13 @@ class JobRecord:
     result_dir: str | None
     case: dict[str, Any]
     cost: dict[str, Any]
+    parent: str | None = None  # a member's study job
+    member: int | None = None  # a member's index in its study
+    members: int | None = None  # a study's count of member jobs
+
+    @property
+    def is_study(self) -> bool:
+        return self.members is not None
 
 
 @dataclass(frozen=True)
@@ -86,6 +93,9 @@ def record(row: Any) -> JobRecord:
         result_dir=row["result_dir"],
         case=json.loads(row["case_json"]),
         cost=json.loads(row["cost_json"]),
+        parent=row["parent"],
+        member=row["member"],
+        members=row["members"],
     )
 
 

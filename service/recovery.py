@@ -31,6 +31,7 @@ def orphans(store: JobStore, me: str) -> list[tuple[str, int, str, str]]:
         store.db.read()
         .execute(
             "SELECT id, attempt, lease_owner, lease_expires FROM jobs WHERE status = 'running'"
+            " AND members IS NULL"  # a study has no process: the supervisor finishes it
         )
         .fetchall()
     )

@@ -67,7 +67,8 @@ class Settings:
     max_elements: int = 200_000  # elements of one case (checked before building the scene)
     max_element_steps: int = 5 * 10**9  # elements x steps of one case
     max_output_bytes: int = 4 * 1024**3  # estimated output size of one case
-    max_active_jobs_per_owner: int = 8  # accepted + running
+    max_active_jobs_per_owner: int = 8  # accepted + running (a study counts once)
+    max_study_members: int = 64  # member runs of one cem-sweep or cem-converge
     retry_after_s: int = 5
     # request bodies, checked before they are parsed (422): nesting and number-token length
     max_json_depth: int = 32

@@ -12,6 +12,13 @@ therefore cannot overwrite anything.
        └──────────────────┘
     accepted | running ──dismiss──▶ dismissed   (still visible: GET shows it dismissed)
     successful | failed | dismissed ──dismiss──▶ removed (GET answers 404 from then on)
+
+A study (``cem-sweep``, ``cem-converge``) is a parent job committed with all its member
+jobs in one transaction (:meth:`JobStore.submit_study`). The members are ordinary jobs that
+name their parent; the parent itself is never claimed by an executor: it turns ``running``
+when a member starts, counts finished members as its progress, and is finished by the
+supervisor once every member has ended (:mod:`cem_service.studies`). Dismissing the parent
+dismisses (or removes) its members with it.
 """
 
 from __future__ import annotations
@@ -49,9 +56,11 @@ _NEXT_JOB = """
 WITH ready AS (
     SELECT id, owner, attempt, case_json, created,
            ROW_NUMBER() OVER (PARTITION BY owner ORDER BY created, id) AS nth
-    FROM jobs WHERE status = 'accepted' AND (not_before IS NULL OR not_before <= ?)
+    FROM jobs WHERE status = 'accepted' AND members IS NULL
+        AND (not_before IS NULL OR not_before <= ?)
 ), busy AS (
-    SELECT owner, COUNT(*) AS n FROM jobs WHERE status = 'running' GROUP BY owner
+    SELECT owner, COUNT(*) AS n FROM jobs WHERE status = 'running' AND members IS NULL
+    GROUP BY owner
 )
 SELECT r.id, r.owner, r.attempt, r.case_json FROM ready r
 LEFT JOIN busy b ON b.owner = r.owner
@@ -59,6 +68,21 @@ LEFT JOIN owner_turns t ON t.owner = r.owner
 WHERE r.nth = 1
 ORDER BY COALESCE(b.n, 0), COALESCE(t.last_claim, 0), r.created, r.id
 LIMIT 1
+"""
+
+_ACTIVE_COUNT = (
+    "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')"
+    " AND parent IS NULL"
+)
+
+# each accepted or running study: how many of its members ended, started, and the first start
+_STUDY_TALLY = """
+SELECT p.id, p.status, p.progress, p.members, p.attempt,
+       SUM(m.status IN ('successful', 'failed', 'dismissed')) AS ended,
+       SUM(m.started IS NOT NULL) AS started, MIN(m.started) AS first_start
+FROM jobs p JOIN jobs m ON m.parent = p.id
+WHERE p.status IN ('accepted', 'running') AND p.members IS NOT NULL
+GROUP BY p.id
 """
 
 
@@ -87,20 +111,10 @@ class JobStore:
         """
         now = time.time()
         with self.db.write() as conn:
-            if idem_key is not None:
-                row = conn.execute(
-                    "SELECT * FROM jobs WHERE owner = ? AND idem_key = ?", (owner, idem_key)
-                ).fetchone()
-                if row is not None:
-                    if row["request_hash"] != request_hash:
-                        raise IdempotencyConflict(idem_key)
-                    return _record(row), False
-            (active,) = conn.execute(
-                "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
-                (owner,),
-            ).fetchone()
-            if active >= max_active:
-                raise TooManyActiveJobs(max_active)
+            row = self._replay(conn, owner, idem_key, request_hash)
+            if row is not None:
+                return _record(row), False
+            self._check_active(conn, owner, max_active)
             job_id = str(uuid.uuid4())
             conn.execute(
                 "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
@@ -120,6 +134,139 @@ class JobStore:
             )
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), True
+
+    @staticmethod
+    def _check_active(conn: Any, owner: str, max_active: int) -> None:
+        """TooManyActiveJobs when ``owner`` has ``max_active`` accepted or running jobs (a
+        study counts once, its members not at all)."""
+        (active,) = conn.execute(_ACTIVE_COUNT, (owner,)).fetchone()
+        if active >= max_active:
+            raise TooManyActiveJobs(max_active)
+
+    def _replay(self, conn: Any, owner: str, idem_key: str | None, request_hash: str) -> Any:
+        """The job an Idempotency-Key replay returns, or None for a new key."""
+        if idem_key is None:
+            return None
+        row = conn.execute(
+            "SELECT * FROM jobs WHERE owner = ? AND idem_key = ?", (owner, idem_key)
+        ).fetchone()
+        if row is not None and row["request_hash"] != request_hash:
+            raise IdempotencyConflict(idem_key)
+        return row
+
+    def submit_study(
+        self,
+        *,
+        owner: str,
+        process_id: str,
+        inputs: dict[str, Any],
+        members: list[tuple[int, dict[str, Any], dict[str, Any]]],
+        request_hash: str,
+        idem_key: str | None,
+        max_active: int,
+        cost: dict[str, Any],
+    ) -> tuple[JobRecord, bool]:
+        """Commit a study and its members, ``(number, case, cost)`` each, in the order they
+        are to run (each queued before the next); returns ``(parent, created)`` as
+        :meth:`submit` does."""
+        now = time.time()
+        with self.db.write() as conn:
+            row = self._replay(conn, owner, idem_key, request_hash)
+            if row is not None:
+                return _record(row), False
+            self._check_active(conn, owner, max_active)
+            parent = str(uuid.uuid4())
+            conn.execute(
+                "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
+                " idem_key, cost_json, created, updated, members)"
+                " VALUES (?, ?, ?, 'accepted', ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    parent,
+                    owner,
+                    process_id,
+                    json.dumps(inputs),
+                    request_hash,
+                    idem_key,
+                    json.dumps(cost),
+                    now,
+                    now,
+                    len(members),
+                ),
+            )
+            for k, (number, case, member_cost) in enumerate(members):
+                # created a microsecond apart: the queue (oldest first) keeps the study's order
+                conn.execute(
+                    "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
+                    " cost_json, created, updated, parent, member)"
+                    " VALUES (?, ?, 'cem-simulation', 'accepted', ?, '', ?, ?, ?, ?, ?)",
+                    (
+                        str(uuid.uuid4()),
+                        owner,
+                        json.dumps(case),
+                        json.dumps(member_cost),
+                        now + 1e-6 * (k + 1),
+                        now,
+                        parent,
+                        number,
+                    ),
+                )
+            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (parent,)).fetchone()
+        return _record(row), True
+
+    def members_of(self, parent: str) -> list[JobRecord]:
+        """A study's member jobs in member order (removed ones too: a study reports every
+        member)."""
+        rows = (
+            self.db.read()
+            .execute("SELECT * FROM jobs WHERE parent = ? ORDER BY member", (parent,))
+            .fetchall()
+        )
+        return [_record(r) for r in rows]
+
+    def studies(self) -> list[dict[str, Any]]:
+        """Every accepted or running study with its members' tally: ``{id, status,
+        progress, members, attempt, ended, started, first_start}``."""
+        rows = self.db.read().execute(_STUDY_TALLY).fetchall()
+        return [dict(r) for r in rows]
+
+    def study_progress(
+        self, *, job_id: str, progress: int, started: float | None, message: str
+    ) -> None:
+        """A study's progress, and ``running`` once a member started (when it started)."""
+        now = time.time()
+        with self.db.write() as conn:
+            conn.execute(
+                "UPDATE jobs SET progress = ?, message = ?, status = CASE WHEN ? IS NULL"
+                " THEN status ELSE 'running' END, started = COALESCE(started, ?),"
+                " updated = ?, version = version + 1"
+                " WHERE id = ? AND status IN ('accepted', 'running') AND members IS NOT NULL",
+                (min(progress, 99), message, started, started, now, job_id),
+            )
+
+    def begin_study_finish(self, *, job_id: str, worker: str) -> int | None:
+        """Take a study whose members all ended for finishing: a new attempt under
+        ``worker``, which :meth:`finish` then fences on. None if it is no longer active."""
+        now = time.time()
+        with self.db.write() as conn:
+            cur = conn.execute(
+                "UPDATE jobs SET attempt = attempt + 1, lease_owner = ?, updated = ?,"
+                " status = 'running', started = COALESCE(started, ?), progress = 99,"
+                " message = 'every member ended: writing the results', version = version + 1"
+                " WHERE id = ? AND status IN ('accepted', 'running') AND members IS NOT NULL",
+                (worker, now, now, job_id),
+            )
+            if cur.rowcount != 1:
+                return None
+            (attempt,) = conn.execute("SELECT attempt FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return int(attempt)
+
+    def note_ran_on(self, *, job_id: str, attempt: int, ran_on: str) -> None:
+        """Where an attempt ran (a Dask worker's address)."""
+        with self.db.write() as conn:
+            conn.execute(
+                "UPDATE attempts SET ran_on = ? WHERE job_id = ? AND attempt = ?",
+                (ran_on, job_id, attempt),
+            )
 
     def get(self, job_id: str, *, owner: str | None = None) -> JobRecord | None:
         """The job, or None if it does not exist, was removed or belongs to another owner."""
@@ -141,8 +288,9 @@ class JobStore:
         limit: int = 10,
         after: tuple[float, str] | None = None,
     ) -> list[JobRecord]:
-        """Jobs newest first; ``after`` is (created, id) of the last job of the previous page."""
-        where: list[str] = ["removed IS NULL"]
+        """Jobs newest first, a study's members left out (they are listed under their
+        parent); ``after`` is (created, id) of the last job of the previous page."""
+        where: list[str] = ["removed IS NULL", "parent IS NULL"]
         args: list[Any] = []
         if owner is not None:
             where.append("owner = ?")
@@ -176,30 +324,35 @@ class JobStore:
             if row is None or (owner is not None and row["owner"] != owner):
                 return None
             previous = row["status"]
-            if previous in ACTIVE:
-                conn.execute(
-                    "UPDATE jobs SET status = 'dismissed', finished = ?, updated = ?,"
-                    " message = ?, version = version + 1 WHERE id = ?",
-                    (now, now, f"dismissed by request (was {previous})", job_id),
-                )
-            else:
-                conn.execute(
-                    "UPDATE jobs SET status = 'dismissed', removed = ?, idem_key = NULL,"
-                    " updated = ?, version = version + 1 WHERE id = ?",
-                    (now, now, job_id),
-                )
+            self._dismiss_row(conn, job_id, previous, now, "by request")
+            if row["members"] is not None:  # a study's members go with it
+                for m in conn.execute(
+                    "SELECT id, status FROM jobs WHERE parent = ? AND removed IS NULL", (job_id,)
+                ).fetchall():
+                    self._dismiss_row(conn, m["id"], m["status"], now, "with its study")
+                    if previous not in ACTIVE and m["status"] in ACTIVE:
+                        self._dismiss_row(conn, m["id"], "dismissed", now, "with its study")
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), previous
 
-    def active_count(self, *, owner: str) -> int:
-        (n,) = (
-            self.db.read()
-            .execute(
-                "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted','running')",
-                (owner,),
+    @staticmethod
+    def _dismiss_row(conn: Any, job_id: str, status: str, now: float, why: str) -> None:
+        """An accepted or running job becomes dismissed; an ended one is removed."""
+        if status in ACTIVE:
+            conn.execute(
+                "UPDATE jobs SET status = 'dismissed', finished = ?, updated = ?,"
+                " message = ?, version = version + 1 WHERE id = ?",
+                (now, now, f"dismissed {why} (was {status})", job_id),
             )
-            .fetchone()
-        )
+        else:
+            conn.execute(
+                "UPDATE jobs SET status = 'dismissed', removed = ?, idem_key = NULL,"
+                " updated = ?, version = version + 1 WHERE id = ?",
+                (now, now, job_id),
+            )
+
+    def active_count(self, *, owner: str) -> int:
+        (n,) = self.db.read().execute(_ACTIVE_COUNT, (owner,)).fetchone()
         return int(n)
 
     # ---- supervisor side ----------------------------------------------------------------
@@ -381,7 +534,8 @@ class JobStore:
         rows = (
             self.db.read()
             .execute(
-                "SELECT id, attempt FROM jobs WHERE status = 'running' AND lease_expires < ?",
+                "SELECT id, attempt FROM jobs WHERE status = 'running' AND members IS NULL"
+                " AND lease_expires < ?",
                 (time.time() if now is None else now,),
             )
             .fetchall()

@@ -15,7 +15,10 @@ Each tick, in this order:
    attempt), or the wall-clock limit passed (its clock stops while the worker warms) or
    the warm-up limit, stop the worker: ``cancel`` file, then SIGTERM, then SIGKILL, each
    after ``stop_grace_s``;
-4. *claim*: while the executor has capacity, claim the next accepted job (fair share
+4. *studies*: a study (cem-sweep, cem-converge) turns running when a member starts and
+   counts its ended members as progress; once all have ended, a thread of its own writes
+   its results (:mod:`cem_service.studies`), off the tick;
+5. *claim*: while the executor has capacity, claim the next accepted job (fair share
    between owners, :meth:`JobStore.claim`).
 
 It knows nothing of HTTP: the API only calls :meth:`wake` after a submit or a dismiss.
@@ -31,6 +34,7 @@ import sqlite3
 import threading
 import time
 import uuid
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,6 +42,7 @@ from cem_service.executors import Executor, Handle
 from cem_service.recovery import orphans, sweep
 from cem_service.settings import Settings
 from cem_service.store import JobStore
+from cem_service.studies import finish_study
 from cem_service.workfiles import read_warming, warming_message
 
 __all__ = ["Supervisor"]
@@ -91,6 +96,8 @@ class Supervisor:
         self.last_error: str | None = None
         self.jobs_warming = 0  # attempts whose kernels load or compile, as of the last tick
         self._write_errors: list[str] = []
+        self._finishing: dict[str, Future[str | None]] = {}  # studies whose results are written
+        self._finisher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cem-study")
         if hasattr(executor, "notify"):
             executor.notify = self.wake  # type: ignore[attr-defined]
 
@@ -151,6 +158,7 @@ class Supervisor:
         self._reap()
         self._watch()
         self.executor.maintain()
+        self._studies()
         self._claim()
         now = time.monotonic()
         self.jobs_warming = sum(1 for r in self.running.values() if r.warming_shown(now))
@@ -325,6 +333,8 @@ class Supervisor:
         job_id, attempt = r.handle.job_id, r.handle.attempt
         status, message = outcome.get("status"), str(outcome.get("message", ""))
         fence = {"job_id": job_id, "attempt": attempt, "worker": self.worker_id}
+        if outcome.get("ran_on"):
+            self.store.note_ran_on(job_id=job_id, attempt=attempt, ran_on=str(outcome["ran_on"]))
         won = False
         if r.stop_reason in ("dismissed", "lost"):
             self.store.end_attempt(
@@ -381,6 +391,44 @@ class Supervisor:
             )
         if not won and outcome.get("result_dir"):
             shutil.rmtree(outcome["result_dir"], ignore_errors=True)
+
+    def _studies(self) -> None:
+        """Each active study's progress; a study whose members all ended is finished."""
+        for job_id, future in list(self._finishing.items()):
+            if future.done():
+                del self._finishing[job_id]
+                if future.exception() is not None:
+                    log.error("finishing study %s failed: %r", job_id, future.exception())
+        for s in self.store.studies():
+            job_id, total, ended = s["id"], int(s["members"]), int(s["ended"] or 0)
+            if job_id in self._finishing:
+                continue
+            try:
+                if ended == total and not self._stop.is_set():
+                    attempt = self.store.begin_study_finish(job_id=job_id, worker=self.worker_id)
+                    if attempt is not None:
+                        workers = getattr(self.executor, "workers", self.settings.workers)
+                        self._finishing[job_id] = self._finisher.submit(
+                            finish_study,
+                            self.settings,
+                            self.store,
+                            job_id,
+                            attempt,
+                            self.worker_id,
+                            workers,
+                        )
+                    continue
+                progress = 100 * ended // total if total else 0
+                started = s["first_start"] if s["started"] else None
+                if progress != s["progress"] or (started and s["status"] == "accepted"):
+                    self.store.study_progress(
+                        job_id=job_id,
+                        progress=progress,
+                        started=started,
+                        message=f"{ended} of {total} members ended",
+                    )
+            except sqlite3.OperationalError as exc:
+                self._write_failed(f"study {job_id}", exc)
 
     def _claim(self) -> None:
         if self._stop.is_set():
@@ -441,4 +489,6 @@ class Supervisor:
                 self._advance_stop(r, now)
             self._collect()
             time.sleep(0.05)
+        # a study half written is written again by the next server, from the table
+        self._finisher.shutdown(wait=True, cancel_futures=True)
         self.executor.shutdown()

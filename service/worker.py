@@ -219,6 +219,8 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
         case = load_case(spec["case"])
         warm.load_kernels(case, work_dir)
         limit_cpu(spec["limits"])
+        # the run's own cost, as cem sweep and cem converge count it (cem_core.members)
+        cpu0, wall0 = time.process_time(), time.perf_counter()
         summary = run(
             case,
             out / "trajectory.h5",
@@ -226,10 +228,11 @@ def execute(spec: dict[str, Any]) -> dict[str, Any]:
             should_stop=reporter.should_stop,
             watch=reporter.watch,
         )
+        cost = {"cpu_s": time.process_time() - cpu0, "wall_s": time.perf_counter() - wall0}
         outputs.derive(
             out,
             run_summary=summary.to_dict(),
-            job={"id": spec["job_id"], "attempt": spec["attempt"]},
+            job={"id": spec["job_id"], "attempt": spec["attempt"], **cost},
         )
         files = outputs.manifest(out)
         for p in out.iterdir():

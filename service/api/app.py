@@ -11,7 +11,7 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.utils import get_openapi
 
-from cem_service.api import routes_core, routes_jobs, routes_results, ui
+from cem_service.api import routes_core, routes_jobs, routes_results, routes_studies, ui
 from cem_service.api.deps import ServiceState
 from cem_service.api.middleware import BodyGuard, HostGuard, ProblemGuard, is_loopback
 from cem_service.api.problems import document_problems, install
@@ -156,6 +156,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(HostGuard, allowed=settings.allowed_hosts)
     app.add_middleware(ProblemGuard)
     app.include_router(routes_core.router)
+    app.include_router(routes_studies.router)  # before the generic /processes/{id}/execution
     app.include_router(routes_jobs.router)
     app.include_router(routes_results.router)
     app.include_router(ui.router)

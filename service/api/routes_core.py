@@ -13,7 +13,8 @@ from cem_service.api.deps import State
 from cem_service.api.problems import Problem, problem_responses
 from cem_service.api.schemas import ConformanceDoc, LandingPage, ProcessList
 from cem_service.api.views import PROCESS_ID
-from cem_service.outputs import OUTPUTS
+from cem_service.outputs import OUTPUTS, STUDY_OUTPUTS
+from cem_service.study_plans import CONVERGE, STUDIES, SWEEP
 
 __all__ = ["CONFORMANCE", "process_description", "router"]
 
@@ -32,30 +33,83 @@ def _version() -> str:
     return __version__
 
 
-def _summary() -> dict[str, Any]:
+_TITLES = {
+    PROCESS_ID: (
+        "CEM simulation",
+        "Run a Combined Element Method case (2-D bonded discs) and return the H5MD "
+        "trajectory, its XDMF sidecar, the P-H curve, the break log and a summary.",
+    ),
+    SWEEP: (
+        "CEM parameter sweep",
+        "Run the product of grids over a case's fields (cem sweep), each member a job of "
+        "its own, and return the table of the members' summary numbers (JSON and CSV), the "
+        "overlay of their P-H curves and each member job with its links.",
+    ),
+    CONVERGE: (
+        "CEM convergence in the time step",
+        "Run a case at a ladder of time steps (cem converge), each rung a job of its own, "
+        "and return the report: each quantity per rung, the observed order, a Richardson "
+        "estimate with its band, each rung's cost and the cheapest setting under tol.",
+    ),
+}
+
+
+def _summary(process_id: str = PROCESS_ID) -> dict[str, Any]:
+    title, description = _TITLES[process_id]
     return {
-        "id": PROCESS_ID,
-        "title": "CEM simulation",
-        "description": "Run a Combined Element Method case (2-D bonded discs) and return the "
-        "H5MD trajectory, its XDMF sidecar, the P-H curve, the break log and a "
-        "summary.",
+        "id": process_id,
+        "title": title,
+        "description": description,
         "version": _version(),
         "jobControlOptions": ["async-execute", "dismiss"],
         "outputTransmission": ["reference"],
         "links": [
             {
-                "href": f"/processes/{PROCESS_ID}",
+                "href": f"/processes/{process_id}",
                 "rel": "self",
                 "type": "application/json",
                 "title": "Process description",
             },
             {
-                "href": f"/processes/{PROCESS_ID}/execution",
+                "href": f"/processes/{process_id}/execution",
                 "rel": _REL + "execute",
                 "title": "Execute endpoint",
             },
         ],
     }
+
+
+def _outputs(table: dict[str, tuple[str, list[tuple[str, str]]]]) -> dict[str, Any]:
+    return {
+        name: {
+            "title": title,
+            "schema": {"type": "string", "contentMediaType": reps[0][1]},
+            "formats": [{"mediaType": media} for _file, media in reps],
+        }
+        for name, (title, reps) in table.items()
+    }
+
+
+@functools.cache
+def study_description(process_id: str) -> dict[str, Any]:
+    """The description of a study process: its inputs' JSON Schema and its outputs."""
+    from cem_service.api.schemas import ConvergeInputs, SweepInputs
+
+    model = SweepInputs if process_id == SWEEP else ConvergeInputs
+    schema = model.model_json_schema()
+    wanted = ("table", "overlay") if process_id == SWEEP else ("report", "plot")
+    outputs = {k: STUDY_OUTPUTS[k] for k in (*wanted, "members")}
+    inputs = {
+        name: {
+            "title": name,
+            "description": prop.get("description", ""),
+            "minOccurs": 1 if name in schema.get("required", []) else 0,
+            "maxOccurs": 1,
+            "schema": {k: v for k, v in prop.items() if k != "description"},
+        }
+        for name, prop in schema["properties"].items()
+    }
+    return {**_summary(process_id), "inputs": inputs, "outputs": _outputs(outputs)}
 
 
 @functools.cache
@@ -64,14 +118,7 @@ def process_description() -> dict[str, Any]:
     from cem_core import Case
 
     schema = Case.model_json_schema(ref_template="#/inputs/case/schema/$defs/{model}")
-    outputs = {
-        name: {
-            "title": title,
-            "schema": {"type": "string", "contentMediaType": reps[0][1]},
-            "formats": [{"mediaType": media} for _file, media in reps],
-        }
-        for name, (title, reps) in OUTPUTS.items()
-    }
+    outputs = _outputs(OUTPUTS)
     return {
         **_summary(),
         "inputs": {
@@ -134,7 +181,7 @@ def conformance() -> dict[str, Any]:
 )
 def processes() -> dict[str, Any]:
     return {
-        "processes": [_summary()],
+        "processes": [_summary(p) for p in (PROCESS_ID, *STUDIES)],
         "links": [{"href": "/processes", "rel": "self", "type": "application/json"}],
     }
 
@@ -142,9 +189,14 @@ def processes() -> dict[str, Any]:
 @router.get("/processes/{processID}", tags=["processes"], responses=problem_responses(404))
 def process(processID: str) -> JSONResponse:
     """The process description (inputs and outputs as JSON Schema)."""
+    if processID in STUDIES:
+        return JSONResponse(study_description(processID))
     if processID != PROCESS_ID:
         raise Problem(
-            404, "no-such-process", "No such process", f"the only process is {PROCESS_ID!r}"
+            404,
+            "no-such-process",
+            "No such process",
+            f"the processes are {[PROCESS_ID, *STUDIES]}",
         )
     return JSONResponse(process_description())
 

@@ -6,7 +6,8 @@ import asyncio
 import base64
 import math
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Iterator
+from contextlib import contextmanager
 from typing import Annotated, Any, Literal
 
 import anyio
@@ -22,7 +23,15 @@ from cem_service.api.schemas import ExecuteRequest, JobList, StatusInfo
 from cem_service.api.views import PROCESS_ID, etag_matches, status_etag, status_info
 from cem_service.store import TERMINAL, IdempotencyConflict, JobRecord, TooManyActiveJobs
 
-__all__ = ["Job", "get_job_or_404", "router"]
+__all__ = [
+    "Job",
+    "get_job_or_404",
+    "invalid_input",
+    "over_quota",
+    "router",
+    "submit_problems",
+    "submitted",
+]
 
 router = APIRouter(tags=["jobs"])
 SSE_MAX_S = 3600.0  # a stream closes after an hour; EventSource reconnects by itself
@@ -75,26 +84,10 @@ def execute(
     try:
         cost = admit(case, state.settings)
     except CaseError as exc:
-        raise Problem(
-            422,
-            "invalid-input",
-            "Invalid case",
-            str(exc),
-            errors=[
-                {"field": f"inputs.case.{e['field']}", "message": e["message"]} for e in exc.errors
-            ],
-        ) from exc
+        raise invalid_input(exc, "inputs.case.") from exc
     except QuotaExceeded as exc:
-        raise Problem(
-            422,
-            "quota",
-            "Case exceeds the server's quota",
-            str(exc),
-            limit=exc.limit,
-            allowed=exc.allowed,
-            requested=exc.requested,
-        ) from exc
-    try:
+        raise over_quota(exc) from exc
+    with submit_problems(state, idempotency_key):
         job, created = state.store.submit(
             owner=owner,
             process_id=PROCESS_ID,
@@ -104,6 +97,37 @@ def execute(
             cost=cost,
             max_active=state.settings.max_active_jobs_per_owner,
         )
+    return submitted(request, state, job, created, prefer)
+
+
+def invalid_input(exc: Any, prefix: str = "", title: str = "Invalid case") -> Problem:
+    """A CaseError as the 422 naming each field (``prefix`` + the error's field)."""
+    return Problem(
+        422,
+        "invalid-input",
+        title,
+        str(exc),
+        errors=[{"field": f"{prefix}{e['field']}", "message": e["message"]} for e in exc.errors],
+    )
+
+
+def over_quota(exc: QuotaExceeded) -> Problem:
+    return Problem(
+        422,
+        "quota",
+        "Case exceeds the server's quota",
+        str(exc),
+        limit=exc.limit,
+        allowed=exc.allowed,
+        requested=exc.requested,
+    )
+
+
+@contextmanager
+def submit_problems(state: Any, idempotency_key: str | None) -> Iterator[None]:
+    """The table's refusals of a submit as problems: a reused key (422), too many jobs (429)."""
+    try:
+        yield
     except IdempotencyConflict as exc:
         raise Problem(
             422,
@@ -121,6 +145,12 @@ def execute(
             limit="max_active_jobs_per_owner",
             allowed=exc.limit,
         ) from exc
+
+
+def submitted(
+    request: Request, state: Any, job: JobRecord, created: bool, prefer: str | None
+) -> JSONResponse:
+    """The 201 of a committed job: Location, Preference-Applied, Idempotent-Replayed."""
     if created:
         state.supervisor.wake()
     extra = {"Location": str(request.url_for("get_job", jobID=job.id))}
@@ -159,7 +189,9 @@ def list_jobs(
     state: State,
     owner: Owner,
     status: Annotated[list[str] | None, Query()] = None,
-    processID: Annotated[list[Literal["cem-simulation"]] | None, Query()] = None,
+    processID: Annotated[
+        list[Literal["cem-simulation", "cem-sweep", "cem-converge"]] | None, Query()
+    ] = None,
     type: Annotated[list[Literal["process"]] | None, Query()] = None,
     datetime: Annotated[
         str | None,
@@ -231,13 +263,17 @@ def get_job(job: Job, if_none_match: Annotated[str | None, Header()] = None) -> 
 
 @router.delete("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(401, 404))
 def dismiss(jobID: str, state: State, owner: Owner) -> JSONResponse:
-    """Dismiss: a queued job at once; a running one is stopped; results are removed."""
+    """Dismiss: a queued job at once; a running one is stopped; results are removed. A
+    study's member jobs are dismissed (or removed) with it."""
     found = state.store.dismiss(jobID, owner=owner)
     if found is None:
         raise Problem(404, "no-such-job", "No such job", f"no job {jobID!r}")
     job, _previous = found
     state.supervisor.wake()
     state.supervisor.discard_results(job)
+    if job.is_study:  # its members went with it
+        for member in state.store.members_of(job.id):
+            state.supervisor.discard_results(member)
     return _status_response(job)
 
 

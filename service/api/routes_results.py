@@ -14,7 +14,7 @@ from cem_service.api.problems import Problem, problem_responses
 from cem_service.api.routes_jobs import Job
 from cem_service.api.schemas import ManifestEntry
 from cem_service.api.views import etag_matches, public_manifest, public_message
-from cem_service.outputs import OUTPUTS, served_name
+from cem_service.outputs import OUTPUTS, STUDY_OUTPUTS, served_name
 from cem_service.store import JobRecord
 
 __all__ = ["router"]
@@ -138,6 +138,7 @@ _OUTPUT_RESPONSES: dict[int | str, dict[str, Any]] = {
             "application/xml": {},
             "application/json": {},
             "text/csv": {},
+            "image/png": {},
         },
     },
     206: {"description": "Partial content (Range)"},
@@ -160,8 +161,9 @@ def output(
     f: Annotated[str | None, Query(max_length=10, pattern="^[a-z0-9]+$")] = None,
 ) -> Response:
     """One output file. ``trajectory`` supports Range; all have a strong ETag (the sha256)."""
-    if outputID not in OUTPUTS:
-        raise Problem(404, "no-such-output", "No such output", f"outputs are {sorted(OUTPUTS)}")
+    known = STUDY_OUTPUTS if job.is_study else OUTPUTS
+    if outputID not in known:
+        raise Problem(404, "no-such-output", "No such output", f"outputs are {sorted(known)}")
     _ensure_successful(job)
     entry = (job.manifest or {}).get(outputID)
     if entry is None:

@@ -8,16 +8,21 @@ from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = [
     "ConformanceDoc",
+    "ConvergeInputs",
+    "ConvergeRequest",
     "ExecuteInputs",
     "ExecuteRequest",
     "JobList",
     "LandingPage",
     "Link",
     "ManifestEntry",
+    "MemberList",
     "ProblemDoc",
     "ProcessList",
     "ProcessSummary",
     "StatusInfo",
+    "SweepInputs",
+    "SweepRequest",
 ]
 
 Status = Literal["accepted", "running", "successful", "failed", "dismissed"]
@@ -70,6 +75,50 @@ class ExecuteRequest(BaseModel):
     subscriber: dict[str, Any] | None = None
 
 
+class SweepInputs(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    case: dict[str, Any] = Field(description="The case every member starts from")
+    grids: dict[str, list[Any]] = Field(
+        description="field (a dotted path, as for `cem run --set`) -> its values; the sweep "
+        "is the product of the grids"
+    )
+    set: list[str] = Field(
+        default_factory=list, description="Overrides of every member, KEY=VALUE (as --set)"
+    )
+
+
+class SweepRequest(BaseModel):
+    """``{"inputs": {"case", "grids", "set"}}``: ``cem sweep`` as an OGC process."""
+
+    inputs: SweepInputs
+    outputs: dict[str, Any] | None = None
+    response: Literal["document", "raw"] | None = None
+    subscriber: dict[str, Any] | None = None
+
+
+class ConvergeInputs(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    case: dict[str, Any] = Field(description="The case to run at each rung")
+    quantities: list[str] = Field(description="What to converge (docs/STUDIES.md)")
+    tol: str | float = Field("1%", description="The error to reach: 1% or 0.01")
+    rungs: int = Field(4, description="Rungs of the ladder, each half the last's dt")
+    coarsest: float | None = Field(
+        None, description="The first rung: dt_safety for dt auto, else dt [s]"
+    )
+    set: list[str] = Field(
+        default_factory=list, description="Overrides of every rung, KEY=VALUE (as --set)"
+    )
+
+
+class ConvergeRequest(BaseModel):
+    """``{"inputs": {"case", "quantities", "tol", ...}}``: ``cem converge`` as a process."""
+
+    inputs: ConvergeInputs
+    outputs: dict[str, Any] | None = None
+    response: Literal["document", "raw"] | None = None
+    subscriber: dict[str, Any] | None = None
+
+
 class StatusInfo(BaseModel):
     jobID: str
     processID: str
@@ -83,7 +132,14 @@ class StatusInfo(BaseModel):
     progress: int = Field(ge=0, le=100)
     attempt: int = Field(ge=0, description="Extension: the attempt now (or last) running")
     failure: str | None = Field(None, description="Extension: machine-readable failure cause")
+    parentID: str | None = Field(None, description="Extension: a member's study job")
+    member: int | None = Field(None, ge=0, description="Extension: a member's number")
+    members: int | None = Field(None, ge=1, description="Extension: a study's member jobs")
     links: list[Link]
+
+
+class MemberList(BaseModel):
+    members: list[StatusInfo]
 
 
 class JobList(BaseModel):

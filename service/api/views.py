@@ -53,6 +53,24 @@ def status_info(job: JobRecord) -> dict[str, Any]:
         },
         {"href": f"/processes/{job.process_id}", "rel": "up", "type": "application/json"},
     ]
+    if job.parent is not None:
+        links.append(
+            {
+                "href": f"/jobs/{job.parent}",
+                "rel": "collection",
+                "type": "application/json",
+                "title": "The study this job is a member of",
+            }
+        )
+    if job.is_study:
+        links.append(
+            {
+                "href": f"{base}/members",
+                "rel": "item",
+                "type": "application/json",
+                "title": "The study's member jobs",
+            }
+        )
     if job.status == "successful":
         links.append(
             {
@@ -75,6 +93,9 @@ def status_info(job: JobRecord) -> dict[str, Any]:
         "progress": job.progress,
         "attempt": job.attempt,
         "failure": job.failure,
+        "parentID": job.parent,
+        "member": job.member,
+        "members": job.members,
         "links": links,
     }
     return {k: v for k, v in info.items() if v is not None}  # OGC dates are never null
