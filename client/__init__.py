@@ -7,6 +7,8 @@
         cem.wait(job.job_id)                       # progress bar; raises JobFailed/JobDismissed
         cem.download(job.job_id, path="run.h5")    # resumes, verifies sha256
         curve = cem.ph_curve(job.job_id)           # numpy arrays height [cm], load [dyn/cm]
+        table = cem.sweep("uniaxial.json", {"contacts.element_element.cohesion": [5e4, 1e5]})
+        report = cem.converge("rebound", ["restitution"], tol="1%")   # as cem converge --json
 
 The token goes only to the origin (scheme, host, port) of the base URL: hrefs, ``next``
 links and redirects that lead elsewhere are followed without it.
@@ -16,9 +18,9 @@ links and redirects that lead elsewhere are followed without it.
 only to accept a ``Case`` object (any object with ``model_dump``).
 """
 
-from cem_client._async import AsyncCemClient, AsyncJobs, AsyncResults
+from cem_client._async import AsyncCemClient, AsyncJobs, AsyncResults, AsyncStudies
 from cem_client._base import RetryPolicy
-from cem_client._sync import CemClient, Jobs, Results
+from cem_client._sync import CemClient, Jobs, Results, Studies
 from cem_client.errors import (
     APIConnectionError,
     APIStatusError,
@@ -42,7 +44,17 @@ from cem_client.errors import (
     Unauthorized,
     WaitTimeout,
 )
-from cem_client.models import Job, JobList, JobStatus, Link, OutputRef, Peak, PHCurve, Problem
+from cem_client.models import (
+    Job,
+    JobList,
+    JobStatus,
+    Link,
+    OutputRef,
+    Peak,
+    PHCurve,
+    Problem,
+    StudyResult,
+)
 
 __version__ = "0.1.0"
 
@@ -53,6 +65,7 @@ __all__ = [
     "AsyncCemClient",
     "AsyncJobs",
     "AsyncResults",
+    "AsyncStudies",
     "BadRequest",
     "CemClient",
     "CemClientError",
@@ -81,6 +94,8 @@ __all__ = [
     "Results",
     "RetryPolicy",
     "ServerError",
+    "Studies",
+    "StudyResult",
     "Unauthorized",
     "WaitTimeout",
     "__version__",

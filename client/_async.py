@@ -13,9 +13,9 @@ import anyio
 import httpx
 
 from cem_client import _base, errors
-from cem_client.models import Job, JobList, OutputRef, PHCurve
+from cem_client.models import Job, JobList, OutputRef, PHCurve, StudyResult
 
-__all__ = ["AsyncCemClient", "AsyncJobs", "AsyncResults"]
+__all__ = ["AsyncCemClient", "AsyncJobs", "AsyncResults", "AsyncStudies"]
 
 
 class AsyncJobs:
@@ -219,6 +219,35 @@ class AsyncResults:
                     state.write(chunk, f)
 
 
+class AsyncStudies:
+    """``cem-sweep`` and ``cem-converge``: a study job that owns member jobs."""
+
+    def __init__(self, client: AsyncCemClient) -> None:
+        self._c = client
+
+    async def submit(
+        self, process_id: str, inputs: dict[str, Any], idempotency_key: str | None = None
+    ) -> Job:
+        key = idempotency_key or _base.new_idempotency_key()
+        url = self._c._url(f"processes/{process_id}/execution")
+        r = await self._c._request(
+            "POST", url, json={"inputs": inputs}, headers={"Idempotency-Key": key}
+        )
+        return Job.model_validate(r.json())
+
+    async def members(self, job_id: str) -> list[Job]:
+        r = await self._c._request("GET", self._c._job_url(job_id, "/members"))
+        return [Job.model_validate(m) for m in r.json()["members"]]
+
+    async def run(
+        self, process_id: str, inputs: dict[str, Any], timeout: float | None, progress: bool
+    ) -> StudyResult:
+        job = await self.submit(process_id, inputs)
+        job = await self._c.jobs.wait(job.job_id, timeout=timeout, progress=progress)
+        result = await self._c.results.json(job.job_id, _base.STUDY_RESULT[process_id])
+        return StudyResult(job, result)
+
+
 class AsyncCemClient(_base.BaseClient):
     """The async twin of :class:`cem_client.CemClient`; ``transport`` goes to
     ``httpx.AsyncClient``. Use ``async with``, or await :meth:`aclose`."""
@@ -242,6 +271,7 @@ class AsyncCemClient(_base.BaseClient):
         )
         self.jobs = AsyncJobs(self)
         self.results = AsyncResults(self)
+        self.studies = AsyncStudies(self)
 
     async def __aenter__(self) -> AsyncCemClient:
         return self
@@ -334,3 +364,33 @@ class AsyncCemClient(_base.BaseClient):
 
     async def summary(self, job_id: str) -> dict[str, Any]:
         return await self.results.summary(job_id)
+
+    async def sweep(
+        self,
+        case: Any,
+        grids: dict[str, list[Any]],
+        *,
+        overrides: list[str] | None = None,
+        timeout: float | None = None,
+        progress: bool = True,
+    ) -> StudyResult:
+        inputs = _base.sweep_inputs(case, grids, overrides)
+        return await self.studies.run(_base.SWEEP, inputs, timeout, progress)
+
+    async def converge(
+        self,
+        case: Any,
+        quantities: list[str],
+        *,
+        tol: str | float = "1%",
+        rungs: int = 4,
+        coarsest: float | None = None,
+        overrides: list[str] | None = None,
+        timeout: float | None = None,
+        progress: bool = True,
+    ) -> StudyResult:
+        inputs = _base.converge_inputs(case, quantities, tol, rungs, coarsest, overrides)
+        return await self.studies.run(_base.CONVERGE, inputs, timeout, progress)
+
+    async def members(self, job_id: str) -> list[Job]:
+        return await self.studies.members(job_id)

@@ -15,7 +15,7 @@ import random
 import time
 import uuid
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +39,7 @@ SUFFIX_BY_TYPE = {
     "application/x-xdmf+xml": ".xmf",
     "application/json": ".json",
     "text/csv": ".csv",
+    "image/png": ".png",
 }
 
 
@@ -160,6 +161,41 @@ def case_payload(case: Any) -> dict[str, Any]:
     if not isinstance(case, Mapping):
         raise TypeError(f"case must be a dict, a Case or a path, not {type(case).__name__}")
     return {"inputs": {"case": dict(case)}}
+
+
+SWEEP, CONVERGE = "cem-sweep", "cem-converge"
+STUDY_RESULT = {SWEEP: "table", CONVERGE: "report"}  # the output a study's method returns
+
+
+def sweep_inputs(
+    case: Any, grids: Mapping[str, Iterable[Any]], overrides: Iterable[str] | None
+) -> dict[str, Any]:
+    """The inputs of ``cem-sweep``: the case, each field's values, the overrides of every
+    member (``KEY=VALUE``, as ``--set``)."""
+    return {
+        "case": case_payload(case)["inputs"]["case"],
+        "grids": {field: list(values) for field, values in grids.items()},
+        "set": list(overrides or []),
+    }
+
+
+def converge_inputs(
+    case: Any,
+    quantities: Iterable[str],
+    tol: str | float,
+    rungs: int,
+    coarsest: float | None,
+    overrides: Iterable[str] | None,
+) -> dict[str, Any]:
+    """The inputs of ``cem-converge`` (docs/STUDIES.md)."""
+    return {
+        "case": case_payload(case)["inputs"]["case"],
+        "quantities": list(quantities),
+        "tol": tol,
+        "rungs": rungs,
+        "coarsest": coarsest,
+        "set": list(overrides or []),
+    }
 
 
 def new_idempotency_key() -> str:

@@ -13,9 +13,9 @@ from typing import Any
 import httpx
 
 from cem_client import _base, errors
-from cem_client.models import Job, JobList, OutputRef, PHCurve
+from cem_client.models import Job, JobList, OutputRef, PHCurve, StudyResult
 
-__all__ = ["CemClient", "Jobs", "Results"]
+__all__ = ["CemClient", "Jobs", "Results", "Studies"]
 
 
 class Jobs:
@@ -226,6 +226,37 @@ class Results:
                     state.write(chunk, f)
 
 
+class Studies:
+    """``cem-sweep`` and ``cem-converge``: a study job that owns member jobs."""
+
+    def __init__(self, client: CemClient) -> None:
+        self._c = client
+
+    def submit(
+        self, process_id: str, inputs: dict[str, Any], idempotency_key: str | None = None
+    ) -> Job:
+        """Submit the study ``process_id`` with ``inputs``; the server checks every member
+        before it commits any (422 :class:`InvalidCase` naming the field)."""
+        key = idempotency_key or _base.new_idempotency_key()
+        url = self._c._url(f"processes/{process_id}/execution")
+        r = self._c._request("POST", url, json={"inputs": inputs}, headers={"Idempotency-Key": key})
+        return Job.model_validate(r.json())
+
+    def members(self, job_id: str) -> list[Job]:
+        """The study's member jobs, in member order."""
+        r = self._c._request("GET", self._c._job_url(job_id, "/members"))
+        return [Job.model_validate(m) for m in r.json()["members"]]
+
+    def run(
+        self, process_id: str, inputs: dict[str, Any], timeout: float | None, progress: bool
+    ) -> StudyResult:
+        """Submit, wait (the progress counts ended members), fetch the table or report."""
+        job = self.submit(process_id, inputs)
+        job = self._c.jobs.wait(job.job_id, timeout=timeout, progress=progress)
+        result = self._c.results.json(job.job_id, _base.STUDY_RESULT[process_id])
+        return StudyResult(job, result)
+
+
 class CemClient(_base.BaseClient):
     """Client of a CEM job service.
 
@@ -253,6 +284,7 @@ class CemClient(_base.BaseClient):
         )
         self.jobs = Jobs(self)
         self.results = Results(self)
+        self.studies = Studies(self)
 
     def __enter__(self) -> CemClient:
         return self
@@ -346,3 +378,37 @@ class CemClient(_base.BaseClient):
 
     def summary(self, job_id: str) -> dict[str, Any]:
         return self.results.summary(job_id)
+
+    def sweep(
+        self,
+        case: Any,
+        grids: dict[str, list[Any]],
+        *,
+        overrides: list[str] | None = None,
+        timeout: float | None = None,
+        progress: bool = True,
+    ) -> StudyResult:
+        """``cem sweep`` on the server: the product of ``grids`` ({field: values}) over
+        ``case``; returns the job and its table (as ``cem sweep``'s sweep.json)."""
+        inputs = _base.sweep_inputs(case, grids, overrides)
+        return self.studies.run(_base.SWEEP, inputs, timeout, progress)
+
+    def converge(
+        self,
+        case: Any,
+        quantities: list[str],
+        *,
+        tol: str | float = "1%",
+        rungs: int = 4,
+        coarsest: float | None = None,
+        overrides: list[str] | None = None,
+        timeout: float | None = None,
+        progress: bool = True,
+    ) -> StudyResult:
+        """``cem converge`` on the server; returns the job and its report (as
+        ``cem converge --json``)."""
+        inputs = _base.converge_inputs(case, quantities, tol, rungs, coarsest, overrides)
+        return self.studies.run(_base.CONVERGE, inputs, timeout, progress)
+
+    def members(self, job_id: str) -> list[Job]:
+        return self.studies.members(job_id)

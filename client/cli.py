@@ -1,4 +1,6 @@
-"""The remote commands of ``cem``: ``submit``, ``jobs``, ``status``, ``cancel``, ``fetch``.
+"""The remote commands of ``cem``: ``submit``, ``jobs``, ``status``, ``cancel``, ``fetch``,
+and ``--url`` for the studies: ``cem sweep --url URL ...`` and ``cem converge --url URL ...``
+run on the server and print the table the local command prints.
 
 They are attached to the ``cem`` application through the ``cem.cli`` entry point
 (:func:`register`). ``--url`` and ``--token`` default to ``$CEM_URL`` and ``$CEM_TOKEN``.
@@ -9,10 +11,11 @@ the server's 422/413/400), 3 the job failed for a numerical cause, 1 anything el
 from __future__ import annotations
 
 import functools
+import inspect
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, get_type_hints
 
 import typer
 
@@ -186,7 +189,159 @@ def fetch(
             typer.echo(str(cem.download(job_id, output, out)))
 
 
+def _study_problem(exc: errors.APIStatusError) -> None:
+    """The server's refusal of a study as the local command words it: one line per field."""
+    fields = exc.problem.errors if exc.problem is not None else []
+    if not fields:
+        raise exc
+    for entry in fields:
+        typer.echo(f"{entry.field}: {entry.message}", err=True)
+    raise typer.Exit(EXIT_INVALID)
+
+
+def remote_sweep(
+    url: str,
+    token: str | None,
+    case: str,
+    set_grid: list[str],
+    out: Path,
+    set_: list[str] | None = None,
+    quiet: bool = False,
+    **_local: Any,
+) -> None:
+    """``cem sweep --url``: the sweep on the server; its table, CSV and overlay saved in
+    ``out`` and the table printed as ``cem sweep`` prints it."""
+    from cem_core.loader import read_document
+    from cem_core.study_commands import sweep_lines
+    from cem_core.sweep import parse_grid
+
+    grids = {g.field: [_value(v) for v in g.values] for g in map(parse_grid, set_grid)}
+    if out.exists() and any(out.iterdir()):
+        raise UsageError(f"--out: {out} is not empty")
+    with make_client(url, token=token) as cem:
+        try:
+            done = cem.sweep(read_document(case), grids, overrides=set_, progress=not quiet)
+        except errors.InvalidCase as exc:
+            _study_problem(exc)
+        out.mkdir(parents=True, exist_ok=True)
+        cem.download(done.job.job_id, "table", out / "sweep.json")
+        manifest = cem.results.manifest(done.job.job_id)
+        _save_alternate(cem, manifest["table"], "text/csv", out / "sweep.csv")
+        if "overlay" in manifest:
+            cem.download(done.job.job_id, "overlay", out / "overlay.png")
+    typer.echo("\n".join(sweep_lines(done.result, out)))
+
+
+def remote_converge(
+    url: str,
+    token: str | None,
+    case: str,
+    quantity: list[str],
+    tol: str = "1%",
+    rungs: int = 4,
+    coarsest: float | None = None,
+    set_: list[str] | None = None,
+    out: Path | None = None,
+    as_json: bool = False,
+    plot: bool = False,
+    quiet: bool = False,
+    **_local: Any,
+) -> None:
+    """``cem converge --url``: the ladders on the server, the report printed as
+    ``cem converge`` prints it (``--json``: the report), saved in ``out`` if given."""
+    from cem_core.loader import read_document
+    from cem_core.study_commands import converge_lines
+
+    with make_client(url, token=token) as cem:
+        try:
+            done = cem.converge(
+                read_document(case),
+                quantity,
+                tol=tol,
+                rungs=rungs,
+                coarsest=coarsest,
+                overrides=set_,
+                progress=not quiet,
+            )
+        except errors.InvalidCase as exc:
+            _study_problem(exc)
+        report = done.result
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            cem.download(done.job.job_id, "report", out / "converge.json")
+        figure = None
+        if plot:
+            figure = (out or Path.cwd()) / f"{report['case']}-converge.png"
+            cem.download(done.job.job_id, "plot", figure)
+    typer.echo(json.dumps(report, indent=2) if as_json else "\n".join(converge_lines(report)))
+    if figure is not None:
+        typer.echo(f"wrote {figure}", err=True)
+
+
+def _value(text: str) -> Any:
+    """A grid value as ``--set`` reads it: JSON, else the string."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def _save_alternate(cem: CemClient, ref: Any, media: str, path: Path) -> None:
+    """An output's other representation (the table's CSV), checked against its sha256."""
+    import hashlib
+
+    alt = next(a for a in ref.alternates if a.type == media)
+    body = cem._request("GET", ref.href, headers={"Accept": media}).content
+    if hashlib.sha256(body).hexdigest() != alt.sha256:
+        raise errors.DownloadCorrupt(f"{path.name}: the sha256 does not match the manifest")
+    path.write_bytes(body)
+
+
+UrlOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--url", help="Run on this CEM server instead of here (the server runs the members)."
+    ),
+]
+
+
+def with_remote(local: Callable[..., None], remote: Callable[..., None]) -> Callable[..., None]:
+    """The local study command with ``--url`` and ``--token``: given ``--url``, ``remote``
+    runs (``--jobs`` is then the server's, it is not sent), else the local command."""
+    hints = get_type_hints(local, include_extras=True)
+    params = [
+        p.replace(annotation=hints[p.name]) for p in inspect.signature(local).parameters.values()
+    ]
+    extra = [
+        inspect.Parameter("url", inspect.Parameter.KEYWORD_ONLY, default=None, annotation=UrlOpt),
+        inspect.Parameter("token", inspect.Parameter.KEYWORD_ONLY, default=None, annotation=Token),
+    ]
+    guarded = _guarded(remote)
+
+    @functools.wraps(local)
+    def command(**kwargs: Any) -> None:
+        url, token = kwargs.pop("url"), kwargs.pop("token")
+        if url is None:
+            local(**kwargs)
+        else:
+            guarded(url=url, token=token, **kwargs)
+
+    command.__signature__ = inspect.Signature([*params, *extra])  # type: ignore[attr-defined]
+    command.__annotations__ = {p.name: p.annotation for p in [*params, *extra]}
+    return command
+
+
 def register(app: typer.Typer) -> None:
-    """Add the remote commands to ``app`` (the ``cem.cli`` entry point)."""
+    """Add the remote commands to ``app`` (the ``cem.cli`` entry point), and ``--url`` to
+    the study commands."""
+    from cem_core import study_commands
+
     for fn in (submit, jobs, status, cancel, fetch):
         app.command(fn.__name__)(_guarded(fn))
+    study_commands.register(app)
+    remotes = {"sweep": remote_sweep, "converge": remote_converge}
+    for info in app.registered_commands:
+        callback = info.callback
+        if info.name in remotes and callback is not None and not hasattr(callback, "remote"):
+            info.callback = with_remote(callback, remotes[info.name])
+            info.callback.remote = remotes[info.name]  # type: ignore[attr-defined]

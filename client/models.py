@@ -27,6 +27,7 @@ __all__ = [
     "Problem",
     "Representation",
     "StatusInfo",
+    "StudyResult",
 ]
 
 
@@ -74,6 +75,11 @@ class Job(_Model):
     # machine-readable failure cause of a failed job (``unstable_time_step``, ``worker_lost``)
     attempt: int | None = Field(default=None, ge=0)
     failure: str | None = None
+    # a study (cem-sweep, cem-converge): its count of member jobs; a member: its study and
+    # its number there
+    members: int | None = Field(default=None, ge=1)
+    parent_id: str | None = Field(default=None, alias="parentID")
+    member: int | None = Field(default=None, ge=0)
 
     @property
     def done(self) -> bool:
@@ -184,3 +190,12 @@ class PHCurve:
             if peak
             else None,
         )
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """A finished study: its job and its result document, the table of ``cem sweep``
+    (``sweep.json``) or the report of ``cem converge --json``."""
+
+    job: Job
+    result: dict[str, Any]
