@@ -181,10 +181,7 @@ def _check(doc: dict[str, Any], overrides: list[str], grid: str) -> None:
     try:
         load_case(doc, overrides=overrides)
     except CaseError as exc:
-        entries = [
-            {"field": e["field"], "message": f"{e['message']} ({grid})"}
-            for e in exc.errors
-        ]
+        entries = [{"field": e["field"], "message": f"{e['message']} ({grid})"} for e in exc.errors]
         raise CaseError(entries) from None
 
 
