@@ -6,7 +6,10 @@ and ``cem serve --executor dask --scheduler`` pointed at it, by scheduler file o
 - a Dask worker killed under a running attempt is a visible crash: the job reruns as
   attempt 2 (the scheduler's own silent rerun of attempt 1 is refused);
 - the attempt of a SIGKILLed server stops on its Dask worker, and the restarted server runs
-  the job as attempt 2.
+  the job as attempt 2;
+- a sweep's members spread over the workers (each attempt records the Dask worker it ran
+  on), and a worker killed mid-sweep costs its member one visible attempt, nothing else
+  (issue 30, item 4).
 """
 
 from __future__ import annotations
@@ -125,3 +128,50 @@ def test_orphaned_attempt_stops_and_the_restarted_server_reruns_it(
     runs = attempts(second, job_id)
     assert [a["attempt"] for a in runs] == [1, 2], runs
     assert runs[0]["ended"] is not None and runs[0]["outcome"] != "successful", runs
+
+
+def test_a_sweep_spreads_over_the_workers_and_a_killed_worker_costs_one_attempt(
+    cluster: DaskCluster, server_factory: Callable[..., Server]
+) -> None:
+    server = server_factory(args=dask_args(str(cluster.scheduler_file)))
+    wait_for(lambda: ready_workers(server) == 2, 60, what="/ready: 2 workers")
+    grid = {"elements[0].vy": [-0.5, -1.0, -1.5, -2.0]}  # seconds of compute each
+    with server.client() as c:
+        r = c.post(
+            "/processes/cem-sweep/execution",
+            json={"inputs": {"case": rebound(2.0), "grids": grid}},
+        )
+        assert r.status_code == 201, r.text
+        job_id = r.json()["jobID"]
+        ids = [m["jobID"] for m in c.get(f"/jobs/{job_id}/members").json()["members"]]
+        work = server.data_dir / "work"
+
+        def running_marker() -> tuple[str, dict] | None:
+            for member in ids:
+                marker = work / f"{member}.1" / "dask_task"
+                try:
+                    if c.get(f"/jobs/{member}").json()["progress"] > 5:
+                        return member, json.loads(marker.read_text())
+                except (OSError, ValueError):
+                    continue
+            return None
+
+        victim, first = wait_for(running_marker, 120, what="a member running on Dask")
+        os.kill(first["pid"], signal.SIGKILL)  # that Dask worker; its nanny restarts it
+        info = wait_status(c, job_id, ("successful", "failed"), timeout=2 * JOB_TIMEOUT)
+        assert info["status"] == "successful", info
+        results = c.get(f"/jobs/{job_id}/results").json()
+        table = c.get(results["table"]["href"]).json()
+        members = {m["jobID"]: m for m in c.get(results["members"]["href"]).json()}
+    assert [r["status"] for r in table["members"]] == ["complete"] * 4
+    for member in ids:
+        runs = [a["outcome"] for a in members[member]["attempts"]]
+        assert runs == (["crashed", "successful"] if member == victim else ["successful"]), (
+            member,
+            members[member]["attempts"],
+        )
+    lost = members[victim]["attempts"][0]
+    assert "Dask worker" in lost["detail"] and lost["ran_on"] == first["worker"]
+    # two single-threaded workers ran the first two members at once: both took members
+    first_runs = {members[m]["attempts"][0]["ran_on"] for m in ids}
+    assert len(first_runs) >= 2 and None not in first_runs, first_runs
