@@ -107,16 +107,28 @@ def _admit_members(
     return StudyPlan(admitted, {**total, "members": len(admitted)})
 
 
+def _unreadable(exc: ValueError, field: str) -> Any:
+    """A ValueError of cem_core that is not a CaseError (a path ``a[x]`` that is no index)
+    as the CaseError naming ``field``."""
+    from cem_core.errors import CaseError
+
+    if isinstance(exc, CaseError):
+        return exc
+    return _error(field, f"not a field path of the case: {exc}")
+
+
 def _resolved(doc: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     from cem_core.loader import apply_overrides
 
-    return apply_overrides(json.loads(json.dumps(doc)), overrides)
+    try:
+        return apply_overrides(json.loads(json.dumps(doc)), overrides)
+    except ValueError as exc:
+        raise _unreadable(exc, overrides[-1].partition("=")[0] if overrides else "case") from None
 
 
 def sweep_plan(inputs: dict[str, Any], settings: Settings) -> Any:
     """cem_core's sweep Plan of ``inputs`` (``case``, ``grids`` {field: [values]}, ``set``);
     CaseError naming the request's fields, QuotaExceeded for too many members."""
-    from cem_core.errors import CaseError
     from cem_core.sweep import Grid, expand
 
     grids = inputs.get("grids") or {}
@@ -137,6 +149,8 @@ def sweep_plan(inputs: dict[str, Any], settings: Settings) -> Any:
     def rename(field: str) -> str:
         if field.startswith("inputs."):
             return field
+        if field == "grid":  # the grids as a whole: none, or too many members
+            return "inputs.grids"
         if field in grids:
             return f"inputs.grids.{field}"
         if field in base_keys or field in base:
@@ -149,11 +163,11 @@ def sweep_plan(inputs: dict[str, Any], settings: Settings) -> Any:
             parsed,
             base,
             settings.max_study_members,
-            label="inputs.grids",
+            label="grid",
             limit="max_study_members",
         )
-    except CaseError as exc:
-        raise _renamed(exc, rename) from None
+    except ValueError as exc:
+        raise _renamed(_unreadable(exc, "inputs.grids"), rename) from None
 
 
 def _prechecked(inputs: dict[str, Any], settings: Settings, grids: dict[str, list[Any]]) -> None:
@@ -163,7 +177,10 @@ def _prechecked(inputs: dict[str, Any], settings: Settings, grids: dict[str, lis
 
     base = list(inputs.get("set") or [])
     try:
-        doc = _resolved(inputs["case"], base)
+        try:
+            doc = _resolved(inputs["case"], base)
+        except CaseError as exc:
+            raise _renamed(exc, lambda _f: "inputs.set") from None
         precheck(doc, settings)
         for field, values in grids.items():
             for v in values:
@@ -206,7 +223,6 @@ def converge_plan(inputs: dict[str, Any]) -> Any:
     """cem_core's ConvergePlan of ``inputs`` (``case``, ``quantities``, ``tol``, ``rungs``,
     ``coarsest``, ``set``); CaseError naming the request's fields."""
     from cem_core.converge import plan_converge
-    from cem_core.errors import CaseError
 
     base = list(inputs.get("set") or [])
     base_keys = {item.partition("=")[0] for item in base}
@@ -228,8 +244,8 @@ def converge_plan(inputs: dict[str, Any]) -> Any:
             coarsest=inputs.get("coarsest"),
             base=base,
         )
-    except CaseError as exc:
-        raise _renamed(exc, rename) from None
+    except ValueError as exc:
+        raise _renamed(_unreadable(exc, "inputs.set"), rename) from None
 
 
 def _converge_members(inputs: dict[str, Any], settings: Settings) -> StudyPlan:

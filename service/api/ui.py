@@ -26,7 +26,9 @@ SECURITY_HEADERS = {
     "Referrer-Policy": "no-referrer",
 }
 # the OGC routes that have an HTML rendering (the page draws them from their JSON)
-HTML_ROUTES = re.compile(r"^/(|conformance|processes(/[^/]+)?|jobs(/[^/]+(/results)?)?)/?$")
+HTML_ROUTES = re.compile(
+    r"^/(|conformance|processes(/[^/]+)?|jobs(/[^/]+(/results|/members)?)?)/?$"
+)
 
 router = APIRouter(tags=["ui"])
 

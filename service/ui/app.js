@@ -1,14 +1,17 @@
 // The page's router: the server answers every HTML request of an OGC route (and /ui/) with
-// this one page, and the path picks the view. A sweep's page joins ROUTES as one more entry.
+// this one page, and the path picks the view. A study's page is /jobs/{id} of a study (the
+// job view hands over) and /jobs/{id}/members.
 
 import { ApiError, getJSON, setToken, token } from "/ui/api.js";
 import { h } from "/ui/dom.js";
 import { jobView } from "/ui/job.js";
+import { studyPage } from "/ui/study.js";
 import { documentView, jobListView, signInView } from "/ui/views.js";
 
 const ROUTES = [
   [/^\/(ui\/?|jobs\/?)$/, (main) => jobListView(main)],
   [/^\/jobs\/([^/]+)\/?$/, (main, m) => jobView(main, decodeURIComponent(m[1]))],
+  [/^\/jobs\/([^/]+)\/members\/?$/, (main, m) => studyPage(main, decodeURIComponent(m[1]))],
 ];
 
 function signOutButton() {

@@ -26,3 +26,17 @@ export function seconds(a, b) {
 export function progressBar(value, label) {
   return h("progress", { max: 100, value, "aria-label": label }, `${value} %`);
 }
+
+export function dl(pairs) {
+  return h("dl", { class: "facts" }, pairs.flatMap(([k, v, id]) => [h("dt", {}, k), h("dd", id ? { id } : {}, v)]));
+}
+
+// An SVG figure with its caption and a description that the page keeps up to date.
+export function figure(id, caption, description) {
+  const svg = document.createElementNS("http://www.w3.org/2000/svg", "svg");
+  svg.id = id;
+  svg.setAttribute("role", "img");
+  svg.setAttribute("aria-labelledby", `${id}-caption`);
+  svg.setAttribute("aria-describedby", `${id}-desc`);
+  return h("figure", { class: "plot" }, svg, h("figcaption", { id: `${id}-caption` }, caption), h("p", { id: `${id}-desc`, class: "help" }, description));
+}

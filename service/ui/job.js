@@ -1,25 +1,11 @@
 // A job's page: progress from its event stream, the P-H curve and the specimen drawn as
 // they grow (the live view), then the summary and the downloads.
 
-import { ApiError, download, followStatus, getJSON } from "/ui/api.js";
-import { TERMINAL, fmtNum, fmtTime, h, progressBar, seconds } from "/ui/dom.js";
-import { drawSpecimen, lineChart } from "/ui/plot.js";
-
-const H_LABEL = "H, specimen height [cm]";
-const P_LABEL = "P, load per unit depth [dyn/cm]";
-
-function dl(pairs) {
-  return h("dl", { class: "facts" }, pairs.flatMap(([k, v, id]) => [h("dt", {}, k), h("dd", id ? { id } : {}, v)]));
-}
-
-function figure(id, caption, description) {
-  const svg = document.createElementNS("http://www.w3.org/2000/svg", "svg");
-  svg.id = id;
-  svg.setAttribute("role", "img");
-  svg.setAttribute("aria-labelledby", `${id}-caption`);
-  svg.setAttribute("aria-describedby", `${id}-desc`);
-  return h("figure", { class: "plot" }, svg, h("figcaption", { id: `${id}-caption` }, caption), h("p", { id: `${id}-desc`, class: "help" }, description));
-}
+import { ApiError, followStatus, getJSON } from "/ui/api.js";
+import { TERMINAL, dl, figure, fmtNum, fmtTime, h, progressBar, seconds } from "/ui/dom.js";
+import { H_LABEL, P_LABEL, drawSpecimen, lineChart } from "/ui/plot.js";
+import { studyView } from "/ui/study.js";
+import { downloadList } from "/ui/views.js";
 
 function phSeries(ph, name) {
   return [{ name, x: ph.height, y: ph.load }];
@@ -44,6 +30,7 @@ export async function jobView(main, jobID) {
     }
     throw err;
   }
+  if (job.members) return studyView(main, job); // a sweep or a ladder: its own page
   const progress = progressBar(job.progress ?? 0, "progress");
   const pct = h("span", { id: "progress-text" }, `${job.progress ?? 0} %`);
   const connection = h("p", { id: "connection", role: "status" });
@@ -52,8 +39,11 @@ export async function jobView(main, jobID) {
   const snap = figure("specimen", "The specimen at the latest frame: discs, walls (dashed: switched off), contacts broken in tension (red).", "No frame yet.");
   const summary = h("section", { id: "summary" });
   const downloads = h("section", { id: "downloads" });
+  const up = job.parentID
+    ? h("a", { href: `/jobs/${encodeURIComponent(job.parentID)}`, id: "study-link" }, `← Its study (member ${job.member})`)
+    : h("a", { href: "/ui/" }, "← Your jobs");
   main.replaceChildren(
-    h("p", {}, h("a", { href: "/ui/" }, "← Your jobs")),
+    h("p", {}, up),
     h("h1", {}, `Job ${job.jobID}`),
     h("div", { class: "progress-line" }, progress, pct),
     connection,
@@ -148,15 +138,7 @@ export async function jobView(main, jobID) {
     // the trajectory by that name
     const stem = { trajectory: "trajectory.h5", "trajectory-xdmf": "trajectory.xmf", "ph-curve": "ph-curve.json", events: "events.json", summary: "summary.json", snapshot: "snapshot.json" };
     const files = Object.fromEntries(Object.entries(stem).map(([k, v]) => [k, `${job.jobID}-${v}`]));
-    const item = (name, href, file, type, size) =>
-      h("li", {}, h("a", { href, download: file, onclick: (ev) => { ev.preventDefault(); download(href, file).catch((e) => alert(e.message)); } }, file), ` (${type}, ${size} bytes)`);
-    downloads.replaceChildren(
-      h("h2", {}, "Downloads"),
-      h("ul", {}, Object.entries(manifest).flatMap(([name, ref]) => [
-        item(name, ref.href, files[name] || name, ref.type, ref.size),
-        ...(ref.alternates || []).map((alt) => item(name, `${ref.href}?f=csv`, (files[name] || name).replace(/\.json$/, ".csv"), alt.type, alt.size)),
-      ])),
-    );
+    downloads.replaceChildren(h("h2", {}, "Downloads"), downloadList(manifest, files));
   };
 
   const controller = new AbortController();

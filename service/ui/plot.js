@@ -2,6 +2,8 @@
 // as a sweep's page will need) and the specimen (discs, walls, broken contacts).
 
 const SVG = "http://www.w3.org/2000/svg";
+export const H_LABEL = "H, specimen height [cm]";
+export const P_LABEL = "P, load per unit depth [dyn/cm]";
 const COLOURS = ["#1f5fa8", "#c2410c", "#15803d", "#7e22ce", "#a16207", "#0e7490"];
 
 function el(name, attrs = {}, text = null) {

@@ -1,7 +1,7 @@
 // The page's views: sign-in, the job list with the submit form, and any other OGC document
 // (landing page, conformance, processes) as headings, links and JSON.
 
-import { ApiError, getJSON, setToken } from "/ui/api.js";
+import { ApiError, download, getJSON, setToken } from "/ui/api.js";
 import { TERMINAL, fmtTime, h, progressBar, seconds } from "/ui/dom.js";
 import { submitForm } from "/ui/form.js";
 
@@ -94,4 +94,15 @@ export async function documentView(main, path) {
     links.length ? h("section", {}, h("h2", {}, "Links"), h("ul", {}, links)) : null,
     h("details", {}, h("summary", {}, "The JSON document"), h("pre", {}, JSON.stringify(doc, null, 1))),
   );
+}
+
+// The links of a results manifest, each saved under `files[output]` (else the output's
+// name); a JSON output's CSV alternate as well. Fetched with the token, saved from memory.
+export function downloadList(manifest, files) {
+  const item = (href, file, type, size) =>
+    h("li", {}, h("a", { href, download: file, onclick: (ev) => { ev.preventDefault(); download(href, file).catch((e) => alert(e.message)); } }, file), ` (${type}, ${size} bytes)`);
+  return h("ul", {}, Object.entries(manifest).flatMap(([name, ref]) => [
+    item(ref.href, files[name] || name, ref.type, ref.size),
+    ...(ref.alternates || []).map((alt) => item(`${ref.href}?f=csv`, (files[name] || name).replace(/\.json$/, ".csv"), alt.type, alt.size)),
+  ]));
 }

@@ -337,3 +337,66 @@ def test_a_browser_gets_html_where_clients_get_json(site: dict[str, Any]) -> Non
     assert httpx.get(url + "/jobs", headers={"Accept": "application/json"}).status_code == 401
     r = httpx.get(url + "/ui/app.js")
     assert r.status_code == 200 and "javascript" in r.headers["content-type"]
+
+
+def test_a_sweeps_page_shows_its_members_and_their_overlay(
+    site: dict[str, Any], browser: Any
+) -> None:
+    from selenium.webdriver.common.by import By
+    from tests.unit.test_cli import STACK  # two bonded discs pressed by a wall: a P-H probe
+
+    url, alice = site["server"].url, site["tokens"]["alice"]
+    grids = {"contacts.element_element.cohesion": [0, 1e5], "dt": [2.5e-5, 1e-3]}
+    with site["server"].client(alice) as c:
+        r = c.post(
+            "/processes/cem-sweep/execution", json={"inputs": {"case": STACK, "grids": grids}}
+        )
+        assert r.status_code == 201, r.text
+        job_id = r.json()["jobID"]
+    sign_in(browser, url, alice)
+    browser.get(f"{url}/jobs/{job_id}")
+    wait_for(lambda: text_of(browser, "status") == "successful", 300, what="the sweep's end")
+    assert text_of(browser, "progress-text") == "100 %"
+
+    def rows(selector: str) -> list[str]:
+        return [e.text for e in browser.find_elements(By.CSS_SELECTOR, selector)]
+
+    # the member table: each member job with its status, linked to its own page
+    members = wait_for(
+        lambda: len(rows("#members tbody tr")) == 4 and rows("#members tbody tr"), 30
+    )
+    assert sum("successful" in m for m in members) == 2 and sum("failed" in m for m in members) == 2
+    # the sweep's table, and the overlay: one curve per complete member, axes with units
+    table = wait_for(lambda: rows("#sweep-table tbody tr"), 60, what="the sweep's table")
+    assert [("complete" in t, "invalid" in t) for t in table] == [(True, False), (False, True)] * 2
+    wait_for(
+        lambda: (
+            browser.execute_script(
+                "return document.querySelectorAll('#overlay-plot polyline.curve').length"
+            )
+            == 2
+        ),
+        60,
+        what="two curves in the overlay",
+    )
+    assert (
+        int(browser.execute_script("return document.getElementById('overlay-plot').dataset.points"))
+        > 10
+    )
+    labels = rows("#overlay-plot text.axis-label")
+    assert "H, specimen height [cm]" in labels and "P, load per unit depth [dyn/cm]" in labels
+    legend = rows("#overlay-plot text.legend")
+    assert legend == ["cohesion=0, dt=0.000025", "cohesion=100000, dt=0.000025"], legend
+    # a member's page links back to its study
+    first = browser.find_element(By.CSS_SELECTOR, "#members tbody tr a")
+    first.click()
+    link = by_id(browser, "study-link")
+    assert link.get_attribute("href").endswith(f"/jobs/{job_id}")
+    # the member list as a page of its own, by content negotiation
+    html = "text/html,application/xhtml+xml;q=0.9,*/*;q=0.8"
+    r = httpx.get(f"{url}/jobs/{job_id}/members", headers={"Accept": html})
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    if os.environ.get("CEM_WEB_FIGURES"):
+        browser.get(f"{url}/jobs/{job_id}")
+        wait_for(lambda: rows("#sweep-table tbody tr"), 60, what="the sweep's table")
+        screenshot(browser, (1280, 800), Path(os.environ["CEM_WEB_FIGURES"]) / "web_sweep.png")
