@@ -86,6 +86,15 @@ GROUP BY p.id
 """
 
 
+def _insert(conn: Any, **columns: Any) -> None:
+    """Insert one ``jobs`` row of ``columns`` (status ``accepted``, updated = created)."""
+    columns = {"status": "accepted", "updated": columns["created"], **columns}
+    marks = ", ".join("?" * len(columns))
+    conn.execute(
+        f"INSERT INTO jobs ({', '.join(columns)}) VALUES ({marks})", list(columns.values())
+    )
+
+
 class JobStore:
     """Keyword-only operations on the job table."""
 
@@ -109,50 +118,8 @@ class JobStore:
         A replay of ``idem_key`` with the same ``request_hash`` returns the first job and
         ``created=False``; with another hash it raises :class:`IdempotencyConflict`.
         """
-        now = time.time()
-        with self.db.write() as conn:
-            row = self._replay(conn, owner, idem_key, request_hash)
-            if row is not None:
-                return _record(row), False
-            self._check_active(conn, owner, max_active)
-            job_id = str(uuid.uuid4())
-            conn.execute(
-                "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
-                " idem_key, cost_json, created, updated)"
-                " VALUES (?, ?, ?, 'accepted', ?, ?, ?, ?, ?, ?)",
-                (
-                    job_id,
-                    owner,
-                    process_id,
-                    json.dumps(case),
-                    request_hash,
-                    idem_key,
-                    json.dumps(cost or {}),
-                    now,
-                    now,
-                ),
-            )
-            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
-        return _record(row), True
-
-    @staticmethod
-    def _check_active(conn: Any, owner: str, max_active: int) -> None:
-        """TooManyActiveJobs when ``owner`` has ``max_active`` accepted or running jobs (a
-        study counts once, its members not at all)."""
-        (active,) = conn.execute(_ACTIVE_COUNT, (owner,)).fetchone()
-        if active >= max_active:
-            raise TooManyActiveJobs(max_active)
-
-    def _replay(self, conn: Any, owner: str, idem_key: str | None, request_hash: str) -> Any:
-        """The job an Idempotency-Key replay returns, or None for a new key."""
-        if idem_key is None:
-            return None
-        row = conn.execute(
-            "SELECT * FROM jobs WHERE owner = ? AND idem_key = ?", (owner, idem_key)
-        ).fetchone()
-        if row is not None and row["request_hash"] != request_hash:
-            raise IdempotencyConflict(idem_key)
-        return row
+        row = {"process_id": process_id, "case_json": json.dumps(case), "cost": cost}
+        return self._submit(owner, request_hash, idem_key, max_active, row, [])
 
     def submit_study(
         self,
@@ -168,50 +135,65 @@ class JobStore:
     ) -> tuple[JobRecord, bool]:
         """Commit a study and its members, ``(number, case, cost)`` each, in the order they
         are to run (each queued before the next); returns ``(parent, created)`` as
-        :meth:`submit` does."""
+        :meth:`submit` does. A study counts as one job against ``max_active``."""
+        row = {
+            "process_id": process_id,
+            "case_json": json.dumps(inputs),
+            "cost": cost,
+            "members": len(members),
+        }
+        return self._submit(owner, request_hash, idem_key, max_active, row, members)
+
+    def _submit(
+        self,
+        owner: str,
+        request_hash: str,
+        idem_key: str | None,
+        max_active: int,
+        row: dict[str, Any],
+        members: list[tuple[int, dict[str, Any], dict[str, Any]]],
+    ) -> tuple[JobRecord, bool]:
         now = time.time()
         with self.db.write() as conn:
-            row = self._replay(conn, owner, idem_key, request_hash)
-            if row is not None:
-                return _record(row), False
-            self._check_active(conn, owner, max_active)
-            parent = str(uuid.uuid4())
-            conn.execute(
-                "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
-                " idem_key, cost_json, created, updated, members)"
-                " VALUES (?, ?, ?, 'accepted', ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    parent,
-                    owner,
-                    process_id,
-                    json.dumps(inputs),
-                    request_hash,
-                    idem_key,
-                    json.dumps(cost),
-                    now,
-                    now,
-                    len(members),
-                ),
+            if idem_key is not None:
+                found = conn.execute(
+                    "SELECT * FROM jobs WHERE owner = ? AND idem_key = ?", (owner, idem_key)
+                ).fetchone()
+                if found is not None:
+                    if found["request_hash"] != request_hash:
+                        raise IdempotencyConflict(idem_key)
+                    return _record(found), False
+            (active,) = conn.execute(_ACTIVE_COUNT, (owner,)).fetchone()
+            if active >= max_active:
+                raise TooManyActiveJobs(max_active)
+            job_id = str(uuid.uuid4())
+            cost = row.pop("cost")
+            _insert(
+                conn,
+                id=job_id,
+                owner=owner,
+                request_hash=request_hash,
+                idem_key=idem_key,
+                cost_json=json.dumps(cost or {}),
+                created=now,
+                **row,
             )
             for k, (number, case, member_cost) in enumerate(members):
                 # created a microsecond apart: the queue (oldest first) keeps the study's order
-                conn.execute(
-                    "INSERT INTO jobs (id, owner, process_id, status, case_json, request_hash,"
-                    " cost_json, created, updated, parent, member)"
-                    " VALUES (?, ?, 'cem-simulation', 'accepted', ?, '', ?, ?, ?, ?, ?)",
-                    (
-                        str(uuid.uuid4()),
-                        owner,
-                        json.dumps(case),
-                        json.dumps(member_cost),
-                        now + 1e-6 * (k + 1),
-                        now,
-                        parent,
-                        number,
-                    ),
+                _insert(
+                    conn,
+                    id=str(uuid.uuid4()),
+                    owner=owner,
+                    process_id="cem-simulation",
+                    case_json=json.dumps(case),
+                    request_hash="",
+                    cost_json=json.dumps(member_cost),
+                    created=now + 1e-6 * (k + 1),
+                    parent=job_id,
+                    member=number,
                 )
-            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (parent,)).fetchone()
-        return _record(row), True
+            found = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return _record(found), True
 
     def members_of(self, parent: str) -> list[JobRecord]:
         """A study's member jobs in member order (removed ones too: a study reports every

@@ -4,9 +4,10 @@ before anything is committed; the parent and its members are then committed toge
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Request
+from fastapi import APIRouter, Depends, Header, Request
 from fastapi.responses import JSONResponse
 
 from cem_service.admission import QuotaExceeded, request_hash
@@ -22,74 +23,77 @@ __all__ = ["router"]
 router = APIRouter(tags=["studies"])
 
 
-def _execute(
-    process_id: str,
-    body: SweepRequest | ConvergeRequest,
+@dataclass(frozen=True)
+class Submission:
+    """What every execute request brings besides its body."""
+
+    request: Request
+    state: Any
+    owner: str
+    idempotency_key: str | None
+    prefer: str | None
+
+
+def submission(
     request: Request,
-    state: Any,
-    owner: str,
-    idempotency_key: str | None,
-    prefer: str | None,
-) -> JSONResponse:
+    state: State,
+    owner: Owner,
+    idempotency_key: Annotated[str | None, Header(max_length=255)] = None,
+    prefer: Annotated[str | None, Header(max_length=1000)] = None,
+) -> Submission:
+    return Submission(request, state, owner, idempotency_key, prefer)
+
+
+Submitted = Annotated[Submission, Depends(submission)]
+
+
+def _execute(process_id: str, body: SweepRequest | ConvergeRequest, sub: Submission) -> Any:
     from cem_core.errors import CaseError
 
     inputs = body.inputs.model_dump(mode="json")
+    settings = sub.state.settings
     try:
-        plan = plan_study(process_id, inputs, state.settings)
+        plan = plan_study(process_id, inputs, settings)
     except CaseError as exc:
         raise invalid_input(exc, title="Invalid study") from exc
     except QuotaExceeded as exc:
         raise over_quota(exc) from exc
-    with submit_problems(state, idempotency_key):
-        job, created = state.store.submit_study(
-            owner=owner,
+    with submit_problems(sub.state, sub.idempotency_key):
+        job, created = sub.state.store.submit_study(
+            owner=sub.owner,
             process_id=process_id,
             inputs=inputs,
             members=plan.members,
             request_hash=request_hash(body.model_dump(mode="json")),
-            idem_key=idempotency_key,
-            max_active=state.settings.max_active_jobs_per_owner,
+            idem_key=sub.idempotency_key,
+            max_active=settings.max_active_jobs_per_owner,
             cost=plan.cost,
         )
-    return submitted(request, state, job, created, prefer)
+    return submitted(sub.request, sub.state, job, created, sub.prefer)
 
 
-@router.post(
-    f"/processes/{SWEEP}/execution",
-    status_code=201,
-    response_model=StatusInfo,
-    responses=problem_responses(400, 401, 413, 422, 429),
-)
-def execute_sweep(
-    body: SweepRequest,
-    request: Request,
-    state: State,
-    owner: Owner,
-    idempotency_key: Annotated[str | None, Header(max_length=255)] = None,
-    prefer: Annotated[str | None, Header(max_length=1000)] = None,
-) -> JSONResponse:
+def _execution(process_id: str) -> Any:
+    """The route decorator of a study's execute endpoint."""
+    return router.post(
+        f"/processes/{process_id}/execution",
+        status_code=201,
+        response_model=StatusInfo,
+        responses=problem_responses(400, 401, 413, 422, 429),
+    )
+
+
+@_execution(SWEEP)
+def execute_sweep(body: SweepRequest, sub: Submitted) -> JSONResponse:
     """``cem sweep`` on the server: the product of the grids over the case, each member a
     job of its own, owned by this one (its progress counts the ended members)."""
-    return _execute(SWEEP, body, request, state, owner, idempotency_key, prefer)
+    return _execute(SWEEP, body, sub)
 
 
-@router.post(
-    f"/processes/{CONVERGE}/execution",
-    status_code=201,
-    response_model=StatusInfo,
-    responses=problem_responses(400, 401, 413, 422, 429),
-)
-def execute_converge(
-    body: ConvergeRequest,
-    request: Request,
-    state: State,
-    owner: Owner,
-    idempotency_key: Annotated[str | None, Header(max_length=255)] = None,
-    prefer: Annotated[str | None, Header(max_length=1000)] = None,
-) -> JSONResponse:
+@_execution(CONVERGE)
+def execute_converge(body: ConvergeRequest, sub: Submitted) -> JSONResponse:
     """``cem converge`` on the server: each rung of the ladders a member job; the result is
     the report of ``cem converge --json``."""
-    return _execute(CONVERGE, body, request, state, owner, idempotency_key, prefer)
+    return _execute(CONVERGE, body, sub)
 
 
 @router.get(

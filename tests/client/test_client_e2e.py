@@ -6,7 +6,6 @@ The server runs with a bearer token, as a deployed one must. Every wait is bound
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -28,6 +27,7 @@ import cem_client
 from cem_client import AsyncCemClient, CemClient
 from cem_core import example_case
 from cem_core.examples import uniaxial
+from real_service import token_server
 from tests.vtk_xdmf import assert_opens_beside
 
 HERE = Path(__file__).resolve().parent
@@ -35,35 +35,9 @@ CEM = Path(sys.executable).with_name("cem")
 JOB_TIMEOUT = 300.0  # [s] a short case takes about 2 s warm; a cold Numba cache adds 30-90 s
 
 
-def _harness() -> Any:
-    """The service tests' server harness (``tests/service/svc_harness.py``), reused."""
-    if "svc_harness" in sys.modules:
-        return sys.modules["svc_harness"]
-    spec = importlib.util.spec_from_file_location(
-        "svc_harness", HERE.parent / "service" / "svc_harness.py"
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["svc_harness"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
-    data = tmp_path_factory.mktemp("client-e2e")
-    made = subprocess.run(
-        [str(CEM), "token", "create", "--owner", "alice", "--data-dir", str(data)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=True,
-    )
-    s = _harness().Server(data, env={"CEM_WORKERS": "2"})
-    s.token = made.stdout.strip()
-    s.start()
-    yield s
-    s.stop()
+    yield from token_server(tmp_path_factory.mktemp("client-e2e"))
 
 
 @pytest.fixture

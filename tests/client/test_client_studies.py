@@ -22,7 +22,7 @@ pytest.importorskip("cem_service")
 pytest.importorskip("uvicorn")
 
 from cem_client import AsyncCemClient, CemClient
-from tests.client.test_client_e2e import _harness
+from real_service import harness, token_server
 from tests.unit.test_cli import STACK  # two bonded discs pressed by a wall: a P-H probe
 
 CEM = Path(sys.executable).with_name("cem")
@@ -32,23 +32,11 @@ GRID = "contacts.element_element.cohesion=0,1e5"
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
-    data = tmp_path_factory.mktemp("client-studies")
-    made = subprocess.run(
-        [str(CEM), "token", "create", "--owner", "alice", "--data-dir", str(data)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=True,
-    )
-    s = _harness().Server(data, env={"CEM_WORKERS": "2"})
-    s.token = made.stdout.strip()
-    s.start()
-    yield s
-    s.stop()
+    yield from token_server(tmp_path_factory.mktemp("client-studies"))
 
 
 def cli(*args: str, server: Any | None = None, cwd: Path | None = None) -> Any:
-    env = dict(server.env if server is not None else _harness().Server(Path(".")).env)
+    env = dict(server.env if server is not None else harness().Server(Path(".")).env)
     if server is not None:
         env["CEM_TOKEN"] = server.token
     return subprocess.run(

@@ -137,6 +137,15 @@ class Server:
                 self.kill()
 
 
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 def wait_for(
     fn: Callable[[], Any], timeout: float = 60.0, interval: float = 0.1, what: str = "condition"
 ) -> Any:

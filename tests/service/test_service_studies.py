@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -28,7 +27,7 @@ import httpx
 import pytest
 from tests.unit.test_cli import STACK  # two bonded discs pressed by a wall: a P-H probe
 
-from svc_harness import Server, attempts, chain_case, wait_for, wait_status
+from svc_harness import Server, attempts, chain_case, pid_alive, wait_for, wait_status
 
 JOB_TIMEOUT = 240.0  # [s] four tiny members on a loaded 2-core machine
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -282,20 +281,12 @@ def test_dismissing_a_study_dismisses_its_members(
         assert c.delete(f"/jobs/{job_id}").json()["status"] == "dismissed"
         listed = members(c, job_id)
         assert [m["status"] for m in listed] == ["dismissed"] * 3
-        wait_for(lambda: not _alive(pid), 60, what="the running member's worker to stop")
+        wait_for(lambda: not pid_alive(pid), 60, what="the running member's worker to stop")
         assert c.get(f"/jobs/{job_id}").json()["status"] == "dismissed"
         # a second dismiss removes the study and its members
         assert c.delete(f"/jobs/{job_id}").status_code == 200
         assert c.get(f"/jobs/{job_id}").status_code == 404
         assert c.get(f"/jobs/{first}").status_code == 404
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def test_a_study_survives_a_server_crash(server_factory: Callable[..., Server]) -> None:

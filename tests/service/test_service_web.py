@@ -359,7 +359,13 @@ def test_a_sweeps_page_shows_its_members_and_their_overlay(
     assert text_of(browser, "progress-text") == "100 %"
 
     def rows(selector: str) -> list[str]:
-        return [e.text for e in browser.find_elements(By.CSS_SELECTOR, selector)]
+        # read at once: the page redraws the tables on each change of the study
+        return list(
+            browser.execute_script(
+                "return [...document.querySelectorAll(arguments[0])].map(e => e.textContent)",
+                selector,
+            )
+        )
 
     # the member table: each member job with its status, linked to its own page
     members = wait_for(
