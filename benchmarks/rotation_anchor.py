@@ -20,7 +20,9 @@ import numpy as np
 
 from cem_core import examples, runner, status
 from cem_core.contact import layout as lay
+from cem_core.errors import NumericalError
 from cem_core.loader import load_case
+from cem_core.recorder import Sample
 
 EDGES = [0.0, 0.01, 0.03, 0.1, 0.2, 0.4, 0.8, 2.0]
 DEPTHS = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 1.0]
@@ -88,40 +90,35 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--out", help="the P-H samples (step, travel [cm], P [dyn]) as .npz")
     a = ap.parse_args(argv)
-    sets = [f'stages[3].stop.wall_travel=["top",{a.travel}]', "stages[3].stop.load_drop=null"]
+    base = examples.example_case(a.case)
+    compress = next(k for k, st in enumerate(base["stages"]) if st["name"] == "compress")
+    sets = [
+        f'stages[{compress}].stop.wall_travel=["top",{a.travel}]',
+        f"stages[{compress}].stop.load_drop=null",
+    ]
     if a.bound is not None:
         sets.append(f'rotation_anchor={{"bound":{a.bound}}}')
-    case = load_case(examples._EXAMPLES[a.case](), sets + a.set)
+    case = load_case(base, sets + a.set)
     samples: list[tuple[int, float, float]] = []
     marks = list(np.arange(1, 1 + int(a.travel * 10 + 1e-9)) / 10)
     seen: dict[str, Any] = {"sim": None}
-    stopped = runner._stopped
-    raising = runner.raise_for_status
 
-    def sample(stop: Any, sim: Any, rec: Any, origin: dict[str, np.ndarray]) -> str:
-        if stop is not None and stop.wall_travel is not None:
-            k = sim.walls.names.index(stop.wall_travel[0])
-            travel = float(np.hypot(*(sim.walls.a[k] - origin[stop.wall_travel[0]])))
-            if not samples or samples[-1][0] != sim.step:
-                samples.append((sim.step, travel, rec.ph()[1]))
-            while marks and travel >= marks[0]:
-                report(f"travel {marks.pop(0):.1f} cm", records(sim))
-            seen["sim"] = sim
-        return stopped(stop, sim, rec, origin)
+    def watch(sample: Sample) -> None:
+        if sample.stage != "compress" or sample.ph is None or sample.travel is None:
+            return
+        sim, load, travel = sample.simulation, sample.ph[1], sample.travel
+        seen["sim"] = sim
+        samples.append((sample.step, travel, load))
+        while marks and travel >= marks[0]:
+            report(f"travel {marks.pop(0):.1f} cm", records(sim))
 
-    def guard(bad: int, step: int, t: float, detail: str = "") -> None:
-        if seen["sim"] is not None:
-            report(f"stopped by a guard at step {step}", records(seen["sim"]))
-        raising(bad, step, t, detail)
-
-    runner._stopped, runner.raise_for_status = sample, guard
     try:
-        summary = runner.run(case, "/tmp/rotation_anchor.h5")
+        summary = runner.run(case, "/tmp/rotation_anchor.h5", watch=watch)
         why = f"{summary.message}; energy balance error {summary.energy_balance_error:.4g} erg"
-    except Exception as exc:  # a guard: its records were reported
+    except NumericalError as exc:  # a guard: the rows that raised it are still in the table
         why = f"{type(exc).__name__}: {exc}"
-    finally:
-        runner._stopped, runner.raise_for_status = stopped, raising
+        if seen["sim"] is not None:
+            report(f"stopped by a guard at step {seen['sim'].step}", records(seen["sim"]))
     ph = np.array(samples)
     peak, at = first_peak(ph)
     print(f"bound {a.bound}: {why}")

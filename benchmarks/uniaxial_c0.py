@@ -44,7 +44,7 @@ from cem_core.dynamics.system import Simulation
 from cem_core.examples import uniaxial
 from cem_core.loader import apply_overrides
 from cem_core.recorder import Sample
-from cem_core.runner import _setup
+from cem_core.runner import run
 
 GRID = 200  # points across a contact's region III for the integrals
 TENSION_ROW = 1.0  # [dyn/cm]: a row counts as tensile outside C0 above this (grid edges hold less)
@@ -119,20 +119,19 @@ def main(argv: list[str] | None = None) -> int:
     m = machine()
     case = apply_overrides(uniaxial(a.kind, seed=a.seed), [])
     out = Path(tempfile.mkdtemp(prefix="uniaxial-c0-")) / "run.h5"
-    loop, _, _, _ = _setup(case, out)
     seen = [0]
     peak = [0.0]
     rows: list[list[object]] = []
 
     def watch(sample: Sample) -> None:
-        if loop.stages[loop.stage_index].name != "compress" or sample.ph is None:
+        if sample.stage != "compress" or sample.ph is None:
             return
         seen[0] += 1
         load = sample.ph[1]
         peak[0] = max(peak[0], load)
         if seen[0] % a.every:
             return
-        fig = contact_figures(loop.sim)
+        fig = contact_figures(sample.simulation)
         rows.append(
             [f"{sample.time:.3f}", f"{load:,.0f}", f"{peak[0]:,.0f}"]
             + [f"{v:.4g}" for v in fig.values()]
@@ -141,9 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         header[:] = ["t [s]", "P [dyn/cm]", "peak so far", *fig]
 
     header: list[str] = []
-    loop.rec.watch = watch
-    message = loop.run()
-    loop.rec.w.close("complete", message)
+    message = run(case, out, watch=watch).message
     text = "\n".join(
         [
             f"## Tension outside C0, uniaxial-type{a.kind} seed {a.seed} "

@@ -31,14 +31,19 @@ from cem_core.strength import specimen_figures
 @dataclass(frozen=True)
 class Sample:
     """One sample of a running case, as handed to ``run(watch=...)``: the step, the time
-    [s], the P-H point (H [cm], P [dyn/cm]) when the probe is sampling, and ``specimen()``,
-    which builds :func:`cem_core.specimen.specimen` of this instant (only during the call:
-    the simulation moves on after it)."""
+    [s], the P-H point (H [cm], P [dyn/cm]) and the loading wall's travel [cm] when the probe
+    is sampling, the running stage's name, and ``specimen()``, which builds
+    :func:`cem_core.specimen.specimen` of this instant. ``simulation`` is the live state, for
+    studies that read the contact tables; both hold only during the call: the simulation
+    moves on after it."""
 
     step: int
     time: float
     ph: tuple[float, float] | None
+    travel: float | None
+    stage: str
     specimen: Callable[[], dict[str, Any]]
+    simulation: Simulation
 
 
 Watch = Callable[[Sample], None]
@@ -62,6 +67,7 @@ class Recorder:
         self.ph_idx = None
         self.ph_origin: np.ndarray | None = None  # the loading wall when loading started
         self.watch: Watch | None = None  # told of every sample (run's ``watch``)
+        self.stage = ""  # the running stage's name, for the watch
         # pairs (i, j) logged as broken in tension, in the case's numbering (for ``watch``)
         self.broken: set[tuple[int, int]] = set()
         if case.ph is not None:
@@ -114,7 +120,7 @@ class Recorder:
                 },
                 {paths.WALL_POSITION: "cm", paths.WALL_FORCE: "dyn/cm"},
             )
-        point = None
+        point, travel = None, None
         if self.ph_idx is not None and self.ph_origin is not None:
             height, load = self.ph()
             point = (height, load)
@@ -156,7 +162,7 @@ class Recorder:
             w.append_contact_network(step, t, contact_network(sim, self.order))
         self.events()
         if self.watch is not None:
-            self.watch(Sample(step, t, point, self.specimen))
+            self.watch(Sample(step, t, point, travel, self.stage, self.specimen, sim))
 
     def specimen(self) -> dict[str, Any]:
         """The specimen now (:func:`cem_core.specimen.specimen`), in the case's numbering."""

@@ -472,6 +472,7 @@ class _Loop:
         for k in range(self.stage_index, len(self.stages)):
             stage = self.stages[k]
             resumed, self.resumed = self.resumed, False
+            self.rec.stage = stage.name
             if not resumed:
                 if k == prep and prep:
                     self._bonding_instant()

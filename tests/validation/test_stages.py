@@ -13,6 +13,7 @@ import pytest
 from cem_core import load_case, run
 from cem_core.errors import CaseError
 from cem_core.examples import TABLE1
+from cem_core.recorder import Sample
 
 WALL = {"kn": 2.0e7, "ks": 0.5e7, "zeta_n": 1.0, "zeta_s": 1.0, "mu": 0.0, "cohesion": 0.0}
 
@@ -49,6 +50,24 @@ def test_a_rotation_lock_ends_with_its_stage(tmp_path: Path) -> None:
     assert np.all(w_lock[:10] == 0.0)
     assert w_lock[-1] == pytest.approx(10.0 / inertia * 0.002, rel=1e-2)
     assert w_free[-1] == pytest.approx(10.0 / inertia * 0.003, rel=1e-2)
+
+
+def test_a_watch_sees_each_sample_with_its_stage_and_the_live_state(tmp_path: Path) -> None:
+    seen: list[tuple[str, int, int, float]] = []
+
+    def watch(sample: Sample) -> None:
+        sim = sample.simulation
+        seen.append((sample.stage, sample.step, sim.step, float(sim.omega[0])))
+
+    stages = [{"name": "locked", "duration": 0.001, "lock_rotation": True}, {"name": "free"}]
+    run(spinning_disc(stages), tmp_path / "watched.h5", watch=watch)
+    names = [name for name, *_ in seen]
+    assert names == sorted(names, key=["locked", "free"].index)  # in stage order
+    assert {"locked", "free"} == set(names)
+    assert all(step == sim_step for _, step, sim_step, _ in seen)
+    # the state is the live one: no spin while locked, then the torque's
+    assert all(w == 0.0 for name, *_, w in seen if name == "locked")
+    assert seen[-1][3] > 0.0
 
 
 def falling_disc(stages: list[dict[str, Any]], walls: list[dict[str, Any]]) -> dict[str, Any]:
