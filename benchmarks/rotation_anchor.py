@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         summary = runner.run(case, "/tmp/rotation_anchor.h5", watch=watch)
-        why = f"{summary.message}; energy balance error {summary.energy_balance_error:.4g} erg"
+        why = f"{summary.message}; energy balance error {summary.energy_balance_error:.4g} erg/cm"
     except NumericalError as exc:  # a guard: the rows that raised it are still in the table
         why = f"{type(exc).__name__}: {exc}"
         if seen["sim"] is not None:

@@ -753,8 +753,8 @@ def _rupture_work(pts: list[tc.Point]) -> str:
     if p is None:
         return "?"
     return (
-        f"{p.values['work']:.3g} erg at the paper's Δt for δ0 = 0.01, of which "
-        f"{p.values['dissipated']:.2g} erg booked as dissipated"
+        f"{p.values['work']:.3g} erg/cm at the paper's Δt for δ0 = 0.01, of which "
+        f"{p.values['dissipated']:.2g} erg/cm booked as dissipated"
     )
 
 

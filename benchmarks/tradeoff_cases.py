@@ -329,7 +329,7 @@ def pull_off_point(d0: float, dt: float, n_sample: int, law: str, crit: float) -
         values={
             "peak": peak,
             "d0": reached[0],
-            "work": float(sim.energy[E_WORK]),  # erg, done on the pair from the start
+            "work": float(sim.energy[E_WORK]),  # erg/cm, done on the pair from the start
             "dissipated": float(sim.energy[E_DISS]),
             "separated": float(len(sim.pairs.res) == 0 or sim.pairs.res[0, lay.R_B] == 0.0),
         },

@@ -23,7 +23,7 @@ BOOKED = {
     "slip": E_SLIP,
     "region": E_REGION,
 }
-"""The booked energy terms [erg] (docs/AMBIGUITIES.md C7), each summed over the run from its
+"""The booked energy terms [erg/cm] (docs/AMBIGUITIES.md C7), each summed over the run from its
 own forces and displacements: the dashpots' work, the elastic energy of points that failed
 in tension, the work of capped shear forces on their slip, and the energy that left with
 points leaving a contact region (less what entered with points joining one). Their sum is
@@ -32,17 +32,17 @@ points leaving a contact region (less what entered with points joining one). The
 
 class EnergyBalance:
     """error = (E_kin + E_rot + E_grav + E_el + E_diss - W) now, less the same at the origin
-    (the first call) [erg]; scale = the energy that entered since (:meth:`energy_in`) plus the
-    booked terms' sizes [erg]."""
+    (the first call) [erg/cm]; scale = the energy that entered since (:meth:`energy_in`) plus the
+    booked terms' sizes [erg/cm]."""
 
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim
         self.e0: float | None = None  # the origin's total; None until the first call
-        self.pe0 = 0.0  # gravitational energy at the origin [erg]
-        self.scale0 = 0.0  # kinetic, rotational and elastic energy at the origin [erg]
+        self.pe0 = 0.0  # gravitational energy at the origin [erg/cm]
+        self.scale0 = 0.0  # kinetic, rotational and elastic energy at the origin [erg/cm]
 
     def __call__(self) -> tuple[float, float]:
-        """(balance error [erg], energy scale [erg]); the first call fixes the origin."""
+        """(balance error [erg/cm], energy scale [erg/cm]); the first call fixes the origin."""
         e = self.sim.energy
         total = e[E_KIN] + e[E_ROT] + e[E_GRAV] + e[E_ELASTIC]
         if self.e0 is None:
@@ -71,21 +71,21 @@ class EnergyBalance:
         self.e0 = None
 
     def shift(self, potential: float) -> None:
-        """Gravity switched at fixed positions changed the potential by ``potential`` [erg]
+        """Gravity switched at fixed positions changed the potential by ``potential`` [erg/cm]
         at once: the origin and the released potential count from the new field on."""
         if self.e0 is not None:
             self.e0 += potential
             self.pe0 += potential
 
     def terms(self) -> dict[str, float]:
-        """The booked energies and the external work so far [erg]."""
+        """The booked energies and the external work so far [erg/cm]."""
         e = self.sim.energy
         out = {name: float(e[c]) for name, c in BOOKED.items()}
         out["external_work"] = float(e[E_WORK])
         return out
 
     def energy_in(self) -> float:
-        """Every energy that entered the system [erg]: the origin's kinetic and elastic
+        """Every energy that entered the system [erg/cm]: the origin's kinetic and elastic
         energy, gravitational energy released, and the work of walls, loads and constraints."""
         e = self.sim.energy
         return self.scale0 + max(0.0, self.pe0 - float(e[E_GRAV])) + max(0.0, float(e[E_WORK]))

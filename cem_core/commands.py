@@ -175,7 +175,7 @@ def _energy_line(s: RunSummary) -> str:
     if s.energy_balance_error is None or s.energy_balance_relative is None:
         return f"  energy      {s.energy_balance} (output.energy is off)"
     return (
-        f"  energy      balance error {s.energy_balance_error:.4g} erg "
+        f"  energy      balance error {s.energy_balance_error:.4g} erg/cm "
         f"({100.0 * s.energy_balance_relative:.3g} % of the energy scale): {s.energy_balance} "
         f"(tolerance {100.0 * s.energy_tolerance:.3g} %)"
     )
@@ -216,7 +216,7 @@ def summary_lines(name: str, s: RunSummary) -> list[str]:
     ]
     if s.energy_terms:
         booked = ", ".join(f"{k} {v:.4g}" for k, v in s.energy_terms.items())
-        lines.append(f"  booked      {booked} erg")
+        lines.append(f"  booked      {booked} erg/cm")
     if s.energy_note:
         lines.append(f"  remainder   {s.energy_note}")
     if s.preparation is not None:

@@ -18,7 +18,7 @@ Any scalar of the results reader, by pattern (``.final`` is the default statisti
     element[K].x | .y | .vx | .vy | .alpha | .omega   element K at the last frame
                                                       [cm, cm/s, rad, rad/s]
     restitution[K]                                    as restitution, of element K
-    energy.NAME[.final|.max|.min]                     an energy term [erg]
+    energy.NAME[.final|.max|.min]                     an energy term [erg/cm]
     contacts.NAME[.final|.max|.min]                   count, bonded, broken_points [-]
     wall.NAME.force_x | force_y | position_x | position_y [.final|.max|.min]
                                                       a wall's force [dyn] or place [cm]

@@ -148,7 +148,7 @@ class Recorder:
                 "balance_error": err,
                 **{name: float(e[c]) for name, c in BOOKED.items()},
             }
-            w.append_observables(paths.ENERGY, step, t, values, dict.fromkeys(values, "erg"))
+            w.append_observables(paths.ENERGY, step, t, values, dict.fromkeys(values, "erg/cm"))
         if out.contacts:
             tl = sim.tally
             w.append_observables(

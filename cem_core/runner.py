@@ -101,7 +101,7 @@ class RunSummary:
     preparation: dict[str, float] | None = None
     stages: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
-    # the booked terms (BOOKED) and the external work [erg]; the balance error is what none
+    # the booked terms (BOOKED) and the external work [erg/cm]; the balance error is what none
     # of them explains
     energy_terms: dict[str, float] = field(default_factory=dict)
     # "closed" when energy_balance_relative < energy_tolerance, else "open"; or NOT_BOOKED
@@ -412,7 +412,7 @@ def _strength(path: Path) -> dict[str, Any]:
 
 
 def _verdict(case: Case, rec: Recorder) -> tuple[float | None, float | None, str]:
-    """(balance error [erg], relative error [-], verdict) at the end of a run: "closed" or
+    """(balance error [erg/cm], relative error [-], verdict) at the end of a run: "closed" or
     "open" at ENERGY_TOLERANCE, or "not booked" (output.energy off: the terms that close the
     balance were not computed, so there is nothing to judge)."""
     if not case.output.energy:
@@ -599,7 +599,7 @@ class _Loop:
             return f"load fell below {stop.load_drop} of its peak"
         e = sim.energy
         if stop.kinetic_below is not None and e[E_KIN] < stop.kinetic_below:
-            return f"kinetic energy below {stop.kinetic_below} erg"
+            return f"kinetic energy below {stop.kinetic_below} erg/cm"
         if (
             stop.kinetic_ratio is not None
             and e[E_KIN] + e[E_ROT] < stop.kinetic_ratio * e[E_ELASTIC]
@@ -637,8 +637,8 @@ def _guard(case: Case, sim: Simulation, rec: Recorder) -> None:
     source = rec.balance.energy_in()
     if kinetic > case.guards.energy_growth * max(source, 1e-300):
         raise EnergyBlowUp(
-            f"kinetic energy {kinetic:.4g} erg exceeds {case.guards.energy_growth} x all the "
-            f"energy that entered the system ({source:.4g} erg)",
+            f"kinetic energy {kinetic:.4g} erg/cm exceeds {case.guards.energy_growth} x all the "
+            f"energy that entered the system ({source:.4g} erg/cm)",
             "reduce dt (try dt: 'auto')",
             step=sim.step,
             time=sim.time,

@@ -559,7 +559,7 @@ class Results:
         return figures
 
     def energy(self) -> Group:
-        """Every energy term the run recorded [erg] (empty if output.energy was off)."""
+        """Every energy term the run recorded [erg/cm] (empty if output.energy was off)."""
         return self._observables(paths.ENERGY)
 
     def contacts(self) -> Group:

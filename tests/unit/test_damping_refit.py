@@ -26,7 +26,7 @@ M_SMALL = 2.5 * np.pi * 0.08**2  # the smaller disc's mass [g]
 
 LAST = (2.0e3, -40.0, 5.0e2, 12.0, 3.1e-2, 2.4e-2)
 """Last step's booked inputs of the row (R_QN [dyn], R_QNX [dyn cm], R_QS, R_QSX, R_U, R_UN
-[erg]), which the law reads for this step's booking (contacts._BOOKED)."""
+[erg/cm]), which the law reads for this step's booking (contacts._BOOKED)."""
 
 
 def rolling_apart(refit: bool, b_prev: float = 4.242519e-4) -> Simulation:

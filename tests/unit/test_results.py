@@ -49,7 +49,7 @@ def test_the_run_reads_back_as_it_reported(specimen: tuple) -> None:
         assert energy["balance_error"].value[-1] == summary.energy_balance_error
         for term, booked in summary.energy_terms.items():
             assert energy[term].value[-1] == booked, term
-        assert energy["kinetic"].unit == "erg"
+        assert energy["kinetic"].unit == "erg/cm"
         assert set(res.contacts()) == {"count", "bonded", "broken_points"}
 
 

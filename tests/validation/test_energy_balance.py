@@ -105,7 +105,7 @@ def _oblique(law: str, dt: float, b: float) -> dict:
 
 
 def _total(path: Path) -> np.ndarray:
-    """Kinetic + rotational + elastic energy [erg] of every sample of a result file."""
+    """Kinetic + rotational + elastic energy [erg/cm] of every sample of a result file."""
     with h5py.File(path) as f:
         e = f["observables/energy"]
         return sum(e[k]["value"][()] for k in ("kinetic", "rotational", "elastic"))

@@ -85,7 +85,7 @@ def contact_time(kn: float, m_eff: float, r_star: float, v: float) -> float:
 
 
 def elastic_energy(kn: float, r_star: float, delta: float) -> float:
-    """U(delta) = (8/15) k_n sqrt(2 r*) delta^{5/2} [erg], the potential of F = K delta^{3/2}."""
+    """U(delta) = (8/15) k_n sqrt(2 r*) delta^{5/2} [erg/cm], the potential of F = K delta^{3/2}."""
     return 8.0 / 15.0 * kn * math.sqrt(2.0 * r_star) * delta**2.5
 
 
@@ -1247,4 +1247,4 @@ def test_long_run_energy_stays_within_the_dt2_bound(steps: int, tmp_path: Path) 
     e_long, _, run = _max_energy_error(0.25, steps, tmp_path)
     assert run.provenance["steps"] == steps
     assert not run.nonfinite
-    assert e_long <= 2.0 * e1, f"drift: {e_long:.3g} erg over {steps} steps, bound {2 * e1:.3g}"
+    assert e_long <= 2.0 * e1, f"drift: {e_long:.3g} erg/cm over {steps} steps, bound {2 * e1:.3g}"

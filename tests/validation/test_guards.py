@@ -176,7 +176,7 @@ def test_guard_energy_blow_up(tmp_path: Path) -> None:
     with pytest.raises(EnergyBlowUp) as info:
         cem_core.run(doc, tmp_path / "e.h5")
     text = str(info.value)
-    assert "kinetic energy" in text and "energy that entered" in text and " erg" in text
+    assert "kinetic energy" in text and "energy that entered" in text and " erg/cm" in text
     _assert_clean_failure(tmp_path / "e.h5", info.value)
 
 
