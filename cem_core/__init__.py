@@ -23,7 +23,7 @@ _HOMES = {
     "example_case": "cem_core.examples",
     "list_examples": "cem_core.examples",
     "load_case": "cem_core.loader",
-    "RunSummary": "cem_core.runner",
+    "RunSummary": "cem_core.summary",
     "run": "cem_core.runner",
     "critical_dt": "cem_core.timestep",
     "estimate_cost": "cem_core.timestep",
@@ -35,7 +35,8 @@ if TYPE_CHECKING:
     from cem_core.errors import CaseError, NumericalError, RunCancelled
     from cem_core.examples import example_case, list_examples
     from cem_core.loader import load_case
-    from cem_core.runner import RunSummary, run
+    from cem_core.runner import run
+    from cem_core.summary import RunSummary
     from cem_core.timestep import critical_dt, estimate_cost
     from cem_core.warmup import warmup
 

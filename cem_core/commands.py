@@ -44,8 +44,9 @@ from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.reference import case_reference, case_schema
 from cem_core.results import Breaks, PHCurve
-from cem_core.runner import RunSummary, run
+from cem_core.runner import run
 from cem_core.scene import build_scene
+from cem_core.summary import RunSummary
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
 from cem_core.units import cgs_to_si
 from cem_core.warmup import warmup

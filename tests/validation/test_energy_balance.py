@@ -34,7 +34,8 @@ from cem_core.dynamics.integrate import (
 from cem_core.dynamics.system import Simulation, Walls
 from cem_core.examples import example_case
 from cem_core.io.results import Results
-from cem_core.runner import ENERGY_TOLERANCE, NOT_BOOKED, run
+from cem_core.runner import run
+from cem_core.summary import ENERGY_TOLERANCE, NOT_BOOKED
 
 FREE = {"kn": 1e7, "ks": 0.25e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}
 WALL = {"kn": 2e7, "ks": 0.5e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}

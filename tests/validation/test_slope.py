@@ -35,7 +35,7 @@ import pytest
 from cem_core import example_case, run
 from cem_core.boundary import Boundary, from_results
 from cem_core.io import Results
-from cem_core.runner import RunSummary
+from cem_core.summary import RunSummary
 
 PHI = math.degrees(math.atan(0.89))  # Table 2 friction angle
 DIP_RANGE = (45.0 - PHI / 2.0, 45.0 + PHI / 2.0)  # the Rankine planes, 24.2 .. 65.8 degrees
