@@ -26,7 +26,7 @@ from typer.testing import CliRunner
 import cem_core
 from cem_core import Case, commands
 from cem_core.cli import EXIT_INVALID, EXIT_NUMERICAL, app
-from cem_core.io.h5md import check_h5md
+from cem_core.io.h5md_check import check_h5md
 from cem_core.warmup import warmup_cases
 from tests.vtk_xdmf import assert_opens_beside
 

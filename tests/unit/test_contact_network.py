@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cem_core.io import paths
-from cem_core.io.h5md import check_h5md
+from cem_core.io.h5md_check import check_h5md
 from cem_core.io.results import Results
 from cem_core.io.xdmf import write_xdmf
 from tests.unit.test_h5md import N, frames, new_writer

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from cem_core.errors import RunCancelled
-from cem_core.io.h5md import H5MDWriter, check_h5md, chunk_shape
+from cem_core.io.h5md import H5MDWriter, chunk_shape
+from cem_core.io.h5md_check import check_h5md
 from cem_core.io.paths import BREAK_COLUMNS
 from cem_core.io.xdmf import write_xdmf
 from tests.vtk_xdmf import read_xdmf
@@ -322,7 +323,7 @@ def test_status_running_cancelled_failed(tmp_path: Path) -> None:
         assert f[f"{EL}/position/value"].shape == (1, N, 2)
     # another process (e.g. the job service) can check the file while the writer holds it
     proc = run_python(
-        "import sys; from cem_core.io.h5md import check_h5md; print(check_h5md(sys.argv[1]))",
+        "import sys; from cem_core.io.h5md_check import check_h5md; print(check_h5md(sys.argv[1]))",
         str(tmp_path / "open.h5"),
     )
     assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr

@@ -16,7 +16,7 @@ import pytest
 from cem_core import load_case, run
 from cem_core.examples import uniaxial
 from cem_core.io import paths
-from cem_core.io.h5md import check_h5md
+from cem_core.io.h5md_check import check_h5md
 from cem_core.io.results import Results
 from tests.vtk_xdmf import assert_opens_beside
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cem_core import example_case, list_examples, run
-from cem_core.io.h5md import check_h5md
+from cem_core.io.h5md_check import check_h5md
 
 # Reductions keep each example's physics and shorten or shrink it for the suite.
 REDUCED: dict[str, dict] = {

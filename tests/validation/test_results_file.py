@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import cem_core
-from cem_core.io.h5md import check_h5md
+from cem_core.io.h5md_check import check_h5md
 
 RUNS = {"rebound": ["duration=0.002"], "bar-sudden": ["duration=0.012"]}
 EL = "particles/elements"
