@@ -24,14 +24,13 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import machine, machine_line, source_state, table, write_section
 
-from cem_core import run
+from cem_core import results, run
 from cem_core.errors import NumericalError
 from cem_core.examples import uniaxial
 from cem_core.loader import apply_overrides
@@ -41,14 +40,13 @@ T3_TARGET = 0.95  # issue 26: Type 3's peak <= 0.95 x Type 1's on every seed
 
 def broken_pairs(path: Path) -> tuple[int, int]:
     """Distinct element pairs with a tension break by the peak of P and by the end."""
-    with h5py.File(path, "r") as f:
-        ph = f["observables/ph"]
-        peak_t = float(ph["load/time"][()][int(np.argmax(ph["load/value"][()]))])
-        ev = f["events/breaks"]
-        tension = (ev["mode"][()] == 0) & (ev["j"][()] >= 0)
-        pairs = np.stack([ev["i"][()], ev["j"][()]], axis=1)
-        before = tension & (ev["time"][()] <= peak_t)
-        return len(np.unique(pairs[before], axis=0)), len(np.unique(pairs[tension], axis=0))
+    with results.open(path) as res:
+        ph, breaks = res.ph(), res.breaks()
+    assert ph is not None, f"{path} has no P-H curve"
+    if breaks is None:
+        return 0, 0
+    peak_t = float(ph.time[int(np.argmax(ph.load))])
+    return len(breaks.pairs("tension", peak_t)), len(breaks.pairs("tension"))
 
 
 def _ended(case: dict[str, Any], path: Path) -> tuple[Any, str]:
