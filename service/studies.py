@@ -36,17 +36,15 @@ __all__ = ["finish_study", "member_outcome"]
 log = logging.getLogger("cem_service.studies")
 
 
-def _trajectory(job: JobRecord) -> Path:
-    return Path(job.result_dir or "/nonexistent") / "trajectory.h5"
-
-
-def member_outcome(job: JobRecord, quantities: list[str]) -> Any:
-    """The Outcome of member ``job`` as cem_core.members reports a local run."""
+def member_outcome(job: JobRecord, quantities: list[str], results_dir: Path) -> Any:
+    """The Outcome of member ``job`` as cem_core.members reports a local run (``out``: its
+    trajectory, under ``results_dir``/<job>/<attempt>, which only a successful one has)."""
     from cem_core.members import Outcome
     from cem_core.quantities import measure
 
     index = int(job.member or 0)
-    path = _trajectory(job)
+    # only a successful member keeps its files (a failed attempt's are deleted)
+    path = Path(job.result_dir or results_dir / job.id / str(job.attempt)) / "trajectory.h5"
     if job.status != "successful" or not path.is_file():
         status = {"dismissed": "dismissed"}.get(
             job.status, "invalid" if job.failure == "invalid_case" else "failed"
@@ -102,7 +100,10 @@ def _write_study(
         # the plan as admitted, whatever the server's member limit is now
         limit = max(settings.max_study_members, len(members))
         p = sweep_plan(inputs, dataclasses.replace(settings, max_study_members=limit))
-        outcomes = [member_outcome(by_index[k], ["breaks"]) for k in range(len(p.members))]
+        outcomes = [
+            member_outcome(by_index[k], ["breaks"], settings.results_dir)
+            for k in range(len(p.members))
+        ]
         sweep_table(p, outcomes, out, jobs, file_of=lambda o: _link(by_index[o.index]))
         ok = sum(o.status == "complete" for o in outcomes)
         return f"sweep of {len(outcomes)} members: {ok} complete"
@@ -110,7 +111,9 @@ def _write_study(
     from cem_core.study_plots import converge_figure
 
     cp = converge_plan(inputs)
-    outcomes = [member_outcome(by_index[m.index], cp.quantities) for m in cp.members]
+    outcomes = [
+        member_outcome(by_index[m.index], cp.quantities, settings.results_dir) for m in cp.members
+    ]
     report = converge_report(cp, outcomes, tol_of(inputs), jobs)
     for li, lad in enumerate(report["ladders"]):
         for row in lad["rows"]:
