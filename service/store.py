@@ -307,13 +307,16 @@ class JobStore:
                 return None
             previous = row["status"]
             self._dismiss_row(conn, job_id, previous, now, "by request")
-            if row["members"] is not None:  # a study's members go with it
+            if row["members"] is not None:
+                # a study's members go with it: its active ones are dismissed, and when the
+                # study itself is removed, every member is removed too
                 for m in conn.execute(
                     "SELECT id, status FROM jobs WHERE parent = ? AND removed IS NULL", (job_id,)
                 ).fetchall():
-                    self._dismiss_row(conn, m["id"], m["status"], now, "with its study")
-                    if previous not in ACTIVE and m["status"] in ACTIVE:
-                        self._dismiss_row(conn, m["id"], "dismissed", now, "with its study")
+                    if previous in ACTIVE and m["status"] not in ACTIVE:
+                        continue  # an ended member stays as it ended, in the study's table
+                    status = m["status"] if previous in ACTIVE else "dismissed"
+                    self._dismiss_row(conn, m["id"], status, now, "with its study")
             row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), previous
 

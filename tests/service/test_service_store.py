@@ -227,3 +227,65 @@ def test_dismissing_a_finished_job_removes_it(store: JobStore) -> None:
     assert store.dismiss(job.id, owner="alice") is None
     again, created = submit(store, key="k")  # the key is free again
     assert created and again.id != job.id
+
+
+# -- studies: a parent job committed with its members ----------------------------------------
+def study(store: JobStore, n: int, owner: str = "alice", max_active: int = 100):
+    members = [(k, {**CASE, "name": f"m{k}"}, {"element_steps": 10}) for k in range(n)]
+    return store.submit_study(
+        owner=owner,
+        process_id="cem-sweep",
+        inputs={"case": CASE, "grids": {}},
+        members=members,
+        request_hash=f"study-{n}",
+        idem_key=None,
+        max_active=max_active,
+        cost={"element_steps": 10 * n},
+    )
+
+
+def test_a_study_counts_once_and_its_members_run_in_order(store: JobStore) -> None:
+    parent, created = study(store, 5, max_active=2)
+    assert created and parent.members == 5 and parent.status == "accepted"
+    members = store.members_of(parent.id)
+    assert [m.member for m in members] == list(range(5))
+    assert {m.parent for m in members} == {parent.id}
+    study(store, 3, max_active=2)  # 8 member jobs queued, yet two active jobs
+    with pytest.raises(TooManyActiveJobs):
+        submit(store, max_active=2)
+    # only members are claimed, in the study's order; the parent never is
+    claimed = [store.claim(worker="w", lease_s=30) for _ in range(5)]
+    assert [c.case["name"] for c in claimed if c] == ["m0", "m1", "m2", "m3", "m4"]
+    assert store.get(parent.id).status == "accepted"
+    # the list shows the studies, not their members
+    listed = store.list_jobs(owner="alice", limit=100)
+    assert sorted(j.members for j in listed) == [3, 5]
+    tally = {s["id"]: s for s in store.studies()}[parent.id]
+    assert (tally["members"], tally["ended"], tally["started"]) == (5, 0, 5)
+
+
+def test_dismissing_a_study_dismisses_then_removes_its_members(store: JobStore) -> None:
+    parent, _ = study(store, 3)
+    running = store.claim(worker="w", lease_s=30)
+    assert running is not None
+    store.finish(
+        job_id=running.job_id, attempt=1, worker="w", status="failed", message="x", failure="x"
+    )
+    store.dismiss(parent.id, owner="alice")
+    assert [m.status for m in store.members_of(parent.id)] == ["failed", "dismissed", "dismissed"]
+    assert store.get(parent.id).status == "dismissed"
+    store.dismiss(parent.id, owner="alice")  # again: the study and all its members removed
+    assert store.get(parent.id) is None
+    assert all(store.get(m.id) is None for m in store.members_of(parent.id))
+
+
+def test_a_study_is_finished_under_a_fence(store: JobStore) -> None:
+    parent, _ = study(store, 1)
+    first = store.begin_study_finish(job_id=parent.id, worker="a")
+    second = store.begin_study_finish(job_id=parent.id, worker="b")  # a restarted server
+    assert (first, second) == (1, 2)
+    stale = dict(job_id=parent.id, status="successful", message="done")
+    assert not store.finish(attempt=first, worker="a", **stale)
+    assert store.finish(attempt=second, worker="b", **stale)
+    assert store.get(parent.id).status == "successful"
+    assert store.begin_study_finish(job_id=parent.id, worker="c") is None
