@@ -189,14 +189,19 @@ def fetch(
             typer.echo(str(cem.download(job_id, output, out)))
 
 
+def _refused(entries: list[tuple[str, str]]) -> typer.Exit:
+    """A refusal as the local study commands word it: ``field: message`` a line, exit 2."""
+    for field, message in entries:
+        typer.echo(f"{field}: {message}", err=True)
+    return typer.Exit(EXIT_INVALID)
+
+
 def _study_problem(exc: errors.APIStatusError) -> None:
-    """The server's refusal of a study as the local command words it: one line per field."""
+    """The server's refusal of a study, one line per field it names."""
     fields = exc.problem.errors if exc.problem is not None else []
     if not fields:
         raise exc
-    for entry in fields:
-        typer.echo(f"{entry.field}: {entry.message}", err=True)
-    raise typer.Exit(EXIT_INVALID)
+    raise _refused([(e.field, e.message) for e in fields])
 
 
 def remote_sweep(
@@ -211,13 +216,17 @@ def remote_sweep(
 ) -> None:
     """``cem sweep --url``: the sweep on the server; its table, CSV and overlay saved in
     ``out`` and the table printed as ``cem sweep`` prints it."""
+    from cem_core.errors import CaseError
     from cem_core.loader import read_document
     from cem_core.study_commands import sweep_lines
     from cem_core.sweep import parse_grid
 
-    grids = {g.field: [_value(v) for v in g.values] for g in map(parse_grid, set_grid)}
+    try:
+        grids = {g.field: [_value(v) for v in g.values] for g in map(parse_grid, set_grid)}
+    except CaseError as exc:
+        raise _refused([(e["field"], e["message"]) for e in exc.errors]) from None
     if out.exists() and any(out.iterdir()):
-        raise UsageError(f"--out: {out} is not empty")
+        raise _refused([("--out", f"{out} is not empty")])
     with make_client(url, token=token) as cem:
         try:
             done = cem.sweep(read_document(case), grids, overrides=set_, progress=not quiet)

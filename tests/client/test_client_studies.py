@@ -142,3 +142,6 @@ def test_remote_cli_refuses_a_bad_grid_as_the_local_one(server: Any, tmp_path: P
     assert len(lines) == 1 and "number" in lines[0], lines
     assert lines[0].startswith("inputs.grids.contacts.element_element.cohesion:"), lines
     assert "Traceback" not in remote.stderr and not out.exists()
+    # a grid that does not parse is refused here, before any request, in the same words
+    empty = cli("sweep", "rebound", "--set-grid", "dt=", "-o", str(out), "--url", server.url)
+    assert empty.returncode == 2 and empty.stderr.strip().startswith("dt: the grid is empty")
