@@ -24,7 +24,7 @@ import pytest
 
 from cem_core import example_case
 from dask_cluster import DaskCluster
-from svc_harness import Server, attempts, download, submit, wait_for, wait_status
+from svc_harness import Server, attempts, download, pid_alive, submit, wait_for, wait_status
 
 pytest.importorskip("distributed")
 
@@ -47,14 +47,6 @@ def dask_args(scheduler: str) -> list[str]:
 def ready_workers(server: Server) -> int:
     with server.client() as c:
         return int(c.get("/ready").json()["workers"])
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def rebound(duration: float) -> dict:
@@ -113,7 +105,7 @@ def test_orphaned_attempt_stops_and_the_restarted_server_reruns_it(
     work = first.data_dir / "work"
     orphan = int((work / f"{job_id}.1" / "pid").read_text())
     first.kill()  # SIGKILL: its Dask client vanishes, the attempt's worker runs on
-    wait_for(lambda: not alive(orphan), 60, what="the orphaned attempt's worker to stop")
+    wait_for(lambda: not pid_alive(orphan), 60, what="the orphaned attempt's worker to stop")
 
     second = server_factory(args=args, data_dir=first.data_dir)
     rerun = work / f"{job_id}.2" / "pid"
@@ -123,7 +115,7 @@ def test_orphaned_attempt_stops_and_the_restarted_server_reruns_it(
         assert info["status"] == "running" and info["attempt"] == 2, info
         pid = int(rerun.read_text())
         assert c.delete(f"/jobs/{job_id}").status_code == 200
-        wait_for(lambda: not alive(pid), 60, what="the dismissed attempt to stop")
+        wait_for(lambda: not pid_alive(pid), 60, what="the dismissed attempt to stop")
         assert c.get(f"/jobs/{job_id}").json()["status"] == "dismissed"
     runs = attempts(second, job_id)
     assert [a["attempt"] for a in runs] == [1, 2], runs

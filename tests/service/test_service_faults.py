@@ -22,7 +22,7 @@ from cem_service.db import Database
 from cem_service.executors import read_outcome
 from cem_service.store import JobStore
 from cem_service.worker import EXIT_DISK_FULL
-from svc_harness import Server, attempts, chain_case, submit, wait_for, wait_status
+from svc_harness import Server, attempts, chain_case, pid_alive, submit, wait_for, wait_status
 
 PROBLEM = "application/problem+json"
 DISK_BYTES = 16 * 1024**2
@@ -129,14 +129,6 @@ def test_a_worker_that_cannot_write_at_all_says_disk_full_by_its_exit_code(
     assert (outcome["status"], outcome["failure"]) == ("failed", "disk_full")
 
 
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
 def running_with_progress(server: Server, job_id: str, attempt: int) -> int:
     """Wait until ``attempt`` of the job runs and has made progress; its worker's pid."""
     pid_file = server.data_dir / "work" / f"{job_id}.{attempt}" / "pid"
@@ -158,7 +150,7 @@ def test_server_sigkills_do_not_use_a_healthy_jobs_attempts(
             server.start()  # same data directory, a new process
         pid = running_with_progress(server, job_id, attempt)
         server.kill()
-        wait_for(lambda p=pid: not alive(p), 10, what="the worker to die with its server")
+        wait_for(lambda p=pid: not pid_alive(p), 10, what="the worker to die with its server")
     server.start()
     with server.client() as c:
         info = wait_status(c, job_id, ("successful", "failed"), timeout=180)

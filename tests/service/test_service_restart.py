@@ -13,15 +13,7 @@ import h5py
 from cem_core import example_case
 from cem_service.db import Database
 from cem_service.store import JobStore
-from svc_harness import Server, chain_case, submit, wait_for, wait_status
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
+from svc_harness import Server, chain_case, pid_alive, submit, wait_for, wait_status
 
 
 def test_sigkill_server_mid_run_then_restart(
@@ -37,7 +29,7 @@ def test_sigkill_server_mid_run_then_restart(
         pid = int(wait_for(lambda: pid_file.exists() and pid_file.read_text(), 60, what="pid"))
         wait_for(lambda: c.get(f"/jobs/{first}").json()["progress"] > 5, 60, what="progress")
     server.kill()
-    wait_for(lambda: not alive(pid), 10, what="orphaned worker to die with its server")
+    wait_for(lambda: not pid_alive(pid), 10, what="orphaned worker to die with its server")
 
     server.start()  # same data directory, new process
     with server.client() as c:
