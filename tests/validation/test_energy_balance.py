@@ -34,7 +34,8 @@ from cem_core.dynamics.integrate import (
 from cem_core.dynamics.system import Simulation, Walls
 from cem_core.examples import example_case
 from cem_core.io.results import Results
-from cem_core.runner import ENERGY_TOLERANCE, NOT_BOOKED, run
+from cem_core.runner import run
+from cem_core.summary import ENERGY_TOLERANCE, NOT_BOOKED
 
 FREE = {"kn": 1e7, "ks": 0.25e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}
 WALL = {"kn": 2e7, "ks": 0.5e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}
@@ -105,7 +106,7 @@ def _oblique(law: str, dt: float, b: float) -> dict:
 
 
 def _total(path: Path) -> np.ndarray:
-    """Kinetic + rotational + elastic energy [erg] of every sample of a result file."""
+    """Kinetic + rotational + elastic energy [erg/cm] of every sample of a result file."""
     with h5py.File(path) as f:
         e = f["observables/energy"]
         return sum(e[k]["value"][()] for k in ("kinetic", "rotational", "elastic"))
