@@ -290,7 +290,7 @@ def _spring_energy(x, coef, kmc):
 
 @inline_kernel
 def _released(sums, a, b, coef, kmc):
-    """``sums`` with the elastic energy of the springs on [a, b] [erg] added to the tension
+    """``sums`` with the elastic energy of the springs on [a, b] [erg/cm] added to the tension
     failures': the piece failed in tension this step (eq. 7), and what its springs held
     leaves the elastic energy for good. 3-point Gauss-Legendre, exact for the quartic."""
     if not WITH_ENERGY:
@@ -305,7 +305,7 @@ def _released(sums, a, b, coef, kmc):
 
 @inline_kernel
 def _failed(sums, energy):
-    """``sums`` with ``energy`` [erg] added to the energy of the points failed in tension."""
+    """``sums`` with ``energy`` [erg/cm] added to the energy of the points failed in tension."""
     if not WITH_ENERGY:
         return sums
     return (*sums[:13], sums[13] + energy)
@@ -328,12 +328,12 @@ NO_SUMS = (0.0,) * 14
 """The integrals of an empty window, in :func:`_point`'s order: int f_n, int f_n x, int f_s,
 int f_s x, U, the dashpot stresses' moments int q_n, int q_n x, int q_s, int q_s x, the slip
 work, the energy the region's normal and shear springs held at t - dt, U's normal part, and
-the energy of the points that failed in tension [dyn, dyn cm, erg]."""
+the energy of the points that failed in tension [dyn, dyn cm, erg/cm]."""
 
 
 @inline_kernel
 def normal_energy_on(lo, hi, coef, kn):
-    """int 1/2 kn u_n(x)^2 dx over [lo, hi] [erg], u_n = A0 + A1 x + A2 x^2 now (exact)."""
+    """int 1/2 kn u_n(x)^2 dx over [lo, hi] [erg/cm], u_n = A0 + A1 x + A2 x^2 now (exact)."""
     A0, A1, A2 = coef[0], coef[1], coef[2]
     c1 = A0 * A1
     c2 = (A1 * A1 + 2.0 * A0 * A2) * (1.0 / 3.0)
@@ -346,7 +346,7 @@ def normal_energy_on(lo, hi, coef, kn):
 
 @inline_kernel
 def dashpot_work(res, sums, coef):
-    """The dashpot work [erg] booked at this step: the work of this step's and the last
+    """The dashpot work [erg/cm] booked at this step: the work of this step's and the last
     step's dashpot stresses over this step's increment D = u(t) - u(t - dt), half each,
     int (q(t) + q(t - dt)) D dx / 2. Summed over the steps, each stress works over the
     central increment (D(t) + D(t + dt)) / 2, as leapfrog's energy at time t counts it (the

@@ -44,8 +44,8 @@ Result row (per contact, rewritten every step)::
 
     R_FN, R_FS, R_M   F_n [dyn], F_s [dyn], M = M_theta [dyn cm], eq. (10)
     R_MS              M_s = int f_s x dx [dyn cm] (energy-consistent variant)
-    R_U               elastic energy int 1/2 kn u_n^2 + 1/2 ks u_s^2 dx [erg]
-    R_DISS            the dashpot work booked at this step [erg], over the points whose
+    R_U               elastic energy int 1/2 kn u_n^2 + 1/2 ks u_s^2 dx [erg/cm]
+    R_DISS            the dashpot work booked at this step [erg/cm], over the points whose
                       dashpots act (a capped point's shear dashpot does not: the cap sets f_s)
                       (law.dashpot_work)
     R_WI, R_WT        compressive width |I| and bonded tensile width |II ∩ III| [cm]
@@ -58,19 +58,19 @@ Result row (per contact, rewritten every step)::
     R_NREG            intervals in the new contact region (eq. 9); the law writes the
                       intervals to its scratch row, and the caller stores them as region III
     R_TENSION         elastic energy of the points that failed in tension this step (eq. 7)
-                      [erg]
+                      [erg/cm]
     R_SLIP            work of the capped points' shear forces on their slip this step, eq. (6)
-                      [erg]
+                      [erg/cm]
     R_REGION          elastic energy that left the contact this step with the points that left
                       its region (regions on f, A10), less the energy of the points that
-                      entered; all of it when the record ends [erg] (docs/AMBIGUITIES.md C7):
+                      entered; all of it when the record ends [erg/cm] (docs/AMBIGUITIES.md C7):
                       the normal springs' at the mean of u(t - dt) and u(t), the shear
                       springs' at u(t - dt) (law.store_result)
     R_QN, R_QNX       int q_n dx [dyn], int q_n x dx [dyn cm] of the dashpot stress
                       q_n = eta_n D_n / dt, for the next step's R_DISS
     R_QS, R_QSX       the same for the shear dashpot stress q_s = eta_s D_s / dt
-    R_UN              the normal springs' part of R_U [erg], for the next step's R_REGION
-    R_OLD             int 1/2 kn u_n(t)^2 dx over the last step's region (region III) [erg]:
+    R_UN              the normal springs' part of R_U [erg/cm], for the next step's R_REGION
+    R_OLD             int 1/2 kn u_n(t)^2 dx over the last step's region (region III) [erg/cm]:
                       written before the law integrates, for this step's R_REGION
 """
 

@@ -72,7 +72,7 @@ def _constrain(mask, presc, new, fixbit):
 
 @inline_kernel
 def _loads(loads, F, T, t, v, dt, work_rate_only):
-    """Add ramped external loads; return their power at velocity v [erg/s]."""
+    """Add ramped external loads; return their power at velocity v [erg/(cm s)]."""
     l_elem, l_force, l_t0, l_ramp = loads
     p = 0.0
     for q in range(l_elem.shape[0]):
@@ -96,7 +96,7 @@ def _kick_drift_flat(state, fixed, g, dt, cons, f, T, e, half_skin_sq):
     loop, which the 2-D arrays' run-time strides kept it from ("unsafe dependent memory
     operations").
     e[4 i:4 i + 4] = (kinetic, rotational, -gravitational energy at time n, constraint work of
-    the step) [erg], summed by the caller in element order. Returns (elements moved beyond
+    the step) [erg/cm], summed by the caller in element order. Returns (elements moved beyond
     skin/2 since the rebuild, elements not finite).
 
     The body has no branch either (the constraints are selects, the counts non-short-circuit
@@ -185,7 +185,7 @@ def _kick_drift_chunk(lo, hi, state, fixed, g, dt, cons, F, T, e_el, half_skin_s
 @inline_kernel
 def _domain_energies(c, e_el, e_part):
     """The energies of domain c's elements summed in element order into e_part[c, :4]
-    (kinetic, rotational, -gravitational, constraint work [erg]): four sums in one pass, so
+    (kinetic, rotational, -gravitational, constraint work [erg/cm]): four sums in one pass, so
     that their chains of adds overlap."""
     lo = c * DOMAIN
     hi = min(e_el.shape[0], lo + DOMAIN)

@@ -124,7 +124,7 @@ L_SOFF = 25  # the rotation anchor's shear offset [cm] (H_SW, records.fold_rotat
 # outputs, written by the lane law
 L_CUR = 26  # 5 fields: A0..B1 now
 L_SUMS = 31  # 13 fields: law.NO_SUMS but the last (no point of a lane fails in tension)
-L_OLD = 44  # this step's normal energy over the last step's region (R_OLD) [erg]
+L_OLD = 44  # this step's normal energy over the last step's region (R_OLD) [erg/cm]
 L_FX, L_FY, L_TI, L_TJ = 45, 46, 47, 48  # force on i [dyn], torques [dyn cm]
 L_WI, L_WT, L_WSLIP = 49, 50, 51  # |I|, |II ∩ III| and the capped width [cm]
 L_NREG = 52  # intervals in the new region: 0 or 1
@@ -442,7 +442,7 @@ def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok, old):
 
 @inline_kernel
 def lane_old(buf, q, cur, kn):
-    """Lane q's R_OLD [erg]: this step's normal energy over the last step's region III (0
+    """Lane q's R_OLD [erg/cm]: this step's normal energy over the last step's region III (0
     without the energy booking)."""
     if not WITH_ENERGY:
         return 0.0

@@ -35,7 +35,7 @@ from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange,
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
 # the step's tally: U, dashpot work, contacts, bonded, broken, walls' work, and the energies
-# that left with the points that failed in tension, slipped, or left a region [erg]
+# that left with the points that failed in tension, slipped, or left a region [erg/cm]
 T_U, T_DASHPOT, T_COUNT, T_BONDED, T_BROKEN, T_WORK, T_TENSION, T_SLIP, T_REGION = range(9)
 N_TALLY = 9
 N_EV = 8
@@ -173,7 +173,7 @@ def scatter_walls(
 ):
     """Add wall forces to elements, their reactions to w_force, the normal load to w_load.
 
-    tally as T_*, the walls' work that of moving walls [erg]. A row whose region emptied
+    tally as T_*, the walls' work that of moving walls [erg/cm]. A row whose region emptied
     this step, or whose record ended, adds the energy that left with it (R_REGION).
     """
     hist, res, fc = borrow((hist, res, fc))
