@@ -121,9 +121,9 @@ from cem_core.dynamics.records import (
     fold_wall_roll,
     pair_axis,
     rereference_empty,
-    restart_width,
     shear_offset,
     start_pair,
+    start_wall,
 )
 from cem_core.jit import (
     WITH_ENERGY,
@@ -463,17 +463,10 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
         if not (delta > 0.0 and inside):
             _idle(out, fc[k])
             return
-        h[H_FLAGS] = float(FLAG_ACTIVE)
-        h[H_ALPHA_I0] = alpha[i]
-        h[H_SW] = 0.0
-        h[H_NIII] = 0.0
         gap_prev = gap - dt * (
             (v[i, 0] - w_v[w, 0]) * w_n[w, 0] + (v[i, 1] - w_v[w, 1]) * w_n[w, 1]
         )
-        restart_width(h, delta, r[i] - gap_prev)
-        prev, _ = wall_coefficients(r[i] - gap_prev, 0.0, r[i], 0.0)
-        for q in range(5):
-            h[H_A0P + q] = prev[q]
+        start_wall(h, alpha[i], delta, r[i] - gap_prev, r[i])
     elif not inside:  # slid off the end of a segment, or the wall was removed
         h[H_FLAGS] = 0.0
         held = out[R_U]

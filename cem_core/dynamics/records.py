@@ -89,6 +89,21 @@ def start_pair(h, i, j, dx, dy, R, delta, en, kin, r, dt):
         h[H_A0P + q] = prev[q]
 
 
+@kernel  # a call, not inlined: a record starts once, and the wall row compiles without it
+def start_wall(h, alpha_i, delta, delta_prev, r_i):
+    """Start the element-wall record ``h`` at this step: the reference angle alpha_i [rad],
+    no shear offset, no region III, and u(t - dt) from the overlap delta_prev [cm] of the
+    previous step (b(t - dt) by :func:`restart_width`); delta [cm] is the overlap now."""
+    h[H_FLAGS] = float(FLAG_ACTIVE)
+    h[H_ALPHA_I0] = alpha_i
+    h[H_SW] = 0.0
+    h[H_NIII] = 0.0
+    restart_width(h, delta, delta_prev)
+    prev, _ = wall_coefficients(delta_prev, 0.0, r_i, 0.0)
+    for q in range(5):
+        h[H_A0P + q] = prev[q]
+
+
 @inline_kernel
 def pair_axis(dx, dy, d):
     """The unit n-axis (enx, eny) from i to j, for dx, dy = x_j - x_i and d = |x_j - x_i|
@@ -298,7 +313,7 @@ def continue_overlapping(h, delta, approach):
         h[H_FLAGS] = float(FLAG_ACTIVE)
 
 
-@inline_kernel
+@kernel  # a call, not inlined: the energy-consistent variant's alone
 def rereference_empty(h, i, j, delta, en, alpha, r, mean):
     """For the energy-consistent variant: a pair record whose region emptied while the pair
     still overlaps (delta > 0 [cm]) stays active with an empty region III, re-referenced to
