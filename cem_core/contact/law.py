@@ -24,11 +24,11 @@ Each piece of the law is one function that returns its result by value, called b
 scalar row, the lanes (:mod:`cem_core.dynamics.lanes`), the wall rows and sampled
 integration alike: the distributed field (:func:`distributed`), the classification
 (:func:`classify`), the break-points (:func:`_split`, :func:`_frictional`), the integration
-of a piece (:func:`accumulate`, one Gauss point at a time: :func:`_point`), the widths and
+of a piece (:func:`accumulate`, a Gauss point at a time: :func:`_point`), the widths and
 region update (:func:`region_add`) and the result row (:func:`store_result`, once per
 evaluation). The fast paths choose which of them run. Numba types an ``inline="always"``
-helper again at every call site, so each is called from one site where it can be (loops
-over points and pieces, not unrolled copies), and the rare paths are out of line.
+helper again at every call site, so each is called from one site where it can be (a loop
+over the pieces, not unrolled copies), and the rare paths are out of line.
 
 Results go to ``res`` (columns R_* of :mod:`cem_core.contact.layout`). The new contact
 region's intervals go to the scratch row, ``work[W_REGION:]`` (their count to res[R_NREG]),
@@ -266,9 +266,11 @@ def accumulate(sums, a, b, code, sgn, coef, kmc, eta_dt):
     degree 5)."""
     xs, ws = _gauss_points(a, b)
     e = _half_inv(kmc[1])
-    for g in range(3):  # a loop: one copy of _point where this is inlined, not three
-        sums = _point(sums, xs[g], ws[g], code, sgn, coef, kmc, eta_dt, e)
-    return sums
+    # written out, not a loop over the points: with the loop the bonded heap's serial step
+    # was 5-9 % slower (the loop compiled a little faster)
+    sums = _point(sums, xs[0], ws[0], code, sgn, coef, kmc, eta_dt, e)
+    sums = _point(sums, xs[1], ws[1], code, sgn, coef, kmc, eta_dt, e)
+    return _point(sums, xs[2], ws[2], code, sgn, coef, kmc, eta_dt, e)
 
 
 @inline_kernel

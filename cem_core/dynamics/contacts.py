@@ -105,7 +105,6 @@ from cem_core.dynamics.lanes import (
     LANES,
     fill_params,
     gather_lanes,
-    hand_back,
     lane,
     lane5,
     lane_window,
@@ -223,22 +222,6 @@ def _store_lane(k, q, table, buf):
     fc[k, C_FY] = lane(buf, L_FY, q)
     fc[k, C_TI] = lane(buf, L_TI, q)
     fc[k, C_TJ] = lane(buf, L_TJ, q)
-
-
-@kernel  # a call per LANES rows: pair_block compiles without this code
-def store_lanes(n, table, buf, dt, refit):
-    """Lanes 0 <= q < n whose results are their rows' (L_OK) into those rows
-    (:func:`_store_lane`); the others are handed back to the scalar row (L_OK cleared), as
-    is a lane whose region regrew (the scalar row refits its damping, :func:`regrown`)."""
-    for q in range(n):
-        b_lane = lane(buf, L_WI, q) + lane(buf, L_WT, q)  # law.store_result's R_B
-        kn, zeta_n = lane(buf, L_PRM, q), lane(buf, L_PRM + 2, q)
-        b_prev, mm = lane(buf, L_BPREV, q), lane(buf, L_MM, q)
-        served = lane(buf, L_OK, q) != 0.0
-        if served and not regrown(b_lane, b_prev, kn, zeta_n, mm, dt, refit):
-            _store_lane(unsigned(int(lane(buf, L_ROW, q))), q, table, buf)
-        else:
-            hand_back(buf, q)
 
 
 @inline_kernel
@@ -580,9 +563,9 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
 
     The rows go LANES at a time: the rows that the SIMD lanes serve (the table's window,
     :func:`~cem_core.dynamics.lanes.lane_window`) take their results from the lane law
-    (gathered, computed and stored by one call each per LANES rows, out of line), every
-    other row runs :func:`pair_row`. Each row but an idle one is tallied in row order
-    (an idle row adds nothing), and with
+    (gathered and computed by a call each per LANES rows, out of line), every other row
+    runs :func:`pair_row`. Each row but an idle one is tallied as it is done (an idle row
+    adds nothing), and with
     forces = (F, T, True) its force and torques are added to its elements there as well
     (:func:`_add_forces`; serial only: the blocks must run in order, one at a time). The
     rows are inlined here: a call per row, passing a dozen arrays, cost about a quarter of
@@ -608,15 +591,21 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
         if WITH_LANES and use_lanes:
             n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor)
             run_lanes(buf, n, dt, theta_max, window)
-            store_lanes(n, table, buf, dt, refit)  # before the row loop: rows are independent
         q = 0
         for k in range(k0, k1):
             row = unsigned(k)  # the row's index into the table (cem_core.jit.unsigned)
             served = False
             if q < n and int(lane(buf, L_ROW, q)) == k:
                 served = lane(buf, L_OK, q) != 0.0
+                # a lane whose region regrew: the scalar row refits its damping
+                b_lane = lane(buf, L_WI, q) + lane(buf, L_WT, q)  # law.store_result's R_B
+                kn, zeta_n = lane(buf, L_PRM, q), lane(buf, L_PRM + 2, q)
+                b_prev, mm = lane(buf, L_BPREV, q), lane(buf, L_MM, q)
+                served = served and not regrown(b_lane, b_prev, kn, zeta_n, mm, dt, refit)
                 q += 1
-            if not (WITH_LANES and served) and pair_row(row, table, kin, body, pp, opts, work):
+            if WITH_LANES and served:
+                _store_lane(row, q - 1, table, buf)
+            elif pair_row(row, table, kin, body, pp, opts, work):
                 continue  # an idle row (a seventh of a settled heap's): nothing to tally or add
             sums = _tally_row(hist[row], res[row], sums)
             if add:

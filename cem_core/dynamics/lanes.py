@@ -98,6 +98,7 @@ from cem_core.jit import (
     WITH_LANES_BONDED,
     WITH_LANES_FRICTIONAL,
     WITH_LANES_FRICTIONLESS,
+    borrow,
     inline_kernel,
     kernel,
     prefetch_write,
@@ -213,6 +214,7 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anc
     empties and whose record starts again at the next step, each a slow scalar row
     otherwise. At most LANES rows: k1 - k0 <= LANES.
     """
+    table, kin, body, pp, buf = borrow((table, kin, body, pp, buf))  # (cem_core.jit.borrow)
     pi, pj, hist, _, res, fc = table
     x, _, alpha = kin
     r, m, species = body
@@ -272,12 +274,6 @@ def _slot(f, q):
 def lane(buf, f, q):
     """Field f of lane q."""
     return buf[_slot(f, q)]
-
-
-@inline_kernel
-def hand_back(buf, q):
-    """Lane q's row runs the scalar row after all: its L_OK cleared."""
-    buf[_slot(L_OK, q)] = 0.0
 
 
 @inline_kernel
