@@ -112,21 +112,26 @@ def ph_curves(paths: list[Path], out: Path, labels: list[str] | None = None) -> 
             ph = res.ph()
             if ph is None:
                 raise PlotInputError(f"{path} has no P-H curve (its case has no ph probe)")
-            height, load = ph.height, ph.load
             units = (ph.height_unit, ph.load_unit)
             names.append(str(res.case().get("name", "")))
-        part = _loading_part(height, load)
-        curves.append((height[part], load[part]))
+        part = _loading_part(ph.height, ph.load)
+        height = ph.height[part]
+        # the recorded travel counts from where loading started, before the first sample;
+        # files without it fall back to the sampled drop in H
+        travel = height[:1] - height if ph.travel is None else ph.travel[part]
+        curves.append((height, ph.load[part], travel))
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
-    for (height, load), label in zip(curves, labels or _labels(paths, names), strict=True):
+    for (height, load, travel), label in zip(
+        curves, labels or _labels(paths, names), strict=True
+    ):
         if not len(load):
             ax.plot([], [], label=f"{label}: no load")
             continue
         k = int(np.argmax(load))
         reached = load[-1] <= PEAK_DROP * load[k]
         what = (
-            f"peak {load[k]:.4g} {units[1]} at {height[0] - height[k]:.3g} {units[0]} travel"
+            f"peak {load[k]:.4g} {units[1]} at {travel[k]:.3g} {units[0]} travel"
             if reached
             else "peak not reached"
         )

@@ -11,10 +11,12 @@ from __future__ import annotations
 import io
 import json
 import math
+import re
 import subprocess
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 import pytest
 from matplotlib import animation
@@ -211,6 +213,20 @@ def test_bad_plot_input(specimen: tuple, tmp_path: Path) -> None:
     assert_picture(exists)
     snap = tmp_path / "end.png"
     assert cem("plot", path, "--snapshot", f"{end}", "-o", snap).exit_code == 0
+
+
+def test_the_ph_legend_gives_the_recorded_travel_at_the_peak(tmp_path: Path) -> None:
+    """The legend's travel is the wall's recorded travel, which counts from where loading
+    started, not the drop in H since the first sample (one sample's travel less)."""
+    path = tmp_path / "failed.h5"
+    summary = cem_core.run(uniaxial(1, count=24), path)
+    assert summary.peak_reached
+    out = tmp_path / "ph.svg"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text stays text in the SVG
+        assert cem("plot", path, "--ph", "-o", out).exit_code == 0
+    legend = re.search(r"at ([0-9.]+) cm travel", out.read_text())
+    assert legend is not None
+    assert legend[1] == f"{summary.peak_travel:.3g}"
 
 
 # -- force chains --------------------------------------------------------------------------
