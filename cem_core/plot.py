@@ -122,9 +122,7 @@ def ph_curves(paths: list[Path], out: Path, labels: list[str] | None = None) -> 
         curves.append((height, ph.load[part], travel))
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
-    for (height, load, travel), label in zip(
-        curves, labels or _labels(paths, names), strict=True
-    ):
+    for (height, load, travel), label in zip(curves, labels or _labels(paths, names), strict=True):
         if not len(load):
             ax.plot([], [], label=f"{label}: no load")
             continue
