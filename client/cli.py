@@ -74,7 +74,9 @@ def _guarded(fn: Callable[..., None]) -> Callable[..., None]:
         try:
             fn(*args, **kwargs)
         except (errors.CemClientError, UsageError, OSError, ValueError, KeyError) as exc:
-            typer.echo(f"error: {exc}", err=True)
+            # str() of a KeyError is the repr of its key: print the message as written
+            text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+            typer.echo(f"error: {text}", err=True)
             raise typer.Exit(_exit_code(exc)) from None
 
     return run

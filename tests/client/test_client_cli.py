@@ -118,6 +118,14 @@ def test_jobs_status_cancel_fetch(run, fake, tmp_path):
     assert "dismissed" in run("cancel", "job0002").stdout
 
 
+def test_an_output_the_job_lacks_is_one_plain_line(run, fake, tmp_path):
+    fake.add_job([("successful", 100)])
+    res = run("fetch", "job0000", "--output", "nothing", "-o", str(tmp_path))
+    assert res.exit_code == 2
+    have = sorted(fake.outputs("job0000"))
+    assert res.stderr.splitlines() == [f"error: job job0000 has no output 'nothing'; it has {have}"]
+
+
 def test_unknown_job_exits_1(run):
     res = run("status", "nope")
     assert res.exit_code == 1 and "no such job" in res.output
