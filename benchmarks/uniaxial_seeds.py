@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             results[t] = fut.result()
             print(results[t], flush=True)
     runs = table(
-        ["seed", "Type", "peak P [dyn]", "travel at peak [cm]", "ended", "2 x peak travel",
+        ["seed", "Type", "peak P [dyn/cm]", "travel at peak [cm]", "ended", "2 x peak travel",
          "broken at peak", "broken at end"],
         [_row(results[t]) for t in tasks],
     )  # fmt: skip

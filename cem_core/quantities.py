@@ -6,7 +6,7 @@ will not record is a CaseError naming the field ``quantity``).
 
 Named quantities (:data:`NAMED`)::
 
-    peak_load        the P-H probe's largest load P [dyn]
+    peak_load        the P-H probe's largest load P [dyn/cm]
     peak_height      H at that peak [cm]
     peak_travel      the loading wall's travel at that peak [cm]
     energy_balance   |balance error| / energy scale at the end [-] (docs/ENERGY.md)
@@ -21,7 +21,7 @@ Any scalar of the results reader, by pattern (``.final`` is the default statisti
     energy.NAME[.final|.max|.min]                     an energy term [erg/cm]
     contacts.NAME[.final|.max|.min]                   count, bonded, broken_points [-]
     wall.NAME.force_x | force_y | position_x | position_y [.final|.max|.min]
-                                                      a wall's force [dyn] or place [cm]
+                                                      a wall's force [dyn/cm] or place [cm]
     provenance.KEY                                    dt, critical_dt, steps, rebuilds, ...
     preparation.KEY                                   the packing at the bonding instant
 """
@@ -43,7 +43,7 @@ from cem_core.io.results import Results, Series
 __all__ = ["NAMED", "Quantity", "check_quantity", "measure", "parse_quantity"]
 
 NAMED = {
-    "peak_load": "the P-H probe's largest load P [dyn]",
+    "peak_load": "the P-H probe's largest load P [dyn/cm]",
     "peak_height": "H at the P-H peak [cm]",
     "peak_travel": "the loading wall's travel at the P-H peak [cm]",
     "energy_balance": "|energy balance error| / energy scale at the end of the run [-]",

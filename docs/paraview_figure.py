@@ -123,7 +123,7 @@ def render(xmf: Path, png: Path, size: tuple[int, int] = (560, 800)) -> Path:
     bar.SetLookupTable(lut)
     bar.SetNumberOfLabels(5)
     bar.SetLabelFormat("%.2g")
-    bar.SetTitle("normal force\n[dyn]")
+    bar.SetTitle("normal force\n[dyn/cm]")
     bar.UnconstrainedFontSizeOn()
     bar.SetBarRatio(0.3)
     bar.SetPosition(0.05, 0.2)
