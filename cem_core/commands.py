@@ -203,13 +203,16 @@ def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
     return lines
 
 
-def summary_lines(name: str, s: RunSummary) -> list[str]:
-    """The short report ``cem run`` prints after a run."""
+def summary_lines(name: str, s: RunSummary, compiling: float = 0.0) -> list[str]:
+    """The short report ``cem run`` prints after a run; ``compiling`` [s] is the part of
+    its wall time spent compiling kernels (a first run of its scene)."""
+    # a cold run's wall time is mostly compiling: say so, or it reads as the run's speed
+    of_it = f" ({compiling:.3g} s of it compiling kernels)" if compiling > 0.0 else ""
     lines = [
         f"{name}: {s.status} ({s.message})",
         f"  steps       {s.steps}  (t = {s.time:.6g} s, {s.n_elements} elements, "
         f"stages: {', '.join(s.stages) or '-'})",
-        f"  wall time   {s.wall_time_s:.3g} s",
+        f"  wall time   {s.wall_time_s:.3g} s{of_it}",
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
         _energy_line(s),
@@ -279,7 +282,7 @@ def run_command(
     overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
-    with _Interrupt() as stop, compile_notice(_err, bar=not quiet):
+    with _Interrupt() as stop, compile_notice(_err, bar=not quiet) as notice:
         try:
             summary = run(parsed, out, progress=progress, should_stop=stop, start_from=from_)
         except CaseError as exc:  # e.g. dt above the stable limit
@@ -299,7 +302,7 @@ def run_command(
             _err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
         progress.finish(summary.message)
-    typer.echo("\n".join(summary_lines(parsed.name, summary)))
+    typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds)))
 
 
 # -- cem example ------------------------------------------------------------------------

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
+import pytest
 from numba.core import event
+from typer.testing import CliRunner
 
 from cem_core.compiling import CompileNotice, compile_notice
 
@@ -50,3 +55,36 @@ def test_the_notice_hears_numba_compiling() -> None:
         assert twice(1.5) == 3.0
     assert lines and lines[-1].startswith("compiled 1 kernel in ")
     assert not any(isinstance(x, CompileNotice) for x in event._registered.get("numba:compile", []))
+
+
+def test_cem_run_says_how_much_of_its_wall_time_was_compiling(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """A cold run's wall time is mostly compiling; the summary says how much, and a warm
+    run's says nothing of it."""
+    import numba
+
+    from cem_core import commands
+    from cem_core.cli import app
+
+    real_run = commands.run
+
+    def cold_run(*args: Any, **kwargs: Any) -> Any:
+        @numba.njit  # no cache: compiled here, as a first run compiles its scene's kernels
+        def twice(x: float) -> float:
+            return 2.0 * x
+
+        assert twice(1.5) == 3.0
+        return real_run(*args, **kwargs)
+
+    commands.register(app)
+    cli = CliRunner()
+    warm = cli.invoke(app, ["run", "rebound", "-o", str(tmp_path / "warm.h5"), "-q"])
+    assert warm.exit_code == 0, warm.output
+    assert next(line for line in warm.stdout.splitlines() if "wall time" in line).endswith(" s")
+    monkeypatch.setattr(commands, "run", cold_run)
+    cold = cli.invoke(app, ["run", "rebound", "-o", str(tmp_path / "cold.h5"), "-q"])
+    assert cold.exit_code == 0, cold.output
+    compiled = re.search(r"compiled 1 kernel in ([0-9.]+) s", cold.stderr)
+    wall = next(line for line in cold.stdout.splitlines() if "wall time" in line)
+    assert compiled is not None and wall.endswith(" s of it compiling kernels)"), wall
