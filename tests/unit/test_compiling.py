@@ -64,6 +64,7 @@ def test_cem_run_says_how_much_of_its_wall_time_was_compiling(
     run's says nothing of it."""
     import numba
 
+    import cem_core
     from cem_core import commands
     from cem_core.cli import app
 
@@ -79,6 +80,7 @@ def test_cem_run_says_how_much_of_its_wall_time_was_compiling(
 
     commands.register(app)
     cli = CliRunner()
+    cem_core.run(cem_core.example_case("rebound"), tmp_path / "first.h5")  # loads its kernels
     warm = cli.invoke(app, ["run", "rebound", "-o", str(tmp_path / "warm.h5"), "-q"])
     assert warm.exit_code == 0, warm.output
     assert next(line for line in warm.stdout.splitlines() if "wall time" in line).endswith(" s")
