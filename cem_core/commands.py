@@ -27,7 +27,7 @@ import typer
 from tqdm import tqdm
 
 from cem_core import plot_commands, results
-from cem_core.case import Case
+from cem_core.case import PEAK_DROP, Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
 from cem_core.errors import (
@@ -344,7 +344,12 @@ def _peak(ph: PHCurve | None) -> dict[str, float] | None:
     if ph is None or not len(ph.load):
         return None
     k = int(np.argmax(ph.load))
-    return {"load": float(ph.load[k]), "height": float(ph.height[k]), "time": float(ph.time[k])}
+    return {
+        "load": float(ph.load[k]),
+        "height": float(ph.height[k]),
+        "time": float(ph.time[k]),
+        "reached": bool(ph.load[-1] <= PEAK_DROP * ph.load[k]),
+    }
 
 
 def _events(breaks: Breaks | None) -> dict[str, int]:
@@ -388,8 +393,10 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     ]
     peak = info["ph_peak"]
     if peak is not None:
+        # a largest P that P has not fallen from is no peak, as cem run says
         lines.append(
-            f"P-H peak    P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
+            ("P-H peak    " if peak["reached"] else "P-H peak    not reached: P was still rising, ")
+            + f"P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
             f"(t = {peak['time']:.6g} s)"
         )
     ev = info["events"]

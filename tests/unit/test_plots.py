@@ -227,6 +227,16 @@ def test_the_ph_legend_gives_the_recorded_travel_at_the_peak(tmp_path: Path) -> 
     legend = re.search(r"at ([0-9.]+) cm travel", out.read_text())
     assert legend is not None
     assert legend[1] == f"{summary.peak_travel:.3g}"
+    info = cem("info", path)
+    assert f"P-H peak    P = {summary.peak_load:.5g} dyn/cm at H" in info.stdout
+
+
+def test_info_says_a_peak_that_p_has_not_fallen_from_was_not_reached(specimen: tuple) -> None:
+    path, summary = specimen
+    assert not summary.peak_reached  # stopped at 0.4 s, while P still rose
+    info = cem("info", path)
+    assert "P-H peak    not reached: P was still rising, P = " in info.stdout
+    assert json.loads(cem("info", path, "--json").stdout)["ph_peak"]["reached"] is False
 
 
 # -- force chains --------------------------------------------------------------------------
