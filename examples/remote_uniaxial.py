@@ -52,13 +52,24 @@ def plot(curves: dict[str, PHCurve], out: Path) -> Path:
             ax.plot(curve.peak.height, curve.peak.load, "o", ms=4, color=line.get_color())
     units = next(iter(curves.values())).units
     ax.set_xlabel(f"H [{units.get('height', 'cm')}] (loading proceeds to the right)")
-    ax.set_ylabel(f"P [{units.get('load', 'dyn')}]")
+    ax.set_ylabel(f"P [{units.get('load', 'dyn/cm')}]")
     ax.invert_xaxis()
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title("Uniaxial compression, Types 1–3 (run remotely)")
     fig.savefig(out, dpi=120)
     return out
+
+
+def _peak_words(curve: PHCurve) -> str:
+    """The peak as cem run words it: P [dyn/cm] and H [cm], or that P was still rising."""
+    if curve.peak is None:
+        return "no load"
+    words = f"peak P = {curve.peak.load:.5g} {curve.units.get('load', 'dyn/cm')} at H = "
+    words += f"{curve.peak.height:.5g} {curve.units.get('height', 'cm')}"
+    if (curve.strength or {}).get("peak_reached") is False:
+        words += " (not reached: P was still rising)"
+    return words
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -84,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             cem.wait(job_id, timeout=args.timeout)  # a progress bar per job
             path = cem.download(job_id, path=args.out.with_name(f"{name}.h5"))
             curves[name] = cem.ph_curve(job_id)
-            print(f"{name}: job {job_id}, peak {curves[name].peak}, trajectory {path}")
+            print(f"{name}: job {job_id}, {_peak_words(curves[name])}, trajectory {path}")
     print(f"wrote {plot(curves, args.out)}")
     return 0
 

@@ -271,6 +271,12 @@ def test_remote_uniaxial_example(server: Any, tmp_path: Path) -> None:
         check=False,
     )
     assert done.returncode == 0, done.stderr[-2000:]
+    # each line gives the largest P with its unit; at 0.9 s only Type 2 (half the cohesion)
+    # has passed its peak, Types 1 and 3 still rise
+    peaks = [line for line in done.stdout.splitlines() if ", peak P = " in line]
+    assert len(peaks) == 3 and all("dyn/cm at H = " in line for line in peaks), done.stdout
+    rising = ["(not reached: P was still rising)" in line for line in peaks]
+    assert rising == [True, False, True], done.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for t in (1, 2, 3):
         height, _ = observables(tmp_path / f"uniaxial-type{t}.h5")
