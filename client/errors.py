@@ -137,8 +137,11 @@ class InvalidCase(APIStatusError):
         return [e.model_dump() for e in (self.problem.errors or [])]
 
     def __str__(self) -> str:
+        # the errors name each field in full; the service's detail repeats them, shortened
+        if not self.errors:
+            return super().__str__()
         fields = "; ".join(f"{e['field']}: {e['message']}" for e in self.errors)
-        return f"{super().__str__()}" + (f" ({fields})" if fields else "")
+        return f"{self.status} {self.problem.title or 'Invalid case'}: {fields}"
 
 
 class RateLimited(APIStatusError):

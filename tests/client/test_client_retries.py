@@ -60,6 +60,20 @@ def test_invalid_case_lists_the_fields(fake, sleeps):
     assert "loading.rate: must be > 0" in str(info.value)
 
 
+def test_invalid_case_names_each_field_once(fake, sleeps):
+    """The service's detail repeats its errors without their ``inputs.case.`` prefix: the
+    message gives the errors, by their full field, once."""
+    errors = [{"field": "inputs.case.dt", "message": "expected a number greater than 0"}]
+    detail = "dt: expected a number greater than 0"
+    fake.faults.append(("/processes", problem(422, "Invalid case", errors=errors, detail=detail)))
+    with (
+        CemClient(BASE, transport=fake.transport()) as cem,
+        pytest.raises(cem_client.InvalidCase) as info,
+    ):
+        cem.submit({"n": 1})
+    assert str(info.value) == "422 Invalid case: inputs.case.dt: expected a number greater than 0"
+
+
 def test_backoff_doubles_from_half_a_second_to_eight_with_jitter(fake, sleeps):
     for _ in range(7):
         fake.faults.append(("/jobs", problem(503, "busy")))
