@@ -85,10 +85,10 @@ def _err(text: str) -> None:
 
 
 def _invalid(exc: CaseError, what: str = "invalid case") -> typer.Exit:
-    """Print every entry of a CaseError; return the exit to raise."""
-    _err(f"{what}:")
+    """Print every entry of a CaseError, one whole line each (what, field, message);
+    return the exit to raise."""
     for entry in exc.errors:
-        _err(f"  {entry['field']}: {entry['message']}")
+        _err(f"{what}: {entry['field']}: {entry['message']}")
     return typer.Exit(EXIT_INVALID)
 
 

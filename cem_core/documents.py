@@ -42,7 +42,16 @@ def _yaml(text: str, path: Path) -> Any:
     try:
         return yaml.load(text, Loader=Loader)  # a SafeLoader: plain data only
     except yaml.YAMLError as exc:
-        raise DocumentError(f"cannot read {path}: invalid YAML: {exc}") from None
+        raise DocumentError(f"cannot read {path}: invalid YAML: {_yaml_problem(exc)}") from None
+
+
+def _yaml_problem(exc: Any) -> str:
+    """PyYAML's error in one line (its own text spans several, with a caret drawing)."""
+    mark = getattr(exc, "problem_mark", None)
+    if mark is None or not getattr(exc, "problem", None):
+        return " ".join(str(exc).split())
+    context = f"{exc.context}: " if getattr(exc, "context", None) else ""
+    return f"{context}{exc.problem} (line {mark.line + 1}, column {mark.column + 1})"
 
 
 def read_file(path: Path) -> Any:

@@ -142,7 +142,8 @@ def test_a_broken_case_file_is_one_clear_error(
     path.write_text(text)
     result = cem("check-dt", path)
     assert result.exit_code == EXIT_INVALID
-    assert f"invalid case:\n  case: {words.format(path=path)}" in result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"invalid case: case: {words.format(path=path)}")
     assert "Traceback" not in result.output
 
 
@@ -168,7 +169,7 @@ def test_a_missing_name_lists_the_formats_and_the_examples() -> None:
 def test_set_errors_say_the_expected_type_in_words(override: str, line: str) -> None:
     result = cem("check-dt", "rebound", "--set", override)
     assert result.exit_code == EXIT_INVALID
-    assert f"  {line}" in result.stderr
+    assert f"invalid case: {line}" in result.stderr
     field = line.split(":")[0]
-    assert result.stderr.count(f"  {field}: ") == 1  # one line per field, not one per type
+    assert result.stderr.count(f"invalid case: {field}: ") == 1  # one line per field, not per type
     assert "constrained-float" not in result.stderr and "literal[" not in result.stderr

@@ -168,7 +168,7 @@ def test_invalid_case_exits_2_and_names_the_field(
     sets = [a for o in overrides for a in ("--set", o)]
     result = cem(command, "rebound", *args, *sets)
     assert result.exit_code == EXIT_INVALID, result.output
-    assert f"  {field}: " in result.stderr
+    assert f": {field}: " in result.stderr  # "invalid case: " or "unstable time step: "
     assert "Traceback" not in result.output
     assert not out.exists()
 
@@ -180,7 +180,7 @@ def test_every_problem_is_reported_at_once(tmp_path: Path) -> None:
     result = cem("run", case, "-o", tmp_path / "out.h5")
     assert result.exit_code == EXIT_INVALID
     for field in ("elements[0].y", "elements[0].r", "extra"):
-        assert f"  {field}: " in result.stderr
+        assert f"invalid case: {field}: " in result.stderr
 
 
 def test_unreadable_case_file_is_invalid(tmp_path: Path) -> None:
@@ -188,7 +188,7 @@ def test_unreadable_case_file_is_invalid(tmp_path: Path) -> None:
     bad.write_text("{not json")
     result = cem("check-dt", bad)
     assert result.exit_code == EXIT_INVALID
-    assert "  case: cannot read" in result.stderr
+    assert "invalid case: case: cannot read" in result.stderr
 
 
 # -- run -----------------------------------------------------------------------------------
@@ -362,7 +362,7 @@ def test_check_dt_above_the_limit_names_dt() -> None:
     result = cem("check-dt", "rebound", "--set", "dt=1e-3")
     assert result.exit_code == EXIT_INVALID
     assert "margin       0.08" in result.stdout
-    assert "  dt: 0.001 s is above the stable limit" in result.stderr
+    assert "unstable time step: dt: 0.001 s is above the stable limit" in result.stderr
     allowed = cem("check-dt", "rebound", "--set", "dt=1e-3", "--set", "allow_unstable=true")
     assert allowed.exit_code == 0 and "allowed by allow_unstable" in allowed.stderr
 
