@@ -47,19 +47,23 @@ def serve(
 
     from cem_service.api.app import BindRefused, auth_mode, check_bind, create_app
     from cem_service.db import Database
-    from cem_service.settings import Settings
+    from cem_service.settings import Settings, SettingsError
     from cem_service.tokens import TokenStore
 
     if executor not in (None, "local", "dask"):
         raise typer.BadParameter("--executor must be 'local' or 'dask'")
-    settings = Settings.from_env(
-        host=host,
-        port=port,
-        data_dir=data_dir,
-        workers=workers,
-        executor=executor,
-        scheduler=scheduler,
-    )
+    try:
+        settings = Settings.from_env(
+            host=host,
+            port=port,
+            data_dir=data_dir,
+            workers=workers,
+            executor=executor,
+            scheduler=scheduler,
+        )
+    except SettingsError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     try:
         tokens = TokenStore(Database(settings.db_path))

@@ -13,7 +13,30 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-__all__ = ["Limits", "Settings"]
+__all__ = ["Limits", "Settings", "SettingsError"]
+
+
+class SettingsError(ValueError):
+    """A setting that cannot be used; the message names it (field, variable) and its limit."""
+
+
+# fields whose zero would stall the server (a lease that expires at once, a busy tick)
+_POSITIVE = ("lease_s", "poll_s")
+
+
+def _check_numbers(obj: Any, prefix: str, skip: tuple[str, ...] = ()) -> None:
+    """Every number field of ``obj`` is >= 0 (> 0 for :data:`_POSITIVE`); none is meaningful
+    below that, and a negative count or duration would be taken as written."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.name in skip or isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        positive = f.name in _POSITIVE
+        if value < 0 or (positive and value == 0):
+            limit = "greater than 0" if positive else "of at least 0"
+            raise SettingsError(
+                f"{f.name}: expected a number {limit}; got {value:g} ({prefix}{f.name.upper()})"
+            )
 
 
 @dataclass(frozen=True)
@@ -26,6 +49,9 @@ class Limits:
     wall_s: float = 12 * 3600.0  # the run is stopped after this long (compiling not counted)
     warmup_s: float = 3600.0  # loading or compiling the job's kernels may take this long
     nice: int = 10  # workers yield the CPU to the API and the supervisor (os.nice increment)
+
+    def __post_init__(self) -> None:
+        _check_numbers(self, "CEM_LIMIT_", skip=("nice",))  # a negative nice raises priority
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -79,6 +105,9 @@ class Settings:
     cors_origins: tuple[str, ...] = ()
     limits: Limits = field(default_factory=Limits)
 
+    def __post_init__(self) -> None:
+        _check_numbers(self, "CEM_")
+
     @property
     def threads_per_worker(self) -> int:
         if self.numba_threads > 0:
@@ -112,11 +141,11 @@ class Settings:
         for f in dataclasses.fields(cls):
             raw = env.get(f"CEM_{f.name.upper()}")
             if raw is not None and f.name != "limits":
-                values[f.name] = _convert(cls, f.name, raw)
+                values[f.name] = _convert(f"CEM_{f.name.upper()}", getattr(cls(), f.name), raw)
         for f in dataclasses.fields(Limits):
             raw = env.get(f"CEM_LIMIT_{f.name.upper()}")
             if raw is not None:
-                limit_values[f.name] = float(raw) if isinstance(f.default, float) else int(raw)
+                limit_values[f.name] = _convert(f"CEM_LIMIT_{f.name.upper()}", f.default, raw)
         values.update({k: v for k, v in overrides.items() if v is not None})
         if limit_values:
             base = values.get("limits", Limits())
@@ -127,14 +156,16 @@ class Settings:
         return cls(**values)
 
 
-def _convert(cls: type, name: str, raw: str) -> Any:
-    default = getattr(cls(), name)
+def _convert(variable: str, default: Any, raw: str) -> Any:
+    """The value of environment ``variable`` (text ``raw``) as the type of its ``default``."""
     if isinstance(default, bool):
         return raw.lower() in ("1", "true", "yes", "on")
-    if isinstance(default, int):
-        return int(raw)
-    if isinstance(default, float):
-        return float(raw)
+    if isinstance(default, int | float):
+        kind, words = (int, "a whole number") if isinstance(default, int) else (float, "a number")
+        try:
+            return kind(raw)
+        except ValueError:
+            raise SettingsError(f"{variable}: expected {words}; got {raw!r}") from None
     if isinstance(default, Path):
         return Path(raw)
     if isinstance(default, tuple):

@@ -153,6 +153,28 @@ def test_any_origin_without_authentication_is_refused(tmp_path: Path) -> None:
     assert out.returncode == 2 and "CEM_CORS_ORIGINS" in out.stderr, out.stderr
 
 
+@pytest.mark.parametrize(
+    ("env", "args", "line"),
+    [
+        ({"CEM_LIMIT_MEMORY_BYTES": "4G"}, [], "CEM_LIMIT_MEMORY_BYTES: expected a whole number"),
+        ({"CEM_LEASE_S": "-3"}, [], "lease_s: expected a number greater than 0; got -3"),
+        ({"CEM_LIMIT_WALL_S": "-1"}, [], "wall_s: expected a number of at least 0; got -1"),
+        ({}, ["--workers", "-1"], "workers: expected a number of at least 0; got -1"),
+    ],
+)
+def test_a_setting_out_of_its_range_is_one_line_and_exit_2(
+    tmp_path: Path, env: dict[str, str], args: list[str], line: str
+) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "cem_service", "serve", "--port", "1", "--data-dir",
+         str(tmp_path), *args],
+        capture_output=True, text=True, timeout=60, env={**os.environ, **env},
+    )  # fmt: skip
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {line}"), out.stderr
+
+
 def test_routing_errors_are_problem_json(open_server: Server) -> None:
     with open_server.client() as c:
         problem(c.get("/no/such/route"), 404)
