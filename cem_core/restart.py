@@ -59,6 +59,13 @@ Checkpoint = tuple[dict[str, np.ndarray], dict[str, Any]]
 """(arrays by path under /checkpoint, attributes), as :meth:`Results.checkpoint` reads them."""
 
 
+def _reasons_before(loop: _Loop) -> list[str]:
+    """Why the stages before the running one ended: the running stage's own reason, if its
+    stop rule fired, is given again when the continued run checks that rule."""
+    running = f"stage {loop.stages[loop.stage_index].name}: "
+    return [why for why in loop.reasons if not why.startswith(running)]
+
+
 def capture(loop: _Loop) -> Checkpoint:
     """The state of ``loop`` at its last checks (:attr:`_Loop.resumable`), to be written
     as /checkpoint."""
@@ -94,7 +101,7 @@ def capture(loop: _Loop) -> Checkpoint:
         "balance_pe0": b.pe0,
         "balance_scale0": b.scale0,
         "done": json.dumps(loop.done),
-        "reasons": json.dumps(loop.reasons),
+        "reasons": json.dumps(_reasons_before(loop)),
         "figures": json.dumps(loop.figures),
     }
     if math.isfinite(rec.last_load):
@@ -280,6 +287,7 @@ def restore(loop: _Loop, state: Checkpoint) -> None:
     loop.origin = {n: arrays["walls/origin"][w].copy() for w, n in enumerate(sim.walls.names)}
     loop.next_check = int(attrs["next_check"])
     loop.done, loop.reasons = json.loads(attrs["done"]), json.loads(attrs["reasons"])
+    loop.reasons = _reasons_before(loop)  # files written before capture left it out
     loop.figures = json.loads(attrs["figures"])
     loop.resumed = True
     if "peak" in arrays:

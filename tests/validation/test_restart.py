@@ -275,3 +275,14 @@ def test_a_specimen_frame_that_does_not_exist_names_the_field(tmp_path: Path) ->
         with pytest.raises(CaseError) as err:
             run({**case, "elements": elements}, tmp_path / "out.h5")
         assert err.value.errors[0]["field"] == field
+
+
+def test_a_run_its_stop_rule_ended_continues_to_the_same_end_and_message(tmp_path: Path) -> None:
+    """Continued with the same rule, the run ends at once, for the reason it gave: the
+    checkpoint's reasons are those of the stages before the running one, whose own stop
+    rule fires again (and was booked twice)."""
+    case = {**specimen_case(), "duration": 2.0}
+    ended = run(case, tmp_path / "ended.h5")
+    assert ended.message.endswith("load fell below 0.8 of its peak"), ended.message
+    again = run(case, tmp_path / "again.h5", start_from=tmp_path / "ended.h5")
+    assert (again.steps, again.message) == (ended.steps, ended.message)
