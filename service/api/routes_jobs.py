@@ -101,14 +101,11 @@ def execute(
 
 
 def invalid_input(exc: Any, prefix: str = "", title: str = "Invalid case") -> Problem:
-    """A CaseError as the 422 naming each field (``prefix`` + the error's field)."""
-    return Problem(
-        422,
-        "invalid-input",
-        title,
-        str(exc),
-        errors=[{"field": f"{prefix}{e['field']}", "message": e["message"]} for e in exc.errors],
-    )
+    """A CaseError as the 422 naming each field (``prefix`` + the error's field), in its
+    ``errors`` and its detail alike."""
+    errors = [{"field": f"{prefix}{e['field']}", "message": e["message"]} for e in exc.errors]
+    detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors)
+    return Problem(422, "invalid-input", title, detail, errors=errors)
 
 
 def over_quota(exc: QuotaExceeded) -> Problem:

@@ -166,6 +166,8 @@ def test_invalid_case_names_the_field(
     )
     doc = problem(r, 422)
     assert any(field in e["field"] for e in doc["errors"]), doc
+    # the detail names the fields as the errors do, by their path in the body
+    assert doc["detail"] == "; ".join(f"{e['field']}: {e['message']}" for e in doc["errors"])
 
 
 def test_negative_radius(api: dict[str, Any], case: dict[str, Any]) -> None:
