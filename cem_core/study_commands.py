@@ -13,6 +13,7 @@ from typing import Annotated, Any
 
 import typer
 
+from cem_core.case import PEAK_DROP
 from cem_core.commands import CaseArg, SetOpt
 from cem_core.compiling import compile_notice
 from cem_core.converge import parse_tol, plan_ladders, run_converge
@@ -206,14 +207,18 @@ def sweep_lines(table: dict[str, Any], root: Path) -> list[str]:
     lines.append(
         "  "
         + "  ".join(f"{f.rsplit('.', 1)[-1]:>14}" for f in fields)
-        + f"  {'peak P':>10} {'CPU s':>7}  status"
+        + f"  {'peak P [dyn/cm]':>15} {'CPU s':>7}  status"
     )
     for r in rows:
         status = r["status"] + (f": {r['cause']}" if r["cause"] else "")
+        # a largest P that P has not fallen from is no peak, as cem run says
+        ratio = r["final_load_ratio"]
+        if r["peak_load"] is not None and ratio is not None and ratio > PEAK_DROP:
+            status += " (peak not reached: P was still rising)"
         lines.append(
             "  "
             + "  ".join(f"{json.dumps(r[f]):>14}" for f in fields)
-            + f"  {_num(r['peak_load'], '.5g'):>10} {r['cpu_s']:>7.3g}  {status}"
+            + f"  {_num(r['peak_load'], '.5g'):>15} {r['cpu_s']:>7.3g}  {status}"
         )
     lines.append(f"table   {root / 'sweep.csv'}, {root / 'sweep.json'}")
     if table["overlay"]:

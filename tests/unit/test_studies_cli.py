@@ -169,6 +169,9 @@ def test_sweep_runs_members_in_workers_and_reports_a_failure(tmp_path: Path) -> 
     assert (out / "overlay.png").read_bytes().startswith(PNG)
     assert table["overlay"] == "overlay.png"
     assert "2 complete" in result.stdout and "invalid" in result.stdout
+    # the stack is pressed to its end: its largest P is no peak, and the table says so
+    assert "peak P [dyn/cm]" in result.stdout
+    assert result.stdout.count("complete (peak not reached: P was still rising)") == 2
 
 
 def test_converge_prints_the_table_and_writes_the_report(tmp_path: Path) -> None:
