@@ -468,11 +468,6 @@ class Compaction(Strict):
     )
 
 
-PEAK_DROP = 0.95
-"""A P-H peak counts as reached once P has fallen to this fraction of it [-]; a peak at the
-last samples, with P still at its maximum, is "not reached"."""
-
-
 class PHProbe(Strict):
     """The load P on ``wall`` against its height H over ``base`` (Fig. 8), and its travel.
     Sampled from the first of the case's stages that moves the wall (or from the start, if

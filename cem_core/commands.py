@@ -27,7 +27,7 @@ import typer
 from tqdm import tqdm
 
 from cem_core import plot_commands, results
-from cem_core.case import PEAK_DROP, Case
+from cem_core.case import Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
 from cem_core.errors import (
@@ -46,6 +46,7 @@ from cem_core.reference import case_reference, case_schema
 from cem_core.results import Breaks, PHCurve
 from cem_core.runner import run
 from cem_core.scene import build_scene
+from cem_core.strength import peak_reached
 from cem_core.summary import RunSummary
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
 from cem_core.units import cgs_to_si
@@ -348,7 +349,7 @@ def _peak(ph: PHCurve | None) -> dict[str, float] | None:
         "load": float(ph.load[k]),
         "height": float(ph.height[k]),
         "time": float(ph.time[k]),
-        "reached": bool(ph.load[-1] <= PEAK_DROP * ph.load[k]),
+        "reached": peak_reached(ph.load[-1], ph.load[k]),
     }
 
 

@@ -38,13 +38,13 @@ from matplotlib import animation
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 
-from cem_core.case import PEAK_DROP
 from cem_core.chains import normal_forces
 from cem_core.dynamics.neighbours import touching_pairs
 from cem_core.loader import load_case
 from cem_core.results import Results
 from cem_core.scene import build_scene, build_walls, param_tables
 from cem_core.specimen import broken_pairs, crack_segments, scene_box, wall_segment, walls_at
+from cem_core.strength import peak_reached
 
 __all__ = [
     "MOVIE_SUFFIXES",
@@ -127,7 +127,7 @@ def ph_curves(paths: list[Path], out: Path, labels: list[str] | None = None) -> 
             ax.plot([], [], label=f"{label}: no load")
             continue
         k = int(np.argmax(load))
-        reached = load[-1] <= PEAK_DROP * load[k]
+        reached = peak_reached(load[-1], load[k])
         what = (
             f"peak {load[k]:.4g} {units[1]} at {travel[k]:.3g} {units[0]} travel"
             if reached

@@ -27,9 +27,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from cem_core.arrays import Walls
-from cem_core.case import PEAK_DROP
 
-__all__ = ["StressStrain", "specimen_figures", "stress_strain"]
+__all__ = ["PEAK_DROP", "StressStrain", "peak_reached", "specimen_figures", "stress_strain"]
+
+PEAK_DROP = 0.95
+"""A P-H peak counts as reached once P has fallen to this fraction of it [-]; a peak at the
+last samples, with P still at its maximum, is "not reached"."""
+
+
+def peak_reached(last: float, peak: float) -> bool:
+    """Whether the largest load (or stress) ``peak`` is a peak: the last sample ``last`` has
+    fallen to PEAK_DROP of it."""
+    return bool(last <= PEAK_DROP * peak)
 
 
 def specimen_figures(x: np.ndarray, r: np.ndarray, walls: Walls, top: int, base: int) -> dict:
@@ -102,7 +111,7 @@ def stress_strain(
         k = int(np.argmax(stress))
         ucs, eps_peak = float(stress[k]), float(strain[k])
         e50 = _e50(strain, stress, k)
-        reached = bool(stress[-1] <= PEAK_DROP * stress[k])
+        reached = peak_reached(stress[-1], stress[k])
     return StressStrain(
         time=np.asarray(time, dtype=float),
         strain=strain,

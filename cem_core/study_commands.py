@@ -13,13 +13,13 @@ from typing import Annotated, Any
 
 import typer
 
-from cem_core.case import PEAK_DROP
 from cem_core.commands import CaseArg, SetOpt
 from cem_core.compiling import compile_notice
 from cem_core.converge import parse_tol, plan_ladders, run_converge
 from cem_core.errors import EXIT_INVALID, CaseError
 from cem_core.loader import load_case
 from cem_core.members import Outcome
+from cem_core.strength import peak_reached
 from cem_core.sweep import MAX_MEMBERS, plan, run_sweep
 
 __all__ = ["register"]
@@ -213,7 +213,7 @@ def sweep_lines(table: dict[str, Any], root: Path) -> list[str]:
         status = r["status"] + (f": {r['cause']}" if r["cause"] else "")
         # a largest P that P has not fallen from is no peak, as cem run says
         ratio = r["final_load_ratio"]
-        if r["peak_load"] is not None and ratio is not None and ratio > PEAK_DROP:
+        if r["peak_load"] is not None and ratio is not None and not peak_reached(ratio, 1.0):
             status += " (peak not reached: P was still rising)"
         lines.append(
             "  "

@@ -8,9 +8,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from cem_core.case import PEAK_DROP, Case
+from cem_core.case import Case
 from cem_core.io.results import Results
 from cem_core.recorder import Recorder
+from cem_core.strength import peak_reached
 
 if TYPE_CHECKING:
     from cem_core.runner import _Loop
@@ -125,7 +126,7 @@ def summarize(
         peak_load=peak[0] if peak else None,
         peak_height=peak[1] if peak else None,
         peak_travel=peak[3] if peak else None,
-        peak_reached=rec.last_load <= PEAK_DROP * peak[0] if peak else None,
+        peak_reached=peak_reached(rec.last_load, peak[0]) if peak else None,
         final_load_ratio=rec.last_load / peak[0] if peak else None,
         preparation=loop.figures,
         out_path=str(out_path),
