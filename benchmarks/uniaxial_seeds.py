@@ -1,11 +1,11 @@
 """The paper's uniaxial claims seed by seed: ``python benchmarks/uniaxial_seeds.py
-[--seeds 1 2 4 7] [--kinds 1 2 3] [--set KEY=VALUE ...] [--jobs 2] [--no-twice]
-[--section NAME] [--no-write]``.
+[--seeds 1 2 4 7] [--kinds 1 2 3] [--count N] [--set KEY=VALUE ...] [--jobs 2]
+[--no-twice] [--section NAME] [--no-write]``.
 
-Each example ``uniaxial-type1/2/3`` (cem_core/examples.py, 200 discs) with its specimen seed
-set, run as the example runs, to its load drop, then (unless --no-twice) again from the
-start to twice the platen travel at that peak without the load-drop rule, as
-tests/validation/test_rolling.py does. Per run: the peak P, the travel at the peak, how the
+Each example ``uniaxial-type1/2/3`` (cem_core/examples.py) with its specimen seed set (with
+``--count``, a specimen of N discs of the same preparation and aspect), run as the example
+runs, to its load drop, then (unless --no-twice) again from the start to twice the platen
+travel at that peak without the load-drop rule, as tests/validation/test_rolling.py does. Per run: the peak P, the travel at the peak, how the
 run ended, the broken contacts (distinct pairs with a tension break) at the peak and at the
 end, and per seed T2/T1 and T3/T1 of the peaks, against the issue's targets (Type 2's peak
 below Type 1's, Type 3's at most 0.95 of Type 1's on every seed). The table is printed and
@@ -60,11 +60,14 @@ def _ended(case: dict[str, Any], path: Path) -> tuple[Any, str]:
     return s, s.message if s.status == "complete" else f"{s.status}: {s.message}"
 
 
-def one(seed: int, kind: int, twice: bool, changes: list[str]) -> dict[str, Any]:
-    """The example of Type ``kind`` on specimen ``seed`` with ``changes`` (``--set``), and its
-    run to twice its peak travel."""
+def one(
+    seed: int, kind: int, count: int | None, twice: bool, changes: list[str]
+) -> dict[str, Any]:
+    """The example of Type ``kind`` on specimen ``seed`` (of ``count`` discs; None: the
+    example's) with ``changes`` (``--set``), and its run to twice its peak travel."""
     root = Path(tempfile.mkdtemp(prefix=f"uniaxial-s{seed}-t{kind}-"))
-    case = apply_overrides(uniaxial(kind, seed=seed), changes)
+    sized = uniaxial(kind, seed=seed) if count is None else uniaxial(kind, count, seed)
+    case = apply_overrides(sized, changes)
     path = root / "example.h5"
     s, ended = _ended(case, path)
     out: dict[str, Any] = {"seed": seed, "kind": kind, "ended": ended, "twice": "not run"}
@@ -90,11 +93,12 @@ def one(seed: int, kind: int, twice: bool, changes: list[str]) -> dict[str, Any]
 
 def _row(r: dict[str, Any]) -> list[Any]:
     if "peak" not in r:
-        return [r["seed"], r["kind"], "-", "-", r["ended"], r["twice"], "-", "-"]
+        return [r["seed"], r["kind"], "-", "-", r["ended"], r["twice"], "-", "-", "-"]
     peak = f"{r['peak']:,.0f}" + ("" if r["reached"] else " (not reached)")
     ended = "load drop" if r["ended"].endswith("load fell below 0.8 of its peak") else r["ended"]
     travel = f"{r['travel']:.4f}"
-    return [r["seed"], r["kind"], peak, travel, ended, r["twice"], r["at_peak"], r["at_end"]]
+    row = [r["seed"], r["kind"], peak, travel, ended, r["twice"], r["at_peak"], r["at_end"]]
+    return [*row, f"{r['wall']:.1f}"]
 
 
 def _ratio(results: dict[tuple[int, int], dict[str, Any]], seed: int, kind: int) -> float | None:
@@ -120,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 4, 7])
     ap.add_argument("--kinds", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
+    ap.add_argument("--count", type=int, help="discs in the specimen (the example's)")
     ap.add_argument("--set", dest="changes", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--jobs", type=int, default=2, help="runs at once (2)")
     ap.add_argument("--no-twice", action="store_true", help="skip the runs to twice the travel")
@@ -130,13 +135,13 @@ def main(argv: list[str] | None = None) -> int:
     tasks = [(seed, kind) for seed in a.seeds for kind in a.kinds]
     results: dict[tuple[int, int], dict[str, Any]] = {}
     with ProcessPoolExecutor(max_workers=a.jobs) as pool:
-        futures = {t: pool.submit(one, *t, not a.no_twice, a.changes) for t in tasks}
+        futures = {t: pool.submit(one, *t, a.count, not a.no_twice, a.changes) for t in tasks}
         for t, fut in futures.items():
             results[t] = fut.result()
             print(results[t], flush=True)
     runs = table(
         ["seed", "Type", "peak P [dyn]", "travel at peak [cm]", "ended", "2 x peak travel",
-         "broken at peak", "broken at end"],
+         "broken at peak", "broken at end", "run [s]"],
         [_row(results[t]) for t in tasks],
     )  # fmt: skip
     ratios = table(
@@ -145,11 +150,12 @@ def main(argv: list[str] | None = None) -> int:
     seeds = " ".join(str(s) for s in a.seeds)
     kinds = "" if a.kinds == [1, 2, 3] else " --kinds " + " ".join(map(str, a.kinds))
     changes = "".join(f" --set '{c}'" for c in a.changes)
+    count = "" if a.count is None else f" --count {a.count}"
     text = "\n".join(
         [
             "## The uniaxial examples over specimen seeds (`benchmarks/uniaxial_seeds.py`)",
             "",
-            f"Command: `python benchmarks/uniaxial_seeds.py --seeds {seeds}{kinds}{changes}"
+            f"Command: `python benchmarks/uniaxial_seeds.py --seeds {seeds}{kinds}{count}{changes}"
             + (" --no-twice" if a.no_twice else "")
             + f" --jobs {a.jobs}`.",
             machine_line(m),
@@ -158,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             "Each run is the example with `elements.seed` set (`--set elements.seed=N`); "
             "'2 x peak travel' is a second run from the start to twice the travel at the "
             "peak without the load-drop rule. Broken contacts: distinct pairs with a tension "
-            "break. The numbers do not depend on the machine's load.",
+            "break. 'run' is the wall time of the run to the load drop, on the machine as "
+            "loaded above; the other numbers do not depend on the machine's load.",
             "",
             runs,
             "",

@@ -378,6 +378,11 @@ class Stop(Strict):
         description="stop when the kinetic energy (translation and rotation) falls below "
         "this fraction of the elastic energy held by the contacts (at rest)",
     )
+    kinetic_ratio_for: Annotated[NonNeg, TIME] = Field(
+        0.0,
+        description="kinetic_ratio holds only once it has held at every check for this "
+        "long: a packing that still oscillates passes below it at each turning point",
+    )
     area_fraction: Annotated[float, Field(gt=0, lt=1), DIMENSIONLESS] | None = Field(
         None,
         description="stop when the elements' area fills this fraction of the box of "
@@ -454,6 +459,11 @@ class Compaction(Strict):
     )
     rest: Annotated[float, Field(gt=0, lt=1), DIMENSIONLESS] = Field(
         1e-4, description="at rest when the kinetic energy is below rest x the elastic energy"
+    )
+    rest_for: Annotated[NonNeg, TIME] = Field(
+        0.05,
+        description="for this long: longer than a period of the packing's slowest oscillation "
+        "(docs/MODEL.md, specimen preparation), which passes below rest at each turning point",
     )
     settle: bool = Field(
         True,

@@ -101,11 +101,20 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
     width = math.sqrt(area / 0.84 / aspect)
     loose = math.sqrt(0.84 / 0.42)
     w0, h0 = round(loose * width, 3), round(loose * aspect * width, 3)  # as a user writes it
+    # Sizes relative to the 200-disc specimen of aspect 2 (``scale``: the height's ratio).
+    # The platen's travel to the peak is a strain, so its cap grows with the height; the
+    # compaction's walls keep their speed (about 13 cm/s at the lid), the impact speed that
+    # sets the stable dt (docs/STABILITY.md). The dashpots damp the packing's slowest
+    # oscillation at a rate ~ 1/height^2, so the time allowed to come to rest grows so.
+    scale = math.sqrt(count / 200.0 * aspect / 2.0)
+    travel = round(scale, 2)
+    rest, standing = round(scale**2, 2), round(0.5 * scale**2, 2)  # the most each may take [s]
+    compact = 0.3 * scale  # the box shrinks 29 % at strain_rate 2 / scale [s]
     removed = {"left": {"active": False}, "right": {"active": False}}
     return {
         "name": f"uniaxial-type{kind}",
         "dt": 2.5e-5,
-        "duration": 2.0,
+        "duration": round(compact + rest + standing + travel, 2),
         "gravity": list(GRAVITY),
         "region_policy": policy,
         "rotation_anchor": {"bound": 0.01, "roll": 1.0},
@@ -127,19 +136,25 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
             "element_element": {**TABLE1, "cohesion": cohesion},
             "element_wall": {**TABLE2_EW, "cohesion": 0.0},
         },
-        "preparation": {"area_fraction": 0.84, "strain_rate": 2.0, "rest": 1e-4},
+        "preparation": {
+            "area_fraction": 0.84,
+            "strain_rate": round(2.0 / scale, 3),
+            "rest": 1e-4,
+            "rest_for": 0.05,
+            "duration": rest,
+        },
         "stages": [
             {
                 "name": "self-standing",
-                "duration": 0.3,
+                "duration": standing,
                 "walls": {**removed, "top": {"active": False}},
-                "stop": {"kinetic_ratio": 1e-4},
+                "stop": {"kinetic_ratio": 1e-4, "kinetic_ratio_for": 0.05},
             },
             {
                 "name": "compress",
                 "freeze_bonds": True,
                 "walls": {**removed, "top": {"touch": True, "velocity": [0.0, -1.0]}},
-                "stop": {"wall_travel": ["top", 1.0], "load_drop": 0.8, "load_drop_after": 0.02},
+                "stop": {"wall_travel": ["top", travel], "load_drop": 0.8, "load_drop_after": 0.02},
             },
         ],
         "ph": {"wall": "top", "base": "base"},

@@ -142,7 +142,7 @@ def stages(case: Case, walls: Walls, box: Box) -> list[Stage]:
             name="rest",
             duration=prep.duration,
             gravity=None if prep.settle else (0.0, 0.0),
-            stop=Stop(kinetic_ratio=prep.rest),
+            stop=Stop(kinetic_ratio=prep.rest, kinetic_ratio_for=prep.rest_for),
             **loose,
         ),
     ]

@@ -96,6 +96,7 @@ def capture(loop: _Loop) -> Checkpoint:
         "done": json.dumps(loop.done),
         "reasons": json.dumps(loop.reasons),
         "figures": json.dumps(loop.figures),
+        "still_since": json.dumps(loop.still_since),
     }
     if math.isfinite(rec.last_load):
         attrs["last_load"] = rec.last_load
@@ -281,6 +282,7 @@ def restore(loop: _Loop, state: Checkpoint) -> None:
     loop.next_check = int(attrs["next_check"])
     loop.done, loop.reasons = json.loads(attrs["done"]), json.loads(attrs["reasons"])
     loop.figures = json.loads(attrs["figures"])
+    loop.still_since = json.loads(attrs["still_since"])
     loop.resumed = True
     if "peak" in arrays:
         rec.peak = tuple(float(p) for p in arrays["peak"])  # type: ignore[assignment]

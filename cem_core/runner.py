@@ -458,6 +458,8 @@ class _Loop:
         # the running stage: its index in stages, the step it started at, its walls then
         self.stage_index, self.stage_start = 0, 0
         self.origin: dict[str, np.ndarray] = {}
+        # since when a kinetic_ratio rule has held without a break [s], by "case" or "stage"
+        self.still_since: dict[str, float] = {}
         # True where the run could stop and be continued (cem_core.restart): after a
         # stage's chunk and its samples, before its checks; a continued run starts there
         self.resumable = False
@@ -483,6 +485,7 @@ class _Loop:
                 self.done.append(stage.name)
                 self.stage_index, self.stage_start = k, sim.step
                 self.origin = {n: sim.walls.a[w].copy() for w, n in enumerate(sim.walls.names)}
+                self.still_since.pop("stage", None)
             self.rec.log_events = k >= prep
             why, whole = self._stage(stage, PREP_RESTART if k < prep else 0, resumed)
             if k < prep and not why and sim.step < self.total:
@@ -574,14 +577,15 @@ class _Loop:
             self.progress(sim.step, self.total)
         if self.should_stop is not None and self.should_stop():
             raise RunCancelled(f"cancelled at step {sim.step} (t = {sim.time:.6g} s)")
-        whole = self._stopped(case.stop, self.origin)
-        why = whole or self._stopped(stage.stop, self.origin)
+        whole = self._stopped(case.stop, "case")
+        why = whole or self._stopped(stage.stop, "stage")
         return why, bool(whole)
 
-    def _stopped(self, stop: Stop | None, origin: dict[str, np.ndarray]) -> str:
+    def _stopped(self, stop: Stop | None, whose: str) -> str:
+        """Why ``stop`` (the case's or the stage's, ``whose``) holds now, or ""."""
         if stop is None:
             return ""
-        sim, rec = self.sim, self.rec
+        sim, rec, origin = self.sim, self.rec, self.origin
         if stop.wall_travel is not None:
             name, dist = stop.wall_travel
             k = sim.walls.names.index(name)
@@ -599,11 +603,9 @@ class _Loop:
         e = sim.energy
         if stop.kinetic_below is not None and e[E_KIN] < stop.kinetic_below:
             return f"kinetic energy below {stop.kinetic_below} erg"
-        if (
-            stop.kinetic_ratio is not None
-            and e[E_KIN] + e[E_ROT] < stop.kinetic_ratio * e[E_ELASTIC]
-        ):
-            return f"kinetic energy below {stop.kinetic_ratio} of the elastic energy"
+        if stop.kinetic_ratio is not None and self._still(stop, whose):
+            held = f" for {stop.kinetic_ratio_for} s" if stop.kinetic_ratio_for else ""
+            return f"kinetic energy below {stop.kinetic_ratio} of the elastic energy{held}"
         if stop.area_fraction is not None and self.box is not None:
             fill = self.box.area_fraction(sim.walls, sim.radius)
             if fill >= stop.area_fraction:
@@ -611,12 +613,25 @@ class _Loop:
         return ""
 
 
+    def _still(self, stop: Stop, whose: str) -> bool:
+        """Whether the kinetic energy has been below ``stop.kinetic_ratio`` of the elastic
+        energy at every check for ``stop.kinetic_ratio_for``."""
+        sim, e = self.sim, self.sim.energy
+        assert stop.kinetic_ratio is not None
+        if e[E_KIN] + e[E_ROT] >= stop.kinetic_ratio * e[E_ELASTIC]:
+            self.still_since.pop(whose, None)
+            return False
+        since = self.still_since.setdefault(whose, sim.time)
+        return sim.time - since >= stop.kinetic_ratio_for - 0.5 * sim.dt
+
+
 def _target(stop: Stop | None) -> str:
     """What a preparation stage's stop rule waits for, in words."""
     if stop is not None and stop.area_fraction is not None:
         return f"area fraction {stop.area_fraction}"
     if stop is not None and stop.kinetic_ratio is not None:
-        return f"rest (kinetic below {stop.kinetic_ratio} of the elastic energy)"
+        held = f" for {stop.kinetic_ratio_for} s" if stop.kinetic_ratio_for else ""
+        return f"rest (kinetic below {stop.kinetic_ratio} of the elastic energy{held})"
     return "its target"
 
 

@@ -181,3 +181,45 @@ def test_a_small_preparation_reaches_its_targets(tmp_path: Path) -> None:
     assert fig["kinetic_ratio"] < 1e-4
     with h5py.File(summary.out_path, "r") as f:
         assert f["parameters/preparation"].attrs["coordination"] == fig["coordination"]
+
+
+def _bonded_bouncer(hold: float, zeta: float) -> dict[str, Any]:
+    """A disc bonded to a floor, released 0.002 cm deep: with zeta = 0 it oscillates about
+    its static overlap for ever and its kinetic energy passes zero at every turning point."""
+    wall = {"kn": 2e7, "ks": 0.5e7, "cohesion": 1e5, "zeta_n": zeta, "zeta_s": zeta}
+    return {
+        "dt": 2.5e-5,
+        "duration": 0.1,
+        "gravity": [0.0, -980.0],
+        "elements": [{"x": 0.0, "y": 0.078, "r": 0.08}],
+        "walls": [{"name": "base", "point": [-1.0, 0.0], "normal": [0.0, 1.0]}],
+        "contacts": {"element_element": TABLE1, "element_wall": wall},
+        "stages": [{"name": "rest", "stop": {"kinetic_ratio": 1e-4, "kinetic_ratio_for": hold}}],
+        "output": {"every": 4},
+    }
+
+
+def _ratio(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    with h5py.File(path, "r") as f:
+        e = f["observables/energy"]
+        kinetic = e["kinetic/value"][()] + e["rotational/value"][()]
+        return e["kinetic/time"][()], kinetic / e["elastic/value"][()]
+
+
+def test_rest_must_hold_for_its_time_not_at_a_turning_point(tmp_path: Path) -> None:
+    # the instantaneous rule takes a turning point of the undamped oscillation for rest
+    at_once = run(_bonded_bouncer(0.0, 0.0), tmp_path / "once.h5")
+    t, ratio = _ratio(tmp_path / "once.h5")
+    assert at_once.message.startswith("stage rest: kinetic energy below"), at_once.message
+    assert t[-1] < 0.05 and ratio.max() > 1.0
+    # held for 5 ms (several periods), the undamped disc never rests: the stage runs out
+    held = run(_bonded_bouncer(0.005, 0.0), tmp_path / "held.h5")
+    assert held.message == "finished", held.message
+    # damped, it comes to rest: below the ratio at every check of the last 5 ms
+    damped = run(_bonded_bouncer(0.005, 0.3), tmp_path / "damped.h5")
+    assert damped.message.endswith("elastic energy for 0.005 s"), damped.message
+    t, ratio = _ratio(tmp_path / "damped.h5")
+    assert t[-1] < 0.1
+    window = t >= t[-1] - 0.005 - 1e-9  # the checks of the last 5 ms (every 4 steps)
+    assert window.sum() >= 50 and ratio[window].max() < 1e-4
+    assert ratio[~window][-1] >= 1e-4  # the check before them was not at rest
