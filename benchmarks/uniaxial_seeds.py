@@ -7,13 +7,13 @@ Each example ``uniaxial-type1/2/3`` (cem_core/examples.py) with its specimen see
 runs, to its load drop, then (unless --no-twice) again from the start to twice the platen
 travel at that peak without the load-drop rule, as tests/validation/test_rolling.py does.
 Per run: the peak P, the travel at the peak, how the run ended, the broken contacts
-(distinct pairs with a tension break) at the peak and at the end, its run time, and per seed T2/T1 and T3/T1 of the peaks, against the issue's targets (Type 2's peak
-below Type 1's, Type 3's at most 0.95 of Type 1's on every seed). The table is printed and
-written to the ``uniaxial-seeds`` section of ``benchmarks/RESULTS.md`` (``--section``; unless
---no-write). ``--set`` changes every case as ``cem run --set`` does (a remedy's parameter, the
-platen's speed). Runs are serial, ``--jobs`` at a time in separate processes. No number here
-is asserted.
-"""
+(distinct pairs with a tension break) at the peak and at the end, its run time, and per seed
+T2/T1 and T3/T1 of the peaks, against the issue's targets (Type 2's peak below Type 1's,
+Type 3's at most 0.95 of Type 1's on every seed). The table is printed and written to the
+``uniaxial-seeds`` section of ``benchmarks/RESULTS.md`` (``--section``; unless --no-write).
+``--set`` changes every case as ``cem run --set`` does (a remedy's parameter, the platen's
+speed). Runs are serial, ``--jobs`` at a time in separate processes. No number here is
+asserted."""
 
 from __future__ import annotations
 
