@@ -13,7 +13,8 @@ Type 3's at most 0.95 of Type 1's on every seed). The table is printed and writt
 ``uniaxial-seeds`` section of ``benchmarks/RESULTS.md`` (``--section``; unless --no-write).
 ``--set`` changes every case as ``cem run --set`` does (a remedy's parameter, the platen's
 speed). Runs are serial, ``--jobs`` at a time in separate processes. No number here is
-asserted."""
+asserted.
+"""
 
 from __future__ import annotations
 
