@@ -41,7 +41,8 @@ T3_TARGET = 0.95  # issue 26: Type 3's peak <= 0.95 x Type 1's on every seed
 
 
 def broken_pairs(path: Path) -> tuple[int, int]:
-    """Distinct element pairs with a tension break by the peak of P and by the end."""
+    """Distinct element pairs with a tension break by the peak of P and by the end (with no
+    load on the platen, by its first sample)."""
     with h5py.File(path, "r") as f:
         ph = f["observables/ph"]
         peak_t = float(ph["load/time"][()][int(np.argmax(ph["load/value"][()]))])
@@ -95,8 +96,11 @@ def one(
 def _row(r: dict[str, Any]) -> list[Any]:
     if "peak" not in r:
         return [r["seed"], r["kind"], "-", "-", r["ended"], r["twice"], "-", "-", "-"]
-    peak = f"{r['peak']:,.0f}" + ("" if r["reached"] else " (not reached)")
     ended = "load drop" if r["ended"].endswith("load fell below 0.8 of its peak") else r["ended"]
+    if r["peak"] is None:  # the platen met no load: the specimen fell apart before
+        row = [r["seed"], r["kind"], "no load", "-", ended, r["twice"], r["at_peak"], r["at_end"]]
+        return [*row, f"{r['wall']:.1f}"]
+    peak = f"{r['peak']:,.0f}" + ("" if r["reached"] else " (not reached)")
     travel = f"{r['travel']:.4f}"
     row = [r["seed"], r["kind"], peak, travel, ended, r["twice"], r["at_peak"], r["at_end"]]
     return [*row, f"{r['wall']:.1f}"]

@@ -101,15 +101,15 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
     width = math.sqrt(area / 0.84 / aspect)
     loose = math.sqrt(0.84 / 0.42)
     w0, h0 = round(loose * width, 3), round(loose * aspect * width, 3)  # as a user writes it
-    # Sizes relative to the 200-disc specimen of aspect 2 (``scale``: the height's ratio).
-    # The platen's travel to the peak is a strain, so its cap grows with the height; the
-    # compaction's walls keep their speed (about 13 cm/s at the lid), the impact speed that
-    # sets the stable dt (docs/STABILITY.md). The dashpots damp the packing's slowest
-    # oscillation at a rate ~ 1/height^2, so the time allowed to come to rest grows so.
-    scale = math.sqrt(count / 200.0 * aspect / 2.0)
-    travel = round(scale, 2)
-    rest, standing = round(scale**2, 2), round(0.5 * scale**2, 2)  # the most each may take [s]
-    compact = 0.3 * scale  # the box shrinks 29 % at strain_rate 2 / scale [s]
+    # A specimen taller than the 200-disc one of aspect 2 (``grow``: the heights' ratio) gets
+    # a longer travel cap (the travel to the peak is a strain) and compaction walls of the
+    # same speed, about 13 cm/s at the lid (the impact speed that sets the stable dt,
+    # docs/STABILITY.md). The dashpots damp its slowest oscillation at a rate ~ 1/height^2,
+    # so the time it may take to come to rest grows so.
+    grow = max(1.0, math.sqrt(count / 200.0 * aspect / 2.0))
+    travel = round(grow, 2)
+    rest, standing = round(grow**2, 2), round(0.3 * grow**2, 2)  # the most each may take [s]
+    compact = 0.3 * grow  # the box shrinks 29 % at strain_rate 2 / grow [s]
     removed = {"left": {"active": False}, "right": {"active": False}}
     return {
         "name": f"uniaxial-type{kind}",
@@ -138,7 +138,7 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
         },
         "preparation": {
             "area_fraction": 0.84,
-            "strain_rate": round(2.0 / scale, 3),
+            "strain_rate": round(2.0 / grow, 3),
             "rest": 1e-4,
             "rest_for": 0.05,
             "duration": rest,
@@ -148,7 +148,7 @@ def uniaxial(kind: int, count: int = 200, seed: int = 7, aspect: float = 2.0) ->
                 "name": "self-standing",
                 "duration": standing,
                 "walls": {**removed, "top": {"active": False}},
-                "stop": {"kinetic_ratio": 1e-4, "kinetic_ratio_for": 0.05},
+                "stop": {"kinetic_ratio": 1e-4},
             },
             {
                 "name": "compress",
