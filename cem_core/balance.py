@@ -7,6 +7,7 @@ from cem_core.dynamics.integrate import (
     E_DASHPOT,
     E_DISS,
     E_ELASTIC,
+    E_FOLD,
     E_GRAV,
     E_KIN,
     E_REGION,
@@ -22,12 +23,14 @@ BOOKED = {
     "tension": E_TENSION,
     "slip": E_SLIP,
     "region": E_REGION,
+    "fold": E_FOLD,
 }
 """The booked energy terms [erg] (docs/AMBIGUITIES.md C7), each summed over the run from its
 own forces and displacements: the dashpots' work, the elastic energy of points that failed
-in tension, the work of capped shear forces on their slip, and the energy that left with
-points leaving a contact region (less what entered with points joining one). Their sum is
-``dissipated``."""
+in tension, the work of capped shear forces on their slip, the energy that left with points
+leaving a contact region (less what entered with points joining one), and what the rotation
+anchor's folds (C16, C17) took from the normal springs (less what they gave them;
+docs/ENERGY.md). Their sum is ``dissipated``."""
 
 
 class EnergyBalance:

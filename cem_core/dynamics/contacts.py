@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from cem_core.contact.law import W_REGION, WORK, evaluate, store_result
+from cem_core.contact.law import W_REGION, WORK, evaluate, normal_energy_on, store_result
 from cem_core.contact.layout import (
     C_FX,
     C_FY,
@@ -137,11 +137,12 @@ from cem_core.jit import (
 
 _K2 = 2 * MAX_INTERVALS
 _W_III = WORK  # region III gathered from hist and spill, when it has more than one interval
-_W_LANES = -(-(_W_III + _K2) // 8) * 8  # the lanes buffer, on a cache line of its own
+W_FOLD = _W_III + _K2  # the folds' energy booked by the rows of a block so far [erg]
+_W_LANES = -(-(W_FOLD + 1) // 8) * 8  # the lanes buffer, on a cache line of its own
 ROW_WORK = _W_LANES + LANE_WORK
-"""Floats in a scratch row of the row kernels: the law's (law.WORK), region III's and the
-lanes' (:mod:`cem_core.dynamics.lanes`), in whole cache lines, so that no two threads' rows
-share a line."""
+"""Floats in a scratch row of the row kernels: the law's (law.WORK), region III's, the
+folds' energy (W_FOLD) and the lanes' (:mod:`cem_core.dynamics.lanes`), in whole cache lines,
+so that no two threads' rows share a line."""
 
 
 @inline_kernel
@@ -328,6 +329,31 @@ def _refit_damping(h, spill, coef, prm, mm, dt, sampling, out, work, last):
 
 
 @inline_kernel
+def _held_normal(h, spill, kn):
+    """int 1/2 kn u_n(t - dt)^2 dx over region III of the record ``h`` (spill row ``spill``)
+    [erg]: what its normal springs held at the last step, as R_UN counts it."""
+    prev = (h[H_A0P], h[H_A0P + 1], h[H_A0P + 2])
+    n = int(h[H_NIII])
+    held = normal_energy_on(h[H_III], h[H_III + 1], prev, kn) if n > 0 else 0.0
+    for q in range(n - 1):
+        held += normal_energy_on(spill[S_III + 2 * q], spill[S_III + 2 * q + 1], prev, kn)
+    return held
+
+
+@kernel  # a call, not inlined: the rare path stays out of the row's code
+def _book_fold(h, spill, kn, held, out, work):
+    """Book a fold of the record ``h`` (docs/ENERGY.md): the change of what its normal
+    springs held at the last step, from ``held`` [erg] before the fold to what they hold
+    after it, is the fold's (work[W_FOLD], with the sign of an energy that left), and the
+    last step's U and its normal part are taken as after the fold, so that the region's
+    term (law.store_result) sees none of it."""
+    jump = _held_normal(h, spill, kn) - held
+    out[R_U] += jump
+    out[R_UN] += jump
+    work[W_FOLD] -= jump
+
+
+@inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
 
@@ -371,15 +397,18 @@ def pair_row(k, table, kin, body, pp, opts, work):
         h[H_N0Y] = eny
     theta_i = (alpha[i] - h[H_ALPHA_I0]) - phi
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
+    prm = pp[species[i], species[j]]
     if fold:
+        held = _held_normal(h, spill[k], prm[P_KN]) if WITH_ENERGY else 0.0
         theta_i, theta_j = fold_record(
             h, spill[k], fold, theta_i, theta_j, delta, r[i], r[j], anchor
         )
+        if WITH_ENERGY:
+            _book_fold(h, spill[k], prm[P_KN], held, out, work)
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
     cur = shear_offset(cur, h)
     coef = _with_prev(cur, h)
     mm = min(m[i], m[j])
-    prm = pp[species[i], species[j]]
     last = booked_inputs(out, refit)
     _row_law(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work)
     if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], mm, dt, refit):
@@ -467,13 +496,16 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     else:
         h[H_SW] += dt * ((w_v[w, 0] - v[i, 0]) * etx + (w_v[w, 1] - v[i, 1]) * ety)
     theta_i = alpha[i] - h[H_ALPHA_I0]
+    prm = pw[species[i], w]
     if abs(theta_i) > roll:  # rolled past the anchor's roll bound (C17)
+        held = _held_normal(h, spill[k], prm[P_KN]) if WITH_ENERGY else 0.0
         theta_i = fold_wall_roll(h, spill[k], theta_i, delta, r[i], roll)
+        if WITH_ENERGY:
+            _book_fold(h, spill[k], prm[P_KN], held, out, work)
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
     coef = _with_prev(cur, h)
     last = booked_inputs(out, refit)
-    _row_law(h, spill[k], coef, pw[species[i], w], m[i], dt, n_sample, use_c0, out, work)
-    prm = pw[species[i], w]
+    _row_law(h, spill[k], coef, prm, m[i], dt, n_sample, use_c0, out, work)
     if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], m[i], dt, refit):
         _refit_damping(h, spill[k], coef, prm, m[i], dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
@@ -511,9 +543,10 @@ def slip_onset(h, out):
     return onset
 
 
-N_PART = 8
+N_PART = 9
 """Sums per block of pair rows (:func:`_tally_row`): U, dashpot work, contacts, bonded
-contacts, broken contacts, tension failures', slip and region energies."""
+contacts, broken contacts, tension failures', slip and region energies; then the folds'
+energy (W_FOLD)."""
 
 
 @inline_kernel
@@ -589,6 +622,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     same_params = one_class(pp)
     buf = work[_W_LANES:ROW_WORK]
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+    work[W_FOLD] = 0.0
     k_start = blk_start[b]
     k_end = blk_start[b + 1]
     for k0 in range(k_start, k_end, LANES):
@@ -627,14 +661,17 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     part, part_st, part_ev, _ = parts
     part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
     part[b, 5], part[b, 6], part[b, 7] = sums[5:8]
+    part[b, 8] = work[W_FOLD]
     part_st[b] = sums[8]
     part_ev[b] = sums[9]
 
 
 @kernel
 def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
-    """Element-wall rows lo <= k < hi, like :func:`pair_block`."""
+    """Element-wall rows lo <= k < hi, like :func:`pair_block`; their folds' energy is left
+    in work[W_FOLD]."""
     table, kin, body, pw, walls, work = borrow((table, kin, body, pw, walls, work))
+    work[W_FOLD] = 0.0
     for k in range(lo, hi):
         wall_row(k, table, kin, body, pw, walls, opts, work)
 

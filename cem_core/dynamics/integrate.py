@@ -25,6 +25,7 @@ import numpy as np
 from cem_core import status
 from cem_core.arrays import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.contacts import (
+    W_FOLD,
     block_parts,
     pair_rows_parallel,
     pair_rows_serial,
@@ -34,6 +35,7 @@ from cem_core.dynamics.contacts import (
 from cem_core.dynamics.domains import DOMAIN, n_domains, task_domains
 from cem_core.dynamics.scatter import (
     T_DASHPOT,
+    T_FOLD,
     T_REGION,
     T_SLIP,
     T_TENSION,
@@ -55,11 +57,11 @@ from cem_core.jit import (
     prange,
 )
 
-# energy snapshot columns; E_DISS is the sum of the four booked terms after E_TIME, each
-# accumulated over the run (docs/AMBIGUITIES.md C7)
+# energy snapshot columns; E_DISS is the sum of the five booked terms after E_TIME, each
+# accumulated over the run (docs/AMBIGUITIES.md C7, docs/ENERGY.md)
 E_KIN, E_ROT, E_GRAV, E_ELASTIC, E_DISS, E_WORK, E_TIME = range(7)
-E_DASHPOT, E_TENSION, E_SLIP, E_REGION = range(7, 11)
-N_ENERGY = 11
+E_DASHPOT, E_TENSION, E_SLIP, E_REGION, E_FOLD = range(7, 12)
+N_ENERGY = 12
 
 
 @inline_kernel
@@ -260,7 +262,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     (Kinematics), fixed (Bodies), walls (WallState), ee (PairRows: the rows per element are
     read only with ``parallel``, for the threaded gather; one task without it), ew
     (WallRows), consts (StepConstants), loads (LoadArrays), cons (Constraints), ev
-    (EventLog), acc (Scratch: energy[E_DISS], its terms E_DASHPOT..E_REGION and
+    (EventLog), acc (Scratch: energy[E_DISS], its terms E_DASHPOT..E_FOLD and
     energy[E_WORK] accumulate over the whole run; each task of pair rows has its own scratch
     row of ``work``, and so does each block of wall rows). Each is unpacked in its declared
     order.
@@ -331,8 +333,12 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
             table = (ei, wi, w_hist, w_spill, w_res, w_fc)
             if WITH_THREADS and parallel:
                 wall_rows_parallel(table, kin, body, pw, wall_geo, opts, work)
+                n_wb = work.shape[0]
             else:
                 wall_rows_serial(table, kin, body, pw, wall_geo, opts, work[:1])
+                n_wb = 1
+            for b in range(n_wb):  # each wall block left its folds' energy in its row
+                tally[T_FOLD] += work[b, W_FOLD]
             st |= scatter_walls(
                 ei,
                 wi,
@@ -387,11 +393,13 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         energy[E_ROT] = re
         energy[E_GRAV] = pe
         energy[E_ELASTIC] = tally[T_U]
-        energy[E_DISS] += tally[T_DASHPOT] + tally[T_TENSION] + tally[T_SLIP] + tally[T_REGION]
+        booked = tally[T_DASHPOT] + tally[T_TENSION] + tally[T_SLIP] + tally[T_REGION]
+        energy[E_DISS] += booked + tally[T_FOLD]
         energy[E_DASHPOT] += tally[T_DASHPOT]
         energy[E_TENSION] += tally[T_TENSION]
         energy[E_SLIP] += tally[T_SLIP]
         energy[E_REGION] += tally[T_REGION]
+        energy[E_FOLD] += tally[T_FOLD]
         energy[E_WORK] += tally[T_WORK] + w_loads + w_cons
         energy[E_TIME] = t
         for w in range(w_a.shape[0]):

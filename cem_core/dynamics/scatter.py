@@ -37,7 +37,8 @@ EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
 # the step's tally: U, dashpot work, contacts, bonded, broken, walls' work, and the energies
 # that left with the points that failed in tension, slipped, or left a region [erg]
 T_U, T_DASHPOT, T_COUNT, T_BONDED, T_BROKEN, T_WORK, T_TENSION, T_SLIP, T_REGION = range(9)
-N_TALLY = 9
+T_FOLD = 9  # the rotation anchor's folds (C16, C17): the springs' energy they changed [erg]
+N_TALLY = 10
 N_EV = 8
 MODE_TENSION = 0
 MODE_SLIP = 1
@@ -113,6 +114,7 @@ def tally_pairs(pi, pj, res, x, r, parts, tally, events, n_events, step, time):
         tally[T_TENSION] += part[b, 5]
         tally[T_SLIP] += part[b, 6]
         tally[T_REGION] += part[b, 7]
+        tally[T_FOLD] += part[b, 8]
         st |= part_st[b]
         for q in range(part_ev[b]):
             k = part_rows[b, q]
