@@ -350,7 +350,8 @@ def test_summary_and_file_say_what_was_booked(tmp_path):
     """The summary carries the booked terms and the verdict, an open paper-law balance says
     what its remainder contains, and the file holds each term beside the old datasets."""
     paper = _run(example_case("bar-sudden"), tmp_path)
-    assert set(paper.energy_terms) == {"dashpot", "tension", "slip", "region", "external_work"}
+    booked = {"dashpot", "tension", "slip", "region", "fold"}
+    assert set(paper.energy_terms) == booked | {"external_work"}
     assert paper.energy_balance == "open"  # the law's own work: 3.4 % (docs/ENERGY.md)
     assert "rotate" in paper.energy_note and "docs/ENERGY.md" in paper.energy_note
     case = example_case("bar-sudden")
@@ -359,7 +360,7 @@ def test_summary_and_file_say_what_was_booked(tmp_path):
     assert consistent.energy_balance == "closed" and consistent.energy_note == ""
     with h5py.File(tmp_path / "bar-sudden-consistent.h5") as f:
         e = f["observables/energy"]
-        parts = sum(e[k]["value"][-1] for k in ("dashpot", "tension", "slip", "region"))
+        parts = sum(e[k]["value"][-1] for k in sorted(booked))
         assert parts == pytest.approx(e["dissipated"]["value"][-1], rel=1e-12)
         assert e["dashpot"]["value"][-1] == pytest.approx(consistent.energy_terms["dashpot"])
         assert f["parameters/provenance"].attrs["energy_balance"] == "closed"
@@ -369,7 +370,42 @@ def test_the_prepared_specimen_closes_from_the_bonding_instant(tmp_path):
     """The uniaxial specimen, paper's law, through its preparation and self-standing stage:
     the balance starts at the bonding instant (the preparation's record restarts are outside
     the law) and closes with the dashpots, slip and region terms booked."""
-    s = _run({**example_case("uniaxial-type1"), "duration": 0.6}, tmp_path)
+    s = _run({**example_case("uniaxial-type1"), "duration": 0.8}, tmp_path)
     assert s.stages[:3] == ["compact", "rest", "self-standing"]
     assert s.energy_balance == "closed", s.energy_terms
     assert s.energy_terms["dashpot"] > 0.0
+
+
+def _rolling_disc(roll: float | None) -> dict:
+    """A disc rolling along a floor without slip (mu = 0.89, c = zeta = 0) at 1 cm/s under
+    the energy-consistent law; with the anchor's roll bound its wall record folds every
+    ``roll`` rad of rolling (C17)."""
+    r, delta = 0.08, 1.3866e-4  # about the static overlap of its weight
+    wall = {**WALL, "mu": 0.89}
+    case = {
+        "name": f"rolling-{roll}",
+        "dt": 1.0e-6,
+        "duration": 0.05,
+        "gravity": [0.0, -980.0],
+        "elements": [{"x": 0.0, "y": r - delta, "r": r, "vx": 1.0, "omega": -1.0 / r}],
+        "walls": [{"name": "floor", "point": [-10.0, 0.0], "normal": [0.0, 1.0]}],
+        "contacts": {"element_element": FREE, "element_wall": wall},
+        "output": {"every": 100},
+    }
+    if roll is not None:
+        case["rotation_anchor"] = {"bound": 1.5, "roll": roll}
+    return case
+
+
+def test_the_folds_change_of_the_springs_energy_is_booked(tmp_path):
+    """Each C17 fold of the rolling disc gives its springs back energy that no force
+    supplied (docs/ENERGY.md): booked as the fold term, the balance closes to a small part of
+    it; left out, or half of it left in the region term (as before it had its own term), the
+    error would be that part of the fold term."""
+    folded = _run(_rolling_disc(0.01), tmp_path, law="energy-consistent")
+    fold = folded.energy_terms["fold"]
+    assert fold != 0.0
+    assert abs(folded.energy_balance_error) < 0.01 * abs(fold), folded.energy_terms
+    assert folded.energy_balance == "closed"
+    plain = _run(_rolling_disc(None), tmp_path, law="energy-consistent")
+    assert plain.energy_terms["fold"] == 0.0
