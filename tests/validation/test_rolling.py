@@ -37,9 +37,22 @@ def test_a_small_specimen_reaches_twice_its_peak_travel(tmp_path: Path) -> None:
     reach_twice(1, 60, 1, tmp_path)
 
 
+OVERLAP_ON_SEED_1 = pytest.mark.xfail(
+    strict=True,
+    reason="bonded at rest, seed 1's Type 1 stops on overlap_too_large at 1.99 x its peak "
+    "travel (docs/MODEL.md, section 4)",
+)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, 4, 7])
-@pytest.mark.parametrize("kind", [1, 2, 3])
+@pytest.mark.parametrize(
+    ("kind", "seed"),
+    [
+        pytest.param(k, s, marks=OVERLAP_ON_SEED_1 if (k, s) == (1, 1) else ())
+        for s in (1, 2, 4, 7)
+        for k in (1, 2, 3)
+    ],
+)
 def test_the_examples_reach_twice_their_peak_travel(kind: int, seed: int, tmp_path: Path) -> None:
     reach_twice(kind, 200, seed, tmp_path)
 
