@@ -509,8 +509,8 @@ class Output(Strict):
     energy: bool = Field(
         True,
         description="the energies each sample, with the booked terms (dashpots, tension, slip, "
-        "regions) that close the balance; off, the booking is not compiled (a faster step) and "
-        "the balance is 'not booked'",
+        "regions, folds) that close the balance; off, the booking is not compiled (a faster "
+        "step) and the balance is 'not booked'",
     )
     contacts: bool = Field(
         True,
