@@ -174,7 +174,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from", dest="source", type=Path, help="an .xmf to draw instead")
     ap.add_argument("--count", type=int, default=200, help="discs of the specimen")
-    ap.add_argument("--duration", type=float, default=1.0, help="[s] of the run")
+    ap.add_argument("--duration", type=float, default=1.12, help="[s] of the run")
     ap.add_argument("-o", "--out", type=Path, default=FIGURE)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
