@@ -60,9 +60,7 @@ def _ended(case: dict[str, Any], path: Path) -> tuple[Any, str]:
     return s, s.message if s.status == "complete" else f"{s.status}: {s.message}"
 
 
-def one(
-    seed: int, kind: int, count: int | None, twice: bool, changes: list[str]
-) -> dict[str, Any]:
+def one(seed: int, kind: int, count: int | None, twice: bool, changes: list[str]) -> dict[str, Any]:
     """The example of Type ``kind`` on specimen ``seed`` (of ``count`` discs; None: the
     example's) with ``changes`` (``--set``), and its run to twice its peak travel."""
     root = Path(tempfile.mkdtemp(prefix=f"uniaxial-s{seed}-t{kind}-"))

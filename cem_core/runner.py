@@ -513,7 +513,6 @@ class _Loop:
                 return f"the elements fill {fill:.4g} of the box"
         return ""
 
-
     def _still(self, stop: Stop, whose: str) -> bool:
         """Whether the kinetic energy has been below ``stop.kinetic_ratio`` of the elastic
         energy at every check for ``stop.kinetic_ratio_for``."""
