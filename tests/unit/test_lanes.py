@@ -48,6 +48,7 @@ def scalar_rows(table, kin, body, pp, opts, work, parts, blk_start):
     part, part_st, part_ev, part_rows = parts
     for b in range(part.shape[0]):
         sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+        work[contacts.W_FOLD] = 0.0  # the block's folds' energy (contacts.pair_block)
         for k in range(blk_start[b], blk_start[b + 1]):
             contacts.pair_row(k, table, kin, body, pp, opts, work)
             n_ev = sums[9]
@@ -56,6 +57,7 @@ def scalar_rows(table, kin, body, pp, opts, work, parts, blk_start):
                 part_rows[b, n_ev] = k
         part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
         part[b, 5], part[b, 6], part[b, 7] = sums[5:8]
+        part[b, 8] = work[contacts.W_FOLD]
         part_st[b], part_ev[b] = sums[8], sums[9]
 
 
