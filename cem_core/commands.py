@@ -27,7 +27,7 @@ import typer
 from tqdm import tqdm
 
 from cem_core import plot_commands, results
-from cem_core.case import Case
+from cem_core.case import PEAK_DROP, Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
 from cem_core.errors import (
@@ -85,10 +85,10 @@ def _err(text: str) -> None:
 
 
 def _invalid(exc: CaseError, what: str = "invalid case") -> typer.Exit:
-    """Print every entry of a CaseError; return the exit to raise."""
-    _err(f"{what}:")
+    """Print every entry of a CaseError, one whole line each (what, field, message);
+    return the exit to raise."""
     for entry in exc.errors:
-        _err(f"  {entry['field']}: {entry['message']}")
+        _err(f"{what}: {entry['field']}: {entry['message']}")
     return typer.Exit(EXIT_INVALID)
 
 
@@ -203,13 +203,16 @@ def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
     return lines
 
 
-def summary_lines(name: str, s: RunSummary) -> list[str]:
-    """The short report ``cem run`` prints after a run."""
+def summary_lines(name: str, s: RunSummary, compiling: float = 0.0) -> list[str]:
+    """The short report ``cem run`` prints after a run; ``compiling`` [s] is the part of
+    its wall time spent compiling kernels (a first run of its scene)."""
+    # a cold run's wall time is mostly compiling: say so, or it reads as the run's speed
+    of_it = f" ({compiling:.3g} s of it compiling kernels)" if compiling > 0.0 else ""
     lines = [
         f"{name}: {s.status} ({s.message})",
         f"  steps       {s.steps}  (t = {s.time:.6g} s, {s.n_elements} elements, "
         f"stages: {', '.join(s.stages) or '-'})",
-        f"  wall time   {s.wall_time_s:.3g} s",
+        f"  wall time   {s.wall_time_s:.3g} s{of_it}",
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
         _energy_line(s),
@@ -279,7 +282,7 @@ def run_command(
     overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
-    with _Interrupt() as stop, compile_notice(_err, bar=not quiet):
+    with _Interrupt() as stop, compile_notice(_err, bar=not quiet) as notice:
         try:
             summary = run(parsed, out, progress=progress, should_stop=stop, start_from=from_)
         except CaseError as exc:  # e.g. dt above the stable limit
@@ -299,7 +302,7 @@ def run_command(
             _err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
         progress.finish(summary.message)
-    typer.echo("\n".join(summary_lines(parsed.name, summary)))
+    typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds)))
 
 
 # -- cem example ------------------------------------------------------------------------
@@ -341,7 +344,12 @@ def _peak(ph: PHCurve | None) -> dict[str, float] | None:
     if ph is None or not len(ph.load):
         return None
     k = int(np.argmax(ph.load))
-    return {"load": float(ph.load[k]), "height": float(ph.height[k]), "time": float(ph.time[k])}
+    return {
+        "load": float(ph.load[k]),
+        "height": float(ph.height[k]),
+        "time": float(ph.time[k]),
+        "reached": bool(ph.load[-1] <= PEAK_DROP * ph.load[k]),
+    }
 
 
 def _events(breaks: Breaks | None) -> dict[str, int]:
@@ -385,8 +393,10 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     ]
     peak = info["ph_peak"]
     if peak is not None:
+        # a largest P that P has not fallen from is no peak, as cem run says
         lines.append(
-            f"P-H peak    P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
+            ("P-H peak    " if peak["reached"] else "P-H peak    not reached: P was still rising, ")
+            + f"P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
             f"(t = {peak['time']:.6g} s)"
         )
     ev = info["events"]

@@ -17,7 +17,7 @@ divisions that one row at a time cannot overlap.
 
 A cohesionless row with friction has a third window: f_n falls to 0 at both ends of region I,
 so any shear there slips, and region I is nearly always cut at the Mohr-Coulomb lines into
-pieces (law._frictional) that are integrated in runs: slip, stick, slip.
+pieces (law._frictional, law._pieces) that are integrated in runs: slip, stick, slip.
 :func:`frictional_lane_law` keeps the runs in registers. It is a body of its own that shares
 with the others only the steps before region I (:func:`_lane_head`) and after the sums
 (:func:`_lane_forces`, :func:`_store_lane_results`): Numba types and lowers every branch of
@@ -47,14 +47,17 @@ import math
 
 from cem_core.contact.law import (
     NO_SUMS,
+    NO_WIDTHS,
     accumulate,
     add_run,
     classify,
     coulomb_roots,
     distributed,
+    elastic_run,
     normal_energy_on,
     one_elastic_run,
     one_piece,
+    region_add,
     sorted4,
     tiny_piece,
 )
@@ -95,6 +98,7 @@ from cem_core.jit import (
     WITH_LANES_BONDED,
     WITH_LANES_FRICTIONAL,
     WITH_LANES_FRICTIONLESS,
+    borrow,
     inline_kernel,
     kernel,
     prefetch_write,
@@ -121,7 +125,7 @@ L_SOFF = 25  # the rotation anchor's shear offset [cm] (H_SW, records.fold_rotat
 # outputs, written by the lane law
 L_CUR = 26  # 5 fields: A0..B1 now
 L_SUMS = 31  # 13 fields: law.NO_SUMS but the last (no point of a lane fails in tension)
-L_OLD = 44  # this step's normal energy over the last step's region (R_OLD) [erg]
+L_OLD = 44  # this step's normal energy over the last step's region (R_OLD) [erg/cm]
 L_FX, L_FY, L_TI, L_TJ = 45, 46, 47, 48  # force on i [dyn], torques [dyn cm]
 L_WI, L_WT, L_WSLIP = 49, 50, 51  # |I|, |II ∩ III| and the capped width [cm]
 L_NREG = 52  # intervals in the new region: 0 or 1
@@ -196,7 +200,7 @@ def fill_params(buf, prm, window):
         _put_params(buf, q, prm, window)
 
 
-@inline_kernel
+@kernel  # a call per LANES rows: pair_block compiles without this code
 def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor):
     """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
     many. A record that the rotation anchor folds this step (bounds ``anchor`` [rad],
@@ -210,6 +214,7 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anc
     empties and whose record starts again at the next step, each a slow scalar row
     otherwise. At most LANES rows: k1 - k0 <= LANES.
     """
+    table, kin, body, pp, buf = borrow((table, kin, body, pp, buf))  # (cem_core.jit.borrow)
     pi, pj, hist, _, res, fc = table
     x, _, alpha = kin
     r, m, species = body
@@ -433,7 +438,7 @@ def _store_lane_results(buf, q, cur, sums, forces, widths, region, ok, old):
 
 @inline_kernel
 def lane_old(buf, q, cur, kn):
-    """Lane q's R_OLD [erg]: this step's normal energy over the last step's region III (0
+    """Lane q's R_OLD [erg/cm]: this step's normal energy over the last step's region III (0
     without the energy booking)."""
     if not WITH_ENERGY:
         return 0.0
@@ -464,11 +469,7 @@ def _lane_law(buf, n, dt, theta_max, window):
             c = lane(buf, L_C, q)
             run_ok = has_i and one_elastic_run(x1, x2, e0, e1, tiny_piece(lo, hi), fp, c)
             sums = accumulate(NO_SUMS, e0, e1, 1, 1.0, coef, (kn, ks, 0.0, c), eta_dt)
-            # the widths that law._record sums over the pieces II, I, II, in that order
-            w_t = (0.0 + (x1 - e0)) + (e1 - x2)
-            w_i = 0.0 + (x2 - x1)
-            w_slip = 0.0
-            n_reg = 1.0
+            w_i, w_t, _, w_slip, _, n_reg, _, _ = elastic_run(e0, x1, x2, e1)
         else:
             lo = x1
             hi = x2
@@ -477,14 +478,11 @@ def _lane_law(buf, n, dt, theta_max, window):
             if not (has_i and hi > lo):
                 sums = NO_SUMS
                 code = 0
-            # the widths that law._record gives the one piece
-            w_t = 0.0
-            w_i = 0.0 + (hi - lo) if code != 0 else 0.0
-            w_slip = 0.0 + (hi - lo) if code == 2 else 0.0
-            n_reg = 1.0 if code != 0 else 0.0
+            # the one piece's widths; the tolerance does not matter for a first piece
+            w_i, w_t, _, w_slip, _, n_reg, _, _ = region_add(NO_WIDTHS, lo, hi, code, 0.0)[0]
         fx, fy, t_i, t_j, st, ok = _lane_forces(buf, q, theta_max, head, sums)
         forces = (fx, fy, t_i, t_j, st)
-        widths = (w_i, w_t, w_slip, n_reg)
+        widths = (w_i, w_t, w_slip, 1.0 * n_reg)
         old = lane_old(buf, q, head[6], kn)
         _store_lane_results(buf, q, head[6], sums, forces, widths, (lo, hi), ok and run_ok, old)
 
@@ -497,15 +495,15 @@ handed back to the scalar row."""
 
 @inline_kernel
 def _frictional_piece(state, a, b, tiny, fp, mu):
-    """``state`` plus the piece [a, b] of a frictional window, as law._frictional adds it
-    (left out when no longer than ``tiny`` [cm]): law._add_piece's runs and law._record's
-    widths, in registers.
+    """``state`` plus the piece [a, b] of a frictional window, as law._pieces adds it
+    (left out when no longer than ``tiny`` [cm]): law._add_piece's runs in registers and
+    the widths of law.region_add.
 
-    state = (runs, the last run's slot, |I|, capped width, intervals of the new region, its
-    start, its last end); runs = RUN_SLOTS (start, end, kind) triples. A run beyond the slots
-    puts the slot at RUN_SLOTS, a second interval the count at 2: the lane is handed back.
+    state = (runs, the last run's slot, widths as law.NO_WIDTHS, the new region's start);
+    runs = RUN_SLOTS (start, end, kind) triples. A run beyond the slots puts the slot at
+    RUN_SLOTS, a second interval the count at 2: the lane is handed back.
     """
-    runs, slot, w_i, w_slip, n, reg_lo, last = state
+    runs, slot, widths, reg_lo = state
     a0, a1, a2, s0, s1 = fp
     xm = 0.5 * (a + b)
     fs = s0 + xm * s1
@@ -533,28 +531,20 @@ def _frictional_piece(state, a, b, tiny, fp, mu):
     b_0 = b if take & (slot == 0) else b_0
     b_1 = b if take & (slot == 1) else b_1
     b_2 = b if take & (slot == 2) else b_2
-    if take and code != 0:
-        length = b - a
-        w_i += length
-        if code == 2:
-            w_slip += length
-        if n == 0:
-            reg_lo = a
-            n = 1
-        elif not a <= last + 2.0 * tiny:
-            n = 2
-        last = b
-    return ((a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2)), slot, w_i, w_slip, n, reg_lo, last
+    widths, interval, fresh = region_add(widths, a, b, code if take else 0, 2.0 * tiny)
+    reg_lo = a if fresh and interval == 0 else reg_lo
+    return ((a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2)), slot, widths, reg_lo
 
 
 @kernel
 def frictional_lane_law(buf, n, dt, theta_max):
     """Frictional cohesionless lanes 0 <= q < n (see the module docstring), without branches.
 
-    Each lane computes what law._frictional computes for an active row: region I = [x1, x2]
-    split where |f_s| = mu f_n, its pieces classified and integrated in runs, in the same
-    order. L_OK also needs mu a2 != 0 (law._exact takes the split otherwise), a new region of
-    one interval, and runs that fit the slots; an empty region I is served (no sums).
+    Each lane computes what the scalar law computes for an active row: region I = [x1, x2]
+    cut where |f_s| = mu f_n (law._frictional's break-points), its pieces classified and
+    integrated in runs (law._pieces), in the same order. L_OK also needs mu a2 != 0
+    (law._exact takes the split otherwise), a new region of one interval, and runs that fit
+    the slots; an empty region I is served (no sums).
     """
     for q in range(n):
         head = _lane_head(buf, q, dt)
@@ -566,13 +556,13 @@ def frictional_lane_law(buf, n, dt, theta_max):
         m1, m2, m3, m4 = sorted4(p1, p2, q1, q2)
         tiny = tiny_piece(x1, x2)
         empty = (0.0, 0.0, 0.0)
-        state = ((empty, empty, empty), -1, 0.0, 0.0, 0, 0.0, 0.0)
+        state = ((empty, empty, empty), -1, NO_WIDTHS, 0.0)
         state = _frictional_piece(state, x1, m1, tiny, fp, mu)
         state = _frictional_piece(state, m1, m2, tiny, fp, mu)
         state = _frictional_piece(state, m2, m3, tiny, fp, mu)
         state = _frictional_piece(state, m3, m4, tiny, fp, mu)
         state = _frictional_piece(state, m4, x2, tiny, fp, mu)
-        runs, slot, w_i, w_slip, n_piece, lo, hi = state
+        runs, slot, (w_i, _, _, w_slip, _, n_piece, hi, _), lo = state
         kmc = (kn, ks, mu, 0.0)
         (a_0, b_0, k_0), (a_1, b_1, k_1), (a_2, b_2, k_2) = runs
         sums = add_run(NO_SUMS, a_0, b_0, k_0, coef, kmc, eta_dt)
