@@ -103,6 +103,7 @@ def capture(loop: _Loop) -> Checkpoint:
         "done": json.dumps(loop.done),
         "reasons": json.dumps(_reasons_before(loop)),
         "figures": json.dumps(loop.figures),
+        "still_since": json.dumps(loop.still_since),
     }
     if math.isfinite(rec.last_load):
         attrs["last_load"] = rec.last_load
@@ -289,6 +290,7 @@ def restore(loop: _Loop, state: Checkpoint) -> None:
     loop.done, loop.reasons = json.loads(attrs["done"]), json.loads(attrs["reasons"])
     loop.reasons = _reasons_before(loop)  # files written before capture left it out
     loop.figures = json.loads(attrs["figures"])
+    loop.still_since = json.loads(attrs["still_since"])
     loop.resumed = True
     if "peak" in arrays:
         rec.peak = tuple(float(p) for p in arrays["peak"])  # type: ignore[assignment]
