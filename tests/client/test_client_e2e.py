@@ -263,7 +263,7 @@ def test_remote_uniaxial_example(server: Any, tmp_path: Path) -> None:
     script = HERE.parents[1] / "examples" / "remote_uniaxial.py"
     png = tmp_path / "uniaxial.png"
     done = subprocess.run(
-        [sys.executable, str(script), server.url, "-o", str(png), "--duration", "0.9"],
+        [sys.executable, str(script), server.url, "-o", str(png), "--duration", "1.08"],
         capture_output=True,
         text=True,
         timeout=3 * JOB_TIMEOUT,
@@ -271,8 +271,9 @@ def test_remote_uniaxial_example(server: Any, tmp_path: Path) -> None:
         check=False,
     )
     assert done.returncode == 0, done.stderr[-2000:]
-    # each line gives the largest P with its unit; at 0.9 s only Type 2 (half the cohesion)
-    # has passed its peak, Types 1 and 3 still rise
+    # each line gives the largest P with its unit; by 1.08 s only Type 2 (half the cohesion,
+    # loaded from about 0.9 s, its peak after 0.1 cm) has passed its peak; Types 1 and 3,
+    # loaded from about 0.83 s, still rise (their peaks come after about 0.3 cm)
     peaks = [line for line in done.stdout.splitlines() if ", peak P = " in line]
     assert len(peaks) == 3 and all("dyn/cm at H = " in line for line in peaks), done.stdout
     rising = ["(not reached: P was still rising)" in line for line in peaks]
