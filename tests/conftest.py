@@ -10,6 +10,11 @@ the suite's many scenes, where each scene's own build would compile again.
 ``tests/unit/test_parts.py`` checks that those builds give the same bits and compile only
 their parts.
 
+The suite's threads wait for work asleep (``OMP_WAIT_POLICY=PASSIVE``, also inherited): with
+the default spinning, a two-thread run on a machine whose cores are busy (the suite's other
+pytest-xdist worker, README's command) waits for descheduled spinners at every parallel region
+of every step. The policy changes no result.
+
 :func:`ph_file` writes a result file of a given P-H curve for the tests of what is derived
 from one (stress-strain: tests/unit/test_strength.py, the service's ph-curve output).
 """
@@ -21,6 +26,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 os.environ.setdefault("CEM_BUILD", "all")  # before any test imports cem_core
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before OpenMP starts
 
 import numpy as np
 import pytest

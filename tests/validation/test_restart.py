@@ -6,6 +6,10 @@ The run is a small Type 3 specimen (40 discs): its preparation (compaction, rest
 bonding instant with its record restarts), the self-standing stage and the compression with
 C₀ frozen, so that a split falls in each kind of stage, with regions, C₀ spill rows, wall
 contacts, a P-H peak and stop rules in the state that must carry over.
+
+A run steps to the same bits on any number of threads
+(tests/validation/test_invariants.py), so the one unsplit serial run is the reference of the
+serial and the threaded continuations alike.
 """
 
 from __future__ import annotations
@@ -81,60 +85,82 @@ def assert_same_state(a: Path, b: Path) -> None:
     assert ta == tb
 
 
-def assert_continues(whole: Path, first: Path, rest: Path, at_step: int) -> None:
-    """``first`` holds ``whole``'s samples up to at_step, ``rest`` those from there on."""
-    full, head, tail = series(whole), series(first), series(rest)
-    assert set(full) == set(tail)
-    for name, (step, value) in full.items():
-        t_step, t_value = tail[name]
-        before = step <= at_step
-        if name in head:
-            assert np.array_equal(head[name][0], step[before]), name
-            assert np.array_equal(head[name][1], value[before]), name
-        else:  # not sampled yet: the P-H probe before the loading starts
-            assert not before.any(), name
-        # the continued file opens with the frame of its state (the first part's last)
-        after = step >= at_step if name in ("position", "velocity") else step > at_step
-        assert np.array_equal(t_step, step[after]), name
-        assert np.array_equal(t_value, value[after]), name
+def assert_pieces(whole: Path, parts: list[Path], splits: list[int]) -> None:
+    """``parts[0]`` holds ``whole``'s samples up to ``splits[0]``, ``parts[k]`` those after
+    ``splits[k - 1]`` up to ``splits[k]``, the last part those to the end. A continued part
+    opens with the frame of its state, which is ``whole``'s frame there if it has one."""
+    full = series(whole)
+    bounds = [-1, *splits, None]
+    for k, path in enumerate(parts):
+        piece = series(path)
+        lo, hi = bounds[k], bounds[k + 1]
+        assert set(piece) <= set(full), set(piece) - set(full)
+        for name, (step, value) in full.items():
+            inside = (step > lo) if hi is None else (step > lo) & (step <= hi)
+            if name not in piece:  # not sampled yet: the P-H probe before the loading starts
+                assert hi is not None and not inside.any(), (k, name)
+                continue
+            p_step, p_value = piece[name]
+            if k and name in ("position", "velocity"):
+                assert p_step[0] == lo, (k, name)
+                if lo in step:
+                    assert np.array_equal(p_value[0], value[step == lo][0]), (k, name)
+                p_step, p_value = p_step[1:], p_value[1:]
+            assert np.array_equal(p_step, step[inside]), (k, name)
+            assert np.array_equal(p_value, value[inside]), (k, name)
 
 
-@pytest.fixture(scope="module", params=[1, 2], ids=["serial", "threads2"])
-def unsplit(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Any:
-    threads = request.param
-    path = tmp_path_factory.mktemp(f"unsplit{threads}") / "whole.h5"
-    summary = run(specimen_case(threads), path)
-    with Results(path) as res:
-        frames = res._read("particles/elements/position/step")
-    return threads, path, summary, frames
-
-
-@pytest.mark.parametrize("at", [0.05, 0.3, 0.55, 0.8])
-def test_a_run_split_at_a_frame_continues_to_the_same_bits(
-    unsplit: Any, at: float, tmp_path: Path
-) -> None:
-    threads, whole, summary, frames = unsplit
-    step = int(frames[int(at * len(frames))])
-    case = specimen_case(threads)
-    head = run({**case, "duration": step * DT}, tmp_path / "head.h5")
-    assert head.steps == step
-    rest = run(case, tmp_path / "rest.h5", start_from=tmp_path / "head.h5")
-    assert_continues(whole, tmp_path / "head.h5", tmp_path / "rest.h5", step)
-    assert_same_state(whole, tmp_path / "rest.h5")
+def assert_same_end(whole: Path, summary: Any, rest: Path, ended: Any, at_step: int) -> None:
+    """``rest``, continued at ``at_step``, ended as ``whole`` did: the same state, summary,
+    books and provenance."""
+    assert_same_state(whole, rest)
     for field in ("status", "message", "steps", "time", "peak_load", "peak_height", "stages"):
-        assert getattr(rest, field) == getattr(summary, field), field
-    assert rest.energy_balance_error == summary.energy_balance_error
-    assert rest.energy_terms == summary.energy_terms
-    assert rest.preparation == summary.preparation
-    with Results(tmp_path / "rest.h5") as res, Results(whole) as full:
-        assert res.provenance()["continued_at_step"] == step
+        assert getattr(ended, field) == getattr(summary, field), field
+    assert ended.energy_balance_error == summary.energy_balance_error
+    assert ended.energy_terms == summary.energy_terms
+    assert ended.preparation == summary.preparation
+    with Results(rest) as res, Results(whole) as full:
+        assert res.provenance()["continued_at_step"] == at_step
         assert res.provenance()["rebuilds"] == full.provenance()["rebuilds"]
         assert res.specimen() == full.specimen()  # carried over, or recorded as it was
 
 
-def test_a_cancelled_run_continues_from_between_its_frames(tmp_path: Path) -> None:
+SPLITS = (0.05, 0.3, 0.55, 0.8)
+"""Where the runs are split, as fractions of the unsplit run's frames: in the compaction, the
+rest, the self-standing stage and the compression."""
+
+
+@pytest.fixture(scope="module")
+def unsplit(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The serial run that never stops, and the steps of its splits (each at a frame)."""
+    path = tmp_path_factory.mktemp("unsplit") / "whole.h5"
+    summary = run(specimen_case(), path)
+    with Results(path) as res:
+        frames = res._read("particles/elements/position/step")
+    return path, summary, [int(frames[int(at * len(frames))]) for at in SPLITS]
+
+
+@pytest.mark.parametrize("k", range(len(SPLITS)), ids=[str(at) for at in SPLITS])
+def test_a_run_split_at_a_frame_continues_to_the_same_bits(
+    unsplit: Any, k: int, tmp_path: Path
+) -> None:
+    whole, summary, splits = unsplit
+    step = splits[k]
+    case = specimen_case()
+    head = run({**case, "duration": step * DT}, tmp_path / "head.h5")
+    assert head.steps == step
+    rest = run(case, tmp_path / "rest.h5", start_from=tmp_path / "head.h5")
+    assert_pieces(whole, [tmp_path / "head.h5", tmp_path / "rest.h5"], [step])
+    assert_same_end(whole, summary, tmp_path / "rest.h5", rest, step)
+
+
+def test_a_cancelled_run_continues_from_between_its_frames(unsplit: Any, tmp_path: Path) -> None:
     """Cancelled in the preparation, whose chunks end every 10 steps (not at frames), and
-    continued with two threads: the samples fall where the unsplit run's do."""
+    continued with two threads, split in turn at the later frames of the serial test above,
+    each part continued from the part before: every part holds the unsplit run's samples
+    between its splits, and the last ends in its bits. (One run's steps check what threads
+    change in a continuation, at a split in each later stage.)"""
+    whole, summary, splits = unsplit
     case = specimen_case()
     every = case["output"]["every"]
     now = {"step": 0}
@@ -145,21 +171,24 @@ def test_a_cancelled_run_continues_from_between_its_frames(tmp_path: Path) -> No
     def stop() -> bool:  # once in the compaction, between two frames
         return now["step"] > 3000 and now["step"] % every != 0
 
-    whole = tmp_path / "whole.h5"
-    run(case, whole)
+    parts = [tmp_path / "cancelled.h5"]
     with pytest.raises(RunCancelled):
-        run(case, tmp_path / "head.h5", progress=progress, should_stop=stop)
-    with Results(tmp_path / "head.h5") as res:
+        run(case, parts[0], progress=progress, should_stop=stop)
+    with Results(parts[0]) as res:
         assert res.status == "cancelled"
         at = int(res.checkpoint()[1]["step"])
     assert at % every != 0
-    run({**case, "threads": 2}, tmp_path / "rest.h5", start_from=tmp_path / "head.h5")
-    assert_same_state(whole, tmp_path / "rest.h5")
-    full, tail = series(whole), series(tmp_path / "rest.h5")
-    for name, (step, value) in full.items():
-        first = 1 if name in ("position", "velocity") else 0  # the frame of its state
-        assert np.array_equal(tail[name][0][first:], step[step > at]), name
-        assert np.array_equal(tail[name][1][first:], value[step > at]), name
+    later = [step for step in splits if step > at]
+    assert len(later) == len(splits) - 1  # the compaction's split comes before the cancel
+    threaded = {**case, "threads": 2}
+    for k, step in enumerate([*later, None]):
+        parts.append(tmp_path / f"part{k + 1}.h5")
+        part_case = threaded if step is None else {**threaded, "duration": step * DT}
+        ended = run(part_case, parts[-1], start_from=parts[-2])
+        if step is not None:
+            assert ended.steps == step
+    assert_pieces(whole, parts, [at, *later])
+    assert_same_end(whole, summary, parts[-1], ended, later[-1])
 
 
 def test_a_continued_run_may_change_only_what_stops_it(tmp_path: Path) -> None:
