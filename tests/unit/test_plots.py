@@ -55,6 +55,17 @@ def rebound(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def movie_rebound(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The rebound with a frame every 16 steps (11 frames, not 41): a movie's frames are
+    drawn one by one, and what the movie tests check holds for any number of them."""
+    case = cem_core.example_case("rebound")
+    case["output"]["every"] = 16
+    path = tmp_path_factory.mktemp("movie") / "rebound.h5"
+    cem_core.run(case, path)
+    return path
+
+
 def assert_picture(path: Path) -> None:
     """An image of at least 400 x 300 pixels that is not blank: many colours, and no one
     colour covering nearly all of it."""
@@ -116,12 +127,12 @@ def test_force_chains_of_a_recorded_network_are_the_runs(specimen: tuple) -> Non
     np.testing.assert_array_equal(segments, network.ends)
 
 
-def test_movie_gif_with_pillow(rebound: Path, tmp_path: Path) -> None:
+def test_movie_gif_with_pillow(movie_rebound: Path, tmp_path: Path) -> None:
     gif = tmp_path / "rebound.gif"
-    result = cem("plot", rebound, "--movie", gif)
+    result = cem("plot", movie_rebound, "--movie", gif)
     assert result.exit_code == 0, result.output
     assert result.stdout.strip() == f"wrote {gif} (encoder: pillow)"
-    with cem_core.results.open(rebound) as res:
+    with cem_core.results.open(movie_rebound) as res:
         frames = min(res.n_frames, 200)
     with Image.open(gif) as image:
         assert image.n_frames == frames
@@ -135,9 +146,9 @@ def test_movie_gif_with_pillow(rebound: Path, tmp_path: Path) -> None:
     not animation.writers.is_available("ffmpeg"),
     reason="no ffmpeg on this machine (apt-get install ffmpeg); .ci/run installs it where it can",
 )
-def test_movie_mp4_with_ffmpeg(rebound: Path, tmp_path: Path) -> None:
+def test_movie_mp4_with_ffmpeg(movie_rebound: Path, tmp_path: Path) -> None:
     mp4 = tmp_path / "rebound.mp4"
-    result = cem("plot", rebound, "--movie", mp4)
+    result = cem("plot", movie_rebound, "--movie", mp4)
     assert result.exit_code == 0, result.output
     assert result.stdout.strip() == f"wrote {mp4} (encoder: ffmpeg)"
     probe = subprocess.run(
@@ -159,7 +170,7 @@ def test_movie_mp4_with_ffmpeg(rebound: Path, tmp_path: Path) -> None:
         check=True,
     )
     stream = json.loads(probe.stdout)["streams"][0]
-    with cem_core.results.open(rebound) as res:
+    with cem_core.results.open(movie_rebound) as res:
         frames = min(res.n_frames, 200)
     assert int(stream["nb_read_frames"]) == frames
     assert stream["width"] >= 200 and stream["height"] >= 150
