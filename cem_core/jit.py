@@ -43,6 +43,7 @@ def kernel_cache_dir(base: str | None = None) -> str:
         root / "jit.py",
         root / "status.py",
         root / "arrays.py",  # the constraint bits the step reads
+        root / "inline_copies.py",  # how Numba inlines (the same code, faster to build)
         *root.glob("contact/*.py"),
         *root.glob("dynamics/*.py"),
     ]
@@ -70,6 +71,10 @@ numba.config.CACHE_DIR = CACHE_DIR  # in case numba was imported before this mod
 from cem_core.compile_lock import install as _install_compile_lock  # noqa: E402
 
 _install_compile_lock(CACHE_DIR)  # one compile at a time in this cache, across processes
+
+from cem_core.inline_copies import install as _install_inline_copies  # noqa: E402
+
+_install_inline_copies()
 
 __all__ = [
     "CACHE_DIR",
