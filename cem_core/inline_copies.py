@@ -58,6 +58,10 @@ def _inline_function(
         )
 
 
+NUMBAS_OWN = inline_closurecall.InlineWorker.inline_function
+"""Numba's ``inline_function``, which copies the callee twice (kept to compare with)."""
+
+
 def install() -> None:
     """Use :func:`_inline_function` where Numba's ``inline_ir`` is the one this was written
     for (its only use of ``copy`` is the callee's copies); leave other versions alone."""
