@@ -7,9 +7,13 @@ for it. Each compile is timed in CPU seconds of the process (``time.process_time
 busy machine stretches wall time more than these), callees included. The table has one row
 per call path (kernel inside kernel) whose compile took at least --min seconds, indented by
 depth, and its ``self`` column is the time not spent in a nested compile (an inlined helper
-is typed and lowered inside its caller, so its time is its caller's self time). The table is
-printed and written to the ``compile-profile`` section of ``benchmarks/RESULTS.md``
-(unless --no-write). No number here is asserted: this is a benchmark, not a test.
+is typed and lowered inside its caller, so its time is its caller's self time). A second
+table splits the same CPU seconds by phase: Numba's passes by name (``numba:run_pass``
+events, each without the passes nested in it) and LLVM's work inside the lowering, timed
+around Numba's code library (parsing the IR text, the function passes, the module passes
+after linking the callees, machine code). The tables are printed and written to the
+``compile-profile`` section of ``benchmarks/RESULTS.md`` (unless --no-write). No number
+here is asserted: this is a benchmark, not a test.
 """
 
 from __future__ import annotations
@@ -28,6 +32,48 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 EXAMPLES = ("rebound", "uniaxial-type1")
 HEADER = ["kernel (nested: compiled inside the one above)", "CPU [s]", "self [s]", "compiles"]
+PHASE_HEADER = ["phase", "CPU [s]"]
+LLVM_PHASES = {  # Numba's code-library methods that run LLVM, by what they do
+    "add_ir_module": "LLVM: IR text parsed",  # with the next entry, which runs inside it
+    "_optimize_functions": "LLVM: function passes (at NUMBA_OPT)",
+    "_optimize_final_module": "LLVM: module passes, callees linked in",
+    "_finalize_specific": "LLVM: machine code",
+}
+
+
+def _time_phases(phases: dict[str, float]) -> None:
+    """Add each pass's CPU seconds (without the passes nested in it) and each LLVM phase's
+    to ``phases``, by name."""
+    from numba.core import codegen, event
+
+    class Passes(event.Listener):
+        def __init__(self) -> None:
+            self.stack: list[list[Any]] = []  # [name, start, nested seconds]
+
+        def on_start(self, ev: event.Event) -> None:
+            name = "Numba: " + ev.data["name"].split(" [")[0]
+            self.stack.append([name, time.process_time(), 0.0])
+
+        def on_end(self, ev: event.Event) -> None:
+            name, start, nested = self.stack.pop()
+            spent = time.process_time() - start
+            phases[name] = phases.get(name, 0.0) + spent - nested
+            if self.stack:
+                self.stack[-1][2] += spent
+
+    event.register("numba:run_pass", Passes())
+    for name in LLVM_PHASES:
+        cls = codegen.JITCodeLibrary if name == "_finalize_specific" else codegen.CPUCodeLibrary
+        method = getattr(cls, name)
+
+        def timed(self: Any, *args: Any, _method: Any = method, _name: str = name) -> Any:
+            start = time.process_time()
+            try:
+                return _method(self, *args)
+            finally:
+                phases[_name] = phases.get(_name, 0.0) + time.process_time() - start
+
+        setattr(cls, name, timed)
 
 
 def _child(example: str, out: Path, report: Path) -> None:
@@ -59,6 +105,8 @@ def _child(example: str, out: Path, report: Path) -> None:
                 compiles[self.stack[-1]]["self"] -= c["cpu"]
 
     event.register("numba:compile", Timer())
+    phases: dict[str, float] = {}
+    _time_phases(phases)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     from cem_core import cli
 
@@ -72,6 +120,7 @@ def _child(example: str, out: Path, report: Path) -> None:
         json.dumps(
             {
                 "compiles": compiles,
+                "phases": phases,
                 "wall": time.perf_counter() - wall0,
                 "cpu": time.process_time() - cpu0,
             }
@@ -116,6 +165,18 @@ def tree_rows(compiles: list[dict[str, Any]], min_cpu: float) -> list[list[str]]
     return rows
 
 
+def phase_rows(phases: dict[str, float], min_cpu: float) -> list[list[str]]:
+    """The phases of at least ``min_cpu`` seconds, largest first. LLVM's phases run inside
+    Numba's lowering, and the function passes inside the parsing: each is counted once."""
+    t = {**dict.fromkeys(LLVM_PHASES, 0.0), **phases}
+    t["add_ir_module"] -= t["_optimize_functions"]
+    t["Numba: native_lowering"] = t.get("Numba: native_lowering", 0.0) - sum(
+        t[name] for name in LLVM_PHASES
+    )
+    rows = sorted(((LLVM_PHASES.get(k, k), v) for k, v in t.items()), key=lambda r: -r[1])
+    return [[name, f"{cpu:.1f}"] for name, cpu in rows if cpu >= min_cpu]
+
+
 def main() -> None:
     if len(sys.argv) == 5 and sys.argv[1] == "--child":
         _child(sys.argv[2], Path(sys.argv[3]), Path(sys.argv[4]))
@@ -138,7 +199,9 @@ def main() -> None:
         "A cold `cem run` per example (a fresh interpreter, an empty NUMBA_CACHE_DIR). CPU "
         "seconds of the process (`time.process_time`) per compile, callees included; `self` "
         "leaves out the nested compiles (an inlined helper counts in its caller's self time); "
-        f"call paths under {args.min} s left out.",
+        f"call paths under {args.min} s left out. Below each, the same seconds by phase: "
+        "Numba's passes (each without the passes nested in it; `native_lowering` without "
+        f"LLVM's phases, which run inside it); phases under {args.min} s left out.",
     ]
     for example in args.examples:
         got = profile(example)
@@ -150,8 +213,10 @@ def main() -> None:
             f"process, {compiled:.1f} s of it compiling ({len(got['compiles'])} compiles).",
             "",
             table(HEADER, rows),
+            "",
+            table(PHASE_HEADER, phase_rows(got["phases"], args.min)),
         ]
-        print("\n".join(parts[-4:]), flush=True)
+        print("\n".join(parts[-6:]), flush=True)
     body = "\n".join(parts)
     if not args.no_write:
         write_section("compile-profile", body)
