@@ -30,6 +30,7 @@ from cem_core import plot_commands, results
 from cem_core.case import Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
+from cem_core.console import err
 from cem_core.errors import (
     EXIT_INVALID,
     EXIT_NUMERICAL,
@@ -81,15 +82,11 @@ H5Arg = Annotated[
 ]
 
 
-def _err(text: str) -> None:
-    typer.echo(text, err=True)
-
-
 def _invalid(exc: CaseError, what: str = "invalid case") -> typer.Exit:
     """Print every entry of a CaseError, one whole line each (what, field, message);
     return the exit to raise."""
     for entry in exc.errors:
-        _err(f"{what}: {entry['field']}: {entry['message']}")
+        err(f"{what}: {entry['field']}: {entry['message']}")
     return typer.Exit(EXIT_INVALID)
 
 
@@ -127,7 +124,7 @@ class _Interrupt:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        _err("\ninterrupt: stopping after the current chunk (Ctrl-C again to abort now)")
+        err("\ninterrupt: stopping after the current chunk (Ctrl-C again to abort now)")
 
     def __call__(self) -> bool:
         return self.requested
@@ -283,7 +280,7 @@ def run_command(
     overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
-    with _Interrupt() as stop, compile_notice(_err, bar=not quiet) as notice:
+    with _Interrupt() as stop, compile_notice(err, bar=not quiet) as notice:
         try:
             summary = run(parsed, out, progress=progress, should_stop=stop, start_from=from_)
         except CaseError as exc:  # e.g. dt above the stable limit
@@ -291,16 +288,16 @@ def run_command(
             raise _invalid(exc) from None
         except NumericalError as exc:
             progress.close()
-            _err(f"numerical failure: {exc}")
-            _err(f"{out}: status failed; the samples written so far are kept")
+            err(f"numerical failure: {exc}")
+            err(f"{out}: status failed; the samples written so far are kept")
             raise typer.Exit(EXIT_NUMERICAL) from None
         except (RunCancelled, KeyboardInterrupt) as exc:
             progress.close()
-            _err(f"{exc or 'interrupted'}; {out} keeps the samples written so far")
+            err(f"{exc or 'interrupted'}; {out} keeps the samples written so far")
             raise typer.Exit(EXIT_INTERRUPTED) from None
         except OSError as exc:
             progress.close()
-            _err(f"cannot write {out}: {exc}")
+            err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
         progress.finish(summary.message)
     typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds)))
@@ -419,7 +416,7 @@ def info_command(
     try:
         info = read_info(path)
     except ResultFileError as exc:
-        _err(str(exc))
+        err(str(exc))
         raise typer.Exit(EXIT_INVALID) from None
     typer.echo(json.dumps(info, indent=2) if as_json else "\n".join(info_lines(info)))
 
@@ -444,7 +441,7 @@ def check_dt_command(case: CaseArg, set_: SetOpt = None) -> None:
     except CaseError as exc:
         raise _invalid(exc, "unstable time step") from None
     if dt > crit:
-        _err("warning: dt is above the stable limit (allowed by allow_unstable: true)")
+        err("warning: dt is above the stable limit (allowed by allow_unstable: true)")
 
 
 # -- cem warmup -------------------------------------------------------------------------
@@ -467,13 +464,13 @@ def warmup_command(
 
     def report(name: str, seconds: float) -> None:
         if not quiet:
-            _err(f"  {name:<28} {seconds:7.2f} s")
+            err(f"  {name:<28} {seconds:7.2f} s")
 
-    with compile_notice(_err, bar=not quiet):
+    with compile_notice(err, bar=not quiet):
         try:
             builds = warmup(threads, docs, report)
         except (CaseError, NumericalError) as exc:
-            _err(f"warmup failed: {exc}")
+            err(f"warmup failed: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
     typer.echo(
         f"warmup: {builds} step builds ready in {time.perf_counter() - started:.2f} s; "

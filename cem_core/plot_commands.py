@@ -8,18 +8,15 @@ from typing import Annotated
 
 import typer
 
+from cem_core.console import err
 from cem_core.errors import EXIT_INVALID, ResultFileError
 
 __all__ = ["register"]
 
 
-def _err(text: str) -> None:
-    typer.echo(text, err=True)
-
-
 def _bad_plot(field: str, message: str) -> typer.Exit:
     """Print a one-line error about the plot's arguments; return the exit to raise."""
-    _err(f"invalid arguments: {field}: {message}")
+    err(f"invalid arguments: {field}: {message}")
     return typer.Exit(EXIT_INVALID)
 
 
@@ -161,7 +158,7 @@ def plot_command(
             assert series is not None
             plot.series(files[0], series, out)
     except (plot.PlotInputError, ResultFileError) as exc:
-        _err(f"cannot plot: {exc}")
+        err(f"cannot plot: {exc}")
         raise typer.Exit(EXIT_INVALID) from None
     typer.echo(f"wrote {out}")
 

@@ -15,6 +15,7 @@ import typer
 
 from cem_core.commands import CaseArg, SetOpt
 from cem_core.compiling import compile_notice
+from cem_core.console import err
 from cem_core.converge import parse_tol, plan_ladders, run_converge
 from cem_core.errors import EXIT_INVALID, CaseError
 from cem_core.loader import load_case
@@ -32,14 +33,10 @@ JobsOpt = Annotated[
 ]
 
 
-def _err(text: str) -> None:
-    typer.echo(text, err=True)
-
-
 def _refuse(exc: CaseError) -> typer.Exit:
     """A CaseError as one line per entry, ``field: message``; exit 2."""
     for entry in exc.errors:
-        _err(f"{entry['field']}: {entry['message']}")
+        err(f"{entry['field']}: {entry['message']}")
     return typer.Exit(EXIT_INVALID)
 
 
@@ -54,7 +51,7 @@ def _progress(total: int, quiet: bool) -> Any:
         count[0] += 1
         if not quiet:
             tail = f": {o.cause}" if o.cause else ""
-            _err(f"  [{count[0]}/{total}] run {o.index} {o.status} ({o.wall_s:.2f} s){tail}")
+            err(f"  [{count[0]}/{total}] run {o.index} {o.status} ({o.wall_s:.2f} s){tail}")
 
     return done
 
@@ -168,7 +165,7 @@ def converge_command(
     n_jobs = _jobs(jobs)
     with tempfile.TemporaryDirectory(prefix="cem-converge-") as scratch:
         root = out if out is not None else Path(scratch)
-        with compile_notice(_err, bar=not quiet):
+        with compile_notice(err, bar=not quiet):
             try:
                 report = run_converge(
                     case,
@@ -195,7 +192,7 @@ def converge_command(
                 row["file"] = None
     typer.echo(json.dumps(report, indent=2) if as_json else "\n".join(converge_lines(report)))
     if figure is not None:
-        _err(f"wrote {figure}")
+        err(f"wrote {figure}")
 
 
 # -- cem sweep ------------------------------------------------------------------------------
@@ -257,8 +254,8 @@ def sweep_command(
         raise _refuse(CaseError([{"field": "--out", "message": f"{out} is not empty"}]))
     n_jobs = _jobs(jobs)
     if not quiet:
-        _err(f"sweep: {len(checked.members)} members on {n_jobs} worker processes")
-    with compile_notice(_err, bar=not quiet):
+        err(f"sweep: {len(checked.members)} members on {n_jobs} worker processes")
+    with compile_notice(err, bar=not quiet):
         table = run_sweep(checked, out, n_jobs, _progress(len(checked.members), quiet))
     typer.echo("\n".join(sweep_lines(table, out)))
 
