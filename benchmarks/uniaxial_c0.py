@@ -1,7 +1,8 @@
 """How much of Type 1's tension lies outside C0, the region Type 3 keeps:
-``python benchmarks/uniaxial_c0.py --seed 2 [--kind 1] [--every 10]``.
+``python benchmarks/uniaxial_c0.py --seed 2 [--kind 1] [--every 10] [--set KEY=VALUE ...]``.
 
-Runs the example ``uniaxial-type{kind}`` (cem_core/examples.py) with ``elements.seed`` set.
+Runs the example ``uniaxial-type{kind}`` (cem_core/examples.py) with ``elements.seed`` set
+(and ``--set`` changes, as ``cem run --set`` makes them).
 Every example freezes C0 at the start of its compress stage (freeze_bonds), so a Type 1 run
 holds each contact's C0 although its law does not read it. At every ``--every``-th sample of
 the compress stage, over the bonded element-element contacts (region III recorded, c > 0):
@@ -114,10 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--kind", type=int, default=1, choices=[1, 2, 3])
     ap.add_argument("--every", type=int, default=10, help="every n-th sample of compress")
+    ap.add_argument("--set", dest="changes", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--section", help="RESULTS.md section (uniaxial-c0-seed{seed})")
     ap.add_argument("--no-write", action="store_true", help="print only; leave RESULTS.md")
     a = ap.parse_args(argv)
     m = machine()
-    case = apply_overrides(uniaxial(a.kind, seed=a.seed), [])
+    case = apply_overrides(uniaxial(a.kind, seed=a.seed), a.changes)
     out = Path(tempfile.mkdtemp(prefix="uniaxial-c0-")) / "run.h5"
     seen = [0]
     peak = [0.0]
@@ -147,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             "(`benchmarks/uniaxial_c0.py`)",
             "",
             f"Command: `python benchmarks/uniaxial_c0.py --seed {a.seed} --kind {a.kind} "
-            f"--every {a.every}`.",
+            f"--every {a.every}" + "".join(f" --set '{c}'" for c in a.changes) + "`.",
             machine_line(m),
             f"Source: {source_state()}.",
             f"Ended: {message.rsplit('; ', 1)[-1]}; peak {peak[0]:,.0f} dyn/cm. "
@@ -158,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(text)
     if not a.no_write:
-        write_section(f"uniaxial-c0-seed{a.seed}", text)
+        write_section(a.section or f"uniaxial-c0-seed{a.seed}", text)
     return 0
 
 

@@ -7,7 +7,9 @@ Each example ``uniaxial-type1/2/3`` (cem_core/examples.py) with its specimen see
 runs, to its load drop, then (unless --no-twice) again from the start to twice the platen
 travel at that peak without the load-drop rule, as tests/validation/test_rolling.py does.
 Per run: the peak P, the travel at the peak, how the run ended, the broken contacts
-(distinct pairs with a tension break) at the peak and at the end, its run time, and per seed
+(distinct pairs with a tension break) before the platen's touch, at the peak and at the end,
+how much the specimen still moved when the platen touched it (kinetic over elastic energy),
+its run time, and per seed
 T2/T1 and T3/T1 of the peaks, against the issue's targets (Type 2's peak below Type 1's,
 Type 3's at most 0.95 of Type 1's on every seed). The table is printed and written to the
 ``uniaxial-seeds`` section of ``benchmarks/RESULTS.md`` (``--section``; unless --no-write).
@@ -39,16 +41,35 @@ from cem_core.loader import apply_overrides
 T3_TARGET = 0.95  # issue 26: Type 3's peak <= 0.95 x Type 1's on every seed
 
 
-def broken_pairs(path: Path) -> tuple[int, int]:
-    """Distinct element pairs with a tension break by the peak of P and by the end (with no
-    load on the platen, by its first sample)."""
+def broken_pairs(path: Path) -> tuple[int, int, int]:
+    """Distinct element pairs with a tension break before the platen's touch (the first P-H
+    sample), by the peak of P and by the end (with no load on the platen, by its first
+    sample)."""
     with results.open(path) as res:
         ph, breaks = res.ph(), res.breaks()
     assert ph is not None, f"{path} has no P-H curve"
     if breaks is None:
-        return 0, 0
-    peak_t = float(ph.time[int(np.argmax(ph.load))])
-    return len(breaks.pairs("tension", peak_t)), len(breaks.pairs("tension"))
+        return 0, 0, 0
+    touch, peak_t = float(ph.time[0]), float(ph.time[int(np.argmax(ph.load))])
+    before, at_peak = (len(breaks.pairs("tension", t)) for t in (touch, peak_t))
+    return before, at_peak, len(breaks.pairs("tension"))
+
+
+MOTION_WINDOW = 0.05  # [s] before the platen's touch, over which its motion is taken
+
+
+def touch_motion(path: Path) -> tuple[float, float]:
+    """Kinetic (translation and rotation) over elastic energy at the last sample before the
+    platen's touch (the first P-H sample), and its largest value over the
+    MOTION_WINDOW before: a specimen that still sways passes low at its turning points."""
+    with results.open(path) as res:
+        ph, e = res.ph(), res.energy()
+    assert ph is not None, f"{path} has no P-H curve"
+    t = e["kinetic"].time
+    ratio = (e["kinetic"].value + e["rotational"].value) / np.maximum(e["elastic"].value, 1e-300)
+    before = t < ph.time[0]
+    window = before & (t >= ph.time[0] - MOTION_WINDOW)
+    return float(ratio[before][-1]), float(ratio[window].max())
 
 
 def _ended(case: dict[str, Any], path: Path) -> tuple[Any, str]:
@@ -71,11 +92,13 @@ def one(seed: int, kind: int, count: int | None, twice: bool, changes: list[str]
     out: dict[str, Any] = {"seed": seed, "kind": kind, "ended": ended, "twice": "not run"}
     if s is None:
         return out
-    at_peak, at_end = broken_pairs(path)
+    before, at_peak, at_end = broken_pairs(path)
+    out["touch"] = touch_motion(path)
     out.update(
         peak=s.peak_load,
         travel=s.peak_travel,
         reached=bool(s.peak_reached),
+        before=before,
         at_peak=at_peak,
         at_end=at_end,
         wall=s.wall_time_s,
@@ -91,15 +114,17 @@ def one(seed: int, kind: int, count: int | None, twice: bool, changes: list[str]
 
 def _row(r: dict[str, Any]) -> list[Any]:
     if "peak" not in r:
-        return [r["seed"], r["kind"], "-", "-", r["ended"], r["twice"], "-", "-", "-"]
+        return [r["seed"], r["kind"], "-", "-", r["ended"], r["twice"], *["-"] * 5]
+    touch = "{:.1e} ({:.1e})".format(*r["touch"])
     ended = "load drop" if r["ended"].endswith("load fell below 0.8 of its peak") else r["ended"]
     if r["peak"] is None:  # the platen met no load: the specimen fell apart before
-        row = [r["seed"], r["kind"], "no load", "-", ended, r["twice"], r["at_peak"], r["at_end"]]
-        return [*row, f"{r['wall']:.1f}"]
+        row = [r["seed"], r["kind"], "no load", "-", ended, r["twice"], r["before"]]
+        row += [r["at_peak"], r["at_end"]]
+        return [*row, touch, f"{r['wall']:.1f}"]
     peak = f"{r['peak']:,.0f}" + ("" if r["reached"] else " (not reached)")
     travel = f"{r['travel']:.4f}"
-    row = [r["seed"], r["kind"], peak, travel, ended, r["twice"], r["at_peak"], r["at_end"]]
-    return [*row, f"{r['wall']:.1f}"]
+    row = [r["seed"], r["kind"], peak, travel, ended, r["twice"], r["before"], r["at_peak"]]
+    return [*row, r["at_end"], touch, f"{r['wall']:.1f}"]
 
 
 def _ratio(results: dict[tuple[int, int], dict[str, Any]], seed: int, kind: int) -> float | None:
@@ -142,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
             print(results[t], flush=True)
     runs = table(
         ["seed", "Type", "peak P [dyn/cm]", "travel at peak [cm]", "ended", "2 x peak travel",
-         "broken at peak", "broken at end", "run [s]"],
+         "broken before touch", "broken at peak", "broken at end",
+         "K/E at touch (max 0.05 s before)", "run [s]"],
         [_row(results[t]) for t in tasks],
     )  # fmt: skip
     ratios = table(
@@ -165,7 +191,9 @@ def main(argv: list[str] | None = None) -> int:
             "Each run is the example with `elements.seed` set (`--set elements.seed=N`); "
             "'2 x peak travel' is a second run from the start to twice the travel at the "
             "peak without the load-drop rule. Broken contacts: distinct pairs with a tension "
-            "break. 'run' is the wall time of the run to the load drop, on the machine as "
+            "break. 'K/E at touch': kinetic over elastic energy at the last sample before "
+            "the platen touches, and its largest value in the 0.05 s before. 'run' is the "
+            "wall time of the run to the load drop, on the machine as "
             "loaded above; the other numbers do not depend on the machine's load.",
             "",
             runs,
