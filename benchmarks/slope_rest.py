@@ -1,5 +1,6 @@
 """Why contacts fail at every step while the slope rests unloaded: ``python
-benchmarks/slope_rest.py [--cohesion 1e4] [--steps 50] [--no-write]``.
+benchmarks/slope_rest.py [--cohesion 1e4] [--steps 50] [--set KEY=VALUE ...] [--section NAME]
+[--no-write]``.
 
 The ``slope`` example (cem_core/examples.py) at element-element c = ``--cohesion``, run to
 the start of its load stage twice: as the example is (settle 0.1 s with rotations locked,
@@ -11,8 +12,10 @@ fails classified at the label of its failed points (R_XBREAK) by its springs at 
 displacement: by shear (k_s |u_s| > c, |k_n u_n| < c), by stretch (k_n u_n < -c), or neither
 alone (the combined circle of eq. (7), or the dashpots); the rows with no bonded tensile
 width; the active contacts that have slid more than c/k_s since the bonding instant (u_s is
-the total displacement, A6). The tables are printed and written to the ``slope-rest``
-section of ``benchmarks/RESULTS.md`` (unless --no-write). No number here is asserted.
+the total displacement, A6). ``--set`` changes both runs as ``cem run --set`` does (the
+settle stage's rotation lock, the rotation anchor). The tables are printed and written to
+the ``slope-rest`` section of ``benchmarks/RESULTS.md`` (``--section``; unless --no-write).
+No number here is asserted.
 """
 
 from __future__ import annotations
@@ -103,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cohesion", type=float, default=1.0e4)
     ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--set", dest="changes", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--section", default="slope-rest", help="RESULTS.md section")
     ap.add_argument("--no-write", action="store_true", help="print only; leave RESULTS.md")
     a = ap.parse_args(argv)
     m = machine()
@@ -110,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     parts = []
     for name, changes in (("the example (settle 0.1 s)", []), ("settled until at rest", RESTED)):
         path = root / f"{len(parts)}.h5"
-        paused = prepare(_case(a.cohesion, changes), "load", path)
+        paused = prepare(_case(a.cohesion, [*a.changes, *changes]), "load", path)
         head = ["window [s]", "kinetic/elastic, max", "failures", "per step", "steps with one"]
         parts += [f"**{name}**, stages: {', '.join(paused.loop.done)}", "",
                   table(head, windows(path, paused.sim.dt)), ""]  # fmt: skip
@@ -122,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             "## Failures of eq. (7) while the slope rests (`benchmarks/slope_rest.py`)",
             "",
             f"Command: `python benchmarks/slope_rest.py --cohesion {a.cohesion:g} "
-            f"--steps {a.steps}`.",
+            f"--steps {a.steps}" + "".join(f" --set '{c}'" for c in a.changes) + "`.",
             machine_line(m),
             f"Source: {source_state()}.",
             "",
@@ -139,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(text)
     if not a.no_write:
-        write_section("slope-rest", text)
+        write_section(a.section, text)
     return 0
 
 
