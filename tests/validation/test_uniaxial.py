@@ -4,11 +4,13 @@ Type 3 (tension only within the pre-compression region) carry less than Type 1; 
 
 Seeds 1, 2 and 4. Seeds 3 and 6, which stopped on rotation_too_large before their load drop
 until the roll bound (AMBIGUITIES C17), are run in test_rolling.py (slow). Issue 26 asks for
-Type 3 <= 0.95 x Type 1 on every seed; with the specimen bonded at rest, seeds 1, 2, 4 give
-0.477, 0.980 and 1.007, and larger specimens (400, 800 discs) do not meet it on every seed
-either (docs/MODEL.md, section 4). So each seed is held to Type 3 < Type 1, seed 4 marked as
-the measured exception (strict: it fails the run once it passes), and the 0.95 is held by
-the mean of the seeds: the per-seed target is not met.
+Type 3 <= 0.95 x Type 1 on every seed; with the specimen bonded at rest, seeds 1-7 give
+0.477, 0.980, 0.807, 1.007, 0.948, 0.759 and 0.848, and neither larger specimens (400, 800
+discs) nor four other preparations (an open mould, the self-standing stage held, the side
+walls released slowly, the first two together) meet it on every seed: seed 4 stays at
+0.95-0.99 (docs/MODEL.md, section 4). So each seed is held to Type 3 < Type 1, seed 4 marked as the measured exception
+(strict: it fails the run once it passes), and the 0.95 is held by the mean of the seeds: the
+per-seed target is not met.
 """
 
 from __future__ import annotations
@@ -79,8 +81,8 @@ def test_type2_carries_less_than_type1(types: dict, seed: int) -> None:
 
 EQUAL_ON_SEED_4 = pytest.mark.xfail(
     strict=True,
-    reason="Type 3 at 1.007 x Type 1 on seed 4: the same P-H to 0.38 cm, then Type 3 fails "
-    "0.012 cm later (docs/MODEL.md, section 4)",
+    reason="Type 3 at 1.007 x Type 1 on seed 4: the P-H curves agree within 5 % of the peak "
+    "to 0.28 cm, and Type 3 fails 0.012 cm later (docs/MODEL.md, section 4)",
 )
 
 
