@@ -8,9 +8,9 @@ Type 3 <= 0.95 x Type 1 on every seed; with the specimen bonded at rest, seeds 1
 0.477, 0.980, 0.807, 1.007, 0.948, 0.759 and 0.848, and neither larger specimens (400, 800
 discs) nor four other preparations (an open mould, the self-standing stage held, the side
 walls released slowly, the first two together) meet it on every seed: seed 4 stays at
-0.95-0.99 (docs/MODEL.md, section 4). So each seed is held to Type 3 < Type 1, seed 4 marked as the measured exception
-(strict: it fails the run once it passes), and the 0.95 is held by the mean of the seeds: the
-per-seed target is not met.
+0.95-0.99 (docs/MODEL.md, section 4). So each seed is held to Type 3 < Type 1, seed 4 marked
+as the measured exception (strict: it fails the run once it passes), and the 0.95 is held by
+the mean of the seeds: the per-seed target is not met.
 """
 
 from __future__ import annotations
