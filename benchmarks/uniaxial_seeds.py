@@ -109,28 +109,45 @@ def one(seed: int, kind: int, count: int | None, twice: bool, changes: list[str]
         s2, ended2 = _ended(case, root / "twice.h5")
         done = s2 is not None and ended2.endswith(f"wall top travelled {travel} cm")
         out["twice"] = f"yes ({travel} cm)" if done else f"no: {ended2}"
+        out["largest"] = largest_load(root / "twice.h5")
     return out
+
+
+def largest_load(path: Path) -> tuple[float, float]:
+    """The largest P [dyn/cm] of a run and the platen's travel [cm] there: past the load
+    drop, P may climb again to a higher second peak."""
+    with results.open(path) as res:
+        ph = res.ph()
+    assert ph is not None and ph.travel is not None, f"{path} has no P-H curve"
+    k = int(np.argmax(ph.load))
+    return float(ph.load[k]), float(ph.travel[k])
 
 
 def _row(r: dict[str, Any]) -> list[Any]:
     if "peak" not in r:
-        return [r["seed"], r["kind"], "-", "-", r["ended"], r["twice"], *["-"] * 5]
+        return [r["seed"], r["kind"], "-", "-", r["ended"], r["twice"], *["-"] * 6]
     touch = "{:.1e} ({:.1e})".format(*r["touch"])
+    largest = "-" if "largest" not in r else "{:,.0f} ({:.3f})".format(*r["largest"])
     ended = "load drop" if r["ended"].endswith("load fell below 0.8 of its peak") else r["ended"]
     if r["peak"] is None:  # the platen met no load: the specimen fell apart before
         row = [r["seed"], r["kind"], "no load", "-", ended, r["twice"], r["before"]]
         row += [r["at_peak"], r["at_end"]]
-        return [*row, touch, f"{r['wall']:.1f}"]
+        return [*row, largest, touch, f"{r['wall']:.1f}"]
     peak = f"{r['peak']:,.0f}" + ("" if r["reached"] else " (not reached)")
     travel = f"{r['travel']:.4f}"
     row = [r["seed"], r["kind"], peak, travel, ended, r["twice"], r["before"], r["at_peak"]]
-    return [*row, r["at_end"], touch, f"{r['wall']:.1f}"]
+    return [*row, r["at_end"], largest, touch, f"{r['wall']:.1f}"]
 
 
-def _ratio(results: dict[tuple[int, int], dict[str, Any]], seed: int, kind: int) -> float | None:
-    """Type ``kind``'s peak over Type 1's on ``seed`` (None: a peak is missing)."""
-    p1 = results.get((seed, 1), {}).get("peak")
-    pk = results.get((seed, kind), {}).get("peak")
+def _ratio(
+    results: dict[tuple[int, int], dict[str, Any]], seed: int, kind: int, key: str = "peak"
+) -> float | None:
+    """Type ``kind``'s peak (``key`` "largest": its largest P to twice the travel) over Type
+    1's on ``seed`` (None: one is missing)."""
+    p1 = results.get((seed, 1), {}).get(key)
+    pk = results.get((seed, kind), {}).get(key)
+    if key == "largest" and p1 is not None and pk is not None:
+        p1, pk = p1[0], pk[0]
     return None if p1 is None or pk is None else pk / p1
 
 
@@ -142,7 +159,8 @@ def _ratios(results: dict[tuple[int, int], dict[str, Any]], seeds: list[int]) ->
             r = _ratio(results, seed, kind)
             met = r is not None and (r < limit if kind == 2 else r <= limit)
             row += ["-", "-"] if r is None else [f"{r:.3f}", "yes" if met else "**no**"]
-        rows.append(row)
+        largest = _ratio(results, seed, 3, "largest")
+        rows.append([*row, "-" if largest is None else f"{largest:.3f}"])
     return rows
 
 
@@ -168,11 +186,12 @@ def main(argv: list[str] | None = None) -> int:
     runs = table(
         ["seed", "Type", "peak P [dyn/cm]", "travel at peak [cm]", "ended", "2 x peak travel",
          "broken before touch", "broken at peak", "broken at end",
-         "K/E at touch (max 0.05 s before)", "run [s]"],
+         "largest P to 2 x travel (at [cm])", "K/E at touch (max 0.05 s before)", "run [s]"],
         [_row(results[t]) for t in tasks],
     )  # fmt: skip
     ratios = table(
-        ["seed", "T2/T1", "T2 < T1", "T3/T1", f"T3 <= {T3_TARGET} T1"], _ratios(results, a.seeds)
+        ["seed", "T2/T1", "T2 < T1", "T3/T1", f"T3 <= {T3_TARGET} T1", "T3/T1, largest P"],
+        _ratios(results, a.seeds),
     )
     seeds = " ".join(str(s) for s in a.seeds)
     kinds = "" if a.kinds == [1, 2, 3] else " --kinds " + " ".join(map(str, a.kinds))
@@ -191,10 +210,12 @@ def main(argv: list[str] | None = None) -> int:
             "Each run is the example with `elements.seed` set (`--set elements.seed=N`); "
             "'2 x peak travel' is a second run from the start to twice the travel at the "
             "peak without the load-drop rule. Broken contacts: distinct pairs with a tension "
-            "break. 'K/E at touch': kinetic over elastic energy at the last sample before "
-            "the platen touches, and its largest value in the 0.05 s before. 'run' is the "
-            "wall time of the run to the load drop, on the machine as "
-            "loaded above; the other numbers do not depend on the machine's load.",
+            "break. 'largest P to 2 x travel': the largest P of the second run, which may "
+            "climb past the load drop to a higher second peak. 'K/E at touch': kinetic over "
+            "elastic energy at the last sample before the platen touches, and its largest "
+            "value in the 0.05 s before. 'run' is the wall time of the run to the load drop, "
+            "on the machine as loaded above; the other numbers do not depend on the "
+            "machine's load.",
             "",
             runs,
             "",
