@@ -358,29 +358,31 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             step = best(lambda: sim.advance(1))  # noqa: B023
             p = sim.pairs
             hist, spill, res = (aligned_copy(a) for a in (p.hist, p.spill, p.res))
-            opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, sim.anchor_bound)
+            bundles = sim.step_arguments()
+            ee, consts, acc, ev_log = bundles[3], bundles[5], bundles[9], bundles[8]
             try:
                 blk_start = p.blocks[0]
                 parts = contacts.block_parts(len(blk_start) - 1)
-                F, T, tally = np.zeros((n, 2)), np.zeros(n), np.zeros(scatter.N_TALLY)
+                F, T = np.zeros((n, 2)), np.zeros(n)
                 args = (
                     (p.a, p.b, hist, spill, res, p.fc.copy()),
                     (sim.x, sim.v, sim.alpha),
                     (sim.radius, sim.mass, sim.species),
                     sim.pp,
-                    opts,
+                    contacts.row_options(consts),
                     sim.work[:1],
                     parts,
                     (F, T, True),
                     (blk_start, np.array([0, len(blk_start) - 1], np.int64)),
                 )
                 rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
-                ev = np.zeros((4 * len(p.a) + 16, 8))
-                nev = np.zeros(1, np.int64)
-                targs = (p.a, p.b, res, sim.x, sim.radius, parts, tally, ev, nev, 0.0, 0.0)
+                rows_of = ee._replace(res=res)
+                tally = acc.tally.copy()
+                log = ev_log._replace(events=np.zeros((4 * len(p.a) + 16, scatter.N_EV)))
+                targs = (rows_of, sim.x, sim.radius, parts, tally, log, 0.0, 0.0)
 
                 def sc() -> None:
-                    nev[0] = 0  # noqa: B023
+                    log.count[0] = 0  # noqa: B023
                     scatter.tally_pairs(*targs)  # noqa: B023
 
                 sc_t = best(sc)

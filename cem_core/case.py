@@ -509,8 +509,9 @@ class Output(Strict):
     )
     contacts: bool = Field(
         True,
-        description="the number of contacts in touch, of those holding tension (bonded) and "
-        "of those where points failed in tension in the step",
+        description="the number of contacts in touch, of those holding tension (bonded), of "
+        "those where points failed in tension in the step, and of the element pairs that "
+        "have failed in tension so far (failed: each pair once, from its first failure)",
     )
     events: bool = Field(
         True,

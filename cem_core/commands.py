@@ -43,7 +43,7 @@ from cem_core.examples import example_case, list_examples
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.reference import case_reference, case_schema
-from cem_core.results import Breaks, PHCurve
+from cem_core.results import Breaks, PHCurve, Series
 from cem_core.runner import run
 from cem_core.scene import build_scene
 from cem_core.strength import peak_reached
@@ -363,6 +363,11 @@ def _events(breaks: Breaks | None) -> dict[str, int]:
     return counts
 
 
+def _last_tallies(tallies: dict[str, Series]) -> dict[str, int]:
+    """Each contact tally at the last sample (cem_core.io.paths.CONTACT_TALLIES)."""
+    return {name: int(series.value[-1]) for name, series in tallies.items() if len(series)}
+
+
 def read_info(path: Path) -> dict[str, Any]:
     """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
     with results.open(path) as res:
@@ -378,6 +383,7 @@ def read_info(path: Path) -> dict[str, Any]:
             "provenance": dict(sorted(res.provenance().items())),
             "ph_peak": _peak(res.ph()),
             "events": _events(res.breaks()),
+            "contacts": _last_tallies(res.contacts()),
             "strength": res.strength(),
         }
 
@@ -404,6 +410,10 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     if ev:
         modes = ", ".join(f"{k} {v}" for k, v in ev.items() if k != "contacts")
         lines.append(f"breaks      {modes}  ({ev['contacts']} contacts)")
+    tallies = info.get("contacts") or {}
+    if tallies:
+        last = ", ".join(f"{k} {v}" for k, v in tallies.items())
+        lines.append(f"contacts    {last}  (at the last sample)")
     lines += strength_lines(info["strength"])
     if info["provenance"]:
         lines.append("provenance")

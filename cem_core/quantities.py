@@ -19,7 +19,8 @@ Any scalar of the results reader, by pattern (``.final`` is the default statisti
                                                       [cm, cm/s, rad, rad/s]
     restitution[K]                                    as restitution, of element K
     energy.NAME[.final|.max|.min]                     an energy term [erg/cm]
-    contacts.NAME[.final|.max|.min]                   count, bonded, broken_points [-]
+    contacts.NAME[.final|.max|.min]                   a contact tally [-]
+                                                      (cem_core.io.paths.CONTACT_TALLIES)
     wall.NAME.force_x | force_y | position_x | position_y [.final|.max|.min]
                                                       a wall's force [dyn/cm] or place [cm]
     provenance.KEY                                    dt, critical_dt, steps, rebuilds, ...
@@ -38,6 +39,7 @@ import numpy as np
 from cem_core.balance import BOOKED
 from cem_core.case import Case
 from cem_core.errors import CaseError
+from cem_core.io import paths
 from cem_core.io.results import Results, Series
 
 __all__ = ["NAMED", "Quantity", "check_quantity", "measure", "parse_quantity"]
@@ -62,7 +64,7 @@ ENERGY_TERMS = (
     "balance_error",
     *BOOKED,
 )
-CONTACT_TALLIES = ("count", "bonded", "broken_points")
+CONTACT_TALLIES = tuple(paths.CONTACT_TALLIES)
 ELEMENT_FIELDS = ("x", "y", "vx", "vy", "alpha", "omega")
 WALL_FIELDS = ("force_x", "force_y", "position_x", "position_y")
 STATISTICS = ("final", "max", "min")

@@ -20,6 +20,7 @@ from cem_core.dynamics.integrate import (
     E_ROT,
     E_WORK,
 )
+from cem_core.dynamics.scatter import MODE_TENSION, T_BONDED, T_BROKEN, T_COUNT
 from cem_core.dynamics.system import Simulation
 from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
@@ -68,7 +69,8 @@ class Recorder:
         self.ph_origin: np.ndarray | None = None  # the loading wall when loading started
         self.watch: Watch | None = None  # told of every sample (run's ``watch``)
         self.stage = ""  # the running stage's name, for the watch
-        # pairs (i, j) logged as broken in tension, in the case's numbering (for ``watch``)
+        # pairs (i, j) failed in tension so far, in the case's numbering (the tally "failed",
+        # and the cracks of ``watch``'s specimen)
         self.broken: set[tuple[int, int]] = set()
         if case.ph is not None:
             names = sim.walls.names
@@ -149,20 +151,24 @@ class Recorder:
                 **{name: float(e[c]) for name, c in BOOKED.items()},
             }
             w.append_observables(paths.ENERGY, step, t, values, dict.fromkeys(values, "erg/cm"))
+        self.events()  # first: the failures up to now count in this sample's tallies
         if out.contacts:
-            tl = sim.tally
-            w.append_observables(
-                paths.CONTACTS,
-                step,
-                t,
-                {"count": int(tl[2]), "bonded": int(tl[3]), "broken_points": int(tl[4])},
-                {},
-            )
+            w.append_observables(paths.CONTACTS, step, t, self.contact_tallies(), {})
         if out.contact_network:
             w.append_contact_network(step, t, contact_network(sim, self.order))
-        self.events()
         if self.watch is not None:
             self.watch(Sample(step, t, point, travel, self.stage, self.specimen, sim))
+
+    def contact_tallies(self) -> dict[str, int]:
+        """The tallies of :data:`cem_core.io.paths.CONTACT_TALLIES` now: the last step's
+        counts, and the element pairs failed in tension so far."""
+        tl = self.sim.tally
+        return {
+            "count": int(tl[T_COUNT]),
+            "bonded": int(tl[T_BONDED]),
+            "broken_points": int(tl[T_BROKEN]),
+            "failed": len(self.broken),
+        }
 
     def specimen(self) -> dict[str, Any]:
         """The specimen now (:func:`cem_core.specimen.specimen`), in the case's numbering."""
@@ -183,16 +189,20 @@ class Recorder:
         self.w.append_frame(sim.step, sim.time, sim.x[k], sim.v[k], sim.alpha[k], sim.omega[k])
 
     def events(self) -> None:
+        """The events logged since the last call: tension failures to ``broken``, and all to
+        the break log with output.events."""
         ev = self.sim.take_events()
-        if self.case.output.events and self.log_events and len(ev):
-            a = self.order[ev[:, 2].astype(np.int64)]
-            b = ev[:, 3].astype(np.int64)  # -1 - w for a wall
-            pair = b >= 0
-            b = np.where(pair, self.order[np.maximum(b, 0)], b)
-            i = np.where(pair, np.minimum(a, b), a)  # a pair as (i, j), i < j, again
-            j = np.where(pair, np.maximum(a, b), b)
-            tension = pair & (ev[:, 6] == 0)
-            self.broken.update(zip(i[tension].tolist(), j[tension].tolist(), strict=True))
+        if not (self.log_events and len(ev)):
+            return
+        a = self.order[ev[:, 2].astype(np.int64)]
+        b = ev[:, 3].astype(np.int64)  # -1 - w for a wall
+        pair = b >= 0
+        b = np.where(pair, self.order[np.maximum(b, 0)], b)
+        i = np.where(pair, np.minimum(a, b), a)  # a pair as (i, j), i < j, again
+        j = np.where(pair, np.maximum(a, b), b)
+        tension = pair & (ev[:, 6] == MODE_TENSION)
+        self.broken.update(zip(i[tension].tolist(), j[tension].tolist(), strict=True))
+        if self.case.output.events:
             self.w.append_breaks(
                 {
                     "step": ev[:, 0].astype(np.int64),

@@ -15,7 +15,8 @@ next step reads, in the simulation's element numbering (the run's spatial order,
 - the energy books (the accumulated terms and the balance's origin) and the last tallies;
 - the loop's clocks: the running stage, the step it started at and its walls then (for
   its duration and wall_travel), the next stability check, the stages done and why the
-  earlier ones ended; the P-H probe's origin and peak; the preparation's figures.
+  earlier ones ended; the P-H probe's origin and peak; the preparation's figures; the
+  element pairs failed in tension so far (the tally ``failed``).
 
 A continued run takes the case it is given, checks it against the file's (only
 :data:`CHANGEABLE` may differ: they stop or guard a run, or label it, and never enter a
@@ -86,6 +87,8 @@ def capture(loop: _Loop) -> Checkpoint:
         arrays["peak"] = np.array(rec.peak, dtype=np.float64)
     if rec.ph_origin is not None:
         arrays["ph_origin"] = rec.ph_origin
+    if rec.broken:
+        arrays["broken"] = np.array(sorted(rec.broken), dtype=np.int64)
     b = rec.balance
     attrs: dict[str, Any] = {
         "step": sim.step,
@@ -296,6 +299,8 @@ def restore(loop: _Loop, state: Checkpoint) -> None:
         rec.peak = tuple(float(p) for p in arrays["peak"])  # type: ignore[assignment]
     rec.last_load = float(attrs.get("last_load", math.nan))
     rec.ph_origin = arrays["ph_origin"].copy() if "ph_origin" in arrays else None
+    if "broken" in arrays:
+        rec.broken = {(int(i), int(j)) for i, j in arrays["broken"]}
     rec.log_events = bool(attrs["log_events"])
     b = rec.balance
     b.e0 = float(attrs["balance_origin"]) if "balance_origin" in attrs else None

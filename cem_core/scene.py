@@ -15,7 +15,13 @@ import numpy as np
 
 from cem_core.arrays import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED, Loads, Walls
 from cem_core.case import Case, ContactConstants
-from cem_core.contact.layout import N_PARAMS, VARIANT_CONSISTENT, VARIANT_PAPER
+from cem_core.contact.layout import (
+    N_PARAMS,
+    P_C,
+    VARIANT_CONSISTENT,
+    VARIANT_PAPER,
+    pack_params,
+)
 from cem_core.errors import CaseError
 from cem_core.generators import expand
 from cem_core.ordering import inverse
@@ -64,14 +70,19 @@ class Scene:
 
 
 def params_row(c: ContactConstants, cohesion: bool = True) -> np.ndarray:
-    """(kn, ks, zeta_n, zeta_s, mu, c) of one pair class."""
-    return np.array([c.kn, c.ks, c.zeta_n, c.zeta_s, c.mu, c.cohesion if cohesion else 0.0])
+    """The parameter row of one pair class, packed from its fields by the columns' names
+    (:data:`cem_core.contact.layout.PARAMS`); without ``cohesion``, c = 0."""
+    row = pack_params(c.model_dump())
+    if not cohesion:
+        row[P_C] = 0.0
+    return row
 
 
 def param_tables(
     case: Case, materials: list[str], cohesion: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
-    """pp [S,S,6] for element pairs and pw [S,W,6] for element-wall contacts."""
+    """pp [S, S, N_PARAMS] for element pairs and pw [S, W, N_PARAMS] for element-wall
+    contacts."""
     s = len(materials)
     pp = np.tile(params_row(case.contacts.element_element, cohesion), (s, s, 1))
     for mp in case.contacts.pairs:

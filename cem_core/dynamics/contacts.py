@@ -12,8 +12,9 @@ common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the sam
 ``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad], roll [rad],
 refit: the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`;
 whether a row's damping is refitted, :func:`regrown`; flat scalars, as a prange body takes
-no nested tuple). A table is the tuple
-(a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`.
+no nested tuple), :func:`row_options` of the step's constants. A table is the tuple
+(a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`
+(:func:`row_table` of the step's PairRows or WallRows).
 """
 
 from __future__ import annotations
@@ -143,6 +144,20 @@ ROW_WORK = _W_LANES + LANE_WORK
 """Floats in a scratch row of the row kernels: the law's (law.WORK), region III's, the
 folds' energy (W_FOLD) and the lanes' (:mod:`cem_core.dynamics.lanes`), in whole cache lines,
 so that no two threads' rows share a line."""
+
+
+@inline_kernel
+def row_options(consts):
+    """The rows' ``opts`` from the step's StepConstants (:mod:`cem_core.dynamics.bundles`):
+    its row scalars, flat, in this module's order."""
+    c = consts
+    return c.dt, c.n_sample, c.variant, c.use_c0, c.theta_max, c.anchor, c.roll, c.refit
+
+
+@inline_kernel
+def row_table(rows):
+    """The ``table`` of a PairRows or WallRows bundle: (a, b, hist, spill, res, fc)."""
+    return rows[0], rows[1], rows.hist, rows.spill, rows.res, rows.fc
 
 
 @inline_kernel

@@ -29,6 +29,8 @@ from cem_core.dynamics.contacts import (
     block_parts,
     pair_rows_parallel,
     pair_rows_serial,
+    row_options,
+    row_table,
     wall_rows_parallel,
     wall_rows_serial,
 )
@@ -74,8 +76,9 @@ def _constrain(mask, presc, new, fixbit):
 
 @inline_kernel
 def _loads(loads, F, T, t, v, dt, work_rate_only):
-    """Add ramped external loads; return their power at velocity v [erg/(cm s)]."""
-    l_elem, l_force, l_t0, l_ramp = loads
+    """Add ramped external loads (LoadArrays); return their power at velocity v
+    [erg/(cm s)]."""
+    l_elem, l_force, l_t0, l_ramp = loads.element, loads.force, loads.t0, loads.ramp
     p = 0.0
     for q in range(l_elem.shape[0]):
         if t < l_t0[q]:
@@ -264,40 +267,25 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     (WallRows), consts (StepConstants), loads (LoadArrays), cons (Constraints), ev
     (EventLog), acc (Scratch: energy[E_DISS], its terms E_DASHPOT..E_FOLD and
     energy[E_WORK] accumulate over the whole run; each task of pair rows has its own scratch
-    row of ``work``, and so does each block of wall rows). Each is unpacked in its declared
-    order.
+    row of ``work``, and so does each block of wall rows). Their members are read by name.
     """
     state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
         (state, fixed, walls, ee, ew, loads, cons, ev, acc)
     )
-    x, v, alpha, omega, clock, x_ref, wall_ref = state
-    r, m, inertia, species = fixed
-    w_a, w_n, w_t, w_len, w_v, w_on, w_force, w_load = walls
-    (
-        pi,
-        pj,
-        p_hist,
-        p_spill,
-        p_res,
-        p_fc,
-        pp,
-        p_start,
-        p_entries,
-        blk_start,
-        blk_bounds,
-        el_bounds,
-    ) = ee
-    ei, wi, w_hist, w_spill, w_res, w_fc, pw = ew
-    g, dt, n_sample, variant, use_c0, theta_max, anchor, roll, refit, skin = consts
-    events, n_events = ev
-    F, T, tally, energy, work, e_el = acc
-    opts = (dt, n_sample, variant, use_c0, theta_max, anchor, roll, refit)
-    wall_geo = (w_a, w_n, w_t, w_len, w_v, w_on)
+    x, v, alpha, omega, clock = state.x, state.v, state.alpha, state.omega, state.clock
+    r, m, inertia, species = fixed.r, fixed.m, fixed.inertia, fixed.species
+    w_a, w_v, w_force, w_load = walls.a, walls.velocity, walls.force, walls.load
+    pp, blk_start, blk_bounds, el_bounds = ee.pp, ee.blk_start, ee.blk_bounds, ee.el_bounds
+    g, dt, skin = consts.g, consts.dt, consts.skin
+    events, n_events = ev.events, ev.count
+    F, T, tally, energy, work, e_el = acc.F, acc.T, acc.tally, acc.energy, acc.work, acc.e_el
+    opts = row_options(consts)
+    wall_geo = (w_a, walls.normal, walls.tangent, walls.length, w_v, walls.active)
     kin = (x, v, alpha)
     body = (r, m, species)
     n = x.shape[0]
     half_skin_sq = 0.25 * skin * skin
-    n_rows = pi.shape[0] + ei.shape[0]
+    n_rows = ee.pi.shape[0] + ew.ei.shape[0]
     e_part = np.empty((n_domains(n), 8))  # a cache line per domain
     parts = block_parts(blk_start.shape[0] - 1)
     blocks = (blk_start, blk_bounds)
@@ -314,56 +302,36 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         tally[:] = 0.0
         # each part's branch opens with its flag (cem_core.jit.PARTS): a scene's build
         # without it prunes the branch, so a part the scene lacks is never compiled
-        if WITH_PAIRS and pi.shape[0] > 0:
-            table = (pi, pj, p_hist, p_spill, p_res, p_fc)
+        if WITH_PAIRS and ee.pi.shape[0] > 0:
+            table = row_table(ee)
             # serial: each row adds its forces as it is done; threads: gathered afterwards
             forces = (F, T, not parallel)
             if WITH_THREADS and parallel:
                 pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces, blocks)
-                gather_pairs_parallel(p_start, p_entries, p_fc, F, T, el_bounds)
+                gather_pairs_parallel(ee.start, ee.entries, ee.fc, F, T, el_bounds)
             else:
                 F[:, :] = 0.0
                 T[:] = 0.0
                 pair_rows_serial(table, kin, body, pp, opts, work, parts, forces, blocks)
-            st |= tally_pairs(pi, pj, p_res, x, r, parts, tally, events, n_events, step, t)
+            st |= tally_pairs(ee, x, r, parts, tally, ev, step, t)
         else:
             F[:, :] = 0.0
             T[:] = 0.0
-        if WITH_WALLS and ei.shape[0] > 0:
-            table = (ei, wi, w_hist, w_spill, w_res, w_fc)
+        if WITH_WALLS and ew.ei.shape[0] > 0:
+            table = row_table(ew)
             if WITH_THREADS and parallel:
-                wall_rows_parallel(table, kin, body, pw, wall_geo, opts, work)
+                wall_rows_parallel(table, kin, body, ew.pw, wall_geo, opts, work)
                 n_wb = work.shape[0]
             else:
-                wall_rows_serial(table, kin, body, pw, wall_geo, opts, work[:1])
+                wall_rows_serial(table, kin, body, ew.pw, wall_geo, opts, work[:1])
                 n_wb = 1
             for b in range(n_wb):  # each wall block left its folds' energy in its row
                 tally[T_FOLD] += work[b, W_FOLD]
-            st |= scatter_walls(
-                ei,
-                wi,
-                w_hist,
-                w_res,
-                w_fc,
-                x,
-                r,
-                w_n,
-                w_v,
-                F,
-                T,
-                w_force,
-                w_load,
-                tally,
-                events,
-                n_events,
-                step,
-                t,
-                dt,
-            )
-        has_loads = loads[0].shape[0] > 0
+            st |= scatter_walls(ew, walls, x, r, acc, ev, step, t, dt)
+        has_loads = loads.element.shape[0] > 0
         if WITH_LOADS and has_loads:
             _loads(loads, F, T, t, v, dt, False)
-        kd_state = (x, v, alpha, omega, x_ref)
+        kd_state = (x, v, alpha, omega, state.x_ref)
         if WITH_THREADS and parallel:
             n_moved, n_bad = kick_drift_parallel(
                 kd_state, (m, inertia), g, dt, cons, F, T, e_el, e_part, half_skin_sq, el_bounds
@@ -405,8 +373,8 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         for w in range(w_a.shape[0]):
             w_a[w, 0] += dt * w_v[w, 0]
             w_a[w, 1] += dt * w_v[w, 1]
-            ddx = w_a[w, 0] - wall_ref[w, 0]
-            ddy = w_a[w, 1] - wall_ref[w, 1]
+            ddx = w_a[w, 0] - state.wall_ref[w, 0]
+            ddy = w_a[w, 1] - state.wall_ref[w, 1]
             if ddx * ddx + ddy * ddy > half_skin_sq:
                 moved = True
         clock[0] = t + dt

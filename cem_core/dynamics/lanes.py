@@ -81,6 +81,8 @@ from cem_core.contact.layout import (
     P_ZETA_N,
     P_ZETA_S,
     VARIANT_PAPER,
+    Column,
+    offsets,
 )
 from cem_core.contact.pair import (
     AXIS_SERIES_MAX,
@@ -108,31 +110,55 @@ from cem_core.jit import (
 LANES = 64
 """Rows per pass [-]: the lanes' N_FIELDS fields fill 29.2 kB, inside the L1 cache."""
 
-# inputs, written by gather_lanes
-L_ROW = 0  # the row's index in its table
-L_DX, L_DY = 1, 2  # x_j - x_i [cm]
-L_RI, L_RJ = 3, 4  # r_i, r_j [cm]
-L_MM = 5  # the smaller mass [g]
-L_AI, L_AJ = 6, 7  # alpha_i - alpha_i0, alpha_j - alpha_j0 [rad]
-L_N0X, L_N0Y, L_PHI = 8, 9, 10  # the anchor and phi - phi0 at it (H_N0X, H_N0Y, H_PHI)
-L_PREV = 11  # 5 fields: u at t - dt (H_A0P..H_B1P)
-L_BPREV = 16  # b(t - dt) [cm]
-L_PRM = 17  # 4 fields: kn, ks, zeta_n, zeta_s
-L_C = 21  # cohesion c [dyn/cm^2] (bonded lanes)
-L_E0, L_E1 = 22, 23  # region III, one interval [cm]; 0, 0 for none (cohesionless lanes)
-L_MU = 24  # friction coefficient mu [-] (frictional lanes)
-L_SOFF = 25  # the rotation anchor's shear offset [cm] (H_SW, records.fold_rotation)
-# outputs, written by the lane law
-L_CUR = 26  # 5 fields: A0..B1 now
-L_SUMS = 31  # 13 fields: law.NO_SUMS but the last (no point of a lane fails in tension)
-L_OLD = 44  # this step's normal energy over the last step's region (R_OLD) [erg/cm]
-L_FX, L_FY, L_TI, L_TJ = 45, 46, 47, 48  # force on i [dyn], torques [dyn cm]
-L_WI, L_WT, L_WSLIP = 49, 50, 51  # |I|, |II ∩ III| and the capped width [cm]
-L_NREG = 52  # intervals in the new region: 0 or 1
-L_LO, L_HI = 53, 54  # the new region [cm]
-L_STATUS = 55  # status bits of the row
-L_OK = 56  # 1 where the lane's result is the row's, 0 where the scalar row must run
-N_FIELDS = 57
+FIELDS = (
+    # inputs, written by gather_lanes
+    Column("ROW", "the row's index in its table"),
+    Column("DX", "x_j - x_i [cm]"),
+    Column("DY", "y_j - y_i [cm]"),
+    Column("RI", "r_i [cm]"),
+    Column("RJ", "r_j [cm]"),
+    Column("MM", "the smaller mass [g]"),
+    Column("AI", "alpha_i - alpha_i0 [rad]"),
+    Column("AJ", "alpha_j - alpha_j0 [rad]"),
+    Column("N0X", "the anchor (H_N0X)"),
+    Column("N0Y", "(H_N0Y)"),
+    Column("PHI", "phi - phi0 at the anchor (H_PHI) [rad]"),
+    Column("PREV", "u at t - dt (H_A0P..H_B1P)", 5),
+    Column("BPREV", "b(t - dt) [cm]"),
+    Column("PRM", "kn, ks, zeta_n, zeta_s", 4),
+    Column("C", "cohesion c [dyn/cm^2] (bonded lanes)"),
+    Column("E0", "region III, one interval [cm]; 0, 0 for none (cohesionless lanes)"),
+    Column("E1", "its end [cm]"),
+    Column("MU", "friction coefficient mu [-] (frictional lanes)"),
+    Column("SOFF", "the rotation anchor's shear offset [cm] (H_SW, records.fold_rotation)"),
+    # outputs, written by the lane law
+    Column("CUR", "A0..B1 now", 5),
+    Column("SUMS", "law.NO_SUMS but the last (no point of a lane fails in tension)", 13),
+    Column("OLD", "this step's normal energy over the last step's region (R_OLD) [erg/cm]"),
+    Column("FX", "force on i, x [dyn]"),
+    Column("FY", "y [dyn]"),
+    Column("TI", "torque on i [dyn cm]"),
+    Column("TJ", "torque on j [dyn cm]"),
+    Column("WI", "|I| [cm]"),
+    Column("WT", "|II ∩ III| [cm]"),
+    Column("WSLIP", "the capped width [cm]"),
+    Column("NREG", "intervals in the new region: 0 or 1"),
+    Column("LO", "the new region's start [cm]"),
+    Column("HI", "its end [cm]"),
+    Column("STATUS", "status bits of the row"),
+    Column("OK", "1 where the lane's result is the row's, 0 where the scalar row must run"),
+)
+"""The fields of a lane, in ``buf`` order (field f of lane q is ``buf[f * LANES + q]``)."""
+_AT = offsets(FIELDS)
+L_ROW, L_DX, L_DY, L_RI, L_RJ, L_MM = (_AT[n] for n in ("ROW", "DX", "DY", "RI", "RJ", "MM"))
+L_AI, L_AJ, L_N0X, L_N0Y, L_PHI = (_AT[n] for n in ("AI", "AJ", "N0X", "N0Y", "PHI"))
+L_PREV, L_BPREV, L_PRM = _AT["PREV"], _AT["BPREV"], _AT["PRM"]
+L_C, L_E0, L_E1, L_MU, L_SOFF = (_AT[n] for n in ("C", "E0", "E1", "MU", "SOFF"))
+L_CUR, L_SUMS, L_OLD = _AT["CUR"], _AT["SUMS"], _AT["OLD"]
+L_FX, L_FY, L_TI, L_TJ = (_AT[n] for n in ("FX", "FY", "TI", "TJ"))
+L_WI, L_WT, L_WSLIP, L_NREG = (_AT[n] for n in ("WI", "WT", "WSLIP", "NREG"))
+L_LO, L_HI, L_STATUS, L_OK = (_AT[n] for n in ("LO", "HI", "STATUS", "OK"))
+N_FIELDS = sum(f.width for f in FIELDS)
 LANE_WORK = N_FIELDS * LANES
 """Floats in a lanes buffer."""
 

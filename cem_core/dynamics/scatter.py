@@ -94,18 +94,19 @@ gather_pairs_parallel = parallel_kernel(_gather_pairs)
 
 
 @kernel
-def tally_pairs(pi, pj, res, x, r, parts, tally, events, n_events, step, time):
-    """Sum the block tallies of the pair rows (parts = (sums, status bits, event counts,
-    event rows) of :func:`cem_core.dynamics.contacts.pair_block`) into the tally (T_*) and
-    log the blocks' break and slip events in row order. Returns the OR of the rows' status
-    bits.
+def tally_pairs(ee, x, r, parts, tally, ev, step, time):
+    """Sum the block tallies of the pair rows of ``ee`` (PairRows; parts = (sums, status
+    bits, event counts, event rows) of :func:`cem_core.dynamics.contacts.pair_block`) into
+    the tally (T_*) and log the blocks' break and slip events in row order to ``ev``
+    (EventLog); x [cm], r [cm] the elements'. Returns the OR of the rows' status bits.
 
     Only the event rows are read. Scanning every result row of a block with an event read
     1,500-1,760 rows a step on the settled N = 1e4 heap without cohesion (8-11 slip onsets
     in 6-7 of its 87 blocks), on the main thread, many of them written by the other
     thread's rows; each such line then had to go back to that thread's cache at its next
     write."""
-    res = borrow(res)
+    pi, pj, events, n_events = ee.pi, ee.pj, ev.events, ev.count
+    res = borrow(ee.res)
     part, part_st, part_ev, part_rows = borrow(parts)
     st = 0
     for b in range(part.shape[0]):
@@ -152,33 +153,19 @@ def tally_pairs(pi, pj, res, x, r, parts, tally, events, n_events, step, time):
 
 
 @kernel
-def scatter_walls(
-    ei,
-    wi,
-    hist,
-    res,
-    fc,
-    x,
-    r,
-    w_n,
-    w_v,
-    F,
-    T,
-    w_force,
-    w_load,
-    tally,
-    events,
-    n_events,
-    step,
-    time,
-    dt,
-):
-    """Add wall forces to elements, their reactions to w_force, the normal load to w_load.
+def scatter_walls(ew, walls, x, r, acc, ev, step, time, dt):
+    """Add the wall rows' forces (ew: WallRows) to the elements (acc: Scratch, F and T),
+    their reactions to the walls' force and their normal load to load (walls: WallState),
+    and log their breaks and slip onsets to ``ev`` (EventLog); x [cm], r [cm] the
+    elements', dt [s].
 
-    tally as T_*, the walls' work that of moving walls [erg/cm]. A row whose region emptied
-    this step, or whose record ended, adds the energy that left with it (R_REGION).
+    acc.tally as T_*, the walls' work that of moving walls [erg/cm]. A row whose region
+    emptied this step, or whose record ended, adds the energy that left with it (R_REGION).
     """
-    hist, res, fc = borrow((hist, res, fc))
+    ei, wi, w_n, w_v = ew.ei, ew.wi, walls.normal, walls.velocity
+    F, T, tally, w_force, w_load = acc.F, acc.T, acc.tally, walls.force, walls.load
+    events, n_events = ev.events, ev.count
+    hist, res, fc = borrow((ew.hist, ew.res, ew.fc))
     st = 0
     for k in range(ei.shape[0]):
         out = res[k]

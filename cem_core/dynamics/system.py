@@ -54,7 +54,8 @@ class Simulation:
     """One scene's state and the loop that advances it.
 
     Parameters are per pair class: ``pp[s_i, s_j]`` for element-element and ``pw[s_i, w]``
-    for element-wall contacts, each a row of N_PARAMS (kn, ks, zeta_n, zeta_s, mu, c).
+    for element-wall contacts, each a row of the columns of
+    :data:`cem_core.contact.layout.PARAMS` (:func:`~cem_core.contact.layout.pack_params`).
     """
 
     def __init__(

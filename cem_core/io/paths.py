@@ -21,6 +21,7 @@ __all__ = [
     "CASE",
     "CHECKPOINT",
     "CONTACTS",
+    "CONTACT_TALLIES",
     "ELEMENTS",
     "ENERGY",
     "EVENTS",
@@ -93,7 +94,14 @@ PH_HEIGHT, PH_LOAD, PH_TRAVEL = "height", "load", "travel"
 ENERGY = "energy"
 """Every energy the run accounts for [erg/cm], one member each (the recorder names them)."""
 CONTACTS = "contacts"
-"""Contact tallies: count, bonded, broken_points."""
+CONTACT_TALLIES = {
+    "count": "contacts in touch",
+    "bonded": "contacts holding tension",
+    "broken_points": "contacts where points failed in tension in the step",
+    "failed": "element pairs that have failed in tension so far, each counted once, at its "
+    "first failure (the case's stages after the preparation)",
+}
+"""The contact tallies under CONTACTS, a time element [T] int64 each: name and meaning."""
 WALL_POSITION, WALL_FORCE, WALL_ACTIVE = "position", "force", "active"
 
 

@@ -563,7 +563,8 @@ class Results:
         return self._observables(paths.ENERGY)
 
     def contacts(self) -> Group:
-        """The contact tallies: count, bonded, broken_points (empty if not recorded)."""
+        """The contact tallies (:data:`cem_core.io.paths.CONTACT_TALLIES`; empty if not
+        recorded)."""
         return self._observables(paths.CONTACTS)
 
     def walls(self) -> dict[str, WallRecord]:

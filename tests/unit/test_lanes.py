@@ -100,9 +100,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     forces added row by row) and by scalar_rows (forces gathered from its rows), from the
     same state; and how many rows the lanes served."""
     p = sim.pairs
-    anchor, roll = sim.anchor_bound, sim.anchor_roll
-    refit = sim.damping_refit
-    opts = (sim.dt, sim.n_sample, sim.variant, sim.use_c0, sim.theta_max, anchor, roll, refit)
+    opts = contacts.row_options(sim.step_arguments()[5])  # the step's StepConstants
     kin = (sim.x, sim.v, sim.alpha)
     body = (sim.radius, sim.mass, sim.species)
     n = len(sim.radius)

@@ -19,6 +19,7 @@ import pytest
 import cem_core
 from cem_core.errors import ResultFileError
 from cem_core.examples import uniaxial
+from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
 from cem_core.io.results import Results
 from cem_core.scene import build_scene
@@ -50,7 +51,25 @@ def test_the_run_reads_back_as_it_reported(specimen: tuple) -> None:
         for term, booked in summary.energy_terms.items():
             assert energy[term].value[-1] == booked, term
         assert energy["kinetic"].unit == "erg/cm"
-        assert set(res.contacts()) == {"count", "bonded", "broken_points"}
+        assert set(res.contacts()) == set(paths.CONTACT_TALLIES)
+
+
+def test_failed_counts_each_pair_once_from_its_first_tension_failure(specimen: tuple) -> None:
+    """The tally ``failed`` at each sample is the number of element pairs in the break log
+    with a tension failure at or before that sample's step: each pair once, however often
+    its points fail again."""
+    path, _, _ = specimen
+    with Results(path) as res:
+        failed, breaks = res.contacts()["failed"], res.breaks()
+    assert breaks is not None
+    tension = (breaks.mode == breaks.mode_names.index("tension")) & (breaks.j >= 0)
+    first: dict[tuple[int, int], int] = {}
+    for step, i, j in zip(breaks.step[tension], breaks.i[tension], breaks.j[tension], strict=True):
+        first.setdefault((int(i), int(j)), int(step))
+    assert tension.sum() > len(first) > 0  # the same pairs' points fail again and again
+    onsets = np.sort(np.array(list(first.values())))
+    np.testing.assert_array_equal(failed.value, np.searchsorted(onsets, failed.step, "right"))
+    assert failed.value[-1] == breaks.broken_contacts()["tension"]
 
 
 def test_frames_start_at_the_scene_and_end_at_the_last_step(specimen: tuple) -> None:
