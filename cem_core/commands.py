@@ -40,6 +40,7 @@ from cem_core.errors import (
     RunCancelled,
 )
 from cem_core.examples import example_case, list_examples
+from cem_core.io import paths
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.reference import case_reference, case_schema
@@ -364,8 +365,11 @@ def _events(breaks: Breaks | None) -> dict[str, int]:
 
 
 def _last_tallies(tallies: dict[str, Series]) -> dict[str, int]:
-    """Each contact tally at the last sample (cem_core.io.paths.CONTACT_TALLIES)."""
-    return {name: int(series.value[-1]) for name, series in tallies.items() if len(series)}
+    """Each contact tally at the last sample, in the order paths.CONTACT_TALLIES declares
+    them (a file's group lists them by name)."""
+    rank = {name: k for k, name in enumerate(paths.CONTACT_TALLIES)}
+    names = sorted(tallies, key=lambda name: rank.get(name, len(rank)))
+    return {name: int(tallies[name].value[-1]) for name in names if len(tallies[name])}
 
 
 def read_info(path: Path) -> dict[str, Any]:

@@ -286,6 +286,12 @@ def test_summary_and_info_give_the_files_strength(specimen: tuple) -> None:
     info = cem("info", path)
     assert info.exit_code == 0 and "dyn/cm at H" in info.stdout
     assert f"{what} {summary.ucs:.5g} dyn/cm^2" in info.stdout
+    with cem_core.results.open(path) as res:
+        failed = int(res.contacts()["failed"].value[-1])
+    assert failed == summary.broken_contacts["tension"]  # the tally's last value, in cem info
+    assert re.search(
+        rf"^contacts    count \d+, .*failed {failed}  \(at the last sample\)$", info.stdout, re.M
+    )
 
 
 # -- the progress bar ------------------------------------------------------------------------

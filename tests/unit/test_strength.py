@@ -169,7 +169,7 @@ def declared_paths() -> set[str]:
     """Every path paths.py declares, with ``<name>`` for a wall's name."""
     group = {
         paths.PH: (paths.PH_HEIGHT, paths.PH_LOAD, paths.PH_TRAVEL),
-        paths.CONTACTS: ("count", "bonded", "broken_points"),
+        paths.CONTACTS: tuple(paths.CONTACT_TALLIES),
         paths.wall("<name>"): (paths.WALL_POSITION, paths.WALL_FORCE, paths.WALL_ACTIVE),
     }
     found = {f"/{paths.element(n)}" for n in (*paths.FIXED, *paths.FRAME)}
