@@ -105,8 +105,8 @@ def tally_pairs(ee, x, r, parts, tally, ev, step, time):
     in 6-7 of its 87 blocks), on the main thread, many of them written by the other
     thread's rows; each such line then had to go back to that thread's cache at its next
     write."""
-    pi, pj, events, n_events = ee.pi, ee.pj, ev.events, ev.count
-    res = borrow(ee.res)
+    ee, ev, x, r, tally = borrow((ee, ev, x, r, tally))  # (cem_core.jit.borrow)
+    pi, pj, res, events, n_events = ee.pi, ee.pj, ee.res, ev.events, ev.count
     part, part_st, part_ev, part_rows = borrow(parts)
     st = 0
     for b in range(part.shape[0]):
@@ -162,10 +162,10 @@ def scatter_walls(ew, walls, x, r, acc, ev, step, time, dt):
     acc.tally as T_*, the walls' work that of moving walls [erg/cm]. A row whose region
     emptied this step, or whose record ended, adds the energy that left with it (R_REGION).
     """
-    ei, wi, w_n, w_v = ew.ei, ew.wi, walls.normal, walls.velocity
-    F, T, tally, w_force, w_load = acc.F, acc.T, acc.tally, walls.force, walls.load
-    events, n_events = ev.events, ev.count
-    hist, res, fc = borrow((ew.hist, ew.res, ew.fc))
+    ew, walls, x, r, acc, ev = borrow((ew, walls, x, r, acc, ev))  # (cem_core.jit.borrow)
+    ei, wi, hist, res, fc = ew.ei, ew.wi, ew.hist, ew.res, ew.fc
+    w_n, w_v, w_force, w_load = walls.normal, walls.velocity, walls.force, walls.load
+    F, T, tally, events, n_events = acc.F, acc.T, acc.tally, ev.events, ev.count
     st = 0
     for k in range(ei.shape[0]):
         out = res[k]
