@@ -30,6 +30,7 @@ from cem_core import plot_commands, results
 from cem_core.case import Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
+from cem_core.console import err
 from cem_core.errors import (
     EXIT_INVALID,
     EXIT_NUMERICAL,
@@ -40,10 +41,11 @@ from cem_core.errors import (
     RunCancelled,
 )
 from cem_core.examples import example_case, list_examples
+from cem_core.io import paths
 from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.reference import case_reference, case_schema
-from cem_core.results import Breaks, PHCurve
+from cem_core.results import Breaks, PHCurve, Series
 from cem_core.runner import run
 from cem_core.scene import build_scene
 from cem_core.strength import peak_reached
@@ -81,15 +83,11 @@ H5Arg = Annotated[
 ]
 
 
-def _err(text: str) -> None:
-    typer.echo(text, err=True)
-
-
 def _invalid(exc: CaseError, what: str = "invalid case") -> typer.Exit:
     """Print every entry of a CaseError, one whole line each (what, field, message);
     return the exit to raise."""
     for entry in exc.errors:
-        _err(f"{what}: {entry['field']}: {entry['message']}")
+        err(f"{what}: {entry['field']}: {entry['message']}")
     return typer.Exit(EXIT_INVALID)
 
 
@@ -127,7 +125,7 @@ class _Interrupt:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        _err("\ninterrupt: stopping after the current chunk (Ctrl-C again to abort now)")
+        err("\ninterrupt: stopping after the current chunk (Ctrl-C again to abort now)")
 
     def __call__(self) -> bool:
         return self.requested
@@ -283,7 +281,7 @@ def run_command(
     overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
-    with _Interrupt() as stop, compile_notice(_err, bar=not quiet) as notice:
+    with _Interrupt() as stop, compile_notice(err, bar=not quiet) as notice:
         try:
             summary = run(parsed, out, progress=progress, should_stop=stop, start_from=from_)
         except CaseError as exc:  # e.g. dt above the stable limit
@@ -291,16 +289,16 @@ def run_command(
             raise _invalid(exc) from None
         except NumericalError as exc:
             progress.close()
-            _err(f"numerical failure: {exc}")
-            _err(f"{out}: status failed; the samples written so far are kept")
+            err(f"numerical failure: {exc}")
+            err(f"{out}: status failed; the samples written so far are kept")
             raise typer.Exit(EXIT_NUMERICAL) from None
         except (RunCancelled, KeyboardInterrupt) as exc:
             progress.close()
-            _err(f"{exc or 'interrupted'}; {out} keeps the samples written so far")
+            err(f"{exc or 'interrupted'}; {out} keeps the samples written so far")
             raise typer.Exit(EXIT_INTERRUPTED) from None
         except OSError as exc:
             progress.close()
-            _err(f"cannot write {out}: {exc}")
+            err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
         progress.finish(summary.message)
     typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds)))
@@ -363,6 +361,14 @@ def _events(breaks: Breaks | None) -> dict[str, int]:
     return counts
 
 
+def _last_tallies(tallies: dict[str, Series]) -> dict[str, int]:
+    """Each contact tally at the last sample, in the order paths.CONTACT_TALLIES declares
+    them (a file's group lists them by name)."""
+    rank = {name: k for k, name in enumerate(paths.CONTACT_TALLIES)}
+    names = sorted(tallies, key=lambda name: rank.get(name, len(rank)))
+    return {name: int(tallies[name].value[-1]) for name in names if len(tallies[name])}
+
+
 def read_info(path: Path) -> dict[str, Any]:
     """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
     with results.open(path) as res:
@@ -378,6 +384,7 @@ def read_info(path: Path) -> dict[str, Any]:
             "provenance": dict(sorted(res.provenance().items())),
             "ph_peak": _peak(res.ph()),
             "events": _events(res.breaks()),
+            "contacts": _last_tallies(res.contacts()),
             "strength": res.strength(),
         }
 
@@ -404,6 +411,10 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     if ev:
         modes = ", ".join(f"{k} {v}" for k, v in ev.items() if k != "contacts")
         lines.append(f"breaks      {modes}  ({ev['contacts']} contacts)")
+    tallies = info.get("contacts") or {}
+    if tallies:
+        last = ", ".join(f"{k} {v}" for k, v in tallies.items())
+        lines.append(f"contacts    {last}  (at the last sample)")
     lines += strength_lines(info["strength"])
     if info["provenance"]:
         lines.append("provenance")
@@ -419,7 +430,7 @@ def info_command(
     try:
         info = read_info(path)
     except ResultFileError as exc:
-        _err(str(exc))
+        err(str(exc))
         raise typer.Exit(EXIT_INVALID) from None
     typer.echo(json.dumps(info, indent=2) if as_json else "\n".join(info_lines(info)))
 
@@ -444,7 +455,7 @@ def check_dt_command(case: CaseArg, set_: SetOpt = None) -> None:
     except CaseError as exc:
         raise _invalid(exc, "unstable time step") from None
     if dt > crit:
-        _err("warning: dt is above the stable limit (allowed by allow_unstable: true)")
+        err("warning: dt is above the stable limit (allowed by allow_unstable: true)")
 
 
 # -- cem warmup -------------------------------------------------------------------------
@@ -467,13 +478,13 @@ def warmup_command(
 
     def report(name: str, seconds: float) -> None:
         if not quiet:
-            _err(f"  {name:<28} {seconds:7.2f} s")
+            err(f"  {name:<28} {seconds:7.2f} s")
 
-    with compile_notice(_err, bar=not quiet):
+    with compile_notice(err, bar=not quiet):
         try:
             builds = warmup(threads, docs, report)
         except (CaseError, NumericalError) as exc:
-            _err(f"warmup failed: {exc}")
+            err(f"warmup failed: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
     typer.echo(
         f"warmup: {builds} step builds ready in {time.perf_counter() - started:.2f} s; "
