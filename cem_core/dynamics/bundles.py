@@ -100,7 +100,7 @@ class StepConstants(NamedTuple):
     theta_max: float  # rotation guard [rad]
     anchor: float  # the rotation anchor's bound [rad] (inf: off)
     roll: float  # the rotation anchor's roll bound [rad] (inf: off)
-    refit: bool  # refit a row's damping when its region outgrew it (contacts.regrown)
+    refit: bool  # refit a row's damping when its region outgrew it (row_law.regrown)
     skin: float  # neighbour-list skin [cm]
 
 
@@ -134,5 +134,5 @@ class Scratch(NamedTuple):
     T: np.ndarray  # (N,) torques [dyn cm]
     tally: np.ndarray  # (N_TALLY,) the step's sums (scatter.T_*)
     energy: np.ndarray  # (N_ENERGY,) energies, booked terms accumulated over the run
-    work: np.ndarray  # (B, contacts.ROW_WORK) a scratch row per task / wall block
+    work: np.ndarray  # (B, row_law.ROW_WORK) a scratch row per task / wall block
     e_el: np.ndarray  # (N, 4) each element's energies of the step

@@ -23,14 +23,13 @@ import math
 
 import numpy as np
 
-from cem_core.contact.law import W_REGION, WORK, evaluate, normal_energy_on, store_result
+from cem_core.contact.law import W_REGION, WORK, store_result
 from cem_core.contact.layout import (
     C_FX,
     C_FY,
     C_TI,
     C_TJ,
     FLAG_ACTIVE,
-    FLAG_HAS_C0,
     FLAG_IDLE,
     FLAG_SLIPPING,
     H_A0P,
@@ -44,7 +43,6 @@ from cem_core.contact.layout import (
     H_NIII,
     H_PHI,
     H_SW,
-    MAX_INTERVALS,
     P_KN,
     P_ZETA_N,
     R_B,
@@ -56,22 +54,15 @@ from cem_core.contact.layout import (
     R_NREG,
     R_OLD,
     R_ONSET,
-    R_QN,
-    R_QNX,
-    R_QS,
-    R_QSX,
     R_REGION,
     R_SLIP,
     R_STATUS,
     R_TENSION,
     R_U,
-    R_UN,
     R_WBREAK,
     R_WSLIP,
     R_WT,
-    S_C0,
     S_III,
-    S_NC0,
     VARIANT_CONSISTENT,
 )
 from cem_core.contact.pair import (
@@ -102,7 +93,6 @@ from cem_core.dynamics.lanes import (
     L_WI,
     L_WSLIP,
     L_WT,
-    LANE_WORK,
     LANES,
     fill_params,
     gather_lanes,
@@ -125,6 +115,17 @@ from cem_core.dynamics.records import (
     start_pair,
     start_wall,
 )
+from cem_core.dynamics.row_law import (
+    ROW_WORK,
+    W_FOLD,
+    W_LANES,
+    book_fold,
+    booked_inputs,
+    held_normal,
+    refit_damping,
+    regrown,
+    row_law,
+)
 from cem_core.jit import (
     WITH_ENERGY,
     WITH_LANES,
@@ -135,15 +136,6 @@ from cem_core.jit import (
     prange,
     unsigned,
 )
-
-_K2 = 2 * MAX_INTERVALS
-_W_III = WORK  # region III gathered from hist and spill, when it has more than one interval
-W_FOLD = _W_III + _K2  # the folds' energy booked by the rows of a block so far [erg]
-_W_LANES = -(-(W_FOLD + 1) // 8) * 8  # the lanes buffer, on a cache line of its own
-ROW_WORK = _W_LANES + LANE_WORK
-"""Floats in a scratch row of the row kernels: the law's (law.WORK), region III's, the
-folds' energy (W_FOLD) and the lanes' (:mod:`cem_core.dynamics.lanes`), in whole cache lines,
-so that no two threads' rows share a line."""
 
 
 @inline_kernel
@@ -257,117 +249,6 @@ def _with_prev(cur, h):
     )
 
 
-@kernel
-def _row_law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
-    """The law on this row's history, the new region's intervals left in
-    work[W_REGION:WORK]. Out of line: the scalar pair rows and the wall rows share one
-    compiled law per build (inlined into each row kernel, a cold start took minutes); most
-    pair rows of a step are served by the lanes, which keep theirs inline."""
-    flags = int(h[H_FLAGS])
-    n_c0 = int(spill[S_NC0]) if flags & FLAG_HAS_C0 else 0
-    n_iii = int(h[H_NIII])
-    iii = h[H_III : H_III + 2]
-    if n_iii > 1:
-        iii = work[_W_III:ROW_WORK]
-        iii[0] = h[H_III]
-        iii[1] = h[H_III + 1]
-        for q in range(2, 2 * n_iii):
-            iii[q] = spill[S_III + q - 2]
-    evaluate(
-        coef,
-        prm,
-        mm,
-        dt,
-        h[H_BPREV],
-        iii,
-        n_iii,
-        spill[S_C0 : S_C0 + _K2],
-        n_c0,
-        use_c0,
-        n_sample,
-        out,
-        work,
-    )
-
-
-REFIT_LIMIT = 4.0
-"""With ``damping_refit`` (docs/AMBIGUITIES.md C18): eta_n b dt / m [-] of a row's normal
-dashpot over its region beyond which its damping is refitted (:func:`regrown`), twice the
-explicit limit of a lone dashpot (c dt / m < 2)."""
-
-
-@inline_kernel
-def regrown(b, b_prev, kn, zeta_n, m, dt, refit):
-    """With ``refit`` (``damping_refit``, docs/AMBIGUITIES.md C18): whether the normal dashpot
-    of eq. (5), eta_n = zeta_n 2 sqrt(m kn / b(t - dt)) per unit length, over the region of
-    width b [cm] that the law found passes REFIT_LIMIT, eta_n b dt / m > REFIT_LIMIT, as
-    4 zeta_n^2 kn (b dt)^2 > REFIT_LIMIT^2 m b(t - dt), without a square root. kn
-    [dyn/cm^3], m [g] (the smaller mass, A9), dt [s]. A first step (b(t - dt) = 0) has its
-    own rule (A8, C1)."""
-    if not (refit and b_prev > 0.0):
-        return False
-    bdt = b * dt
-    return 4.0 * zeta_n * zeta_n * kn * (bdt * bdt) > REFIT_LIMIT * REFIT_LIMIT * m * b_prev
-
-
-_BOOKED = (R_QN, R_QNX, R_QS, R_QSX, R_U, R_UN)
-"""The result columns of the last step that the law reads for this step's booked energy
-(law.store_result)."""
-
-
-@inline_kernel
-def booked_inputs(out, refit):
-    """The last step's _BOOKED columns of the result row ``out``, kept for a refit of its
-    damping (zeros when the refit or the energy booking is off: without the booking the law
-    reads none of them, cem_core.jit.PARTS)."""
-    if WITH_ENERGY and refit:
-        return out[R_QN], out[R_QNX], out[R_QS], out[R_QSX], out[R_U], out[R_UN]
-    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-
-
-@kernel  # a call, not inlined: the rare path stays out of the row's code
-def _refit_damping(h, spill, coef, prm, mm, dt, sampling, out, work, last):
-    """The law again on this row (ours, not the paper's: docs/AMBIGUITIES.md C18), with eta of
-    eq. (5) from the width b of the region it found instead of b(t - dt). eta per unit length
-    is set for a region of width b(t - dt): a region that had nearly emptied (a pair that
-    rolls apart) and that the dashpots widen at once, by the tilt rate of u_n, got the
-    per-length damping of the narrow one over a region hundreds of times wider, past the
-    explicit step's limit. ``last`` are the last step's booked inputs (:func:`booked_inputs`),
-    which the first evaluation overwrote; sampling = (n_sample, use_c0)."""
-    if WITH_ENERGY:
-        for q in range(6):
-            out[_BOOKED[q]] = last[q]
-    held = h[H_BPREV]
-    h[H_BPREV] = out[R_B]
-    _row_law(h, spill, coef, prm, mm, dt, sampling[0], sampling[1], out, work)
-    h[H_BPREV] = held
-
-
-@inline_kernel
-def _held_normal(h, spill, kn):
-    """int 1/2 kn u_n(t - dt)^2 dx over region III of the record ``h`` (spill row ``spill``)
-    [erg]: what its normal springs held at the last step, as R_UN counts it."""
-    prev = (h[H_A0P], h[H_A0P + 1], h[H_A0P + 2])
-    n = int(h[H_NIII])
-    held = normal_energy_on(h[H_III], h[H_III + 1], prev, kn) if n > 0 else 0.0
-    for q in range(n - 1):
-        held += normal_energy_on(spill[S_III + 2 * q], spill[S_III + 2 * q + 1], prev, kn)
-    return held
-
-
-@kernel  # a call, not inlined: the rare path stays out of the row's code
-def _book_fold(h, spill, kn, held, out, work):
-    """Book a fold of the record ``h`` (docs/ENERGY.md): the change of what its normal
-    springs held at the last step, from ``held`` [erg] before the fold to what they hold
-    after it, is the fold's (work[W_FOLD], with the sign of an energy that left), and the
-    last step's U and its normal part are taken as after the fold, so that the region's
-    term (law.store_result) sees none of it."""
-    jump = _held_normal(h, spill, kn) - held
-    out[R_U] += jump
-    out[R_UN] += jump
-    work[W_FOLD] -= jump
-
-
 @inline_kernel
 def pair_row(k, table, kin, body, pp, opts, work):
     """Process element-element contact row k (i = pi[k] < j = pj[k]).
@@ -414,20 +295,20 @@ def pair_row(k, table, kin, body, pp, opts, work):
     theta_j = (alpha[j] - h[H_ALPHA_J0]) - phi
     prm = pp[species[i], species[j]]
     if fold:
-        held = _held_normal(h, spill[k], prm[P_KN]) if WITH_ENERGY else 0.0
+        held = held_normal(h, spill[k], prm[P_KN]) if WITH_ENERGY else 0.0
         theta_i, theta_j = fold_record(
             h, spill[k], fold, theta_i, theta_j, delta, r[i], r[j], anchor
         )
         if WITH_ENERGY:
-            _book_fold(h, spill[k], prm[P_KN], held, out, work)
+            book_fold(h, spill[k], prm[P_KN], held, out, work)
     cur, ri_p, rj_p = pair_coefficients(delta, theta_i, theta_j, r[i], r[j])
     cur = shear_offset(cur, h)
     coef = _with_prev(cur, h)
     mm = min(m[i], m[j])
     last = booked_inputs(out, refit)
-    _row_law(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work)
+    row_law(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work)
     if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], mm, dt, refit):
-        _refit_damping(h, spill[k], coef, prm, mm, dt, (n_sample, use_c0), out, work, last)
+        refit_damping(h, spill[k], coef, prm, mm, dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
@@ -506,16 +387,16 @@ def wall_row(k, table, kin, body, pw, walls, opts, work):
     theta_i = alpha[i] - h[H_ALPHA_I0]
     prm = pw[species[i], w]
     if abs(theta_i) > roll:  # rolled past the anchor's roll bound (C17)
-        held = _held_normal(h, spill[k], prm[P_KN]) if WITH_ENERGY else 0.0
+        held = held_normal(h, spill[k], prm[P_KN]) if WITH_ENERGY else 0.0
         theta_i = fold_wall_roll(h, spill[k], theta_i, delta, r[i], roll)
         if WITH_ENERGY:
-            _book_fold(h, spill[k], prm[P_KN], held, out, work)
+            book_fold(h, spill[k], prm[P_KN], held, out, work)
     cur, ri_p = wall_coefficients(delta, theta_i, r[i], h[H_SW])
     coef = _with_prev(cur, h)
     last = booked_inputs(out, refit)
-    _row_law(h, spill[k], coef, prm, m[i], dt, n_sample, use_c0, out, work)
+    row_law(h, spill[k], coef, prm, m[i], dt, n_sample, use_c0, out, work)
     if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], m[i], dt, refit):
-        _refit_damping(h, spill[k], coef, prm, m[i], dt, (n_sample, use_c0), out, work, last)
+        refit_damping(h, spill[k], coef, prm, m[i], dt, (n_sample, use_c0), out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
@@ -629,7 +510,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
     same_params = one_class(pp)
-    buf = work[_W_LANES:ROW_WORK]
+    buf = work[W_LANES:ROW_WORK]
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
     work[W_FOLD] = 0.0
     k_start = blk_start[b]
@@ -702,7 +583,7 @@ def _pair_rows(table, kin, body, pp, opts, work, parts, forces, blocks):
     if WITH_LANES and one_class(pp):  # every task's parameter lanes, once a step
         window = lane_window(pp)
         for t in range(blk_bounds.shape[0] - 1):
-            fill_params(work[t, _W_LANES:ROW_WORK], pp[0, 0], window)
+            fill_params(work[t, W_LANES:ROW_WORK], pp[0, 0], window)
     for t in prange(blk_bounds.shape[0] - 1):
         for b in range(blk_bounds[t], blk_bounds[t + 1]):
             pair_block(b, blk_start, table, kin, body, pp, opts, work[t], parts, forces)

@@ -25,7 +25,6 @@ import numpy as np
 from cem_core import status
 from cem_core.arrays import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.contacts import (
-    W_FOLD,
     block_parts,
     pair_rows_parallel,
     pair_rows_serial,
@@ -35,6 +34,7 @@ from cem_core.dynamics.contacts import (
     wall_rows_serial,
 )
 from cem_core.dynamics.domains import DOMAIN, n_domains, task_domains
+from cem_core.dynamics.row_law import W_FOLD
 from cem_core.dynamics.scatter import (
     T_DASHPOT,
     T_FOLD,

@@ -29,10 +29,10 @@ from cem_core.dynamics.bundles import (
     WallRows,
     WallState,
 )
-from cem_core.dynamics.contacts import ROW_WORK
 from cem_core.dynamics.domains import domain_tasks
 from cem_core.dynamics.integrate import N_ENERGY, advance
 from cem_core.dynamics.lanes import BONDED, FRICTIONAL, FRICTIONLESS, lane_window, lanes_apply
+from cem_core.dynamics.row_law import ROW_WORK
 from cem_core.dynamics.scatter import N_EV, N_TALLY
 from cem_core.dynamics.tables import (
     ContactTable,

@@ -15,7 +15,7 @@ import pytest
 
 from cem_core import runner
 from cem_core.contact import layout as lay
-from cem_core.dynamics.contacts import REFIT_LIMIT, regrown
+from cem_core.dynamics.row_law import REFIT_LIMIT, regrown
 from cem_core.dynamics.system import Simulation
 from cem_core.examples import uniaxial
 from tests.unit.test_rotation_anchor import state_digest
@@ -26,7 +26,7 @@ M_SMALL = 2.5 * np.pi * 0.08**2  # the smaller disc's mass [g]
 
 LAST = (2.0e3, -40.0, 5.0e2, 12.0, 3.1e-2, 2.4e-2)
 """Last step's booked inputs of the row (R_QN [dyn], R_QNX [dyn cm], R_QS, R_QSX, R_U, R_UN
-[erg/cm]), which the law reads for this step's booking (contacts._BOOKED)."""
+[erg/cm]), which the law reads for this step's booking (row_law._BOOKED)."""
 
 
 def rolling_apart(refit: bool, b_prev: float = 4.242519e-4) -> Simulation:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS
-from cem_core.dynamics.contacts import ROW_BLOCK, ROW_WORK
+from cem_core.dynamics.contacts import ROW_BLOCK
 from cem_core.dynamics.domains import (
     DOMAIN,
     ELEMENT_COST,
@@ -16,6 +16,7 @@ from cem_core.dynamics.domains import (
     n_domains,
     task_domains,
 )
+from cem_core.dynamics.row_law import ROW_WORK
 from cem_core.dynamics.system import Loads, Simulation, Walls
 from cem_core.dynamics.tables import rows_array
 

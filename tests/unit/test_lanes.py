@@ -34,7 +34,7 @@ from cem_core.contact.layout import (
     R_WT,
     S_III,
 )
-from cem_core.dynamics import contacts, lanes
+from cem_core.dynamics import contacts, lanes, row_law
 from cem_core.dynamics.scatter import gather_pairs_parallel
 from cem_core.dynamics.system import Simulation
 from cem_core.jit import kernel
@@ -48,7 +48,7 @@ def scalar_rows(table, kin, body, pp, opts, work, parts, blk_start):
     part, part_st, part_ev, part_rows = parts
     for b in range(part.shape[0]):
         sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
-        work[contacts.W_FOLD] = 0.0  # the block's folds' energy (contacts.pair_block)
+        work[row_law.W_FOLD] = 0.0  # the block's folds' energy (contacts.pair_block)
         for k in range(blk_start[b], blk_start[b + 1]):
             contacts.pair_row(k, table, kin, body, pp, opts, work)
             n_ev = sums[9]
@@ -57,7 +57,7 @@ def scalar_rows(table, kin, body, pp, opts, work, parts, blk_start):
                 part_rows[b, n_ev] = k
         part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
         part[b, 5], part[b, 6], part[b, 7] = sums[5:8]
-        part[b, 8] = work[contacts.W_FOLD]
+        part[b, 8] = work[row_law.W_FOLD]
         part_st[b], part_ev[b] = sums[8], sums[9]
 
 
@@ -107,7 +107,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     runs = []
     for lane_rows in (True, False):
         table = (p.a, p.b, p.hist.copy(), p.spill.copy(), p.res.copy(), p.fc.copy())
-        work = np.zeros((1, contacts.ROW_WORK))
+        work = np.zeros((1, row_law.ROW_WORK))
         blk_start = p.blocks[0]
         nb = len(blk_start) - 1
         parts = (

@@ -304,7 +304,7 @@ def test_a_disc_on_a_wall_compiles_no_other_part(tmp_path: Path) -> None:
     )
     compiled = json.loads(out.stdout.strip().splitlines()[-1])
     names = {name.split("__")[0] for name, _ in compiled}
-    assert {"wall_block", "advance", "_row_law"} <= names, names
+    assert {"wall_block", "advance", "row_law"} <= names, names
     absent = {
         "pair_block",
         "gather_lanes",
