@@ -361,20 +361,17 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
             bundles = sim.step_arguments()
             ee, consts, acc, ev_log = bundles[3], bundles[5], bundles[9], bundles[8]
             try:
-                blk_start = p.blocks[0]
-                parts = contacts.block_parts(len(blk_start) - 1)
+                n_blocks = len(p.blocks[0]) - 1
+                parts = contacts.block_parts(n_blocks)
                 F, T = np.zeros((n, 2)), np.zeros(n)
-                args = (
-                    (p.a, p.b, hist, spill, res, p.fc.copy()),
-                    (sim.x, sim.v, sim.alpha),
-                    (sim.radius, sim.mass, sim.species),
-                    sim.pp,
-                    contacts.row_options(consts),
-                    sim.work[:1],
-                    parts,
-                    (F, T, True),
-                    (blk_start, np.array([0, len(blk_start) - 1], np.int64)),
+                rows = ee._replace(
+                    hist=hist,
+                    spill=spill,
+                    res=res,
+                    fc=p.fc.copy(),
+                    blk_bounds=np.array([0, n_blocks], np.int64),  # one task
                 )
+                args = (rows, bundles[0], bundles[1], consts, sim.work[:1], parts, (F, T, True))
                 rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
                 rows_of = ee._replace(res=res)
                 tally = acc.tally.copy()

@@ -38,6 +38,9 @@ and the caller stores them as region III for the next step.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
+
+import numpy as np
 
 from cem_core import status
 from cem_core.contact.layout import (
@@ -443,8 +446,19 @@ def _record(reg, a, b, code, tol, widths):
     return widths
 
 
+class RegionInputs(NamedTuple):
+    """What the law reads of a contact's last step (:func:`evaluate`)."""
+
+    b_prev: float  # b(t - dt) [cm]; 0 at the first step, then the elastic width is used (A8)
+    iii: np.ndarray  # region III as flat (lo, hi) pairs [cm]
+    n_iii: int  # the intervals in iii
+    c0: np.ndarray  # Type 3's frozen region C0, flat (lo, hi) pairs [cm]
+    n_c0: int  # the intervals in c0
+    use_c0: bool  # Type 3: region III intersected with C0
+
+
 @inline_kernel  # inlined into the row kernels: as a call it cost a tenth of a row
-def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, res, work):
+def evaluate(coef, prm, m, dt, prior, n_sample, res, work):
     """Evaluate the contact law: F_n, F_s, M, M_s, U and the widths to res, the new region to
     work[W_REGION:].
 
@@ -452,14 +466,13 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     prm      parameter row (P_* columns): kn, ks, zeta_n, zeta_s, mu, cohesion c
     m        the smaller mass of the pair [g] (eq. 5, A9)
     dt       time step [s]
-    b_prev   b(t-dt) [cm]; 0 at the first step, then the elastic width is used (A8)
-    iii      region III as flat (lo, hi) pairs [cm]; n_iii how many
-    c0       Type 3 frozen region C0 (same form); n_c0 how many; use_c0 applies III ∩ C0
+    prior    the regions of the last step (:class:`RegionInputs`)
     n_sample 0 = exact piecewise integration, N > 0 = N sampled cells
     res      result row, filled here (R_* columns)
     work     scratch of at least WORK floats (a per-thread row: the law allocates nothing);
              on return work[W_REGION:] holds the new region's res[R_NREG] intervals
     """
+    b_prev, iii, n_iii = prior.b_prev, prior.iii, prior.n_iii
     A0, A1, A2 = coef[0], coef[1], coef[2]
     c = abs(prm[P_C])
     if WITH_ENERGY:
@@ -477,8 +490,8 @@ def evaluate(coef, prm, m, dt, b_prev, iii, n_iii, c0, n_c0, use_c0, n_sample, r
     reg = work[W_REGION:WORK]
     n_eff = 0
     if WITH_COHESION and c > 0.0:  # c = 0: region II has measure zero, no tension (§5.5(7))
-        if use_c0:
-            n_eff = _intersect(iii, n_iii, c0, n_c0, eff)
+        if prior.use_c0:
+            n_eff = _intersect(iii, n_iii, prior.c0, prior.n_c0, eff)
         else:
             for k in range(2 * n_iii):
                 eff[k] = iii[k]

@@ -9,17 +9,16 @@ serial and parallel builds give identical results bit for bit. Within a block, t
 common rows go through the SIMD lanes of :mod:`cem_core.dynamics.lanes` (the same bits as
 :func:`pair_row`, four rows at a time).
 
-``opts`` = (dt [s], n_sample, variant, use_c0, theta_max [rad], anchor [rad], roll [rad],
-refit: the rotation anchor's bound and roll bound, inf when off, :func:`.records.fold_due`;
-whether a row's damping is refitted, :func:`regrown`; flat scalars, as a prange body takes
-no nested tuple), :func:`row_options` of the step's constants. A table is the tuple
-(a, b, hist, spill, res, fc) of :class:`cem_core.dynamics.tables.ContactTable`
-(:func:`row_table` of the step's PairRows or WallRows).
+The kernels take the step's bundles (:mod:`cem_core.dynamics.bundles`) and read their
+fields by name: ``ee`` (PairRows) or ``ew`` (WallRows), the table and its parameters;
+``state`` (Kinematics); ``fixed`` (Bodies); ``walls`` (WallState); ``consts``
+(StepConstants), the step's scalars and choices.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -139,20 +138,6 @@ from cem_core.jit import (
 
 
 @inline_kernel
-def row_options(consts):
-    """The rows' ``opts`` from the step's StepConstants (:mod:`cem_core.dynamics.bundles`):
-    its row scalars, flat, in this module's order."""
-    c = consts
-    return c.dt, c.n_sample, c.variant, c.use_c0, c.theta_max, c.anchor, c.roll, c.refit
-
-
-@inline_kernel
-def row_table(rows):
-    """The ``table`` of a PairRows or WallRows bundle: (a, b, hist, spill, res, fc)."""
-    return rows[0], rows[1], rows.hist, rows.spill, rows.res, rows.fc
-
-
-@inline_kernel
 def _idle(res_row, fc_row):
     for q in range(res_row.shape[0]):
         res_row[q] = 0.0
@@ -209,10 +194,10 @@ def _lane_sums(buf, q):
 
 
 @inline_kernel
-def _store_lane(k, q, table, buf):
-    """Lane q's results (:mod:`cem_core.dynamics.lanes`) into row k, stored as the scalar
-    row stores them: a new region of one interval at most, no failure."""
-    _, _, hist, spill, res, fc = table
+def _store_lane(k, q, ee, buf):
+    """Lane q's results (:mod:`cem_core.dynamics.lanes`) into row k of ``ee``, stored as the
+    scalar row stores them: a new region of one interval at most, no failure."""
+    hist, spill, res, fc = ee.hist, ee.spill, ee.res, ee.fc
     out = res[k]
     sums = _lane_sums(buf, q)
     if WITH_ENERGY:
@@ -250,19 +235,17 @@ def _with_prev(cur, h):
 
 
 @inline_kernel
-def pair_row(k, table, kin, body, pp, opts, work):
-    """Process element-element contact row k (i = pi[k] < j = pj[k]).
-
-    table = (pi, pj, hist, spill, res, fc); kin = (x [cm], v [cm/s], alpha [rad]);
-    body = (r [cm], m [g], species); work = this thread's scratch row (ROW_WORK floats).
-    Returns True for an idle row (no contact, zeros in its result and force rows), which adds
-    nothing to the tallies or to the forces.
+def pair_row(k, ee, state, fixed, consts, work):
+    """Process element-element contact row k of ``ee`` (i = ee.pi[k] < j = ee.pj[k]); work =
+    this thread's scratch row (ROW_WORK floats). Returns True for an idle row (no contact,
+    zeros in its result and force rows), which adds nothing to the tallies or to the forces.
     """
-    pi, pj, hist, spill, res, fc = table
-    x, _, alpha = kin
-    r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, bound, roll, refit = opts
-    anchor = (bound, roll)
+    pi, pj, hist, spill, res, fc, pp = ee.pi, ee.pj, ee.hist, ee.spill, ee.res, ee.fc, ee.pp
+    x, alpha = state.x, state.alpha
+    r, m, species = fixed.r, fixed.m, fixed.species
+    dt, n_sample, variant, use_c0 = consts.dt, consts.n_sample, consts.variant, consts.use_c0
+    theta_max, refit = consts.theta_max, consts.refit
+    anchor = (consts.anchor, consts.roll)
     i = unsigned(pi[k])
     j = unsigned(pj[k])
     h = hist[k]
@@ -281,7 +264,7 @@ def pair_row(k, table, kin, body, pp, opts, work):
         if not delta > 0.0:
             _idle_pair(h, out, fc[k])
             return True
-        start_pair(h, i, j, dx, dy, R, delta, (enx, eny), kin, r, dt)
+        start_pair(h, i, j, dx, dy, R, delta, (enx, eny), state, r, dt)
     fold = fold_due(h, alpha[i], alpha[j], r[i], r[j], dx, dy, anchor)  # the record as found
     # phi - phi0: the rotation of the n-axis since contact start, the anchor's plus the turn
     # from the anchor direction (re-anchored here when that turn is no longer small)
@@ -341,18 +324,19 @@ def pair_row(k, table, kin, body, pp, opts, work):
 
 
 @inline_kernel
-def wall_row(k, table, kin, body, pw, walls, opts, work):
-    """Process element-wall contact row k (element ei[k], wall wi[k]); docs/MODEL.md
+def wall_row(k, ew, state, fixed, walls, consts, work):
+    """Process element-wall contact row k of ``ew`` (element ei[k], wall wi[k]); docs/MODEL.md
 
-    walls = (a [cm], normal N_w, tangent, length [cm], velocity [cm/s], active): a wall is
-    the segment a + s*tangent, 0 <= s <= length (length = inf: a line, any s), whose unit normal
-    N_w points to the side where elements are.
+    A wall is the segment a + s*tangent, 0 <= s <= length (length = inf: a line, any s),
+    whose unit normal N_w points to the side where elements are.
     """
-    ei, wi, hist, spill, res, fc = table
-    x, v, alpha = kin
-    r, m, species = body
-    dt, n_sample, variant, use_c0, theta_max, _, roll, refit = opts
-    w_a, w_n, w_t, w_len, w_v, w_on = walls
+    ei, wi, hist, spill, res, fc, pw = ew.ei, ew.wi, ew.hist, ew.spill, ew.res, ew.fc, ew.pw
+    x, v, alpha = state.x, state.v, state.alpha
+    r, m, species = fixed.r, fixed.m, fixed.species
+    dt, n_sample, variant, use_c0 = consts.dt, consts.n_sample, consts.variant, consts.use_c0
+    theta_max, roll, refit = consts.theta_max, consts.roll, consts.refit
+    w_a, w_n, w_t, w_len = walls.a, walls.normal, walls.tangent, walls.length
+    w_v, w_on = walls.velocity, walls.active
     i = ei[k]
     w = wi[k]
     h = hist[k]
@@ -438,6 +422,16 @@ contacts, broken contacts, tension failures', slip and region energies; then the
 energy (W_FOLD)."""
 
 
+class BlockTallies(NamedTuple):
+    """What each block of pair rows sums and lists (:func:`pair_block`), for the host's sum
+    in block order (:func:`cem_core.dynamics.scatter.tally_pairs`); :func:`block_parts`."""
+
+    sums: np.ndarray  # (B, N_PART) the block's sums, in N_PART's order
+    status: np.ndarray  # (B,) int64, the OR of its rows' status bits
+    events: np.ndarray  # (B,) int64, how many of its rows break or start to slip
+    event_rows: np.ndarray  # (B, ROW_BLOCK) int64, those rows, in row order
+
+
 @inline_kernel
 def _tally_row(h, out, sums):
     """Add row ``out`` to sums = (U, dashpot, count, bonded, broken, tension, slip, region,
@@ -466,10 +460,10 @@ def _tally_row(h, out, sums):
 
 
 @inline_kernel
-def _add_forces(k, table, F, T):
+def _add_forces(k, ee, F, T):
     """Row k's force and torques onto its two elements (F [dyn], T [dyn cm]), as the gather
     of :mod:`cem_core.dynamics.scatter` adds them: in ascending k, the same sums."""
-    pi, pj, _, _, _, fc = table
+    pi, pj, fc = ee.pi, ee.pj, ee.fc
     i = unsigned(pi[k])
     j = unsigned(pj[k])
     F[i, 0] += fc[k, C_FX]
@@ -481,12 +475,12 @@ def _add_forces(k, table, F, T):
 
 
 @kernel
-def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
-    """Pair rows of block b (rows [blk_start[b], blk_start[b + 1]), at most ROW_BLOCK) with one
-    scratch row ``work``, and the block's tallies: parts = (sums (B, N_PART), status bits (B,),
-    event counts (B,), event rows (B, ROW_BLOCK)): the rows of block b that break or start
-    to slip this step are parts[3][b, :parts[2][b]], in row order, so that the event log
-    reads those rows alone.
+def pair_block(b, ee, state, fixed, consts, work, parts, forces):
+    """Pair rows of block b of ``ee`` (rows [blk_start[b], blk_start[b + 1]), at most
+    ROW_BLOCK) with one scratch row ``work``, and the block's tallies in row b of ``parts``
+    (BlockTallies): the rows of block b that break or start to slip this step are
+    parts.event_rows[b, :parts.events[b]], in row order, so that the event log reads those
+    rows alone.
     The block lists them after its rows, while they are in this thread's cache, rather than
     checking in the row loop (docs/PERFORMANCE.md).
 
@@ -500,12 +494,14 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
     rows are inlined here: a call per row, passing a dozen arrays, cost about a quarter of
     the row's time. A table of one pair class reads its parameter lanes from ``work`` as
     :func:`~cem_core.dynamics.lanes.fill_params` left them (:func:`_pair_rows` fills them)."""
-    table, kin, body, pp, work, parts, forces = borrow((table, kin, body, pp, work, parts, forces))
-    _, _, hist, _, res, _ = table
+    ee, state, fixed, consts, work, parts, forces = borrow(
+        (ee, state, fixed, consts, work, parts, forces)
+    )
+    hist, res, pp, blk_start = ee.hist, ee.res, ee.pp, ee.blk_start
     F, T, add = forces
-    event_rows = parts[3]
-    dt, n_sample, variant, use_c0, theta_max, bound, roll, refit = opts
-    anchor = (bound, roll)
+    event_rows = parts.event_rows
+    dt, n_sample, variant, use_c0 = consts.dt, consts.n_sample, consts.variant, consts.use_c0
+    theta_max, refit = consts.theta_max, consts.refit
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
@@ -519,7 +515,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if WITH_LANES and use_lanes:
-            n = gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor)
+            n = gather_lanes(k0, k1, ee, state, fixed, consts, buf, window, same_params)
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):
@@ -534,12 +530,12 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
                 served = served and not regrown(b_lane, b_prev, kn, zeta_n, mm, dt, refit)
                 q += 1
             if WITH_LANES and served:
-                _store_lane(row, q - 1, table, buf)
-            elif pair_row(row, table, kin, body, pp, opts, work):
+                _store_lane(row, q - 1, ee, buf)
+            elif pair_row(row, ee, state, fixed, consts, work):
                 continue  # an idle row (a seventh of a settled heap's): nothing to tally or add
             sums = _tally_row(hist[row], res[row], sums)
             if add:
-                _add_forces(row, table, F, T)
+                _add_forces(row, ee, F, T)
     if sums[9] > 0:  # list the block's event rows: the rows the tally counted as events
         q = 0
         for k in range(k_start, k_end):
@@ -548,7 +544,7 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
             if tallied and (out[R_WBREAK] > 0.0 or out[R_ONSET] > 0.0):
                 event_rows[b, q] = k
                 q += 1
-    part, part_st, part_ev, _ = parts
+    part, part_st, part_ev = parts.sums, parts.status, parts.events
     part[b, 0], part[b, 1], part[b, 2], part[b, 3], part[b, 4] = sums[:5]
     part[b, 5], part[b, 6], part[b, 7] = sums[5:8]
     part[b, 8] = work[W_FOLD]
@@ -557,43 +553,41 @@ def pair_block(b, blk_start, table, kin, body, pp, opts, work, parts, forces):
 
 
 @kernel
-def wall_block(lo, hi, table, kin, body, pw, walls, opts, work):
-    """Element-wall rows lo <= k < hi, like :func:`pair_block`; their folds' energy is left
-    in work[W_FOLD]."""
-    table, kin, body, pw, walls, work = borrow((table, kin, body, pw, walls, work))
+def wall_block(lo, hi, ew, state, fixed, walls, consts, work):
+    """Element-wall rows lo <= k < hi of ``ew``, like :func:`pair_block`; their folds' energy
+    is left in work[W_FOLD]."""
+    ew, state, fixed, walls, consts, work = borrow((ew, state, fixed, walls, consts, work))
     work[W_FOLD] = 0.0
     for k in range(lo, hi):
-        wall_row(k, table, kin, body, pw, walls, opts, work)
+        wall_row(k, ew, state, fixed, walls, consts, work)
 
 
-def _pair_rows(table, kin, body, pp, opts, work, parts, forces, blocks):
-    """All pair rows, block by block (:func:`pair_block`), in tasks of whole domains: blocks =
-    (blk_start (B + 1,), blk_bounds (T + 1,)), task t the blocks [blk_bounds[t],
-    blk_bounds[t + 1]) in order, with the scratch row work[t] (a table of one pair class has
-    its parameter lanes written there first, once); ``parts`` has a row per block
-    (:func:`cem_core.dynamics.domains.domain_tasks`). forces = (F [dyn] (N, 2), T [dyn cm]
-    (N,), add): with add, the rows' forces are added to F and T (zero them first) in row
-    order, which only the serial build, one task, may ask; without, the caller gathers them
-    (:mod:`cem_core.dynamics.scatter`).
+def _pair_rows(ee, state, fixed, consts, work, parts, forces):
+    """All pair rows of ``ee``, block by block (:func:`pair_block`), in tasks of whole domains:
+    task t the blocks [ee.blk_bounds[t], ee.blk_bounds[t + 1]) in order, with the scratch row
+    work[t] (a table of one pair class has its parameter lanes written there first, once);
+    ``parts`` has a row per block (:func:`cem_core.dynamics.domains.domain_tasks`).
+    forces = (F [dyn] (N, 2), T [dyn cm] (N,), add): with add, the rows' forces are added to
+    F and T (zero them first) in row order, which only the serial build, one task, may ask;
+    without, the caller gathers them (:mod:`cem_core.dynamics.scatter`).
 
     The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.
     """
-    blk_start, blk_bounds = blocks
+    pp, blk_bounds = ee.pp, ee.blk_bounds
     if WITH_LANES and one_class(pp):  # every task's parameter lanes, once a step
         window = lane_window(pp)
         for t in range(blk_bounds.shape[0] - 1):
             fill_params(work[t, W_LANES:ROW_WORK], pp[0, 0], window)
     for t in prange(blk_bounds.shape[0] - 1):
         for b in range(blk_bounds[t], blk_bounds[t + 1]):
-            pair_block(b, blk_start, table, kin, body, pp, opts, work[t], parts, forces)
+            pair_block(b, ee, state, fixed, consts, work[t], parts, forces)
 
 
 @kernel
 def block_parts(n_blocks):
-    """The ``parts`` of :func:`pair_block` for n_blocks blocks, unwritten: sums (B, N_PART),
-    status bits (B,), event counts (B,) and event rows (B, ROW_BLOCK)."""
-    return (
+    """The BlockTallies of n_blocks blocks, unwritten."""
+    return BlockTallies(
         np.empty((n_blocks, N_PART)),
         np.empty(n_blocks, np.int64),
         np.empty(n_blocks, np.int64),
@@ -601,12 +595,12 @@ def block_parts(n_blocks):
     )
 
 
-def _wall_rows(table, kin, body, pw, walls, opts, work):
-    """All element-wall rows, blocked like :func:`_pair_rows`."""
-    n = table[0].shape[0]
+def _wall_rows(ew, state, fixed, walls, consts, work):
+    """All element-wall rows of ``ew``, blocked like :func:`_pair_rows`."""
+    n = ew.ei.shape[0]
     size = (n + work.shape[0] - 1) // work.shape[0]
     for b in prange(work.shape[0]):
-        wall_block(b * size, min(n, (b + 1) * size), table, kin, body, pw, walls, opts, work[b])
+        wall_block(b * size, min(n, (b + 1) * size), ew, state, fixed, walls, consts, work[b])
 
 
 pair_rows_serial = kernel(_pair_rows)

@@ -28,8 +28,6 @@ from cem_core.dynamics.contacts import (
     block_parts,
     pair_rows_parallel,
     pair_rows_serial,
-    row_options,
-    row_table,
     wall_rows_parallel,
     wall_rows_serial,
 )
@@ -269,26 +267,21 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
     energy[E_WORK] accumulate over the whole run; each task of pair rows has its own scratch
     row of ``work``, and so does each block of wall rows). Their members are read by name.
     """
-    state, fixed, walls, ee, ew, loads, cons, ev, acc = borrow(
-        (state, fixed, walls, ee, ew, loads, cons, ev, acc)
+    state, fixed, walls, ee, ew, consts, loads, cons, ev, acc = borrow(
+        (state, fixed, walls, ee, ew, consts, loads, cons, ev, acc)
     )
     x, v, alpha, omega, clock = state.x, state.v, state.alpha, state.omega, state.clock
-    r, m, inertia, species = fixed.r, fixed.m, fixed.inertia, fixed.species
+    r, m, inertia = fixed.r, fixed.m, fixed.inertia
     w_a, w_v, w_force, w_load = walls.a, walls.velocity, walls.force, walls.load
-    pp, blk_start, blk_bounds, el_bounds = ee.pp, ee.blk_start, ee.blk_bounds, ee.el_bounds
+    blk_start, el_bounds = ee.blk_start, ee.el_bounds
     g, dt, skin = consts.g, consts.dt, consts.skin
     events, n_events = ev.events, ev.count
     F, T, tally, energy, work, e_el = acc.F, acc.T, acc.tally, acc.energy, acc.work, acc.e_el
-    opts = row_options(consts)
-    wall_geo = (w_a, walls.normal, walls.tangent, walls.length, w_v, walls.active)
-    kin = (x, v, alpha)
-    body = (r, m, species)
     n = x.shape[0]
     half_skin_sq = 0.25 * skin * skin
     n_rows = ee.pi.shape[0] + ew.ei.shape[0]
     e_part = np.empty((n_domains(n), 8))  # a cache line per domain
     parts = block_parts(blk_start.shape[0] - 1)
-    blocks = (blk_start, blk_bounds)
     st = 0
     done = 0
     while done < n_steps:
@@ -303,27 +296,25 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         # each part's branch opens with its flag (cem_core.jit.PARTS): a scene's build
         # without it prunes the branch, so a part the scene lacks is never compiled
         if WITH_PAIRS and ee.pi.shape[0] > 0:
-            table = row_table(ee)
             # serial: each row adds its forces as it is done; threads: gathered afterwards
             forces = (F, T, not parallel)
             if WITH_THREADS and parallel:
-                pair_rows_parallel(table, kin, body, pp, opts, work, parts, forces, blocks)
+                pair_rows_parallel(ee, state, fixed, consts, work, parts, forces)
                 gather_pairs_parallel(ee.start, ee.entries, ee.fc, F, T, el_bounds)
             else:
                 F[:, :] = 0.0
                 T[:] = 0.0
-                pair_rows_serial(table, kin, body, pp, opts, work, parts, forces, blocks)
+                pair_rows_serial(ee, state, fixed, consts, work, parts, forces)
             st |= tally_pairs(ee, x, r, parts, tally, ev, step, t)
         else:
             F[:, :] = 0.0
             T[:] = 0.0
         if WITH_WALLS and ew.ei.shape[0] > 0:
-            table = row_table(ew)
             if WITH_THREADS and parallel:
-                wall_rows_parallel(table, kin, body, ew.pw, wall_geo, opts, work)
+                wall_rows_parallel(ew, state, fixed, walls, consts, work)
                 n_wb = work.shape[0]
             else:
-                wall_rows_serial(table, kin, body, ew.pw, wall_geo, opts, work[:1])
+                wall_rows_serial(ew, state, fixed, walls, consts, work[:1])
                 n_wb = 1
             for b in range(n_wb):  # each wall block left its folds' energy in its row
                 tally[T_FOLD] += work[b, W_FOLD]

@@ -227,12 +227,14 @@ def fill_params(buf, prm, window):
 
 
 @kernel  # a call per LANES rows: pair_block compiles without this code
-def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anchor):
-    """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
-    many. A record that the rotation anchor folds this step (bounds ``anchor`` [rad],
-    :func:`.records.fold_due`) is left to the scalar row. The result and force rows of all
-    rows k0..k1 are prefetched for writing. With ``same_params`` (a table of one pair class,
-    :func:`one_class`) the parameter fields are left as :func:`fill_params` wrote them.
+def gather_lanes(k0, k1, ee, state, fixed, consts, buf, window, same_params):
+    """Lanes for the rows k0 <= k < k1 of ``ee`` (PairRows) that the lanes try
+    (:func:`_served`); returns how many. ``state``, ``fixed`` and ``consts`` are the step's
+    Kinematics, Bodies and StepConstants (:mod:`cem_core.dynamics.bundles`). A record that
+    the rotation anchor folds this step (:func:`.records.fold_due`) is left to the scalar
+    row. The result and force rows of all rows k0..k1 are prefetched for writing. With
+    ``same_params`` (a table of one pair class, :func:`one_class`) the parameter fields are
+    left as :func:`fill_params` wrote them.
 
     An idle record whose pair overlaps now is started here (:func:`.records.starts_now`, as
     pair_row starts it), so that the lanes serve its first step too: on a settled heap about
@@ -240,10 +242,11 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anc
     empties and whose record starts again at the next step, each a slow scalar row
     otherwise. At most LANES rows: k1 - k0 <= LANES.
     """
-    table, kin, body, pp, buf = borrow((table, kin, body, pp, buf))  # (cem_core.jit.borrow)
-    pi, pj, hist, _, res, fc = table
-    x, _, alpha = kin
-    r, m, species = body
+    ee, state, fixed, consts, buf = borrow((ee, state, fixed, consts, buf))  # (cem_core.jit.borrow)
+    pi, pj, hist, res, fc, pp = ee.pi, ee.pj, ee.hist, ee.res, ee.fc, ee.pp
+    x, alpha = state.x, state.alpha
+    r, m, species = fixed.r, fixed.m, fixed.species
+    dt, anchor = consts.dt, (consts.anchor, consts.roll)
     n = 0
     for k in range(k0, k1):
         row = unsigned(k)
@@ -256,7 +259,7 @@ def gather_lanes(k0, k1, table, kin, body, pp, buf, window, same_params, dt, anc
         j = unsigned(pj[row])
         dx = x[j, 0] - x[i, 0]
         dy = x[j, 1] - x[i, 1]
-        if not int(h[H_FLAGS]) & FLAG_ACTIVE and not starts_now(h, i, j, dx, dy, kin, r, dt):
+        if not int(h[H_FLAGS]) & FLAG_ACTIVE and not starts_now(h, i, j, dx, dy, state, r, dt):
             continue
         prm = pp[0, 0] if same_params else pp[species[i], species[j]]
         if not _served(h, prm, window):

@@ -62,16 +62,16 @@ def restart_width(h, delta, delta_prev):
 
 
 @inline_kernel
-def start_pair(h, i, j, dx, dy, R, delta, en, kin, r, dt):
+def start_pair(h, i, j, dx, dy, R, delta, en, state, r, dt):
     """Start the record ``h`` of pair (i, j) at this step: the reference angles alpha_i0 and
     alpha_j0, the anchor n-axis en = (enx, eny), phi - phi0 = 0, no region III, and
     u(t - dt) from the geometry of the previous step, x - dt v (b(t - dt) by
     :func:`restart_width`).
 
-    dx, dy = x_j - x_i [cm]; R = r_i + r_j and delta = R - d [cm]; kin = (x [cm],
-    v [cm/s], alpha [rad]); r [cm]; dt [s].
+    dx, dy = x_j - x_i [cm]; R = r_i + r_j and delta = R - d [cm]; state the step's
+    Kinematics (:mod:`cem_core.dynamics.bundles`); r [cm]; dt [s].
     """
-    _, v, alpha = kin
+    v, alpha = state.v, state.alpha
     h[H_FLAGS] = float(FLAG_ACTIVE)
     h[H_ALPHA_I0] = alpha[i]
     h[H_ALPHA_J0] = alpha[j]
@@ -115,7 +115,7 @@ def pair_axis(dx, dy, d):
 
 
 @inline_kernel
-def starts_now(h, i, j, dx, dy, kin, r, dt):
+def starts_now(h, i, j, dx, dy, state, r, dt):
     """Whether the idle record ``h`` of pair (i, j) starts at this step, started if so, as
     :func:`cem_core.dynamics.contacts.pair_row` starts it: when the pair overlaps
     (delta > 0). A record that does not start is left as it is (an idle row)."""
@@ -127,7 +127,7 @@ def starts_now(h, i, j, dx, dy, kin, r, dt):
     delta = R - d
     if not delta > 0.0:
         return False
-    start_pair(h, i, j, dx, dy, R, delta, pair_axis(dx, dy, d), kin, r, dt)
+    start_pair(h, i, j, dx, dy, R, delta, pair_axis(dx, dy, d), state, r, dt)
     return True
 
 

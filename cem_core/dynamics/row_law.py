@@ -9,7 +9,7 @@ The refit and the booking are rare: out-of-line calls, so that the rows' code
 
 from __future__ import annotations
 
-from cem_core.contact.law import WORK, evaluate, normal_energy_on
+from cem_core.contact.law import WORK, RegionInputs, evaluate, normal_energy_on
 from cem_core.contact.layout import (
     FLAG_HAS_C0,
     H_A0P,
@@ -58,21 +58,8 @@ def row_law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work):
         iii[1] = h[H_III + 1]
         for q in range(2, 2 * n_iii):
             iii[q] = spill[S_III + q - 2]
-    evaluate(
-        coef,
-        prm,
-        mm,
-        dt,
-        h[H_BPREV],
-        iii,
-        n_iii,
-        spill[S_C0 : S_C0 + _K2],
-        n_c0,
-        use_c0,
-        n_sample,
-        out,
-        work,
-    )
+    prior = RegionInputs(h[H_BPREV], iii, n_iii, spill[S_C0 : S_C0 + _K2], n_c0, use_c0)
+    evaluate(coef, prm, mm, dt, prior, n_sample, out, work)
 
 
 REFIT_LIMIT = 4.0

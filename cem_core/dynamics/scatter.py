@@ -95,10 +95,10 @@ gather_pairs_parallel = parallel_kernel(_gather_pairs)
 
 @kernel
 def tally_pairs(ee, x, r, parts, tally, ev, step, time):
-    """Sum the block tallies of the pair rows of ``ee`` (PairRows; parts = (sums, status
-    bits, event counts, event rows) of :func:`cem_core.dynamics.contacts.pair_block`) into
-    the tally (T_*) and log the blocks' break and slip events in row order to ``ev``
-    (EventLog); x [cm], r [cm] the elements'. Returns the OR of the rows' status bits.
+    """Sum the block tallies of the pair rows of ``ee`` (PairRows; ``parts`` the
+    :class:`cem_core.dynamics.contacts.BlockTallies` of their blocks) into the tally (T_*)
+    and log the blocks' break and slip events in row order to ``ev`` (EventLog); x [cm],
+    r [cm] the elements'. Returns the OR of the rows' status bits.
 
     Only the event rows are read. Scanning every result row of a block with an event read
     1,500-1,760 rows a step on the settled N = 1e4 heap without cohesion (8-11 slip onsets
@@ -107,7 +107,8 @@ def tally_pairs(ee, x, r, parts, tally, ev, step, time):
     write."""
     ee, ev, x, r, tally = borrow((ee, ev, x, r, tally))  # (cem_core.jit.borrow)
     pi, pj, res, events, n_events = ee.pi, ee.pj, ee.res, ev.events, ev.count
-    part, part_st, part_ev, part_rows = borrow(parts)
+    parts = borrow(parts)
+    part, part_st, part_ev, part_rows = parts.sums, parts.status, parts.events, parts.event_rows
     st = 0
     for b in range(part.shape[0]):
         for q in range(5):

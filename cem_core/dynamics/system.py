@@ -117,7 +117,7 @@ class Simulation:
         self.anchor_bound = float(anchor_bound)
         # its roll bound on |theta_j - theta_i| [rad] (inf: off; records.fold_roll)
         self.anchor_roll = float(anchor_roll)
-        # refit a row's damping when its region outgrew it (contacts.regrown; off: eq. 5)
+        # refit a row's damping when its region outgrew it (row_law.regrown; off: eq. 5)
         self.damping_refit = bool(damping_refit)
         self.skin = (
             float(skin) if skin is not None else (0.3 * float(self.radius.min()) if n else 0.0)

@@ -22,7 +22,7 @@ def _event(qualname: str) -> SimpleNamespace:
 def test_the_notice_counts_top_level_kernels_and_their_time() -> None:
     lines: list[str] = []
     notice = CompileNotice(lines.append, bar=False)
-    outer, inner = _event("advance__c0f0"), _event("_row_law__c0f0")
+    outer, inner = _event("advance__c0f0"), _event("row_law__c0f0")
     notice.on_start(outer)
     notice.on_start(inner)  # compiled inside the outer kernel: one kernel, not two
     notice.on_end(inner)

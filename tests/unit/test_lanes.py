@@ -41,16 +41,16 @@ from cem_core.jit import kernel
 
 
 @kernel
-def scalar_rows(table, kin, body, pp, opts, work, parts, blk_start):
-    """Every pair row through the scalar row and the block tallies, as before the lanes,
-    each block's event rows listed in row order."""
-    hist, res = table[2], table[4]
-    part, part_st, part_ev, part_rows = parts
+def scalar_rows(ee, state, fixed, consts, work, parts):
+    """Every pair row of ``ee`` through the scalar row and the block tallies, as before the
+    lanes, each block's event rows listed in row order."""
+    hist, res, blk_start = ee.hist, ee.res, ee.blk_start
+    part, part_st, part_ev, part_rows = parts.sums, parts.status, parts.events, parts.event_rows
     for b in range(part.shape[0]):
         sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
         work[row_law.W_FOLD] = 0.0  # the block's folds' energy (contacts.pair_block)
         for k in range(blk_start[b], blk_start[b + 1]):
-            contacts.pair_row(k, table, kin, body, pp, opts, work)
+            contacts.pair_row(k, ee, state, fixed, consts, work)
             n_ev = sums[9]
             sums = contacts._tally_row(hist[k], res[k], sums)
             if sums[9] > n_ev:  # a break or the onset of slip
@@ -100,17 +100,21 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
     forces added row by row) and by scalar_rows (forces gathered from its rows), from the
     same state; and how many rows the lanes served."""
     p = sim.pairs
-    opts = contacts.row_options(sim.step_arguments()[5])  # the step's StepConstants
-    kin = (sim.x, sim.v, sim.alpha)
-    body = (sim.radius, sim.mass, sim.species)
+    bundles = sim.step_arguments()
+    state, fixed, consts = bundles[0], bundles[1], bundles[5]
     n = len(sim.radius)
     runs = []
     for lane_rows in (True, False):
-        table = (p.a, p.b, p.hist.copy(), p.spill.copy(), p.res.copy(), p.fc.copy())
+        nb = len(p.blocks[0]) - 1
+        ee = bundles[3]._replace(
+            hist=p.hist.copy(),
+            spill=p.spill.copy(),
+            res=p.res.copy(),
+            fc=p.fc.copy(),
+            blk_bounds=np.array([0, nb], np.int64),  # one task
+        )
         work = np.zeros((1, row_law.ROW_WORK))
-        blk_start = p.blocks[0]
-        nb = len(blk_start) - 1
-        parts = (
+        parts = contacts.BlockTallies(
             np.empty((nb, contacts.N_PART)),
             np.empty(nb, np.int64),
             np.zeros(nb, np.int64),
@@ -118,14 +122,11 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         )
         F, T = np.zeros((n, 2)), np.zeros(n)
         if lane_rows:
-            blocks = (blk_start, np.array([0, nb], np.int64))
-            contacts.pair_rows_serial(
-                table, kin, body, sim.pp, opts, work, parts, (F, T, True), blocks
-            )
+            contacts.pair_rows_serial(ee, state, fixed, consts, work, parts, (F, T, True))
         else:
-            scalar_rows(table, kin, body, sim.pp, opts, work[0], parts, blk_start)
-            gather_pairs_parallel(*p.by_element, table[5], F, T, np.array([0, n], np.int64))
-        runs.append(table + parts + (F, T))
+            scalar_rows(ee, state, fixed, consts, work[0], parts)
+            gather_pairs_parallel(*p.by_element, ee.fc, F, T, np.array([0, n], np.int64))
+        runs.append((ee.pi, ee.pj, ee.hist, ee.spill, ee.res, ee.fc, *parts, F, T))
     return runs[0], runs[1], len(served_rows(sim))
 
 
@@ -135,15 +136,13 @@ def served_rows(sim: Simulation) -> np.ndarray:
     window = lanes.lane_window(sim.pp)
     if window == lanes.BONDED and sim.use_c0:
         return np.zeros(0, np.int64)
-    kin = (sim.x, sim.v, sim.alpha)
-    body = (sim.radius, sim.mass, sim.species)
+    state, fixed, ee, consts = (sim.step_arguments()[q] for q in (0, 1, 3, 5))
+    ee = ee._replace(hist=p.hist.copy())  # the gather starts records
     buf = np.zeros(lanes.LANE_WORK)
-    anchor = (sim.anchor_bound, sim.anchor_roll)
-    table = (p.a, p.b, p.hist.copy(), p.spill, p.res, p.fc)  # the gather starts records
     rows = []
     for k0 in range(0, len(p.a), lanes.LANES):
         k1 = min(k0 + lanes.LANES, len(p.a))
-        n = lanes.gather_lanes(k0, k1, table, kin, body, sim.pp, buf, window, False, sim.dt, anchor)
+        n = lanes.gather_lanes(k0, k1, ee, state, fixed, consts, buf, window, False)
         lanes.run_lanes(buf, n, sim.dt, sim.theta_max, window)
         ok = buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n] != 0.0
         rows.append(buf[lanes.L_ROW * lanes.LANES : lanes.L_ROW * lanes.LANES + n][ok])

@@ -55,6 +55,11 @@ def evaluate(*args):
     return work[law.W_REGION :]
 
 
+def _no_region(b_prev):
+    """law.RegionInputs of a contact without region III or C0, b(t - dt) = b_prev [cm]."""
+    return law.RegionInputs(b_prev, _flat([]), 0, _flat([]), 0, False)
+
+
 def real_roots(c, deg, lo, hi, out):
     """roots.real_roots, with its scratch row (roots.WORK floats) when the API takes one."""
     if hasattr(roots, "WORK"):
@@ -87,20 +92,15 @@ def _kernel(st, n_sample=0):
     iii = st.get("region_iii", [])
     c0 = st.get("c0")
     res = np.zeros(lay.N_RES)
-    region = evaluate(
-        coef,
-        prm,
-        float(st["m"]),
-        float(st["dt"]),
-        float(st["b_prev"]),
-        _flat(iii),
-        len(iii),
-        _flat(c0 or []),
-        len(c0 or []),
-        c0 is not None,
-        int(n_sample),
-        res,
+    prior = law.RegionInputs(
+        b_prev=float(st["b_prev"]),
+        iii=_flat(iii),
+        n_iii=len(iii),
+        c0=_flat(c0 or []),
+        n_c0=len(c0 or []),
+        use_c0=c0 is not None,
     )
+    region = evaluate(coef, prm, float(st["m"]), float(st["dt"]), prior, int(n_sample), res)
     out = {
         "F_n": res[lay.R_FN], "F_s": res[lay.R_FS], "M": res[lay.R_M], "M_s": res[lay.R_MS],
         "U": res[lay.R_U], "b_new": res[lay.R_B], "width_compressive": res[lay.R_WI],
@@ -468,7 +468,7 @@ def test_frictional_window_equals_the_split(seed):
     prm = np.array([st["kn"], st["ks"], st["zeta_n"], st["zeta_s"], st["mu"], 0.0])
     args = (coef, prm, float(st["m"]), float(st["dt"]), float(st["b_prev"]))
     res = np.zeros(lay.N_RES)
-    region = evaluate(*args, _flat([]), 0, _flat([]), 0, False, 0, res)
+    region = evaluate(*args[:4], _no_region(args[4]), 0, res)
     split, split_region = _through_the_split(*args)
     assert np.array_equal(res, split)
     n = int(res[lay.R_NREG])
@@ -795,8 +795,8 @@ def test_points_that_fail_in_tension_book_their_energy(n_sample):
     coef = tuple(float(q) for q in cur) * 2  # u(t - dt) = u(t): no dashpot term
     prm = np.array([kn, 0.25e7, 0.0, 0.0, 0.0, c])
     res = np.zeros(lay.N_RES)
-    evaluate(coef, prm, M_EL, 1e-5, 2 * a0, _flat([(-a0, a0)]), 1, _flat([]), 0, False,
-             n_sample, res)  # fmt: skip
+    prior = law.RegionInputs(2 * a0, _flat([(-a0, a0)]), 1, _flat([]), 0, False)
+    evaluate(coef, prm, M_EL, 1e-5, prior, n_sample, res)
 
     def primitive(x: float) -> float:  # of (delta - x^2 / 2 r*)^2
         return delta**2 * x - delta * x**3 / (3 * rs) + x**5 / (20 * rs**2)

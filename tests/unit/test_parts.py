@@ -144,12 +144,12 @@ def test_the_law_of_a_build_gives_the_same_bits(mu: float, c: float, n_sample: i
         if c and b_prev > 0.0:
             iii[:2] = (-0.6 * b_prev, 0.6 * b_prev)
             n_iii = 1
-        c0 = np.zeros(2 * lay.MAX_INTERVALS)
+        prior = law.RegionInputs(b_prev, iii, n_iii, np.zeros(2 * lay.MAX_INTERVALS), 0, False)
         results = []
         for fn in (law.evaluate, twin):
             res = np.zeros(lay.N_RES)
             work = np.zeros(law.WORK)
-            fn(coef, prm, 0.08, 1e-5, b_prev, iii, n_iii, c0, 0, False, n_sample, res, work)
+            fn(coef, prm, 0.08, 1e-5, prior, n_sample, res, work)
             results.append((res.tobytes(), work[law.W_REGION :].tobytes()))
         assert results[0] == results[1]
 
@@ -186,12 +186,12 @@ def test_the_law_without_the_booking_gives_the_same_forces(mu: float, c: float) 
         if c and b_prev > 0.0:
             iii[:2] = (-0.6 * b_prev, 0.6 * b_prev)
             n_iii = 1
-        c0 = np.zeros(2 * lay.MAX_INTERVALS)
+        prior = law.RegionInputs(b_prev, iii, n_iii, np.zeros(2 * lay.MAX_INTERVALS), 0, False)
         out = []
         for fn in (booked, unbooked):
             res = np.zeros(lay.N_RES)
             work = np.zeros(law.WORK)
-            fn(coef, prm, 0.08, 1e-5, b_prev, iii, n_iii, c0, 0, False, 0, res, work)
+            fn(coef, prm, 0.08, 1e-5, prior, 0, res, work)
             out.append((res, work[law.W_REGION :].copy()))
         (res_b, reg_b), (res_u, reg_u) = out
         assert res_b[kept].tobytes() == res_u[kept].tobytes()
