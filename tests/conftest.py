@@ -1,7 +1,7 @@
 """Options shared by every test directory.
 
 ``--full`` runs the tests marked ``slow`` (the full stability matrix of
-``tests/validation/test_extremes.py``, the 1e6-step energy run); without it they are skipped,
+``tests/validation/test_extremes_*.py``, the 1e6-step energy run); without it they are skipped,
 so that the default run stays within CI's time budget.
 
 Every Simulation of the suite steps with the build of all parts (``CEM_BUILD=all``, read by

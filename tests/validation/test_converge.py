@@ -3,8 +3,9 @@ computed apart from the ladder:
 
 * rebound (ζ = 1, the example): V'/V against its converged plateau, the Richardson
   extrapolation of three much finer runs (dt / 64, / 128, / 256, as benchmarks/tradeoff.py);
-* the bonded pull-off of §4c on a wall (the set-up of tests/validation/test_extremes.py):
-  the peak tension against the closed form (4/3) c sqrt(r c / k_n);
+* the bonded pull-off of §4c on a wall (the set-up of
+  tests/validation/test_extremes_cohesion.py): the peak tension against the closed form
+  (4/3) c sqrt(r c / k_n);
 * a reduced uniaxial test (40 bonded discs in a hexagonal block, a platen at 1 cm/s for
   0.02 cm): the largest load P against a run at half the finest rung's step, which must land
   in the band.
@@ -77,8 +78,8 @@ def test_rebound_restitution_reaches_its_plateau(tmp_path: Path) -> None:
 
 
 def _pull(c: float = 1e5, kn: float = 2e7, d0: float = 0.01) -> dict[str, Any]:
-    """§4c on a wall (tests/validation/test_extremes.py): a fixed disc bonded at overlap d0,
-    the wall retreating at 1 cm/s."""
+    """§4c on a wall (tests/validation/test_extremes_cohesion.py): a fixed disc bonded at
+    overlap d0, the wall retreating at 1 cm/s."""
 
     def constants(k: float, cohesion: float) -> dict[str, float]:
         return {"kn": k, "ks": 0.25 * k, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0,

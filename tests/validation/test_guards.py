@@ -2,7 +2,7 @@
 results written so far kept; 1 - cos(theta) without cancellation.
 
 The scene builders and the results-file reader are those of the stability matrix
-(:mod:`test_extremes`), imported from it.
+(:mod:`extremes_common`), imported from it.
 """
 
 from __future__ import annotations
@@ -15,16 +15,16 @@ from typing import Any
 import h5py
 import numpy as np
 import pytest
-from test_extremes import (
+from extremes_common import (
     KN_W,
     KS_W,
     RHO,
     M,
     R,
     Run,
-    _constants,
-    _file_problems,
-    _twisted_bond,
+    constants,
+    file_problems,
+    twisted_bond,
     wall_impact,
 )
 
@@ -65,7 +65,7 @@ def _column(dt: float | None, zeta: float) -> dict[str, Any]:
     D0_COLUMN; the roof moves down at 0.1 cm/s for 0.03 cm, so the contacts stiffen."""
     d0 = D0_COLUMN
     els = [{"x": 0.0, "y": R - d0 + k * (2 * R - d0), "r": R} for k in range(3)]
-    cons = _constants(1e7, 2.5e6, zeta)
+    cons = constants(1e7, 2.5e6, zeta)
     return {
         "name": "column",
         "dt": "auto" if dt is None else dt,
@@ -122,7 +122,7 @@ def test_guard_dt_at_auto_is_not_tripped_by_the_same_squeeze(tmp_path: Path) -> 
     doc = _column(None, 0.5)
     summary = cem_core.run(doc, tmp_path / "a.h5")
     run = Run(doc, tmp_path / "a.h5", summary)
-    assert not _file_problems(run, None)
+    assert not file_problems(run, None)
     roof = run.obs("walls/roof", "force")[-1, 1]
     floor = run.obs("walls/floor", "force")[-1, 1]
     assert roof > 0.0 and floor < 0.0
@@ -144,7 +144,7 @@ def test_guard_non_finite_state(tmp_path: Path) -> None:
             {"x": 0.0, "y": 0.0, "r": R},
             {"x": 2 * R - 1e-3, "y": 0.0, "r": R, "material": "ghost"},
         ],
-        "contacts": {"element_element": _constants(1e7, 2.5e6, 0.0)},
+        "contacts": {"element_element": constants(1e7, 2.5e6, 0.0)},
         "output": {"every": 1},
     }
     with pytest.raises(NonFiniteState) as info:
@@ -166,8 +166,8 @@ def test_guard_energy_blow_up(tmp_path: Path) -> None:
             {"name": "roof", "point": [0.0, 1.0], "normal": [0.0, -1.0]},
         ],
         "contacts": {
-            "element_element": _constants(1e7, 2.5e6, 0.0),
-            "element_wall": _constants(KN_W, KS_W, 0.0),
+            "element_element": constants(1e7, 2.5e6, 0.0),
+            "element_wall": constants(KN_W, KS_W, 0.0),
         },
         "guards": {"check_every": 10},
         "output": {"every": 1},
@@ -209,8 +209,8 @@ def test_guard_history_overflow(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         "elements": [{"x": 0.0, "y": R - 1e-3, "r": R}],
         "walls": [{"name": "wall", "point": [-1.0, 0.0], "normal": [0.0, 1.0]}],
         "contacts": {
-            "element_element": _constants(1e7, 2.5e6, 0.0),
-            "element_wall": _constants(KN_W, KS_W, 0.0, c=1e12),
+            "element_element": constants(1e7, 2.5e6, 0.0),
+            "element_wall": constants(KN_W, KS_W, 0.0, c=1e12),
         },
         "constraints": [{"elements": [0], "fix": ["x", "y", "rotation"]}],
         "output": {"every": 1},
@@ -227,7 +227,7 @@ def test_guard_history_overflow(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
 def test_guard_rotation(tmp_path: Path) -> None:
     """|theta| > theta_max in a contact: RotationTooLarge at the step where the prescribed
     rotation first exceeds it, the limit in the message, the frames before it kept."""
-    doc = _twisted_bond(1.50)
+    doc = twisted_bond(1.50)
     with pytest.raises(RotationTooLarge) as info:
         cem_core.run(doc, tmp_path / "r.h5")
     err = info.value
