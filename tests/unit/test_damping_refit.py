@@ -18,6 +18,7 @@ from cem_core.contact import layout as lay
 from cem_core.dynamics.contacts import REFIT_LIMIT, regrown
 from cem_core.dynamics.system import Simulation
 from cem_core.examples import uniaxial
+from tests.params import param_table
 from tests.unit.test_rotation_anchor import state_digest
 
 KN, ZETA, DT = 1.0e7, 1.0, 2.5e-5
@@ -39,8 +40,8 @@ def rolling_apart(refit: bool, b_prev: float = 4.242519e-4) -> Simulation:
         radius=r,
         density=np.full(2, 2.5),
         species=np.zeros(2, np.int64),
-        pp=np.array([[[KN, 0.25 * KN, ZETA, ZETA, 0.0, 1.0e5]]]),
-        pw=np.zeros((1, 0, 6)),
+        pp=param_table(kn=KN, ks=0.25 * KN, zeta_n=ZETA, zeta_s=ZETA, mu=0.0, cohesion=1.0e5),
+        pw=np.zeros((1, 0, lay.N_PARAMS)),
         dt=DT,
         damping_refit=refit,
     )

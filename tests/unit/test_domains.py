@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS
+from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, N_PARAMS, pack_params
 from cem_core.dynamics.contacts import ROW_BLOCK, ROW_WORK
 from cem_core.dynamics.domains import (
     DOMAIN,
@@ -32,8 +32,8 @@ def _packing(side: int, seed: int, parallel: bool = False, walls: bool = False) 
     r = np.full(side**2, 0.1)
     x = x[spatial_order(x, r)]
     n = len(x)
-    prm = np.array([1e7, 0.25e7, 0.5, 0.5, 0.3, 0.0])
-    scene: dict = {"pw": np.zeros((1, 0, 6))}
+    prm = pack_params(dict(kn=1e7, ks=0.25e7, zeta_n=0.5, zeta_s=0.5, mu=0.3, cohesion=0.0))
+    scene: dict = {"pw": np.zeros((1, 0, N_PARAMS))}
     if walls:
         right = 0.199 * (side - 1) + 0.098  # pressing into the last column
         scene = {
@@ -60,7 +60,7 @@ def _packing(side: int, seed: int, parallel: bool = False, walls: bool = False) 
         radius=r,
         density=np.full(n, 2.5),
         species=np.zeros(n, np.int64),
-        pp=prm.reshape(1, 1, 6),
+        pp=prm.reshape(1, 1, -1),
         dt=2e-6,
         v=rng.normal(0.0, 30.0, (n, 2)),
         parallel=parallel,

@@ -24,6 +24,7 @@ from numba.core.runtime import rtsys
 
 from cem_core.contact.pair import AXIS_SERIES_MAX, SERIES_MAX, axis_turn, sin_one_minus_cos
 from cem_core.jit import borrow, kernel
+from tests.params import param_table
 
 getcontext().prec = 60
 ULP = 2.0**-52
@@ -149,10 +150,11 @@ def test_a_contact_axis_keeps_its_unwrapped_rotation_through_three_whole_turns()
 
     r = np.array([0.5, 0.5])
     dist = 0.999
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.5, cohesion=1e5)
     sim = Simulation(x=np.array([[0.0, 0.0], [dist, 0.0]]), v=np.zeros((2, 2)),
                      omega=np.zeros(2), radius=r, density=np.array([2.5, 2.5]),
-                     species=np.array([0, 0]), pp=np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.5, 1e5]]]),
-                     pw=np.zeros((1, 0, 6)), dt=1e-6)  # fmt: skip
+                     species=np.array([0, 0]), pp=pp, pw=np.zeros((1, 0, lay.N_PARAMS)),
+                     dt=1e-6)  # fmt: skip
     step = 0.003
     n_steps = round(6 * math.pi / step)
     anchors = set()
@@ -335,6 +337,7 @@ def test_kick_drift_applies_each_constraint_bit() -> None:
 def test_a_strided_prescribed_velocity_runs_as_its_contiguous_copy() -> None:
     """Kick-drift reads (N, k) arrays through flat views: a Simulation given a strided
     cons_vel (a view into a wider array) must step exactly as with a contiguous copy."""
+    from cem_core.contact import layout as lay
     from cem_core.dynamics.system import Simulation
 
     n = 4
@@ -351,8 +354,8 @@ def test_a_strided_prescribed_velocity_runs_as_its_contiguous_copy() -> None:
             radius=np.full(n, 0.1),
             density=np.full(n, 2.5),
             species=np.zeros(n, np.int64),
-            pp=np.array([[[1e7, 0.25e7, 0.5, 0.5, 0.0, 0.0]]]),
-            pw=np.zeros((1, 0, 6)),
+            pp=param_table(kn=1e7, ks=0.25e7, zeta_n=0.5, zeta_s=0.5, mu=0.0, cohesion=0.0),
+            pw=np.zeros((1, 0, lay.N_PARAMS)),
             dt=1e-5,
             cons_mask=np.array([1 | 2 | 4 | 8, 0, 0, 0]),
             cons_vel=cons_vel,
@@ -416,7 +419,7 @@ def test_contact_rows_start_on_cache_lines() -> None:
 def test_rebuilds_reuse_the_row_store() -> None:
     """A simulation's rebuilds alternate between two row stores once they have room, and
     give the same bits as rebuilds into new arrays."""
-    from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS
+    from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, N_PARAMS
     from cem_core.dynamics.system import Simulation
 
     side = 14
@@ -424,7 +427,7 @@ def test_rebuilds_reuse_the_row_store() -> None:
     x = np.stack([col, row], -1).reshape(-1, 2) * 0.205  # a square lattice, gaps of 0.005
     n = len(x)
     v = np.random.default_rng(4).normal(0.0, 50.0, (n, 2))
-    prm = np.array([1e7, 0.25e7, 0.5, 0.5, 0.3, 0.0]).reshape(1, 1, 6)
+    prm = param_table(kn=1e7, ks=0.25e7, zeta_n=0.5, zeta_s=0.5, mu=0.3, cohesion=0.0)
 
     def sim() -> Simulation:
         return Simulation(
@@ -433,7 +436,7 @@ def test_rebuilds_reuse_the_row_store() -> None:
             density=np.full(n, 2.5),
             species=np.zeros(n, np.int64),
             pp=prm,
-            pw=np.zeros((1, 0, 6)),
+            pw=np.zeros((1, 0, N_PARAMS)),
             dt=2e-6,
             v=v,
         )
@@ -503,11 +506,11 @@ def test_a_spill_row_not_in_use_is_never_read() -> None:
     n = len(x)
     rng = np.random.default_rng(7)
     v, omega = rng.normal(0.0, 50.0, (n, 2)), rng.normal(0.0, 500.0, n)
-    prm = np.array([1e7, 0.25e7, 0.3, 0.3, 0.3, 1e5]).reshape(1, 1, 6)
+    prm = param_table(kn=1e7, ks=0.25e7, zeta_n=0.3, zeta_s=0.3, mu=0.3, cohesion=1e5)
 
     def sim() -> Simulation:
         return Simulation(x=x, radius=np.full(n, 0.1), density=np.full(n, 2.5),
-                          species=np.zeros(n, np.int64), pp=prm, pw=np.zeros((1, 0, 6)),
+                          species=np.zeros(n, np.int64), pp=prm, pw=np.zeros((1, 0, lay.N_PARAMS)),
                           dt=2e-6, v=v, omega=omega)  # fmt: skip
 
     def poison(table) -> int:
@@ -546,13 +549,14 @@ def test_a_spill_row_not_in_use_is_never_read() -> None:
 def _bonded_pair(c0: bool):
     """Two discs pressed together by 1e-3 cm, bonded (c = 1e12: no point fails), at rest and
     held, after their first contact step."""
+    from cem_core.contact import layout as lay
     from cem_core.dynamics.system import Simulation
 
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.5, cohesion=1e12)
     sim = Simulation(x=np.array([[0.0, 0.0], [0.199, 0.0]]), v=np.zeros((2, 2)),
                      omega=np.zeros(2), radius=np.array([0.1, 0.1]),
-                     density=np.array([2.5, 2.5]), species=np.array([0, 0]),
-                     pp=np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.5, 1e12]]]),
-                     pw=np.zeros((1, 0, 6)), dt=1e-7, use_c0=c0)  # fmt: skip
+                     density=np.array([2.5, 2.5]), species=np.array([0, 0]), pp=pp,
+                     pw=np.zeros((1, 0, lay.N_PARAMS)), dt=1e-7, use_c0=c0)  # fmt: skip
     assert sim.advance(1) == 0
     return sim
 
@@ -611,16 +615,16 @@ def test_an_idle_row_starts_exactly_where_the_discs_overlap(eps: float) -> None:
     """Idle rows clearly apart skip the square root (records.APART). Just beyond touch, at,
     and just inside it, a row must start exactly when r_i + r_j - sqrt(dx^2 + dy^2) > 0 in
     float64, as it does when it takes the square root."""
-    from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, R_B
+    from cem_core.contact.layout import FLAG_ACTIVE, H_FLAGS, N_PARAMS, R_B
     from cem_core.dynamics.system import Simulation
 
     r = np.array([0.1, 0.13])
     angle = 0.3
     d = (r[0] + r[1]) * (1.0 + eps)
     x = np.array([[0.01, -0.02], [0.01 + d * math.cos(angle), -0.02 + d * math.sin(angle)]])
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=0.0)
     sim = Simulation(x=x, radius=r, density=np.full(2, 2.5), species=np.zeros(2, np.int64),
-                     pp=np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.0, 0.0]]]),
-                     pw=np.zeros((1, 0, 6)), dt=1e-7)  # fmt: skip
+                     pp=pp, pw=np.zeros((1, 0, N_PARAMS)), dt=1e-7)  # fmt: skip
     assert len(sim.pairs.a) == 1
     dx, dy = x[1] - x[0]
     starts = (r[0] + r[1]) - math.sqrt(dx * dx + dy * dy) > 0.0

@@ -25,6 +25,7 @@ from cem_core.contact.layout import (
     H_N0X,
     H_N0Y,
     H_NIII,
+    N_PARAMS,
     P_C,
     P_MU,
     R_B,
@@ -33,11 +34,13 @@ from cem_core.contact.layout import (
     R_WSLIP,
     R_WT,
     S_III,
+    pack_params,
 )
 from cem_core.dynamics import contacts, lanes
 from cem_core.dynamics.scatter import gather_pairs_parallel
 from cem_core.dynamics.system import Simulation
 from cem_core.jit import kernel
+from tests.params import param_table
 
 
 @kernel
@@ -77,17 +80,20 @@ def heap(seed: int, species: int, parallel: bool = False) -> Simulation:
     g = np.stack([col + 0.5 * (row % 2), row * np.sqrt(0.75)], -1).reshape(-1, 2) * 0.19
     x = g + rng.normal(0.0, 0.004, (n, 2))  # a triangular lattice: six neighbours each
     sp = rng.integers(0, species, n)
-    pp = np.empty((species, species, 6))
+    pp = np.empty((species, species, N_PARAMS))
     for a in range(species):
         for b in range(species):
-            pp[a, b] = [1e7 * (1 + 0.5 * (a + b)), 0.25e7, 0.5, 0.5, 0.0, 0.0]
+            kn = 1e7 * (1 + 0.5 * (a + b))
+            pp[a, b] = pack_params(
+                dict(kn=kn, ks=0.25e7, zeta_n=0.5, zeta_s=0.5, mu=0.0, cohesion=0.0)
+            )
     return Simulation(
         x=x,
         radius=r,
         density=np.full(n, 2.5),
         species=sp,
         pp=pp,
-        pw=np.zeros((species, 0, 6)),
+        pw=np.zeros((species, 0, N_PARAMS)),
         dt=2e-6,
         v=rng.normal(0.0, 20.0, (n, 2)),
         omega=rng.normal(0.0, 200.0, n),
@@ -242,10 +248,10 @@ def test_records_that_start_are_served(friction: float) -> None:
 def test_coincident_centres_start_as_in_the_scalar_row() -> None:
     """Two discs on one centre: the lanes' gather starts their record on the +X axis, as
     pair_row does, and hands the row back (d = 0 is outside the lanes): the same bits."""
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.5, zeta_s=0.5, mu=0.0, cohesion=0.0)
     sim = Simulation(x=np.zeros((2, 2)), radius=np.array([0.1, 0.12]),
-                     density=np.full(2, 2.5), species=np.zeros(2, np.int64),
-                     pp=np.array([[[1e7, 0.25e7, 0.5, 0.5, 0.0, 0.0]]]),
-                     pw=np.zeros((1, 0, 6)), dt=1e-7)  # fmt: skip
+                     density=np.full(2, 2.5), species=np.zeros(2, np.int64), pp=pp,
+                     pw=np.zeros((1, 0, N_PARAMS)), dt=1e-7)  # fmt: skip
     lane_rows, scalar, served = both(sim)
     assert_same_bits(lane_rows, scalar)
     assert served == 0

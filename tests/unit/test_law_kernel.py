@@ -37,6 +37,7 @@ from cem_core.contact.pair import (  # noqa: E402
     resultants,
     wall_coefficients,
 )
+from tests.params import param_table  # noqa: E402
 from tests.reference_law import COEFF_KEYS, field_coefficients, reference_contact  # noqa: E402
 
 R = 0.08
@@ -83,7 +84,7 @@ def _kernel(st, n_sample=0):
     prev = st.get("prev")
     pv = cur if prev is None else tuple(prev[k] for k in COEFF_KEYS)
     coef = tuple(float(q) for q in cur) + tuple(float(q) for q in pv)
-    prm = np.array([st["kn"], st["ks"], st["zeta_n"], st["zeta_s"], st["mu"], st["c"]])
+    prm = lay.pack_params({**st, "cohesion": st["c"]})  # the state's constants by name
     iii = st.get("region_iii", [])
     c0 = st.get("c0")
     res = np.zeros(lay.N_RES)
@@ -465,7 +466,7 @@ def test_frictional_window_equals_the_split(seed):
     prev = st["prev"]
     pv = cur if prev is None else tuple(prev[k] for k in COEFF_KEYS)
     coef = tuple(float(q) for q in cur) + tuple(float(q) for q in pv)
-    prm = np.array([st["kn"], st["ks"], st["zeta_n"], st["zeta_s"], st["mu"], 0.0])
+    prm = lay.pack_params({**st, "cohesion": 0.0})
     args = (coef, prm, float(st["m"]), float(st["dt"]), float(st["b_prev"]))
     res = np.zeros(lay.N_RES)
     region = evaluate(*args, _flat([]), 0, _flat([]), 0, False, 0, res)
@@ -685,13 +686,15 @@ def _wall_scene(kind):
                   tangent=np.array([[1.0, 0.0]]), length=np.array([np.inf]),
                   velocity=np.zeros((1, 2)), active=np.array([1]))  # fmt: skip
     if kind == "bonding":  # oblique, spinning landing under gravity that bonds (c > 0)
-        dt, v, w, prm, g = 1e-5, (0.3, -1.0), 20.0, [2e7, 0.5e7, 0.5, 0.5, 0.5, 1e4], -980.0
+        dt, v, w, g = 1e-5, (0.3, -1.0), 20.0, -980.0
+        prm = lay.pack_params(dict(kn=2e7, ks=0.5e7, zeta_n=0.5, zeta_s=0.5, mu=0.5, cohesion=1e4))
     else:  # zeta = 1 normal impact: the damping-induced separation and A15 restarts
-        dt, v, w, prm, g = 5e-6, (0.0, -1.0), 0.0, [2e7, 0.5e7, 1.0, 1.0, 0.0, 0.0], 0.0
+        dt, v, w, g = 5e-6, (0.0, -1.0), 0.0, 0.0
+        prm = lay.pack_params(dict(kn=2e7, ks=0.5e7, zeta_n=1.0, zeta_s=1.0, mu=0.0, cohesion=0.0))
     return Simulation(x=np.array([[0.0, R - 0.5 * v[1] * dt]]), v=np.array([v]),
                       omega=np.array([w]), radius=np.array([R]), density=np.array([2.5]),
-                      species=np.array([0]), pp=np.zeros((1, 1, 6)), pw=np.array([[prm]]),
-                      dt=dt, walls=walls, gravity=(0.0, g))  # fmt: skip
+                      species=np.array([0]), pp=np.zeros((1, 1, lay.N_PARAMS)),
+                      pw=prm.reshape(1, 1, -1), dt=dt, walls=walls, gravity=(0.0, g))  # fmt: skip
 
 
 def _pair_scene():
@@ -701,10 +704,10 @@ def _pair_scene():
     e = np.array([math.cos(0.4), math.sin(0.4)])
     vrel = np.array([-1.0, 0.3])
     x = np.array([[0.0, 0.0], (r.sum() - 0.5e-5 * (vrel @ e)) * e])
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.3, zeta_s=0.3, mu=0.5, cohesion=1e5)
     return Simulation(x=x, v=np.array([[0.0, 0.0], vrel]), omega=np.array([5.0, -8.0]),
-                      radius=r, density=np.array([2.5, 2.5]), species=np.array([0, 0]),
-                      pp=np.array([[[1e7, 0.25e7, 0.3, 0.3, 0.5, 1e5]]]),
-                      pw=np.zeros((1, 0, 6)), dt=1e-5)  # fmt: skip
+                      radius=r, density=np.array([2.5, 2.5]), species=np.array([0, 0]), pp=pp,
+                      pw=np.zeros((1, 0, lay.N_PARAMS)), dt=1e-5)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -757,7 +760,8 @@ def test_simulation_rows_match_reference_step_by_step(kind):
         ref = reference_contact(
             delta=delta, theta_i=th_i, theta_j=th_j, r_i=ri, r_j=rj, wall=not pair,
             s_w=hist["s_w"], prev=hist["prev"], region_iii=hist["region"], c0=None,
-            kn=prm[0], ks=prm[1], zeta_n=prm[2], zeta_s=prm[3], mu=prm[4], c=prm[5],
+            kn=prm[lay.P_KN], ks=prm[lay.P_KS], zeta_n=prm[lay.P_ZETA_N],
+            zeta_s=prm[lay.P_ZETA_S], mu=prm[lay.P_MU], c=prm[lay.P_C],
             m=float(sim.mass.min()), dt=dt, b_prev=hist["b_prev"], n_points=20_001,
         )  # fmt: skip
         rows.append((ref["F_n"], res[lay.R_FN], ref["F_s"], res[lay.R_FS], ref["M"], res[lay.R_M],
@@ -793,7 +797,7 @@ def test_points_that_fail_in_tension_book_their_energy(n_sample):
     xb = math.sqrt(2 * rs * (c / kn + delta))
     cur, _, _ = pair_coefficients(delta, 0.0, 0.0, r, r)
     coef = tuple(float(q) for q in cur) * 2  # u(t - dt) = u(t): no dashpot term
-    prm = np.array([kn, 0.25e7, 0.0, 0.0, 0.0, c])
+    prm = lay.pack_params(dict(kn=kn, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=c))
     res = np.zeros(lay.N_RES)
     evaluate(coef, prm, M_EL, 1e-5, 2 * a0, _flat([(-a0, a0)]), 1, _flat([]), 0, False,
              n_sample, res)  # fmt: skip

@@ -23,7 +23,7 @@ from cem_core.dynamics.system import Simulation, Walls
 from cem_core.jit import PARTS, specialize
 
 ROOT = Path(__file__).resolve().parents[2]
-PRM = (1e7, 2.5e6, 0.5, 0.5)  # kn [dyn/cm^2], ks [dyn/cm^2], zeta_n, zeta_s
+PRM = dict(kn=1e7, ks=2.5e6, zeta_n=0.5, zeta_s=0.5)  # the constants but mu and cohesion
 
 
 def _floor(n_walls: int = 1) -> Walls:
@@ -44,7 +44,7 @@ def _floor(n_walls: int = 1) -> Walls:
 
 def _sim(n: int, mu: float, c: float, walls: bool, **kw: object) -> Simulation:
     """n discs of r = 0.1 cm in a row, just touching, above a floor."""
-    row = np.array([*PRM, mu, c])
+    row = lay.pack_params(dict(PRM, mu=mu, cohesion=c))
     x = np.stack([0.2 * np.arange(n) * 0.999, np.full(n, 0.0999)], axis=1)
     return Simulation(
         x=x,
@@ -136,7 +136,7 @@ def test_the_law_of_a_build_gives_the_same_bits(mu: float, c: float, n_sample: i
     }
     twin = specialize(law.evaluate, parts)
     assert twin is not law.evaluate
-    prm = np.array([*PRM, mu, c])
+    prm = lay.pack_params(dict(PRM, mu=mu, cohesion=c))
     rng = np.random.default_rng(11)
     for coef, b_prev in _states(rng, 300):
         iii = np.zeros(2 * lay.MAX_INTERVALS)
@@ -177,7 +177,7 @@ def test_the_law_without_the_booking_gives_the_same_forces(mu: float, c: float) 
     booked = specialize(law.evaluate, parts)
     unbooked = specialize(law.evaluate, {**parts, "WITH_ENERGY": False})
     assert unbooked is not booked
-    prm = np.array([*PRM, mu, c])
+    prm = lay.pack_params(dict(PRM, mu=mu, cohesion=c))
     kept = [k for k in range(lay.N_RES) if k not in BOOKED_COLUMNS]
     some_booked = 0
     for coef, b_prev in _states(np.random.default_rng(5), 300):

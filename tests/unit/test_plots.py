@@ -30,6 +30,7 @@ from cem_core.arrays import Walls
 from cem_core.chains import normal_forces
 from cem_core.cli import EXIT_INVALID, app
 from cem_core.examples import uniaxial
+from tests.params import param_table
 
 commands.register(app)
 runner = CliRunner()
@@ -265,9 +266,8 @@ def test_normal_force_of_an_overlap_is_the_closed_form() -> None:
         velocity=np.zeros((1, 2)),
         active=np.ones(1, np.int64),
     )
-    pp = np.zeros((1, 1, 6))
-    pw = np.zeros((1, 1, 6))
-    pp[0, 0, 0], pw[0, 0, 0] = kn, kw
+    pp = param_table(kn=kn, ks=0.0, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=0.0)
+    pw = param_table(kn=kw, ks=0.0, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=0.0)
     segments, fn = normal_forces(x, np.full(2, r), np.zeros(2, np.int64), pp, walls, pw)
     pair = 4.0 / 3.0 * kn * delta * math.sqrt(2.0 * (r / 2.0) * delta)
     wall = 4.0 / 3.0 * kw * delta * math.sqrt(2.0 * r * delta)

@@ -26,6 +26,7 @@ from cem_core.contact.layout import (
     H_NIII,
     H_SW,
     N_HIST,
+    N_PARAMS,
     N_SPILL,
     R_B,
     R_FN,
@@ -37,6 +38,7 @@ from cem_core.contact.layout import (
 from cem_core.contact.pair import pair_coefficients
 from cem_core.dynamics.records import FOLD_COMMON, FOLD_ROLL, fold_due, fold_roll
 from cem_core.dynamics.system import Simulation
+from tests.params import param_table
 from tests.unit.test_lanes import active_rows, assert_same_bits, both, heap
 
 R_I, R_J, DELTA = 0.08, 0.15, 0.004
@@ -152,8 +154,8 @@ def rolled_pair(roll: float, cohesion: float, total: float = 3.0) -> tuple[np.nd
         radius=np.array([R_I, R_J]),
         density=np.full(2, 2.5),
         species=np.zeros(2, np.int64),
-        pp=np.array([[[kn, 0.25 * kn, 0.0, 0.0, 0.0, cohesion]]]),
-        pw=np.zeros((1, 0, 6)),
+        pp=param_table(kn=kn, ks=0.25 * kn, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=cohesion),
+        pw=np.zeros((1, 0, N_PARAMS)),
         dt=1e-6,
         anchor_roll=roll,
     )

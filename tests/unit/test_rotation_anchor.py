@@ -19,9 +19,10 @@ import numpy as np
 import pytest
 
 from cem_core import example_case, runner
-from cem_core.contact.layout import H_SW, P_MU, R_B, R_FN, R_FS
+from cem_core.contact.layout import H_SW, N_PARAMS, P_MU, R_B, R_FN, R_FS
 from cem_core.dynamics.system import Simulation
 from cem_core.examples import uniaxial
+from tests.params import param_table
 from tests.unit.test_lanes import active_rows, assert_same_bits, bonded_heap, both, heap
 
 R_DISC, DELTA, KN, KS = 0.1, 0.002, 1.0e7, 0.25e7
@@ -39,8 +40,9 @@ def turned_pair(bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
         radius=np.full(2, R_DISC),
         density=np.full(2, 2.5),
         species=np.zeros(2, np.int64),
-        pp=np.array([[[KN, KS, 0.0, 0.0, 0.0, 1.0e9]]]),  # c far beyond any f: all elastic
-        pw=np.zeros((1, 0, 6)),
+        # c far beyond any f: all elastic
+        pp=param_table(kn=KN, ks=KS, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=1.0e9),
+        pw=np.zeros((1, 0, N_PARAMS)),
         dt=1e-6,
         anchor_bound=bound,
     )

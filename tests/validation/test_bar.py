@@ -17,6 +17,7 @@ import pytest
 from cem_core.contact import layout as lay
 from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.system import Loads, Simulation
+from tests.params import param_table
 
 R = 0.08
 KN, KS, C = 1e7, 0.25e7, 1e5
@@ -32,11 +33,11 @@ K_S = KS * B  # 1.0e5 dyn/cm
 def _bonded_row(n):
     """n discs in a row along x, every neighbour pair bonded at delta0 and relaxed to delta0/3."""
     start = 2 * R + 2 * S  # delta = -2 s
-    pp = np.array([[[KN, KS, 0.0, 0.0, 0.0, C]]])
+    pp = param_table(kn=KN, ks=KS, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=C)
     mid = 0.5 * (n - 1)
     sim = Simulation(x=np.array([[k * start, 0.0] for k in range(n)]), radius=np.full(n, R),
                      density=np.full(n, 2.5), species=np.zeros(n, np.int64), pp=pp,
-                     pw=np.zeros((1, 0, 6)), dt=DT, cons_mask=np.full(n, ALL),
+                     pw=np.zeros((1, 0, lay.N_PARAMS)), dt=DT, cons_mask=np.full(n, ALL),
                      cons_vel=np.zeros((n, 3)))  # fmt: skip
     speed = S / DT  # every gap closes by s per step
 

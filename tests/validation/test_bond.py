@@ -30,6 +30,7 @@ from cem_core.dynamics.integrate import (
     PRESCRIBED,
 )
 from cem_core.dynamics.system import Simulation
+from tests.params import param_table
 
 R = 0.08
 RS = R / 2
@@ -41,11 +42,11 @@ ALL = FIX_X | FIX_Y | FIX_ROT | PRESCRIBED
 
 
 def _pair():
-    pp = np.array([[[KN, 0.25e7, 0.0, 0.0, 0.0, C]]])
+    pp = param_table(kn=KN, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=C)
     half = R + S  # delta(0) = -2 s
     return Simulation(x=np.array([[-half, 0.0], [half, 0.0]]), radius=np.array([R, R]),
                       density=np.array([2.5, 2.5]), species=np.array([0, 0]), pp=pp,
-                      pw=np.zeros((1, 0, 6)), dt=DT, cons_mask=np.array([ALL, ALL]),
+                      pw=np.zeros((1, 0, lay.N_PARAMS)), dt=DT, cons_mask=np.array([ALL, ALL]),
                       cons_vel=np.zeros((2, 3)))  # fmt: skip
 
 

@@ -18,6 +18,7 @@ import h5py
 import numpy as np
 import pytest
 
+from cem_core.contact.layout import N_PARAMS
 from cem_core.dynamics.integrate import (
     E_DASHPOT,
     E_DISS,
@@ -36,6 +37,7 @@ from cem_core.examples import example_case
 from cem_core.io.results import Results
 from cem_core.runner import run
 from cem_core.summary import ENERGY_TOLERANCE, NOT_BOOKED
+from tests.params import param_table
 
 FREE = {"kn": 1e7, "ks": 0.25e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}
 WALL = {"kn": 2e7, "ks": 0.5e7, "zeta_n": 0.0, "zeta_s": 0.0, "mu": 0.0, "cohesion": 0.0}
@@ -175,7 +177,7 @@ def test_energy_consistent_examples_close(tmp_path, name):
 
 def _pair(zeta: float, cohesion: float) -> Simulation:
     """Two d = 0.16 cm discs moved by prescribed velocities (test_bond.py), kn = 1e7."""
-    pp = np.array([[[1e7, 0.25e7, zeta, zeta, 0.0, cohesion]]])
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=zeta, zeta_s=zeta, mu=0.0, cohesion=cohesion)
     half = R + 2.5e-7
     return Simulation(
         x=np.array([[-half, 0.0], [half, 0.0]]),
@@ -183,7 +185,7 @@ def _pair(zeta: float, cohesion: float) -> Simulation:
         density=np.array([2.5, 2.5]),
         species=np.array([0, 0]),
         pp=pp,
-        pw=np.zeros((1, 0, 6)),
+        pw=np.zeros((1, 0, N_PARAMS)),
         dt=1e-5,
         cons_mask=np.array([ALL, ALL]),
         cons_vel=np.zeros((2, 3)),
@@ -217,7 +219,7 @@ def test_dashpot_work_of_a_constant_speed_compression():
     dashpot hardly widens region I), so the run books
     int 2 zeta sqrt(m kn b) v ddelta = 2 zeta v sqrt(m kn) (8 r)^(1/4) (4/5) delta^(5/4)."""
     kn, zeta, dt, s = 2e7, 1.0, 1e-3, 1e-6  # overlap change s per step: v = 1e-3 cm/s
-    pw = np.array([[[kn, 0.5e7, zeta, zeta, 0.0, 0.0]]])
+    pw = param_table(kn=kn, ks=0.5e7, zeta_n=zeta, zeta_s=zeta, mu=0.0, cohesion=0.0)
     walls = Walls(["w"], a=np.array([[-1.0, 0.0]]), normal=np.array([[0.0, 1.0]]),
                   tangent=np.array([[1.0, 0.0]]), length=np.array([np.inf]),
                   velocity=np.zeros((1, 2)), active=np.array([1]))  # fmt: skip
@@ -226,7 +228,7 @@ def test_dashpot_work_of_a_constant_speed_compression():
         radius=np.array([R]),
         density=np.array([2.5]),
         species=np.array([0]),
-        pp=np.zeros((1, 1, 6)),
+        pp=np.zeros((1, 1, N_PARAMS)),
         pw=pw,
         dt=dt,
         walls=walls,
@@ -326,13 +328,15 @@ def test_platen_work_is_its_force_times_its_velocity():
                   normal=np.array([[0.0, 1.0], [0.0, -1.0]]),
                   tangent=np.array([[1.0, 0.0], [1.0, 0.0]]), length=np.array([np.inf, np.inf]),
                   velocity=np.array([[0.0, 0.0], [0.0, -v]]), active=np.array([1, 1]))  # fmt: skip
-    pw = np.array([[[2e7, 0.5e7, 1.0, 1.0, 0.0, 0.0], [2e7, 0.5e7, 1.0, 1.0, 0.0, 0.0]]])
+    pw = np.tile(
+        param_table(kn=2e7, ks=0.5e7, zeta_n=1.0, zeta_s=1.0, mu=0.0, cohesion=0.0), (1, 2, 1)
+    )
     sim = Simulation(
         x=np.array([[0.0, R]]),
         radius=np.array([R]),
         density=np.array([2.5]),
         species=np.array([0]),
-        pp=np.zeros((1, 1, 6)),
+        pp=np.zeros((1, 1, N_PARAMS)),
         pw=pw,
         dt=dt,
         walls=walls,

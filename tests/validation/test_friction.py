@@ -13,8 +13,10 @@ import math
 import numpy as np
 import pytest
 
+from cem_core.contact.layout import N_PARAMS
 from cem_core.dynamics.integrate import FIX_ROT
 from cem_core.dynamics.system import Simulation, Walls
+from tests.params import param_table
 
 R = 0.08
 G = 980.0
@@ -27,10 +29,10 @@ def _disc(*, v=(0.0, 0.0), omega=0.0, mu=0.89, c=0.0, dt=1e-6, mask=0, variant=0
     walls = Walls(["base"], a=np.array([[-10.0, 0.0]]), normal=np.array([[0.0, 1.0]]),
                   tangent=np.array([[1.0, 0.0]]), length=np.array([np.inf]),
                   velocity=np.zeros((1, 2)), active=np.array([1]))  # fmt: skip
-    pw = np.array([[[KN, KS, 0.0, 0.0, mu, c]]])
+    pw = param_table(kn=KN, ks=KS, zeta_n=0.0, zeta_s=0.0, mu=mu, cohesion=c)
     return Simulation(x=np.array([[0.0, R - DELTA_S]]), v=np.array([v]),
                       omega=np.array([omega]), radius=np.array([R]), density=np.array([2.5]),
-                      species=np.array([0]), pp=np.zeros((1, 1, 6)), pw=pw, dt=dt,
+                      species=np.array([0]), pp=np.zeros((1, 1, N_PARAMS)), pw=pw, dt=dt,
                       walls=walls, gravity=(0.0, -G), cons_mask=np.array([mask]),
                       variant=variant)  # fmt: skip
 

@@ -14,6 +14,7 @@ import pytest
 
 from cem_core.contact import layout as lay
 from cem_core.dynamics.system import Simulation, Walls
+from tests.params import param_table
 
 R = 0.08
 M_EL = 2.5 * math.pi * R * R
@@ -34,8 +35,8 @@ def _base_wall():
 
 
 def wall_sim(*, kn=2e7, zeta=0.0, dt=1e-6, v0=1.0, n_sample=0):
-    pp = np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.0, 0.0]]])
-    pw = np.array([[[kn, 0.5e7, zeta, zeta, 0.0, 0.0]]])
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=0.0)
+    pw = param_table(kn=kn, ks=0.5e7, zeta_n=zeta, zeta_s=zeta, mu=0.0, cohesion=0.0)
     return Simulation(
         x=np.array([[0.0, R + 0.5 * v0 * dt]]),  # delta_0 = -v dt/2, so delta_1 = +v dt/2
         v=np.array([[0.0, -v0]]),
@@ -110,11 +111,11 @@ def test_4a_disc_on_wall():
                                                      (2e7, 4.4448e-4, 1.3082e-3)])  # fmt: skip
 def test_4a_two_equal_discs(kn, d_doc, tc_doc):
     dt, v = 1e-6, 1.0  # relative approach speed
-    pp = np.array([[[kn, 0.25e7, 0.0, 0.0, 0.0, 0.0]]])
+    pp = param_table(kn=kn, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=0.0)
     x = np.array([[-R - 0.25 * v * dt, 0.0], [R + 0.25 * v * dt, 0.0]])
     sim = Simulation(x=x, v=np.array([[v / 2, 0.0], [-v / 2, 0.0]]), radius=np.array([R, R]),
                      density=np.array([2.5, 2.5]), species=np.array([0, 0]), pp=pp,
-                     pw=np.zeros((1, 0, 6)), dt=dt)  # fmt: skip
+                     pw=np.zeros((1, 0, lay.N_PARAMS)), dt=dt)  # fmt: skip
     deltas = []
     for _ in range(int(2.5 * tc_doc / dt)):
         deltas.append(2 * R - (sim.x[1, 0] - sim.x[0, 0]))

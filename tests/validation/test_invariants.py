@@ -33,6 +33,7 @@ from cem_core.dynamics.integrate import (
     PRESCRIBED,
 )
 from cem_core.dynamics.system import Simulation, Walls
+from tests.params import param_table
 
 R = 0.08
 
@@ -62,10 +63,11 @@ def _wall_impact_energy_error(dt, booked=False):
     walls = Walls(["base"], a=np.array([[-1.0, 0.0]]), normal=np.array([[0.0, 1.0]]),
                   tangent=np.array([[1.0, 0.0]]), length=np.array([np.inf]),
                   velocity=np.zeros((1, 2)), active=np.array([1]))  # fmt: skip
-    pw = np.array([[[2e7, 0.5e7, 0.0, 0.0, 0.0, 0.0]]])
+    pw = param_table(kn=2e7, ks=0.5e7, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=0.0)
     sim = Simulation(x=np.array([[0.0, R + 0.5 * dt]]), v=np.array([[0.0, -1.0]]),
                      radius=np.array([R]), density=np.array([2.5]), species=np.array([0]),
-                     pp=np.zeros((1, 1, 6)), pw=pw, dt=dt, walls=walls)  # fmt: skip
+                     pp=np.zeros((1, 1, lay.N_PARAMS)), pw=pw, dt=dt,
+                     walls=walls)  # fmt: skip
     assert sim.advance(1) == 0
     e0 = _total_energy(sim, booked)
     worst = 0.0
@@ -102,11 +104,11 @@ def _free_bonded_pair(dt, variant):
     e = np.array([math.cos(0.3), math.sin(0.3)])
     s = d0 / 3000  # overlap change per build step
     x_i = np.array([0.31, -0.17])
-    pp = np.array([[[1e7, 0.25e7, 0.0, 0.0, 0.0, 1e12]]])
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.0, zeta_s=0.0, mu=0.0, cohesion=1e12)
     sim = Simulation(x=np.array([x_i, x_i + (R + r_j + 2 * s) * e]),
                      radius=np.array([R, r_j]), density=np.array([2.5, 2.5]),
-                     species=np.array([0, 0]), pp=pp, pw=np.zeros((1, 0, 6)), dt=dt,
-                     variant=variant, cons_mask=np.array([ALL, ALL]),
+                     species=np.array([0, 0]), pp=pp, pw=np.zeros((1, 0, lay.N_PARAMS)),
+                     dt=dt, variant=variant, cons_mask=np.array([ALL, ALL]),
                      cons_vel=np.zeros((2, 3)))  # fmt: skip
     speed = s / dt
     sim.cons_vel[1, :2] = -speed * e
@@ -169,13 +171,17 @@ def _packing(*, parallel=False, variant=0, seed=11, n=6, dt=1e-5):
     rad = rng.uniform(0.07, 0.085, n * n)
     grid = np.array([[a, b] for a in range(n) for b in range(n)], dtype=float) * 0.15
     x = grid + rng.uniform(-0.008, 0.008, grid.shape)
-    pp = np.zeros((2, 2, 6))
+    pp = np.zeros((2, 2, lay.N_PARAMS))
     for i in range(2):
         for j in range(2):
-            pp[i, j] = [1e7, 0.25e7, 0.5, 0.5, 0.5, (1e4, 3e4)[(i + j) % 2]]
+            c = (1e4, 3e4)[(i + j) % 2]
+            pp[i, j] = lay.pack_params(
+                dict(kn=1e7, ks=0.25e7, zeta_n=0.5, zeta_s=0.5, mu=0.5, cohesion=c)
+            )
     return Simulation(x=x, v=rng.normal(0.0, 1.0, (n * n, 2)), omega=rng.normal(0.0, 10.0, n * n),
                       radius=rad, density=np.full(n * n, 2.5),
-                      species=rng.integers(0, 2, n * n), pp=pp, pw=np.zeros((2, 0, 6)), dt=dt,
+                      species=rng.integers(0, 2, n * n), pp=pp,
+                      pw=np.zeros((2, 0, lay.N_PARAMS)), dt=dt,
                       parallel=parallel, variant=variant)  # fmt: skip
 
 
@@ -209,11 +215,11 @@ def _two_discs(order):
     vrel = np.array([-1.0, 0.3])
     x = np.array([[0.0, 0.0], (r.sum() - 0.5e-5 * (vrel @ e)) * e])
     v = np.array([[0.0, 0.0], vrel])
-    pp = np.array([[[1e7, 0.25e7, 0.3, 0.3, 0.5, 1e5]]])
+    pp = param_table(kn=1e7, ks=0.25e7, zeta_n=0.3, zeta_s=0.3, mu=0.5, cohesion=1e5)
     k = list(order)
     return Simulation(x=x[k], v=v[k], omega=np.array([5.0, -8.0])[k], radius=r[k],
                       density=np.array([2.5, 2.5]), species=np.array([0, 0]), pp=pp,
-                      pw=np.zeros((1, 0, 6)), dt=1e-5)  # fmt: skip
+                      pw=np.zeros((1, 0, lay.N_PARAMS)), dt=1e-5)  # fmt: skip
 
 
 def test_pair_order_does_not_matter():
