@@ -24,6 +24,10 @@ step), rebuilds the scene from it, puts the state in place and resumes at the ch
 the chunk it stopped at: the steps that follow are the same bits as the unsplit run's, at
 any thread count. A run that failed inside a step (a non-finite state, a contact beyond
 the law's range) leaves no checkpoint: its state is not one to continue from.
+
+The contact tables' rows and the constants' rows are recorded with their columns' names and
+read back by name (:mod:`cem_core.restart_columns`): a file of another version's layout is
+continued exactly or refused by the column, never misread.
 """
 
 from __future__ import annotations
@@ -36,12 +40,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cem_core.case import Case
-from cem_core.contact.layout import FLAG_HAS_C0, H_FLAGS, H_NIII, S_C0, S_III, S_NC0
 from cem_core.dynamics.system import Simulation
 from cem_core.dynamics.tables import ContactTable, RowStore, rows_array
 from cem_core.errors import CaseError, ResultFileError
 from cem_core.io.results import Results
 from cem_core.loader import load_case
+from cem_core.restart_columns import TABLES, spill_defined, to_layout
 
 if TYPE_CHECKING:
     from cem_core.runner import _Loop
@@ -52,12 +56,12 @@ CHANGEABLE = ("name", "duration", "stop", "guards", "allow_unstable", "threads",
 """The case fields a continued run may change; every other field must be the file's."""
 
 _TABLE = ("a", "b", "hist", "spill", "res", "fc", "dom_start", "dom_split")
-_TABLES = ("pairs", "wall_rows")
 _SIM = ("x", "v", "alpha", "omega", "clock", "gravity", "cons_mask", "pp", "pw", "energy", "tally")
 _WALLS = ("a", "velocity", "active", "force", "load")
 
 Checkpoint = tuple[dict[str, np.ndarray], dict[str, Any]]
-"""(arrays by path under /checkpoint, attributes), as :meth:`Results.checkpoint` reads them."""
+"""(arrays by path under /checkpoint, attributes), as :meth:`Results.checkpoint` reads them
+(:func:`load`: with the laid-out arrays in this version's layout)."""
 
 
 def _reasons_before(loop: _Loop) -> list[str]:
@@ -78,7 +82,7 @@ def capture(loop: _Loop) -> Checkpoint:
     arrays["walls/origin"] = np.array(
         [loop.origin[n] for n in sim.walls.names], dtype=np.float64
     ).reshape(-1, 2)
-    for table in _TABLES:
+    for table in TABLES:
         rows = getattr(sim, table)
         arrays.update({f"{table}/{name}": getattr(rows, name) for name in _TABLE})
         arrays[f"{table}/spill"] = _spill_in_use(rows)
@@ -116,26 +120,20 @@ def capture(loop: _Loop) -> Checkpoint:
 
 
 def _spill_in_use(table: ContactTable) -> np.ndarray:
-    """The table's spill rows with what is defined (layout: the intervals of region III
-    beyond its first, where it has more than one; C₀'s count and intervals, where it has
-    one), zeros elsewhere: the rest holds whatever the memory held, which no kernel reads
-    (cem_core.dynamics.tables.carry), and the checkpoint keeps only what is defined."""
-    hist, spill = table.hist, table.spill
-    cols = np.arange(spill.shape[1])[None, :]
-    has_c0 = ((hist[:, H_FLAGS].astype(np.int64) & FLAG_HAS_C0) != 0)[:, None]
-    n_c0 = np.where(has_c0[:, 0], spill[:, S_NC0], 0.0)[:, None]
-    keep = (cols < S_III + 2.0 * (hist[:, H_NIII, None] - 1.0)) | (
-        has_c0 & ((cols == S_NC0) | ((cols >= S_C0) & (cols < S_C0 + 2.0 * n_c0)))
-    )
-    return np.where(keep, spill, 0.0)
+    """The table's spill rows where they hold data (:func:`spill_defined`), zeros
+    elsewhere: the rest holds whatever the memory held, which no kernel reads, and the
+    checkpoint keeps only what is defined."""
+    return np.where(spill_defined(table.hist, table.spill), table.spill, 0.0)
 
 
 def load(path: str | Path) -> tuple[dict[str, Any], Checkpoint, dict[str, float]]:
-    """(the case document, the checkpoint, the specimen as loading started) of the result
-    file ``path``; a file that does not hold a checkpoint is a CaseError naming ``from``."""
+    """(the case document, the checkpoint in this version's layout, the specimen as loading
+    started) of the result file ``path``; a file that does not hold a checkpoint, or holds
+    one this version cannot take (cem_core.restart_columns), is a CaseError naming ``from``."""
     try:
         with Results(path) as res:
             state, doc, specimen = res.checkpoint(), res.case(), res.specimen()
+            columns = res.checkpoint_columns()
             status, message = res.status, res.message
     except ResultFileError as exc:
         raise CaseError([{"field": "from", "message": str(exc)}]) from None
@@ -151,7 +149,8 @@ def load(path: str | Path) -> tuple[dict[str, Any], Checkpoint, dict[str, float]
                 }
             ]
         )
-    return doc, state, specimen
+    arrays, attrs = state
+    return doc, (to_layout(arrays, columns, path), attrs), specimen
 
 
 def _short(value: Any) -> str:

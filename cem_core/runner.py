@@ -56,6 +56,7 @@ from cem_core.jit import threading_layer
 from cem_core.loader import load_case
 from cem_core.ordering import inverse, spatial_order
 from cem_core.recorder import Recorder, Watch
+from cem_core.restart_columns import SLOTS
 from cem_core.scene import Scene, build_scene
 from cem_core.stability import (
     running_limit,
@@ -308,7 +309,7 @@ def run(
         rec.events()
         try:
             if loop.resumable:  # a state to continue from (cem_core.restart)
-                writer.write_state(paths.CHECKPOINT, *restart.capture(loop))
+                writer.write_state(paths.CHECKPOINT, *restart.capture(loop), column_names=SLOTS)
         finally:
             err, relative, verdict = energy_verdict(case, rec)
             balance = {} if relative is None else {"energy_balance_relative": relative}

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -417,16 +418,24 @@ class H5MDWriter:
         self._f.flush()
 
     def write_state(
-        self, group: str, arrays: dict[str, np.ndarray], attrs: dict[str, str | int | float]
+        self,
+        group: str,
+        arrays: dict[str, np.ndarray],
+        attrs: dict[str, str | int | float],
+        column_names: Mapping[str, Sequence[str]] | None = None,
     ) -> None:
         """Replace ``group`` by ``arrays`` (datasets by path under it, written uncompressed
-        and exactly) and scalar ``attrs``: a state written once, not a time series."""
+        and exactly) and scalar ``attrs``: a state written once, not a time series.
+        ``column_names`` (by dataset path) names the data columns of a dataset's last axis,
+        in its attribute ``column_names``."""
         self._check_open()
         if group in self._f:
             del self._f[group]
         grp = self._f.create_group(group)
         for name, arr in arrays.items():
             grp.create_dataset(name, data=np.asarray(arr))
+        for name, names in (column_names or {}).items():
+            grp[name].attrs[paths.COLUMN_NAMES] = np.array([n.encode() for n in names])
         for key, val in attrs.items():
             grp.attrs[key] = val
         self._f.flush()

@@ -20,6 +20,7 @@ __all__ = [
     "BREAK_MODES",
     "CASE",
     "CHECKPOINT",
+    "COLUMN_NAMES",
     "CONTACTS",
     "CONTACT_TALLIES",
     "ELEMENTS",
@@ -66,6 +67,7 @@ UNIT = "unit"  # on a dataset: its unit string
 SCHEMA_VERSION = "schema_version"  # on CASE
 MODE_NAMES = "mode_names"  # on BREAKS: the name of each break mode, by code
 STATE_NAMES = "state_names"  # on NETWORK: the name of each contact state, by code
+COLUMN_NAMES = "column_names"  # on a laid-out CHECKPOINT dataset: its data columns' names
 
 # -- members of a time element (H5MD 1.1) ------------------------------------------------
 VALUE, STEP, TIME = "value", "step", "time"

@@ -609,3 +609,21 @@ class Results:
         with self._reading(f"/{paths.CHECKPOINT}"):
             self._f[paths.CHECKPOINT].visititems(take)
         return arrays, self._attrs(paths.CHECKPOINT)
+
+    def checkpoint_columns(self) -> dict[str, list[str]]:
+        """The names of the data columns of each /checkpoint dataset that records them (its
+        attribute ``column_names``: the contact tables' rows, ``pp``, ``pw``), by its path
+        under /checkpoint; {} for a file without a checkpoint or written before they were
+        recorded (cem_core.restart_columns)."""
+        if not self._has(paths.CHECKPOINT):
+            return {}
+        names: dict[str, list[str]] = {}
+
+        def take(name: str, obj: object) -> None:
+            if isinstance(obj, h5py.Dataset) and paths.COLUMN_NAMES in obj.attrs:
+                value = _native(obj.attrs[paths.COLUMN_NAMES])
+                names[name] = value if isinstance(value, list) else [value]
+
+        with self._reading(f"the column names under /{paths.CHECKPOINT}"):
+            self._f[paths.CHECKPOINT].visititems(take)
+        return names
