@@ -89,6 +89,8 @@ def without(*dropped: str) -> Change:
 
 
 def renamed(path_of: str, old: str, new: str) -> Change:
+    """A layout whose column ``old`` of the array at ``path_of`` is named ``new``."""
+
     def change(path: str, data: np.ndarray, names: list[str] | None) -> tuple:
         assert names is not None
         return data, [new if (path == path_of and n == old) else n for n in names]
