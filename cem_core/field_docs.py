@@ -3,8 +3,8 @@
 The unit comes from the field's :class:`~cem_core.units.Unit` marker and the default from the
 field itself, so what a user reads (an editor's hover over a case file, ``cem schema``,
 docs/CASE.md) says what the code does: ``"time step [s]; required"``,
-``"friction coefficient [-]; default 0.0"``. :mod:`cem_core.case` hands
-:func:`describe_fields` to pydantic as every model's ``json_schema_extra``.
+``"friction coefficient [-]; default 0.0"``. :class:`cem_core.case_parts.fields.Strict`
+hands :func:`describe_fields` to pydantic as every model's ``json_schema_extra``.
 """
 
 from __future__ import annotations

@@ -11,7 +11,15 @@ import pytest
 
 CORE = Path(__file__).resolve().parents[2] / "cem_core"
 
-MODEL = ["case.py", "loader.py", "scene.py", "units.py", "generators.py", "arrays.py", "errors.py"]
+MODEL = [
+    "case.py",
+    "loader.py",
+    "scene.py",
+    "units.py",
+    "generators.py",
+    "arrays.py",
+    "errors.py",
+] + [p.relative_to(CORE).as_posix() for p in sorted(CORE.glob("case_parts/*.py"))]
 ENGINE = [p.relative_to(CORE).as_posix() for p in sorted(CORE.glob("dynamics/*.py"))] + [
     p.relative_to(CORE).as_posix() for p in sorted(CORE.glob("contact/*.py"))
 ]

@@ -62,7 +62,7 @@ def float_units(tp: Any, unit: Unit | None = None) -> Iterator[Unit | None]:
 # -- descriptions -------------------------------------------------------------------------
 @pytest.mark.parametrize(("model", "name"), FIELDS, ids=[field_id(f) for f in FIELDS])
 def test_every_field_has_a_description_of_its_own(model: type[BaseModel], name: str) -> None:
-    """Written in cem_core/case.py, not only the unit and default the schema adds."""
+    """Written in cem_core/case.py or case_parts/, not only the unit and default the schema adds."""
     assert (model.model_fields[name].description or "").strip(), f"{field_id((model, name))}"
 
 
