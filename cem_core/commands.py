@@ -196,9 +196,13 @@ def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
             f"strain = dH / {figures['specimen_height']:.4g} cm)"
         )
     broken = figures.get("broken_contacts") or {}
-    if broken and (broken["contacts"] or figures.get("ucs") is not None):
-        modes = ", ".join(f"{k} {v}" for k, v in broken.items() if k != "contacts")
-        lines.append(f"{indent}broken      {broken['contacts']} element pairs ({modes})")
+    if broken and (any(broken.values()) or figures.get("ucs") is not None):
+        if "contacts" in broken:
+            modes = ", ".join(f"{k} {v}" for k, v in broken.items() if k != "contacts")
+            what = f"{broken['contacts']} element pairs ({modes})"
+        else:  # the tension tally alone: slip is counted only in the break log
+            what = f"{broken['tension']} element pairs in tension (no break log)"
+        lines.append(f"{indent}broken      {what}")
     return lines
 
 

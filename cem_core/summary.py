@@ -64,7 +64,8 @@ class RunSummary:
     ucs: float | None = None
     strain_at_peak: float | None = None
     e50: float | None = None
-    # element pairs with a failed point, by mode (tension, slip) and in all (contacts)
+    # element pairs with a failed point, by mode (tension, slip) and in all (contacts): the
+    # file's Results.broken_contacts, tension from the tally "failed" (alone without the log)
     broken_contacts: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:

@@ -55,10 +55,12 @@ WritePH = Callable[..., None]
 
 @pytest.fixture
 def ph_file() -> WritePH:
-    """``write(path, height, load, specimen=None, breaks=None, load_unit="dyn/cm")``: a
-    result file of two elements whose P-H probe sampled ``height`` [cm] and ``load``
-    [dyn/cm] at times 1e-3 (k + 1) s; ``specimen`` (width, height) [cm] is recorded as the
-    specimen when loading started, ``breaks`` (the writer's columns) as the break log."""
+    """``write(path, height, load, specimen=None, breaks=None, load_unit="dyn/cm",
+    failed=None, case_json='{"name": "written"}')``: a result file of two elements whose P-H
+    probe sampled ``height`` [cm] and ``load`` [dyn/cm] at times 1e-3 (k + 1) s;
+    ``specimen`` (width, height) [cm] is recorded as the specimen when loading started,
+    ``breaks`` (the writer's columns) as the break log, ``failed`` as the contact tally of
+    that name at the same samples, ``case_json`` as the case."""
     from cem_core.io.h5md import H5MDWriter
 
     def write(
@@ -68,6 +70,8 @@ def ph_file() -> WritePH:
         specimen: tuple[float, float] | None = None,
         breaks: dict[str, np.ndarray] | None = None,
         load_unit: str = "dyn/cm",
+        failed: list[int] | None = None,
+        case_json: str = '{"name": "written"}',
     ) -> None:
         with H5MDWriter(
             path,
@@ -75,7 +79,7 @@ def ph_file() -> WritePH:
             mass=np.ones(2),
             ids=np.arange(2),
             species=np.zeros(2),
-            case_json='{"name": "written"}',
+            case_json=case_json,
             schema_version="1",
             creator_version="0.1.0",
         ) as w:
@@ -88,5 +92,7 @@ def ph_file() -> WritePH:
                 w.append_observables("ph", k + 1, 1e-3 * (k + 1), values, {"load": load_unit})
             if breaks is not None:
                 w.append_breaks(breaks)
+            for k, n in enumerate(failed or []):
+                w.append_observables("contacts", k + 1, 1e-3 * (k + 1), {"failed": n}, {})
 
     return write

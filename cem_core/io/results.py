@@ -546,17 +546,27 @@ class Results:
     def strength(self) -> dict[str, Any]:
         """The specimen test's figures, under RunSummary's names: specimen_width and
         specimen_height [cm], ucs [dyn/cm^2], strain_at_peak [-], e50 [dyn/cm^2] and
-        peak_reached (absent without a stress-strain curve), broken_contacts (by mode; {}
-        without a break log)."""
-        curve, breaks = self.stress_strain(), self.breaks()
-        figures: dict[str, Any] = {
-            "broken_contacts": {} if breaks is None else breaks.broken_contacts()
-        }
+        peak_reached (absent without a stress-strain curve), broken_contacts
+        (:meth:`broken_contacts`)."""
+        curve = self.stress_strain()
+        figures: dict[str, Any] = {"broken_contacts": self.broken_contacts()}
         if curve is not None:
             figures |= {"specimen_width": curve.width, "specimen_height": curve.height}
             figures |= {"ucs": curve.ucs, "strain_at_peak": curve.strain_at_peak}
             figures |= {"e50": curve.e50, "peak_reached": curve.peak_reached}
         return figures
+
+    def broken_contacts(self) -> dict[str, int]:
+        """The element pairs failed, by mode and in all (:meth:`Breaks.broken_contacts`),
+        with ``tension`` the last sample of the tally ``failed`` where the file holds it
+        (output.contacts; recorded without the break log, and carried across a restart);
+        ``{"tension": n}`` from the tally alone, {} from neither."""
+        breaks = self.breaks()
+        counts = {} if breaks is None else breaks.broken_contacts()
+        failed = self._series(paths.observable(paths.CONTACTS, "failed"))
+        if failed is not None and len(failed.value):
+            counts["tension"] = int(failed.value[-1])
+        return counts
 
     def energy(self) -> Group:
         """Every energy term the run recorded [erg/cm] (empty if output.energy was off)."""
@@ -586,9 +596,12 @@ class Results:
         )
 
     def breaks(self) -> Breaks | None:
-        """The bond-failure table, or None for a file without one (an empty table is a run
-        in which nothing broke)."""
-        if not self._has(paths.BREAKS):
+        """The bond-failure table, or None for a file without one or whose case turned the
+        log off (output.events false: the writer's table then stays empty whatever broke);
+        an empty table is a run in which nothing broke."""
+        output = self.case().get("output")
+        logged = not (isinstance(output, dict) and output.get("events") is False)
+        if not (logged and self._has(paths.BREAKS)):
             return None
         names = self._attrs(paths.BREAKS).get(paths.MODE_NAMES, list(paths.BREAK_MODES))
         columns = {c: self._read(f"{paths.BREAKS}/{c}") for c in Breaks.COLUMNS}

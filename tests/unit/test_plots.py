@@ -299,7 +299,9 @@ def test_summary_and_info_give_the_files_strength(specimen: tuple) -> None:
     assert f"{what} {summary.ucs:.5g} dyn/cm^2" in info.stdout
     with cem_core.results.open(path) as res:
         failed = int(res.contacts()["failed"].value[-1])
-    assert failed == summary.broken_contacts["tension"]  # the tally's last value, in cem info
+        logged = res.breaks().broken_contacts()["tension"]
+    # the summary gives the tally's last value, as cem info does, and the log agrees with it
+    assert summary.broken_contacts["tension"] == failed == logged
     assert re.search(
         rf"^contacts    count \d+, .*failed {failed}  \(at the last sample\)$", info.stdout, re.M
     )

@@ -72,6 +72,23 @@ def test_failed_counts_each_pair_once_from_its_first_tension_failure(specimen: t
     assert failed.value[-1] == breaks.broken_contacts()["tension"]
 
 
+def test_without_the_break_log_the_summary_has_the_tension_tally(
+    specimen: tuple, tmp_path: Path
+) -> None:
+    """output.events off: the same run (the log changes no step), its file without a break
+    table, and the summary's broken contacts in tension those of the run with the log."""
+    path, case, summary = specimen
+    quiet = case.model_copy(update={"output": case.output.model_copy(update={"events": False})})
+    again = cem_core.run(quiet, tmp_path / "quiet.h5")
+    with Results(tmp_path / "quiet.h5") as res, Results(path) as logged:
+        assert res.breaks() is None and logged.breaks() is not None
+        np.testing.assert_array_equal(
+            res.contacts()["failed"].value, logged.contacts()["failed"].value
+        )
+    assert summary.broken_contacts["tension"] > 0
+    assert again.broken_contacts == {"tension": summary.broken_contacts["tension"]}
+
+
 def test_frames_start_at_the_scene_and_end_at_the_last_step(specimen: tuple) -> None:
     path, case, summary = specimen
     scene = build_scene(case)

@@ -6,6 +6,7 @@ contacts by mode; ``to_pandas`` with and without pandas; docs/RESULTS.md against
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import sys
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 
 import cem_core.results
+from cem_core import commands
 from cem_core.arrays import Walls
 from cem_core.io import paths
 from cem_core.strength import specimen_figures
@@ -129,6 +131,37 @@ def test_broken_contacts_by_mode(tmp_path: Path, ph_file: WritePH) -> None:
     assert breaks.broken_contacts(until=1.5e-3) == {"tension": 1, "slip": 0, "contacts": 1}
     assert figures["broken_contacts"] == breaks.broken_contacts()
     assert figures["ucs"] == 1.0 and figures["specimen_width"] == W
+
+
+def test_broken_in_tension_is_the_tally_where_the_file_holds_it(
+    tmp_path: Path, ph_file: WritePH
+) -> None:
+    """A continued run's file: its tally counts the pairs that failed before the restart
+    too (3), its log only its own ((0, 1) in tension)."""
+    strain, stress = np.array([0.001, 0.002]), np.array([1.0, 0.5])
+    ph_file(
+        tmp_path / "c.h5", H0 * (1.0 - strain), stress * W, breaks=breaks_table(), failed=[2, 3]
+    )
+    with cem_core.results.open(tmp_path / "c.h5") as res:
+        assert res.broken_contacts() == {"tension": 3, "slip": 2, "contacts": 2}
+        assert res.strength()["broken_contacts"] == res.broken_contacts()
+
+
+def test_without_the_break_log_the_tally_alone_gives_tension(
+    tmp_path: Path, ph_file: WritePH
+) -> None:
+    """A file whose case turned output.events off: its empty table is no log, and the
+    tally's last sample is all that is known of what broke."""
+    path = tmp_path / "quiet.h5"
+    case = json.dumps({"name": "quiet", "output": {"events": False}})
+    ph_file(path, np.array([1.0, 0.9]), np.array([2.0, 3.0]), failed=[0, 4], case_json=case)
+    with cem_core.results.open(path) as res:
+        assert res.breaks() is None
+        figures = res.strength()
+    assert figures["broken_contacts"] == {"tension": 4}
+    assert commands.strength_lines(figures) == [
+        "broken      4 element pairs in tension (no break log)"
+    ]
 
 
 def test_to_pandas_tables(tmp_path: Path, ph_file: WritePH) -> None:
