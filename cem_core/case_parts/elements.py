@@ -60,6 +60,7 @@ class FromFile(Strict):
 
 
 def _elements_kind(v: Any) -> str:
+    """The member of Elements that ``v`` is written for, so that an error names its fields."""
     if isinstance(v, FromFile) or (isinstance(v, dict) and "from" in v):
         return "file"
     return "generator" if isinstance(v, dict | Deposition | Scatter | Slope | Chain) else "list"
