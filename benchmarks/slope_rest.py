@@ -26,7 +26,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -35,6 +34,7 @@ from common import machine, machine_line, source_state, table, write_section
 
 from cem_core import example_case
 from cem_core.contact.layout import H_A0P, R_B, R_WBREAK, R_WT, R_XBREAK
+from cem_core.io.results import Results
 from cem_core.loader import apply_overrides
 from cem_core.runner import prepare
 
@@ -43,7 +43,6 @@ RESTED = [
     "stages[0].duration=3.0",
     "duration=4.3",
 ]
-TENSION = 0  # "tension" (eq. 7) in the break table's mode names
 
 
 def _case(cohesion: float, changes: list[str]) -> dict[str, Any]:
@@ -54,15 +53,14 @@ def _case(cohesion: float, changes: list[str]) -> dict[str, Any]:
 
 def windows(path: Path, dt: float) -> list[list[Any]]:
     """Per 0.05 s of the run so far: kinetic/elastic at most, failures (eq. 7) per step."""
-    with h5py.File(path, "r") as f:
-        e = f["observables/energy"]
-        t = e["kinetic/time"][()]
-        ratio = (e["kinetic/value"][()] + e["rotational/value"][()]) / np.maximum(
-            e["elastic/value"][()], 1e-300
-        )
-        ev = f["events/breaks"]
-        failed = (ev["mode"][()] == TENSION) & (ev["j"][()] >= 0)
-        et, step = ev["time"][()], ev["step"][()]
+    with Results(path) as res:
+        e, breaks = res.energy(), res.breaks()
+    if breaks is None:
+        raise SystemExit(f"{path}: no break log (output.events is off)")
+    t = e["kinetic"].time
+    ratio = (e["kinetic"].value + e["rotational"].value) / np.maximum(e["elastic"].value, 1e-300)
+    failed = (breaks.mode == breaks.mode_names.index("tension")) & (breaks.j >= 0)
+    et, step = breaks.time, breaks.step
     rows = []
     for a in np.arange(0.0, t[-1] - 1e-9, 0.05):
         s = (t >= a) & (t < a + 0.05)
