@@ -276,9 +276,9 @@ def test_the_three_types_start_from_one_prepared_specimen(tmp_path: Path) -> Non
 
 
 def test_the_three_types_prepare_the_same_specimen(tmp_path: Path) -> None:
-    """Why the uniaxial examples keep their own preparation: it is the same bits in all
-    three (cohesion is off in it and C₀ is frozen after it), so a shared specimen would
-    save its time and change no result."""
+    """The uniaxial examples' preparation is the same bits in all three Types (cohesion is
+    off in it and C₀ is frozen after it); a Type started from its file is still another run
+    (docs/RESULTS.md, "a prepared specimen")."""
     states = []
     for kind in (1, 2, 3):
         case = example_case(f"uniaxial-type{kind}")
