@@ -1,5 +1,6 @@
 """The named bundles of arrays that the step kernel takes
-(:func:`cem_core.dynamics.integrate.advance`).
+(:func:`cem_core.dynamics.integrate.advance`) and hands on to the row kernels
+(:mod:`cem_core.dynamics.contacts`, :func:`cem_core.dynamics.lanes.gather_lanes`).
 
 Each bundle's fields are declared here once, in the order the kernel reads them, with their
 units; Numba compiles a NamedTuple of arrays like a tuple, so naming them costs nothing at run
