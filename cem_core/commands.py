@@ -26,7 +26,7 @@ import numpy as np
 import typer
 from tqdm import tqdm
 
-from cem_core import plot_commands, results
+from cem_core import lineage, plot_commands, results
 from cem_core.case import Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
@@ -374,7 +374,9 @@ def _last_tallies(tallies: dict[str, Series]) -> dict[str, int]:
 
 
 def read_info(path: Path) -> dict[str, Any]:
-    """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
+    """What ``cem info`` reports, as a dict (also its ``--json`` output); for a continued
+    run's file, its P-H peak, breaks and strength are the whole run's (cem_core.lineage)."""
+    line = lineage.lineage(path)
     with results.open(path) as res:
         times = res.frame_times()
         return {
@@ -386,10 +388,10 @@ def read_info(path: Path) -> dict[str, Any]:
             "frames": len(times),
             "time_span": [float(times[0]), float(times[-1])] if len(times) else None,
             "provenance": dict(sorted(res.provenance().items())),
-            "ph_peak": _peak(res.ph()),
-            "events": _events(res.breaks()),
+            "ph_peak": _peak(lineage.ph(line)),
+            "events": _events(lineage.breaks(line)),
             "contacts": _last_tallies(res.contacts()),
-            "strength": res.strength(),
+            "strength": lineage.strength(path),
         }
 
 

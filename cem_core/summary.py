@@ -8,8 +8,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cem_core import lineage
 from cem_core.case import Case
-from cem_core.io.results import Results
 from cem_core.recorder import Recorder
 from cem_core.strength import peak_reached
 
@@ -73,10 +73,9 @@ class RunSummary:
 
 
 def _strength(path: Path) -> dict[str, Any]:
-    """The specimen-test figures of RunSummary, read back from the closed file (the numbers
-    ``cem info`` and the job service's outputs give for it)."""
-    with Results(path) as res:
-        figures = res.strength()
+    """The specimen-test figures of RunSummary, read back from the closed file, and from
+    those it continued (the numbers ``cem info`` gives for it)."""
+    figures = lineage.strength(path)
     figures.pop("peak_reached", None)  # RunSummary's own, from the same P-H samples
     return figures
 

@@ -1,0 +1,137 @@
+"""A continued run's figures are the whole run's (cem_core.lineage): a specimen test's P-H
+curve of a known closed form, written once as one file and once split into a file and its
+continuation (as ``cem run CASE --from FILE`` writes them), gives the same UCS, strain at
+the peak, E50, peak and broken contacts in ``cem info`` and the run summary's reader;
+without the source, E50 is not given rather than taken from a curve that starts mid-way, and
+the UCS is the peak the checkpoint keeps.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cem_core import commands, lineage
+from cem_core.io.h5md import H5MDWriter
+
+W, H0 = 2.5, 5.0  # cm: the synthetic specimen
+S_P, EPS_P = 8.0e3, 0.01  # dyn/cm^2, -: sigma = S_P (2u - u^2), u = eps / EPS_P, to the peak
+N = 60  # samples; the peak at sample 40, then a fall to 0.7 of it
+
+
+def curve() -> tuple[np.ndarray, np.ndarray]:
+    """(strain, stress) at steps 1..N: the curved rise, then a linear fall."""
+    strain = EPS_P * np.arange(1, N + 1) / 40.0
+    u = np.minimum(strain / EPS_P, 1.0)
+    fall = np.clip((strain - EPS_P) / EPS_P, 0.0, None)  # 0 up to the peak
+    return strain, S_P * (2.0 * u - u * u) * (1.0 - 1.5 * fall)
+
+
+def breaks(steps: np.ndarray) -> dict[str, np.ndarray]:
+    """Pair (0, k % 3 + 1) fails at every step in ``steps``, in tension at even steps, in
+    slip at odd ones; element 0 slips on wall 0 at step 5."""
+    i = np.zeros(len(steps), np.int64)
+    j = np.where(steps == 5, -1, steps % 3 + 1).astype(np.int64)
+    n = len(steps)
+    return {
+        "step": steps,
+        "time": 1e-3 * steps,
+        "i": i,
+        "j": j,
+        "x": np.zeros(n),
+        "y": np.zeros(n),
+        "mode": (steps % 2).astype(np.int8),
+        "width": np.full(n, 0.01),
+    }
+
+
+def write(
+    path: Path, first: int, last: int, continued_from: str | None = None, peak: bool = False
+) -> None:
+    """The file of a run that sampled the curve at steps first..last and ended at ``last``;
+    with ``continued_from``, it continued that file from step first - 1; with ``peak``, its
+    checkpoint keeps the run's P-H peak (P, H, t, travel), as cem_core.restart writes it."""
+    strain, stress = curve()
+    steps = np.arange(first, last + 1)
+    with H5MDWriter(
+        path,
+        radius=np.full(4, 0.1),
+        mass=np.ones(4),
+        ids=np.arange(4),
+        species=np.zeros(4),
+        case_json='{"name": "split"}',
+        schema_version="1",
+        creator_version="0.1.0",
+    ) as w:
+        w.set_specimen(width=W, height=H0, step=0, time=0.0)
+        failed = 0
+        for s in steps:
+            eps, sig = strain[s - 1], stress[s - 1]
+            values = {"height": H0 * (1.0 - eps), "load": sig * W, "travel": H0 * eps}
+            w.append_observables("ph", int(s), 1e-3 * s, values, {"load": "dyn/cm"})
+            failed = len({(s2 % 3 + 1) for s2 in range(1, s + 1) if s2 % 2 == 0})
+            w.append_observables("contacts", int(s), 1e-3 * s, {"failed": failed}, {})
+        w.append_breaks(breaks(steps))
+        w.set_provenance(steps=last)
+        if peak:
+            k = int(np.argmax(stress))
+            at = [S_P * W, H0 * (1.0 - strain[k]), 1e-3 * (k + 1), H0 * strain[k]]
+            w.write_state("checkpoint", {"peak": np.array(at)}, {"step": last})
+        if continued_from is not None:
+            w.set_provenance(
+                continued_from=continued_from,
+                continued_at_step=first - 1,
+                continued_at_time=1e-3 * (first - 1),
+            )
+
+
+@pytest.mark.parametrize("cut", [10, 45])  # before half the peak; after the peak
+def test_a_split_run_reads_as_the_unsplit_one(tmp_path: Path, cut: int) -> None:
+    write(tmp_path / "whole.h5", 1, N)
+    write(tmp_path / "head.h5", 1, cut)
+    write(tmp_path / "tail.h5", cut + 1, N, continued_from=str(tmp_path / "head.h5"))
+    whole = commands.read_info(tmp_path / "whole.h5")
+    tail = commands.read_info(tmp_path / "tail.h5")
+    for key in ("ph_peak", "events", "strength"):
+        assert tail[key] == whole[key], key
+    exact = 0.5 * S_P / ((1.0 - math.sqrt(0.5)) * EPS_P)  # the secant to half the peak
+    assert whole["strength"]["e50"] == pytest.approx(exact, rel=2e-3)
+    assert whole["strength"]["ucs"] == pytest.approx(S_P)
+    assert whole["strength"]["broken_contacts"] == {"tension": 3, "slip": 3, "contacts": 3}
+
+
+def test_a_chain_of_continuations_is_followed_beside_the_file(tmp_path: Path) -> None:
+    """Sources named relative to another working directory are found beside the file."""
+    write(tmp_path / "a.h5", 1, 12)
+    write(tmp_path / "b.h5", 13, 30, continued_from="elsewhere/a.h5")
+    write(tmp_path / "c.h5", 31, N, continued_from="elsewhere/b.h5")
+    write(tmp_path / "whole.h5", 1, N)
+    line = lineage.lineage(tmp_path / "c.h5")
+    assert [p.name for p in line.files] == ["a.h5", "b.h5", "c.h5"] and line.start == 0
+    assert lineage.strength(tmp_path / "c.h5") == lineage.strength(tmp_path / "whole.h5")
+
+
+@pytest.mark.parametrize("checkpoint", [True, False])
+def test_without_its_source_the_figures_are_what_the_file_can_tell(
+    tmp_path: Path, checkpoint: bool
+) -> None:
+    """The source is gone, or the file of that name is another run's (it ended at another
+    step): the continued file's own curve starts after loading began and after the peak, so
+    no E50, and the UCS is the run's peak its checkpoint keeps, or none without one."""
+    write(tmp_path / "head.h5", 1, 44)  # not the run tail.h5 continued (at step 45)
+    write(tmp_path / "tail.h5", 46, N, str(tmp_path / "head.h5"), peak=checkpoint)
+    line = lineage.lineage(tmp_path / "tail.h5")
+    assert [p.name for p in line.files] == ["tail.h5"] and line.start == 45
+    figures = lineage.strength(tmp_path / "tail.h5")
+    assert figures["e50"] is None
+    if checkpoint:
+        assert figures["ucs"] == pytest.approx(S_P) and figures["peak_reached"] is True
+        assert figures["strain_at_peak"] == pytest.approx(EPS_P)
+    else:  # the file's own largest sigma is not the run's strength
+        assert figures["ucs"] is None and figures["strain_at_peak"] is None
+    shutil.move(tmp_path / "head.h5", tmp_path / "gone.h5")
+    assert lineage.strength(tmp_path / "tail.h5") == figures
