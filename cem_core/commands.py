@@ -206,16 +206,22 @@ def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
     return lines
 
 
-def summary_lines(name: str, s: RunSummary, compiling: float = 0.0) -> list[str]:
-    """The short report ``cem run`` prints after a run; ``compiling`` [s] is the part of
-    its wall time spent compiling kernels (a first run of its scene)."""
-    # a cold run's wall time is mostly compiling: say so, or it reads as the run's speed
-    of_it = f" ({compiling:.3g} s of it compiling kernels)" if compiling > 0.0 else ""
+def summary_lines(
+    name: str, s: RunSummary, compiling: float = 0.0, elapsed: float = 0.0
+) -> list[str]:
+    """The short report ``cem run`` prints after a run; ``compiling`` [s] is the time spent
+    compiling kernels (a first run of its scene) within the ``elapsed`` [s] of the whole
+    call, setup included, of which the run's ``wall_time_s`` is the stepping."""
+    # a cold run's wall time is mostly compiling: say so, or it reads as the run's speed;
+    # some kernels compile while the scene is set up, before wall_time_s starts
+    wall = f"{s.wall_time_s:.3g} s"
+    if compiling > 0.0:
+        wall += f" stepping, {elapsed:.3g} s in all ({compiling:.3g} s of it compiling kernels)"
     lines = [
         f"{name}: {s.status} ({s.message})",
         f"  steps       {s.steps}  (t = {s.time:.6g} s, {s.n_elements} elements, "
         f"stages: {', '.join(s.stages) or '-'})",
-        f"  wall time   {s.wall_time_s:.3g} s{of_it}",
+        f"  wall time   {wall}",
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
         _energy_line(s),
@@ -285,6 +291,7 @@ def run_command(
     overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
+    started = time.perf_counter()
     with _Interrupt() as stop, compile_notice(err, bar=not quiet) as notice:
         try:
             summary = run(parsed, out, progress=progress, should_stop=stop, start_from=from_)
@@ -305,7 +312,8 @@ def run_command(
             err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
         progress.finish(summary.message)
-    typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds)))
+    elapsed = time.perf_counter() - started
+    typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds, elapsed)))
 
 
 # -- cem example ------------------------------------------------------------------------

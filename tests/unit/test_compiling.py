@@ -90,3 +90,8 @@ def test_cem_run_says_how_much_of_its_wall_time_was_compiling(
     compiled = re.search(r"compiled 1 kernel in ([0-9.]+) s", cold.stderr)
     wall = next(line for line in cold.stdout.splitlines() if "wall time" in line)
     assert compiled is not None and wall.endswith(" s of it compiling kernels)"), wall
+    # the compiling counted is part of the time printed: here all of it fell before the run
+    times = re.fullmatch(r"  wall time   (\S+) s stepping, (\S+) s in all \((\S+) s of it .*", wall)
+    assert times is not None, wall
+    stepping, whole, compiling = map(float, times.groups())
+    assert compiling <= whole and stepping <= whole, wall
