@@ -48,7 +48,7 @@ from cem_core.reference import case_reference, case_schema
 from cem_core.results import Breaks, PHCurve, Series
 from cem_core.runner import run
 from cem_core.scene import build_scene
-from cem_core.strength import peak_reached
+from cem_core.strength import NOT_REACHED, peak_reached
 from cem_core.summary import RunSummary
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
 from cem_core.units import cgs_to_si
@@ -244,8 +244,8 @@ def summary_lines(
         )
     elif s.peak_load is not None:
         lines.append(
-            f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn/cm at the end, "
-            f"after {s.peak_travel:.4g} cm of travel)"
+            f"  peak P      not reached ({NOT_REACHED}): largest {s.peak_load:.5g} dyn/cm, after "
+            f"{s.peak_travel:.4g} cm of travel; at the end {s.final_load_ratio:.2f} of it"
         )
     lines += strength_lines(s.to_dict(), "  ")  # RunSummary.peak_reached: P fell past it
     out = Path(s.out_path)
@@ -359,7 +359,7 @@ def _peak(ph: PHCurve | None) -> dict[str, float] | None:
         "load": float(ph.load[k]),
         "height": float(ph.height[k]),
         "time": float(ph.time[k]),
-        "reached": peak_reached(ph.load[-1], ph.load[k]),
+        "reached": peak_reached(ph.load[k:], ph.load[k]),
     }
 
 
@@ -417,7 +417,7 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     if peak is not None:
         # a largest P that P has not fallen from is no peak, as cem run says
         lines.append(
-            ("P-H peak    " if peak["reached"] else "P-H peak    not reached: P was still rising, ")
+            ("P-H peak    " if peak["reached"] else f"P-H peak    not reached ({NOT_REACHED}): ")
             + f"P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
             f"(t = {peak['time']:.6g} s)"
         )

@@ -139,6 +139,10 @@ def strength(path: str | Path) -> dict[str, Any]:
     peak = None if state is None else state[0].get("peak")  # (P, H, t, travel) of the run
     if peak is None:
         return figures | {"ucs": None, "strain_at_peak": None, "e50": None}
-    reached = peak_reached(float(curve.load[-1]), float(peak[0])) if len(curve.load) else None
+    reached = None
+    if len(curve.load):  # the peak is among the file's samples, or before all of them
+        k = int(np.argmax(curve.load))
+        after = curve.load[k:] if curve.load[k] >= peak[0] else curve.load
+        reached = peak_reached(after, float(peak[0]))
     figures |= {"ucs": float(peak[0]) / width, "strain_at_peak": (height - peak[1]) / height}
     return figures | {"e50": None, "peak_reached": reached}

@@ -127,7 +127,7 @@ def ph_curves(paths: list[Path], out: Path, labels: list[str] | None = None) -> 
             ax.plot([], [], label=f"{label}: no load")
             continue
         k = int(np.argmax(load))
-        reached = peak_reached(load[-1], load[k])
+        reached = peak_reached(load[k:], load[k])
         what = (
             f"peak {load[k]:.4g} {units[1]} at {travel[k]:.3g} {units[0]} travel"
             if reached

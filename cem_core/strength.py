@@ -28,17 +28,28 @@ import numpy as np
 
 from cem_core.arrays import Walls
 
-__all__ = ["PEAK_DROP", "StressStrain", "peak_reached", "specimen_figures", "stress_strain"]
+__all__ = [
+    "NOT_REACHED",
+    "PEAK_DROP",
+    "StressStrain",
+    "peak_reached",
+    "specimen_figures",
+    "stress_strain",
+]
 
 PEAK_DROP = 0.95
-"""A P-H peak counts as reached once P has fallen to this fraction of it [-]; a peak at the
-last samples, with P still at its maximum, is "not reached"."""
+"""A P-H peak counts as reached once P has fallen to this fraction of it [-] (at any sample
+after it: a load that fell and rose again towards the peak had passed it); a peak that P has
+not fallen from, as at the last samples of a rising load, is "not reached"."""
+
+NOT_REACHED = f"P has not fallen to {PEAK_DROP} of it"
+"""How cem words a peak that is not reached (:func:`peak_reached`)."""
 
 
-def peak_reached(last: float, peak: float) -> bool:
-    """Whether the largest load (or stress) ``peak`` is a peak: the last sample ``last`` has
-    fallen to PEAK_DROP of it."""
-    return bool(last <= PEAK_DROP * peak)
+def peak_reached(after: np.ndarray, peak: float) -> bool:
+    """Whether the largest load (or stress) ``peak`` is a peak: a sample of ``after`` (the
+    samples from the peak on) has fallen to PEAK_DROP of it."""
+    return bool(np.min(after) <= PEAK_DROP * peak)
 
 
 def specimen_figures(x: np.ndarray, r: np.ndarray, walls: Walls, top: int, base: int) -> dict:
@@ -59,7 +70,8 @@ class StressStrain:
     """sigma [dyn/cm^2] against eps [-] at each P-H sample ``time`` [s], over the specimen's
     ``width`` and ``height`` H0 [cm]; ``ucs`` [dyn/cm^2] at ``strain_at_peak`` [-], ``e50``
     [dyn/cm^2] (None without a rising branch), and whether P fell past the peak (to
-    PEAK_DROP of it) so the peak is the specimen's strength, not the last sample's load."""
+    PEAK_DROP of it, at any sample after it) so the peak is the specimen's strength, not the
+    largest load so far."""
 
     time: np.ndarray
     strain: np.ndarray
@@ -111,7 +123,7 @@ def stress_strain(
         k = int(np.argmax(stress))
         ucs, eps_peak = float(stress[k]), float(strain[k])
         e50 = _e50(strain, stress, k)
-        reached = peak_reached(stress[-1], stress[k])
+        reached = peak_reached(stress[k:], stress[k])
     return StressStrain(
         time=np.asarray(time, dtype=float),
         strain=strain,

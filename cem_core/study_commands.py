@@ -20,7 +20,7 @@ from cem_core.converge import parse_tol, plan_ladders, run_converge
 from cem_core.errors import EXIT_INVALID, CaseError
 from cem_core.loader import load_case
 from cem_core.members import Outcome
-from cem_core.strength import peak_reached
+from cem_core.strength import NOT_REACHED
 from cem_core.sweep import MAX_MEMBERS, plan, run_sweep
 
 __all__ = ["register"]
@@ -209,9 +209,8 @@ def sweep_lines(table: dict[str, Any], root: Path) -> list[str]:
     for r in rows:
         status = r["status"] + (f": {r['cause']}" if r["cause"] else "")
         # a largest P that P has not fallen from is no peak, as cem run says
-        ratio = r["final_load_ratio"]
-        if r["peak_load"] is not None and ratio is not None and not peak_reached(ratio, 1.0):
-            status += " (peak not reached: P was still rising)"
+        if r["peak_load"] is not None and r["peak_reached"] is False:
+            status += f" (peak not reached: {NOT_REACHED})"
         lines.append(
             "  "
             + "  ".join(f"{json.dumps(r[f]):>14}" for f in fields)

@@ -8,6 +8,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from cem_core import lineage
 from cem_core.case import Case
 from cem_core.recorder import Recorder
@@ -76,8 +78,18 @@ def _strength(path: Path) -> dict[str, Any]:
     """The specimen-test figures of RunSummary, read back from the closed file, and from
     those it continued (the numbers ``cem info`` gives for it)."""
     figures = lineage.strength(path)
-    figures.pop("peak_reached", None)  # RunSummary's own, from the same P-H samples
+    figures.pop("peak_reached", None)  # RunSummary's own, of the P-H curve without a specimen
     return figures
+
+
+def _reached(path: Path) -> bool | None:
+    """Whether the run's P-H curve passed its peak (cem_core.strength.peak_reached), over
+    the files of a continued run too; None without a load."""
+    curve = lineage.ph(lineage.lineage(path))
+    if curve is None or not len(curve.load):
+        return None
+    k = int(np.argmax(curve.load))
+    return peak_reached(curve.load[k:], float(curve.load[k]))
 
 
 def energy_verdict(case: Case, rec: Recorder) -> tuple[float | None, float | None, str]:
@@ -126,7 +138,7 @@ def summarize(
         peak_load=peak[0] if peak else None,
         peak_height=peak[1] if peak else None,
         peak_travel=peak[3] if peak else None,
-        peak_reached=peak_reached(rec.last_load, peak[0]) if peak else None,
+        peak_reached=_reached(out_path) if peak else None,
         final_load_ratio=rec.last_load / peak[0] if peak else None,
         preparation=loop.figures,
         out_path=str(out_path),

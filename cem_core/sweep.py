@@ -59,6 +59,7 @@ TABLE_COLUMNS = (
     "peak_load",
     "peak_height",
     "peak_travel",
+    "peak_reached",
     "final_load_ratio",
     "energy_balance_relative",
     "breaks",

@@ -62,13 +62,13 @@ def plot(curves: dict[str, PHCurve], out: Path) -> Path:
 
 
 def _peak_words(curve: PHCurve) -> str:
-    """The peak as cem run words it: P [dyn/cm] and H [cm], or that P was still rising."""
+    """The peak as cem run words it: P [dyn/cm] and H [cm], or that P has not fallen from it."""
     if curve.peak is None:
         return "no load"
     words = f"peak P = {curve.peak.load:.5g} {curve.units.get('load', 'dyn/cm')} at H = "
     words += f"{curve.peak.height:.5g} {curve.units.get('height', 'cm')}"
     if (curve.strength or {}).get("peak_reached") is False:
-        words += " (not reached: P was still rising)"
+        words += " (not reached: P has not fallen to 0.95 of it)"
     return words
 
 

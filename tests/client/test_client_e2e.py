@@ -276,7 +276,7 @@ def test_remote_uniaxial_example(server: Any, tmp_path: Path) -> None:
     # loaded from about 0.83 s, still rise (their peaks come after about 0.3 cm)
     peaks = [line for line in done.stdout.splitlines() if ", peak P = " in line]
     assert len(peaks) == 3 and all("dyn/cm at H = " in line for line in peaks), done.stdout
-    rising = ["(not reached: P was still rising)" in line for line in peaks]
+    rising = ["(not reached: P has not fallen to 0.95 of it)" in line for line in peaks]
     assert rising == [True, False, True], done.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for t in (1, 2, 3):

@@ -316,7 +316,7 @@ def test_info_reports_status_size_peak_and_provenance(stack_runs: list[Path]) ->
         "status      complete (finished)",
         "elements    2",
         "frames      21  (t = 0 .. 0.004 s)",
-        "P-H peak    not reached: P was still rising, P = ",  # pressed to the end
+        "P-H peak    not reached (P has not fallen to 0.95 of it): P = ",  # pressed to the end
         "breaks      tension 0, slip 0  (0 contacts)",
         "  cem_version      0.1.0",
         "  critical_dt      ",

@@ -246,7 +246,7 @@ def test_info_says_a_peak_that_p_has_not_fallen_from_was_not_reached(specimen: t
     path, summary = specimen
     assert not summary.peak_reached  # stopped at 0.4 s, while P still rose
     info = cem("info", path)
-    assert "P-H peak    not reached: P was still rising, P = " in info.stdout
+    assert "P-H peak    not reached (P has not fallen to 0.95 of it): P = " in info.stdout
     assert json.loads(cem("info", path, "--json").stdout)["ph_peak"]["reached"] is False
 
 

@@ -75,6 +75,29 @@ def test_e50_is_the_secant_at_half_the_peak_of_a_curved_branch(
     assert curve.peak_reached is False  # the load is at its maximum at the last sample
 
 
+def test_a_peak_that_p_fell_from_is_reached_though_p_rose_again(
+    tmp_path: Path, ph_file: WritePH
+) -> None:
+    """P falls to 0.88 of its peak, then climbs back to 0.98 of it by the end (a run stopped
+    by the travel on its second hump): the peak was passed, and cem info and the plot say so;
+    a load that never fell to 0.95 of its largest is no peak."""
+    strain = 1e-3 * np.arange(1, 9)
+    ratio = np.array([0.3, 0.6, 1.0, 0.94, 0.88, 0.92, 0.96, 0.98])
+    write(ph_file, tmp_path / "hump.h5", strain, 1e4 * ratio)
+    write(ph_file, tmp_path / "rise.h5", strain[:4], 1e4 * np.array([0.3, 0.6, 1.0, 0.96]))
+    with cem_core.results.open(tmp_path / "hump.h5") as res:
+        assert res.stress_strain().peak_reached is True
+    with cem_core.results.open(tmp_path / "rise.h5") as res:
+        assert res.stress_strain().peak_reached is False
+    hump, rise = (commands.read_info(tmp_path / n) for n in ("hump.h5", "rise.h5"))
+    assert hump["ph_peak"]["reached"] and hump["strength"]["peak_reached"]
+    assert not rise["ph_peak"]["reached"] and not rise["strength"]["peak_reached"]
+    assert commands.info_lines(hump)[5].startswith("P-H peak    P = 25000 dyn/cm")
+    assert commands.info_lines(rise)[5].startswith(
+        "P-H peak    not reached (P has not fallen to 0.95 of it): P = 25000 dyn/cm"
+    )
+
+
 def test_no_specimen_no_curve(tmp_path: Path, ph_file: WritePH) -> None:
     path = tmp_path / "old.h5"
     ph_file(path, np.array([1.0]), np.array([2.0]), load_unit="dyn")

@@ -171,7 +171,8 @@ def test_sweep_runs_members_in_workers_and_reports_a_failure(tmp_path: Path) -> 
     assert "2 complete" in result.stdout and "invalid" in result.stdout
     # the stack is pressed to its end: its largest P is no peak, and the table says so
     assert "peak P [dyn/cm]" in result.stdout
-    assert result.stdout.count("complete (peak not reached: P was still rising)") == 2
+    assert result.stdout.count("complete (peak not reached: P has not fallen to 0.95 of it)") == 2
+    assert [r["peak_reached"] for r in good] == [False, False]
 
 
 def test_converge_prints_the_table_and_writes_the_report(tmp_path: Path) -> None:
