@@ -243,12 +243,25 @@ class Case(Strict):
                     f"preparation.box: needs four distinct walls of {sorted(known)}, got {box}"
                 )
         for k, st in enumerate(self.stages):
-            self._check_stop(st.stop, f"stages[{k}].stop", [st])
-        self._check_stop(self.stop, "stop", self.stages)
+            self._check_stop(st.stop, f"stages[{k}].stop", [st], self.stages[: k + 1])
+        self._check_stop(self.stop, "stop", self.stages, self.stages)
         return self
 
-    def _check_stop(self, stop: Stop | None, where: str, stages: list[Stage]) -> None:
-        """A stop rule that can never fire is an error before the run."""
+    def _loading_by(self, stages: list[Stage]) -> bool:
+        """Whether loading (the P-H samples, cem_core.recorder.Recorder.loading) has started
+        by the end of ``stages``: the ph wall moves from the start, or one of them moves it."""
+        assert self.ph is not None
+        wall = next(w for w in self.walls if w.name == self.ph.wall)
+        changes = [st.walls.get(self.ph.wall) for st in stages]
+        return any(v != 0.0 for v in wall.velocity) or any(
+            ch is not None and (ch.touch or ch.velocity is not None) for ch in changes
+        )
+
+    def _check_stop(
+        self, stop: Stop | None, where: str, stages: list[Stage], by_then: list[Stage]
+    ) -> None:
+        """A stop rule that can never fire is an error before the run: ``stages`` are those
+        it is checked in, ``by_then`` those run by the last of them."""
         if stop is None:
             return
         if stop.wall_travel is not None:
@@ -270,6 +283,12 @@ class Case(Strict):
         if stop.load_drop is not None and self.ph is None:
             raise ValueError(
                 f"{where}.load_drop: needs a ph probe (the load P), so it can never fire"
+            )
+        if stop.load_drop is not None and not self._loading_by(by_then):
+            raise ValueError(
+                f"{where}.load_drop: P is sampled from the first stage that moves the ph "
+                f"wall {self.ph.wall!r} (touch or velocity), and none does by then, so it "
+                "can never fire"
             )
         if stop.area_fraction is not None and self.preparation is None:
             raise ValueError(f"{where}.area_fraction: needs a preparation box")

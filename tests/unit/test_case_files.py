@@ -173,3 +173,23 @@ def test_set_errors_say_the_expected_type_in_words(override: str, line: str) -> 
     field = line.split(":")[0]
     assert result.stderr.count(f"invalid case: {field}: ") == 1  # one line per field, not per type
     assert "constrained-float" not in result.stderr and "literal[" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [
+        (['stages[0].stop={"load_drop": 0.8}'], "stages[0].stop.load_drop"),
+        (["ph=null"], "stages[1].stop.load_drop"),
+        (['stages[1].stop.wall_travel=["base", 1.0]'], "stages[1].stop.wall_travel"),
+    ],
+)
+def test_a_stop_rule_that_can_never_fire_is_refused(overrides: list[str], field: str) -> None:
+    """uniaxial-type1's self-standing stage runs before the platen touches the specimen, so
+    P is not sampled in it and its load_drop could not end it; without a probe no load_drop
+    fires; the base never moves."""
+    sets = [a for o in overrides for a in ("--set", o)]
+    result = cem("check-dt", "uniaxial-type1", *sets)
+    assert result.exit_code == EXIT_INVALID, result.output
+    assert result.stderr.startswith(f"invalid case: {field}: ")
+    assert result.stderr.rstrip().endswith("can never fire") and result.stderr.count("\n") == 1
+    load_case("uniaxial-type1", ['stages[1].stop={"load_drop": 0.8}'])  # in the loading stage
