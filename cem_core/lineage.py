@@ -18,9 +18,10 @@ import numpy as np
 
 from cem_core.errors import ResultFileError
 from cem_core.io.results import Breaks, PHCurve, Results
-from cem_core.strength import peak_reached, stress_strain
+from cem_core.strength import StressStrain, peak_reached
+from cem_core.strength import stress_strain as curve_of
 
-__all__ = ["Lineage", "breaks", "lineage", "ph", "strength"]
+__all__ = ["Lineage", "breaks", "lineage", "ph", "strength", "stress_strain"]
 
 
 @dataclass(frozen=True)
@@ -108,41 +109,53 @@ def breaks(line: Lineage) -> Breaks | None:
     return Breaks(**columns, mode_names=tables[-1][0].mode_names)
 
 
-def strength(path: str | Path) -> dict[str, Any]:
-    """The specimen test's figures of the run whose last file is ``path``, under the names of
-    :meth:`Results.strength` (docs/RESULTS.md), over the whole run: UCS, strain_at_peak, E50
-    and peak_reached of its P-H curve, the broken contacts of its break log, and ``tension``
-    from the tally ``failed`` (which carries across restarts). When the run's start is
-    missing (``Lineage.start`` > 0) and loading started before it, the UCS is the run's peak
-    that the file's checkpoint keeps (None without one) and E50 is None: its secant needs the
-    curve from the start of loading."""
+def stress_strain(path: str | Path) -> StressStrain | None:
+    """The stress-strain curve of the run whose last file is ``path`` (cem_core.strength),
+    over its P-H curve; None without one or a recorded specimen. When the run's start is
+    missing (``Lineage.start`` > 0) and loading started before it, the curve is the files
+    found, E50 is None (its secant needs the curve from the start of loading) and the UCS is
+    the run's peak that the file's checkpoint keeps (None without one)."""
     line = lineage(path)
     with Results(path) as res:
         specimen = res.specimen()
-        failed = res.contacts().get("failed")
         partial = int(specimen.get("step", 0)) < line.start
         state = res.checkpoint() if partial else None
-    table = breaks(line)
+    curve = ph(line)
+    width, height = specimen.get("width", 0.0), specimen.get("height", 0.0)
+    if curve is None or width <= 0.0 or height <= 0.0:
+        return None
+    ss = curve_of(curve.time, curve.height, curve.load, width, height)
+    if not partial:
+        return ss
+    peak = None if state is None else state[0].get("peak")  # (P, H, t, travel) of the run
+    if peak is None or not len(curve.load):
+        return replace(ss, ucs=None, strain_at_peak=None, e50=None, peak_reached=None)
+    k = int(np.argmax(curve.load))  # the peak is among the file's samples, or before them
+    after = curve.load[k:] if curve.load[k] >= peak[0] else curve.load
+    return replace(
+        ss,
+        ucs=float(peak[0]) / width,
+        strain_at_peak=float(height - peak[1]) / height,
+        e50=None,
+        peak_reached=peak_reached(after, float(peak[0])),
+    )
+
+
+def strength(path: str | Path) -> dict[str, Any]:
+    """The specimen test's figures of the run whose last file is ``path``, under the names of
+    :meth:`Results.strength` (docs/RESULTS.md), over the whole run: those of
+    :func:`stress_strain`, the broken contacts of its break log, and ``tension`` from the
+    tally ``failed`` (which carries across restarts)."""
+    with Results(path) as res:
+        failed = res.contacts().get("failed")
+    table = breaks(lineage(path))
     broken = {} if table is None else table.broken_contacts()
     if failed is not None and len(failed.value):
         broken["tension"] = int(failed.value[-1])
     figures: dict[str, Any] = {"broken_contacts": broken}
-    curve = ph(line)
-    width, height = specimen.get("width", 0.0), specimen.get("height", 0.0)
-    if curve is None or width <= 0.0 or height <= 0.0:
+    ss = stress_strain(path)
+    if ss is None:
         return figures
-    ss = stress_strain(curve.time, curve.height, curve.load, width, height)
     figures |= {"specimen_width": ss.width, "specimen_height": ss.height}
-    if not partial:
-        figures |= {"ucs": ss.ucs, "strain_at_peak": ss.strain_at_peak, "e50": ss.e50}
-        return figures | {"peak_reached": ss.peak_reached}
-    peak = None if state is None else state[0].get("peak")  # (P, H, t, travel) of the run
-    if peak is None:
-        return figures | {"ucs": None, "strain_at_peak": None, "e50": None}
-    reached = None
-    if len(curve.load):  # the peak is among the file's samples, or before all of them
-        k = int(np.argmax(curve.load))
-        after = curve.load[k:] if curve.load[k] >= peak[0] else curve.load
-        reached = peak_reached(after, float(peak[0]))
-    figures |= {"ucs": float(peak[0]) / width, "strain_at_peak": (height - peak[1]) / height}
-    return figures | {"e50": None, "peak_reached": reached}
+    figures |= {"ucs": ss.ucs, "strain_at_peak": ss.strain_at_peak, "e50": ss.e50}
+    return figures | {"peak_reached": ss.peak_reached}

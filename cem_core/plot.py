@@ -38,6 +38,7 @@ from matplotlib import animation
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 
+from cem_core import lineage
 from cem_core.chains import normal_forces
 from cem_core.dynamics.neighbours import touching_pairs
 from cem_core.loader import load_case
@@ -105,11 +106,12 @@ def _labels(paths: list[Path], names: list[str]) -> list[str]:
 
 def ph_curves(paths: list[Path], out: Path, labels: list[str] | None = None) -> Path:
     """Overlay the P-H curves of ``paths`` (legend: ``labels``, default each file's case
-    name); write ``out`` and return it."""
+    name; a continued run's file draws the whole run's, cem_core.lineage); write ``out`` and
+    return it."""
     curves, names = [], []
     for path in paths:
+        ph = lineage.ph(lineage.lineage(path))
         with Results(path) as res:
-            ph = res.ph()
             if ph is None:
                 raise PlotInputError(f"{path} has no P-H curve (its case has no ph probe)")
             units = (ph.height_unit, ph.load_unit)
@@ -277,11 +279,12 @@ def trajectories(path: Path, out: Path, since: float = 0.0) -> Path:
 # -- stress-strain -----------------------------------------------------------------------
 def stress_strain_curves(paths: list[Path], out: Path) -> Path:
     """Overlay sigma against eps of ``paths`` (specimen tests), each with its UCS and the
-    E50 secant; write ``out`` and return it."""
+    E50 secant (a continued run's file: the whole run's, cem_core.lineage); write ``out`` and
+    return it."""
     curves, names = [], []
     for path in paths:
+        curve = lineage.stress_strain(path)
         with Results(path) as res:
-            curve = res.stress_strain()
             if curve is None:
                 raise PlotInputError(
                     f"{path} has no stress-strain curve (no P-H probe, or a file written "

@@ -9,7 +9,9 @@ the UCS is the peak the checkpoint keeps.
 from __future__ import annotations
 
 import math
+import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -89,7 +91,7 @@ def write(
             )
 
 
-@pytest.mark.parametrize("cut", [10, 45])  # before half the peak; after the peak
+@pytest.mark.parametrize("cut", [20, 45])  # after half the peak, before the peak; after it
 def test_a_split_run_reads_as_the_unsplit_one(tmp_path: Path, cut: int) -> None:
     write(tmp_path / "whole.h5", 1, N)
     write(tmp_path / "head.h5", 1, cut)
@@ -135,3 +137,26 @@ def test_without_its_source_the_figures_are_what_the_file_can_tell(
         assert figures["ucs"] is None and figures["strain_at_peak"] is None
     shutil.move(tmp_path / "head.h5", tmp_path / "gone.h5")
     assert lineage.strength(tmp_path / "tail.h5") == figures
+
+
+def test_the_plots_draw_the_whole_run(tmp_path: Path) -> None:
+    """cem plot --stress-strain and --ph of the continued file give the unsplit run's UCS,
+    E50 and peak in their legends."""
+    import matplotlib
+
+    from cem_core import plot
+
+    write(tmp_path / "whole.h5", 1, N)
+    write(tmp_path / "head.h5", 1, 20)  # past half the peak: the E50 secant's point
+    write(tmp_path / "tail.h5", 21, N, continued_from=str(tmp_path / "head.h5"))
+
+    def legend(draw: Callable[[list[Path], Path], Path], name: str) -> list[str]:
+        """The words and the numbers (x.xxe+0y) of the drawing's text."""
+        out = tmp_path / f"{name}-{draw.__name__}.svg"
+        with matplotlib.rc_context({"svg.fonttype": "none"}):  # text stays text in the SVG
+            text = draw([tmp_path / f"{name}.h5"], out).read_text()
+        words = [t for t in ("UCS", "E50", "peak") if t in text]
+        return words + re.findall(r"[0-9.]+e\+0[0-9]", text)
+
+    for draw in (plot.stress_strain_curves, plot.ph_curves):
+        assert legend(draw, "tail") == legend(draw, "whole") != []
