@@ -56,11 +56,13 @@ WritePH = Callable[..., None]
 @pytest.fixture
 def ph_file() -> WritePH:
     """``write(path, height, load, specimen=None, breaks=None, load_unit="dyn/cm",
-    failed=None, case_json='{"name": "written"}')``: a result file of two elements whose P-H
-    probe sampled ``height`` [cm] and ``load`` [dyn/cm] at times 1e-3 (k + 1) s;
-    ``specimen`` (width, height) [cm] is recorded as the specimen when loading started,
+    failed=None, case_json='{"name": "written"}', first=1, provenance=None,
+    checkpoint=None)``: a result file of two elements whose P-H probe sampled ``height``
+    [cm] and ``load`` [dyn/cm] at steps first + k, times 1e-3 (first + k) s; ``specimen``
+    (width, height) [cm] is recorded as the specimen when loading started (step 0),
     ``breaks`` (the writer's columns) as the break log, ``failed`` as the contact tally of
-    that name at the same samples, ``case_json`` as the case."""
+    that name at the same samples, ``case_json`` as the case, ``provenance`` (attributes)
+    and ``checkpoint`` (arrays) as those groups."""
     from cem_core.io.h5md import H5MDWriter
 
     def write(
@@ -72,6 +74,9 @@ def ph_file() -> WritePH:
         load_unit: str = "dyn/cm",
         failed: list[int] | None = None,
         case_json: str = '{"name": "written"}',
+        first: int = 1,
+        provenance: dict[str, str | int | float] | None = None,
+        checkpoint: dict[str, np.ndarray] | None = None,
     ) -> None:
         with H5MDWriter(
             path,
@@ -85,14 +90,18 @@ def ph_file() -> WritePH:
         ) as w:
             if specimen is not None:
                 w.set_specimen(width=specimen[0], height=specimen[1], step=0, time=0.0)
-            for k, (h, p) in enumerate(zip(height, load, strict=True)):
+            for k, (h, p) in enumerate(zip(height, load, strict=True), start=first):
                 values = {"height": h, "load": p}
                 if specimen is not None:
                     values["travel"] = specimen[1] - h
-                w.append_observables("ph", k + 1, 1e-3 * (k + 1), values, {"load": load_unit})
+                w.append_observables("ph", k, 1e-3 * k, values, {"load": load_unit})
             if breaks is not None:
                 w.append_breaks(breaks)
-            for k, n in enumerate(failed or []):
-                w.append_observables("contacts", k + 1, 1e-3 * (k + 1), {"failed": n}, {})
+            for k, n in enumerate(failed or [], start=first):
+                w.append_observables("contacts", k, 1e-3 * k, {"failed": n}, {})
+            if provenance is not None:
+                w.set_provenance(**provenance)
+            if checkpoint is not None:
+                w.write_state("checkpoint", checkpoint, {})
 
     return write

@@ -18,9 +18,10 @@ import numpy as np
 import pytest
 
 from cem_core import commands, lineage
-from cem_core.io.h5md import H5MDWriter
 
 W, H0 = 2.5, 5.0  # cm: the synthetic specimen
+WritePH = Callable[..., None]  # tests/conftest.py: ph_file
+Write = Callable[..., None]  # the fixture write below
 S_P, EPS_P = 8.0e3, 0.01  # dyn/cm^2, -: sigma = S_P (2u - u^2), u = eps / EPS_P, to the peak
 N = 60  # samples; the peak at sample 40, then a fall to 0.7 of it
 
@@ -51,48 +52,42 @@ def breaks(steps: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def write(
-    path: Path, first: int, last: int, continued_from: str | None = None, peak: bool = False
-) -> None:
-    """The file of a run that sampled the curve at steps first..last and ended at ``last``;
-    with ``continued_from``, it continued that file from step first - 1; with ``peak``, its
-    checkpoint keeps the run's P-H peak (P, H, t, travel), as cem_core.restart writes it."""
+@pytest.fixture
+def write(ph_file: WritePH) -> Write:
+    """``write(path, first, last, continued_from=None, peak=False)``: the file of a run that
+    sampled the curve at steps first..last and ended at ``last``; with ``continued_from``,
+    it continued that file from step first - 1; with ``peak``, its checkpoint keeps the
+    run's P-H peak (P, H, t, travel), as cem_core.restart writes it."""
     strain, stress = curve()
-    steps = np.arange(first, last + 1)
-    with H5MDWriter(
-        path,
-        radius=np.full(4, 0.1),
-        mass=np.ones(4),
-        ids=np.arange(4),
-        species=np.zeros(4),
-        case_json='{"name": "split"}',
-        schema_version="1",
-        creator_version="0.1.0",
-    ) as w:
-        w.set_specimen(width=W, height=H0, step=0, time=0.0)
-        failed = 0
-        for s in steps:
-            eps, sig = strain[s - 1], stress[s - 1]
-            values = {"height": H0 * (1.0 - eps), "load": sig * W, "travel": H0 * eps}
-            w.append_observables("ph", int(s), 1e-3 * s, values, {"load": "dyn/cm"})
-            failed = len({(s2 % 3 + 1) for s2 in range(1, s + 1) if s2 % 2 == 0})
-            w.append_observables("contacts", int(s), 1e-3 * s, {"failed": failed}, {})
-        w.append_breaks(breaks(steps))
-        w.set_provenance(steps=last)
-        if peak:
-            k = int(np.argmax(stress))
-            at = [S_P * W, H0 * (1.0 - strain[k]), 1e-3 * (k + 1), H0 * strain[k]]
-            w.write_state("checkpoint", {"peak": np.array(at)}, {"step": last})
+
+    def written(
+        path: Path, first: int, last: int, continued_from: str | None = None, peak: bool = False
+    ) -> None:
+        steps = np.arange(first, last + 1)
+        # the pairs that failed in tension by each step (the tally "failed")
+        failed = [len({s2 % 3 + 1 for s2 in range(2, s + 1, 2)}) for s in steps]
+        provenance: dict[str, str | int | float] = {"steps": last}
         if continued_from is not None:
-            w.set_provenance(
-                continued_from=continued_from,
-                continued_at_step=first - 1,
-                continued_at_time=1e-3 * (first - 1),
-            )
+            provenance |= {"continued_from": continued_from, "continued_at_step": first - 1}
+        k = int(np.argmax(stress))
+        at = np.array([S_P * W, H0 * (1.0 - strain[k]), 1e-3 * (k + 1), H0 * strain[k]])
+        ph_file(
+            path,
+            H0 * (1.0 - strain[steps - 1]),
+            stress[steps - 1] * W,
+            specimen=(W, H0),
+            breaks=breaks(steps),
+            failed=failed,
+            first=first,
+            provenance=provenance,
+            checkpoint={"peak": at} if peak else None,
+        )
+
+    return written
 
 
 @pytest.mark.parametrize("cut", [20, 45])  # after half the peak, before the peak; after it
-def test_a_split_run_reads_as_the_unsplit_one(tmp_path: Path, cut: int) -> None:
+def test_a_split_run_reads_as_the_unsplit_one(tmp_path: Path, write: Write, cut: int) -> None:
     write(tmp_path / "whole.h5", 1, N)
     write(tmp_path / "head.h5", 1, cut)
     write(tmp_path / "tail.h5", cut + 1, N, continued_from=str(tmp_path / "head.h5"))
@@ -106,7 +101,7 @@ def test_a_split_run_reads_as_the_unsplit_one(tmp_path: Path, cut: int) -> None:
     assert whole["strength"]["broken_contacts"] == {"tension": 3, "slip": 3, "contacts": 3}
 
 
-def test_a_chain_of_continuations_is_followed_beside_the_file(tmp_path: Path) -> None:
+def test_a_chain_of_continuations_is_followed_beside_the_file(tmp_path: Path, write: Write) -> None:
     """Sources named relative to another working directory are found beside the file."""
     write(tmp_path / "a.h5", 1, 12)
     write(tmp_path / "b.h5", 13, 30, continued_from="elsewhere/a.h5")
@@ -119,7 +114,7 @@ def test_a_chain_of_continuations_is_followed_beside_the_file(tmp_path: Path) ->
 
 @pytest.mark.parametrize("checkpoint", [True, False])
 def test_without_its_source_the_figures_are_what_the_file_can_tell(
-    tmp_path: Path, checkpoint: bool
+    tmp_path: Path, write: Write, checkpoint: bool
 ) -> None:
     """The source is gone, or the file of that name is another run's (it ended at another
     step): the continued file's own curve starts after loading began and after the peak, so
@@ -139,7 +134,7 @@ def test_without_its_source_the_figures_are_what_the_file_can_tell(
     assert lineage.strength(tmp_path / "tail.h5") == figures
 
 
-def test_the_plots_draw_the_whole_run(tmp_path: Path) -> None:
+def test_the_plots_draw_the_whole_run(tmp_path: Path, write: Write) -> None:
     """cem plot --stress-strain and --ph of the continued file give the unsplit run's UCS,
     E50 and peak in their legends."""
     import matplotlib
