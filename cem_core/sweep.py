@@ -206,7 +206,7 @@ def _row(p: Plan, o: Outcome, file: str | None) -> dict[str, Any]:
         "wall_s": o.wall_s,
         "element_steps": o.element_steps,
         "run_dt": s.get("dt"),
-        "breaks": o.values.get("breaks"),
+        "breaks": None if o.values.get("breaks") is None else int(o.values["breaks"]),
         "file": file,
     }
     row.update({c: numbers[c] if c in numbers else s.get(c) for c in TABLE_COLUMNS})

@@ -166,6 +166,8 @@ def test_sweep_runs_members_in_workers_and_reports_a_failure(tmp_path: Path) -> 
     with (out / "sweep.csv").open() as fh:
         csv_rows = list(csv.DictReader(fh))
     assert [r["status"] for r in csv_rows] == [r["status"] for r in rows]
+    # the tension breaks are a count, as cem info gives them ("21403", not "21403.0")
+    assert [r["breaks"].isdigit() for r in csv_rows] == [r["status"] == "complete" for r in rows]
     assert (out / "overlay.png").read_bytes().startswith(PNG)
     assert table["overlay"] == "overlay.png"
     assert "2 complete" in result.stdout and "invalid" in result.stdout
