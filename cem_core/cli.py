@@ -25,7 +25,7 @@ import typer
 from cem_core import __version__
 from cem_core.errors import EXIT_INVALID, EXIT_NUMERICAL, EXIT_OK, EXIT_OTHER
 
-__all__ = ["EXIT_INVALID", "EXIT_NUMERICAL", "EXIT_OK", "EXIT_OTHER", "app", "main"]
+__all__ = ["EXIT_INVALID", "EXIT_NUMERICAL", "EXIT_OK", "EXIT_OTHER", "app", "main", "run_app"]
 
 app = typer.Typer(
     name="cem",
@@ -73,4 +73,23 @@ def main() -> None:
     commands.register(app)
     study_commands.register(app)
     _load_plugins()
-    sys.exit(app(standalone_mode=True) or 0)
+    sys.exit(run_app() or 0)
+
+
+def run_app(args: list[str] | None = None) -> int | None:
+    """Run ``app`` on ``args`` (default: the command line) and return its exit code. A
+    command line that the parser itself refuses (an unknown option, a file that does not
+    exist) is one line on stderr, as the commands' own checks are, not click's usage block."""
+    args = sys.argv[1:] if args is None else args
+    if not args:  # ``cem`` alone: its help, as no_args_is_help prints it
+        return app(args, standalone_mode=True)
+    try:
+        return app(args, standalone_mode=False)
+    except typer.Abort:  # Ctrl-C or end of input at a prompt
+        typer.echo("aborted", err=True)
+        return EXIT_OTHER
+    except typer.TyperException as exc:  # the parser's (typer's click) own refusals
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        typer.echo(f"invalid arguments: {exc.format_message()}{hint}", err=True)
+        return exc.exit_code

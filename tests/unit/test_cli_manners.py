@@ -91,3 +91,24 @@ def test_completion_script_and_installer_are_offered() -> None:
     assert shown.returncode == 0, shown.stderr
     assert "_CEM_COMPLETE=complete_bash" in shown.stdout
     assert "--install-completion" in runner.invoke(app, ["--help"]).stdout
+
+
+def test_the_parsers_refusals_are_one_line(tmp_path: Path) -> None:
+    """A file that does not exist, an option out of range or unknown, an unknown command:
+    exit 2 and one line naming the argument, as the commands' own checks, not a usage
+    block; ``cem`` alone still prints its help."""
+    missing = str(tmp_path / "missing.h5")
+    for args, names in [
+        (["run", "rebound", "--from", missing, "-o", str(tmp_path / "x.h5")], "'--from'"),
+        (["info", missing], "'OUT.h5'"),
+        (["run", "rebound", "--threads", "0", "-o", str(tmp_path / "x.h5")], "'--threads'"),
+        (["plot", "--bogus"], "--bogus"),
+        (["bogus"], "'bogus'"),
+    ]:
+        done = console(*args)
+        assert done.returncode == 2, (args, done.stderr)
+        assert done.stderr.startswith("invalid arguments: ") and names in done.stderr, args
+        assert done.stderr.count("\n") == 1 and done.stdout == "", (args, done.stderr)
+    assert not (tmp_path / "x.h5").exists()
+    bare = console()
+    assert bare.returncode == 2 and "Commands:" in bare.stderr + bare.stdout
