@@ -26,7 +26,7 @@ import numpy as np
 import typer
 from tqdm import tqdm
 
-from cem_core import plot_commands, results
+from cem_core import lineage, plot_commands, results
 from cem_core.case import Case
 from cem_core.checks import check_overlaps
 from cem_core.compiling import compile_notice
@@ -48,7 +48,7 @@ from cem_core.reference import case_reference, case_schema
 from cem_core.results import Breaks, PHCurve, Series
 from cem_core.runner import run
 from cem_core.scene import build_scene
-from cem_core.strength import peak_reached
+from cem_core.strength import NOT_REACHED, peak_reached
 from cem_core.summary import RunSummary
 from cem_core.timestep import choose_dt, critical_dt, impact_speed
 from cem_core.units import cgs_to_si
@@ -206,16 +206,22 @@ def strength_lines(figures: dict[str, Any], indent: str = "") -> list[str]:
     return lines
 
 
-def summary_lines(name: str, s: RunSummary, compiling: float = 0.0) -> list[str]:
-    """The short report ``cem run`` prints after a run; ``compiling`` [s] is the part of
-    its wall time spent compiling kernels (a first run of its scene)."""
-    # a cold run's wall time is mostly compiling: say so, or it reads as the run's speed
-    of_it = f" ({compiling:.3g} s of it compiling kernels)" if compiling > 0.0 else ""
+def summary_lines(
+    name: str, s: RunSummary, compiling: float = 0.0, elapsed: float = 0.0
+) -> list[str]:
+    """The short report ``cem run`` prints after a run; ``compiling`` [s] is the time spent
+    compiling kernels (a first run of its scene) within the ``elapsed`` [s] of the whole
+    call, setup included, of which the run's ``wall_time_s`` is the stepping."""
+    # a cold run's wall time is mostly compiling: say so, or it reads as the run's speed;
+    # some kernels compile while the scene is set up, before wall_time_s starts
+    wall = f"{s.wall_time_s:.3g} s"
+    if compiling > 0.0:
+        wall += f" stepping, {elapsed:.3g} s in all ({compiling:.3g} s of it compiling kernels)"
     lines = [
         f"{name}: {s.status} ({s.message})",
         f"  steps       {s.steps}  (t = {s.time:.6g} s, {s.n_elements} elements, "
         f"stages: {', '.join(s.stages) or '-'})",
-        f"  wall time   {s.wall_time_s:.3g} s{of_it}",
+        f"  wall time   {wall}",
         f"  dt          {s.dt:.4g} s   critical_dt {s.critical_dt:.4g} s   "
         f"margin {s.dt_margin:.3g}",
         _energy_line(s),
@@ -238,8 +244,8 @@ def summary_lines(name: str, s: RunSummary, compiling: float = 0.0) -> list[str]
         )
     elif s.peak_load is not None:
         lines.append(
-            f"  peak P      not reached: P was still rising ({s.peak_load:.5g} dyn/cm at the end, "
-            f"after {s.peak_travel:.4g} cm of travel)"
+            f"  peak P      not reached ({NOT_REACHED}): largest {s.peak_load:.5g} dyn/cm, after "
+            f"{s.peak_travel:.4g} cm of travel; at the end {s.final_load_ratio:.2f} of it"
         )
     lines += strength_lines(s.to_dict(), "  ")  # RunSummary.peak_reached: P fell past it
     out = Path(s.out_path)
@@ -285,6 +291,7 @@ def run_command(
     overrides += ["allow_unstable=true"] if allow_unstable else []
     parsed = _load(case, overrides)
     progress = _Progress(quiet)
+    started = time.perf_counter()
     with _Interrupt() as stop, compile_notice(err, bar=not quiet) as notice:
         try:
             summary = run(parsed, out, progress=progress, should_stop=stop, start_from=from_)
@@ -305,7 +312,8 @@ def run_command(
             err(f"cannot write {out}: {exc}")
             raise typer.Exit(EXIT_OTHER) from None
         progress.finish(summary.message)
-    typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds)))
+    elapsed = time.perf_counter() - started
+    typer.echo("\n".join(summary_lines(parsed.name, summary, notice.seconds, elapsed)))
 
 
 # -- cem example ------------------------------------------------------------------------
@@ -351,7 +359,7 @@ def _peak(ph: PHCurve | None) -> dict[str, float] | None:
         "load": float(ph.load[k]),
         "height": float(ph.height[k]),
         "time": float(ph.time[k]),
-        "reached": peak_reached(ph.load[-1], ph.load[k]),
+        "reached": peak_reached(ph.load[k:], ph.load[k]),
     }
 
 
@@ -374,7 +382,9 @@ def _last_tallies(tallies: dict[str, Series]) -> dict[str, int]:
 
 
 def read_info(path: Path) -> dict[str, Any]:
-    """What ``cem info`` reports, as a dict (also its ``--json`` output)."""
+    """What ``cem info`` reports, as a dict (also its ``--json`` output); for a continued
+    run's file, its P-H peak, breaks and strength are the whole run's (cem_core.lineage)."""
+    line = lineage.lineage(path)
     with results.open(path) as res:
         times = res.frame_times()
         return {
@@ -386,10 +396,10 @@ def read_info(path: Path) -> dict[str, Any]:
             "frames": len(times),
             "time_span": [float(times[0]), float(times[-1])] if len(times) else None,
             "provenance": dict(sorted(res.provenance().items())),
-            "ph_peak": _peak(res.ph()),
-            "events": _events(res.breaks()),
+            "ph_peak": _peak(lineage.ph(line)),
+            "events": _events(lineage.breaks(line)),
             "contacts": _last_tallies(res.contacts()),
-            "strength": res.strength(),
+            "strength": lineage.strength(path),
         }
 
 
@@ -407,7 +417,7 @@ def info_lines(info: dict[str, Any]) -> list[str]:
     if peak is not None:
         # a largest P that P has not fallen from is no peak, as cem run says
         lines.append(
-            ("P-H peak    " if peak["reached"] else "P-H peak    not reached: P was still rising, ")
+            ("P-H peak    " if peak["reached"] else f"P-H peak    not reached ({NOT_REACHED}): ")
             + f"P = {peak['load']:.5g} dyn/cm at H = {peak['height']:.5g} cm "
             f"(t = {peak['time']:.6g} s)"
         )
