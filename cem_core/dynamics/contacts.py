@@ -291,7 +291,7 @@ def pair_row(k, ee, state, fixed, consts, work):
     last = booked_inputs(out, refit)
     row_law(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work)
     if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], mm, dt, refit):
-        refit_damping(h, spill[k], coef, prm, mm, dt, (n_sample, use_c0), out, work, last)
+        refit_damping(h, spill[k], coef, prm, mm, dt, n_sample, use_c0, out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, t_j = resultants(
         out[R_FN],
@@ -380,7 +380,7 @@ def wall_row(k, ew, state, fixed, walls, consts, work):
     last = booked_inputs(out, refit)
     row_law(h, spill[k], coef, prm, m[i], dt, n_sample, use_c0, out, work)
     if regrown(out[R_B], h[H_BPREV], prm[P_KN], prm[P_ZETA_N], m[i], dt, refit):
-        refit_damping(h, spill[k], coef, prm, m[i], dt, (n_sample, use_c0), out, work, last)
+        refit_damping(h, spill[k], coef, prm, m[i], dt, n_sample, use_c0, out, work, last)
     reg = work[W_REGION:WORK]
     f_n, f_s, t_i, _ = resultants(
         out[R_FN], out[R_FS], out[R_M], out[R_MS], theta_i, 0.0, ri_p, 0.0, 1.0, 0.0, 0.0, variant
@@ -497,11 +497,12 @@ def pair_block(b, ee, state, fixed, consts, work, parts, forces):
     ee, state, fixed, consts, work, parts, forces = borrow(
         (ee, state, fixed, consts, work, parts, forces)
     )
-    hist, res, pp, blk_start = ee.hist, ee.res, ee.pp, ee.blk_start
+    pi, pj, hist, res, pp, blk_start = ee.pi, ee.pj, ee.hist, ee.res, ee.pp, ee.blk_start
+    r, m, species = fixed.r, fixed.m, fixed.species
     F, T, add = forces
     event_rows = parts.event_rows
     dt, n_sample, variant, use_c0 = consts.dt, consts.n_sample, consts.variant, consts.use_c0
-    theta_max, refit = consts.theta_max, consts.refit
+    theta_max, refit, anchor = consts.theta_max, consts.refit, (consts.anchor, consts.roll)
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
@@ -515,7 +516,25 @@ def pair_block(b, ee, state, fixed, consts, work, parts, forces):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if WITH_LANES and use_lanes:
-            n = gather_lanes(k0, k1, ee, state, fixed, consts, buf, window, same_params)
+            n = gather_lanes(
+                k0,
+                k1,
+                pi,
+                pj,
+                hist,
+                res,
+                ee.fc,
+                pp,
+                state,
+                r,
+                m,
+                species,
+                buf,
+                window,
+                same_params,
+                dt,
+                anchor,
+            )
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):

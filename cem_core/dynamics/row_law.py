@@ -98,20 +98,20 @@ def booked_inputs(out, refit):
 
 
 @kernel  # a call, not inlined: the rare path stays out of the row's code
-def refit_damping(h, spill, coef, prm, mm, dt, sampling, out, work, last):
+def refit_damping(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work, last):
     """The law again on this row (ours, not the paper's: docs/AMBIGUITIES.md C18), with eta of
     eq. (5) from the width b of the region it found instead of b(t - dt). eta per unit length
     is set for a region of width b(t - dt): a region that had nearly emptied (a pair that
     rolls apart) and that the dashpots widen at once, by the tilt rate of u_n, got the
     per-length damping of the narrow one over a region hundreds of times wider, past the
     explicit step's limit. ``last`` are the last step's booked inputs (:func:`booked_inputs`),
-    which the first evaluation overwrote; sampling = (n_sample, use_c0)."""
+    which the first evaluation overwrote; the other arguments are :func:`row_law`'s."""
     if WITH_ENERGY:
         for q in range(6):
             out[_BOOKED[q]] = last[q]
     held = h[H_BPREV]
     h[H_BPREV] = out[R_B]
-    row_law(h, spill, coef, prm, mm, dt, sampling[0], sampling[1], out, work)
+    row_law(h, spill, coef, prm, mm, dt, n_sample, use_c0, out, work)
     h[H_BPREV] = held
 
 
