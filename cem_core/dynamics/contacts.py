@@ -497,12 +497,11 @@ def pair_block(b, ee, state, fixed, consts, work, parts, forces):
     ee, state, fixed, consts, work, parts, forces = borrow(
         (ee, state, fixed, consts, work, parts, forces)
     )
-    pi, pj, hist, res, pp, blk_start = ee.pi, ee.pj, ee.hist, ee.res, ee.pp, ee.blk_start
-    r, m, species = fixed.r, fixed.m, fixed.species
+    hist, res, pp, blk_start = ee.hist, ee.res, ee.pp, ee.blk_start
     F, T, add = forces
     event_rows = parts.event_rows
     dt, n_sample, variant, use_c0 = consts.dt, consts.n_sample, consts.variant, consts.use_c0
-    theta_max, refit, anchor = consts.theta_max, consts.refit, (consts.anchor, consts.roll)
+    theta_max, refit = consts.theta_max, consts.refit
     window = lane_window(pp)
     # Type 3 intersects region III with C0: no bonded row is one interval of III alone
     use_lanes = lanes_apply(n_sample, variant) and not (window == BONDED and use_c0)
@@ -516,25 +515,7 @@ def pair_block(b, ee, state, fixed, consts, work, parts, forces):
         k1 = min(k0 + LANES, k_end)
         n = 0
         if WITH_LANES and use_lanes:
-            n = gather_lanes(
-                k0,
-                k1,
-                pi,
-                pj,
-                hist,
-                res,
-                ee.fc,
-                pp,
-                state,
-                r,
-                m,
-                species,
-                buf,
-                window,
-                same_params,
-                dt,
-                anchor,
-            )
+            n = gather_lanes(k0, k1, ee, state, fixed, consts, buf, window, same_params)
             run_lanes(buf, n, dt, theta_max, window)
         q = 0
         for k in range(k0, k1):

@@ -227,18 +227,14 @@ def fill_params(buf, prm, window):
 
 
 @kernel  # a call per LANES rows: pair_block compiles without this code
-def gather_lanes(
-    k0, k1, pi, pj, hist, res, fc, pp, state, r, m, species, buf, window, same_params, dt, anchor
-):
-    """Lanes for the rows k0 <= k < k1 that the lanes try (:func:`_served`); returns how
-    many. pi, pj, hist, res, fc and pp are the PairRows fields of those names, ``state`` the
-    Kinematics, r, m and species the Bodies fields (:mod:`cem_core.dynamics.bundles`), dt the
-    time step [s] and anchor = (StepConstants.anchor, .roll) [rad]: the arrays it reads and
-    no more, which keeps it a call of few arguments that LLVM does not inline into
-    pair_block. A record that the rotation anchor folds this step
-    (:func:`.records.fold_due`) is left to the scalar row. The result and force rows of all
-    rows k0..k1 are prefetched for writing. With ``same_params`` (a table of one pair class,
-    :func:`one_class`) the parameter fields are left as :func:`fill_params` wrote them.
+def gather_lanes(k0, k1, ee, state, fixed, consts, buf, window, same_params):
+    """Lanes for the rows k0 <= k < k1 of ``ee`` (PairRows) that the lanes try
+    (:func:`_served`); returns how many. ``state``, ``fixed`` and ``consts`` are the step's
+    Kinematics, Bodies and StepConstants (:mod:`cem_core.dynamics.bundles`). A record that
+    the rotation anchor folds this step (:func:`.records.fold_due`) is left to the scalar
+    row. The result and force rows of all rows k0..k1 are prefetched for writing. With
+    ``same_params`` (a table of one pair class, :func:`one_class`) the parameter fields are
+    left as :func:`fill_params` wrote them.
 
     An idle record whose pair overlaps now is started here (:func:`.records.starts_now`, as
     pair_row starts it), so that the lanes serve its first step too: on a settled heap about
@@ -246,10 +242,11 @@ def gather_lanes(
     empties and whose record starts again at the next step, each a slow scalar row
     otherwise. At most LANES rows: k1 - k0 <= LANES.
     """
-    pi, pj, hist, res, fc, pp, state, r, m, species, buf = borrow(
-        (pi, pj, hist, res, fc, pp, state, r, m, species, buf)
-    )  # (cem_core.jit.borrow)
+    ee, state, fixed, consts, buf = borrow((ee, state, fixed, consts, buf))  # (cem_core.jit.borrow)
+    pi, pj, hist, res, fc, pp = ee.pi, ee.pj, ee.hist, ee.res, ee.fc, ee.pp
     x, alpha = state.x, state.alpha
+    r, m, species = fixed.r, fixed.m, fixed.species
+    dt, anchor = consts.dt, (consts.anchor, consts.roll)
     n = 0
     for k in range(k0, k1):
         row = unsigned(k)

@@ -148,11 +148,7 @@ def served_rows(sim: Simulation) -> np.ndarray:
     rows = []
     for k0 in range(0, len(p.a), lanes.LANES):
         k1 = min(k0 + lanes.LANES, len(p.a))
-        n = lanes.gather_lanes(
-            *(k0, k1, ee.pi, ee.pj, ee.hist, ee.res, ee.fc, ee.pp, state),
-            *(fixed.r, fixed.m, fixed.species, buf, window, False),
-            *(consts.dt, (consts.anchor, consts.roll)),
-        )
+        n = lanes.gather_lanes(k0, k1, ee, state, fixed, consts, buf, window, False)
         lanes.run_lanes(buf, n, sim.dt, sim.theta_max, window)
         ok = buf[lanes.L_OK * lanes.LANES : lanes.L_OK * lanes.LANES + n] != 0.0
         rows.append(buf[lanes.L_ROW * lanes.LANES : lanes.L_ROW * lanes.LANES + n][ok])
