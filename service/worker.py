@@ -143,6 +143,7 @@ class _Reporter:
         doc = {
             "step": sample.step,
             "time": sample.time,
+            "interval_s": self.live_interval_s,  # how often a viewer may find it new
             "ph": {
                 "height": height,
                 "load": load,

@@ -75,9 +75,10 @@ def results(job: Job) -> dict[str, Any]:
 @router.get("/jobs/{jobID}/live", responses=problem_responses(401, 404))
 def live(job: Job, state: State) -> Response:
     """A running job's P-H curve so far and its specimen at the latest sample (the worker
-    rewrites it about every second; ``{step, time, ph: {height, load, time, units},
-    specimen}``). 404 ``result-not-ready`` before the first is written and once the job has
-    ended: then read its ``ph-curve`` and ``snapshot`` outputs."""
+    rewrites it at most every ``interval_s`` seconds, by default 1; ``{step, time,
+    interval_s, ph: {height, load, time, units}, specimen}``). 404 ``result-not-ready``
+    before the first is written and once the job has ended: then read its ``ph-curve`` and
+    ``snapshot`` outputs."""
     path = state.settings.work_dir / f"{job.id}.{job.attempt}" / "live.json"
     try:
         body = path.read_bytes() if job.status == "running" else None

@@ -90,12 +90,14 @@ export async function jobView(main, jobID) {
 
   let liveBusy = false;
   let liveAt = 0;
+  let liveEvery = 1000; // [ms] the server's rewrite interval, once a live view has said it
   const refreshLive = async () => {
-    if (liveBusy || Date.now() - liveAt < 1000) return;
+    if (liveBusy || Date.now() - liveAt < liveEvery) return;
     liveBusy = true;
     liveAt = Date.now();
     try {
       const live = await getJSON(`/jobs/${encodeURIComponent(jobID)}/live`);
+      if (live.interval_s > 0) liveEvery = 1000 * live.interval_s;
       curve = live.ph;
       drawCurve();
       showSpecimen(live.specimen);

@@ -183,6 +183,7 @@ def test_a_case_file_submitted_runs_to_100_percent_with_its_curve(
             r = c.get(f"/jobs/{job_id}/live")
             if r.status_code == 200:
                 live_lengths.append(len(r.json()["ph"]["load"]))
+                assert r.json()["interval_s"] == 0.05  # the page refreshes as often
             else:
                 assert r.status_code == 404 and r.json()["type"].endswith("result-not-ready")
             status, points, discs = browser.execute_script(
