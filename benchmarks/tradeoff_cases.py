@@ -28,14 +28,8 @@ from cem_core import example_case, run
 from cem_core.balance import EnergyBalance
 from cem_core.contact import layout as lay
 from cem_core.contact.layout import VARIANT_CONSISTENT, VARIANT_PAPER
-from cem_core.dynamics.integrate import (
-    E_DISS,
-    E_WORK,
-    FIX_ROT,
-    FIX_X,
-    FIX_Y,
-    PRESCRIBED,
-)
+from cem_core.dynamics.books import E_DISS, E_WORK
+from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.system import Loads, Simulation
 from cem_core.errors import NumericalError
 from cem_core.examples import uniaxial

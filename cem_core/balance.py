@@ -3,34 +3,13 @@ external work leave unexplained since an origin, against the energy that entered
 
 from __future__ import annotations
 
-from cem_core.dynamics.integrate import (
-    E_DASHPOT,
-    E_DISS,
-    E_ELASTIC,
-    E_FOLD,
-    E_GRAV,
-    E_KIN,
-    E_REGION,
-    E_ROT,
-    E_SLIP,
-    E_TENSION,
-    E_WORK,
-)
+from cem_core.dynamics import books
+from cem_core.dynamics.books import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK, ENERGY_AT
 from cem_core.dynamics.system import Simulation
 
-BOOKED = {
-    "dashpot": E_DASHPOT,
-    "tension": E_TENSION,
-    "slip": E_SLIP,
-    "region": E_REGION,
-    "fold": E_FOLD,
-}
-"""The booked energy terms [erg/cm] (docs/AMBIGUITIES.md C7), each summed over the run from its
-own forces and displacements: the dashpots' work, the elastic energy of points that failed
-in tension, the work of capped shear forces on their slip, the energy that left with points
-leaving a contact region (less what entered with points joining one), and what the rotation
-anchor's folds (C16, C17) took from the normal springs (less what they gave them;
-docs/ENERGY.md). Their sum is ``dissipated``."""
+BOOKED = {c.name: ENERGY_AT[c.name] for c in books.BOOKED}
+"""The booked energy terms' columns of ``Simulation.energy``, by name (declared, with their
+meanings and units, in :data:`cem_core.dynamics.books.BOOKED`). Their sum is ``dissipated``."""
 
 
 class EnergyBalance:

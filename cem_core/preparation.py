@@ -25,7 +25,7 @@ import numpy as np
 
 from cem_core.case import Case, Contacts, Stage, Stop, WallChange
 from cem_core.contact.layout import R_B
-from cem_core.dynamics.integrate import E_ELASTIC, E_KIN, E_ROT
+from cem_core.dynamics.books import E_ELASTIC, E_KIN, E_ROT
 from cem_core.dynamics.system import Simulation, Walls
 from cem_core.errors import CaseError
 

@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cem_core.balance import BOOKED
 from cem_core.case import Case
+from cem_core.dynamics.books import RECORDED
 from cem_core.errors import CaseError
 from cem_core.io import paths
 from cem_core.io.results import Results, Series
@@ -54,16 +54,7 @@ NAMED = {
 }
 """The documented quantity names and what each is, with its unit."""
 
-ENERGY_TERMS = (
-    "kinetic",
-    "rotational",
-    "gravitational",
-    "elastic",
-    "dissipated",
-    "external_work",
-    "balance_error",
-    *BOOKED,
-)
+ENERGY_TERMS = (*(c.name for c in RECORDED), "balance_error")
 CONTACT_TALLIES = tuple(paths.CONTACT_TALLIES)
 ELEMENT_FIELDS = ("x", "y", "vx", "vy", "alpha", "omega")
 WALL_FIELDS = ("force_x", "force_y", "position_x", "position_y")

@@ -10,17 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from cem_core.balance import BOOKED, EnergyBalance
+from cem_core.balance import EnergyBalance
 from cem_core.case import Case, Stage
-from cem_core.dynamics.integrate import (
-    E_DISS,
-    E_ELASTIC,
-    E_GRAV,
-    E_KIN,
-    E_ROT,
-    E_WORK,
-)
-from cem_core.dynamics.scatter import MODE_TENSION, T_BONDED, T_BROKEN, T_COUNT
+from cem_core.dynamics.books import ENERGY_AT, RECORDED, TALLY_AT
+from cem_core.dynamics.scatter import MODE_TENSION
 from cem_core.dynamics.system import Simulation
 from cem_core.io import paths
 from cem_core.io.h5md import H5MDWriter
@@ -140,16 +133,8 @@ class Recorder:
         if out.energy:
             e = sim.energy
             err, _ = self.balance()
-            values = {
-                "kinetic": float(e[E_KIN]),
-                "rotational": float(e[E_ROT]),
-                "gravitational": float(e[E_GRAV]),
-                "elastic": float(e[E_ELASTIC]),
-                "dissipated": float(e[E_DISS]),
-                "external_work": float(e[E_WORK]),
-                "balance_error": err,
-                **{name: float(e[c]) for name, c in BOOKED.items()},
-            }
+            values = {c.name: float(e[ENERGY_AT[c.name]]) for c in RECORDED}
+            values["balance_error"] = err
             w.append_observables(paths.ENERGY, step, t, values, dict.fromkeys(values, "erg/cm"))
         self.events()  # first: the failures up to now count in this sample's tallies
         if out.contacts:
@@ -163,12 +148,9 @@ class Recorder:
         """The tallies of :data:`cem_core.io.paths.CONTACT_TALLIES` now: the last step's
         counts, and the element pairs failed in tension so far."""
         tl = self.sim.tally
-        return {
-            "count": int(tl[T_COUNT]),
-            "bonded": int(tl[T_BONDED]),
-            "broken_points": int(tl[T_BROKEN]),
-            "failed": len(self.broken),
-        }
+        out = {name: int(tl[TALLY_AT[name]]) for name in ("count", "bonded", "broken_points")}
+        out["failed"] = len(self.broken)
+        return out
 
     def specimen(self) -> dict[str, Any]:
         """The specimen now (:func:`cem_core.specimen.specimen`), in the case's numbering."""

@@ -1,7 +1,8 @@
 """A checkpoint's laid-out arrays, their columns recorded by name and read back by name.
 
 The rows of the contact tables (``hist``, ``spill``, ``res``, ``fc``) and of the contact
-constants (``pp``, ``pw``) are laid out by :mod:`cem_core.contact.layout`: a column's
+constants (``pp``, ``pw``) are laid out by :mod:`cem_core.contact.layout`, the energy books
+and the step's tally (``energy``, ``tally``) by :mod:`cem_core.dynamics.books`: a column's
 position is the sum of the widths declared before it, so a version that declares one more
 column moves the others. A checkpoint therefore records, on each such dataset, the name of
 each float of its rows that holds data (:func:`slot_names`; the padding to whole cache
@@ -45,6 +46,7 @@ from cem_core.contact.layout import (
     SPILL,
     Column,
 )
+from cem_core.dynamics.books import ENERGY, N_ENERGY, N_TALLY, TALLY
 from cem_core.errors import CaseError
 
 __all__ = ["SLOTS", "TABLES", "slot_names", "spill_defined", "to_layout"]
@@ -71,11 +73,14 @@ _LAID_OUT = {
     **{f"{t}/{r}": row for t in TABLES for r, row in _ROWS.items()},
     "pp": (PARAMS, N_PARAMS),
     "pw": (PARAMS, N_PARAMS),
+    "energy": (ENERGY, N_ENERGY),
+    "tally": (TALLY, N_TALLY),
 }
 
 SLOTS = {path: slot_names(columns) for path, (columns, _) in _LAID_OUT.items()}
 """The data columns' names of each laid-out dataset of a checkpoint, by its path under
-/checkpoint: of a row of the tables' arrays, of the last axis of ``pp`` and ``pw``."""
+/checkpoint: of a row of the tables' arrays, of the last axis of ``pp`` and ``pw``, of
+``energy`` and ``tally``."""
 
 
 def spill_defined(hist: np.ndarray, spill: np.ndarray) -> np.ndarray:

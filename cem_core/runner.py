@@ -36,11 +36,7 @@ import numpy as np
 from cem_core import __version__, preparation, restart, status
 from cem_core.case import SCHEMA_VERSION, Case, Stage, Stop
 from cem_core.checks import check_overlaps
-from cem_core.dynamics.integrate import (
-    E_ELASTIC,
-    E_KIN,
-    E_ROT,
-)
+from cem_core.dynamics.books import E_ELASTIC, E_KIN, E_ROT
 from cem_core.dynamics.system import Simulation
 from cem_core.errors import (
     CaseError,

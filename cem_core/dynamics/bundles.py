@@ -133,7 +133,7 @@ class Scratch(NamedTuple):
 
     F: np.ndarray  # (N, 2) forces on the elements [dyn]
     T: np.ndarray  # (N,) torques [dyn cm]
-    tally: np.ndarray  # (N_TALLY,) the step's sums (scatter.T_*)
+    tally: np.ndarray  # (N_TALLY,) the step's sums (books.T_*)
     energy: np.ndarray  # (N_ENERGY,) energies, booked terms accumulated over the run
     work: np.ndarray  # (B, row_law.ROW_WORK) a scratch row per task / wall block
     e_el: np.ndarray  # (N, 4) each element's energies of the step

@@ -24,6 +24,27 @@ import numpy as np
 
 from cem_core import status
 from cem_core.arrays import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
+from cem_core.dynamics.books import (
+    E_DASHPOT,
+    E_DISS,
+    E_ELASTIC,
+    E_FOLD,
+    E_GRAV,
+    E_KIN,
+    E_REGION,
+    E_ROT,
+    E_SLIP,
+    E_TENSION,
+    E_TIME,
+    E_WORK,
+    T_DASHPOT,
+    T_FOLD,
+    T_REGION,
+    T_SLIP,
+    T_TENSION,
+    T_U,
+    T_WORK,
+)
 from cem_core.dynamics.contacts import (
     block_parts,
     pair_rows_parallel,
@@ -33,18 +54,7 @@ from cem_core.dynamics.contacts import (
 )
 from cem_core.dynamics.domains import DOMAIN, n_domains, task_domains
 from cem_core.dynamics.row_law import W_FOLD
-from cem_core.dynamics.scatter import (
-    T_DASHPOT,
-    T_FOLD,
-    T_REGION,
-    T_SLIP,
-    T_TENSION,
-    T_U,
-    T_WORK,
-    gather_pairs_parallel,
-    scatter_walls,
-    tally_pairs,
-)
+from cem_core.dynamics.scatter import gather_pairs_parallel, scatter_walls, tally_pairs
 from cem_core.jit import (
     WITH_LOADS,
     WITH_PAIRS,
@@ -56,12 +66,6 @@ from cem_core.jit import (
     parallel_kernel,
     prange,
 )
-
-# energy snapshot columns; E_DISS is the sum of the five booked terms after E_TIME, each
-# accumulated over the run (docs/AMBIGUITIES.md C7, docs/ENERGY.md)
-E_KIN, E_ROT, E_GRAV, E_ELASTIC, E_DISS, E_WORK, E_TIME = range(7)
-E_DASHPOT, E_TENSION, E_SLIP, E_REGION, E_FOLD = range(7, 12)
-N_ENERGY = 12
 
 
 @inline_kernel

@@ -30,15 +30,22 @@ from cem_core.contact.layout import (
     R_WT,
     R_XBREAK,
 )
+from cem_core.dynamics.books import (
+    T_BONDED,
+    T_BROKEN,
+    T_COUNT,
+    T_DASHPOT,
+    T_FOLD,
+    T_REGION,
+    T_SLIP,
+    T_TENSION,
+    T_U,
+    T_WORK,
+)
 from cem_core.dynamics.contacts import slip_onset
 from cem_core.jit import borrow, inline_kernel, kernel, parallel_kernel, prange, unsigned
 
 EV_STEP, EV_TIME, EV_I, EV_J, EV_X, EV_Y, EV_MODE, EV_WIDTH = range(8)
-# the step's tally: U, dashpot work, contacts, bonded, broken, walls' work, and the energies
-# that left with the points that failed in tension, slipped, or left a region [erg/cm]
-T_U, T_DASHPOT, T_COUNT, T_BONDED, T_BROKEN, T_WORK, T_TENSION, T_SLIP, T_REGION = range(9)
-T_FOLD = 9  # the rotation anchor's folds (C16, C17): the springs' energy they changed [erg]
-N_TALLY = 10
 N_EV = 8
 MODE_TENSION = 0
 MODE_SLIP = 1

@@ -17,6 +17,7 @@ import numpy as np
 from cem_core import status
 from cem_core.arrays import Loads, Walls
 from cem_core.contact.layout import N_PARAMS, P_C, P_MU
+from cem_core.dynamics.books import N_ENERGY, N_TALLY
 from cem_core.dynamics.bundles import (
     Bodies,
     Constraints,
@@ -30,10 +31,10 @@ from cem_core.dynamics.bundles import (
     WallState,
 )
 from cem_core.dynamics.domains import domain_tasks
-from cem_core.dynamics.integrate import N_ENERGY, advance
+from cem_core.dynamics.integrate import advance
 from cem_core.dynamics.lanes import BONDED, FRICTIONAL, FRICTIONLESS, lane_window, lanes_apply
 from cem_core.dynamics.row_law import ROW_WORK
-from cem_core.dynamics.scatter import N_EV, N_TALLY
+from cem_core.dynamics.scatter import N_EV
 from cem_core.dynamics.tables import (
     ContactTable,
     RowStore,

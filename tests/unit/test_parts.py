@@ -18,7 +18,7 @@ import pytest
 from cem_core.contact import law
 from cem_core.contact import layout as lay
 from cem_core.contact.pair import pair_coefficients
-from cem_core.dynamics.integrate import E_DISS, E_ELASTIC
+from cem_core.dynamics.books import E_DISS, E_ELASTIC
 from cem_core.dynamics.system import Simulation, Walls
 from cem_core.jit import PARTS, specialize
 

@@ -18,17 +18,8 @@ import numpy as np
 import pytest
 
 from cem_core.contact import layout as lay
-from cem_core.dynamics.integrate import (
-    E_DISS,
-    E_ELASTIC,
-    E_KIN,
-    E_ROT,
-    E_WORK,
-    FIX_ROT,
-    FIX_X,
-    FIX_Y,
-    PRESCRIBED,
-)
+from cem_core.dynamics.books import E_DISS, E_ELASTIC, E_KIN, E_ROT, E_WORK
+from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.system import Simulation
 from tests.params import param_table
 

@@ -19,19 +19,8 @@ import numpy as np
 import pytest
 
 from cem_core.contact.layout import N_PARAMS
-from cem_core.dynamics.integrate import (
-    E_DASHPOT,
-    E_DISS,
-    E_ELASTIC,
-    E_KIN,
-    E_ROT,
-    E_TENSION,
-    E_WORK,
-    FIX_ROT,
-    FIX_X,
-    FIX_Y,
-    PRESCRIBED,
-)
+from cem_core.dynamics.books import E_DASHPOT, E_DISS, E_ELASTIC, E_KIN, E_ROT, E_TENSION, E_WORK
+from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.system import Simulation, Walls
 from cem_core.examples import example_case
 from cem_core.io.results import Results

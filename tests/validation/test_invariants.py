@@ -19,19 +19,9 @@ import numpy as np
 import pytest
 
 from cem_core.contact import layout as lay
+from cem_core.dynamics.books import E_DISS, E_ELASTIC, E_GRAV, E_KIN, E_ROT, E_WORK
 from cem_core.dynamics.contacts import ROW_BLOCK
-from cem_core.dynamics.integrate import (
-    E_DISS,
-    E_ELASTIC,
-    E_GRAV,
-    E_KIN,
-    E_ROT,
-    E_WORK,
-    FIX_ROT,
-    FIX_X,
-    FIX_Y,
-    PRESCRIBED,
-)
+from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.system import Simulation, Walls
 from tests.params import param_table
 

@@ -1,5 +1,6 @@
-"""A checkpoint names the columns of its laid-out arrays (issue 27), and a continued run takes
-them by name (cem_core.restart_columns): a file whose columns stand elsewhere (rewritten here
+"""A checkpoint names the columns of its laid-out arrays (issue 27): the contact tables' rows,
+the constants' rows, the energy books and the step's tally; a continued run takes them by
+name (cem_core.restart_columns): a file whose columns stand elsewhere (rewritten here
 with h5py, as another version's layout would lay them out) continues to the same bits, one
 that lacks a column this version needs or holds one it does not know is refused naming
 ``from`` and the column, and one written before the names were recorded is read as this
@@ -142,6 +143,7 @@ def test_a_checkpoint_names_its_columns_and_reads_back_as_it_is(runs: Any) -> No
     with Results(head) as res:
         assert res.checkpoint_columns() == {p: list(names) for p, names in SLOTS.items()}
         stored = res.checkpoint()
+    assert {"energy", "tally"} <= set(SLOTS)  # the books are named too, not read by position
     assert stored is not None
     _, (arrays, attrs), _ = restart.load(head)
     assert attrs == stored[1]
@@ -180,8 +182,23 @@ def test_a_spill_slot_no_row_holds_may_be_missing(runs: Any, tmp_path: Path) -> 
         (without("NC0"), ("/checkpoint/pairs/spill", "'NC0'", "its rows hold")),
         (renamed("wall_rows/res", "FN", "FN_TOTAL"), ("/checkpoint/wall_rows/res", "'FN_TOTAL'")),
         (unnamed("pairs/hist"), ("/checkpoint/pairs/hist", "24 columns", "lays out 16")),
+        (without("kinetic"), ("/checkpoint/energy", "'kinetic'", "needs")),
+        (without("wall_work"), ("/checkpoint/tally", "'wall_work'", "needs")),
+        (renamed("energy", "fold", "folds"), ("/checkpoint/energy", "'folds'", "lacks")),
+        (unnamed("energy"), ("/checkpoint/energy", "20 columns", "lays out 12")),
     ],
-    ids=["lacks-hist", "lacks-param", "lacks-held-spill", "lacks-count", "unknown", "unnamed"],
+    ids=[
+        "lacks-hist",
+        "lacks-param",
+        "lacks-held-spill",
+        "lacks-count",
+        "unknown",
+        "unnamed",
+        "lacks-energy",
+        "lacks-tally",
+        "unknown-energy",
+        "unnamed-energy",
+    ],
 )
 def test_a_layout_this_version_cannot_take_is_refused_by_the_column(
     runs: Any, tmp_path: Path, change: Change, words: tuple[str, ...]
