@@ -58,6 +58,7 @@ from common import table as md_table
 
 from cem_core import example_case, load_case, run
 from cem_core import timestep as ts
+from cem_core.dynamics.books import T_COUNT
 from cem_core.dynamics.tables import wall_candidates
 from cem_core.runner import build_simulation
 from cem_core.scene import build_scene
@@ -78,13 +79,13 @@ def heap_step(state: dict[str, Any], n_sample: int, steps: int) -> tuple[float, 
     """(CPU per step [s], contacts per step) of the heap from its settled state."""
     sim = sim_from_state(state, n_sample=n_sample)
     sim.advance(1)  # loads the build; the histories move on by one step
-    contacts = float(sim.tally[2])
+    contacts = float(sim.tally[T_COUNT])
     c0 = time.process_time()
     bad = sim.advance(steps)
     cpu = time.process_time() - c0
     if bad:
         raise RuntimeError(f"the heap failed with status {bad} (n_sample {n_sample})")
-    return cpu / steps, 0.5 * (contacts + float(sim.tally[2]))
+    return cpu / steps, 0.5 * (contacts + float(sim.tally[T_COUNT]))
 
 
 def rebound(walls: int, every: int = NEVER) -> dict[str, Any]:

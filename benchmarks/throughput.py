@@ -53,6 +53,7 @@ from model_only import model_only
 
 import cem_core.jit
 from cem_core.contact.layout import P_MU
+from cem_core.dynamics.books import T_BONDED
 
 SIZES = (1_000, 10_000, 100_000)
 MODES = ((0, "exact"), (16, "sampled 16"))
@@ -145,7 +146,7 @@ def measure(
         "contacts_per_disc": ee / n,
         "wall_contacts": ew,
         "rebuilds": rebuilds,
-        "bonded": int(sim.tally[3]),
+        "bonded": int(sim.tally[T_BONDED]),
         "layer": cem_core.jit.threading_layer() if threads > 1 else "-",
     }
 

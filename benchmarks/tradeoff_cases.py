@@ -28,7 +28,7 @@ from cem_core import example_case, run
 from cem_core.balance import EnergyBalance
 from cem_core.contact import layout as lay
 from cem_core.contact.layout import VARIANT_CONSISTENT, VARIANT_PAPER
-from cem_core.dynamics.books import E_DISS, E_WORK
+from cem_core.dynamics.books import E_DISS, E_WORK, T_COUNT
 from cem_core.dynamics.integrate import FIX_ROT, FIX_X, FIX_Y, PRESCRIBED
 from cem_core.dynamics.system import Loads, Simulation
 from cem_core.errors import NumericalError
@@ -546,7 +546,7 @@ def uniaxial_point(spec: Specimen, dt: float, n_sample: int, law: str) -> Point:
         c1, w1 = _clock()
         cpu, wall = cpu + c1 - c0, wall + w1 - w0
         steps += every
-        contact_steps += every * float(sim.tally[2])
+        contact_steps += every * float(sim.tally[T_COUNT])
         if bad:
             break
         h = float((sim.walls.a[top] - sim.walls.a[base]) @ sim.walls.normal[base])
