@@ -25,9 +25,9 @@ the chunk it stopped at: the steps that follow are the same bits as the unsplit 
 any thread count. A run that failed inside a step (a non-finite state, a contact beyond
 the law's range) leaves no checkpoint: its state is not one to continue from.
 
-The contact tables' rows and the constants' rows are recorded with their columns' names and
-read back by name (:mod:`cem_core.restart_columns`): a file of another version's layout is
-continued exactly or refused by the column, never misread.
+The contact tables' rows, the constants' rows, the energy books and the tally are recorded
+with their columns' names and read back by name (:mod:`cem_core.restart_columns`): a file of
+another version's layout is continued exactly or refused by the column, never misread.
 """
 
 from __future__ import annotations
