@@ -69,14 +69,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("cache_b", type=Path)
     a = ap.parse_args(argv)
     left, right = builds(a.cache_a), builds(a.cache_b)
-    same = 0
+    same = skipped = 0
     common = sorted(left.keys() & right.keys())
     for key in common:
-        x, y = instructions(left[key]), instructions(right[key])
+        try:
+            x, y = instructions(left[key]), instructions(right[key])
+        except ModuleNotFoundError as e:  # a kernel defined in a test module, say
+            print(f"{key:<70} skipped: {e}")
+            skipped += 1
+            continue
         same += x == y
         verdict = "same" if x == y else "differs"
         print(f"{key:<70} {len(x):>6} {len(y):>6}  {verdict}")
-    print(f"{same} of {len(common)} builds in both caches have the same instructions")
+    compared = len(common) - skipped
+    print(f"{same} of {compared} builds in both caches have the same instructions")
     return 0
 
 

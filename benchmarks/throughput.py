@@ -54,6 +54,7 @@ from model_only import model_only
 import cem_core.jit
 from cem_core.contact.layout import P_MU
 from cem_core.dynamics.books import T_BONDED
+from cem_core.dynamics.bundles import RowForces
 
 SIZES = (1_000, 10_000, 100_000)
 MODES = ((0, "exact"), (16, "sampled 16"))
@@ -372,7 +373,15 @@ def breakdown(n: int, settle: int, reps: int = 5) -> list[list[Any]]:
                     fc=p.fc.copy(),
                     blk_bounds=np.array([0, n_blocks], np.int64),  # one task
                 )
-                args = (rows, bundles[0], bundles[1], consts, sim.work[:1], parts, (F, T, True))
+                args = (
+                    rows,
+                    bundles[0],
+                    bundles[1],
+                    consts,
+                    sim.work[:1],
+                    parts,
+                    RowForces(F, T, True),
+                )
                 rows_t = best(lambda: contacts.pair_rows_serial(*args))  # noqa: B023
                 rows_of = ee._replace(res=res)
                 tally = acc.tally.copy()

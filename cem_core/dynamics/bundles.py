@@ -20,6 +20,7 @@ __all__ = [
     "Kinematics",
     "LoadArrays",
     "PairRows",
+    "RowForces",
     "Scratch",
     "StepConstants",
     "WallRows",
@@ -126,6 +127,14 @@ class EventLog(NamedTuple):
 
     events: np.ndarray  # (E, N_EV) event rows (scatter.N_EV columns)
     count: np.ndarray  # (1,) rows written
+
+
+class RowForces(NamedTuple):
+    """Where the pair rows put their forces (:func:`cem_core.dynamics.contacts.pair_block`)."""
+
+    F: np.ndarray  # (N, 2) forces on the elements [dyn], zeroed by the caller
+    T: np.ndarray  # (N,) torques [dyn cm], zeroed by the caller
+    add: bool  # each row adds its force and torques onto F, T in row order (serial only)
 
 
 class Scratch(NamedTuple):

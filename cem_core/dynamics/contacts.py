@@ -489,7 +489,7 @@ def pair_block(b, ee, state, fixed, consts, work, parts, forces):
     (gathered and computed by a call each per LANES rows, out of line), every other row
     runs :func:`pair_row`. Each row but an idle one is tallied as it is done (an idle row
     adds nothing), and with
-    forces = (F, T, True) its force and torques are added to its elements there as well
+    forces.add (RowForces) its force and torques are added to its elements there as well
     (:func:`_add_forces`; serial only: the blocks must run in order, one at a time). The
     rows are inlined here: a call per row, passing a dozen arrays, cost about a quarter of
     the row's time. A table of one pair class reads its parameter lanes from ``work`` as
@@ -498,7 +498,7 @@ def pair_block(b, ee, state, fixed, consts, work, parts, forces):
         (ee, state, fixed, consts, work, parts, forces)
     )
     hist, res, pp, blk_start = ee.hist, ee.res, ee.pp, ee.blk_start
-    F, T, add = forces
+    F, T, add = forces.F, forces.T, forces.add
     event_rows = parts.event_rows
     dt, n_sample, variant, use_c0 = consts.dt, consts.n_sample, consts.variant, consts.use_c0
     theta_max, refit = consts.theta_max, consts.refit
@@ -567,9 +567,9 @@ def _pair_rows(ee, state, fixed, consts, work, parts, forces):
     task t the blocks [ee.blk_bounds[t], ee.blk_bounds[t + 1]) in order, with the scratch row
     work[t] (a table of one pair class has its parameter lanes written there first, once);
     ``parts`` has a row per block (:func:`cem_core.dynamics.domains.domain_tasks`).
-    forces = (F [dyn] (N, 2), T [dyn cm] (N,), add): with add, the rows' forces are added to
-    F and T (zero them first) in row order, which only the serial build, one task, may ask;
-    without, the caller gathers them (:mod:`cem_core.dynamics.scatter`).
+    ``forces`` (RowForces): with forces.add, the rows' forces are added to F and T in row
+    order, which only the serial build, one task, may ask; without, the caller gathers them
+    (:mod:`cem_core.dynamics.scatter`).
 
     The blocks borrow their arrays (:func:`cem_core.jit.borrow`); a parallel kernel must not:
     Numba's parallel lowering writes a borrowed array's prange-loop stores to a copy.

@@ -45,6 +45,7 @@ from cem_core.dynamics.books import (
     T_U,
     T_WORK,
 )
+from cem_core.dynamics.bundles import RowForces
 from cem_core.dynamics.contacts import (
     block_parts,
     pair_rows_parallel,
@@ -301,7 +302,7 @@ def advance(state, fixed, walls, ee, ew, consts, loads, cons, ev, acc, n_steps, 
         # without it prunes the branch, so a part the scene lacks is never compiled
         if WITH_PAIRS and ee.pi.shape[0] > 0:
             # serial: each row adds its forces as it is done; threads: gathered afterwards
-            forces = (F, T, not parallel)
+            forces = RowForces(F, T, not parallel)
             if WITH_THREADS and parallel:
                 pair_rows_parallel(ee, state, fixed, consts, work, parts, forces)
                 gather_pairs_parallel(ee.start, ee.entries, ee.fc, F, T, el_bounds)

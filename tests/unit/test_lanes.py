@@ -37,6 +37,7 @@ from cem_core.contact.layout import (
     pack_params,
 )
 from cem_core.dynamics import contacts, lanes, row_law
+from cem_core.dynamics.bundles import RowForces
 from cem_core.dynamics.scatter import gather_pairs_parallel
 from cem_core.dynamics.system import Simulation
 from cem_core.jit import kernel
@@ -128,7 +129,7 @@ def both(sim: Simulation) -> tuple[tuple, tuple, int]:
         )
         F, T = np.zeros((n, 2)), np.zeros(n)
         if lane_rows:
-            contacts.pair_rows_serial(ee, state, fixed, consts, work, parts, (F, T, True))
+            contacts.pair_rows_serial(ee, state, fixed, consts, work, parts, RowForces(F, T, True))
         else:
             scalar_rows(ee, state, fixed, consts, work[0], parts)
             gather_pairs_parallel(*p.by_element, ee.fc, F, T, np.array([0, n], np.int64))
