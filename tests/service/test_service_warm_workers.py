@@ -46,8 +46,9 @@ from cem_core.compile_lock import load_or_compile, waiting_notice
 from cem_core.compiling import compile_count
 import toy
 d = pathlib.Path(sys.argv[1])
-def notice(seconds, holder):
-    (d / "waiting").write_text(holder)
+def notice(seconds, holder):  # whole or not at all: the test reads it once it exists
+    (d / "waiting.part").write_text(holder)
+    (d / "waiting.part").replace(d / "waiting")
 with waiting_notice(notice), compile_count() as count:
     value = load_or_compile(lambda: toy.toy(1.0))
 print(json.dumps({"value": value, "compiled": count.kernels}))
@@ -80,10 +81,14 @@ def test_a_compile_in_progress_is_waited_for_then_loaded(tmp_path: Path) -> None
         (tmp_path / "go").touch()
         assert holder.wait(120) == 0
         out, _ = waiter.communicate(timeout=120)
-    finally:
+    finally:  # reaped and closed even when a check failed, so no later test inherits them
         for proc in (holder, waiter):
             if proc is not None and proc.poll() is None:
                 proc.kill()
+            if proc is not None:
+                proc.wait(30)
+        if waiter is not None and waiter.stdout is not None:
+            waiter.stdout.close()
     assert waiter.returncode == 0
     assert json.loads(out) == {"value": 4950.0, "compiled": 0}  # loaded what the holder saved
     lines = _compile_log(tmp_path / "cache")
