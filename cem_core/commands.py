@@ -399,7 +399,7 @@ def read_info(path: Path) -> dict[str, Any]:
             "ph_peak": _peak(lineage.ph(line)),
             "events": _events(lineage.breaks(line)),
             "contacts": _last_tallies(res.contacts()),
-            "strength": lineage.strength(path),
+            "strength": lineage.strength(path, line),
         }
 
 

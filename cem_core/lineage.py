@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from cem_core.errors import ResultFileError
-from cem_core.io.results import Breaks, PHCurve, Results
+from cem_core.io.results import Breaks, PHCurve, Results, broken_counts, strength_figures
 from cem_core.strength import StressStrain, peak_reached
 from cem_core.strength import stress_strain as curve_of
 
@@ -109,13 +109,14 @@ def breaks(line: Lineage) -> Breaks | None:
     return Breaks(**columns, mode_names=tables[-1][0].mode_names)
 
 
-def stress_strain(path: str | Path) -> StressStrain | None:
+def stress_strain(path: str | Path, line: Lineage | None = None) -> StressStrain | None:
     """The stress-strain curve of the run whose last file is ``path`` (cem_core.strength),
     over its P-H curve; None without one or a recorded specimen. When the run's start is
     missing (``Lineage.start`` > 0) and loading started before it, the curve is the files
     found, E50 is None (its secant needs the curve from the start of loading) and the UCS is
-    the run's peak that the file's checkpoint keeps (None without one)."""
-    line = lineage(path)
+    the run's peak that the file's checkpoint keeps (None without one). ``line``: the
+    run's :func:`lineage`, when the caller has it."""
+    line = lineage(path) if line is None else line
     with Results(path) as res:
         specimen = res.specimen()
         partial = int(specimen.get("step", 0)) < line.start
@@ -141,21 +142,12 @@ def stress_strain(path: str | Path) -> StressStrain | None:
     )
 
 
-def strength(path: str | Path) -> dict[str, Any]:
+def strength(path: str | Path, line: Lineage | None = None) -> dict[str, Any]:
     """The specimen test's figures of the run whose last file is ``path``, under the names of
     :meth:`Results.strength` (docs/RESULTS.md), over the whole run: those of
     :func:`stress_strain`, the broken contacts of its break log, and ``tension`` from the
-    tally ``failed`` (which carries across restarts)."""
+    tally ``failed`` (which carries across restarts). ``line`` as for :func:`stress_strain`."""
+    line = lineage(path) if line is None else line
     with Results(path) as res:
         failed = res.contacts().get("failed")
-    table = breaks(lineage(path))
-    broken = {} if table is None else table.broken_contacts()
-    if failed is not None and len(failed.value):
-        broken["tension"] = int(failed.value[-1])
-    figures: dict[str, Any] = {"broken_contacts": broken}
-    ss = stress_strain(path)
-    if ss is None:
-        return figures
-    figures |= {"specimen_width": ss.width, "specimen_height": ss.height}
-    figures |= {"ucs": ss.ucs, "strain_at_peak": ss.strain_at_peak, "e50": ss.e50}
-    return figures | {"peak_reached": ss.peak_reached}
+    return strength_figures(stress_strain(path, line), broken_counts(breaks(line), failed))

@@ -43,7 +43,9 @@ __all__ = [
     "StoredArray",
     "StressStrain",
     "WallRecord",
+    "broken_counts",
     "pandas",
+    "strength_figures",
 ]
 
 LEGACY_FORCE_UNIT = "dyn"
@@ -278,6 +280,29 @@ class StoredArray:
     path: str
     shape: tuple[int, ...]
     dtype: np.dtype
+
+
+def broken_counts(breaks: Breaks | None, failed: Series | None) -> dict[str, int]:
+    """The element pairs failed, by mode and in all (:meth:`Breaks.broken_contacts`), with
+    ``tension`` the last sample of the tally ``failed`` where there is one (recorded without
+    the break log, and carried across a restart); ``{"tension": n}`` from the tally alone,
+    {} from neither."""
+    counts = {} if breaks is None else breaks.broken_contacts()
+    if failed is not None and len(failed.value):
+        counts["tension"] = int(failed.value[-1])
+    return counts
+
+
+def strength_figures(curve: StressStrain | None, broken: dict[str, int]) -> dict[str, Any]:
+    """The specimen test's figures, under RunSummary's names: specimen_width and
+    specimen_height [cm], ucs [dyn/cm^2], strain_at_peak [-], e50 [dyn/cm^2] and
+    peak_reached of ``curve`` (absent without one), and ``broken`` as broken_contacts."""
+    figures: dict[str, Any] = {"broken_contacts": broken}
+    if curve is not None:
+        figures |= {"specimen_width": curve.width, "specimen_height": curve.height}
+        figures |= {"ucs": curve.ucs, "strain_at_peak": curve.strain_at_peak}
+        figures |= {"e50": curve.e50, "peak_reached": curve.peak_reached}
+    return figures
 
 
 class Results:
@@ -544,29 +569,15 @@ class Results:
         return stress_strain(ph.time, ph.height, ph.load, width, height)
 
     def strength(self) -> dict[str, Any]:
-        """The specimen test's figures, under RunSummary's names: specimen_width and
-        specimen_height [cm], ucs [dyn/cm^2], strain_at_peak [-], e50 [dyn/cm^2] and
-        peak_reached (absent without a stress-strain curve), broken_contacts
-        (:meth:`broken_contacts`)."""
-        curve = self.stress_strain()
-        figures: dict[str, Any] = {"broken_contacts": self.broken_contacts()}
-        if curve is not None:
-            figures |= {"specimen_width": curve.width, "specimen_height": curve.height}
-            figures |= {"ucs": curve.ucs, "strain_at_peak": curve.strain_at_peak}
-            figures |= {"e50": curve.e50, "peak_reached": curve.peak_reached}
-        return figures
+        """This file's specimen-test figures (:func:`strength_figures`); a continued run's
+        whole are :func:`cem_core.lineage.strength`'s."""
+        return strength_figures(self.stress_strain(), self.broken_contacts())
 
     def broken_contacts(self) -> dict[str, int]:
-        """The element pairs failed, by mode and in all (:meth:`Breaks.broken_contacts`),
-        with ``tension`` the last sample of the tally ``failed`` where the file holds it
-        (output.contacts; recorded without the break log, and carried across a restart);
-        ``{"tension": n}`` from the tally alone, {} from neither."""
-        breaks = self.breaks()
-        counts = {} if breaks is None else breaks.broken_contacts()
+        """This file's failed element pairs (:func:`broken_counts`; the tally ``failed``
+        is recorded with output.contacts)."""
         failed = self._series(paths.observable(paths.CONTACTS, "failed"))
-        if failed is not None and len(failed.value):
-            counts["tension"] = int(failed.value[-1])
-        return counts
+        return broken_counts(self.breaks(), failed)
 
     def energy(self) -> Group:
         """Every energy term the run recorded [erg/cm] (empty if output.energy was off)."""
